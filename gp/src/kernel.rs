@@ -1,0 +1,832 @@
+//! Covariance kernels and their derivatives.
+//!
+//! A [`Kernel`] is a tree: leaves are a constant, the squared exponential (SE), the
+//! Matérn 3/2 and 5/2 kernels (all with ARD length scales over a chosen set of input
+//! dimensions) and a periodic kernel in one input dimension; inner nodes are sums and
+//! products. With `d_j = a_j − b_j` and `r² = Σ_{j ∈ dims} d_j² / ℓ_j²`:
+//!
+//! | leaf | `k(a, b)` |
+//! | --- | --- |
+//! | `Constant` | `c` |
+//! | `SquaredExponential` | `exp(−r²/2)` |
+//! | `Matern32` | `(1 + √3 r) exp(−√3 r)` |
+//! | `Matern52` | `(1 + √5 r + 5r²/3) exp(−√5 r)` |
+//! | `Periodic` | `exp(−2 sin²(π d_p / P) / ℓ²)` (scikit-learn's `ExpSineSquared`) |
+//!
+//! The SPEC's eq. (se), `σ_η² exp(−½ (a−a')ᵀ M⁻² (a−a')) + δ σ_ω²`, is
+//! [`Kernel::se_ard`] (the product of a `Constant` σ_η² and the SE leaf) plus the GP's
+//! `noise_variance` σ_ω², which is not part of the kernel tree.
+//!
+//! Every kernel here is stationary (`k(a, b)` depends on `a − b` only), so `k(a, a)` is
+//! a constant and its input derivatives vanish; the posterior variance derivatives use
+//! this.
+//!
+//! **Hyperparameters** are the positive numbers of the leaves (`value`,
+//! `length_scales`, `length_scale`, `period`), listed in tree order (depth first, left
+//! to right) and handled by the optimiser as their natural logarithms.
+
+use std::f64::consts::PI;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{GpError, Result, check_positive};
+
+/// A covariance kernel (see the module documentation for the formulas).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Kernel {
+    /// `k = value`.
+    Constant {
+        /// The constant (a variance when it multiplies another kernel).
+        value: f64,
+    },
+    /// `k = exp(−r²/2)`, with one length scale per dimension in `dims`.
+    SquaredExponential {
+        /// ARD length scales ℓ_j, one per entry of `dims`.
+        length_scales: Vec<f64>,
+        /// The input dimensions this leaf acts on; `None` means all, in order.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        dims: Option<Vec<usize>>,
+    },
+    /// Matérn ν = 3/2: `k = (1 + √3 r) exp(−√3 r)`.
+    Matern32 {
+        /// ARD length scales ℓ_j, one per entry of `dims`.
+        length_scales: Vec<f64>,
+        /// The input dimensions this leaf acts on; `None` means all, in order.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        dims: Option<Vec<usize>>,
+    },
+    /// Matérn ν = 5/2: `k = (1 + √5 r + 5r²/3) exp(−√5 r)`.
+    Matern52 {
+        /// ARD length scales ℓ_j, one per entry of `dims`.
+        length_scales: Vec<f64>,
+        /// The input dimensions this leaf acts on; `None` means all, in order.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        dims: Option<Vec<usize>>,
+    },
+    /// `k = exp(−2 sin²(π (a_p − b_p) / P) / ℓ²)` in the single input dimension `dim`.
+    Periodic {
+        /// The length scale ℓ (relative to the period's sine, as in scikit-learn).
+        length_scale: f64,
+        /// The period P, in the unit of input `dim`.
+        period: f64,
+        /// The input dimension (e.g. 2 for the wave time `t_w` of `a = [qx, qy, t_w]`).
+        dim: usize,
+    },
+    /// `k = Σ_i k_i`.
+    Sum {
+        /// The summands.
+        terms: Vec<Kernel>,
+    },
+    /// `k = Π_i k_i`.
+    Product {
+        /// The factors.
+        factors: Vec<Kernel>,
+    },
+}
+
+impl std::ops::Add for Kernel {
+    type Output = Kernel;
+    /// The sum kernel; nested sums are flattened.
+    fn add(self, rhs: Kernel) -> Kernel {
+        let mut terms = Vec::new();
+        for k in [self, rhs] {
+            match k {
+                Kernel::Sum { terms: t } => terms.extend(t),
+                other => terms.push(other),
+            }
+        }
+        Kernel::Sum { terms }
+    }
+}
+
+impl std::ops::Mul for Kernel {
+    type Output = Kernel;
+    /// The product kernel; nested products are flattened.
+    fn mul(self, rhs: Kernel) -> Kernel {
+        let mut factors = Vec::new();
+        for k in [self, rhs] {
+            match k {
+                Kernel::Product { factors: f } => factors.extend(f),
+                other => factors.push(other),
+            }
+        }
+        Kernel::Product { factors }
+    }
+}
+
+impl Kernel {
+    /// `σ² exp(−½ Σ_j d_j²/ℓ_j²)` over all input dimensions (SPEC eq. se without noise).
+    ///
+    /// ```
+    /// let k = dmpc_gp::Kernel::se_ard(0.5, &[0.3, 0.3, 0.4]);
+    /// assert_eq!(k.n_hyperparameters(), 4);
+    /// ```
+    #[must_use]
+    pub fn se_ard(variance: f64, length_scales: &[f64]) -> Kernel {
+        Kernel::Constant { value: variance }
+            * Kernel::SquaredExponential {
+                length_scales: length_scales.to_vec(),
+                dims: None,
+            }
+    }
+
+    /// `σ²` times the Matérn 3/2 kernel with ARD length scales over all dimensions.
+    ///
+    /// ```
+    /// let k = dmpc_gp::Kernel::matern32_ard(1.0, &[1.0, 2.0]);
+    /// assert_eq!(k.n_hyperparameters(), 3);
+    /// ```
+    #[must_use]
+    pub fn matern32_ard(variance: f64, length_scales: &[f64]) -> Kernel {
+        Kernel::Constant { value: variance }
+            * Kernel::Matern32 {
+                length_scales: length_scales.to_vec(),
+                dims: None,
+            }
+    }
+
+    /// `σ²` times the Matérn 5/2 kernel with ARD length scales over all dimensions.
+    ///
+    /// ```
+    /// let k = dmpc_gp::Kernel::matern52_ard(1.0, &[1.0, 2.0]);
+    /// assert_eq!(k.n_hyperparameters(), 3);
+    /// ```
+    #[must_use]
+    pub fn matern52_ard(variance: f64, length_scales: &[f64]) -> Kernel {
+        Kernel::Constant { value: variance }
+            * Kernel::Matern52 {
+                length_scales: length_scales.to_vec(),
+                dims: None,
+            }
+    }
+
+    /// `σ² · periodic(t) · SE(q)`: a periodic kernel in input `time_dim` times an SE
+    /// kernel with ARD length scales over `space_dims` (SPEC section 6).
+    ///
+    /// ```
+    /// // a = [qx, qy, t_w]: period 2 s in dimension 2, SE in dimensions 0 and 1.
+    /// let k = dmpc_gp::Kernel::periodic_se(0.1, 1.0, 2.0, 2, &[0.5, 0.5], &[0, 1]);
+    /// assert_eq!(k.n_hyperparameters(), 5);
+    /// ```
+    #[must_use]
+    pub fn periodic_se(
+        variance: f64,
+        periodic_length_scale: f64,
+        period: f64,
+        time_dim: usize,
+        space_length_scales: &[f64],
+        space_dims: &[usize],
+    ) -> Kernel {
+        Kernel::Constant { value: variance }
+            * Kernel::Periodic {
+                length_scale: periodic_length_scale,
+                period,
+                dim: time_dim,
+            }
+            * Kernel::SquaredExponential {
+                length_scales: space_length_scales.to_vec(),
+                dims: Some(space_dims.to_vec()),
+            }
+    }
+
+    /// Number of hyperparameters in the tree.
+    #[must_use]
+    pub fn n_hyperparameters(&self) -> usize {
+        match self {
+            Kernel::Constant { .. } => 1,
+            Kernel::SquaredExponential { length_scales, .. }
+            | Kernel::Matern32 { length_scales, .. }
+            | Kernel::Matern52 { length_scales, .. } => length_scales.len(),
+            Kernel::Periodic { .. } => 2,
+            Kernel::Sum { terms: ks } | Kernel::Product { factors: ks } => {
+                ks.iter().map(Kernel::n_hyperparameters).sum()
+            }
+        }
+    }
+
+    /// Field paths of the hyperparameters in tree order, e.g.
+    /// `kernel.factors[1].length_scales[0]`.
+    #[must_use]
+    pub fn hyperparameter_names(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        self.names_into("kernel", &mut out);
+        out
+    }
+
+    fn names_into(&self, path: &str, out: &mut Vec<String>) {
+        match self {
+            Kernel::Constant { .. } => out.push(format!("{path}.value")),
+            Kernel::SquaredExponential { length_scales, .. }
+            | Kernel::Matern32 { length_scales, .. }
+            | Kernel::Matern52 { length_scales, .. } => {
+                for i in 0..length_scales.len() {
+                    out.push(format!("{path}.length_scales[{i}]"));
+                }
+            }
+            Kernel::Periodic { .. } => {
+                out.push(format!("{path}.length_scale"));
+                out.push(format!("{path}.period"));
+            }
+            Kernel::Sum { terms } => {
+                for (i, k) in terms.iter().enumerate() {
+                    k.names_into(&format!("{path}.terms[{i}]"), out);
+                }
+            }
+            Kernel::Product { factors } => {
+                for (i, k) in factors.iter().enumerate() {
+                    k.names_into(&format!("{path}.factors[{i}]"), out);
+                }
+            }
+        }
+    }
+
+    /// The hyperparameters (natural values) in tree order.
+    #[must_use]
+    pub fn hyperparameters(&self) -> Vec<f64> {
+        let mut out = Vec::with_capacity(self.n_hyperparameters());
+        self.values_into(&mut out);
+        out
+    }
+
+    fn values_into(&self, out: &mut Vec<f64>) {
+        match self {
+            Kernel::Constant { value } => out.push(*value),
+            Kernel::SquaredExponential { length_scales, .. }
+            | Kernel::Matern32 { length_scales, .. }
+            | Kernel::Matern52 { length_scales, .. } => out.extend_from_slice(length_scales),
+            Kernel::Periodic {
+                length_scale,
+                period,
+                ..
+            } => {
+                out.push(*length_scale);
+                out.push(*period);
+            }
+            Kernel::Sum { terms: ks } | Kernel::Product { factors: ks } => {
+                for k in ks {
+                    k.values_into(out);
+                }
+            }
+        }
+    }
+
+    /// Replaces the hyperparameters by `values` (natural values, tree order).
+    ///
+    /// # Errors
+    /// [`GpError::Dimension`] if `values` has the wrong length; [`GpError::NonPositive`]
+    /// or [`GpError::NonFinite`] naming the hyperparameter if a value is not a positive
+    /// finite number.
+    pub fn set_hyperparameters(&mut self, values: &[f64]) -> Result<()> {
+        if values.len() != self.n_hyperparameters() {
+            return Err(GpError::Dimension {
+                field: "hyperparameters".into(),
+                expected: self.n_hyperparameters(),
+                got: values.len(),
+            });
+        }
+        let names = self.hyperparameter_names();
+        for (name, &v) in names.iter().zip(values) {
+            check_positive(name, v)?;
+        }
+        let mut it = values.iter().copied();
+        self.set_from(&mut it);
+        Ok(())
+    }
+
+    fn set_from(&mut self, it: &mut impl Iterator<Item = f64>) {
+        match self {
+            Kernel::Constant { value } => *value = it.next().unwrap_or(*value),
+            Kernel::SquaredExponential { length_scales, .. }
+            | Kernel::Matern32 { length_scales, .. }
+            | Kernel::Matern52 { length_scales, .. } => {
+                for l in length_scales.iter_mut() {
+                    *l = it.next().unwrap_or(*l);
+                }
+            }
+            Kernel::Periodic {
+                length_scale,
+                period,
+                ..
+            } => {
+                *length_scale = it.next().unwrap_or(*length_scale);
+                *period = it.next().unwrap_or(*period);
+            }
+            Kernel::Sum { terms: ks } | Kernel::Product { factors: ks } => {
+                for k in ks {
+                    k.set_from(it);
+                }
+            }
+        }
+    }
+
+    /// Checks the tree against an input dimension `input_dim`: dimension indices in
+    /// range and not repeated, one length scale per dimension, positive finite
+    /// hyperparameters, non-empty sums and products. Errors name the field under
+    /// `path` (e.g. `kernel.factors[1].length_scales[2]`).
+    ///
+    /// # Errors
+    /// [`GpError::Dimension`], [`GpError::Invalid`], [`GpError::NonPositive`] or
+    /// [`GpError::NonFinite`].
+    pub fn validate(&self, input_dim: usize, path: &str) -> Result<()> {
+        match self {
+            Kernel::Constant { value } => check_positive(&format!("{path}.value"), *value),
+            Kernel::SquaredExponential {
+                length_scales,
+                dims,
+            }
+            | Kernel::Matern32 {
+                length_scales,
+                dims,
+            }
+            | Kernel::Matern52 {
+                length_scales,
+                dims,
+            } => {
+                let expected = match dims {
+                    None => input_dim,
+                    Some(ds) => {
+                        if ds.is_empty() {
+                            return Err(GpError::Invalid {
+                                field: format!("{path}.dims"),
+                                reason: "must not be empty".into(),
+                            });
+                        }
+                        for (i, &d) in ds.iter().enumerate() {
+                            if d >= input_dim {
+                                return Err(GpError::Invalid {
+                                    field: format!("{path}.dims[{i}]"),
+                                    reason: format!(
+                                        "dimension {d} out of range for {input_dim}-dimensional inputs"
+                                    ),
+                                });
+                            }
+                            if ds[..i].contains(&d) {
+                                return Err(GpError::Invalid {
+                                    field: format!("{path}.dims[{i}]"),
+                                    reason: format!("dimension {d} repeated"),
+                                });
+                            }
+                        }
+                        ds.len()
+                    }
+                };
+                if length_scales.len() != expected {
+                    return Err(GpError::Dimension {
+                        field: format!("{path}.length_scales"),
+                        expected,
+                        got: length_scales.len(),
+                    });
+                }
+                for (i, &l) in length_scales.iter().enumerate() {
+                    check_positive(&format!("{path}.length_scales[{i}]"), l)?;
+                }
+                Ok(())
+            }
+            Kernel::Periodic {
+                length_scale,
+                period,
+                dim,
+            } => {
+                if *dim >= input_dim {
+                    return Err(GpError::Invalid {
+                        field: format!("{path}.dim"),
+                        reason: format!(
+                            "dimension {dim} out of range for {input_dim}-dimensional inputs"
+                        ),
+                    });
+                }
+                check_positive(&format!("{path}.length_scale"), *length_scale)?;
+                check_positive(&format!("{path}.period"), *period)
+            }
+            Kernel::Sum { terms: ks } | Kernel::Product { factors: ks } => {
+                let name = if matches!(self, Kernel::Sum { .. }) {
+                    "terms"
+                } else {
+                    "factors"
+                };
+                if ks.is_empty() {
+                    return Err(GpError::Invalid {
+                        field: format!("{path}.{name}"),
+                        reason: "must not be empty".into(),
+                    });
+                }
+                for (i, k) in ks.iter().enumerate() {
+                    k.validate(input_dim, &format!("{path}.{name}[{i}]"))?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Validates and compiles the tree for `input_dim`-dimensional inputs.
+    pub(crate) fn compile(&self, input_dim: usize) -> Result<Node> {
+        self.validate(input_dim, "kernel")?;
+        Ok(self.compile_unchecked(input_dim))
+    }
+
+    fn compile_unchecked(&self, input_dim: usize) -> Node {
+        let radial = |kind: Radial, length_scales: &[f64], dims: &Option<Vec<usize>>| {
+            let active: Vec<usize> = match dims {
+                Some(ds) => ds.clone(),
+                None => (0..input_dim).collect(),
+            };
+            let mut inv_ls2 = vec![0.0; input_dim];
+            for (&d, &l) in active.iter().zip(length_scales) {
+                inv_ls2[d] = 1.0 / (l * l);
+            }
+            Node::Radial {
+                kind,
+                inv_ls2,
+                active,
+            }
+        };
+        match self {
+            Kernel::Constant { value } => Node::Constant(*value),
+            Kernel::SquaredExponential {
+                length_scales,
+                dims,
+            } => radial(Radial::Se, length_scales, dims),
+            Kernel::Matern32 {
+                length_scales,
+                dims,
+            } => radial(Radial::Matern32, length_scales, dims),
+            Kernel::Matern52 {
+                length_scales,
+                dims,
+            } => radial(Radial::Matern52, length_scales, dims),
+            Kernel::Periodic {
+                length_scale,
+                period,
+                dim,
+            } => Node::Periodic {
+                dim: *dim,
+                inv_ls2: 1.0 / (length_scale * length_scale),
+                period: *period,
+            },
+            Kernel::Sum { terms } => Node::Sum(
+                terms
+                    .iter()
+                    .map(|k| k.compile_unchecked(input_dim))
+                    .collect(),
+            ),
+            Kernel::Product { factors } => Node::Product(
+                factors
+                    .iter()
+                    .map(|k| k.compile_unchecked(input_dim))
+                    .collect(),
+            ),
+        }
+    }
+}
+
+/// The radial leaf kinds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Radial {
+    Se,
+    Matern32,
+    Matern52,
+}
+
+/// A kernel compiled for a fixed input dimension: inverse squared length scales are
+/// stored over all input dimensions (zero where a leaf is inactive), so derivatives
+/// with respect to any input need no index lookup.
+#[derive(Clone, Debug)]
+pub(crate) enum Node {
+    Constant(f64),
+    Radial {
+        kind: Radial,
+        /// `1/ℓ_j²` for every input dimension (0 outside `active`).
+        inv_ls2: Vec<f64>,
+        /// The active dimensions, in the order of the length scales.
+        active: Vec<usize>,
+    },
+    Periodic {
+        dim: usize,
+        inv_ls2: f64,
+        period: f64,
+    },
+    Sum(Vec<Node>),
+    Product(Vec<Node>),
+}
+
+const SQRT3: f64 = 1.732_050_807_568_877_2;
+const SQRT5: f64 = 2.236_067_977_499_79;
+
+impl Node {
+    /// Number of hyperparameters of this subtree.
+    pub(crate) fn n_hyper(&self) -> usize {
+        match self {
+            Node::Constant(_) => 1,
+            Node::Radial { active, .. } => active.len(),
+            Node::Periodic { .. } => 2,
+            Node::Sum(ks) | Node::Product(ks) => ks.iter().map(Node::n_hyper).sum(),
+        }
+    }
+
+    /// `k(a, b)`.
+    #[inline]
+    pub(crate) fn value(&self, a: &[f64], b: &[f64]) -> f64 {
+        match self {
+            Node::Constant(c) => *c,
+            Node::Radial {
+                kind,
+                inv_ls2,
+                active,
+            } => {
+                let mut r2 = 0.0;
+                for &j in active {
+                    let d = a[j] - b[j];
+                    r2 += d * d * inv_ls2[j];
+                }
+                radial_value(*kind, r2)
+            }
+            Node::Periodic {
+                dim,
+                inv_ls2,
+                period,
+            } => {
+                let s = (PI * (a[*dim] - b[*dim]) / period).sin();
+                (-2.0 * s * s * inv_ls2).exp()
+            }
+            Node::Sum(ks) => ks.iter().map(|k| k.value(a, b)).sum(),
+            Node::Product(ks) => ks.iter().map(|k| k.value(a, b)).product(),
+        }
+    }
+
+    /// Scratch length needed by [`Node::value_hyper_grad`].
+    pub(crate) fn hyper_scratch_len(&self) -> usize {
+        match self {
+            Node::Sum(ks) => ks.iter().map(Node::hyper_scratch_len).max().unwrap_or(0),
+            Node::Product(ks) => {
+                ks.len() + ks.iter().map(Node::hyper_scratch_len).max().unwrap_or(0)
+            }
+            _ => 0,
+        }
+    }
+
+    /// Returns `k(a, b)` and writes `∂k/∂ log θ_i` for this subtree's hyperparameters
+    /// (tree order) into `grad` (length [`Node::n_hyper`]).
+    pub(crate) fn value_hyper_grad(
+        &self,
+        a: &[f64],
+        b: &[f64],
+        grad: &mut [f64],
+        scratch: &mut [f64],
+    ) -> f64 {
+        match self {
+            Node::Constant(c) => {
+                grad[0] = *c;
+                *c
+            }
+            Node::Radial {
+                kind,
+                inv_ls2,
+                active,
+            } => {
+                // q_j = d_j²/ℓ_j² and ∂r/∂log ℓ_j = −q_j / r.
+                let mut r2 = 0.0;
+                for (g, &j) in grad.iter_mut().zip(active) {
+                    let d = a[j] - b[j];
+                    let q = d * d * inv_ls2[j];
+                    *g = q;
+                    r2 += q;
+                }
+                // ∂k/∂log ℓ_j = factor · q_j with factor = −(dk/dr)/r.
+                let (k, factor) = match kind {
+                    Radial::Se => {
+                        let k = (-0.5 * r2).exp();
+                        (k, k)
+                    }
+                    Radial::Matern32 => {
+                        let r = r2.sqrt();
+                        let e = (-SQRT3 * r).exp();
+                        ((1.0 + SQRT3 * r) * e, 3.0 * e)
+                    }
+                    Radial::Matern52 => {
+                        let r = r2.sqrt();
+                        let e = (-SQRT5 * r).exp();
+                        (
+                            (1.0 + SQRT5 * r + 5.0 / 3.0 * r2) * e,
+                            5.0 / 3.0 * (1.0 + SQRT5 * r) * e,
+                        )
+                    }
+                };
+                for g in grad.iter_mut() {
+                    *g *= factor;
+                }
+                k
+            }
+            Node::Periodic {
+                dim,
+                inv_ls2,
+                period,
+            } => {
+                let d = a[*dim] - b[*dim];
+                let arg = PI * d / period;
+                let s = arg.sin();
+                let k = (-2.0 * s * s * inv_ls2).exp();
+                grad[0] = k * 4.0 * s * s * inv_ls2;
+                grad[1] = k * 2.0 * arg * inv_ls2 * (2.0 * arg).sin();
+                k
+            }
+            Node::Sum(ks) => {
+                let mut total = 0.0;
+                let mut off = 0;
+                for k in ks {
+                    let m = k.n_hyper();
+                    total += k.value_hyper_grad(a, b, &mut grad[off..off + m], scratch);
+                    off += m;
+                }
+                total
+            }
+            Node::Product(ks) => {
+                let (vals, rest) = scratch.split_at_mut(ks.len());
+                let mut off = 0;
+                for (k, v) in ks.iter().zip(vals.iter_mut()) {
+                    let m = k.n_hyper();
+                    *v = k.value_hyper_grad(a, b, &mut grad[off..off + m], rest);
+                    off += m;
+                }
+                // Each child's block is scaled by the product of the other children.
+                let mut off = 0;
+                for (i, k) in ks.iter().enumerate() {
+                    let m = k.n_hyper();
+                    let others: f64 = vals
+                        .iter()
+                        .enumerate()
+                        .filter(|&(j, _)| j != i)
+                        .map(|(_, v)| *v)
+                        .product();
+                    for g in &mut grad[off..off + m] {
+                        *g *= others;
+                    }
+                    off += m;
+                }
+                vals.iter().product()
+            }
+        }
+    }
+
+    /// Scratch length needed by [`Node::input_derivatives`] for `m` derivative dims.
+    pub(crate) fn deriv_scratch_len(&self, m: usize) -> usize {
+        let s = 1 + m + m * m;
+        match self {
+            Node::Sum(ks) | Node::Product(ks) => {
+                s + ks
+                    .iter()
+                    .map(|k| k.deriv_scratch_len(m))
+                    .max()
+                    .unwrap_or(0)
+            }
+            _ => 0,
+        }
+    }
+
+    /// Writes `[k, ∇k, ∇²k]` with respect to the first argument `a`, restricted to the
+    /// input dimensions `dims` (`m = dims.len()`), into `out` (length `1 + m + m²`,
+    /// Hessian row-major).
+    pub(crate) fn input_derivatives(
+        &self,
+        a: &[f64],
+        b: &[f64],
+        dims: &[usize],
+        out: &mut [f64],
+        scratch: &mut [f64],
+    ) {
+        let m = dims.len();
+        match self {
+            Node::Constant(c) => {
+                out.fill(0.0);
+                out[0] = *c;
+            }
+            Node::Radial {
+                kind,
+                inv_ls2,
+                active,
+            } => {
+                let mut r2 = 0.0;
+                for &j in active {
+                    let d = a[j] - b[j];
+                    r2 += d * d * inv_ls2[j];
+                }
+                // With u_j = d_j/ℓ_j²: ∇k = −φ u and ∇²k = ψ u uᵀ − φ diag(1/ℓ²), where
+                // SE: φ = k, ψ = k; M32: φ = 3e, ψ = 3√3 e / r;
+                // M52: φ = 5/3 (1 + √5 r) e, ψ = 25/3 e.
+                let (k, phi, psi) = match kind {
+                    Radial::Se => {
+                        let k = (-0.5 * r2).exp();
+                        (k, k, k)
+                    }
+                    Radial::Matern32 => {
+                        let r = r2.sqrt();
+                        let e = (-SQRT3 * r).exp();
+                        let psi = if r > 0.0 { 3.0 * SQRT3 * e / r } else { 0.0 };
+                        ((1.0 + SQRT3 * r) * e, 3.0 * e, psi)
+                    }
+                    Radial::Matern52 => {
+                        let r = r2.sqrt();
+                        let e = (-SQRT5 * r).exp();
+                        (
+                            (1.0 + SQRT5 * r + 5.0 / 3.0 * r2) * e,
+                            5.0 / 3.0 * (1.0 + SQRT5 * r) * e,
+                            25.0 / 3.0 * e,
+                        )
+                    }
+                };
+                out[0] = k;
+                let (g, h) = out[1..].split_at_mut(m);
+                for (gp, &j) in g.iter_mut().zip(dims) {
+                    *gp = -phi * (a[j] - b[j]) * inv_ls2[j];
+                }
+                for (p, &jp) in dims.iter().enumerate() {
+                    let up = (a[jp] - b[jp]) * inv_ls2[jp];
+                    for (q, &jq) in dims.iter().enumerate() {
+                        let uq = (a[jq] - b[jq]) * inv_ls2[jq];
+                        let mut v = psi * up * uq;
+                        if p == q {
+                            v -= phi * inv_ls2[jp];
+                        }
+                        h[p * m + q] = v;
+                    }
+                }
+            }
+            Node::Periodic {
+                dim,
+                inv_ls2,
+                period,
+            } => {
+                let d = a[*dim] - b[*dim];
+                let w = 2.0 * PI / period;
+                let s = (0.5 * w * d).sin();
+                let k = (-2.0 * s * s * inv_ls2).exp();
+                // ∂k/∂a_p = k g, g = −(w/ℓ²) sin(w d); ∂²k/∂a_p² = k (g² + g'),
+                // g' = −(w²/ℓ²) cos(w d).
+                let g = -w * inv_ls2 * (w * d).sin();
+                let gp = -w * w * inv_ls2 * (w * d).cos();
+                out.fill(0.0);
+                out[0] = k;
+                if let Some(p) = dims.iter().position(|&j| j == *dim) {
+                    out[1 + p] = k * g;
+                    out[1 + m + p * m + p] = k * (g * g + gp);
+                }
+            }
+            Node::Sum(ks) => {
+                let s = 1 + m + m * m;
+                let (child, rest) = scratch.split_at_mut(s);
+                out.fill(0.0);
+                for k in ks {
+                    k.input_derivatives(a, b, dims, child, rest);
+                    for (o, c) in out.iter_mut().zip(child.iter()) {
+                        *o += c;
+                    }
+                }
+            }
+            Node::Product(ks) => {
+                let s = 1 + m + m * m;
+                let (child, rest) = scratch.split_at_mut(s);
+                out.fill(0.0);
+                out[0] = 1.0;
+                for k in ks {
+                    k.input_derivatives(a, b, dims, child, rest);
+                    combine_product(out, child, m);
+                }
+            }
+        }
+    }
+}
+
+/// `out ← out · child` for `[value, gradient, Hessian]` triples:
+/// `∇(fg) = f∇g + g∇f`, `∇²(fg) = f∇²g + g∇²f + ∇f∇gᵀ + ∇g∇fᵀ`.
+#[inline]
+fn combine_product(out: &mut [f64], child: &[f64], m: usize) {
+    let f = out[0];
+    let g = child[0];
+    for p in 0..m {
+        let fp = out[1 + p];
+        let gp = child[1 + p];
+        for q in 0..m {
+            let idx = 1 + m + p * m + q;
+            out[idx] = f * child[idx] + g * out[idx] + fp * child[1 + q] + gp * out[1 + q];
+        }
+    }
+    for p in 0..m {
+        out[1 + p] = f * child[1 + p] + g * out[1 + p];
+    }
+    out[0] = f * g;
+}
+
+#[inline]
+fn radial_value(kind: Radial, r2: f64) -> f64 {
+    match kind {
+        Radial::Se => (-0.5 * r2).exp(),
+        Radial::Matern32 => {
+            let r = r2.sqrt();
+            (1.0 + SQRT3 * r) * (-SQRT3 * r).exp()
+        }
+        Radial::Matern52 => {
+            let r = r2.sqrt();
+            (1.0 + SQRT5 * r + 5.0 / 3.0 * r2) * (-SQRT5 * r).exp()
+        }
+    }
+}

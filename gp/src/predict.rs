@@ -1,0 +1,439 @@
+//! Posterior mean and latent variance, with gradient and Hessian with respect to a
+//! chosen subset of the input dimensions, at one point or in batch.
+//!
+//! With `k* = k(X, a)`, `∂_p k*` and `∂²_pq k*` its derivatives in the query `a`,
+//! `w = L⁻¹ k*`, `W_p = L⁻¹ ∂_p k*` and `v = K⁻¹ k*`:
+//!
+//! * `μ = m + αᵀ k*`, `∂_p μ = αᵀ ∂_p k*`, `∂²_pq μ = αᵀ ∂²_pq k*`;
+//! * `σ² = k(a, a) − wᵀ w`, `∂_p σ² = −2 W_pᵀ w`,
+//!   `∂²_pq σ² = −2 (vᵀ ∂²_pq k* + W_pᵀ W_q)`
+//!
+//! (`k(a, a)` is constant because every kernel here is stationary). Queries write into a
+//! [`Workspace`] and do not allocate once it is sized.
+
+use crate::error::{GpError, Result, check_finite};
+use crate::gp::GaussianProcess;
+
+/// Reusable buffers for queries of one GP with derivatives in fixed input dimensions.
+#[derive(Clone, Debug)]
+pub struct Workspace {
+    dims: Vec<usize>,
+    input_dim: usize,
+    query: Vec<f64>,
+    /// Per training point `[k, ∇k, ∇²k]` (stride `1 + m + m²`).
+    kd: Vec<f64>,
+    scratch: Vec<f64>,
+    /// `[w, W_0, ..., W_{m−1}]`, each of length n.
+    w: Vec<f64>,
+    mean_gradient: Vec<f64>,
+    mean_hessian: Vec<f64>,
+    variance_gradient: Vec<f64>,
+    variance_hessian: Vec<f64>,
+}
+
+/// A value with its gradient and Hessian (row-major `m × m`) in the workspace's dims.
+#[derive(Clone, Copy, Debug)]
+pub struct Derivatives<'w> {
+    /// The value.
+    pub value: f64,
+    /// The gradient, one entry per derivative dimension.
+    pub gradient: &'w [f64],
+    /// The Hessian, row-major.
+    pub hessian: &'w [f64],
+}
+
+/// Posterior mean and latent variance with their derivatives.
+#[derive(Clone, Copy, Debug)]
+pub struct PosteriorDerivatives<'w> {
+    /// `μ` with gradient and Hessian.
+    pub mean: Derivatives<'w>,
+    /// Latent (noise-free) `σ²` with gradient and Hessian. Not clamped: it can be a
+    /// rounding error below zero at a training point with tiny noise.
+    pub variance: Derivatives<'w>,
+}
+
+impl Workspace {
+    /// The derivative dimensions.
+    #[must_use]
+    pub fn dims(&self) -> &[usize] {
+        &self.dims
+    }
+
+    fn ensure(&mut self, n: usize) {
+        let m = self.dims.len();
+        let s = 1 + m + m * m;
+        if self.kd.len() < n * s {
+            self.kd.resize(n * s, 0.0);
+        }
+        if self.w.len() < n * (1 + m) {
+            self.w.resize(n * (1 + m), 0.0);
+        }
+    }
+}
+
+impl GaussianProcess {
+    /// A workspace for queries with derivatives with respect to the input dimensions
+    /// `dims` (e.g. `&[0, 1]` for the position `q` of `a = [qx, qy, t_w]`).
+    ///
+    /// ```
+    /// # use dmpc_gp::{Dataset, GaussianProcess, Kernel};
+    /// let data = Dataset::new(&[vec![0.0, 0.0], vec![1.0, 0.5]], &[0.3, 0.1]).unwrap();
+    /// let gp = GaussianProcess::builder(Kernel::se_ard(1.0, &[1.0, 1.0]), data).build().unwrap();
+    /// let mut ws = gp.workspace(&[0]).unwrap();
+    /// let d = gp.mean_derivatives(&[0.5, 0.2], &mut ws).unwrap();
+    /// assert_eq!((d.gradient.len(), d.hessian.len()), (1, 1));
+    /// ```
+    ///
+    /// # Errors
+    /// [`GpError::Invalid`] naming `dims[i]` if a dimension is out of range or repeated.
+    pub fn workspace(&self, dims: &[usize]) -> Result<Workspace> {
+        for (i, &d) in dims.iter().enumerate() {
+            if d >= self.input_dim || dims[..i].contains(&d) {
+                return Err(GpError::Invalid {
+                    field: format!("dims[{i}]"),
+                    reason: format!(
+                        "dimension {d} out of range or repeated ({}-dimensional inputs)",
+                        self.input_dim
+                    ),
+                });
+            }
+        }
+        let m = dims.len();
+        let mut ws = Workspace {
+            dims: dims.to_vec(),
+            input_dim: self.input_dim,
+            query: vec![0.0; self.input_dim],
+            kd: Vec::new(),
+            scratch: vec![0.0; self.node.deriv_scratch_len(m)],
+            w: Vec::new(),
+            mean_gradient: vec![0.0; m],
+            mean_hessian: vec![0.0; m * m],
+            variance_gradient: vec![0.0; m],
+            variance_hessian: vec![0.0; m * m],
+        };
+        ws.ensure(self.chol.n().max(self.len()));
+        Ok(ws)
+    }
+
+    fn load_query(&self, a: &[f64], ws: &mut Workspace) -> Result<()> {
+        if ws.input_dim != self.input_dim {
+            return Err(GpError::Dimension {
+                field: "workspace".into(),
+                expected: self.input_dim,
+                got: ws.input_dim,
+            });
+        }
+        if a.len() != self.input_dim {
+            return Err(GpError::Dimension {
+                field: "query".into(),
+                expected: self.input_dim,
+                got: a.len(),
+            });
+        }
+        check_finite("query", a)?;
+        ws.query.copy_from_slice(a);
+        if let Some(p) = self.input_period {
+            ws.query[p.dim] = ws.query[p.dim].rem_euclid(p.period);
+        }
+        ws.ensure(self.len());
+        Ok(())
+    }
+
+    /// Posterior mean `μ(a) = m + k(a, X) α`.
+    ///
+    /// ```
+    /// # use dmpc_gp::{Dataset, GaussianProcess, Kernel};
+    /// let data = Dataset::new(&[vec![0.0], vec![1.0]], &[0.0, 1.0]).unwrap();
+    /// let gp = GaussianProcess::builder(Kernel::se_ard(1.0, &[0.5]), data).build().unwrap();
+    /// let mut ws = gp.workspace(&[]).unwrap();
+    /// assert!((gp.mean(&[1.0], &mut ws).unwrap() - 1.0).abs() < 1e-3);
+    /// ```
+    ///
+    /// # Errors
+    /// [`GpError::Dimension`] / [`GpError::NonFinite`] for a bad query.
+    pub fn mean(&self, a: &[f64], ws: &mut Workspace) -> Result<f64> {
+        self.load_query(a, ws)?;
+        let q = &ws.query;
+        let mut mu = self.mean_value;
+        for (i, &al) in self.alpha.iter().enumerate() {
+            mu += al * self.node.value(q, self.x(i));
+        }
+        Ok(mu)
+    }
+
+    /// Posterior mean and latent variance `(μ(a), σ²(a))`.
+    ///
+    /// # Errors
+    /// [`GpError::Dimension`] / [`GpError::NonFinite`] for a bad query.
+    pub fn mean_and_variance(&self, a: &[f64], ws: &mut Workspace) -> Result<(f64, f64)> {
+        self.load_query(a, ws)?;
+        let n = self.len();
+        let q = &ws.query;
+        let w = &mut ws.w[..n];
+        let mut mu = self.mean_value;
+        for (i, (wi, &al)) in w.iter_mut().zip(&self.alpha).enumerate() {
+            let k = self.node.value(q, self.x(i));
+            *wi = k;
+            mu += al * k;
+        }
+        self.chol.solve_lower(w);
+        let kaa = self.node.value(q, q);
+        let var = kaa - w.iter().map(|x| x * x).sum::<f64>();
+        Ok((mu, var))
+    }
+
+    /// Posterior mean with its gradient and Hessian in the workspace's dimensions.
+    ///
+    /// # Errors
+    /// [`GpError::Dimension`] / [`GpError::NonFinite`] for a bad query.
+    pub fn mean_derivatives<'w>(
+        &self,
+        a: &[f64],
+        ws: &'w mut Workspace,
+    ) -> Result<Derivatives<'w>> {
+        self.load_query(a, ws)?;
+        let m = ws.dims.len();
+        let s = 1 + m + m * m;
+        let Workspace {
+            dims,
+            query,
+            kd,
+            scratch,
+            mean_gradient,
+            mean_hessian,
+            ..
+        } = ws;
+        let kd = &mut kd[..s];
+        let mut mu = self.mean_value;
+        mean_gradient.fill(0.0);
+        mean_hessian.fill(0.0);
+        for (i, &al) in self.alpha.iter().enumerate() {
+            self.node
+                .input_derivatives(query, self.x(i), dims, kd, scratch);
+            mu += al * kd[0];
+            for (g, &k) in mean_gradient.iter_mut().zip(&kd[1..1 + m]) {
+                *g += al * k;
+            }
+            for (h, &k) in mean_hessian.iter_mut().zip(&kd[1 + m..]) {
+                *h += al * k;
+            }
+        }
+        Ok(Derivatives {
+            value: mu,
+            gradient: mean_gradient,
+            hessian: mean_hessian,
+        })
+    }
+
+    /// Posterior mean and latent variance with gradients and Hessians in the
+    /// workspace's dimensions.
+    ///
+    /// ```
+    /// # use dmpc_gp::{Dataset, GaussianProcess, Kernel};
+    /// let data = Dataset::new(&[vec![0.0, 0.0], vec![1.0, 0.5]], &[0.3, 0.1]).unwrap();
+    /// let gp = GaussianProcess::builder(Kernel::se_ard(1.0, &[1.0, 1.0]), data).build().unwrap();
+    /// let mut ws = gp.workspace(&[0, 1]).unwrap();
+    /// let p = gp.posterior_derivatives(&[0.5, 0.2], &mut ws).unwrap();
+    /// assert!(p.variance.value > 0.0 && p.variance.hessian.len() == 4);
+    /// ```
+    ///
+    /// # Errors
+    /// [`GpError::Dimension`] / [`GpError::NonFinite`] for a bad query.
+    pub fn posterior_derivatives<'w>(
+        &self,
+        a: &[f64],
+        ws: &'w mut Workspace,
+    ) -> Result<PosteriorDerivatives<'w>> {
+        self.load_query(a, ws)?;
+        let n = self.len();
+        let m = ws.dims.len();
+        let s = 1 + m + m * m;
+        let Workspace {
+            dims,
+            query,
+            kd,
+            scratch,
+            w,
+            mean_gradient,
+            mean_hessian,
+            variance_gradient,
+            variance_hessian,
+            ..
+        } = ws;
+        let kd = &mut kd[..n * s];
+        let w = &mut w[..n * (1 + m)];
+        let mut mu = self.mean_value;
+        mean_gradient.fill(0.0);
+        mean_hessian.fill(0.0);
+        for (i, &al) in self.alpha.iter().enumerate() {
+            let ki = &mut kd[i * s..(i + 1) * s];
+            self.node
+                .input_derivatives(query, self.x(i), dims, ki, scratch);
+            mu += al * ki[0];
+            for (g, &k) in mean_gradient.iter_mut().zip(&ki[1..1 + m]) {
+                *g += al * k;
+            }
+            for (h, &k) in mean_hessian.iter_mut().zip(&ki[1 + m..]) {
+                *h += al * k;
+            }
+            // right-hand sides: k* and ∂_p k*
+            for r in 0..=m {
+                w[r * n + i] = ki[r];
+            }
+        }
+        self.chol.solve_lower_multi(w, 1 + m);
+        let kaa = self.node.value(query, query);
+        let (w0, wp) = w.split_at_mut(n);
+        let var = kaa - w0.iter().map(|x| x * x).sum::<f64>();
+        for (p, g) in variance_gradient.iter_mut().enumerate() {
+            let wpp = &wp[p * n..(p + 1) * n];
+            *g = -2.0 * wpp.iter().zip(w0.iter()).map(|(a, b)| a * b).sum::<f64>();
+        }
+        for p in 0..m {
+            for q in p..m {
+                let a = &wp[p * n..(p + 1) * n];
+                let b = &wp[q * n..(q + 1) * n];
+                let h = a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+                variance_hessian[p * m + q] = h;
+                variance_hessian[q * m + p] = h;
+            }
+        }
+        // v = K⁻¹ k* = L⁻ᵀ w, then add vᵀ ∂²k*.
+        self.chol.solve_upper(w0);
+        for (i, &vi) in w0.iter().enumerate() {
+            let hi = &kd[i * s + 1 + m..(i + 1) * s];
+            for (h, &k) in variance_hessian.iter_mut().zip(hi) {
+                *h += vi * k;
+            }
+        }
+        for h in variance_hessian.iter_mut() {
+            *h *= -2.0;
+        }
+        Ok(PosteriorDerivatives {
+            mean: Derivatives {
+                value: mu,
+                gradient: mean_gradient,
+                hessian: mean_hessian,
+            },
+            variance: Derivatives {
+                value: var,
+                gradient: variance_gradient,
+                hessian: variance_hessian,
+            },
+        })
+    }
+
+    /// Posterior means (and, if `variances` is given, latent variances) at the rows of
+    /// `points` (row-major, `n_q × input_dim`).
+    ///
+    /// ```
+    /// # use dmpc_gp::{Dataset, GaussianProcess, Kernel};
+    /// let data = Dataset::new(&[vec![0.0], vec![1.0]], &[0.0, 1.0]).unwrap();
+    /// let gp = GaussianProcess::builder(Kernel::se_ard(1.0, &[0.5]), data).build().unwrap();
+    /// let mut ws = gp.workspace(&[]).unwrap();
+    /// let (mut mu, mut var) = (vec![0.0; 3], vec![0.0; 3]);
+    /// gp.predict_batch(&[0.0, 0.5, 1.0], &mut mu, Some(&mut var), &mut ws).unwrap();
+    /// assert!(var[1] > var[0]);
+    /// ```
+    ///
+    /// # Errors
+    /// [`GpError::Dimension`] if the slices disagree; query errors.
+    pub fn predict_batch(
+        &self,
+        points: &[f64],
+        means: &mut [f64],
+        mut variances: Option<&mut [f64]>,
+        ws: &mut Workspace,
+    ) -> Result<()> {
+        let nq = self.check_batch(points, means.len())?;
+        if let Some(v) = variances.as_deref() {
+            check_batch_len("variances", v.len(), nq)?;
+        }
+        for (i, a) in points.chunks_exact(self.input_dim).enumerate() {
+            match variances.as_deref_mut() {
+                Some(v) => {
+                    let (mu, var) = self.mean_and_variance(a, ws)?;
+                    means[i] = mu;
+                    v[i] = var;
+                }
+                None => means[i] = self.mean(a, ws)?,
+            }
+        }
+        Ok(())
+    }
+
+    /// Batch [`GaussianProcess::posterior_derivatives`]: for query `i`, writes the mean
+    /// to `mean[i]`, its gradient to `mean_gradient[i·m..]`, its Hessian to
+    /// `mean_hessian[i·m²..]`, and the same for the variance.
+    ///
+    /// # Errors
+    /// [`GpError::Dimension`] naming the output slice of the wrong length; query errors.
+    pub fn posterior_derivatives_batch(
+        &self,
+        points: &[f64],
+        ws: &mut Workspace,
+        out: BatchDerivatives<'_>,
+    ) -> Result<()> {
+        let m = ws.dims.len();
+        let nq = self.check_batch(points, out.mean.len())?;
+        check_batch_len("mean_gradient", out.mean_gradient.len(), nq * m)?;
+        check_batch_len("mean_hessian", out.mean_hessian.len(), nq * m * m)?;
+        check_batch_len("variance", out.variance.len(), nq)?;
+        check_batch_len("variance_gradient", out.variance_gradient.len(), nq * m)?;
+        check_batch_len("variance_hessian", out.variance_hessian.len(), nq * m * m)?;
+        for (i, a) in points.chunks_exact(self.input_dim).enumerate() {
+            let p = self.posterior_derivatives(a, ws)?;
+            out.mean[i] = p.mean.value;
+            out.mean_gradient[i * m..(i + 1) * m].copy_from_slice(p.mean.gradient);
+            out.mean_hessian[i * m * m..(i + 1) * m * m].copy_from_slice(p.mean.hessian);
+            out.variance[i] = p.variance.value;
+            out.variance_gradient[i * m..(i + 1) * m].copy_from_slice(p.variance.gradient);
+            out.variance_hessian[i * m * m..(i + 1) * m * m]
+                .copy_from_slice(p.variance.hessian);
+        }
+        Ok(())
+    }
+
+    fn check_batch(&self, points: &[f64], n_out: usize) -> Result<usize> {
+        if points.len() % self.input_dim != 0 {
+            return Err(GpError::Dimension {
+                field: "points".into(),
+                expected: (points.len() / self.input_dim + 1) * self.input_dim,
+                got: points.len(),
+            });
+        }
+        let nq = points.len() / self.input_dim;
+        check_batch_len("means", n_out, nq)?;
+        Ok(nq)
+    }
+}
+
+fn check_batch_len(field: &str, got: usize, expected: usize) -> Result<()> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(GpError::Dimension {
+            field: field.into(),
+            expected,
+            got,
+        })
+    }
+}
+
+/// Output slices of [`GaussianProcess::posterior_derivatives_batch`] (`n_q` queries,
+/// `m` derivative dimensions; Hessians row-major).
+#[derive(Debug)]
+pub struct BatchDerivatives<'a> {
+    /// `n_q` means.
+    pub mean: &'a mut [f64],
+    /// `n_q × m` mean gradients.
+    pub mean_gradient: &'a mut [f64],
+    /// `n_q × m²` mean Hessians.
+    pub mean_hessian: &'a mut [f64],
+    /// `n_q` latent variances.
+    pub variance: &'a mut [f64],
+    /// `n_q × m` variance gradients.
+    pub variance_gradient: &'a mut [f64],
+    /// `n_q × m²` variance Hessians.
+    pub variance_hessian: &'a mut [f64],
+}
