@@ -1,0 +1,302 @@
+//! Exact derivatives of an [`OcpModel`] by forward-mode dual numbers of static width `NZ`.
+//!
+//! Jacobians come from one evaluation with `DualSVec64<NZ>` (first derivatives in every
+//! direction of `z = (x, u, p)` at once); second derivatives from `Dual2SVec64<NZ>`. Static
+//! widths keep every evaluation free of heap allocation.
+
+use num_dual::{Dual2SVec64, DualSVec64};
+
+use crate::error::{EvalError, ProblemError};
+use crate::functions::{HessianRequest, OcpFunctions, Stage, StageEval};
+use crate::problem::{OcpDims, OcpModel};
+use crate::settings::HessianMode;
+
+type D1<const NZ: usize> = DualSVec64<NZ>;
+type D2<const NZ: usize> = Dual2SVec64<NZ>;
+
+/// [`OcpFunctions`] for any [`OcpModel`] by automatic differentiation; `NZ` must equal
+/// `nx + nu + np`.
+///
+/// ```
+/// use dmpc_solver::{AutoDiff, OcpDims, OcpModel, Scalar};
+/// struct Integrator;
+/// impl OcpModel for Integrator {
+///     fn dims(&self) -> OcpDims { OcpDims { horizon: 5, nx: 1, nu: 1, nr: 2, ..Default::default() } }
+///     fn dynamics<T: Scalar>(&self, _k: usize, x: &[T], u: &[T], _p: &[T], _th: &[f64], xn: &mut [T]) {
+///         xn[0] = x[0] + u[0] * 0.1;
+///     }
+///     fn stage_residual<T: Scalar>(&self, _k: usize, x: &[T], u: &[T], _p: &[T], _th: &[f64], r: &mut [T]) {
+///         r[0] = x[0];
+///         r[1] = u[0];
+///     }
+/// }
+/// let ad = AutoDiff::<_, 2>::new(Integrator).unwrap();
+/// assert!(AutoDiff::<_, 3>::new(Integrator).is_err());
+/// # let _ = ad;
+/// ```
+#[derive(Debug)]
+pub struct AutoDiff<M, const NZ: usize> {
+    model: M,
+    dims: OcpDims,
+    buf1: Vec<D1<NZ>>,
+    buf2: Vec<D2<NZ>>,
+    buf0: Vec<f64>,
+}
+
+impl<M: OcpModel, const NZ: usize> AutoDiff<M, NZ> {
+    /// Wraps `model`.
+    ///
+    /// # Errors
+    /// [`ProblemError::AdWidth`] when `NZ != nx + nu + np`.
+    pub fn new(model: M) -> Result<Self, ProblemError> {
+        let dims = model.dims();
+        if dims.nz() != NZ {
+            return Err(ProblemError::AdWidth {
+                nz: NZ,
+                expected: dims.nz(),
+            });
+        }
+        let width = [
+            dims.nx,
+            dims.nr,
+            dims.nr_terminal,
+            dims.nr_global,
+            dims.ng,
+            dims.ng_terminal,
+            1,
+        ]
+        .into_iter()
+        .max()
+        .unwrap_or(1);
+        Ok(Self {
+            model,
+            dims,
+            buf1: vec![D1::<NZ>::from_re(0.0); width],
+            buf2: vec![D2::<NZ>::from_re(0.0); width],
+            buf0: vec![0.0; width],
+        })
+    }
+
+    /// The general (non-least-squares) cost term of `stage` alone.
+    fn general_cost<T: crate::Scalar>(&self, stage: Stage, z: &[T], param: &[f64]) -> T {
+        let d = self.dims;
+        let (x, rest) = z.split_at(d.nx);
+        let (u, p) = rest.split_at(d.nu);
+        match stage {
+            Stage::Path(k) => self.model.stage_cost(k, x, u, p, param),
+            Stage::Terminal => self.model.terminal_cost(x, p, param),
+            Stage::Global => self.model.global_cost(p, param),
+        }
+    }
+
+    /// The wrapped model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    /// The wrapped model, mutably (e.g. to change a weight between solves).
+    pub fn model_mut(&mut self) -> &mut M {
+        &mut self.model
+    }
+}
+
+fn finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+/// Evaluates the pieces of `stage` with scalar type `T` on `z`, calling `sink` for each
+/// output group: (0) dynamics, (1) residuals, (2) inequalities, and returns the general
+/// cost. The slices given to `sink` live in `buf`.
+macro_rules! eval_stage {
+    ($self:ident, $stage:expr, $z:expr, $param:expr, $buf:expr, $sink:expr) => {{
+        let d = $self.dims;
+        let (x, rest) = $z.split_at(d.nx);
+        let (u, p) = rest.split_at(d.nu);
+        let m = &$self.model;
+        match $stage {
+            Stage::Path(k) => {
+                m.dynamics(k, x, u, p, $param, &mut $buf[..d.nx]);
+                $sink(0, &$buf[..d.nx]);
+                m.stage_residual(k, x, u, p, $param, &mut $buf[..d.nr]);
+                $sink(1, &$buf[..d.nr]);
+                m.path_constraints(k, x, u, p, $param, &mut $buf[..d.ng]);
+                $sink(2, &$buf[..d.ng]);
+                m.stage_cost(k, x, u, p, $param)
+            }
+            Stage::Terminal => {
+                m.terminal_residual(x, p, $param, &mut $buf[..d.nr_terminal]);
+                $sink(1, &$buf[..d.nr_terminal]);
+                m.terminal_constraints(x, p, $param, &mut $buf[..d.ng_terminal]);
+                $sink(2, &$buf[..d.ng_terminal]);
+                m.terminal_cost(x, p, $param)
+            }
+            Stage::Global => {
+                m.global_residual(p, $param, &mut $buf[..d.nr_global]);
+                $sink(1, &$buf[..d.nr_global]);
+                m.global_cost(p, $param)
+            }
+        }
+    }};
+}
+
+impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
+    fn dims(&self) -> OcpDims {
+        self.dims
+    }
+
+    fn values(
+        &mut self,
+        stage: Stage,
+        z: &[f64],
+        param: &[f64],
+        out: &mut StageEval,
+    ) -> Result<(), EvalError> {
+        let err = |what| EvalError {
+            stage: stage.index(self.dims.horizon),
+            what,
+        };
+        let mut buf = std::mem::take(&mut self.buf0);
+        let mut cost = 0.0;
+        let l = eval_stage!(
+            self,
+            stage,
+            z,
+            param,
+            buf,
+            |group: usize, v: &[f64]| match group {
+                0 => out.f.copy_from_slice(v),
+                1 => cost += 0.5 * v.iter().map(|r| r * r).sum::<f64>(),
+                _ => out.g.copy_from_slice(v),
+            }
+        );
+        self.buf0 = buf;
+        out.cost = cost + l;
+        if !finite(&out.f) {
+            return Err(err("dynamics value"));
+        }
+        if !out.cost.is_finite() {
+            return Err(err("cost value"));
+        }
+        if !finite(&out.g) {
+            return Err(err("constraint value"));
+        }
+        Ok(())
+    }
+
+    fn derivatives(
+        &mut self,
+        stage: Stage,
+        z: &[f64],
+        param: &[f64],
+        hessian: HessianRequest<'_>,
+        out: &mut StageEval,
+    ) -> Result<(), EvalError> {
+        let err = |what| EvalError {
+            stage: stage.index(self.dims.horizon),
+            what,
+        };
+        let nz = NZ;
+        out.grad.fill(0.0);
+        out.hess.fill(0.0);
+        out.jac_f.fill(0.0);
+        out.jac_g.fill(0.0);
+        let mut cost = 0.0;
+
+        // First derivatives of dynamics, residuals and constraints in one pass.
+        let mut z1 = [D1::<NZ>::from_re(0.0); NZ];
+        for (i, zi) in z1.iter_mut().enumerate() {
+            *zi = D1::<NZ>::from_re(z[i]).derivative(i);
+        }
+        let mut buf = std::mem::take(&mut self.buf1);
+        let gn = hessian.mode == HessianMode::GaussNewton;
+        let (f, jac_f, g, jac_g, grad, hess) = (
+            &mut out.f,
+            &mut out.jac_f,
+            &mut out.g,
+            &mut out.jac_g,
+            &mut out.grad,
+            &mut out.hess,
+        );
+        let _ = eval_stage!(self, stage, z1, param, buf, |group: usize, v: &[D1<NZ>]| {
+            for (j, vj) in v.iter().enumerate() {
+                let row = vj.eps.0.as_ref();
+                match group {
+                    0 => {
+                        f[j] = vj.re;
+                        if let Some(e) = row {
+                            jac_f[j * nz..(j + 1) * nz].copy_from_slice(e.as_slice());
+                        }
+                    }
+                    1 => {
+                        cost += 0.5 * vj.re * vj.re;
+                        if let Some(e) = row {
+                            for a in 0..nz {
+                                grad[a] += vj.re * e[a];
+                                if gn {
+                                    for b in 0..nz {
+                                        hess[a * nz + b] += e[a] * e[b];
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    _ => {
+                        g[j] = vj.re;
+                        if let Some(e) = row {
+                            jac_g[j * nz..(j + 1) * nz].copy_from_slice(e.as_slice());
+                        }
+                    }
+                }
+            }
+        });
+        self.buf1 = buf;
+
+        // Second derivatives: the general cost always; in exact mode the whole Lagrangian.
+        let mut z2 = [D2::<NZ>::from_re(0.0); NZ];
+        for (i, zi) in z2.iter_mut().enumerate() {
+            *zi = D2::<NZ>::from_re(z[i]).derivative(i);
+        }
+        let mut buf = std::mem::take(&mut self.buf2);
+        let mut lag = D2::<NZ>::from_re(0.0);
+        let (lambda, nu) = (hessian.lambda, hessian.nu);
+        let l = if gn {
+            self.general_cost(stage, &z2, param)
+        } else {
+            eval_stage!(self, stage, z2, param, buf, |group: usize, v: &[D2<NZ>]| {
+                for (j, vj) in v.iter().enumerate() {
+                    match group {
+                        0 => lag += *vj * lambda.get(j).copied().unwrap_or(0.0),
+                        1 => lag += *vj * *vj * 0.5,
+                        _ => lag += *vj * nu.get(j).copied().unwrap_or(0.0),
+                    }
+                }
+            })
+        };
+        self.buf2 = buf;
+        cost += l.re;
+        if let Some(v1) = l.v1.0.as_ref() {
+            for a in 0..nz {
+                out.grad[a] += v1[a];
+            }
+        }
+        lag += l;
+        if let Some(v2) = lag.v2.0.as_ref() {
+            for a in 0..nz {
+                for b in 0..nz {
+                    out.hess[a * nz + b] += v2[(a, b)];
+                }
+            }
+        }
+        out.cost = cost;
+        if !finite(&out.f) || !finite(&out.jac_f) {
+            return Err(err("dynamics value or Jacobian"));
+        }
+        if !out.cost.is_finite() || !finite(&out.grad) || !finite(&out.hess) {
+            return Err(err("cost value, gradient or Hessian"));
+        }
+        if !finite(&out.g) || !finite(&out.jac_g) {
+            return Err(err("constraint value or Jacobian"));
+        }
+        Ok(())
+    }
+}

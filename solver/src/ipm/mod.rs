@@ -1,0 +1,577 @@
+//! Primal-dual interior-point method (Mehrotra predictor-corrector) for the QP subproblem
+//!
+//! ```text
+//! min ½ dᵀH d + qᵀd   s.t.  E d + c = 0,   C d + s = b,  s ≥ 0
+//! ```
+//!
+//! in the stage-interleaved KKT ordering of [`crate::kkt`]. With `Σ = S⁻¹Z` each Newton
+//! step solves one system with `K = [H + CᵀΣC + ρI, Eᵀ; E, −δI]`, refined iteratively
+//! against the matrix without the static regularisation `ρ, δ`; slack and inequality
+//! multiplier steps follow from `Δs = −r_i − CΔd`, `Δz = S⁻¹(r_sz − ZΔs)`.
+
+use std::time::Instant;
+
+use crate::functions::StageEval;
+use crate::kkt::{FactorError, KktFactor, KktLayout, KktPattern};
+use crate::settings::Settings;
+
+/// The inequality rows of the QP: box rows on single variables, then general rows
+/// (stage-major) from the path and terminal constraints.
+#[derive(Debug, Clone, Default)]
+pub struct Inequalities {
+    /// KKT position of each box row's variable.
+    pub box_pos: Vec<usize>,
+    /// +1 for an upper bound (`d ≤ ub − w`), −1 for a lower bound.
+    pub box_sign: Vec<f64>,
+    /// Index of the box row's variable in the flat iterate `w = (x, u, p)`.
+    pub box_flat: Vec<usize>,
+    /// Stage of each general row.
+    pub gen_stage: Vec<usize>,
+    /// Row of each general row within its stage's `g`.
+    pub gen_row: Vec<usize>,
+    /// First general row of each stage (`N + 3` entries, the last = number of general rows).
+    pub gen_start: Vec<usize>,
+}
+
+impl Inequalities {
+    /// Number of box rows.
+    #[must_use]
+    pub fn n_box(&self) -> usize {
+        self.box_pos.len()
+    }
+
+    /// Total number of inequality rows.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.box_pos.len() + self.gen_stage.len()
+    }
+
+    /// `true` without inequalities.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Outcome of one QP solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum QpStatus {
+    /// Residuals and complementarity below tolerance.
+    #[default]
+    Solved,
+    /// Iteration limit.
+    MaxIterations,
+    /// Wall-time limit.
+    MaxTime,
+    /// A primal infeasibility certificate was found.
+    Infeasible,
+    /// The factorisation broke down.
+    NumericalFailure,
+}
+
+/// Statistics of one QP solve.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct QpInfo {
+    /// Outcome.
+    pub status: QpStatus,
+    /// Interior-point iterations.
+    pub iterations: usize,
+    /// Final average complementarity `sᵀz/m`.
+    pub mu: f64,
+    /// Primal shift of the inertia correction.
+    pub inertia_shift: f64,
+    /// Dynamically regularised pivots, summed over the factorisations.
+    pub dynamic_reg_count: usize,
+    /// Time in assembly + numeric factorisation.
+    pub time_factor: std::time::Duration,
+    /// Time in solves and refinement.
+    pub time_solve: std::time::Duration,
+}
+
+/// The data of one QP, borrowed from the SQP.
+#[derive(Debug)]
+pub struct QpData<'a> {
+    /// Layout of the unknowns.
+    pub layout: &'a KktLayout,
+    /// KKT pattern.
+    pub pattern: &'a KktPattern,
+    /// Stage evaluations: Hessians, Jacobians (`N` path, terminal, global).
+    pub evals: &'a [StageEval],
+    /// Inequality rows.
+    pub ineq: &'a Inequalities,
+    /// `[q; c]` in KKT order: cost gradient on primal positions, dynamics defects on duals.
+    pub r0: &'a [f64],
+    /// Right-hand side `b` of `C d + s = b` (the slack of each inequality at `d = 0`).
+    pub b: &'a [f64],
+    /// Deadline of the whole solve.
+    pub deadline: Option<Instant>,
+}
+
+/// Workspace and result of the interior-point method; allocated once.
+#[derive(Debug)]
+pub struct Ipm {
+    /// Solution `[d; y]` in KKT order (`y` = dynamics multipliers).
+    pub v: Vec<f64>,
+    /// Inequality multipliers `z ≥ 0`.
+    pub z: Vec<f64>,
+    /// Slacks `s ≥ 0`.
+    pub s: Vec<f64>,
+    dv: Vec<f64>,
+    dz: Vec<f64>,
+    ds: Vec<f64>,
+    dv_aff: Vec<f64>,
+    dz_aff: Vec<f64>,
+    ds_aff: Vec<f64>,
+    r: Vec<f64>,
+    r_i: Vec<f64>,
+    r_sz: Vec<f64>,
+    rhs: Vec<f64>,
+    res: Vec<f64>,
+    tmp: Vec<f64>,
+    tmp_m: Vec<f64>,
+    sigma: Vec<f64>,
+    diag: Vec<f64>,
+    k_values: Vec<f64>,
+    k0_values: Vec<f64>,
+    hc: Vec<Vec<f64>>,
+    /// Primal shift of the inertia correction kept between QPs (it only grows within one).
+    pub inertia_shift: f64,
+}
+
+impl Ipm {
+    /// Allocates the workspace.
+    #[must_use]
+    pub fn new(layout: &KktLayout, pattern: &KktPattern, m: usize) -> Self {
+        let n = layout.n;
+        let nz = layout.dims.nz();
+        let v = || vec![0.0; n];
+        let w = || vec![0.0; m];
+        Self {
+            v: v(),
+            z: w(),
+            s: w(),
+            dv: v(),
+            dz: w(),
+            ds: w(),
+            dv_aff: v(),
+            dz_aff: w(),
+            ds_aff: w(),
+            r: v(),
+            r_i: w(),
+            r_sz: w(),
+            rhs: v(),
+            res: v(),
+            tmp: v(),
+            tmp_m: w(),
+            sigma: w(),
+            diag: v(),
+            k_values: vec![0.0; pattern.nnz()],
+            k0_values: vec![0.0; pattern.nnz()],
+            hc: vec![vec![0.0; nz * nz]; layout.zmaps.len()],
+            inertia_shift: 0.0,
+        }
+    }
+
+    /// Solves the QP. `check_inertia` enables the inertia correction (needed when the
+    /// Hessian may be indefinite).
+    pub fn solve(
+        &mut self,
+        qp: &QpData<'_>,
+        factor: &mut impl KktFactor,
+        settings: &Settings,
+        check_inertia: bool,
+    ) -> QpInfo {
+        let mut info = QpInfo::default();
+        let m = qp.ineq.len();
+        let n = qp.layout.n;
+        self.inertia_shift = 0.0;
+
+        // K0 = [H Eᵀ; E 0]: the unregularised matrix without Σ, for the residuals.
+        for (s, e) in qp.evals.iter().enumerate() {
+            self.hc[s].copy_from_slice(&e.hess);
+        }
+        self.diag.fill(0.0);
+        qp.pattern.fill(
+            qp.layout,
+            &self.hc,
+            qp.evals,
+            &self.diag,
+            &mut self.k0_values,
+        );
+
+        // Starting point: the least-squares problem with Σ = I.
+        self.sigma.fill(1.0);
+        if let Err(status) = self.factorize(qp, factor, settings, check_inertia, &mut info) {
+            info.status = status;
+            return info;
+        }
+        let t = Instant::now();
+        // rhs = [−q + Cᵀb; −c]
+        for i in 0..n {
+            self.rhs[i] = -qp.r0[i];
+        }
+        mul_ct(qp, qp.b, &mut self.rhs);
+        self.solve_refined(qp, factor, settings);
+        self.v.copy_from_slice(&self.dv);
+        info.time_solve += t.elapsed();
+        if m > 0 {
+            mul_c(qp, &self.v, &mut self.tmp_m);
+            for i in 0..m {
+                self.s[i] = qp.b[i] - self.tmp_m[i];
+                self.z[i] = -self.s[i];
+            }
+            shift_positive(&mut self.s);
+            shift_positive(&mut self.z);
+        }
+
+        let tol = settings.qp_tol;
+        let q_norm = norm_inf_masked(qp.r0, &qp.layout.signs, 1);
+        let c_norm = norm_inf_masked(qp.r0, &qp.layout.signs, -1).max(norm_inf(qp.b));
+        let tau = settings.qp_step_fraction;
+        for iter in 0..settings.qp_max_iter {
+            info.iterations = iter + 1;
+            // Residuals r = K0 v + r0 + [Cᵀz; 0],  r_i = C d + s − b.
+            qp.pattern.sym_matvec(&self.k0_values, &self.v, &mut self.r);
+            for i in 0..n {
+                self.r[i] += qp.r0[i];
+            }
+            mul_ct(qp, &self.z, &mut self.r);
+            mul_c(qp, &self.v, &mut self.r_i);
+            for i in 0..m {
+                self.r_i[i] += self.s[i] - qp.b[i];
+            }
+            let mu = if m > 0 {
+                dot(&self.s, &self.z) / m as f64
+            } else {
+                0.0
+            };
+            info.mu = mu;
+            let res_d = norm_inf_masked(&self.r, &qp.layout.signs, 1);
+            let res_p = norm_inf_masked(&self.r, &qp.layout.signs, -1).max(norm_inf(&self.r_i));
+            if res_d <= tol * (1.0 + q_norm) && res_p <= tol * (1.0 + c_norm) && mu <= tol {
+                info.status = QpStatus::Solved;
+                return info;
+            }
+            if m > 0 && self.primal_infeasible(qp) {
+                info.status = QpStatus::Infeasible;
+                return info;
+            }
+            if let Some(d) = qp.deadline
+                && Instant::now() >= d
+            {
+                info.status = QpStatus::MaxTime;
+                return info;
+            }
+
+            // Factorise K with Σ = Z/S.
+            for i in 0..m {
+                self.sigma[i] = self.z[i] / self.s[i];
+            }
+            if let Err(status) =
+                self.factorize(qp, factor, settings, check_inertia && iter == 0, &mut info)
+            {
+                info.status = status;
+                return info;
+            }
+            let t = Instant::now();
+            if m == 0 {
+                // Equality-constrained: one Newton step solves the QP.
+                self.newton_rhs(qp, None, 0.0);
+                self.solve_refined(qp, factor, settings);
+                for i in 0..n {
+                    self.v[i] += self.dv[i];
+                }
+                info.time_solve += t.elapsed();
+                continue;
+            }
+            // Predictor (affine scaling): r_sz = −s∘z.
+            for i in 0..m {
+                self.r_sz[i] = -self.s[i] * self.z[i];
+            }
+            self.newton_rhs(qp, Some(()), 0.0);
+            self.solve_refined(qp, factor, settings);
+            self.recover_dz_ds(qp);
+            let alpha_aff = self.step_length(1.0);
+            let mut mu_aff = 0.0;
+            for i in 0..m {
+                mu_aff +=
+                    (self.s[i] + alpha_aff * self.ds[i]) * (self.z[i] + alpha_aff * self.dz[i]);
+            }
+            mu_aff /= m as f64;
+            let sigma_c = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
+            std::mem::swap(&mut self.dv, &mut self.dv_aff);
+            std::mem::swap(&mut self.dz, &mut self.dz_aff);
+            std::mem::swap(&mut self.ds, &mut self.ds_aff);
+            // Corrector: r_sz = −s∘z − Δs_aff∘Δz_aff + σμ.
+            for i in 0..m {
+                self.r_sz[i] =
+                    -self.s[i] * self.z[i] - self.ds_aff[i] * self.dz_aff[i] + sigma_c * mu;
+            }
+            self.newton_rhs(qp, Some(()), 0.0);
+            self.solve_refined(qp, factor, settings);
+            self.recover_dz_ds(qp);
+            let alpha = self.step_length(tau);
+            for i in 0..n {
+                self.v[i] += alpha * self.dv[i];
+            }
+            for i in 0..m {
+                self.s[i] += alpha * self.ds[i];
+                self.z[i] += alpha * self.dz[i];
+            }
+            info.time_solve += t.elapsed();
+        }
+        info.status = QpStatus::MaxIterations;
+        info
+    }
+
+    /// Assembles `K` with the current `Σ` and factorises it, correcting the inertia if asked.
+    fn factorize(
+        &mut self,
+        qp: &QpData<'_>,
+        factor: &mut impl KktFactor,
+        settings: &Settings,
+        check_inertia: bool,
+        info: &mut QpInfo,
+    ) -> Result<(), QpStatus> {
+        let t = Instant::now();
+        loop {
+            self.assemble_k(qp, settings);
+            let result = factor.factor(&self.k_values);
+            match result {
+                Ok(fi) => {
+                    info.dynamic_reg_count += fi.dynamic_reg_count;
+                    if !check_inertia || fi.dynamic_reg_count == 0 {
+                        break;
+                    }
+                }
+                Err(FactorError::ZeroPivot { .. }) if check_inertia => {}
+                Err(_) => {
+                    info.time_factor += t.elapsed();
+                    return Err(QpStatus::NumericalFailure);
+                }
+            }
+            // Wrong inertia: shift the primal block and try again.
+            self.inertia_shift = if self.inertia_shift == 0.0 {
+                settings.inertia_shift_init
+            } else {
+                self.inertia_shift * 10.0
+            };
+            if self.inertia_shift > settings.inertia_shift_max {
+                info.time_factor += t.elapsed();
+                return Err(QpStatus::NumericalFailure);
+            }
+        }
+        info.inertia_shift = self.inertia_shift;
+        info.time_factor += t.elapsed();
+        Ok(())
+    }
+
+    fn assemble_k(&mut self, qp: &QpData<'_>, settings: &Settings) {
+        let nz = qp.layout.dims.nz();
+        let ineq = qp.ineq;
+        let nb = ineq.n_box();
+        for (s, e) in qp.evals.iter().enumerate() {
+            let hc = &mut self.hc[s];
+            hc.copy_from_slice(&e.hess);
+            for row in ineq.gen_start[s]..ineq.gen_start[s + 1] {
+                let sig = self.sigma[nb + row];
+                let j = ineq.gen_row[row];
+                let g = &e.jac_g[j * nz..(j + 1) * nz];
+                for a in 0..nz {
+                    if g[a] == 0.0 {
+                        continue;
+                    }
+                    for b in 0..nz {
+                        hc[a * nz + b] += sig * g[a] * g[b];
+                    }
+                }
+            }
+        }
+        let shift = self.inertia_shift;
+        for (i, d) in self.diag.iter_mut().enumerate() {
+            *d = if qp.layout.signs[i] > 0 {
+                settings.static_reg_primal + shift
+            } else {
+                -settings.static_reg_dual
+            };
+        }
+        for i in 0..nb {
+            self.diag[ineq.box_pos[i]] += self.sigma[i];
+        }
+        qp.pattern.fill(
+            qp.layout,
+            &self.hc,
+            qp.evals,
+            &self.diag,
+            &mut self.k_values,
+        );
+    }
+
+    /// `rhs = [−r_d − Cᵀ S⁻¹(r_sz + Z r_i); −r_p]` (without inequalities: `−r`).
+    fn newton_rhs(&mut self, qp: &QpData<'_>, with_ineq: Option<()>, _unused: f64) {
+        let n = qp.layout.n;
+        for i in 0..n {
+            self.rhs[i] = -self.r[i];
+        }
+        if with_ineq.is_some() {
+            let m = qp.ineq.len();
+            for i in 0..m {
+                self.tmp_m[i] = -(self.r_sz[i] + self.z[i] * self.r_i[i]) / self.s[i];
+            }
+            mul_ct(qp, &self.tmp_m, &mut self.rhs);
+        }
+    }
+
+    /// Solves `K dv = rhs` with iterative refinement against `K` without static
+    /// regularisation.
+    fn solve_refined(&mut self, qp: &QpData<'_>, factor: &mut impl KktFactor, settings: &Settings) {
+        let n = qp.layout.n;
+        self.dv.copy_from_slice(&self.rhs);
+        factor.solve(&mut self.dv);
+        let rhs_norm = norm_inf(&self.rhs).max(1e-300);
+        for _ in 0..settings.refine_max_iter {
+            qp.pattern
+                .sym_matvec(&self.k_values, &self.dv, &mut self.res);
+            for i in 0..n {
+                let reg = if qp.layout.signs[i] > 0 {
+                    settings.static_reg_primal
+                } else {
+                    -settings.static_reg_dual
+                };
+                self.res[i] = self.rhs[i] - (self.res[i] - reg * self.dv[i]);
+            }
+            if norm_inf(&self.res) <= settings.refine_tol * rhs_norm {
+                break;
+            }
+            self.tmp.copy_from_slice(&self.res);
+            factor.solve(&mut self.tmp);
+            for i in 0..n {
+                self.dv[i] += self.tmp[i];
+            }
+        }
+    }
+
+    /// `Δs = −r_i − CΔd`, `Δz = (r_sz − ZΔs)/S`.
+    fn recover_dz_ds(&mut self, qp: &QpData<'_>) {
+        mul_c(qp, &self.dv, &mut self.ds);
+        for i in 0..qp.ineq.len() {
+            self.ds[i] = -self.r_i[i] - self.ds[i];
+            self.dz[i] = (self.r_sz[i] - self.z[i] * self.ds[i]) / self.s[i];
+        }
+    }
+
+    /// Largest `α ≤ 1` with `s + αΔs ≥ (1 − τ)s`, `z + αΔz ≥ (1 − τ)z`.
+    fn step_length(&self, tau: f64) -> f64 {
+        let mut alpha: f64 = 1.0;
+        for i in 0..self.s.len() {
+            if self.ds[i] < 0.0 {
+                alpha = alpha.min(-tau * self.s[i] / self.ds[i]);
+            }
+            if self.dz[i] < 0.0 {
+                alpha = alpha.min(-tau * self.z[i] / self.dz[i]);
+            }
+        }
+        alpha
+    }
+
+    /// Farkas certificate `Eᵀy + Cᵀz ≈ 0`, `cᵀy − bᵀz > 0` from the current multipliers.
+    fn primal_infeasible(&mut self, qp: &QpData<'_>) -> bool {
+        let layout = qp.layout;
+        let z_norm = norm_inf(&self.z);
+        if z_norm < 1e6 {
+            return false;
+        }
+        self.tmp.fill(0.0);
+        mul_et(qp, &self.v, &mut self.tmp);
+        mul_ct(qp, &self.z, &mut self.tmp);
+        let mut t = -dot(qp.b, &self.z);
+        for i in 0..layout.n {
+            if layout.signs[i] < 0 {
+                t += qp.r0[i] * self.v[i];
+            }
+        }
+        let dual_res = norm_inf_masked(&self.tmp, &layout.signs, 1);
+        t > 0.0 && dual_res <= 1e-6 * t
+    }
+}
+
+/// `out += Eᵀ y` where `y` sits on the dual positions of `v`.
+fn mul_et(qp: &QpData<'_>, v: &[f64], out: &mut [f64]) {
+    let l = qp.layout;
+    let (nx, nz) = (l.dims.nx, l.dims.nz());
+    for k in 0..l.dims.horizon {
+        let y = &v[l.pos_lam[k + 1]..l.pos_lam[k + 1] + nx];
+        let jac = &qp.evals[k].jac_f;
+        for &(a, pa) in &l.zmaps[k] {
+            let mut acc = 0.0;
+            for j in 0..nx {
+                acc += jac[j * nz + a] * y[j];
+            }
+            out[pa] += acc;
+        }
+        for j in 0..nx {
+            out[l.pos_x[k + 1] + j] -= y[j];
+        }
+    }
+}
+
+/// `out = C v` (length m).
+pub(crate) fn mul_c(qp: &QpData<'_>, v: &[f64], out: &mut [f64]) {
+    let ineq = qp.ineq;
+    let nb = ineq.n_box();
+    let nz = qp.layout.dims.nz();
+    for i in 0..nb {
+        out[i] = ineq.box_sign[i] * v[ineq.box_pos[i]];
+    }
+    for (row, (&s, &j)) in ineq.gen_stage.iter().zip(&ineq.gen_row).enumerate() {
+        let g = &qp.evals[s].jac_g[j * nz..(j + 1) * nz];
+        out[nb + row] = qp.layout.zmaps[s].iter().map(|&(a, pa)| g[a] * v[pa]).sum();
+    }
+}
+
+/// `out += Cᵀ z`.
+pub(crate) fn mul_ct(qp: &QpData<'_>, z: &[f64], out: &mut [f64]) {
+    let ineq = qp.ineq;
+    let nb = ineq.n_box();
+    let nz = qp.layout.dims.nz();
+    for i in 0..nb {
+        out[ineq.box_pos[i]] += ineq.box_sign[i] * z[i];
+    }
+    for (row, (&s, &j)) in ineq.gen_stage.iter().zip(&ineq.gen_row).enumerate() {
+        let g = &qp.evals[s].jac_g[j * nz..(j + 1) * nz];
+        let zr = z[nb + row];
+        for &(a, pa) in &qp.layout.zmaps[s] {
+            out[pa] += g[a] * zr;
+        }
+    }
+}
+
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+pub(crate) fn norm_inf(a: &[f64]) -> f64 {
+    a.iter().fold(0.0, |m, x| m.max(x.abs()))
+}
+
+pub(crate) fn norm_inf_masked(a: &[f64], signs: &[i8], sign: i8) -> f64 {
+    a.iter()
+        .zip(signs)
+        .filter(|(_, s)| **s == sign)
+        .fold(0.0, |m, (x, _)| m.max(x.abs()))
+}
+
+/// Shifts `v` so that its smallest entry is at least 1 when any entry is not positive.
+fn shift_positive(v: &mut [f64]) {
+    let min = v.iter().copied().fold(f64::INFINITY, f64::min);
+    if min <= 0.0 {
+        for x in v.iter_mut() {
+            *x += 1.0 - min;
+        }
+    } else {
+        // Keep the start away from the boundary.
+        for x in v.iter_mut() {
+            *x = x.max(1e-2);
+        }
+    }
+}

@@ -1,0 +1,206 @@
+//! Factorisation of the KKT matrix behind one trait, so that backends can be swapped and
+//! checked against each other. The default backend is faer's sparse LDLᵀ with dynamic
+//! regularisation, symbolic analysis once per pattern, natural (stage-interleaved)
+//! ordering, and a workspace allocated at set-up.
+
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
+use faer::sparse::linalg::SupernodalThreshold;
+use faer::sparse::linalg::cholesky::{
+    CholeskySymbolicParams, LdltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
+    factorize_symbolic_cholesky, supernodal,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
+use thiserror::Error;
+
+use super::assembly::KktPattern;
+
+/// Result of a numeric factorisation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FactorInfo {
+    /// Pivots whose value or sign had to be replaced by dynamic regularisation. Zero means
+    /// the matrix has the inertia the signs predict (n_primal positive, n_dual negative).
+    pub dynamic_reg_count: usize,
+}
+
+/// A factorisation failure.
+#[derive(Debug, Clone, Error, PartialEq, Eq)]
+pub enum FactorError {
+    /// An exactly zero pivot was met.
+    #[error("zero pivot at KKT row {index}")]
+    ZeroPivot {
+        /// KKT row.
+        index: usize,
+    },
+    /// The symbolic analysis failed.
+    #[error("symbolic analysis failed: {0}")]
+    Symbolic(String),
+}
+
+/// A factorisation of a KKT matrix with a fixed pattern.
+pub trait KktFactor {
+    /// Factorises the matrix whose lower-triangle values (in the pattern's order) are `values`.
+    ///
+    /// # Errors
+    /// [`FactorError::ZeroPivot`] when the factorisation breaks down.
+    fn factor(&mut self, values: &[f64]) -> Result<FactorInfo, FactorError>;
+
+    /// Overwrites `rhs` with `K⁻¹ rhs` using the last factorisation.
+    fn solve(&mut self, rhs: &mut [f64]);
+}
+
+/// faer's sparse LDLᵀ.
+pub struct FaerLdlt {
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    symbolic: SymbolicCholesky<usize>,
+    l_values: Vec<f64>,
+    mem: MemBuffer,
+    signs: Vec<i8>,
+    delta: f64,
+    eps: f64,
+}
+
+impl std::fmt::Debug for FaerLdlt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FaerLdlt")
+            .field("n", &self.signs.len())
+            .field("a_nnz", &self.row_idx.len())
+            .field("l_nnz", &self.l_values.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl FaerLdlt {
+    /// Symbolic analysis of `pattern` (once per problem structure).
+    ///
+    /// # Errors
+    /// [`FactorError::Symbolic`] when faer rejects the pattern.
+    pub fn new(
+        pattern: &KktPattern,
+        signs: &[i8],
+        supernodal: bool,
+        delta: f64,
+        eps: f64,
+    ) -> Result<Self, FactorError> {
+        let n = pattern.n;
+        // With the identity ordering faer's symbolic analysis reads the pattern as an
+        // upper triangle, whatever `side` says: hand it the transpose of our lower pattern.
+        let (up_ptr, up_idx) = transpose_pattern(n, &pattern.col_ptr, &pattern.row_idx);
+        let symb = SymbolicSparseColMatRef::new_checked(n, n, &up_ptr, None, &up_idx);
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: if supernodal {
+                SupernodalThreshold::FORCE_SUPERNODAL
+            } else {
+                SupernodalThreshold::FORCE_SIMPLICIAL
+            },
+            ..Default::default()
+        };
+        let symbolic =
+            factorize_symbolic_cholesky(symb, Side::Lower, SymmetricOrdering::Identity, params)
+                .map_err(|e| FactorError::Symbolic(format!("{e:?}")))?;
+        let mem = MemBuffer::new(StackReq::any_of(&[
+            symbolic.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
+        ]));
+        let l_values = vec![0.0; symbolic.len_val()];
+        Ok(Self {
+            col_ptr: pattern.col_ptr.clone(),
+            row_idx: pattern.row_idx.clone(),
+            symbolic,
+            l_values,
+            mem,
+            signs: signs.to_vec(),
+            delta,
+            eps,
+        })
+    }
+
+    /// Number of stored entries of the factor L.
+    #[must_use]
+    pub fn factor_nnz(&self) -> usize {
+        self.l_values.len()
+    }
+}
+
+impl KktFactor for FaerLdlt {
+    fn factor(&mut self, values: &[f64]) -> Result<FactorInfo, FactorError> {
+        let n = self.signs.len();
+        let symb = SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
+        let a = SparseColMatRef::new(symb, values);
+        let reg = LdltRegularization {
+            dynamic_regularization_signs: Some(&self.signs),
+            dynamic_regularization_delta: self.delta,
+            dynamic_regularization_epsilon: self.eps,
+        };
+        let stack = MemStack::new(&mut self.mem);
+        match self.symbolic.raw() {
+            SymbolicCholeskyRaw::Supernodal(s) => {
+                let info = supernodal::factorize_supernodal_numeric_ldlt(
+                    &mut self.l_values,
+                    a,
+                    reg,
+                    s,
+                    Par::Seq,
+                    stack,
+                    Default::default(),
+                )
+                .map_err(|e| match e {
+                    faer::linalg::cholesky::ldlt::factor::LdltError::ZeroPivot { index } => {
+                        FactorError::ZeroPivot { index }
+                    }
+                })?;
+                Ok(FactorInfo {
+                    dynamic_reg_count: info.dynamic_regularization_count,
+                })
+            }
+            SymbolicCholeskyRaw::Simplicial(_) => {
+                self.symbolic
+                    .factorize_numeric_ldlt(
+                        &mut self.l_values,
+                        a,
+                        Side::Lower,
+                        reg,
+                        Par::Seq,
+                        stack,
+                        Default::default(),
+                    )
+                    .map_err(|e| match e {
+                        faer::linalg::cholesky::ldlt::factor::LdltError::ZeroPivot { index } => {
+                            FactorError::ZeroPivot { index }
+                        }
+                    })?;
+                // The simplicial path of faer does not report the count.
+                Ok(FactorInfo::default())
+            }
+        }
+    }
+
+    fn solve(&mut self, rhs: &mut [f64]) {
+        let n = rhs.len();
+        let ldlt = LdltRef::new(&self.symbolic, &self.l_values);
+        let rhs = MatMut::from_column_major_slice_mut(rhs, n, 1);
+        ldlt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.mem));
+    }
+}
+
+/// The CSC pattern of the transpose (rows sorted within each column).
+fn transpose_pattern(n: usize, col_ptr: &[usize], row_idx: &[usize]) -> (Vec<usize>, Vec<usize>) {
+    let mut count = vec![0usize; n + 1];
+    for &r in row_idx {
+        count[r + 1] += 1;
+    }
+    for i in 0..n {
+        count[i + 1] += count[i];
+    }
+    let mut next = count.clone();
+    let mut idx = vec![0usize; row_idx.len()];
+    for c in 0..n {
+        for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
+            idx[next[r]] = c;
+            next[r] += 1;
+        }
+    }
+    (count, idx)
+}

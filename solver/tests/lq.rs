@@ -1,0 +1,163 @@
+//! Linear-quadratic OCPs against independent references: the discrete Riccati recursion
+//! (unconstrained) and Clarabel (box constraints, global variable coupled to every stage).
+
+mod common;
+
+use common::{Lq, Rng, clarabel_reference, clarabel_reference_with_status, max_abs_diff, riccati};
+use dmpc_solver::{AutoDiff, Bounds, Settings, Solver, Status};
+use proptest::prelude::*;
+
+fn solve_lq<const NZ: usize>(
+    lq: &Lq,
+    bounds: &Bounds,
+    x0: &[f64],
+) -> (dmpc_solver::Solution, usize) {
+    let ad = AutoDiff::<_, NZ>::new(lq.clone()).unwrap();
+    // Degenerate active sets limit an interior point's primal accuracy to about √μ, so the
+    // comparisons at 1e-7 solve the QPs tightly.
+    let settings = Settings {
+        qp_tol: 1e-13,
+        ..Settings::default()
+    };
+    let mut solver = Solver::new(ad, bounds, settings).unwrap();
+    let sol = solver.solve(x0, &[]).unwrap().clone();
+    let m = solver.n_inequalities();
+    (sol, m)
+}
+
+#[test]
+fn unconstrained_lq_equals_riccati() {
+    let mut rng = Rng(7);
+    let lq = Lq::random(&mut rng, 20, 4, 2, 0);
+    let x0 = [1.0, -0.5, 0.3, 2.0];
+    let bounds = Bounds::unbounded(&lq_dims(&lq));
+    let (sol, _) = solve_lq::<6>(&lq, &bounds, &x0);
+    let (xs, us) = riccati(&lq, &x0);
+    assert_eq!(sol.status, Status::Converged);
+    // A QP: one SQP iteration solves it.
+    assert_eq!(sol.iterations, 1);
+    assert!(
+        max_abs_diff(&sol.x, &xs) < 1e-9,
+        "x error {}",
+        max_abs_diff(&sol.x, &xs)
+    );
+    assert!(
+        max_abs_diff(&sol.u, &us) < 1e-9,
+        "u error {}",
+        max_abs_diff(&sol.u, &us)
+    );
+}
+
+fn lq_dims(lq: &Lq) -> dmpc_solver::OcpDims {
+    use dmpc_solver::OcpModel;
+    lq.dims()
+}
+
+/// Box bounds tight enough that several are active at the optimum.
+fn tight_bounds(lq: &Lq, u_max: f64, x_max: f64, p_max: f64) -> Bounds {
+    let d = lq_dims(lq);
+    let mut b = Bounds::unbounded(&d)
+        .with_input_bounds(&vec![-u_max; lq.nu], &vec![u_max; lq.nu])
+        .with_state_bounds(&vec![-x_max; lq.nx], &vec![x_max; lq.nx]);
+    if lq.np > 0 {
+        b = b.with_global_bounds(&vec![-p_max; lq.np], &vec![p_max; lq.np]);
+    }
+    b
+}
+
+#[test]
+fn box_constrained_lq_matches_clarabel() {
+    let mut rng = Rng(11);
+    let lq = Lq::random(&mut rng, 15, 4, 2, 0);
+    let x0 = [1.5, -1.0, 0.8, 1.2];
+    let bounds = tight_bounds(&lq, 0.4, 1.6, 0.0);
+    let (sol, m) = solve_lq::<6>(&lq, &bounds, &x0);
+    let (xs, us, _) = clarabel_reference(&lq, &bounds, &x0);
+    assert_eq!(sol.status, Status::Converged);
+    let active = us.iter().filter(|u| (u.abs() - 0.4).abs() < 1e-6).count();
+    assert!(
+        active >= 3,
+        "only {active} active input bounds; the test needs active bounds"
+    );
+    assert!(m > 0);
+    assert!(
+        max_abs_diff(&sol.x, &xs) < 1e-7,
+        "x error {}",
+        max_abs_diff(&sol.x, &xs)
+    );
+    assert!(
+        max_abs_diff(&sol.u, &us) < 1e-7,
+        "u error {}",
+        max_abs_diff(&sol.u, &us)
+    );
+}
+
+#[test]
+fn global_variable_coupled_to_every_stage_matches_clarabel() {
+    let mut rng = Rng(23);
+    let mut lq = Lq::random(&mut rng, 20, 3, 2, 2);
+    lq.xr = vec![0.2, -0.1, 0.0];
+    lq.ur = vec![0.05, 0.0];
+    let x0 = [1.0, 0.5, -0.7];
+    let bounds = tight_bounds(&lq, 0.5, 5.0, 0.3);
+    let (sol, _) = solve_lq::<7>(&lq, &bounds, &x0);
+    let (xs, us, ps) = clarabel_reference(&lq, &bounds, &x0);
+    assert_eq!(sol.status, Status::Converged);
+    assert!(
+        ps.iter().any(|p| (p.abs() - 0.3).abs() < 1e-6),
+        "p bound should be active: {ps:?}"
+    );
+    assert!(
+        max_abs_diff(&sol.p, &ps) < 1e-7,
+        "p error {}",
+        max_abs_diff(&sol.p, &ps)
+    );
+    assert!(
+        max_abs_diff(&sol.x, &xs) < 1e-7,
+        "x error {}",
+        max_abs_diff(&sol.x, &xs)
+    );
+    assert!(
+        max_abs_diff(&sol.u, &us) < 1e-7,
+        "u error {}",
+        max_abs_diff(&sol.u, &us)
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, failure_persistence: None, .. ProptestConfig::default() })]
+
+    /// Random unconstrained LQ problems equal their Riccati solution.
+    #[test]
+    fn random_unconstrained_lq_equals_riccati(seed in 1u64..u64::MAX, n in 1usize..30) {
+        let mut rng = Rng(seed);
+        let lq = Lq::random(&mut rng, n, 3, 2, 0);
+        let x0 = rng.vec(3, -2.0, 2.0);
+        let (sol, _) = solve_lq::<5>(&lq, &Bounds::unbounded(&lq_dims(&lq)), &x0);
+        let (xs, us) = riccati(&lq, &x0);
+        prop_assert_eq!(sol.status, Status::Converged);
+        let scale = 1.0 + xs.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        prop_assert!(max_abs_diff(&sol.x, &xs) < 1e-9 * scale);
+        prop_assert!(max_abs_diff(&sol.u, &us) < 1e-9 * scale);
+    }
+
+    /// Random box-constrained LQ problems with a global variable equal Clarabel's solution.
+    #[test]
+    fn random_constrained_lq_matches_clarabel(seed in 1u64..u64::MAX, n in 2usize..16, u_max in 0.2f64..2.0) {
+        let mut rng = Rng(seed);
+        let lq = Lq::random(&mut rng, n, 3, 2, 1);
+        let x0 = rng.vec(3, -1.5, 1.5);
+        let bounds = tight_bounds(&lq, u_max, 3.0, 0.5);
+        let (sol, _) = solve_lq::<6>(&lq, &bounds, &x0);
+        let (xs, us, ps, feasible) = clarabel_reference_with_status(&lq, &bounds, &x0);
+        if !feasible {
+            // State bounds the inputs cannot respect: both solvers must say so.
+            prop_assert_eq!(sol.status, Status::Infeasible);
+            return Ok(());
+        }
+        prop_assert_eq!(sol.status, Status::Converged);
+        prop_assert!(max_abs_diff(&sol.x, &xs) < 1e-7, "x {}", max_abs_diff(&sol.x, &xs));
+        prop_assert!(max_abs_diff(&sol.u, &us) < 1e-7, "u {}", max_abs_diff(&sol.u, &us));
+        prop_assert!(max_abs_diff(&sol.p, &ps) < 1e-7, "p {}", max_abs_diff(&sol.p, &ps));
+    }
+}
