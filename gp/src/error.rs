@@ -79,19 +79,6 @@ pub(crate) fn check_finite(field: &str, values: &[f64]) -> Result<()> {
     Ok(())
 }
 
-/// Checks that `values.len() == expected`.
-pub(crate) fn check_len(field: &str, values: &[f64], expected: usize) -> Result<()> {
-    if values.len() == expected {
-        Ok(())
-    } else {
-        Err(GpError::Dimension {
-            field: field.to_owned(),
-            expected,
-            got: values.len(),
-        })
-    }
-}
-
 /// Checks that `value` is finite and strictly positive.
 pub(crate) fn check_positive(field: &str, value: f64) -> Result<()> {
     if !value.is_finite() {

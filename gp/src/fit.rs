@@ -1,1 +1,248 @@
+//! ML-II hyperparameter fit: maximise `log p(y | X, θ)` over the bounded
+//! log-hyperparameters `θ = log [kernel hyperparameters..., σ_ω²]` with the projected
+//! L-BFGS of [`BoundedLbfgs`] from the initial hyperparameters and from `restarts`
+//! further starts drawn log-uniformly inside the bounds (seeded).
 
+use rand::rngs::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
+
+use crate::error::{GpError, Result};
+use crate::gp::{GaussianProcess, GpBuilder, lml_grad_compiled, validate_period};
+use crate::optim::{BoundedLbfgs, OptimStatus};
+
+/// Bounds of one hyperparameter (natural units, not logarithms).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HyperBound {
+    /// `lower ≤ θ ≤ upper`, with `0 < lower ≤ upper`.
+    Range {
+        /// Lower bound (> 0).
+        lower: f64,
+        /// Upper bound (≥ lower).
+        upper: f64,
+    },
+    /// Kept at its initial value.
+    Fixed,
+}
+
+/// Settings of [`fit`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitSettings {
+    /// Starts in addition to the initial hyperparameters.
+    pub restarts: usize,
+    /// Seed of the restart generator.
+    pub seed: u64,
+    /// One bound per hyperparameter in [`GaussianProcess::hyperparameter_names`]
+    /// order (kernel's, then the noise variance); `None` uses `default_bound` for all.
+    pub bounds: Option<Vec<HyperBound>>,
+    /// The bound used when `bounds` is `None` (scikit-learn's default `(1e-5, 1e5)`).
+    pub default_bound: HyperBound,
+    /// The optimiser.
+    pub optimizer: BoundedLbfgs,
+}
+
+impl Default for FitSettings {
+    fn default() -> Self {
+        Self {
+            restarts: 5,
+            seed: 0,
+            bounds: None,
+            default_bound: HyperBound::Range {
+                lower: 1e-5,
+                upper: 1e5,
+            },
+            optimizer: BoundedLbfgs::default(),
+        }
+    }
+}
+
+/// What one start of the optimiser reached.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RestartReport {
+    /// The starting log-hyperparameters.
+    pub start: Vec<f64>,
+    /// The log-hyperparameters reached (all of them, fixed ones included).
+    pub log_hyperparameters: Vec<f64>,
+    /// The log marginal likelihood reached (−∞ if the start was infeasible).
+    pub log_marginal_likelihood: f64,
+    /// Optimiser iterations.
+    pub iterations: usize,
+    /// Why it stopped (`None` if the start was infeasible).
+    pub status: Option<OptimStatus>,
+}
+
+/// The fitted GP and what each start reached.
+#[derive(Clone, Debug)]
+pub struct FitOutcome {
+    /// The GP conditioned at the best hyperparameters.
+    pub gp: GaussianProcess,
+    /// Its log marginal likelihood.
+    pub log_marginal_likelihood: f64,
+    /// One report per start (the initial hyperparameters first).
+    pub restarts: Vec<RestartReport>,
+}
+
+/// Fits the hyperparameters of `builder`'s kernel and noise variance by maximum
+/// marginal likelihood, starting from the builder's values, and conditions the GP.
+///
+/// ```
+/// use dmpc_gp::{Dataset, FitSettings, GaussianProcess, Kernel};
+/// let x: Vec<Vec<f64>> = (0..20).map(|i| vec![i as f64 / 19.0]).collect();
+/// let y: Vec<f64> = x.iter().map(|x| (6.0 * x[0]).sin()).collect();
+/// let builder = GaussianProcess::builder(Kernel::se_ard(1.0, &[1.0]), Dataset::new(&x, &y).unwrap());
+/// let fit = dmpc_gp::fit(builder, &FitSettings { restarts: 2, ..FitSettings::default() }).unwrap();
+/// assert!(fit.log_marginal_likelihood > 30.0);
+/// ```
+///
+/// # Errors
+/// Validation errors of the builder and the settings (naming the field), and
+/// [`GpError::FitFailed`] if no start gives a finite likelihood.
+pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
+    settings.optimizer.validate()?;
+    let d = builder.data.input_dim();
+    builder.kernel.validate(d, "kernel")?;
+    crate::error::check_positive("noise_variance", builder.noise_variance)?;
+    validate_period(builder.input_period, d)?;
+    builder.jitter.validate()?;
+
+    let mut kernel = builder.kernel.clone();
+    let mut initial: Vec<f64> = kernel.hyperparameters();
+    initial.push(builder.noise_variance);
+    let names = {
+        let mut v = kernel.hyperparameter_names();
+        v.push("noise_variance".into());
+        v
+    };
+    let np = initial.len();
+    let bounds: Vec<HyperBound> = match &settings.bounds {
+        Some(b) => {
+            if b.len() != np {
+                return Err(GpError::Dimension {
+                    field: "fit.bounds".into(),
+                    expected: np,
+                    got: b.len(),
+                });
+            }
+            b.clone()
+        }
+        None => vec![settings.default_bound; np],
+    };
+    // Free parameters and their log bounds.
+    let mut free = Vec::new();
+    let mut lo = Vec::new();
+    let mut hi = Vec::new();
+    for (i, b) in bounds.iter().enumerate() {
+        if let HyperBound::Range { lower, upper } = *b {
+            if !(lower > 0.0 && lower.is_finite() && upper.is_finite() && lower <= upper) {
+                return Err(GpError::Invalid {
+                    field: format!("fit.bounds[{i}] ({})", names[i]),
+                    reason: format!("need 0 < lower <= upper < inf, got ({lower}, {upper})"),
+                });
+            }
+            free.push(i);
+            lo.push(lower.ln());
+            hi.push(upper.ln());
+        }
+    }
+    let mut inputs = builder.data.inputs().to_vec();
+    if let Some(p) = builder.input_period {
+        for row in inputs.chunks_exact_mut(d) {
+            row[p.dim] = row[p.dim].rem_euclid(p.period);
+        }
+    }
+    let targets = builder.data.targets().to_vec();
+    let log_init: Vec<f64> = initial.iter().map(|v| v.ln()).collect();
+
+    let full_theta = |z: &[f64]| {
+        let mut th = log_init.clone();
+        for (k, &i) in free.iter().enumerate() {
+            th[i] = z[k];
+        }
+        th
+    };
+    let mut grad_full = vec![0.0; np];
+    let mut objective = |z: &[f64], g: &mut [f64]| -> f64 {
+        let th = full_theta(z);
+        let nat: Vec<f64> = th.iter().map(|t| t.exp()).collect();
+        if kernel.set_hyperparameters(&nat[..np - 1]).is_err() {
+            return f64::INFINITY;
+        }
+        let Ok(node) = kernel.compile(d) else {
+            return f64::INFINITY;
+        };
+        match lml_grad_compiled(
+            &node,
+            nat[np - 1],
+            builder.prior_mean,
+            &inputs,
+            &targets,
+            d,
+            &builder.jitter,
+            &mut grad_full,
+        ) {
+            Ok(lml) => {
+                for (k, &i) in free.iter().enumerate() {
+                    g[k] = -grad_full[i];
+                }
+                -lml
+            }
+            Err(_) => f64::INFINITY,
+        }
+    };
+
+    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    let mut starts: Vec<Vec<f64>> = Vec::with_capacity(settings.restarts + 1);
+    starts.push(
+        free.iter()
+            .enumerate()
+            .map(|(k, &i)| log_init[i].clamp(lo[k], hi[k]))
+            .collect(),
+    );
+    for _ in 0..settings.restarts {
+        starts.push(
+            (0..free.len())
+                .map(|k| lo[k] + (hi[k] - lo[k]) * rng.random::<f64>())
+                .collect(),
+        );
+    }
+
+    let mut reports = Vec::with_capacity(starts.len());
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for z0 in &starts {
+        match settings.optimizer.minimize(&mut objective, z0, &lo, &hi) {
+            Ok(r) => {
+                let lml = -r.f;
+                let th = full_theta(&r.x);
+                if best.as_ref().is_none_or(|(b, _)| lml > *b) {
+                    best = Some((lml, th.clone()));
+                }
+                reports.push(RestartReport {
+                    start: full_theta(z0),
+                    log_hyperparameters: th,
+                    log_marginal_likelihood: lml,
+                    iterations: r.iterations,
+                    status: Some(r.status),
+                });
+            }
+            Err(_) => reports.push(RestartReport {
+                start: full_theta(z0),
+                log_hyperparameters: full_theta(z0),
+                log_marginal_likelihood: f64::NEG_INFINITY,
+                iterations: 0,
+                status: None,
+            }),
+        }
+    }
+    let (_, theta) = best.ok_or_else(|| {
+        GpError::FitFailed("no start gave a finite log marginal likelihood".into())
+    })?;
+    let nat: Vec<f64> = theta.iter().map(|t| t.exp()).collect();
+    let mut b = builder;
+    b.kernel.set_hyperparameters(&nat[..np - 1])?;
+    b.noise_variance = nat[np - 1];
+    let gp = b.build()?;
+    Ok(FitOutcome {
+        log_marginal_likelihood: gp.log_marginal_likelihood(),
+        gp,
+        restarts: reports,
+    })
+}

@@ -433,7 +433,12 @@ impl GaussianProcess {
     /// The log-hyperparameters `θ = log [kernel hyperparameters..., σ_ω²]`.
     #[must_use]
     pub fn log_hyperparameters(&self) -> Vec<f64> {
-        let mut v: Vec<f64> = self.kernel.hyperparameters().iter().map(|x| x.ln()).collect();
+        let mut v: Vec<f64> = self
+            .kernel
+            .hyperparameters()
+            .iter()
+            .map(|x| x.ln())
+            .collect();
         v.push(self.noise_variance.ln());
         v
     }
@@ -491,7 +496,10 @@ pub(crate) fn validate_period(p: Option<InputPeriod>, d: usize) -> Result<()> {
         if p.dim >= d {
             return Err(GpError::Invalid {
                 field: "input_period.dim".into(),
-                reason: format!("dimension {} out of range for {d}-dimensional inputs", p.dim),
+                reason: format!(
+                    "dimension {} out of range for {d}-dimensional inputs",
+                    p.dim
+                ),
             });
         }
         check_positive("input_period.period", p.period)?;

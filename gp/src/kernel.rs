@@ -673,11 +673,7 @@ impl Node {
         let s = 1 + m + m * m;
         match self {
             Node::Sum(ks) | Node::Product(ks) => {
-                s + ks
-                    .iter()
-                    .map(|k| k.deriv_scratch_len(m))
-                    .max()
-                    .unwrap_or(0)
+                s + ks.iter().map(|k| k.deriv_scratch_len(m)).max().unwrap_or(0)
             }
             _ => 0,
         }
@@ -828,5 +824,142 @@ fn radial_value(kind: Radial, r2: f64) -> f64 {
             let r = r2.sqrt();
             (1.0 + SQRT5 * r + 5.0 / 3.0 * r2) * (-SQRT5 * r).exp()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every kernel shape, for 3-dimensional inputs.
+    pub(crate) fn all_kernels() -> Vec<(&'static str, Kernel)> {
+        vec![
+            ("se", Kernel::se_ard(0.7, &[0.4, 0.9, 0.6])),
+            ("matern32", Kernel::matern32_ard(1.3, &[0.5, 0.8, 1.1])),
+            ("matern52", Kernel::matern52_ard(0.9, &[0.6, 0.7, 0.5])),
+            (
+                "periodic_se",
+                Kernel::periodic_se(0.5, 0.8, 2.0, 2, &[0.5, 0.7], &[0, 1]),
+            ),
+            (
+                "sum",
+                Kernel::se_ard(0.5, &[0.4, 0.9, 0.6])
+                    + Kernel::Constant { value: 0.2 }
+                        * Kernel::Matern32 {
+                            length_scales: vec![0.7, 0.3],
+                            dims: Some(vec![2, 0]),
+                        },
+            ),
+            (
+                "product_of_sums",
+                (Kernel::Constant { value: 0.3 }
+                    + Kernel::Periodic {
+                        length_scale: 1.1,
+                        period: 1.3,
+                        dim: 1,
+                    })
+                    * Kernel::Matern52 {
+                        length_scales: vec![0.9, 0.4],
+                        dims: Some(vec![0, 2]),
+                    },
+            ),
+        ]
+    }
+
+    const A: [f64; 3] = [0.31, -0.22, 0.73];
+    const B: [f64; 3] = [-0.12, 0.41, 1.35];
+
+    #[test]
+    fn input_derivatives_match_finite_differences() {
+        let h = 1e-5;
+        for (name, k) in all_kernels() {
+            let node = k.compile(3).unwrap();
+            for dims in [vec![0, 1, 2], vec![0, 1], vec![2]] {
+                let m = dims.len();
+                let mut out = vec![0.0; 1 + m + m * m];
+                let mut scratch = vec![0.0; node.deriv_scratch_len(m)];
+                node.input_derivatives(&A, &B, &dims, &mut out, &mut scratch);
+                assert!((out[0] - node.value(&A, &B)).abs() < 1e-14, "{name}");
+                for (p, &jp) in dims.iter().enumerate() {
+                    let mut ap = A;
+                    let mut am = A;
+                    ap[jp] += h;
+                    am[jp] -= h;
+                    let fd = (node.value(&ap, &B) - node.value(&am, &B)) / (2.0 * h);
+                    assert!((out[1 + p] - fd).abs() < 1e-8, "{name} grad {p}: {} vs {fd}", out[1 + p]);
+                    // Hessian row p from central differences of the analytic gradient.
+                    let mut op = vec![0.0; out.len()];
+                    let mut om = vec![0.0; out.len()];
+                    node.input_derivatives(&ap, &B, &dims, &mut op, &mut scratch);
+                    node.input_derivatives(&am, &B, &dims, &mut om, &mut scratch);
+                    for q in 0..m {
+                        let fd = (op[1 + q] - om[1 + q]) / (2.0 * h);
+                        let an = out[1 + m + p * m + q];
+                        assert!((an - fd).abs() < 1e-7, "{name} hess {p},{q}: {an} vs {fd}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn hyperparameter_gradient_matches_finite_differences() {
+        let h = 1e-6;
+        for (name, k) in all_kernels() {
+            let node = k.compile(3).unwrap();
+            let nh = node.n_hyper();
+            assert_eq!(nh, k.n_hyperparameters(), "{name}");
+            let mut grad = vec![0.0; nh];
+            let mut scratch = vec![0.0; node.hyper_scratch_len()];
+            let v = node.value_hyper_grad(&A, &B, &mut grad, &mut scratch);
+            assert!((v - node.value(&A, &B)).abs() < 1e-14, "{name}");
+            let theta = k.hyperparameters();
+            for i in 0..nh {
+                let eval = |dl: f64| {
+                    let mut t = theta.clone();
+                    t[i] *= dl.exp();
+                    let mut kk = k.clone();
+                    kk.set_hyperparameters(&t).unwrap();
+                    kk.compile(3).unwrap().value(&A, &B)
+                };
+                let fd = (eval(h) - eval(-h)) / (2.0 * h);
+                assert!((grad[i] - fd).abs() < 1e-8, "{name} dk/dlog theta[{i}]: {} vs {fd}", grad[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let k = Kernel::se_ard(1.0, &[0.5, -1.0, 0.5]);
+        let e = k.validate(3, "kernel").unwrap_err().to_string();
+        assert!(e.contains("kernel.factors[1].length_scales[1]"), "{e}");
+        let e = k.validate(2, "kernel").unwrap_err().to_string();
+        assert!(e.contains("kernel.factors[1].length_scales"), "{e}");
+        let k = Kernel::periodic_se(1.0, 1.0, 2.0, 3, &[1.0], &[0]);
+        let e = k.validate(3, "kernel").unwrap_err().to_string();
+        assert!(e.contains("kernel.factors[1].dim"), "{e}");
+        let k = Kernel::SquaredExponential { length_scales: vec![1.0, 1.0], dims: Some(vec![0, 0]) };
+        assert!(k.validate(3, "kernel").unwrap_err().to_string().contains("dims[1]"));
+        let k = Kernel::Constant { value: f64::NAN };
+        assert!(matches!(k.validate(3, "kernel"), Err(GpError::NonFinite { .. })));
+    }
+
+    #[test]
+    fn names_and_values_round_trip() {
+        let mut k = Kernel::periodic_se(0.5, 0.8, 2.0, 2, &[0.5, 0.7], &[0, 1]);
+        assert_eq!(
+            k.hyperparameter_names(),
+            [
+                "kernel.factors[0].value",
+                "kernel.factors[1].length_scale",
+                "kernel.factors[1].period",
+                "kernel.factors[2].length_scales[0]",
+                "kernel.factors[2].length_scales[1]"
+            ]
+        );
+        k.set_hyperparameters(&[1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
+        assert_eq!(k.hyperparameters(), [1.0, 2.0, 3.0, 4.0, 5.0]);
+        assert!(k.set_hyperparameters(&[1.0; 4]).is_err());
+        assert!(k.set_hyperparameters(&[1.0, 1.0, 0.0, 1.0, 1.0]).is_err());
     }
 }

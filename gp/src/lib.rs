@@ -38,11 +38,16 @@ mod predict;
 
 pub use error::{GpError, Result};
 
-pub use gp::{Dataset, GaussianProcess, GpBuilder, InputPeriod, PriorMean, log_marginal_likelihood_at};
+pub use gp::{
+    Dataset, GaussianProcess, GpBuilder, InputPeriod, PriorMean, log_marginal_likelihood_at,
+};
+pub use fit::{FitOutcome, FitSettings, HyperBound, RestartReport, fit};
 pub use kernel::Kernel;
+pub use lhs::latin_hypercube;
+pub use model::{MODEL_FILE_VERSION, ModelFile};
+pub use online::OnlineGp;
+pub use optim::{BoundedLbfgs, OptimReport, OptimStatus};
 
 pub use linalg::JitterSettings;
-
-
 
 pub use predict::{BatchDerivatives, Derivatives, PosteriorDerivatives, Workspace};

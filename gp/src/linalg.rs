@@ -188,12 +188,6 @@ impl Cholesky {
         }
     }
 
-    /// Solves `K x = b` in place.
-    pub(crate) fn solve(&self, b: &mut [f64]) {
-        self.solve_lower(b);
-        self.solve_upper(b);
-    }
-
     /// Appends a row and column: `cross[i] = K_{n,i}` for the existing `i < n` and
     /// `diag = K_{n,n}`. O(n²); grows the storage only if `n == cap`.
     ///
@@ -203,7 +197,10 @@ impl Cholesky {
         self.solve_lower(&mut cross[..n]);
         let d2 = diag - cross[..n].iter().map(|x| x * x).sum::<f64>();
         if !(d2.is_finite() && d2 > 0.0) {
-            return Err(GpError::NotPositiveDefinite { n: n + 1, jitter: 0.0 });
+            return Err(GpError::NotPositiveDefinite {
+                n: n + 1,
+                jitter: 0.0,
+            });
         }
         if n == self.cap {
             self.grow((2 * self.cap).max(4));
@@ -215,6 +212,13 @@ impl Cholesky {
         self.l[n + n * cap] = d2.sqrt();
         self.n = n + 1;
         Ok(())
+    }
+
+    /// Makes room for `cap` rows without further allocation.
+    pub(crate) fn reserve(&mut self, cap: usize) {
+        if cap > self.cap {
+            self.grow(cap);
+        }
     }
 
     fn grow(&mut self, new_cap: usize) {
@@ -267,7 +271,11 @@ impl Cholesky {
     /// `L_ij` (tests only).
     #[cfg(test)]
     pub(crate) fn get(&self, i: usize, j: usize) -> f64 {
-        if i >= j { self.l[i + j * self.cap] } else { 0.0 }
+        if i >= j {
+            self.l[i + j * self.cap]
+        } else {
+            0.0
+        }
     }
 }
 

@@ -388,8 +388,7 @@ impl GaussianProcess {
             out.mean_hessian[i * m * m..(i + 1) * m * m].copy_from_slice(p.mean.hessian);
             out.variance[i] = p.variance.value;
             out.variance_gradient[i * m..(i + 1) * m].copy_from_slice(p.variance.gradient);
-            out.variance_hessian[i * m * m..(i + 1) * m * m]
-                .copy_from_slice(p.variance.hessian);
+            out.variance_hessian[i * m * m..(i + 1) * m * m].copy_from_slice(p.variance.hessian);
         }
         Ok(())
     }
