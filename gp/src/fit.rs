@@ -66,6 +66,8 @@ pub struct RestartReport {
     pub log_marginal_likelihood: f64,
     /// Optimiser iterations.
     pub iterations: usize,
+    /// Infinity norm of the projected gradient of `−log p` at the end.
+    pub projected_gradient: f64,
     /// Why it stopped (`None` if the start was infeasible).
     pub status: Option<OptimStatus>,
 }
@@ -220,6 +222,7 @@ pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
                     log_hyperparameters: th,
                     log_marginal_likelihood: lml,
                     iterations: r.iterations,
+                    projected_gradient: r.projected_gradient,
                     status: Some(r.status),
                 });
             }
@@ -228,6 +231,7 @@ pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
                 log_hyperparameters: full_theta(z0),
                 log_marginal_likelihood: f64::NEG_INFINITY,
                 iterations: 0,
+                projected_gradient: f64::NAN,
                 status: None,
             }),
         }

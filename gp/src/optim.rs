@@ -191,6 +191,7 @@ impl BoundedLbfgs {
                 .fold(0.0, f64::max)
         };
         let mut status = OptimStatus::MaxIterations;
+        let mut stalled = false;
         let mut iterations = 0;
         for it in 0..self.max_iter {
             iterations = it;
@@ -235,7 +236,7 @@ impl BoundedLbfgs {
                     }
                 }
             }
-            let mut slope: f64 = d.iter().zip(&g).map(|(a, b)| a * b).sum();
+            let slope: f64 = d.iter().zip(&g).map(|(a, b)| a * b).sum();
             if !(slope < 0.0) {
                 s_hist.clear();
                 y_hist.clear();
@@ -243,7 +244,6 @@ impl BoundedLbfgs {
                 for i in 0..n {
                     d[i] = if free[i] { -g[i] } else { 0.0 };
                 }
-                slope = d.iter().zip(&g).map(|(a, b)| a * b).sum();
             }
             // First step of a fresh memory: at most unit length in the max norm.
             let mut t = if s_hist.is_empty() {
@@ -252,7 +252,6 @@ impl BoundedLbfgs {
             } else {
                 1.0
             };
-            let _ = slope;
             let mut accepted = false;
             let mut ft = f64::INFINITY;
             for _ in 0..self.max_backtracks {
@@ -309,8 +308,18 @@ impl BoundedLbfgs {
             fx = ft;
             iterations = it + 1;
             if rel <= self.ftol {
-                status = OptimStatus::FunctionTolerance;
-                break;
+                // A stalled quasi-Newton model is reset once before giving up: stale
+                // curvature pairs can produce tiny steps far from a stationary point.
+                if stalled || s_hist.len() <= 1 {
+                    status = OptimStatus::FunctionTolerance;
+                    break;
+                }
+                stalled = true;
+                s_hist.clear();
+                y_hist.clear();
+                rho.clear();
+            } else {
+                stalled = false;
             }
         }
         let projected_gradient = pg_norm(&x, &g);

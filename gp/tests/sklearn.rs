@@ -26,6 +26,11 @@ pub struct Fixture {
     pub fit_restarts: usize,
 }
 
+/// Our restarts for the nine-parameter sum kernel, whose likelihood is multimodal:
+/// with scikit-learn's 3 (and up to 12) of our own random starts the best optimum is
+/// a local one at 26.80 (projected gradient 2e-6); 30 starts find scikit-learn's.
+const SUM_RESTARTS: usize = 30;
+
 pub const CASES: [&str; 6] = [
     "se_ard",
     "se_ard_data_mean",
@@ -182,5 +187,50 @@ fn posterior_mean_and_variance_match_sklearn() {
             assert!((means[i] - f.mean[i]).abs() <= 1e-9);
             assert!((vars[i] - f.latent_var[i]).abs() <= 1e-9);
         }
+    }
+}
+
+#[test]
+fn fitted_optimum_is_at_least_sklearns() {
+    use dmpc_gp::{FitSettings, HyperBound, fit};
+    for name in CASES {
+        let f = load(name);
+        let p: Vec<f64> = f.log_theta.iter().map(|t| t.exp()).collect();
+        let (kernel, noise, map) = kernel_for(name, &p);
+        let bounds: Vec<HyperBound> = map
+            .iter()
+            .map(|idx| match idx {
+                Some(i) => HyperBound::Range {
+                    lower: f.log_bounds[*i][0].exp(),
+                    upper: f.log_bounds[*i][1].exp(),
+                },
+                None => HyperBound::Fixed,
+            })
+            .collect();
+        let data = Dataset::new(&f.inputs, &f.targets).unwrap();
+        let builder = GaussianProcess::builder(kernel, data)
+            .noise_variance(noise)
+            .prior_mean(prior(&f));
+        let settings = FitSettings {
+            restarts: if name == "sum_se_matern52" { SUM_RESTARTS } else { f.fit_restarts },
+            seed: 1,
+            bounds: Some(bounds),
+            ..FitSettings::default()
+        };
+        let out = fit(builder, &settings).unwrap();
+        assert!(
+            out.log_marginal_likelihood >= f.fitted_lml - 1e-6,
+            "{name}: our fitted lml {} < sklearn's {}; restarts {:#?}",
+            out.log_marginal_likelihood,
+            f.fitted_lml,
+            out.restarts
+        );
+        // Re-evaluating the reported optimum gives the same likelihood.
+        let (lml, _) = out.gp.log_marginal_likelihood_gradient().unwrap();
+        assert!((lml - out.log_marginal_likelihood).abs() < 1e-9);
+        eprintln!(
+            "{name}: ours {:.9} sklearn {:.9}",
+            out.log_marginal_likelihood, f.fitted_lml
+        );
     }
 }
