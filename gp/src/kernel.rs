@@ -886,7 +886,11 @@ mod tests {
                     ap[jp] += h;
                     am[jp] -= h;
                     let fd = (node.value(&ap, &B) - node.value(&am, &B)) / (2.0 * h);
-                    assert!((out[1 + p] - fd).abs() < 1e-8, "{name} grad {p}: {} vs {fd}", out[1 + p]);
+                    assert!(
+                        (out[1 + p] - fd).abs() < 1e-8,
+                        "{name} grad {p}: {} vs {fd}",
+                        out[1 + p]
+                    );
                     // Hessian row p from central differences of the analytic gradient.
                     let mut op = vec![0.0; out.len()];
                     let mut om = vec![0.0; out.len()];
@@ -923,7 +927,11 @@ mod tests {
                     kk.compile(3).unwrap().value(&A, &B)
                 };
                 let fd = (eval(h) - eval(-h)) / (2.0 * h);
-                assert!((grad[i] - fd).abs() < 1e-8, "{name} dk/dlog theta[{i}]: {} vs {fd}", grad[i]);
+                assert!(
+                    (grad[i] - fd).abs() < 1e-8,
+                    "{name} dk/dlog theta[{i}]: {} vs {fd}",
+                    grad[i]
+                );
             }
         }
     }
@@ -938,10 +946,21 @@ mod tests {
         let k = Kernel::periodic_se(1.0, 1.0, 2.0, 3, &[1.0], &[0]);
         let e = k.validate(3, "kernel").unwrap_err().to_string();
         assert!(e.contains("kernel.factors[1].dim"), "{e}");
-        let k = Kernel::SquaredExponential { length_scales: vec![1.0, 1.0], dims: Some(vec![0, 0]) };
-        assert!(k.validate(3, "kernel").unwrap_err().to_string().contains("dims[1]"));
+        let k = Kernel::SquaredExponential {
+            length_scales: vec![1.0, 1.0],
+            dims: Some(vec![0, 0]),
+        };
+        assert!(
+            k.validate(3, "kernel")
+                .unwrap_err()
+                .to_string()
+                .contains("dims[1]")
+        );
         let k = Kernel::Constant { value: f64::NAN };
-        assert!(matches!(k.validate(3, "kernel"), Err(GpError::NonFinite { .. })));
+        assert!(matches!(
+            k.validate(3, "kernel"),
+            Err(GpError::NonFinite { .. })
+        ));
     }
 
     #[test]

@@ -38,10 +38,10 @@ mod predict;
 
 pub use error::{GpError, Result};
 
+pub use fit::{FitOutcome, FitSettings, HyperBound, RestartReport, fit};
 pub use gp::{
     Dataset, GaussianProcess, GpBuilder, InputPeriod, PriorMean, log_marginal_likelihood_at,
 };
-pub use fit::{FitOutcome, FitSettings, HyperBound, RestartReport, fit};
 pub use kernel::Kernel;
 pub use lhs::latin_hypercube;
 pub use model::{MODEL_FILE_VERSION, ModelFile};

@@ -6,6 +6,11 @@ use faer::{Mat, Side};
 
 use crate::error::{GpError, Result};
 
+/// A squared Cholesky pivot below `MIN_PIVOT` times its diagonal entry of `K` counts
+/// as a failed factorisation (so jitter is added): such a pivot is a rounding-level
+/// remainder, e.g. of a repeated input with negligible noise.
+pub(crate) const MIN_PIVOT: f64 = 1e-13;
+
 /// Lower-triangular factor `L` with `K = L Lᵀ`, stored column-major with a fixed
 /// leading dimension `cap ≥ n`, so rows can be appended without moving memory.
 #[derive(Clone, Debug)]
@@ -82,7 +87,7 @@ impl Cholesky {
         loop {
             if let Ok(llt) = k.llt(Side::Lower) {
                 let chol = Self::from_faer(&llt, cap);
-                if chol.diag_ok() {
+                if chol.pivots_ok(|i| k[(i, i)]) {
                     return Ok((chol, llt, added));
                 }
             }
@@ -123,10 +128,11 @@ impl Cholesky {
         }
     }
 
-    fn diag_ok(&self) -> bool {
+    /// Every squared pivot `L_ii²` is finite and above `MIN_PIVOT · K_ii`.
+    fn pivots_ok(&self, diag: impl Fn(usize) -> f64) -> bool {
         (0..self.n).all(|i| {
             let d = self.l[i + i * self.cap];
-            d.is_finite() && d > 0.0
+            d.is_finite() && d * d > MIN_PIVOT * diag(i)
         })
     }
 
@@ -196,7 +202,7 @@ impl Cholesky {
         let n = self.n;
         self.solve_lower(&mut cross[..n]);
         let d2 = diag - cross[..n].iter().map(|x| x * x).sum::<f64>();
-        if !(d2.is_finite() && d2 > 0.0) {
+        if !(d2.is_finite() && d2 > MIN_PIVOT * diag) {
             return Err(GpError::NotPositiveDefinite {
                 n: n + 1,
                 jitter: 0.0,

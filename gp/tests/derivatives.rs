@@ -64,8 +64,8 @@ fn lml_gradient_matches_finite_differences() {
             PriorMean::FittedConstant,
         ] {
             let noise = 0.01;
-            let (lml, grad) = log_marginal_likelihood_at(&kernel, noise, prior, &data, &jitter)
-                .unwrap();
+            let (lml, grad) =
+                log_marginal_likelihood_at(&kernel, noise, prior, &data, &jitter).unwrap();
             let mut theta = kernel.hyperparameters();
             theta.push(noise);
             for i in 0..theta.len() {
@@ -101,9 +101,15 @@ fn fitted_constant_mean_maximises_the_likelihood_over_the_mean() {
         .unwrap();
     let m = gp.prior_mean_value();
     let at = |c: f64| {
-        log_marginal_likelihood_at(&kernel, 0.01, PriorMean::Constant { value: c }, &data, &jitter)
-            .unwrap()
-            .0
+        log_marginal_likelihood_at(
+            &kernel,
+            0.01,
+            PriorMean::Constant { value: c },
+            &data,
+            &jitter,
+        )
+        .unwrap()
+        .0
     };
     assert!((at(m) - gp.log_marginal_likelihood()).abs() < 1e-10);
     assert!(at(m) > at(m + 1e-3) && at(m) > at(m - 1e-3));
@@ -210,7 +216,9 @@ fn batch_derivatives_equal_single_queries() {
     )
     .unwrap();
     for i in 0..2 {
-        let p = gp.posterior_derivatives(&pts[i * 3..i * 3 + 3], &mut ws).unwrap();
+        let p = gp
+            .posterior_derivatives(&pts[i * 3..i * 3 + 3], &mut ws)
+            .unwrap();
         assert!((p.mean.value - mu[i]).abs() < 1e-15);
         assert!((p.variance.value - va[i]).abs() < 1e-15);
         assert!((p.variance.hessian[3] - vh[i * 4 + 3]).abs() < 1e-15);
@@ -246,5 +254,8 @@ fn bad_queries_are_errors_not_panics() {
     assert!(gp.workspace(&[3]).is_err());
     assert!(gp.workspace(&[1, 1]).is_err());
     let mut out = vec![0.0; 1];
-    assert!(gp.predict_batch(&[0.0; 4], &mut out, None, &mut ws).is_err());
+    assert!(
+        gp.predict_batch(&[0.0; 4], &mut out, None, &mut ws)
+            .is_err()
+    );
 }

@@ -212,7 +212,11 @@ fn fitted_optimum_is_at_least_sklearns() {
             .noise_variance(noise)
             .prior_mean(prior(&f));
         let settings = FitSettings {
-            restarts: if name == "sum_se_matern52" { SUM_RESTARTS } else { f.fit_restarts },
+            restarts: if name == "sum_se_matern52" {
+                SUM_RESTARTS
+            } else {
+                f.fit_restarts
+            },
             seed: 1,
             bounds: Some(bounds),
             ..FitSettings::default()
