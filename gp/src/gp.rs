@@ -165,6 +165,8 @@ pub struct InputPeriod {
 pub struct GaussianProcess {
     pub(crate) kernel: Kernel,
     pub(crate) node: Node,
+    /// `node` with product constants folded, for predictions.
+    pub(crate) fast: Node,
     pub(crate) noise_variance: f64,
     pub(crate) prior_mean: PriorMean,
     pub(crate) mean_value: f64,
@@ -327,6 +329,7 @@ impl GaussianProcess {
         )?;
         Ok(Self {
             kernel: b.kernel,
+            fast: node.simplified(),
             node,
             noise_variance: b.noise_variance,
             prior_mean: b.prior_mean,

@@ -508,12 +508,58 @@ pub(crate) enum Node {
     },
     Sum(Vec<Node>),
     Product(Vec<Node>),
+    /// `scale · k` (only in [`Node::simplified`] trees, used for prediction).
+    Scaled(f64, Box<Node>),
 }
 
 const SQRT3: f64 = 1.732_050_807_568_877_2;
 const SQRT5: f64 = 2.236_067_977_499_79;
 
 impl Node {
+    /// The same kernel with the constants of every product folded into one scale,
+    /// for fast prediction (`c · SE` becomes one leaf evaluation and a multiply).
+    /// The hyperparameter gradient must use the original tree.
+    pub(crate) fn simplified(&self) -> Node {
+        match self {
+            Node::Sum(ks) => Node::Sum(ks.iter().map(Node::simplified).collect()),
+            Node::Product(ks) => {
+                let mut scale = 1.0;
+                let mut rest = Vec::new();
+                for k in ks {
+                    match k.simplified() {
+                        Node::Constant(c) => scale *= c,
+                        Node::Scaled(c, inner) => {
+                            scale *= c;
+                            rest.push(*inner);
+                        }
+                        other => rest.push(other),
+                    }
+                }
+                let inner = match rest.len() {
+                    0 => return Node::Constant(scale),
+                    1 => rest.pop().unwrap_or(Node::Constant(1.0)),
+                    _ => Node::Product(rest),
+                };
+                if scale == 1.0 {
+                    inner
+                } else {
+                    Node::Scaled(scale, Box::new(inner))
+                }
+            }
+            Node::Scaled(c, inner) => Node::Scaled(*c, Box::new(inner.simplified())),
+            other => other.clone(),
+        }
+    }
+
+    /// `(c, k)` with `self = c · k`: the top-level scale and the rest.
+    #[inline]
+    pub(crate) fn split_scale(&self) -> (f64, &Node) {
+        match self {
+            Node::Scaled(c, k) => (*c, k),
+            other => (1.0, other),
+        }
+    }
+
     /// Number of hyperparameters of this subtree.
     pub(crate) fn n_hyper(&self) -> usize {
         match self {
@@ -521,6 +567,7 @@ impl Node {
             Node::Radial { active, .. } => active.len(),
             Node::Periodic { .. } => 2,
             Node::Sum(ks) | Node::Product(ks) => ks.iter().map(Node::n_hyper).sum(),
+            Node::Scaled(_, k) => k.n_hyper(),
         }
     }
 
@@ -551,6 +598,7 @@ impl Node {
             }
             Node::Sum(ks) => ks.iter().map(|k| k.value(a, b)).sum(),
             Node::Product(ks) => ks.iter().map(|k| k.value(a, b)).product(),
+            Node::Scaled(c, k) => c * k.value(a, b),
         }
     }
 
@@ -561,6 +609,7 @@ impl Node {
             Node::Product(ks) => {
                 ks.len() + ks.iter().map(Node::hyper_scratch_len).max().unwrap_or(0)
             }
+            Node::Scaled(_, k) => k.hyper_scratch_len(),
             _ => 0,
         }
     }
@@ -665,6 +714,15 @@ impl Node {
                 }
                 vals.iter().product()
             }
+            // Not reached from the likelihood (it uses unsimplified trees): the
+            // gradient of the inner hyperparameters only.
+            Node::Scaled(c, k) => {
+                let v = k.value_hyper_grad(a, b, grad, scratch);
+                for g in grad.iter_mut() {
+                    *g *= c;
+                }
+                c * v
+            }
         }
     }
 
@@ -675,6 +733,7 @@ impl Node {
             Node::Sum(ks) | Node::Product(ks) => {
                 s + ks.iter().map(|k| k.deriv_scratch_len(m)).max().unwrap_or(0)
             }
+            Node::Scaled(_, k) => k.deriv_scratch_len(m),
             _ => 0,
         }
     }
@@ -732,19 +791,19 @@ impl Node {
                 };
                 out[0] = k;
                 let (g, h) = out[1..].split_at_mut(m);
+                // g ← u first, then H from u, then g ← −φ u.
                 for (gp, &j) in g.iter_mut().zip(dims) {
-                    *gp = -phi * (a[j] - b[j]) * inv_ls2[j];
+                    *gp = (a[j] - b[j]) * inv_ls2[j];
                 }
-                for (p, &jp) in dims.iter().enumerate() {
-                    let up = (a[jp] - b[jp]) * inv_ls2[jp];
-                    for (q, &jq) in dims.iter().enumerate() {
-                        let uq = (a[jq] - b[jq]) * inv_ls2[jq];
-                        let mut v = psi * up * uq;
-                        if p == q {
-                            v -= phi * inv_ls2[jp];
-                        }
-                        h[p * m + q] = v;
+                for (p, (hrow, &jp)) in h.chunks_exact_mut(m).zip(dims).enumerate() {
+                    let up = psi * g[p];
+                    for (hv, &uq) in hrow.iter_mut().zip(g.iter()) {
+                        *hv = up * uq;
                     }
+                    hrow[p] -= phi * inv_ls2[jp];
+                }
+                for gp in g.iter_mut() {
+                    *gp *= -phi;
                 }
             }
             Node::Periodic {
@@ -781,11 +840,21 @@ impl Node {
             Node::Product(ks) => {
                 let s = 1 + m + m * m;
                 let (child, rest) = scratch.split_at_mut(s);
-                out.fill(0.0);
-                out[0] = 1.0;
-                for k in ks {
+                let Some((first, others)) = ks.split_first() else {
+                    out.fill(0.0);
+                    out[0] = 1.0;
+                    return;
+                };
+                first.input_derivatives(a, b, dims, out, rest);
+                for k in others {
                     k.input_derivatives(a, b, dims, child, rest);
                     combine_product(out, child, m);
+                }
+            }
+            Node::Scaled(c, k) => {
+                k.input_derivatives(a, b, dims, out, scratch);
+                for o in out.iter_mut() {
+                    *o *= c;
                 }
             }
         }
@@ -903,6 +972,28 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn simplified_tree_gives_the_same_derivatives() {
+        for (name, k) in all_kernels() {
+            let node = k.compile(3).unwrap();
+            let fast = node.simplified();
+            let dims = [0, 2];
+            let mut o1 = vec![0.0; 7];
+            let mut o2 = vec![0.0; 7];
+            let mut s1 = vec![0.0; node.deriv_scratch_len(2)];
+            let mut s2 = vec![0.0; fast.deriv_scratch_len(2)];
+            node.input_derivatives(&A, &B, &dims, &mut o1, &mut s1);
+            fast.input_derivatives(&A, &B, &dims, &mut o2, &mut s2);
+            for (x, y) in o1.iter().zip(&o2) {
+                assert!((x - y).abs() < 1e-14, "{name}");
+            }
+            assert!(
+                (node.value(&A, &B) - fast.value(&A, &B)).abs() < 1e-14,
+                "{name}"
+            );
         }
     }
 

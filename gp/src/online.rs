@@ -98,9 +98,9 @@ impl OnlineGp {
         }
         let xn = &gp.inputs[start..start + d];
         for (i, c) in self.cross[..n].iter_mut().enumerate() {
-            *c = gp.node.value(xn, &gp.inputs[i * d..(i + 1) * d]);
+            *c = gp.fast.value(xn, &gp.inputs[i * d..(i + 1) * d]);
         }
-        let diag = gp.node.value(xn, xn) + gp.noise_variance + gp.jitter;
+        let diag = gp.fast.value(xn, xn) + gp.noise_variance + gp.jitter;
         gp.targets.push(y);
         if gp.chol.append(&mut self.cross[..n], diag).is_err() {
             self.refactorisations += 1;

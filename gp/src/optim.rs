@@ -154,7 +154,7 @@ impl BoundedLbfgs {
             }
         }
         for i in 0..n {
-            if !(lower[i] <= upper[i]) {
+            if lower[i].partial_cmp(&upper[i]).is_none_or(|o| o.is_gt()) {
                 return Err(GpError::Invalid {
                     field: format!("lower[{i}]"),
                     reason: format!("lower bound {} above upper bound {}", lower[i], upper[i]),
@@ -237,7 +237,7 @@ impl BoundedLbfgs {
                 }
             }
             let slope: f64 = d.iter().zip(&g).map(|(a, b)| a * b).sum();
-            if !(slope < 0.0) {
+            if slope.is_nan() || slope >= 0.0 {
                 s_hist.clear();
                 y_hist.clear();
                 rho.clear();

@@ -104,7 +104,7 @@ impl GaussianProcess {
             input_dim: self.input_dim,
             query: vec![0.0; self.input_dim],
             kd: Vec::new(),
-            scratch: vec![0.0; self.node.deriv_scratch_len(m)],
+            scratch: vec![0.0; self.fast.deriv_scratch_len(m)],
             w: Vec::new(),
             mean_gradient: vec![0.0; m],
             mean_hessian: vec![0.0; m * m],
@@ -154,11 +154,12 @@ impl GaussianProcess {
     pub fn mean(&self, a: &[f64], ws: &mut Workspace) -> Result<f64> {
         self.load_query(a, ws)?;
         let q = &ws.query;
-        let mut mu = self.mean_value;
-        for (i, &al) in self.alpha.iter().enumerate() {
-            mu += al * self.node.value(q, self.x(i));
+        let (scale, inner) = self.fast.split_scale();
+        let mut sum = 0.0;
+        for (x, &al) in self.inputs.chunks_exact(self.input_dim).zip(&self.alpha) {
+            sum += al * inner.value(q, x);
         }
-        Ok(mu)
+        Ok(self.mean_value + scale * sum)
     }
 
     /// Posterior mean and latent variance `(μ(a), σ²(a))`.
@@ -172,12 +173,12 @@ impl GaussianProcess {
         let w = &mut ws.w[..n];
         let mut mu = self.mean_value;
         for (i, (wi, &al)) in w.iter_mut().zip(&self.alpha).enumerate() {
-            let k = self.node.value(q, self.x(i));
+            let k = self.fast.value(q, self.x(i));
             *wi = k;
             mu += al * k;
         }
         self.chol.solve_lower(w);
-        let kaa = self.node.value(q, q);
+        let kaa = self.fast.value(q, q);
         let var = kaa - w.iter().map(|x| x * x).sum::<f64>();
         Ok((mu, var))
     }
@@ -204,13 +205,14 @@ impl GaussianProcess {
             ..
         } = ws;
         let kd = &mut kd[..s];
-        let mut mu = self.mean_value;
+        // A top-level scale (c · SE) multiplies the sums once at the end.
+        let (scale, inner) = self.fast.split_scale();
+        let mut sum = 0.0;
         mean_gradient.fill(0.0);
         mean_hessian.fill(0.0);
-        for (i, &al) in self.alpha.iter().enumerate() {
-            self.node
-                .input_derivatives(query, self.x(i), dims, kd, scratch);
-            mu += al * kd[0];
+        for (x, &al) in self.inputs.chunks_exact(self.input_dim).zip(&self.alpha) {
+            inner.input_derivatives(query, x, dims, kd, scratch);
+            sum += al * kd[0];
             for (g, &k) in mean_gradient.iter_mut().zip(&kd[1..1 + m]) {
                 *g += al * k;
             }
@@ -218,8 +220,11 @@ impl GaussianProcess {
                 *h += al * k;
             }
         }
+        for v in mean_gradient.iter_mut().chain(mean_hessian.iter_mut()) {
+            *v *= scale;
+        }
         Ok(Derivatives {
-            value: mu,
+            value: self.mean_value + scale * sum,
             gradient: mean_gradient,
             hessian: mean_hessian,
         })
@@ -267,7 +272,7 @@ impl GaussianProcess {
         mean_hessian.fill(0.0);
         for (i, &al) in self.alpha.iter().enumerate() {
             let ki = &mut kd[i * s..(i + 1) * s];
-            self.node
+            self.fast
                 .input_derivatives(query, self.x(i), dims, ki, scratch);
             mu += al * ki[0];
             for (g, &k) in mean_gradient.iter_mut().zip(&ki[1..1 + m]) {
@@ -282,7 +287,7 @@ impl GaussianProcess {
             }
         }
         self.chol.solve_lower_multi(w, 1 + m);
-        let kaa = self.node.value(query, query);
+        let kaa = self.fast.value(query, query);
         let (w0, wp) = w.split_at_mut(n);
         let var = kaa - w0.iter().map(|x| x * x).sum::<f64>();
         for (p, g) in variance_gradient.iter_mut().enumerate() {
@@ -394,7 +399,7 @@ impl GaussianProcess {
     }
 
     fn check_batch(&self, points: &[f64], n_out: usize) -> Result<usize> {
-        if points.len() % self.input_dim != 0 {
+        if !points.len().is_multiple_of(self.input_dim) {
             return Err(GpError::Dimension {
                 field: "points".into(),
                 expected: (points.len() / self.input_dim + 1) * self.input_dim,

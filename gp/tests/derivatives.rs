@@ -2,6 +2,7 @@
 //! the log marginal likelihood in the log-hyperparameters (every prior mean), and the
 //! posterior mean and latent variance in the inputs (gradient and Hessian).
 #![deny(clippy::float_cmp)]
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns
 
 use dmpc_gp::{
     BatchDerivatives, Dataset, GaussianProcess, Kernel, PriorMean, latin_hypercube,

@@ -4,6 +4,7 @@
 //! target `f_w = θ²` in rad² (β = 0, so the tilt is |θ|), GP input
 //! `a = [qx, qy, t_w]`, `t_w = t mod 2`. (The dmpc crate will own this formula.)
 #![deny(clippy::float_cmp)]
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns
 
 use dmpc_gp::{
     Dataset, FitSettings, GaussianProcess, HyperBound, InputPeriod, Kernel, PriorMean, fit,

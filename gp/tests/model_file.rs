@@ -1,5 +1,6 @@
 //! The JSON model file: round trip and validation errors that name the field.
 #![deny(clippy::float_cmp)]
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns
 
 use dmpc_gp::{
     Dataset, GaussianProcess, GpError, InputPeriod, Kernel, ModelFile, PriorMean, latin_hypercube,

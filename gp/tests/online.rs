@@ -1,5 +1,6 @@
 //! The sliding-window online GP agrees with a GP built from scratch on the same window.
 #![deny(clippy::float_cmp)]
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns
 
 use dmpc_gp::{Dataset, GaussianProcess, InputPeriod, Kernel, OnlineGp, PriorMean};
 

@@ -1,6 +1,7 @@
 //! Comparison with scikit-learn 1.9.1 on the fixtures written by
 //! `fixtures/make_fixtures.py` (run by hand; see its docstring).
 #![deny(clippy::float_cmp)]
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns
 
 use dmpc_gp::{Dataset, GaussianProcess, Kernel, PriorMean};
 use serde::Deserialize;
