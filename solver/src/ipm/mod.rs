@@ -134,8 +134,10 @@ pub struct Ipm {
     k_values: Vec<f64>,
     k0_values: Vec<f64>,
     hc: Vec<Vec<f64>>,
-    /// Primal shift of the inertia correction kept between QPs (it only grows within one).
+    /// Primal shift of the inertia correction of the current QP (it only grows within one).
     pub inertia_shift: f64,
+    /// The shift the previous QP needed (the next one starts from a third of it).
+    last_shift: f64,
 }
 
 impl Ipm {
@@ -169,6 +171,7 @@ impl Ipm {
             k0_values: vec![0.0; pattern.nnz()],
             hc: vec![vec![0.0; nz * nz]; layout.zmaps.len()],
             inertia_shift: 0.0,
+            last_shift: 0.0,
         }
     }
 
@@ -184,6 +187,7 @@ impl Ipm {
         let mut info = QpInfo::default();
         let m = qp.ineq.len();
         let n = qp.layout.n;
+        self.last_shift = self.inertia_shift;
         self.inertia_shift = 0.0;
 
         // K0 = [H Eᵀ; E 0]: the unregularised matrix without Σ, for the residuals.
@@ -234,6 +238,10 @@ impl Ipm {
             qp.pattern.sym_matvec(&self.k0_values, &self.v, &mut self.r);
             for i in 0..n {
                 self.r[i] += qp.r0[i];
+                if qp.layout.signs[i] > 0 {
+                    // The inertia correction is part of the QP's Hessian.
+                    self.r[i] += self.inertia_shift * self.v[i];
+                }
             }
             mul_ct(qp, &self.z, &mut self.r);
             mul_c(qp, &self.v, &mut self.r_i);
@@ -267,9 +275,7 @@ impl Ipm {
             for i in 0..m {
                 self.sigma[i] = self.z[i] / self.s[i];
             }
-            if let Err(status) =
-                self.factorize(qp, factor, settings, check_inertia && iter == 0, &mut info)
-            {
+            if let Err(status) = self.factorize(qp, factor, settings, check_inertia, &mut info) {
                 info.status = status;
                 return info;
             }
@@ -324,7 +330,11 @@ impl Ipm {
         info
     }
 
-    /// Assembles `K` with the current `Σ` and factorises it, correcting the inertia if asked.
+    /// Assembles `K` with the current `Σ` and factorises it. With `check_inertia` (exact
+    /// Hessians), pivots are not forced to their expected signs; instead the number of
+    /// negative pivots must equal the number of dual unknowns (the QP is then convex on
+    /// the null space of its equality constraints), else the primal block is shifted by
+    /// an increasing multiple of the identity and the matrix refactorised.
     fn factorize(
         &mut self,
         qp: &QpData<'_>,
@@ -334,13 +344,20 @@ impl Ipm {
         info: &mut QpInfo,
     ) -> Result<(), QpStatus> {
         let t = Instant::now();
+        let n_dual = qp.layout.signs.iter().filter(|&&s| s < 0).count();
         loop {
             self.assemble_k(qp, settings);
-            let result = factor.factor(&self.k_values);
+            let result = factor.factor(&self.k_values, !check_inertia);
             match result {
                 Ok(fi) => {
                     info.dynamic_reg_count += fi.dynamic_reg_count;
-                    if !check_inertia || fi.dynamic_reg_count == 0 {
+                    // No pivot replaced: every pivot had its expected sign, so the inertia
+                    // is (n_primal, n_dual, 0) and the QP is convex on the null space.
+                    let inertia_ok = match fi.negative_pivots {
+                        Some(neg) => neg == n_dual,
+                        None => fi.dynamic_reg_count == 0,
+                    };
+                    if !check_inertia || inertia_ok {
                         break;
                     }
                 }
@@ -352,7 +369,7 @@ impl Ipm {
             }
             // Wrong inertia: shift the primal block and try again.
             self.inertia_shift = if self.inertia_shift == 0.0 {
-                settings.inertia_shift_init
+                settings.inertia_shift_init.max(self.last_shift / 3.0)
             } else {
                 self.inertia_shift * 10.0
             };

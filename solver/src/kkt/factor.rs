@@ -19,9 +19,12 @@ use super::assembly::KktPattern;
 /// Result of a numeric factorisation.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct FactorInfo {
-    /// Pivots whose value or sign had to be replaced by dynamic regularisation. Zero means
-    /// the matrix has the inertia the signs predict (n_primal positive, n_dual negative).
+    /// Primal pivots whose value or sign had to be replaced by dynamic regularisation
+    /// (with sign hints); tiny pivots replaced with their own sign (without).
     pub dynamic_reg_count: usize,
+    /// Number of negative pivots of `D`, when the backend can tell (the inertia: a KKT
+    /// matrix whose QP is convex on the constraint null space has exactly `n_dual`).
+    pub negative_pivots: Option<usize>,
 }
 
 /// A factorisation failure.
@@ -44,7 +47,11 @@ pub trait KktFactor {
     ///
     /// # Errors
     /// [`FactorError::ZeroPivot`] when the factorisation breaks down.
-    fn factor(&mut self, values: &[f64]) -> Result<FactorInfo, FactorError>;
+    ///
+    /// With `sign_hints`, a pivot of the wrong sign (primal +, dual −) or smaller than the
+    /// threshold is replaced by `±δ` (robust for quasi-definite matrices). Without, only
+    /// tiny pivots are replaced, keeping their sign, so that the inertia can be read.
+    fn factor(&mut self, values: &[f64], sign_hints: bool) -> Result<FactorInfo, FactorError>;
 
     /// Overwrites `rhs` with `K⁻¹ rhs` using the last factorisation.
     fn solve(&mut self, rhs: &mut [f64]);
@@ -125,14 +132,20 @@ impl FaerLdlt {
 }
 
 impl KktFactor for FaerLdlt {
-    fn factor(&mut self, values: &[f64]) -> Result<FactorInfo, FactorError> {
+    fn factor(&mut self, values: &[f64], sign_hints: bool) -> Result<FactorInfo, FactorError> {
         let n = self.signs.len();
         let symb = SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
         let a = SparseColMatRef::new(symb, values);
         let reg = LdltRegularization {
-            dynamic_regularization_signs: Some(&self.signs),
+            dynamic_regularization_signs: if sign_hints { Some(&self.signs) } else { None },
             dynamic_regularization_delta: self.delta,
-            dynamic_regularization_epsilon: self.eps,
+            // Without sign hints only (numerically) exact zeros are replaced, so that D
+            // keeps the signs that tell the inertia.
+            dynamic_regularization_epsilon: if sign_hints {
+                self.eps
+            } else {
+                f64::MIN_POSITIVE
+            },
         };
         let stack = MemStack::new(&mut self.mem);
         match self.symbolic.raw() {
@@ -151,8 +164,25 @@ impl KktFactor for FaerLdlt {
                         FactorError::ZeroPivot { index }
                     }
                 })?;
+                let factor = supernodal::SupernodalLdltRef::new(s, &self.l_values);
+                // Read D: a pivot replaced by dynamic regularisation is exactly ±δ.
+                let (mut negative, mut replaced) = (0, 0);
+                for sn in 0..s.n_supernodes() {
+                    let block = factor.supernode(sn).val();
+                    for j in 0..block.ncols() {
+                        let d = block[(j, j)];
+                        if d < 0.0 {
+                            negative += 1;
+                        }
+                        if d.abs() == self.delta {
+                            replaced += 1;
+                        }
+                    }
+                }
+                let _ = info;
                 Ok(FactorInfo {
-                    dynamic_reg_count: info.dynamic_regularization_count,
+                    dynamic_reg_count: replaced,
+                    negative_pivots: Some(negative),
                 })
             }
             SymbolicCholeskyRaw::Simplicial(_) => {

@@ -697,10 +697,11 @@ impl<F: OcpFunctions> Solver<F> {
         // Penalty larger than the QP multipliers of the constraints in the merit.
         let y_max = norm_inf_masked(&self.ipm.v, &layout.signs, -1);
         let z_max = norm_inf(&self.ipm.z[nb..]);
-        let needed = 1.5 * y_max.max(z_max) + 1e-6;
-        if self.merit_penalty < needed {
-            self.merit_penalty = needed.max(2.0 * self.merit_penalty);
-        }
+        // Powell's update: ν_k = max(1.1 |μ|, (ν_{k−1} + 1.1 |μ|) / 2) follows the
+        // multipliers down as well as up, which keeps the merit from overweighting the
+        // second-order defects of a full step near the solution (the Maratos effect).
+        let needed = 1.1 * y_max.max(z_max) + 1e-8;
+        self.merit_penalty = needed.max(0.5 * (self.merit_penalty + needed));
         let cost: f64 = self.evals.iter().map(|e| e.cost).sum();
         let defects: f64 = (0..layout.n)
             .filter(|&i| layout.signs[i] < 0)

@@ -1,0 +1,13 @@
+//! Vehicle models (SPEC section 4), each a continuous-time `ẋ = f(x, u)` written once for
+//! every scalar type, with its RK4 step.
+
+pub mod double_integrator;
+pub mod multirotor;
+pub mod unicycle;
+
+pub use double_integrator::DoubleIntegrator;
+pub use multirotor::Multirotor;
+pub use unicycle::Unicycle;
+
+/// Standard gravity, m/s².
+pub const GRAVITY: f64 = 9.81;

@@ -1,0 +1,146 @@
+//! The multirotor's OCP (SPEC 7), horizon `N_m`, step `δ_m`, goal `g^m ∈ R³`:
+//!
+//! ```text
+//! J^m = Σ_{k=1..N} (x_k − x_g)ᵀQ_m(x_k − x_g) + (u_{k−1} − u_hover)ᵀR_m(u_{k−1} − u_hover)
+//!     + (g^m − [g^s, z_c])ᵀ W_m (g^m − [g^s, z_c])
+//! ```
+//!
+//! with `x_g = [g^m, 0, 0, 0, 0, 0]`. Parameters `θ = [g^s_x, g^s_y, z_c]`: the platform's
+//! last goal and the coupling altitude.
+
+use solver::{Bounds, OcpDims, OcpModel, Scalar};
+
+use super::weighted;
+use crate::models::multirotor::{Multirotor, NU, NX};
+
+/// Number of goal variables.
+pub const NP: usize = 3;
+/// Width of a stage's variables `(x, u, g^m)`.
+pub const NZ: usize = NX + NU + NP;
+
+/// Diagonal weights of the multirotor OCP.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MultirotorWeights {
+    /// State tracking `Q_m`.
+    pub q: [f64; NX],
+    /// Input about hover `R_m`.
+    pub r: [f64; NU],
+    /// Goal coupling `W_m`.
+    pub w: [f64; NP],
+}
+
+impl Default for MultirotorWeights {
+    /// The validated weights of SPEC 7.3.
+    fn default() -> Self {
+        Self {
+            q: [100.0, 100.0, 100.0, 1.0, 1.0, 1.0, 0.1, 0.1],
+            r: [1.0, 1.0, 0.01],
+            w: [1e4, 1e4, 1e4],
+        }
+    }
+}
+
+/// The multirotor's OCP.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MultirotorOcp {
+    /// Vehicle model.
+    pub model: Multirotor,
+    /// Horizon `N_m`.
+    pub horizon: usize,
+    /// Step `δ_m`, s.
+    pub dt_secs: f64,
+    /// Weights.
+    pub weights: MultirotorWeights,
+    /// Lower bounds of the goal (arena, deck height).
+    pub goal_lb: [f64; NP],
+    /// Upper bounds of the goal.
+    pub goal_ub: [f64; NP],
+}
+
+impl Default for MultirotorOcp {
+    fn default() -> Self {
+        Self {
+            model: Multirotor::default(),
+            horizon: 20,
+            dt_secs: 0.02,
+            weights: MultirotorWeights::default(),
+            goal_lb: [-1.5, -1.5, 1.0],
+            goal_ub: [1.5, 1.5, 3.0],
+        }
+    }
+}
+
+impl MultirotorOcp {
+    /// Box bounds: the model's state and input limits and the goal box.
+    #[must_use]
+    pub fn bounds(&self) -> Bounds {
+        let (xl, xu) = self.model.state_bounds();
+        let (ul, uu) = self.model.input_bounds();
+        Bounds::unbounded(&self.dims())
+            .with_state_bounds(&xl, &xu)
+            .with_input_bounds(&ul, &uu)
+            .with_global_bounds(&self.goal_lb, &self.goal_ub)
+    }
+
+    fn tracking<T: Scalar>(&self, x: &[T], goal: &[T], r: &mut [T]) {
+        let zero = T::zero();
+        let xg = [goal[0], goal[1], goal[2], zero, zero, zero, zero, zero];
+        weighted(&self.weights.q, x, &xg, r);
+    }
+}
+
+impl OcpModel for MultirotorOcp {
+    fn dims(&self) -> OcpDims {
+        OcpDims {
+            horizon: self.horizon,
+            nx: NX,
+            nu: NU,
+            np: NP,
+            n_param: 3,
+            nr: NX + NU,
+            nr_terminal: NX,
+            nr_global: NP,
+            ..Default::default()
+        }
+    }
+
+    fn dynamics<T: Scalar>(
+        &self,
+        _k: usize,
+        x: &[T],
+        u: &[T],
+        _p: &[T],
+        _th: &[f64],
+        x_next: &mut [T],
+    ) {
+        self.model.step(x, u, self.dt_secs, x_next);
+    }
+
+    fn stage_residual<T: Scalar>(
+        &self,
+        k: usize,
+        x: &[T],
+        u: &[T],
+        p: &[T],
+        _th: &[f64],
+        r: &mut [T],
+    ) {
+        if k == 0 {
+            // x_0 is fixed; the SPEC's state sum starts at k = 1.
+            r[..NX].fill(T::zero());
+        } else {
+            self.tracking(x, p, &mut r[..NX]);
+        }
+        let hover = self.model.hover_input().map(T::from);
+        weighted(&self.weights.r, u, &hover, &mut r[NX..]);
+    }
+
+    fn terminal_residual<T: Scalar>(&self, x: &[T], p: &[T], _th: &[f64], r: &mut [T]) {
+        self.tracking(x, p, r);
+    }
+
+    fn global_residual<T: Scalar>(&self, p: &[T], th: &[f64], r: &mut [T]) {
+        let target = [T::from(th[0]), T::from(th[1]), T::from(th[2])];
+        weighted(&self.weights.w, p, &target, r);
+    }
+}
