@@ -230,6 +230,21 @@ fn fitted_optimum_is_at_least_sklearns() {
             f.fitted_lml,
             out.restarts
         );
+        // Same optimum: the fitted log-hyperparameters agree with scikit-learn's.
+        let ours = out.gp.log_hyperparameters();
+        let mut sk = 0;
+        for (i, idx) in map.iter().enumerate() {
+            if idx.is_some() {
+                let diff = (ours[i] - f.fitted_log_theta[sk]).abs();
+                assert!(
+                    diff < 2e-3,
+                    "{name}: fitted log theta[{i}] {} vs sklearn {}",
+                    ours[i],
+                    f.fitted_log_theta[sk]
+                );
+                sk += 1;
+            }
+        }
         // Re-evaluating the reported optimum gives the same likelihood.
         let (lml, _) = out.gp.log_marginal_likelihood_gradient().unwrap();
         assert!((lml - out.log_marginal_likelihood).abs() < 1e-9);
