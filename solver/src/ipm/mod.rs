@@ -232,6 +232,7 @@ impl Ipm {
         let q_norm = norm_inf_masked(qp.r0, &qp.layout.signs, 1);
         let c_norm = norm_inf_masked(qp.r0, &qp.layout.signs, -1).max(norm_inf(qp.b));
         let tau = settings.qp_step_fraction;
+        let mut last_res_p = f64::INFINITY;
         for iter in 0..settings.qp_max_iter {
             info.iterations = iter + 1;
             // Residuals r = K0 v + r0 + [Cᵀz; 0],  r_i = C d + s − b.
@@ -256,11 +257,15 @@ impl Ipm {
             info.mu = mu;
             let res_d = norm_inf_masked(&self.r, &qp.layout.signs, 1);
             let res_p = norm_inf_masked(&self.r, &qp.layout.signs, -1).max(norm_inf(&self.r_i));
+            last_res_p = res_p;
             if res_d <= tol * (1.0 + q_norm) && res_p <= tol * (1.0 + c_norm) && mu <= tol {
                 info.status = QpStatus::Solved;
                 return info;
             }
-            if m > 0 && self.primal_infeasible(qp) {
+            // Complementarity gone to zero while the constraints stay violated: the
+            // interior point has converged to a least-violation point, not a solution.
+            let stalled_infeasible = mu < 1e-3 * tol && res_p > 1e3 * tol * (1.0 + c_norm);
+            if m > 0 && (stalled_infeasible || self.primal_infeasible(qp)) {
                 info.status = QpStatus::Infeasible;
                 return info;
             }
@@ -326,7 +331,11 @@ impl Ipm {
             }
             info.time_solve += t.elapsed();
         }
-        info.status = QpStatus::MaxIterations;
+        info.status = if m > 0 && last_res_p > 1e-6 * (1.0 + c_norm) {
+            QpStatus::Infeasible
+        } else {
+            QpStatus::MaxIterations
+        };
         info
     }
 

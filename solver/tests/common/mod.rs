@@ -391,10 +391,13 @@ pub fn clarabel_reference_with_status(
     ];
     let settings = DefaultSettings {
         verbose: false,
-        tol_gap_abs: 1e-12,
-        tol_gap_rel: 1e-12,
-        tol_feas: 1e-12,
-        tol_ktratio: 1e-10,
+        tol_gap_abs: 1e-14,
+        tol_gap_rel: 1e-14,
+        tol_feas: 1e-14,
+        tol_ktratio: 1e-12,
+        iterative_refinement_reltol: 1e-15,
+        iterative_refinement_abstol: 1e-15,
+        iterative_refinement_max_iter: 20,
         max_iter: 200,
         ..DefaultSettings::default()
     };
