@@ -540,7 +540,10 @@ impl Node {
                     1 => rest.pop().unwrap_or(Node::Constant(1.0)),
                     _ => Node::Product(rest),
                 };
-                if scale == 1.0 {
+                // Exactly one: no constant factor was folded (or they multiply to 1).
+                #[allow(clippy::float_cmp)]
+                let unit = scale == 1.0;
+                if unit {
                     inner
                 } else {
                     Node::Scaled(scale, Box::new(inner))
@@ -768,27 +771,7 @@ impl Node {
                 // With u_j = d_j/ℓ_j²: ∇k = −φ u and ∇²k = ψ u uᵀ − φ diag(1/ℓ²), where
                 // SE: φ = k, ψ = k; M32: φ = 3e, ψ = 3√3 e / r;
                 // M52: φ = 5/3 (1 + √5 r) e, ψ = 25/3 e.
-                let (k, phi, psi) = match kind {
-                    Radial::Se => {
-                        let k = (-0.5 * r2).exp();
-                        (k, k, k)
-                    }
-                    Radial::Matern32 => {
-                        let r = r2.sqrt();
-                        let e = (-SQRT3 * r).exp();
-                        let psi = if r > 0.0 { 3.0 * SQRT3 * e / r } else { 0.0 };
-                        ((1.0 + SQRT3 * r) * e, 3.0 * e, psi)
-                    }
-                    Radial::Matern52 => {
-                        let r = r2.sqrt();
-                        let e = (-SQRT5 * r).exp();
-                        (
-                            (1.0 + SQRT5 * r + 5.0 / 3.0 * r2) * e,
-                            5.0 / 3.0 * (1.0 + SQRT5 * r) * e,
-                            25.0 / 3.0 * e,
-                        )
-                    }
-                };
+                let (k, phi, psi) = radial_coefficients(*kind, r2);
                 out[0] = k;
                 let (g, h) = out[1..].split_at_mut(m);
                 // g ← u first, then H from u, then g ← −φ u.
@@ -879,6 +862,35 @@ fn combine_product(out: &mut [f64], child: &[f64], m: usize) {
         out[1 + p] = f * child[1 + p] + g * out[1 + p];
     }
     out[0] = f * g;
+}
+
+/// `(k, φ, ψ)` of a radial leaf at `r²`, such that with `u_j = d_j/ℓ_j²`
+/// `∇k = −φ u` and `∇²k = ψ u uᵀ − φ diag(1/ℓ²)`:
+/// SE: `φ = ψ = k`; Matérn 3/2: `φ = 3e`, `ψ = 3√3 e / r` (`e = exp(−√3 r)`; ψ u uᵀ → 0
+/// as r → 0); Matérn 5/2: `φ = 5/3 (1 + √5 r) e`, `ψ = 25/3 e` (`e = exp(−√5 r)`).
+#[inline]
+pub(crate) fn radial_coefficients(kind: Radial, r2: f64) -> (f64, f64, f64) {
+    match kind {
+        Radial::Se => {
+            let k = (-0.5 * r2).exp();
+            (k, k, k)
+        }
+        Radial::Matern32 => {
+            let r = r2.sqrt();
+            let e = (-SQRT3 * r).exp();
+            let psi = if r > 0.0 { 3.0 * SQRT3 * e / r } else { 0.0 };
+            ((1.0 + SQRT3 * r) * e, 3.0 * e, psi)
+        }
+        Radial::Matern52 => {
+            let r = r2.sqrt();
+            let e = (-SQRT5 * r).exp();
+            (
+                (1.0 + SQRT5 * r + 5.0 / 3.0 * r2) * e,
+                5.0 / 3.0 * (1.0 + SQRT5 * r) * e,
+                25.0 / 3.0 * e,
+            )
+        }
+    }
 }
 
 #[inline]

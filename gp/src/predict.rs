@@ -13,6 +13,7 @@
 
 use crate::error::{GpError, Result, check_finite};
 use crate::gp::GaussianProcess;
+use crate::kernel::{Node, radial_coefficients};
 
 /// Reusable buffers for queries of one GP with derivatives in fixed input dimensions.
 #[derive(Clone, Debug)]
@@ -210,15 +211,55 @@ impl GaussianProcess {
         let mut sum = 0.0;
         mean_gradient.fill(0.0);
         mean_hessian.fill(0.0);
-        for (x, &al) in self.inputs.chunks_exact(self.input_dim).zip(&self.alpha) {
-            inner.input_derivatives(query, x, dims, kd, scratch);
-            sum += al * kd[0];
-            for (g, &k) in mean_gradient.iter_mut().zip(&kd[1..1 + m]) {
-                *g += al * k;
+        if let Node::Radial {
+            kind,
+            inv_ls2,
+            active,
+        } = inner
+        {
+            // Radial fast path: Σ α_i ∇²k_i = Σ α_i ψ_i u_i u_iᵀ − diag(1/ℓ²) Σ α_i φ_i,
+            // with u_i = (a − x_i)/ℓ² in the derivative dims (kept in kd[..m]).
+            let u = &mut kd[..m];
+            let mut sum_phi = 0.0;
+            for (x, &al) in self.inputs.chunks_exact(self.input_dim).zip(&self.alpha) {
+                let mut r2 = 0.0;
+                for &j in active {
+                    let d = query[j] - x[j];
+                    r2 += d * d * inv_ls2[j];
+                }
+                let (k, phi, psi) = radial_coefficients(*kind, r2);
+                sum += al * k;
+                sum_phi += al * phi;
+                for (up, &j) in u.iter_mut().zip(dims.iter()) {
+                    *up = (query[j] - x[j]) * inv_ls2[j];
+                }
+                let (aphi, apsi) = (al * phi, al * psi);
+                for (p, &up) in u.iter().enumerate() {
+                    mean_gradient[p] -= aphi * up;
+                    let row = &mut mean_hessian[p * m..p * m + m];
+                    let c = apsi * up;
+                    for (h, &uq) in row[p..].iter_mut().zip(&u[p..]) {
+                        *h += c * uq;
+                    }
+                }
             }
-            for (h, &k) in mean_hessian.iter_mut().zip(&kd[1 + m..]) {
-                *h += al * k;
+            for (p, &jp) in dims.iter().enumerate() {
+                mean_hessian[p * m + p] -= sum_phi * inv_ls2[jp];
+                for q in 0..p {
+                    mean_hessian[p * m + q] = mean_hessian[q * m + p];
+                }
             }
+        } else {
+            self.mean_derivatives_general(
+                inner,
+                query,
+                dims,
+                kd,
+                scratch,
+                mean_gradient,
+                mean_hessian,
+                &mut sum,
+            );
         }
         for v in mean_gradient.iter_mut().chain(mean_hessian.iter_mut()) {
             *v *= scale;
@@ -228,6 +269,31 @@ impl GaussianProcess {
             gradient: mean_gradient,
             hessian: mean_hessian,
         })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn mean_derivatives_general(
+        &self,
+        inner: &Node,
+        query: &[f64],
+        dims: &[usize],
+        kd: &mut [f64],
+        scratch: &mut [f64],
+        mean_gradient: &mut [f64],
+        mean_hessian: &mut [f64],
+        sum: &mut f64,
+    ) {
+        let m = dims.len();
+        for (x, &al) in self.inputs.chunks_exact(self.input_dim).zip(&self.alpha) {
+            inner.input_derivatives(query, x, dims, kd, scratch);
+            *sum += al * kd[0];
+            for (g, &k) in mean_gradient.iter_mut().zip(&kd[1..1 + m]) {
+                *g += al * k;
+            }
+            for (h, &k) in mean_hessian.iter_mut().zip(&kd[1 + m..]) {
+                *h += al * k;
+            }
+        }
     }
 
     /// Posterior mean and latent variance with gradients and Hessians in the
