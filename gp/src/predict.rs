@@ -60,7 +60,13 @@ impl Workspace {
         &self.dims
     }
 
-    fn ensure(&mut self, n: usize) {
+    /// Grows the buffers for `n` training points and a kernel needing `scratch`
+    /// scratch (only allocates when a GP outgrows the workspace, e.g. a workspace
+    /// shared with a GP of a deeper kernel tree).
+    fn ensure(&mut self, n: usize, scratch: usize) {
+        if self.scratch.len() < scratch {
+            self.scratch.resize(scratch, 0.0);
+        }
         let m = self.dims.len();
         let s = 1 + m + m * m;
         if self.kd.len() < n * s {
@@ -112,7 +118,7 @@ impl GaussianProcess {
             variance_gradient: vec![0.0; m],
             variance_hessian: vec![0.0; m * m],
         };
-        ws.ensure(self.chol.n().max(self.len()));
+        ws.ensure(self.chol.n().max(self.len()), 0);
         Ok(ws)
     }
 
@@ -136,7 +142,7 @@ impl GaussianProcess {
         if let Some(p) = self.input_period {
             ws.query[p.dim] = ws.query[p.dim].rem_euclid(p.period);
         }
-        ws.ensure(self.len());
+        ws.ensure(self.len(), self.fast.deriv_scratch_len(ws.dims.len()));
         Ok(())
     }
 

@@ -260,3 +260,28 @@ fn bad_queries_are_errors_not_panics() {
             .is_err()
     );
 }
+
+#[test]
+fn a_workspace_can_be_shared_between_gps() {
+    // A workspace made for a shallow kernel, used with a deeper one and more points.
+    let small = GaussianProcess::builder(Kernel::se_ard(1.0, &[1.0, 1.0, 1.0]), data(5))
+        .build()
+        .unwrap();
+    let big = GaussianProcess::builder(kernels().pop().unwrap().1, data(30))
+        .build()
+        .unwrap();
+    let mut ws = small.workspace(&[0, 2]).unwrap();
+    let mut own = big.workspace(&[0, 2]).unwrap();
+    let q = [0.1, 0.2, 0.3];
+    let a = big
+        .posterior_derivatives(&q, &mut ws)
+        .unwrap()
+        .variance
+        .hessian[1];
+    let b = big
+        .posterior_derivatives(&q, &mut own)
+        .unwrap()
+        .variance
+        .hessian[1];
+    assert!((a - b).abs() < 1e-15);
+}
