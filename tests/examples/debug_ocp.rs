@@ -21,7 +21,24 @@ fn main() {
             s.dynamic_reg_count
         )
     };
-    if which == "cart" {
+    if which == "plat" || which == "plate" {
+        let ocp = dmpc::mpc::PlatformOcp::default();
+        let h = if which == "plate" {
+            HessianMode::Exact
+        } else {
+            HessianMode::GaussNewton
+        };
+        let mut s = Solver::new(
+            AutoDiff::<_, 7>::new(ocp.clone()).unwrap(),
+            &ocp.bounds(),
+            Settings::default().with_hessian(h),
+        )
+        .unwrap();
+        let sol = s
+            .solve_observed(&[1.0, 1.0, 0.0], &[0.0, 0.0], &mut obs)
+            .unwrap();
+        println!("{:?} {} {:?}", sol.status, sol.kkt_residual, sol.p);
+    } else if which == "cart" {
         let ocp = CartPole::default();
         let settings = Settings::default()
             .with_hessian(HessianMode::Exact)

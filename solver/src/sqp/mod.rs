@@ -8,7 +8,7 @@ use std::time::Instant;
 use crate::error::{ProblemError, SolveError, VarKind};
 use crate::functions::{HessianRequest, OcpFunctions, Stage, StageEval};
 use crate::ipm::{Inequalities, Ipm, QpData, QpInfo, QpStatus, dot, norm_inf, norm_inf_masked};
-use crate::kkt::{FaerLdlt, KktLayout, KktPattern};
+use crate::kkt::{FaerLdlt, KktFactor, KktLayout, KktPattern};
 use crate::observer::{IterationStats, NoObserver, Observer};
 use crate::problem::{Bounds, OcpDims, check_finite, check_len};
 use crate::settings::{HessianMode, Settings, WarmStart};
@@ -89,6 +89,19 @@ impl<F: OcpFunctions> Solver<F> {
             settings.dynamic_reg_eps,
         )
         .map_err(|e| SolveError::Symbolic(e.to_string()))?;
+
+        // One numeric factorisation of a benign matrix (±I on the pattern) at set-up: faer's
+        // dense kernels allocate a thread-local packing buffer on first use, which must
+        // not happen inside the first solve.
+        let mut factor = factor;
+        {
+            let unit: Vec<f64> = layout.signs.iter().map(|&s| f64::from(s)).collect();
+            let mut values = vec![0.0; pattern.nnz()];
+            pattern.fill(&layout, &hc, &evals, &unit, &mut values);
+            let _ = factor.factor(&values, true);
+            let mut rhs = unit;
+            factor.solve(&mut rhs);
+        }
 
         let nw = (n_stages + 1) * dims.nx + n_stages * dims.nu + dims.np;
         let (lb, ub) = flatten_bounds(bounds, &dims);
