@@ -893,8 +893,9 @@ pub(crate) fn radial_coefficients(kind: Radial, r2: f64) -> (f64, f64, f64) {
     }
 }
 
+/// `k` of a radial leaf at `r²`.
 #[inline]
-fn radial_value(kind: Radial, r2: f64) -> f64 {
+pub(crate) fn radial_value(kind: Radial, r2: f64) -> f64 {
     match kind {
         Radial::Se => (-0.5 * r2).exp(),
         Radial::Matern32 => {

@@ -162,6 +162,20 @@ impl GaussianProcess {
         self.load_query(a, ws)?;
         let q = &ws.query;
         let (scale, inner) = self.fast.split_scale();
+        if let Node::Radial { kind, inv_ls2, .. } = inner
+            && let Some(sum) = fixed::radial_mean(
+                *kind,
+                inv_ls2,
+                &self.inputs,
+                &self.alpha,
+                q,
+                &[],
+                &mut [],
+                &mut [],
+            )
+        {
+            return Ok(self.mean_value + scale * sum);
+        }
         let mut sum = 0.0;
         for (x, &al) in self.inputs.chunks_exact(self.input_dim).zip(&self.alpha) {
             sum += al * inner.value(q, x);
@@ -217,7 +231,20 @@ impl GaussianProcess {
         let mut sum = 0.0;
         mean_gradient.fill(0.0);
         mean_hessian.fill(0.0);
-        if let Node::Radial {
+        if let Node::Radial { kind, inv_ls2, .. } = inner
+            && let Some(v) = fixed::radial_mean(
+                *kind,
+                inv_ls2,
+                &self.inputs,
+                &self.alpha,
+                query,
+                dims,
+                mean_gradient,
+                mean_hessian,
+            )
+        {
+            sum = v;
+        } else if let Node::Radial {
             kind,
             inv_ls2,
             active,
@@ -512,4 +539,109 @@ pub struct BatchDerivatives<'a> {
     pub variance_gradient: &'a mut [f64],
     /// `n_q × m²` variance Hessians.
     pub variance_hessian: &'a mut [f64],
+}
+
+/// Radial fast path monomorphised for small input and derivative dimensions (loops
+/// unrolled, no index lookups: `1/ℓ²` is zero on a leaf's inactive dimensions).
+mod fixed {
+    use crate::kernel::{Radial, radial_coefficients, radial_value};
+
+    /// `Σ α_i k(a, x_i)` and, for `m = dims.len() > 0`, the gradient and Hessian
+    /// sums (see the generic path) written to `grad` / `hess`; `None` if the sizes
+    /// have no monomorphised version.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn radial_mean(
+        kind: Radial,
+        inv_ls2: &[f64],
+        inputs: &[f64],
+        alpha: &[f64],
+        query: &[f64],
+        dims: &[usize],
+        grad: &mut [f64],
+        hess: &mut [f64],
+    ) -> Option<f64> {
+        macro_rules! dispatch {
+            ($(($d:literal, $m:literal)),*) => {
+                match (query.len(), dims.len()) {
+                    $(($d, $m) => run::<$d, $m>(kind, inv_ls2, inputs, alpha, query, dims, grad, hess),)*
+                    _ => None,
+                }
+            };
+        }
+        dispatch!(
+            (1, 0),
+            (1, 1),
+            (2, 0),
+            (2, 1),
+            (2, 2),
+            (3, 0),
+            (3, 1),
+            (3, 2),
+            (3, 3),
+            (4, 0),
+            (4, 1),
+            (4, 2),
+            (4, 3),
+            (4, 4)
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn run<const D: usize, const M: usize>(
+        kind: Radial,
+        inv_ls2: &[f64],
+        inputs: &[f64],
+        alpha: &[f64],
+        query: &[f64],
+        dims: &[usize],
+        grad: &mut [f64],
+        hess: &mut [f64],
+    ) -> Option<f64> {
+        let q: &[f64; D] = query.first_chunk()?;
+        let inv: &[f64; D] = inv_ls2.first_chunk()?;
+        let dm: &[usize; M] = dims.first_chunk()?;
+        if dm.iter().any(|&j| j >= D) || grad.len() < M || hess.len() < M * M {
+            return None;
+        }
+        let inv_m: [f64; M] = std::array::from_fn(|p| inv[dm[p]]);
+        let mut sum = 0.0;
+        let mut sum_phi = 0.0;
+        let mut g = [0.0; M];
+        let mut h = [[0.0; M]; M];
+        for (x, &al) in inputs.chunks_exact(D).zip(alpha) {
+            let x: &[f64; D] = x.first_chunk()?;
+            let mut r2 = 0.0;
+            for j in 0..D {
+                let d = q[j] - x[j];
+                r2 += d * d * inv[j];
+            }
+            if M == 0 {
+                sum += al * radial_value(kind, r2);
+                continue;
+            }
+            let (k, phi, psi) = radial_coefficients(kind, r2);
+            sum += al * k;
+            let aphi = al * phi;
+            let apsi = al * psi;
+            sum_phi += aphi;
+            let u: [f64; M] = std::array::from_fn(|p| (q[dm[p]] - x[dm[p]]) * inv_m[p]);
+            for p in 0..M {
+                g[p] -= aphi * u[p];
+                let c = apsi * u[p];
+                for qq in p..M {
+                    h[p][qq] += c * u[qq];
+                }
+            }
+        }
+        for p in 0..M {
+            grad[p] = g[p];
+            for qq in 0..M {
+                let v = if qq >= p { h[p][qq] } else { h[qq][p] };
+                hess[p * M + qq] = v;
+            }
+            hess[p * M + p] -= sum_phi * inv_m[p];
+        }
+        Some(sum)
+    }
 }

@@ -285,3 +285,35 @@ fn a_workspace_can_be_shared_between_gps() {
         .hessian[1];
     assert!((a - b).abs() < 1e-15);
 }
+
+#[test]
+fn high_dimensional_inputs_use_the_generic_paths_consistently() {
+    // 5-D inputs: beyond the monomorphised fast path.
+    let x = latin_hypercube(20, &[0.0; 5], &[1.0; 5], 4).unwrap();
+    let y = x
+        .chunks_exact(5)
+        .map(|a| a.iter().sum::<f64>().sin())
+        .collect();
+    let gp = GaussianProcess::builder(
+        Kernel::matern52_ard(0.8, &[0.5, 0.6, 0.7, 0.8, 0.9]),
+        Dataset::from_flat(5, x, y).unwrap(),
+    )
+    .noise_variance(1e-3)
+    .build()
+    .unwrap();
+    let q = [0.2, 0.4, 0.6, 0.1, 0.9];
+    let mut w1 = gp.workspace(&[4, 0, 2]).unwrap();
+    let mut w2 = gp.workspace(&[4, 0, 2]).unwrap();
+    let a = gp.mean_derivatives(&q, &mut w1).unwrap();
+    let b = gp.posterior_derivatives(&q, &mut w2).unwrap();
+    assert!((a.value - b.mean.value).abs() < 1e-13);
+    let mut w3 = gp.workspace(&[]).unwrap();
+    assert!((a.value - gp.mean_and_variance(&q, &mut w3).unwrap().0).abs() < 1e-13);
+    assert!((a.value - gp.mean(&q, &mut w3).unwrap()).abs() < 1e-13);
+    for (u, v) in a.gradient.iter().zip(b.mean.gradient) {
+        assert!((u - v).abs() < 1e-12);
+    }
+    for (u, v) in a.hessian.iter().zip(b.mean.hessian) {
+        assert!((u - v).abs() < 1e-12);
+    }
+}
