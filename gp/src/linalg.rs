@@ -263,11 +263,13 @@ impl Cholesky {
             let lkk = col[k];
             let xk = x[k];
             let r = lkk.hypot(xk);
-            let c = r / lkk;
-            let s = xk / lkk;
+            let inv_lkk = 1.0 / lkk;
+            let c = r * inv_lkk;
+            let s = xk * inv_lkk;
+            let inv_c = lkk / r;
             col[k] = r;
             for (lik, xi) in col[k + 1..m].iter_mut().zip(x[k + 1..m].iter_mut()) {
-                let l_new = (*lik + s * *xi) / c;
+                let l_new = (*lik + s * *xi) * inv_c;
                 *xi = c * *xi - s * l_new;
                 *lik = l_new;
             }
