@@ -260,7 +260,13 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
         let mut lag = D2::<NZ>::from_re(0.0);
         let (lambda, nu) = (hessian.lambda, hessian.nu);
         let l = if gn {
-            self.general_cost(stage, &z2, param)
+            // A general cost that touches no variable (the default zero) has a structurally
+            // zero derivative part: skip its second-order pass.
+            if self.general_cost(stage, &z1, param).eps.0.is_none() {
+                D2::<NZ>::from_re(self.general_cost(stage, z, param))
+            } else {
+                self.general_cost(stage, &z2, param)
+            }
         } else {
             eval_stage!(self, stage, z2, param, buf, |group: usize, v: &[D2<NZ>]| {
                 for (j, vj) in v.iter().enumerate() {

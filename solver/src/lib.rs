@@ -42,7 +42,7 @@ pub use error::{EvalError, ProblemError, SettingsError, SolveError, VarKind};
 pub use functions::{HessianRequest, OcpFunctions, Stage, StageEval};
 pub use observer::{IterationStats, NoObserver, Observer};
 pub use problem::{Bounds, OcpDims, OcpModel, Scalar};
-pub use settings::{HessianMode, Settings, WarmStart};
+pub use settings::{HessianMode, LinearSolver, Settings, WarmStart};
 pub use solution::Solution;
 pub use sqp::Solver;
 pub use status::Status;

@@ -16,6 +16,18 @@ pub enum HessianMode {
     Exact,
 }
 
+/// Which factorisation of the KKT matrix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LinearSolver {
+    /// The structure-exploiting banded-plus-border LDLᵀ ([`crate::kkt::BandedLdlt`]).
+    #[default]
+    Banded,
+    /// faer's supernodal sparse LDLᵀ.
+    FaerSupernodal,
+    /// faer's simplicial sparse LDLᵀ.
+    FaerSimplicial,
+}
+
 /// How each call starts from the previous solution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum WarmStart {
@@ -54,7 +66,8 @@ pub struct Settings {
     pub dynamic_reg_eps: f64,
     /// Dynamic regularisation: the value a replaced pivot takes (with its expected sign).
     pub dynamic_reg_delta: f64,
-    /// Maximum iterative-refinement steps per KKT solve.
+    /// Iterative-refinement steps of the corrector's KKT solve (the predictor takes none;
+    /// equality-only QPs take at least two).
     pub refine_max_iter: usize,
     /// Iterative refinement stops when the residual is below this, relative to the rhs.
     pub refine_tol: f64,
@@ -68,8 +81,8 @@ pub struct Settings {
     pub backtrack: f64,
     /// Smallest step of the line search before the solve stops with numerical failure.
     pub min_step: f64,
-    /// Supernodal LDLᵀ (faster at MPC sizes) or simplicial.
-    pub supernodal: bool,
+    /// KKT factorisation backend (fixed at set-up).
+    pub linear_solver: LinearSolver,
 }
 
 impl Default for Settings {
@@ -87,14 +100,14 @@ impl Default for Settings {
             static_reg_dual: 1e-9,
             dynamic_reg_eps: 1e-13,
             dynamic_reg_delta: 1e-7,
-            refine_max_iter: 4,
-            refine_tol: 1e-14,
+            refine_max_iter: 1,
+            refine_tol: 1e-12,
             inertia_shift_init: 1e-4,
             inertia_shift_max: 1e8,
             armijo: 1e-4,
             backtrack: 0.5,
             min_step: 1e-10,
-            supernodal: true,
+            linear_solver: LinearSolver::Banded,
         }
     }
 }

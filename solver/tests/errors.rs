@@ -235,13 +235,13 @@ fn settings_out_of_range_name_the_field() {
     let mut s = solver();
     let e = s
         .set_settings(Settings {
-            supernodal: false,
+            linear_solver: dmpc_solver::LinearSolver::FaerSupernodal,
             ..Settings::default()
         })
         .unwrap_err();
     assert_eq!(
         e,
-        SolveError::Settings(SettingsError::Immutable("supernodal"))
+        SolveError::Settings(SettingsError::Immutable("linear_solver"))
     );
 }
 

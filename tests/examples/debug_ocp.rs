@@ -21,7 +21,31 @@ fn main() {
             s.dynamic_reg_count
         )
     };
-    if which == "plat" || which == "plate" {
+    if which == "mr" {
+        let ocp = dmpc::mpc::MultirotorOcp::default();
+        let ls = if std::env::var("FAER").is_ok() {
+            solver::LinearSolver::FaerSupernodal
+        } else {
+            solver::LinearSolver::Banded
+        };
+        let mut s = Solver::new(
+            AutoDiff::<_, 14>::new(ocp.clone()).unwrap(),
+            &ocp.bounds(),
+            Settings {
+                linear_solver: ls,
+                ..Settings::default()
+            },
+        )
+        .unwrap();
+        let sol = s
+            .solve_observed(
+                &[0.0, 0.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0],
+                &[0.4, -0.3, 1.18],
+                &mut obs,
+            )
+            .unwrap();
+        println!("{:?} {} {:?}", sol.status, sol.kkt_residual, sol.p);
+    } else if which == "plat" || which == "plate" {
         let ocp = dmpc::mpc::PlatformOcp::default();
         let h = if which == "plate" {
             HessianMode::Exact

@@ -215,7 +215,7 @@ impl Ipm {
             self.rhs[i] = -qp.r0[i];
         }
         mul_ct(qp, qp.b, &mut self.rhs);
-        self.solve_refined(qp, factor, settings);
+        self.solve_refined(qp, factor, settings, settings.refine_max_iter);
         self.v.copy_from_slice(&self.dv);
         info.time_solve += t.elapsed();
         if m > 0 {
@@ -288,7 +288,7 @@ impl Ipm {
             if m == 0 {
                 // Equality-constrained: one Newton step solves the QP.
                 self.newton_rhs(qp, None, 0.0);
-                self.solve_refined(qp, factor, settings);
+                self.solve_refined(qp, factor, settings, settings.refine_max_iter.max(2));
                 for i in 0..n {
                     self.v[i] += self.dv[i];
                 }
@@ -300,7 +300,7 @@ impl Ipm {
                 self.r_sz[i] = -self.s[i] * self.z[i];
             }
             self.newton_rhs(qp, Some(()), 0.0);
-            self.solve_refined(qp, factor, settings);
+            self.solve_refined(qp, factor, settings, 0);
             self.recover_dz_ds(qp);
             let alpha_aff = self.step_length(1.0);
             let mut mu_aff = 0.0;
@@ -319,7 +319,7 @@ impl Ipm {
                     -self.s[i] * self.z[i] - self.ds_aff[i] * self.dz_aff[i] + sigma_c * mu;
             }
             self.newton_rhs(qp, Some(()), 0.0);
-            self.solve_refined(qp, factor, settings);
+            self.solve_refined(qp, factor, settings, settings.refine_max_iter);
             self.recover_dz_ds(qp);
             let alpha = self.step_length(tau);
             for i in 0..n {
@@ -392,6 +392,28 @@ impl Ipm {
         Ok(())
     }
 
+    /// Assembles and factorises `K` once with the current interior-point scaling (a
+    /// profiling hook: the benchmark times one KKT factorisation with it).
+    ///
+    /// # Errors
+    /// [`FactorError`] from the backend.
+    pub fn refactor(
+        &mut self,
+        qp: &QpData<'_>,
+        factor: &mut impl KktFactor,
+        settings: &Settings,
+    ) -> Result<crate::kkt::FactorInfo, FactorError> {
+        for i in 0..qp.ineq.len() {
+            self.sigma[i] = if self.s[i] > 0.0 {
+                self.z[i] / self.s[i]
+            } else {
+                1.0
+            };
+        }
+        self.assemble_k(qp, settings);
+        factor.factor(&self.k_values, true)
+    }
+
     fn assemble_k(&mut self, qp: &QpData<'_>, settings: &Settings) {
         let nz = qp.layout.dims.nz();
         let ineq = qp.ineq;
@@ -448,14 +470,22 @@ impl Ipm {
         }
     }
 
-    /// Solves `K dv = rhs` with iterative refinement against `K` without static
-    /// regularisation.
-    fn solve_refined(&mut self, qp: &QpData<'_>, factor: &mut impl KktFactor, settings: &Settings) {
+    /// Solves `K dv = rhs`, then takes up to `steps` iterative-refinement steps against `K`
+    /// without static regularisation. The interior-point iteration recomputes its
+    /// residuals exactly every iteration, so directions need only modest accuracy: the
+    /// predictor takes none, the corrector `refine_max_iter`.
+    fn solve_refined(
+        &mut self,
+        qp: &QpData<'_>,
+        factor: &mut impl KktFactor,
+        settings: &Settings,
+        steps: usize,
+    ) {
         let n = qp.layout.n;
         self.dv.copy_from_slice(&self.rhs);
         factor.solve(&mut self.dv);
         let rhs_norm = norm_inf(&self.rhs).max(1e-300);
-        for _ in 0..settings.refine_max_iter {
+        for _ in 0..steps {
             qp.pattern
                 .sym_matvec(&self.k_values, &self.dv, &mut self.res);
             for i in 0..n {

@@ -234,3 +234,28 @@ fn transpose_pattern(n: usize, col_ptr: &[usize], row_idx: &[usize]) -> (Vec<usi
     }
     (count, idx)
 }
+
+/// The backend chosen in [`crate::Settings::linear_solver`].
+#[derive(Debug)]
+pub enum KktBackend {
+    /// faer's sparse LDLᵀ.
+    Faer(FaerLdlt),
+    /// The banded-plus-border LDLᵀ.
+    Banded(super::banded::BandedLdlt),
+}
+
+impl KktFactor for KktBackend {
+    fn factor(&mut self, values: &[f64], sign_hints: bool) -> Result<FactorInfo, FactorError> {
+        match self {
+            Self::Faer(f) => f.factor(values, sign_hints),
+            Self::Banded(f) => f.factor(values, sign_hints),
+        }
+    }
+
+    fn solve(&mut self, rhs: &mut [f64]) {
+        match self {
+            Self::Faer(f) => f.solve(rhs),
+            Self::Banded(f) => f.solve(rhs),
+        }
+    }
+}

@@ -6,7 +6,9 @@
 //! come last, so the matrix is banded with a dense last block row (an "arrow").
 
 pub mod assembly;
+pub mod banded;
 pub mod factor;
 
 pub use assembly::{KktLayout, KktPattern};
-pub use factor::{FactorError, FactorInfo, FaerLdlt, KktFactor};
+pub use banded::BandedLdlt;
+pub use factor::{FactorError, FactorInfo, FaerLdlt, KktBackend, KktFactor};

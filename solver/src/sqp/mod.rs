@@ -8,10 +8,10 @@ use std::time::Instant;
 use crate::error::{ProblemError, SolveError, VarKind};
 use crate::functions::{HessianRequest, OcpFunctions, Stage, StageEval};
 use crate::ipm::{Inequalities, Ipm, QpData, QpInfo, QpStatus, dot, norm_inf, norm_inf_masked};
-use crate::kkt::{FaerLdlt, KktFactor, KktLayout, KktPattern};
+use crate::kkt::{BandedLdlt, FaerLdlt, KktBackend, KktFactor, KktLayout, KktPattern};
 use crate::observer::{IterationStats, NoObserver, Observer};
 use crate::problem::{Bounds, OcpDims, check_finite, check_len};
-use crate::settings::{HessianMode, Settings, WarmStart};
+use crate::settings::{HessianMode, LinearSolver, Settings, WarmStart};
 use crate::solution::Solution;
 use crate::status::Status;
 
@@ -23,7 +23,7 @@ pub struct Solver<F> {
     dims: OcpDims,
     layout: KktLayout,
     pattern: KktPattern,
-    factor: FaerLdlt,
+    factor: KktBackend,
     ipm: Ipm,
     ineq: Inequalities,
     /// Flat bounds on `w = (x_0..x_N, u_0..u_{N-1}, p)`.
@@ -81,15 +81,25 @@ impl<F: OcpFunctions> Solver<F> {
         let hc: Vec<Vec<f64>> = evals.iter().map(|e| e.hess.clone()).collect();
         let diag = vec![0.0; layout.n];
         let pattern = KktPattern::new(&layout, &hc, &evals, &diag);
-        let factor = FaerLdlt::new(
-            &pattern,
-            &layout.signs,
-            settings.supernodal,
-            settings.dynamic_reg_delta,
-            settings.dynamic_reg_eps,
-        )
-        .map_err(|e| SolveError::Symbolic(e.to_string()))?;
-
+        let factor = match settings.linear_solver {
+            LinearSolver::Banded => KktBackend::Banded(BandedLdlt::new(
+                &pattern,
+                &layout.signs,
+                dims.np,
+                settings.dynamic_reg_delta,
+                settings.dynamic_reg_eps,
+            )),
+            LinearSolver::FaerSupernodal | LinearSolver::FaerSimplicial => KktBackend::Faer(
+                FaerLdlt::new(
+                    &pattern,
+                    &layout.signs,
+                    settings.linear_solver == LinearSolver::FaerSupernodal,
+                    settings.dynamic_reg_delta,
+                    settings.dynamic_reg_eps,
+                )
+                .map_err(|e| SolveError::Symbolic(e.to_string()))?,
+            ),
+        };
         // One numeric factorisation of a benign matrix (±I on the pattern) at set-up: faer's
         // dense kernels allocate a thread-local packing buffer on first use, which must
         // not happen inside the first solve.
@@ -178,11 +188,11 @@ impl<F: OcpFunctions> Solver<F> {
     /// Replaces settings that do not change the problem structure.
     ///
     /// # Errors
-    /// [`crate::SettingsError::Immutable`] if `supernodal` changes, or a range error.
+    /// [`crate::SettingsError::Immutable`] if `linear_solver` changes, or a range error.
     pub fn set_settings(&mut self, settings: Settings) -> Result<(), SolveError> {
         settings.validate()?;
-        if settings.supernodal != self.settings.supernodal {
-            return Err(crate::SettingsError::Immutable("supernodal").into());
+        if settings.linear_solver != self.settings.linear_solver {
+            return Err(crate::SettingsError::Immutable("linear_solver").into());
         }
         if settings.dynamic_reg_delta != self.settings.dynamic_reg_delta
             || settings.dynamic_reg_eps != self.settings.dynamic_reg_eps
@@ -360,6 +370,58 @@ impl<F: OcpFunctions> Solver<F> {
         observer: &mut impl Observer,
     ) -> Result<&Solution, SolveError> {
         self.run(x0, param, true, observer)
+    }
+
+    /// Profiling hook: fixes `x0`, linearises at the current iterate and forms the QP,
+    /// without solving it.
+    ///
+    /// Returns `false` if a model evaluation failed.
+    ///
+    /// # Errors
+    /// As [`Self::solve`].
+    pub fn prepare_qp(&mut self, x0: &[f64], param: &[f64]) -> Result<bool, SolveError> {
+        self.check_inputs(x0, param)?;
+        if !self.initialized {
+            self.cold_start(x0);
+            self.initialized = true;
+        }
+        let nx = self.dims.nx;
+        self.w[..nx].copy_from_slice(x0);
+        Ok(self.linearize(param).is_ok())
+    }
+
+    /// Profiling hook: solves the QP formed by [`Self::prepare_qp`] (no step is taken).
+    pub fn solve_prepared_qp(&mut self) -> QpInfo {
+        let qp = QpData {
+            layout: &self.layout,
+            pattern: &self.pattern,
+            evals: &self.evals,
+            ineq: &self.ineq,
+            r0: &self.r0,
+            b: &self.b,
+            deadline: None,
+        };
+        let check_inertia = self.settings.hessian == HessianMode::Exact;
+        self.ipm
+            .solve(&qp, &mut self.factor, &self.settings, check_inertia)
+    }
+
+    /// Profiling hook: assembles and factorises one KKT matrix of the prepared QP with the
+    /// interior-point scaling of the last QP solve.
+    ///
+    /// # Errors
+    /// The backend's factorisation error.
+    pub fn factorize_kkt(&mut self) -> Result<crate::kkt::FactorInfo, crate::kkt::FactorError> {
+        let qp = QpData {
+            layout: &self.layout,
+            pattern: &self.pattern,
+            evals: &self.evals,
+            ineq: &self.ineq,
+            r0: &self.r0,
+            b: &self.b,
+            deadline: None,
+        };
+        self.ipm.refactor(&qp, &mut self.factor, &self.settings)
     }
 
     fn check_inputs(&self, x0: &[f64], param: &[f64]) -> Result<(), SolveError> {
@@ -679,8 +741,9 @@ impl<F: OcpFunctions> Solver<F> {
         self.dw[poff..poff + d.np].copy_from_slice(&v[pos..pos + d.np]);
     }
 
-    /// ℓ1 merit `φ = J + ν (‖c‖₁ + ‖max(g, 0)‖₁)` at `w_trial` (values only).
-    fn merit_at_trial(&mut self, param: &[f64]) -> Option<f64> {
+    /// Objective `J` and ℓ1 infeasibility `θ = ‖c‖₁ + ‖max(g, 0)‖₁` at `w_trial`
+    /// (values only); the merit is `φ = J + ν θ`.
+    fn merit_at_trial(&mut self, param: &[f64]) -> Option<(f64, f64)> {
         let d = self.dims;
         let n = d.horizon;
         let mut cost = 0.0;
@@ -699,12 +762,11 @@ impl<F: OcpFunctions> Solver<F> {
                 }
             }
         }
-        Some(cost + self.merit_penalty * infeas)
+        Some((cost, infeas))
     }
 
     /// Backtracking Armijo line search on the ℓ1 merit. `None` if no step is acceptable.
     fn line_search(&mut self, param: &[f64]) -> Option<f64> {
-        let d = self.dims;
         let layout = &self.layout;
         let nb = self.ineq.n_box();
         // Penalty larger than the QP multipliers of the constraints in the merit.
@@ -732,15 +794,20 @@ impl<F: OcpFunctions> Solver<F> {
         let dphi = q_dot_d - self.merit_penalty * infeas;
         let step_small = norm_inf(&self.dw) <= 1e-12 * (1.0 + norm_inf(&self.w));
         let mut alpha = 1.0;
-        let _ = d;
         loop {
             for i in 0..self.w.len() {
                 self.w_trial[i] = (self.w[i] + alpha * self.dw[i]).clamp(self.lb[i], self.ub[i]);
             }
-            if let Some(phi) = self.merit_at_trial(param) {
+            if let Some((cost_t, infeas_t)) = self.merit_at_trial(param) {
+                let phi = cost_t + self.merit_penalty * infeas_t;
                 let slack = 10.0 * f64::EPSILON * phi0.abs().max(1.0);
-                if phi <= phi0 + self.settings.armijo * alpha * dphi.min(0.0) + slack || step_small
-                {
+                let armijo = phi <= phi0 + self.settings.armijo * alpha * dphi.min(0.0) + slack;
+                // Near a feasible solution the merit's penalty term only sees the step's
+                // second-order defects (Maratos): accept a step that keeps the
+                // infeasibility below the tolerance and decreases the objective.
+                let feasible_descent = infeas_t <= infeas.max(self.settings.tol)
+                    && cost_t <= cost + self.settings.armijo * alpha * q_dot_d.min(0.0) + slack;
+                if armijo || feasible_descent || step_small {
                     return Some(alpha);
                 }
             }

@@ -1,0 +1,219 @@
+//! A structure-exploiting LDLᵀ for the stage-interleaved KKT matrix: a dense band of
+//! half-width `b` (the stage coupling, `b = 2 nx + nu − 1` in the interleaved order)
+//! bordered by `np` dense trailing rows (the global variables, an "arrow").
+//!
+//! Right-looking elimination of column `j` with pivot `d_j` and multipliers
+//! `l_i = a_ij / d_j` updates `a_ik ← a_ik − l_i d_j l_k` only inside the band and the
+//! border, so the cost is `O(n b² + n b np)` with contiguous, vectorisable inner loops,
+//! against a general sparse factorisation's symbolic indirection. Pivots are regularised
+//! exactly like faer's (`±δ` for wrong-sign or tiny pivots with sign hints, only exact zeros
+//! without), and `D` is at hand for the inertia.
+
+use super::assembly::KktPattern;
+use super::factor::{FactorError, FactorInfo, KktFactor};
+
+/// Banded-plus-border LDLᵀ.
+#[derive(Debug, Clone)]
+pub struct BandedLdlt {
+    n: usize,
+    n_band: usize,
+    bw: usize,
+    /// Column-major band: column `j` holds rows `j..=j+bw` at `band[j*(bw+1) + (i-j)]`.
+    band: Vec<f64>,
+    /// Border rows `n_band..n`, dense over all columns: `border[r*n + j]`.
+    border: Vec<f64>,
+    d: Vec<f64>,
+    l_col: Vec<f64>,
+    l_border: Vec<f64>,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    signs: Vec<i8>,
+    delta: f64,
+    eps: f64,
+}
+
+impl BandedLdlt {
+    /// Lays out the band for `pattern`, whose last `n_border` rows may be dense.
+    #[must_use]
+    pub fn new(pattern: &KktPattern, signs: &[i8], n_border: usize, delta: f64, eps: f64) -> Self {
+        let n = pattern.n;
+        let n_band = n - n_border.min(n);
+        let mut bw = 0;
+        for c in 0..n {
+            for &r in &pattern.row_idx[pattern.col_ptr[c]..pattern.col_ptr[c + 1]] {
+                if r < n_band {
+                    bw = bw.max(r - c);
+                }
+            }
+        }
+        Self {
+            n,
+            n_band,
+            bw,
+            band: vec![0.0; n_band * (bw + 1)],
+            border: vec![0.0; (n - n_band) * n],
+            d: vec![0.0; n],
+            l_col: vec![0.0; bw + 1],
+            l_border: vec![0.0; n - n_band],
+            col_ptr: pattern.col_ptr.clone(),
+            row_idx: pattern.row_idx.clone(),
+            signs: signs.to_vec(),
+            delta,
+            eps,
+        }
+    }
+
+    /// Half-bandwidth of the band part.
+    #[must_use]
+    pub fn bandwidth(&self) -> usize {
+        self.bw
+    }
+
+    fn regularise(&self, d: f64, sign: i8, hints: bool, info: &mut FactorInfo) -> f64 {
+        if hints {
+            if sign > 0 && d <= self.eps {
+                info.dynamic_reg_count += 1;
+                return self.delta;
+            }
+            if sign < 0 && d >= -self.eps {
+                return -self.delta;
+            }
+        } else if d == 0.0 {
+            return if sign < 0 { -self.delta } else { self.delta };
+        }
+        d
+    }
+}
+
+impl KktFactor for BandedLdlt {
+    fn factor(&mut self, values: &[f64], sign_hints: bool) -> Result<FactorInfo, FactorError> {
+        let (n, nb, w) = (self.n, self.n_band, self.bw + 1);
+        let nr = n - nb;
+        self.band.fill(0.0);
+        self.border.fill(0.0);
+        for c in 0..n {
+            for idx in self.col_ptr[c]..self.col_ptr[c + 1] {
+                let r = self.row_idx[idx];
+                if r < nb {
+                    self.band[c * w + (r - c)] = values[idx];
+                } else {
+                    self.border[(r - nb) * n + c] = values[idx];
+                }
+            }
+        }
+        let mut info = FactorInfo::default();
+        for j in 0..nb {
+            let d = self.regularise(self.band[j * w], self.signs[j], sign_hints, &mut info);
+            if !d.is_finite() {
+                return Err(FactorError::ZeroPivot { index: j });
+            }
+            self.d[j] = d;
+            self.band[j * w] = 1.0;
+            let m = self.bw.min(nb - 1 - j);
+            for t in 1..=m {
+                self.l_col[t] = self.band[j * w + t] / d;
+            }
+            for r in 0..nr {
+                self.l_border[r] = self.border[r * n + j] / d;
+            }
+            // Band update: column k = j + t loses l_s d l_t for rows j + s, s ≥ t.
+            for t in 1..=m {
+                let f = d * self.l_col[t];
+                if f == 0.0 {
+                    continue;
+                }
+                let col = &mut self.band[(j + t) * w..(j + t) * w + (m - t + 1)];
+                for (a, l) in col.iter_mut().zip(&self.l_col[t..=m]) {
+                    *a -= f * l;
+                }
+            }
+            // Border update: rows of p lose l_r d l_t in band columns and in the tail block.
+            for r in 0..nr {
+                let f = d * self.l_border[r];
+                if f == 0.0 {
+                    continue;
+                }
+                let row = &mut self.border[r * n..(r + 1) * n];
+                for t in 1..=m {
+                    row[j + t] -= f * self.l_col[t];
+                }
+                for r2 in 0..=r {
+                    row[nb + r2] -= f * self.l_border[r2];
+                }
+            }
+            for t in 1..=m {
+                self.band[j * w + t] = self.l_col[t];
+            }
+            for r in 0..nr {
+                self.border[r * n + j] = self.l_border[r];
+            }
+        }
+        // Dense LDLᵀ of the tail block (lower triangle in border[r][nb + c], c ≤ r).
+        for jj in 0..nr {
+            let j = nb + jj;
+            let d = self.regularise(
+                self.border[jj * n + j],
+                self.signs[j],
+                sign_hints,
+                &mut info,
+            );
+            if !d.is_finite() {
+                return Err(FactorError::ZeroPivot { index: j });
+            }
+            self.d[j] = d;
+            for r in jj + 1..nr {
+                let l = self.border[r * n + j] / d;
+                for c in jj + 1..=r {
+                    let lc = self.border[c * n + j] / d;
+                    self.border[r * n + nb + c] -= l * d * lc;
+                }
+                self.l_border[r] = l;
+            }
+            for r in jj + 1..nr {
+                self.border[r * n + j] = self.l_border[r];
+            }
+        }
+        info.negative_pivots = Some(self.d.iter().filter(|&&v| v < 0.0).count());
+        Ok(info)
+    }
+
+    fn solve(&mut self, rhs: &mut [f64]) {
+        let (n, nb, w) = (self.n, self.n_band, self.bw + 1);
+        let nr = n - nb;
+        // Forward: L y = b.
+        for j in 0..nb {
+            let v = rhs[j];
+            if v != 0.0 {
+                let m = self.bw.min(nb - 1 - j);
+                for t in 1..=m {
+                    rhs[j + t] -= self.band[j * w + t] * v;
+                }
+            }
+        }
+        for r in 0..nr {
+            let row = &self.border[r * n..r * n + nb + r];
+            let acc: f64 = row.iter().zip(&rhs[..nb + r]).map(|(l, y)| l * y).sum();
+            rhs[nb + r] -= acc;
+        }
+        // Diagonal.
+        for (x, d) in rhs.iter_mut().zip(&self.d) {
+            *x /= d;
+        }
+        // Backward: Lᵀ x = y.
+        for r in (0..nr).rev() {
+            let v = rhs[nb + r];
+            let row = &self.border[r * n..r * n + nb + r];
+            for (x, l) in rhs[..nb + r].iter_mut().zip(row) {
+                *x -= l * v;
+            }
+        }
+        for j in (0..nb).rev() {
+            let m = self.bw.min(nb - 1 - j);
+            let mut acc = 0.0;
+            for t in 1..=m {
+                acc += self.band[j * w + t] * rhs[j + t];
+            }
+            rhs[j] -= acc;
+        }
+    }
+}
