@@ -369,20 +369,75 @@ impl GaussianProcess {
         let mut mu = self.mean_value;
         mean_gradient.fill(0.0);
         mean_hessian.fill(0.0);
-        for (i, &al) in self.alpha.iter().enumerate() {
-            let ki = &mut kd[i * s..(i + 1) * s];
-            self.fast
-                .input_derivatives(query, self.x(i), dims, ki, scratch);
-            mu += al * ki[0];
-            for (g, &k) in mean_gradient.iter_mut().zip(&ki[1..1 + m]) {
-                *g += al * k;
+        let (scale, inner) = self.fast.split_scale();
+        let radial = match inner {
+            Node::Radial {
+                kind,
+                inv_ls2,
+                active,
+            } if m > 0 => Some((*kind, inv_ls2.as_slice(), active.as_slice())),
+            _ => None,
+        };
+        // Radial fast path: per point store [cφ, cψ, u] (stride 2 + m ≤ s) so that
+        // ∂²k* = cψ u uᵀ − cφ diag(1/ℓ²) need not be formed point by point.
+        let st = 2 + m;
+        if let Some((kind, inv_ls2, active)) = radial {
+            let mut sum_phi = 0.0;
+            for (i, (x, &al)) in self
+                .inputs
+                .chunks_exact(self.input_dim)
+                .zip(&self.alpha)
+                .enumerate()
+            {
+                let mut r2 = 0.0;
+                for &j in active {
+                    let d = query[j] - x[j];
+                    r2 += d * d * inv_ls2[j];
+                }
+                let (k, phi, psi) = radial_coefficients(kind, r2);
+                let (k, phi, psi) = (scale * k, scale * phi, scale * psi);
+                let rec = &mut kd[i * st..(i + 1) * st];
+                rec[0] = phi;
+                rec[1] = psi;
+                mu += al * k;
+                sum_phi += al * phi;
+                w[i] = k;
+                for (p, &j) in dims.iter().enumerate() {
+                    let u = (query[j] - x[j]) * inv_ls2[j];
+                    rec[2 + p] = u;
+                    w[(p + 1) * n + i] = -phi * u;
+                    mean_gradient[p] -= al * phi * u;
+                }
+                let u = &rec[2..];
+                for p in 0..m {
+                    let c = al * psi * u[p];
+                    for q in p..m {
+                        mean_hessian[p * m + q] += c * u[q];
+                    }
+                }
             }
-            for (h, &k) in mean_hessian.iter_mut().zip(&ki[1 + m..]) {
-                *h += al * k;
+            for (p, &jp) in dims.iter().enumerate() {
+                mean_hessian[p * m + p] -= sum_phi * inv_ls2[jp];
+                for q in 0..p {
+                    mean_hessian[p * m + q] = mean_hessian[q * m + p];
+                }
             }
-            // right-hand sides: k* and ∂_p k*
-            for r in 0..=m {
-                w[r * n + i] = ki[r];
+        } else {
+            for (i, &al) in self.alpha.iter().enumerate() {
+                let ki = &mut kd[i * s..(i + 1) * s];
+                self.fast
+                    .input_derivatives(query, self.x(i), dims, ki, scratch);
+                mu += al * ki[0];
+                for (g, &k) in mean_gradient.iter_mut().zip(&ki[1..1 + m]) {
+                    *g += al * k;
+                }
+                for (h, &k) in mean_hessian.iter_mut().zip(&ki[1 + m..]) {
+                    *h += al * k;
+                }
+                // right-hand sides: k* and ∂_p k*
+                for r in 0..=m {
+                    w[r * n + i] = ki[r];
+                }
             }
         }
         self.chol.solve_lower_multi(w, 1 + m);
@@ -404,10 +459,31 @@ impl GaussianProcess {
         }
         // v = K⁻¹ k* = L⁻ᵀ w, then add vᵀ ∂²k*.
         self.chol.solve_upper(w0);
-        for (i, &vi) in w0.iter().enumerate() {
-            let hi = &kd[i * s + 1 + m..(i + 1) * s];
-            for (h, &k) in variance_hessian.iter_mut().zip(hi) {
-                *h += vi * k;
+        if let Some((_, inv_ls2, _)) = radial {
+            let mut sum_vphi = 0.0;
+            for (i, &vi) in w0.iter().enumerate() {
+                let rec = &kd[i * st..(i + 1) * st];
+                sum_vphi += vi * rec[0];
+                let u = &rec[2..];
+                for p in 0..m {
+                    let c = vi * rec[1] * u[p];
+                    for q in p..m {
+                        variance_hessian[p * m + q] += c * u[q];
+                    }
+                }
+            }
+            for (p, &jp) in dims.iter().enumerate() {
+                variance_hessian[p * m + p] -= sum_vphi * inv_ls2[jp];
+                for q in 0..p {
+                    variance_hessian[p * m + q] = variance_hessian[q * m + p];
+                }
+            }
+        } else {
+            for (i, &vi) in w0.iter().enumerate() {
+                let hi = &kd[i * s + 1 + m..(i + 1) * s];
+                for (h, &k) in variance_hessian.iter_mut().zip(hi) {
+                    *h += vi * k;
+                }
             }
         }
         for h in variance_hessian.iter_mut() {
