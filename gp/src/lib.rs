@@ -37,17 +37,14 @@ mod optim;
 mod predict;
 
 pub use error::{GpError, Result};
-
 pub use fit::{FitOutcome, FitSettings, HyperBound, RestartReport, fit};
 pub use gp::{
     Dataset, GaussianProcess, GpBuilder, InputPeriod, PriorMean, log_marginal_likelihood_at,
 };
 pub use kernel::Kernel;
 pub use lhs::latin_hypercube;
+pub use linalg::JitterSettings;
 pub use model::{MODEL_FILE_VERSION, ModelFile};
 pub use online::OnlineGp;
 pub use optim::{BoundedLbfgs, OptimReport, OptimStatus};
-
-pub use linalg::JitterSettings;
-
 pub use predict::{BatchDerivatives, Derivatives, PosteriorDerivatives, Workspace};
