@@ -25,6 +25,14 @@ pub enum HyperBound {
 }
 
 /// Settings of [`fit`].
+///
+/// ```
+/// use dmpc_gp::{FitSettings, HyperBound};
+/// // Keep the third hyperparameter (e.g. a known period) fixed, bound the others.
+/// let r = HyperBound::Range { lower: 1e-4, upper: 1e3 };
+/// let s = FitSettings { restarts: 8, seed: 42, bounds: Some(vec![r, r, HyperBound::Fixed, r]), ..FitSettings::default() };
+/// assert_eq!(s.restarts, 8);
+/// ```
 #[derive(Clone, Debug, PartialEq)]
 pub struct FitSettings {
     /// Starts in addition to the initial hyperparameters.

@@ -48,6 +48,15 @@ pub struct ModelFile {
 
 impl ModelFile {
     /// The model file of a GP.
+    ///
+    /// ```
+    /// # use dmpc_gp::{Dataset, GaussianProcess, Kernel, ModelFile};
+    /// let data = Dataset::new(&[vec![0.0, 0.0], vec![1.0, 0.5]], &[0.3, 0.1]).unwrap();
+    /// let gp = GaussianProcess::builder(Kernel::se_ard(1.0, &[1.0, 1.0]), data).build().unwrap();
+    /// let text = ModelFile::from_gp(&gp).to_json().unwrap();
+    /// let back = ModelFile::from_json(&text).unwrap().into_gp().unwrap();
+    /// assert!((back.log_marginal_likelihood() - gp.log_marginal_likelihood()).abs() < 1e-12);
+    /// ```
     #[must_use]
     pub fn from_gp(gp: &GaussianProcess) -> Self {
         Self {
