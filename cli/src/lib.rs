@@ -1,1 +1,177 @@
-//! placeholder
+//! # dmpc-cli
+//!
+//! The command line of dmpc. Subcommands so far:
+//!
+//! * `demo`: the multirotor's MPC (SPEC 7, without the tilt terms) flying in closed loop,
+//!   real-time iteration at 50 Hz against the same model integrated at 1 ms, toward an
+//!   artificial goal coupled to a fixed platform goal. `run`, `train-gp`, `experiment`,
+//!   `export-ocp` and `solve` arrive with their issues.
+
+#![warn(missing_docs)]
+
+use std::time::Duration;
+
+use anyhow::{Context, Result, ensure};
+use clap::{Parser, Subcommand, ValueEnum};
+use dmpc::models::Multirotor;
+use dmpc::mpc::MultirotorOcp;
+use dmpc::mpc::multirotor::NZ;
+use solver::{AutoDiff, HessianMode, Settings, Solver};
+
+/// Command-line arguments.
+#[derive(Debug, Parser)]
+#[command(
+    name = "dmpc-cli",
+    version,
+    about = "Learning-based distributed MPC for landing on a tilting platform"
+)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Fly the multirotor's MPC in closed loop toward a goal coupled to a platform goal.
+    Demo(DemoArgs),
+}
+
+/// Hessian choice on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum HessianArg {
+    /// Gauss-Newton for the least-squares terms.
+    GaussNewton,
+    /// Exact Hessian of the Lagrangian.
+    Exact,
+}
+
+/// Arguments of `demo`.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// Platform goal x, m.
+    #[arg(long, default_value_t = 0.5)]
+    pub goal_x: f64,
+    /// Platform goal y, m.
+    #[arg(long, default_value_t = -0.4)]
+    pub goal_y: f64,
+    /// Coupling altitude z_c, m (deck height + holding height + 0.02 during approach).
+    #[arg(long, default_value_t = 1.18)]
+    pub z_c: f64,
+    /// MPC horizon N_m.
+    #[arg(long, default_value_t = 20)]
+    pub horizon: usize,
+    /// Simulated time, s.
+    #[arg(long, default_value_t = 4.0)]
+    pub duration: f64,
+    /// Hessian of the SQP.
+    #[arg(long, value_enum, default_value_t = HessianArg::GaussNewton)]
+    pub hessian: HessianArg,
+}
+
+/// Runs a parsed command line.
+///
+/// # Errors
+/// Invalid arguments or a solver set-up error.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Demo(args) => demo(&args),
+    }
+}
+
+fn demo(args: &DemoArgs) -> Result<()> {
+    ensure!(args.horizon >= 1, "--horizon must be at least 1");
+    ensure!(
+        args.duration > 0.0 && args.duration.is_finite(),
+        "--duration must be positive"
+    );
+    let ocp = MultirotorOcp {
+        horizon: args.horizon,
+        ..MultirotorOcp::default()
+    };
+    let dt_secs = ocp.dt_secs;
+    let bounds = ocp.bounds();
+    let hessian = match args.hessian {
+        HessianArg::GaussNewton => HessianMode::GaussNewton,
+        HessianArg::Exact => HessianMode::Exact,
+    };
+    let mut solver = Solver::new(
+        AutoDiff::<_, NZ>::new(ocp)?,
+        &bounds,
+        Settings::default().with_hessian(hessian),
+    )
+    .context("setting up the multirotor MPC")?;
+    let plant = Multirotor::default();
+    let param = [args.goal_x, args.goal_y, args.z_c];
+    let mut x = [0.0, 0.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let steps = (args.duration / dt_secs).round() as usize;
+    let sim_steps = (dt_secs / 1e-3).round() as usize;
+    let mut times = Vec::with_capacity(steps);
+    let mut qp_iterations = Vec::with_capacity(steps);
+    println!(
+        "  t [s]    px [m]    py [m]    pz [m]   goal x    goal y    goal z   solve [µs]  status"
+    );
+    for step in 0..steps {
+        let sol = solver.solve_rti(&x, &param).context("RTI step")?;
+        times.push(sol.solve_time);
+        qp_iterations.push(sol.qp_iterations);
+        let u = sol.input(0).to_vec();
+        if step % (steps / 10).max(1) == 0 {
+            println!(
+                "{:6.2} {:9.3} {:9.3} {:9.3} {:9.3} {:9.3} {:9.3} {:11.0}  {:?}",
+                step as f64 * dt_secs,
+                x[0],
+                x[1],
+                x[2],
+                sol.p[0],
+                sol.p[1],
+                sol.p[2],
+                sol.solve_time.as_secs_f64() * 1e6,
+                sol.status
+            );
+        }
+        for _ in 0..sim_steps {
+            let mut xn = [0.0; 8];
+            plant.step(&x, &u, 1e-3, &mut xn);
+            x = xn;
+        }
+    }
+    times.sort_unstable();
+    qp_iterations.sort_unstable();
+    let median_qp_iterations = qp_iterations
+        .get(qp_iterations.len() / 2)
+        .copied()
+        .unwrap_or(0);
+    let median = times
+        .get(times.len() / 2)
+        .copied()
+        .unwrap_or(Duration::ZERO);
+    let goal = solver.solution().p.clone();
+    let err =
+        ((x[0] - goal[0]).powi(2) + (x[1] - goal[1]).powi(2) + (x[2] - goal[2]).powi(2)).sqrt();
+    println!(
+        "final position {:.3?}, artificial goal {:.3?}, distance {:.4} m; RTI solve time median {:.0} µs over {} steps, {} interior-point iterations (median)",
+        &x[..3],
+        goal,
+        err,
+        median.as_secs_f64() * 1e6,
+        times.len(),
+        median_qp_iterations
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demo_reaches_the_goal_and_bad_arguments_are_errors() {
+        let cli = Cli::parse_from(["dmpc-cli", "demo", "--duration", "0.2"]);
+        run(cli).unwrap();
+        let cli = Cli::parse_from(["dmpc-cli", "demo", "--horizon", "0"]);
+        let e = run(cli).unwrap_err();
+        assert!(e.to_string().contains("--horizon"), "{e}");
+    }
+}

@@ -166,3 +166,35 @@ proptest! {
         prop_assert!(max_abs_diff(&sol.p, &ps) < 1e-7, "p {}", max_abs_diff(&sol.p, &ps));
     }
 }
+
+/// The KKT backends are interchangeable: each reaches the same solution.
+#[test]
+fn kkt_backends_agree() {
+    use dmpc_solver::LinearSolver;
+    let mut rng = Rng(31);
+    let lq = Lq::random(&mut rng, 12, 3, 2, 2);
+    let x0 = [0.8, -0.4, 0.2];
+    let bounds = tight_bounds(&lq, 0.3, 4.0, 0.2);
+    let mut solutions = Vec::new();
+    for ls in [
+        LinearSolver::Banded,
+        LinearSolver::FaerSupernodal,
+        LinearSolver::FaerSimplicial,
+    ] {
+        let ad = AutoDiff::<_, 7>::new(lq.clone()).unwrap();
+        let settings = Settings {
+            linear_solver: ls,
+            qp_tol: 1e-13,
+            ..Settings::default()
+        };
+        let mut solver = Solver::new(ad, &bounds, settings).unwrap();
+        let sol = solver.solve(&x0, &[]).unwrap().clone();
+        assert_eq!(sol.status, Status::Converged, "{ls:?}");
+        solutions.push(sol);
+    }
+    for s in &solutions[1..] {
+        assert!(max_abs_diff(&s.x, &solutions[0].x) < 1e-9);
+        assert!(max_abs_diff(&s.u, &solutions[0].u) < 1e-9);
+        assert!(max_abs_diff(&s.p, &solutions[0].p) < 1e-9);
+    }
+}

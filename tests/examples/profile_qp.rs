@@ -22,15 +22,15 @@ fn main() {
     let p = [0.4, -0.3, 1.18];
     s.prepare_qp(&x0, &p).unwrap();
     let t = Instant::now();
-    for _ in 0..5 {
+    for _ in 0..200 {
         s.prepare_qp(&x0, &p).unwrap();
     }
-    println!("linearize {:?}", t.elapsed() / 5);
+    println!("linearize {:?}", t.elapsed() / 200);
     let mut tf = std::time::Duration::ZERO;
     let mut ts = tf;
     let mut it = 0;
     let t = Instant::now();
-    for _ in 0..5 {
+    for _ in 0..200 {
         let i = s.solve_prepared_qp();
         tf += i.time_factor;
         ts += i.time_solve;
@@ -38,16 +38,16 @@ fn main() {
     }
     println!(
         "qp {:?} factor {:?} solve {:?} iters {}",
-        t.elapsed() / 5,
-        tf / 5,
-        ts / 5,
+        t.elapsed() / 200,
+        tf / 200,
+        ts / 200,
         it / 5
     );
     let t = Instant::now();
-    for _ in 0..5 {
+    for _ in 0..200 {
         s.factorize_kkt().unwrap();
     }
-    println!("factor {:?}", t.elapsed() / 5);
+    println!("factor {:?}", t.elapsed() / 200);
     let layout = solver::kkt::KktLayout::new(solver::OcpModel::dims(&MultirotorOcp::default()));
     let evals: Vec<_> = (0..22)
         .map(|s| {

@@ -105,6 +105,10 @@ pub struct QpData<'a> {
     pub b: &'a [f64],
     /// Deadline of the whole solve.
     pub deadline: Option<Instant>,
+    /// Absolute caps on the QP's dual residual, primal residual and complementarity (the
+    /// SQP sets them from its own tolerance, so that the QP is solved at least as
+    /// accurately as the NLP needs; `∞` leaves only the relative `qp_tol`).
+    pub abs_tol: [f64; 3],
 }
 
 /// Workspace and result of the interior-point method; allocated once.
@@ -258,7 +262,18 @@ impl Ipm {
             let res_d = norm_inf_masked(&self.r, &qp.layout.signs, 1);
             let res_p = norm_inf_masked(&self.r, &qp.layout.signs, -1).max(norm_inf(&self.r_i));
             last_res_p = res_p;
-            if res_d <= tol * (1.0 + q_norm) && res_p <= tol * (1.0 + c_norm) && mu <= tol {
+            let [tol_d, tol_p, tol_mu] = qp.abs_tol;
+            if res_d
+                <= (tol * (1.0 + q_norm))
+                    .min(tol_d)
+                    .max(1e-14 * (1.0 + q_norm))
+                && res_p
+                    <= (tol * (1.0 + c_norm))
+                        .min(tol_p)
+                        .max(1e-14 * (1.0 + c_norm))
+                && mu <= tol
+                && self.s.iter().zip(&self.z).all(|(s, z)| s * z <= tol_mu)
+            {
                 info.status = QpStatus::Solved;
                 return info;
             }

@@ -102,50 +102,53 @@ impl KktFactor for BandedLdlt {
             }
         }
         let mut info = FactorInfo::default();
+        let bw = self.bw;
         for j in 0..nb {
             let d = self.regularise(self.band[j * w], self.signs[j], sign_hints, &mut info);
             if !d.is_finite() {
                 return Err(FactorError::ZeroPivot { index: j });
             }
             self.d[j] = d;
-            self.band[j * w] = 1.0;
-            let m = self.bw.min(nb - 1 - j);
-            for t in 1..=m {
-                self.l_col[t] = self.band[j * w + t] / d;
+            let m = bw.min(nb - 1 - j);
+            let (head, tail) = self.band.split_at_mut((j + 1) * w);
+            let col_j = &mut head[j * w..];
+            let l_col = &mut self.l_col[..=m];
+            col_j[0] = 1.0;
+            for (l, a) in l_col[1..].iter_mut().zip(&col_j[1..=m]) {
+                *l = a / d;
             }
-            for r in 0..nr {
-                self.l_border[r] = self.border[r * n + j] / d;
+            let l_border = &mut self.l_border[..nr];
+            for (r, l) in l_border.iter_mut().enumerate() {
+                *l = self.border[r * n + j] / d;
             }
             // Band update: column k = j + t loses l_s d l_t for rows j + s, s ≥ t.
             for t in 1..=m {
-                let f = d * self.l_col[t];
+                let f = d * l_col[t];
                 if f == 0.0 {
                     continue;
                 }
-                let col = &mut self.band[(j + t) * w..(j + t) * w + (m - t + 1)];
-                for (a, l) in col.iter_mut().zip(&self.l_col[t..=m]) {
+                let col = &mut tail[(t - 1) * w..(t - 1) * w + (m - t + 1)];
+                for (a, l) in col.iter_mut().zip(&l_col[t..]) {
                     *a -= f * l;
                 }
             }
             // Border update: rows of p lose l_r d l_t in band columns and in the tail block.
             for r in 0..nr {
-                let f = d * self.l_border[r];
+                let f = d * l_border[r];
                 if f == 0.0 {
                     continue;
                 }
                 let row = &mut self.border[r * n..(r + 1) * n];
-                for t in 1..=m {
-                    row[j + t] -= f * self.l_col[t];
+                for (a, l) in row[j + 1..=j + m].iter_mut().zip(&l_col[1..]) {
+                    *a -= f * l;
                 }
-                for r2 in 0..=r {
-                    row[nb + r2] -= f * self.l_border[r2];
+                for (a, l) in row[nb..=nb + r].iter_mut().zip(&l_border[..=r]) {
+                    *a -= f * l;
                 }
             }
-            for t in 1..=m {
-                self.band[j * w + t] = self.l_col[t];
-            }
-            for r in 0..nr {
-                self.border[r * n + j] = self.l_border[r];
+            col_j[1..=m].copy_from_slice(&l_col[1..]);
+            for (r, l) in l_border.iter().enumerate() {
+                self.border[r * n + j] = *l;
             }
         }
         // Dense LDLᵀ of the tail block (lower triangle in border[r][nb + c], c ≤ r).
@@ -185,8 +188,9 @@ impl KktFactor for BandedLdlt {
             let v = rhs[j];
             if v != 0.0 {
                 let m = self.bw.min(nb - 1 - j);
-                for t in 1..=m {
-                    rhs[j + t] -= self.band[j * w + t] * v;
+                let col = &self.band[j * w + 1..j * w + 1 + m];
+                for (x, l) in rhs[j + 1..=j + m].iter_mut().zip(col) {
+                    *x -= l * v;
                 }
             }
         }
@@ -209,10 +213,12 @@ impl KktFactor for BandedLdlt {
         }
         for j in (0..nb).rev() {
             let m = self.bw.min(nb - 1 - j);
-            let mut acc = 0.0;
-            for t in 1..=m {
-                acc += self.band[j * w + t] * rhs[j + t];
-            }
+            let col = &self.band[j * w + 1..j * w + 1 + m];
+            let acc: f64 = col
+                .iter()
+                .zip(&rhs[j + 1..=j + m])
+                .map(|(l, x)| l * x)
+                .sum();
             rhs[j] -= acc;
         }
     }

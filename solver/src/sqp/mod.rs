@@ -50,6 +50,8 @@ pub struct Solver<F> {
 /// The NLP's KKT residuals at one point.
 #[derive(Debug, Clone, Copy, Default)]
 struct Residuals {
+    /// Divisor of the stationarity in the scaled residual.
+    stationarity_scale: f64,
     stationarity: f64,
     primal: f64,
     complementarity: f64,
@@ -400,6 +402,7 @@ impl<F: OcpFunctions> Solver<F> {
             r0: &self.r0,
             b: &self.b,
             deadline: None,
+            abs_tol: [f64::INFINITY; 3],
         };
         let check_inertia = self.settings.hessian == HessianMode::Exact;
         self.ipm
@@ -420,6 +423,7 @@ impl<F: OcpFunctions> Solver<F> {
             r0: &self.r0,
             b: &self.b,
             deadline: None,
+            abs_tol: [f64::INFINITY; 3],
         };
         self.ipm.refactor(&qp, &mut self.factor, &self.settings)
     }
@@ -507,6 +511,11 @@ impl<F: OcpFunctions> Solver<F> {
                 r0: &self.r0,
                 b: &self.b,
                 deadline,
+                abs_tol: [
+                    0.1 * self.settings.tol * res.stationarity_scale,
+                    0.1 * self.settings.tol,
+                    0.1 * self.settings.tol,
+                ],
             };
             let check_inertia = self.settings.hessian == HessianMode::Exact;
             let info: QpInfo = self
@@ -697,6 +706,7 @@ impl<F: OcpFunctions> Solver<F> {
             r0: &self.r0,
             b: &self.b,
             deadline: None,
+            abs_tol: [f64::INFINITY; 3],
         };
         crate::ipm::mul_ct(&qp, &self.z, &mut self.grad_l);
         let stationarity = norm_inf_masked(&self.grad_l, &layout.signs, 1);
@@ -714,6 +724,7 @@ impl<F: OcpFunctions> Solver<F> {
             (self.lam.iter().map(|v| v.abs()).sum::<f64>() + self.z.iter().sum::<f64>()) / n_mult;
         let s_d = (mult_mean / 100.0).max(1.0);
         Residuals {
+            stationarity_scale: s_d,
             stationarity,
             primal,
             complementarity,
