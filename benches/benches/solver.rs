@@ -6,18 +6,26 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use dmpc::models::Multirotor;
 use dmpc::mpc::MultirotorOcp;
 use dmpc::mpc::multirotor::NZ;
-use solver::{AutoDiff, Settings, Solver};
+use solver::{AutoDiff, LinearSolver, Settings, Solver};
 
 const PARAM: [f64; 3] = [0.4, -0.3, 1.18];
 const START: [f64; 8] = [0.0, 0.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0];
 
 fn solver(horizon: usize) -> Solver<AutoDiff<MultirotorOcp, NZ>> {
+    solver_with(horizon, LinearSolver::Banded)
+}
+
+fn solver_with(horizon: usize, linear_solver: LinearSolver) -> Solver<AutoDiff<MultirotorOcp, NZ>> {
     let ocp = MultirotorOcp {
         horizon,
         ..MultirotorOcp::default()
     };
     let bounds = ocp.bounds();
-    Solver::new(AutoDiff::new(ocp).unwrap(), &bounds, Settings::default()).unwrap()
+    let settings = Settings {
+        linear_solver,
+        ..Settings::default()
+    };
+    Solver::new(AutoDiff::new(ocp).unwrap(), &bounds, settings).unwrap()
 }
 
 /// States along a closed-loop approach (RTI at 50 Hz, plant at 1 ms): the inputs of the
@@ -59,6 +67,17 @@ fn bench(c: &mut Criterion) {
             b.iter(|| s.factorize_kkt().unwrap())
         });
         group.bench_function("qp_cold", |b| b.iter(|| s.solve_prepared_qp()));
+        group.bench_function("linearisation", |b| {
+            b.iter(|| s.prepare_qp(&states[0], &PARAM).unwrap())
+        });
+        // The same with faer's supernodal sparse LDLᵀ behind the same interface.
+        let mut f = solver_with(horizon, LinearSolver::FaerSupernodal);
+        assert!(f.prepare_qp(&states[0], &PARAM).unwrap());
+        f.solve_prepared_qp();
+        group.bench_function("kkt_factorisation_faer", |b| {
+            b.iter(|| f.factorize_kkt().unwrap())
+        });
+        group.bench_function("qp_cold_faer", |b| b.iter(|| f.solve_prepared_qp()));
 
         // RTI along the approach, warm-started by shifting.
         let mut s = solver(horizon);

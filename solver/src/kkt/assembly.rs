@@ -244,14 +244,19 @@ impl KktPattern {
     pub fn sym_matvec(&self, values: &[f64], v: &[f64], out: &mut [f64]) {
         out.fill(0.0);
         for c in 0..self.n {
-            for idx in self.col_ptr[c]..self.col_ptr[c + 1] {
-                let r = self.row_idx[idx];
-                let a = values[idx];
-                out[r] += a * v[c];
-                if r != c {
-                    out[c] += a * v[r];
-                }
+            let (start, end) = (self.col_ptr[c], self.col_ptr[c + 1]);
+            let vc = v[c];
+            let mut acc = 0.0;
+            // Rows are sorted with the diagonal first.
+            for (&r, &a) in self.row_idx[start..end].iter().zip(&values[start..end]) {
+                out[r] += a * vc;
+                acc += a * v[r];
             }
+            // The diagonal entry was counted in both; remove it once.
+            if start < end && self.row_idx[start] == c {
+                acc -= values[start] * vc;
+            }
+            out[c] += acc;
         }
     }
 }

@@ -25,6 +25,7 @@ pub struct BandedLdlt {
     d: Vec<f64>,
     l_col: Vec<f64>,
     l_border: Vec<f64>,
+    nz_idx: Vec<usize>,
     col_ptr: Vec<usize>,
     row_idx: Vec<usize>,
     signs: Vec<i8>,
@@ -55,6 +56,7 @@ impl BandedLdlt {
             d: vec![0.0; n],
             l_col: vec![0.0; bw + 1],
             l_border: vec![0.0; n - n_band],
+            nz_idx: vec![0; bw + 1],
             col_ptr: pattern.col_ptr.clone(),
             row_idx: pattern.row_idx.clone(),
             signs: signs.to_vec(),
@@ -121,15 +123,22 @@ impl KktFactor for BandedLdlt {
             for (r, l) in l_border.iter_mut().enumerate() {
                 *l = self.border[r * n + j] / d;
             }
-            // Band update: column k = j + t loses l_s d l_t for rows j + s, s ≥ t.
+            // Band update: column k = j + t loses l_s d l_t for rows j + s, s ≥ t. About
+            // half of the band stays structurally zero (dynamics Jacobians, diagonal
+            // Hessians), so only the nonzero multipliers take part.
+            let mut nnz = 0;
             for t in 1..=m {
-                let f = d * l_col[t];
-                if f == 0.0 {
-                    continue;
+                if l_col[t] != 0.0 {
+                    self.nz_idx[nnz] = t;
+                    nnz += 1;
                 }
+            }
+            let nz_idx = &self.nz_idx[..nnz];
+            for (a_i, &t) in nz_idx.iter().enumerate() {
+                let f = d * l_col[t];
                 let col = &mut tail[(t - 1) * w..(t - 1) * w + (m - t + 1)];
-                for (a, l) in col.iter_mut().zip(&l_col[t..]) {
-                    *a -= f * l;
+                for &s in &nz_idx[a_i..] {
+                    col[s - t] -= f * l_col[s];
                 }
             }
             // Border update: rows of p lose l_r d l_t in band columns and in the tail block.
