@@ -2,6 +2,8 @@
 //! N = 50): one KKT factorisation, one QP, one real-time iteration and one converged solve,
 //! warm-started along a closed-loop approach; interior-point iterations per QP are printed.
 
+#![allow(clippy::unwrap_used)]
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use dmpc::models::Multirotor;
 use dmpc::mpc::MultirotorOcp;

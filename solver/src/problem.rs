@@ -252,8 +252,7 @@ pub(crate) fn check_len(
 
 fn check_pairs(kind: VarKind, stage: usize, lb: &[f64], ub: &[f64]) -> Result<(), ProblemError> {
     for (index, (&lower, &upper)) in lb.iter().zip(ub).enumerate() {
-        // NaN fails `lower <= upper`, and so does +inf as a lower or -inf as an upper bound.
-        if !(lower <= upper) || lower == f64::INFINITY || upper == f64::NEG_INFINITY {
+        if !bounds_consistent(lower, upper) {
             return Err(ProblemError::InconsistentBounds {
                 kind,
                 stage,
@@ -264,6 +263,12 @@ fn check_pairs(kind: VarKind, stage: usize, lb: &[f64], ub: &[f64]) -> Result<()
         }
     }
     Ok(())
+}
+
+/// `lower ≤ upper`, neither NaN, lower not `+∞` and upper not `−∞`.
+pub(crate) fn bounds_consistent(lower: f64, upper: f64) -> bool {
+    let ordered = matches!(lower.partial_cmp(&upper), Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal));
+    ordered && lower < f64::INFINITY && upper > f64::NEG_INFINITY
 }
 
 /// Checks that every entry is finite, naming the first that is not.

@@ -1,6 +1,8 @@
 //! Every kind of bad input gets its typed error naming the stage and the variable; a model
 //! that produces NaN and an infeasible problem end in a status, never a panic.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use common::{Lq, Rng};

@@ -1,6 +1,8 @@
 //! Linear-quadratic OCPs against independent references: the discrete Riccati recursion
 //! (unconstrained) and Clarabel (box constraints, global variable coupled to every stage).
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use common::{Lq, Rng, clarabel_reference, clarabel_reference_with_status, max_abs_diff, riccati};

@@ -1,6 +1,8 @@
 //! Derivatives of every model against central finite differences, through the one checker
 //! in `solver::fd`; and the checker itself catches a wrong hand-written derivative.
 
+#![allow(clippy::unwrap_used)]
+
 use dmpc::mpc::{MultirotorOcp, PlatformOcp};
 use dmpc_tests::{CartPole, UnicycleParking};
 use solver::fd::check_stage;

@@ -1,6 +1,8 @@
 //! No heap allocation inside a solve after set-up: a counting global allocator watches
 //! converged solves and real-time iterations of both agents' OCPs.
 
+#![allow(clippy::unwrap_used)]
+
 #![allow(unsafe_code)] // a global allocator cannot be written without it
 
 use std::alloc::{GlobalAlloc, Layout, System};

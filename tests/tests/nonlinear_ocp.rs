@@ -1,6 +1,8 @@
 //! Nonlinear OCPs: cold-start convergence to a KKT residual of 1e-8, and closed-loop
 //! tracking in real-time-iteration mode.
 
+#![allow(clippy::unwrap_used)]
+
 use dmpc::models::Multirotor;
 use dmpc::mpc::MultirotorOcp;
 use dmpc::mpc::multirotor::NZ as MR_NZ;
@@ -24,7 +26,8 @@ fn unicycle_parking_converges_from_cold_start() {
     let bounds = ocp.bounds();
     // A large-residual problem with strongly curved dynamics: Gauss-Newton converges only
     // linearly here, the exact Hessian quadratically.
-    for hessian in [HessianMode::Exact] {
+    {
+        let hessian = HessianMode::Exact;
         let sol = converge::<_, 5>(
             ocp.clone(),
             &bounds,

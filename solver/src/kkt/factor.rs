@@ -174,6 +174,7 @@ impl KktFactor for FaerLdlt {
                         if d < 0.0 {
                             negative += 1;
                         }
+                        #[allow(clippy::float_cmp)] // a replaced pivot is exactly ±δ
                         if d.abs() == self.delta {
                             replaced += 1;
                         }

@@ -196,9 +196,10 @@ impl<F: OcpFunctions> Solver<F> {
         if settings.linear_solver != self.settings.linear_solver {
             return Err(crate::SettingsError::Immutable("linear_solver").into());
         }
-        if settings.dynamic_reg_delta != self.settings.dynamic_reg_delta
-            || settings.dynamic_reg_eps != self.settings.dynamic_reg_eps
-        {
+        #[allow(clippy::float_cmp)] // any change at all is refused
+        let reg_changed = settings.dynamic_reg_delta != self.settings.dynamic_reg_delta
+            || settings.dynamic_reg_eps != self.settings.dynamic_reg_eps;
+        if reg_changed {
             return Err(
                 crate::SettingsError::Immutable("dynamic_reg_delta/dynamic_reg_eps").into(),
             );
@@ -239,7 +240,7 @@ impl<F: OcpFunctions> Solver<F> {
         let off = self.w.len() - np;
         for i in 0..np {
             let (l, u) = (p_lb[i], p_ub[i]);
-            if !(l <= u) || l == f64::INFINITY || u == f64::NEG_INFINITY {
+            if !crate::problem::bounds_consistent(l, u) {
                 return Err(ProblemError::InconsistentBounds {
                     kind: VarKind::Global,
                     stage: 0,

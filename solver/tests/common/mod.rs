@@ -1,7 +1,7 @@
 //! Shared fixtures: a linear-quadratic OCP with a global variable, its dense QP form, and
 //! independent references (discrete Riccati recursion, Clarabel).
 
-#![allow(dead_code)]
+#![allow(dead_code, clippy::unwrap_used)]
 
 use dmpc_solver::{Bounds, OcpDims, OcpModel, Scalar};
 

@@ -1,3 +1,9 @@
+//! Where the time of a real-time iteration goes: the multirotor MPC (SPEC 7) in closed
+//! loop for 100 steps, with the per-phase times of the observer averaged
+//! (`cargo run --release -p dmpc-tests --example rti_profile -- 20`).
+
+#![allow(clippy::unwrap_used)]
+
 use dmpc::models::Multirotor;
 use dmpc::mpc::MultirotorOcp;
 use solver::{AutoDiff, IterationStats, Settings, Solver};
