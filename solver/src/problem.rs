@@ -267,7 +267,10 @@ fn check_pairs(kind: VarKind, stage: usize, lb: &[f64], ub: &[f64]) -> Result<()
 
 /// `lower ≤ upper`, neither NaN, lower not `+∞` and upper not `−∞`.
 pub(crate) fn bounds_consistent(lower: f64, upper: f64) -> bool {
-    let ordered = matches!(lower.partial_cmp(&upper), Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal));
+    let ordered = matches!(
+        lower.partial_cmp(&upper),
+        Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+    );
     ordered && lower < f64::INFINITY && upper > f64::NEG_INFINITY
 }
 

@@ -2,7 +2,6 @@
 //! converged solves and real-time iterations of both agents' OCPs.
 
 #![allow(clippy::unwrap_used)]
-
 #![allow(unsafe_code)] // a global allocator cannot be written without it
 
 use std::alloc::{GlobalAlloc, Layout, System};
