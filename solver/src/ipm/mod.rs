@@ -302,7 +302,7 @@ impl Ipm {
             let t = Instant::now();
             if m == 0 {
                 // Equality-constrained: one Newton step solves the QP.
-                self.newton_rhs(qp, None, 0.0);
+                self.newton_rhs(qp, false);
                 self.solve_refined(qp, factor, settings, settings.refine_max_iter.max(2));
                 for i in 0..n {
                     self.v[i] += self.dv[i];
@@ -314,7 +314,7 @@ impl Ipm {
             for i in 0..m {
                 self.r_sz[i] = -self.s[i] * self.z[i];
             }
-            self.newton_rhs(qp, Some(()), 0.0);
+            self.newton_rhs(qp, true);
             self.solve_refined(qp, factor, settings, 0);
             self.recover_dz_ds(qp);
             let alpha_aff = self.step_length(1.0);
@@ -333,7 +333,7 @@ impl Ipm {
                 self.r_sz[i] =
                     -self.s[i] * self.z[i] - self.ds_aff[i] * self.dz_aff[i] + sigma_c * mu;
             }
-            self.newton_rhs(qp, Some(()), 0.0);
+            self.newton_rhs(qp, true);
             self.solve_refined(qp, factor, settings, settings.refine_max_iter);
             self.recover_dz_ds(qp);
             let alpha = self.step_length(tau);
@@ -471,12 +471,12 @@ impl Ipm {
     }
 
     /// `rhs = [−r_d − Cᵀ S⁻¹(r_sz + Z r_i); −r_p]` (without inequalities: `−r`).
-    fn newton_rhs(&mut self, qp: &QpData<'_>, with_ineq: Option<()>, _unused: f64) {
+    fn newton_rhs(&mut self, qp: &QpData<'_>, with_ineq: bool) {
         let n = qp.layout.n;
         for i in 0..n {
             self.rhs[i] = -self.r[i];
         }
-        if with_ineq.is_some() {
+        if with_ineq {
             let m = qp.ineq.len();
             for i in 0..m {
                 self.tmp_m[i] = -(self.r_sz[i] + self.z[i] * self.r_i[i]) / self.s[i];

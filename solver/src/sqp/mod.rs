@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use crate::error::{ProblemError, SolveError, VarKind};
 use crate::functions::{HessianRequest, OcpFunctions, Stage, StageEval};
-use crate::ipm::{Inequalities, Ipm, QpData, QpInfo, QpStatus, dot, norm_inf, norm_inf_masked};
+use crate::ipm::{Inequalities, Ipm, QpData, QpInfo, QpStatus, norm_inf, norm_inf_masked};
 use crate::kkt::{BandedLdlt, FaerLdlt, KktBackend, KktFactor, KktLayout, KktPattern};
 use crate::observer::{IterationStats, NoObserver, Observer};
 use crate::problem::{Bounds, OcpDims, check_finite, check_len};
@@ -326,10 +326,9 @@ impl<F: OcpFunctions> Solver<F> {
         let len = xs.len();
         xs.copy_within(len - 2 * d.nx..len - d.nx, len - d.nx);
         self.lam.copy_within(d.nx.., 0);
-        let (nb, ineq) = (self.ineq.n_box(), &self.ineq);
-        // Box multipliers: the rows are stage-major; shift by the rows of one stage where
-        // the pattern repeats, otherwise keep.
-        let _ = (nb, ineq);
+        // Inequality multipliers stay as they are: they only seed the first KKT check
+        // (each QP starts its own interior point), and the box rows of stage 0 differ
+        // from the others (x_0 has none), so a stage shift would misalign them.
     }
 
     /// Solves to convergence from the warm start.
@@ -961,6 +960,5 @@ fn build_inequalities(layout: &KktLayout, lb: &[f64], ub: &[f64]) -> Inequalitie
         start += ng;
     }
     ineq.gen_start.push(start);
-    let _ = dot;
     ineq
 }
