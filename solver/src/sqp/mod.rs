@@ -15,6 +15,23 @@ use crate::settings::{HessianMode, LinearSolver, Settings, WarmStart};
 use crate::solution::Solution;
 use crate::status::Status;
 
+/// The QP view of the solver's fields (disjoint borrows, so the interior point and the
+/// factorisation can be borrowed mutably beside it).
+macro_rules! qp_data {
+    ($s:ident, $deadline:expr, $abs_tol:expr) => {
+        QpData {
+            layout: &$s.layout,
+            pattern: &$s.pattern,
+            evals: &$s.evals,
+            ineq: &$s.ineq,
+            r0: &$s.r0,
+            b: &$s.b,
+            deadline: $deadline,
+            abs_tol: $abs_tol,
+        }
+    };
+}
+
 /// The multiple-shooting SQP solver; owns its workspace and warm start.
 #[derive(Debug)]
 pub struct Solver<F> {
@@ -394,16 +411,7 @@ impl<F: OcpFunctions> Solver<F> {
 
     /// Profiling hook: solves the QP formed by [`Self::prepare_qp`] (no step is taken).
     pub fn solve_prepared_qp(&mut self) -> QpInfo {
-        let qp = QpData {
-            layout: &self.layout,
-            pattern: &self.pattern,
-            evals: &self.evals,
-            ineq: &self.ineq,
-            r0: &self.r0,
-            b: &self.b,
-            deadline: None,
-            abs_tol: [f64::INFINITY; 3],
-        };
+        let qp = qp_data!(self, None, [f64::INFINITY; 3]);
         let check_inertia = self.settings.hessian == HessianMode::Exact;
         self.ipm
             .solve(&qp, &mut self.factor, &self.settings, check_inertia)
@@ -415,16 +423,7 @@ impl<F: OcpFunctions> Solver<F> {
     /// # Errors
     /// The backend's factorisation error.
     pub fn factorize_kkt(&mut self) -> Result<crate::kkt::FactorInfo, crate::kkt::FactorError> {
-        let qp = QpData {
-            layout: &self.layout,
-            pattern: &self.pattern,
-            evals: &self.evals,
-            ineq: &self.ineq,
-            r0: &self.r0,
-            b: &self.b,
-            deadline: None,
-            abs_tol: [f64::INFINITY; 3],
-        };
+        let qp = qp_data!(self, None, [f64::INFINITY; 3]);
         self.ipm.refactor(&qp, &mut self.factor, &self.settings)
     }
 
@@ -503,20 +502,15 @@ impl<F: OcpFunctions> Solver<F> {
                 break;
             }
             // QP subproblem.
-            let qp = QpData {
-                layout: &self.layout,
-                pattern: &self.pattern,
-                evals: &self.evals,
-                ineq: &self.ineq,
-                r0: &self.r0,
-                b: &self.b,
+            let qp = qp_data!(
+                self,
                 deadline,
-                abs_tol: [
+                [
                     0.1 * self.settings.tol * res.stationarity_scale,
                     0.1 * self.settings.tol,
                     0.1 * self.settings.tol,
-                ],
-            };
+                ]
+            );
             let check_inertia = self.settings.hessian == HessianMode::Exact;
             let info: QpInfo = self
                 .ipm
@@ -698,16 +692,7 @@ impl<F: OcpFunctions> Solver<F> {
                 self.grad_l[layout.pos_x[k + 1] + j] -= y[j];
             }
         }
-        let qp = QpData {
-            layout,
-            pattern: &self.pattern,
-            evals: &self.evals,
-            ineq: &self.ineq,
-            r0: &self.r0,
-            b: &self.b,
-            deadline: None,
-            abs_tol: [f64::INFINITY; 3],
-        };
+        let qp = qp_data!(self, None, [f64::INFINITY; 3]);
         crate::ipm::mul_ct(&qp, &self.z, &mut self.grad_l);
         let stationarity = norm_inf_masked(&self.grad_l, &layout.signs, 1);
         let defects = norm_inf_masked(&self.r0, &layout.signs, -1);
