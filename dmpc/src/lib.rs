@@ -9,7 +9,9 @@
 
 #![warn(missing_docs)]
 
+pub mod landing;
 pub mod models;
 pub mod mpc;
+pub mod tilt;
 
 pub use solver;

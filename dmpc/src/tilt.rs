@@ -1,0 +1,148 @@
+//! Tilt maps (SPEC 5): the squared tilt `f_w(q, t) = φ_tilt(q, t)²` in rad² over the
+//! platform position `q = (qx, qy)` and the wave clock `t`, with its gradient and Hessian
+//! in `q`, which the MPCs need. The prescribed wave model of the paper's Experiments 1
+//! and 2 is the oracle; a learned GP (SPEC 6) or a logged recording plugs in behind the
+//! same trait.
+
+use std::f64::consts::PI;
+
+/// Value, gradient and Hessian in `q` of a map at one `(q, t)`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MapValue {
+    /// `f_w`, rad².
+    pub value: f64,
+    /// `∂f_w/∂q`.
+    pub gradient: [f64; 2],
+    /// `∂²f_w/∂q²`.
+    pub hessian: [[f64; 2]; 2],
+}
+
+/// A spatial-temporal tilt map.
+pub trait TiltMap {
+    /// `f_w(q, t)` with its derivatives in `q`; `t_wave` is the wave's own clock, s.
+    fn eval(&self, q: [f64; 2], t_wave: f64) -> MapValue;
+
+    /// Temporal period of the map, s (the GP's time input is taken modulo it).
+    fn period_secs(&self) -> f64;
+}
+
+/// The prescribed wave (paper, Experiments 1 and 2), applied as the pad's pitch in the
+/// carrier's frame (`β = 0`), so the tilt magnitude is `|θ|` whatever the heading:
+///
+/// ```text
+/// θ(q, t) = A (qx + b) sin(π (T0 + t + qx))   [deg],   f_w = (π θ / 180)²   [rad²]
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WaveModel {
+    /// Amplitude `A`, degrees per metre (2.3 "calm", 8 "harsh").
+    pub amplitude_deg: f64,
+    /// Offset `b`, m.
+    pub offset_m: f64,
+    /// Phase `T0`, s.
+    pub phase_secs: f64,
+}
+
+impl WaveModel {
+    /// The calm sea of Experiment 1 (`A = 2.3`).
+    #[must_use]
+    pub fn calm() -> Self {
+        Self {
+            amplitude_deg: 2.3,
+            offset_m: 3.5,
+            phase_secs: 5.0,
+        }
+    }
+
+    /// The harsh sea of Experiments 2 and 3 (`A = 8`).
+    #[must_use]
+    pub fn harsh() -> Self {
+        Self {
+            amplitude_deg: 8.0,
+            ..Self::calm()
+        }
+    }
+
+    /// The pad pitch `θ(q, t)` in degrees.
+    #[must_use]
+    pub fn pitch_deg(&self, qx: f64, t_wave: f64) -> f64 {
+        self.amplitude_deg * (qx + self.offset_m) * (PI * (self.phase_secs + t_wave + qx)).sin()
+    }
+
+    /// The tilt angle `φ_tilt = |θ|` in radians.
+    #[must_use]
+    pub fn tilt_rad(&self, qx: f64, t_wave: f64) -> f64 {
+        self.pitch_deg(qx, t_wave).abs().to_radians()
+    }
+}
+
+impl TiltMap for WaveModel {
+    /// With `φ = π(T0 + t + qx)`, `θ = A(qx + b) sin φ`, `θ' = A sin φ + A(qx + b)π cos φ`,
+    /// `θ'' = 2Aπ cos φ − A(qx + b)π² sin φ` and `k = π/180`:
+    /// `f = k²θ²`, `∂f/∂qx = 2k²θθ'`, `∂²f/∂qx² = 2k²(θ'² + θθ'')`; nothing depends on `qy`.
+    fn eval(&self, q: [f64; 2], t_wave: f64) -> MapValue {
+        let (a, r) = (self.amplitude_deg, q[0] + self.offset_m);
+        let phi = PI * (self.phase_secs + t_wave + q[0]);
+        let (s, c) = phi.sin_cos();
+        let theta = a * r * s;
+        let d1 = a * s + a * r * PI * c;
+        let d2 = 2.0 * a * PI * c - a * r * PI * PI * s;
+        let k2 = (PI / 180.0).powi(2);
+        MapValue {
+            value: k2 * theta * theta,
+            gradient: [2.0 * k2 * theta * d1, 0.0],
+            hessian: [[2.0 * k2 * (d1 * d1 + theta * d2), 0.0], [0.0, 0.0]],
+        }
+    }
+
+    fn period_secs(&self) -> f64 {
+        2.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn harsh_wave_values_at_known_points() {
+        let w = WaveModel::harsh();
+        // qx = 0, t = 0: φ = 5π, sin = 0 → level.
+        assert!(w.pitch_deg(0.0, 0.0).abs() < 1e-12);
+        // qx = 0, t = 0.5: sin(5.5π) = −1 → θ = −8 · 3.5 = −28°.
+        assert!((w.pitch_deg(0.0, 0.5) + 28.0).abs() < 1e-12);
+        let v = w.eval([0.0, 0.3], 0.5);
+        assert!((v.value - 28f64.to_radians().powi(2)).abs() < 1e-12);
+        // The period of θ is 2 s; f_w = θ² repeats every 1 s.
+        for t in [0.1, 0.37, 1.2] {
+            assert!((w.pitch_deg(0.2, t) - w.pitch_deg(0.2, t + 2.0)).abs() < 1e-9);
+            assert!(
+                (w.eval([0.2, 0.0], t).value - w.eval([0.2, 0.0], t + 1.0).value).abs() < 1e-12
+            );
+        }
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let w = WaveModel::harsh();
+        let h = 1e-6;
+        for &(qx, t) in &[(0.3, 0.1), (-0.7, 1.3), (1.2, 0.77)] {
+            let v = w.eval([qx, 0.4], t);
+            let vp = w.eval([qx + h, 0.4], t);
+            let vm = w.eval([qx - h, 0.4], t);
+            let g = (vp.value - vm.value) / (2.0 * h);
+            let hh = (vp.gradient[0] - vm.gradient[0]) / (2.0 * h);
+            assert!(
+                (g - v.gradient[0]).abs() < 1e-6 * (1.0 + g.abs()),
+                "{g} vs {}",
+                v.gradient[0]
+            );
+            assert!(
+                (hh - v.hessian[0][0]).abs() < 1e-5 * (1.0 + hh.abs()),
+                "{hh} vs {}",
+                v.hessian[0][0]
+            );
+            let vy = w.eval([qx, 0.4 + 0.1], t);
+            assert!((vy.value - v.value).abs() < 1e-15, "no dependence on qy");
+        }
+    }
+}
