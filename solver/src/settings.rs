@@ -66,7 +66,8 @@ pub struct Settings {
     pub dynamic_reg_eps: f64,
     /// Dynamic regularisation: the value a replaced pivot takes (with its expected sign).
     pub dynamic_reg_delta: f64,
-    /// Iterative-refinement steps of the corrector's KKT solve (the predictor takes none;
+    /// Iterative-refinement steps of the corrector's KKT solve (default none: the interior
+    /// point recomputes exact residuals every iteration; the least-squares start and
     /// equality-only QPs take at least two).
     pub refine_max_iter: usize,
     /// Iterative refinement stops when the residual is below this, relative to the rhs.
@@ -100,7 +101,7 @@ impl Default for Settings {
             static_reg_dual: 1e-9,
             dynamic_reg_eps: 1e-13,
             dynamic_reg_delta: 1e-7,
-            refine_max_iter: 1,
+            refine_max_iter: 0,
             refine_tol: 1e-12,
             inertia_shift_init: 1e-4,
             inertia_shift_max: 1e8,

@@ -219,7 +219,7 @@ impl Ipm {
             self.rhs[i] = -qp.r0[i];
         }
         mul_ct(qp, qp.b, &mut self.rhs);
-        self.solve_refined(qp, factor, settings, settings.refine_max_iter);
+        self.solve_refined(qp, factor, settings, settings.refine_max_iter.max(2));
         self.v.copy_from_slice(&self.dv);
         info.time_solve += t.elapsed();
         if m > 0 {

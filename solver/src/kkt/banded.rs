@@ -116,12 +116,13 @@ impl KktFactor for BandedLdlt {
             let col_j = &mut head[j * w..];
             let l_col = &mut self.l_col[..=m];
             col_j[0] = 1.0;
+            let inv_d = 1.0 / d;
             for (l, a) in l_col[1..].iter_mut().zip(&col_j[1..=m]) {
-                *l = a / d;
+                *l = a * inv_d;
             }
             let l_border = &mut self.l_border[..nr];
             for (r, l) in l_border.iter_mut().enumerate() {
-                *l = self.border[r * n + j] / d;
+                *l = self.border[r * n + j] * inv_d;
             }
             // Band update: column k = j + t loses l_s d l_t for rows j + s, s ≥ t. About
             // half of the band stays structurally zero (dynamics Jacobians, diagonal
