@@ -567,7 +567,7 @@ impl Ipm {
 }
 
 /// `out += Eᵀ y` where `y` sits on the dual positions of `v`.
-fn mul_et(qp: &QpData<'_>, v: &[f64], out: &mut [f64]) {
+pub(crate) fn mul_et(qp: &QpData<'_>, v: &[f64], out: &mut [f64]) {
     let l = qp.layout;
     let (nx, nz) = (l.dims.nx, l.dims.nz());
     for k in 0..l.dims.horizon {

@@ -59,6 +59,8 @@ pub struct Solver<F> {
     r0: Vec<f64>,
     b: Vec<f64>,
     grad_l: Vec<f64>,
+    /// Dynamics multipliers in KKT order (scratch of the residuals).
+    lam_kkt: Vec<f64>,
     merit_penalty: f64,
     initialized: bool,
     solution: Solution,
@@ -168,6 +170,7 @@ impl<F: OcpFunctions> Solver<F> {
             r0: vec![0.0; layout.n],
             b: vec![0.0; m],
             grad_l: vec![0.0; layout.n],
+            lam_kkt: vec![0.0; layout.n],
             merit_penalty: 1.0,
             initialized: false,
             solution,
@@ -670,29 +673,19 @@ impl<F: OcpFunctions> Solver<F> {
     /// KKT residuals of the NLP at the linearisation point with the current multipliers.
     fn residuals(&mut self) -> Residuals {
         let layout = &self.layout;
-        let (nx, nz) = (self.dims.nx, self.dims.nz());
-        // ∇L = q + Eᵀλ + Cᵀz on the primal positions.
-        self.grad_l.fill(0.0);
-        for i in 0..layout.n {
-            if layout.signs[i] > 0 {
-                self.grad_l[i] = self.r0[i];
-            }
-        }
+        let nx = self.dims.nx;
+        // ∇L = q + Eᵀλ + Cᵀz on the primal positions, with λ laid out in KKT order so
+        // that the QP's own products apply.
+        self.lam_kkt.fill(0.0);
         for k in 0..self.dims.horizon {
-            let y = &self.lam[k * nx..(k + 1) * nx];
-            let jac = &self.evals[k].jac_f;
-            for &(a, pa) in &layout.zmaps[k] {
-                let mut acc = 0.0;
-                for j in 0..nx {
-                    acc += jac[j * nz + a] * y[j];
-                }
-                self.grad_l[pa] += acc;
-            }
-            for j in 0..nx {
-                self.grad_l[layout.pos_x[k + 1] + j] -= y[j];
-            }
+            let pos = layout.pos_lam[k + 1];
+            self.lam_kkt[pos..pos + nx].copy_from_slice(&self.lam[k * nx..(k + 1) * nx]);
+        }
+        for i in 0..layout.n {
+            self.grad_l[i] = if layout.signs[i] > 0 { self.r0[i] } else { 0.0 };
         }
         let qp = qp_data!(self, None, [f64::INFINITY; 3]);
+        crate::ipm::mul_et(&qp, &self.lam_kkt, &mut self.grad_l);
         crate::ipm::mul_ct(&qp, &self.z, &mut self.grad_l);
         let stationarity = norm_inf_masked(&self.grad_l, &layout.signs, 1);
         let defects = norm_inf_masked(&self.r0, &layout.signs, -1);
