@@ -103,7 +103,7 @@ fn demo(args: &DemoArgs) -> Result<()> {
     )
     .context("setting up the multirotor MPC")?;
     let plant = Multirotor::default();
-    let param = [args.goal_x, args.goal_y, args.z_c];
+    let param = [args.goal_x, args.goal_y, args.z_c, 0.0, 1.0];
     let mut x = [0.0, 0.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0];
     let steps = (args.duration / dt_secs).round() as usize;
     let sim_steps = (dt_secs / 1e-3).round() as usize;

@@ -6,6 +6,11 @@
 
 use std::f64::consts::PI;
 
+use solver::Scalar;
+
+pub mod gp_map;
+pub use gp_map::GpMap;
+
 /// Value, gradient and Hessian in `q` of a map at one `(q, t)`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct MapValue {
@@ -17,13 +22,79 @@ pub struct MapValue {
     pub hessian: [[f64; 2]; 2],
 }
 
+impl MapValue {
+    /// `self + w · other`, term by term.
+    #[must_use]
+    pub fn add_scaled(mut self, w: f64, other: &MapValue) -> Self {
+        self.value += w * other.value;
+        for i in 0..2 {
+            self.gradient[i] += w * other.gradient[i];
+            for j in 0..2 {
+                self.hessian[i][j] += w * other.hessian[i][j];
+            }
+        }
+        self
+    }
+
+    /// The map's second-order Taylor model about `q0`, evaluated at `q` for any scalar:
+    ///
+    /// ```text
+    /// m(q) = f + ∇fᵀ(q − q0) + ½ (q − q0)ᵀ ∇²f (q − q0)
+    /// ```
+    ///
+    /// At `q0 = re(q)` the model's value, gradient and Hessian are the map's, so a dual
+    /// number `q` carries the map's exact first and second derivatives into an OCP written
+    /// once for every scalar, although the map itself (a GP) is evaluated in `f64` only.
+    pub fn taylor<T: Scalar>(&self, q0: [f64; 2], q: &[T]) -> T {
+        let d = [q[0] - q0[0], q[1] - q0[1]];
+        let h = &self.hessian;
+        let quad = d[0] * d[0] * (0.5 * h[0][0])
+            + d[0] * d[1] * (0.5 * (h[0][1] + h[1][0]))
+            + d[1] * d[1] * (0.5 * h[1][1]);
+        d[0] * self.gradient[0] + d[1] * self.gradient[1] + quad + self.value
+    }
+}
+
 /// A spatial-temporal tilt map.
-pub trait TiltMap {
-    /// `f_w(q, t)` with its derivatives in `q`; `t_wave` is the wave's own clock, s.
+pub trait TiltMap: std::fmt::Debug {
+    /// `f_w(q, t)` (for a GP its posterior mean `μ`) with its derivatives in `q`;
+    /// `t_wave` is the wave's own clock, s.
     fn eval(&self, q: [f64; 2], t_wave: f64) -> MapValue;
+
+    /// The map's latent variance `σ²(q, t)` with its derivatives in `q` (rad⁴); zero for a
+    /// map that is known exactly.
+    fn variance(&self, q: [f64; 2], t_wave: f64) -> MapValue {
+        let _ = (q, t_wave);
+        MapValue::default()
+    }
 
     /// Temporal period of the map, s (the GP's time input is taken modulo it).
     fn period_secs(&self) -> f64;
+
+    /// The mean over one period sampled at `n` even phases, `(1/n) Σ_{j<n} f_w(q, T_w j/n)`
+    /// with its derivatives (the platform's tilt term of SPEC 7 is `λ_w N_w` times this).
+    fn period_mean(&self, q: [f64; 2], n: usize) -> MapValue {
+        period_average(|t| self.eval(q, t), self.period_secs(), n)
+    }
+
+    /// The variance's mean over one period, as [`TiltMap::period_mean`].
+    fn period_mean_variance(&self, q: [f64; 2], n: usize) -> MapValue {
+        period_average(|t| self.variance(q, t), self.period_secs(), n)
+    }
+}
+
+fn period_average(f: impl Fn(f64) -> MapValue, period_secs: f64, n: usize) -> MapValue {
+    let n = n.max(1);
+    let w = 1.0 / n as f64;
+    (0..n).fold(MapValue::default(), |acc, j| {
+        acc.add_scaled(w, &f(period_secs * j as f64 / n as f64))
+    })
+}
+
+/// The rms tilt (rad) of `map` at `q` over one period, `√(mean_t f_w)`, the mean clamped
+/// at zero (a GP mean can dip below it).
+pub fn rms_tilt_over_period(map: &dyn TiltMap, q: [f64; 2], n: usize) -> f64 {
+    map.period_mean(q, n).value.max(0.0).sqrt()
 }
 
 /// The prescribed wave (paper, Experiments 1 and 2), applied as the pad's pitch in the
@@ -119,6 +190,47 @@ mod tests {
                 (w.eval([0.2, 0.0], t).value - w.eval([0.2, 0.0], t + 1.0).value).abs() < 1e-12
             );
         }
+    }
+
+    #[test]
+    fn period_mean_of_the_wave_is_half_the_squared_amplitude() {
+        // sin² has period 1 s; any n ≥ 3 even samples over 2 s average it to exactly ½.
+        let w = WaveModel::harsh();
+        let m = w.period_mean([0.7, 0.0], 10);
+        let amp = (8.0_f64 * (0.7 + 3.5)).to_radians();
+        assert!((m.value - 0.5 * amp * amp).abs() < 1e-12);
+        let rms = rms_tilt_over_period(&w, [0.7, 0.0], 10);
+        assert!((rms - amp / 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn taylor_model_carries_exact_derivatives_into_dual_numbers() {
+        use num_dual::Dual2_64;
+        let v = MapValue {
+            value: 0.3,
+            gradient: [0.7, -1.1],
+            hessian: [[2.0, 0.4], [0.4, -3.0]],
+        };
+        let q0 = [0.3, -0.2];
+        // Along a direction d, the second-order dual gives dᵀ∇f and dᵀ∇²f d.
+        for d in [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.6, -2.0]] {
+            let q = [
+                Dual2_64::from_re(q0[0]) + Dual2_64::new(0.0, d[0], 0.0),
+                Dual2_64::from_re(q0[1]) + Dual2_64::new(0.0, d[1], 0.0),
+            ];
+            let m = v.taylor(q0, &q);
+            let slope = v.gradient[0] * d[0] + v.gradient[1] * d[1];
+            let curv = d[0] * d[0] * v.hessian[0][0]
+                + 2.0 * d[0] * d[1] * v.hessian[0][1]
+                + d[1] * d[1] * v.hessian[1][1];
+            assert!((m.re - v.value).abs() < 1e-15);
+            assert!((m.v1 - slope).abs() < 1e-14, "{} vs {slope}", m.v1);
+            assert!((m.v2 - curv).abs() < 1e-13, "{} vs {curv}", m.v2);
+        }
+        // In f64 away from q0 it is the quadratic itself.
+        let at: f64 = v.taylor(q0, &[0.4_f64, -0.1]);
+        let expected: f64 = 0.3 + 0.07 - 0.11 + 0.5 * (2.0 * 0.01 + 2.0 * 0.4 * 0.01 - 3.0 * 0.01);
+        assert!((at - expected).abs() < 1e-15);
     }
 
     #[test]

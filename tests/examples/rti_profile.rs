@@ -7,7 +7,7 @@
 use dmpc::models::Multirotor;
 use dmpc::mpc::MultirotorOcp;
 use solver::{AutoDiff, IterationStats, Settings, Solver};
-const PARAM: [f64; 3] = [0.4, -0.3, 1.18];
+const PARAM: [f64; 5] = [0.4, -0.3, 1.18, 0.0, 1.0];
 fn main() {
     let n: usize = std::env::args()
         .nth(1)

@@ -69,8 +69,38 @@ fn multirotor_ocp_derivatives_match_finite_differences() {
     check_all(
         AutoDiff::<_, { dmpc::mpc::multirotor::NZ }>::new(ocp).unwrap(),
         "multirotor",
-        &[0.4, -0.3, 1.18],
+        &[0.4, -0.3, 1.18, 0.0, 1.0],
         0.5,
+    );
+}
+
+#[test]
+fn multirotor_tilt_term_derivatives_match_finite_differences() {
+    // c_tilt = 3 on h(g_z − z_d): z_d = −0.8 keeps e on the upper branch, z_d = 0.7 on
+    // the lower one (the checker must not straddle the switch at e = 0.16).
+    for deck in [-0.8, 0.7] {
+        check_all(
+            AutoDiff::<_, { dmpc::mpc::multirotor::NZ }>::new(MultirotorOcp::default()).unwrap(),
+            "multirotor with tilt",
+            &[0.4, -0.3, 1.18, 3.0, deck],
+            0.5,
+        );
+    }
+}
+
+#[test]
+fn platform_map_term_derivatives_match_finite_differences() {
+    use std::rc::Rc;
+    let ocp = PlatformOcp {
+        map: Some(Rc::new(dmpc::tilt::WaveModel::harsh())),
+        lambda_w: 5.1e3,
+        ..PlatformOcp::default()
+    };
+    check_all(
+        AutoDiff::<_, { dmpc::mpc::platform::NZ }>::new(ocp).unwrap(),
+        "platform with the harsh map",
+        &[0.2, 0.1],
+        1.5,
     );
 }
 

@@ -61,7 +61,7 @@ fn solves_do_not_allocate_after_set_up() {
         )
         .unwrap();
         let x0 = [0.0, 0.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0];
-        let param = [0.4, -0.3, 1.18];
+        let param = [0.4, -0.3, 1.18, 0.0, 1.0];
         let (status, n) = count(|| solver.solve(&x0, &param).unwrap().status);
         assert_eq!(status, Status::Converged);
         assert_eq!(n, 0, "converged solve ({hessian:?}) allocated {n} times");

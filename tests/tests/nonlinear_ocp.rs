@@ -77,7 +77,7 @@ fn multirotor_flies_to_a_goal_that_is_a_decision_variable() {
     let ocp = MultirotorOcp::default();
     let bounds = ocp.bounds();
     // The platform's goal and the coupling altitude z_d + h_d + 0.02.
-    let param = [0.4, -0.3, 1.18];
+    let param = [0.4, -0.3, 1.18, 0.0, 1.0];
     for hessian in [HessianMode::GaussNewton, HessianMode::Exact] {
         let sol = converge::<_, MR_NZ>(
             ocp.clone(),
@@ -108,7 +108,7 @@ fn closed_loop_multirotor(steps: usize) -> ([f64; 8], Vec<f64>) {
     let ocp = MultirotorOcp::default();
     let plant = Multirotor::default();
     let bounds = ocp.bounds();
-    let param = [0.4, -0.3, 1.18];
+    let param = [0.4, -0.3, 1.18, 0.0, 1.0];
     let mut solver = Solver::new(
         AutoDiff::<_, MR_NZ>::new(ocp.clone()).unwrap(),
         &bounds,
@@ -138,7 +138,7 @@ fn multirotor_rti_tracks_in_closed_loop() {
         &MultirotorOcp::default().bounds(),
         Settings::default(),
         &x,
-        &[0.4, -0.3, 1.18],
+        &[0.4, -0.3, 1.18, 0.0, 1.0],
     );
     for i in 0..3 {
         assert!(

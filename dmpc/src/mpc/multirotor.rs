@@ -5,13 +5,52 @@
 //!     + (g^m − [g^s, z_c])ᵀ W_m (g^m − [g^s, z_c])
 //! ```
 //!
-//! with `x_g = [g^m, 0, 0, 0, 0, 0]`. Parameters `θ = [g^s_x, g^s_y, z_c]`: the platform's
-//! last goal and the coupling altitude.
+//! with `x_g = [g^m, 0, 0, 0, 0, 0]`, plus the tilt term (paper eq. tilt_M), active once
+//! landing is allowed:
+//!
+//! ```text
+//! J^m_tilt = λ_u Σ_{k=1..N} h(e_g) μ([g^s, t0 + δ_m k]) = c_tilt · h(g^m_z − z_d)
+//! ```
+//!
+//! The query position is the platform's shared goal, so the sum is a constant of each
+//! solve, `c_tilt = λ_u Σ_k μ_k`, computed by the agent. Parameters
+//! `θ = [g^s_x, g^s_y, z_c, c_tilt, z_d]` ([`Param`]).
 
 use solver::{Bounds, OcpDims, OcpModel, Scalar};
 
 use super::weighted;
+use crate::landing::landing_function;
 use crate::models::multirotor::{Multirotor, NU, NX};
+
+/// The multirotor OCP's parameter vector `θ`, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Param {
+    /// The platform's last goal `g^s`, m.
+    pub platform_goal: [f64; 2],
+    /// The coupling altitude `z_c`, m.
+    pub coupling_altitude_m: f64,
+    /// `c_tilt = λ_u Σ_k μ_k`, the tilt term's weight on `h(e_g)` (0 while approaching).
+    pub tilt_weight: f64,
+    /// The deck height `z_d`, m.
+    pub deck_height_m: f64,
+}
+
+/// Length of the parameter vector.
+pub const N_PARAM: usize = 5;
+
+impl Param {
+    /// `θ` in the order the OCP reads it.
+    #[must_use]
+    pub fn to_array(&self) -> [f64; N_PARAM] {
+        [
+            self.platform_goal[0],
+            self.platform_goal[1],
+            self.coupling_altitude_m,
+            self.tilt_weight,
+            self.deck_height_m,
+        ]
+    }
+}
 
 /// Number of goal variables.
 pub const NP: usize = 3;
@@ -55,6 +94,8 @@ pub struct MultirotorOcp {
     pub goal_lb: [f64; NP],
     /// Upper bounds of the goal.
     pub goal_ub: [f64; NP],
+    /// Holding height `h_d` of the landing function, m.
+    pub holding_height_m: f64,
 }
 
 impl Default for MultirotorOcp {
@@ -66,6 +107,7 @@ impl Default for MultirotorOcp {
             weights: MultirotorWeights::default(),
             goal_lb: [-1.5, -1.5, 1.0],
             goal_ub: [1.5, 1.5, 3.0],
+            holding_height_m: 0.16,
         }
     }
 }
@@ -96,7 +138,7 @@ impl OcpModel for MultirotorOcp {
             nx: NX,
             nu: NU,
             np: NP,
-            n_param: 3,
+            n_param: N_PARAM,
             nr: NX + NU,
             nr_terminal: NX,
             nr_global: NP,
@@ -142,5 +184,13 @@ impl OcpModel for MultirotorOcp {
     fn global_residual<T: Scalar>(&self, p: &[T], th: &[f64], r: &mut [T]) {
         let target = [T::from(th[0]), T::from(th[1]), T::from(th[2])];
         weighted(&self.weights.w, p, &target, r);
+    }
+
+    /// `c_tilt · h(g^m_z − z_d)`.
+    fn global_cost<T: Scalar>(&self, p: &[T], th: &[f64]) -> T {
+        if th[3] == 0.0 {
+            return T::zero();
+        }
+        landing_function(p[2] - th[4], self.holding_height_m) * th[3]
     }
 }

@@ -5,12 +5,25 @@
 //!     + (g^s − g^m_xy)ᵀ W_s (g^s − g^m_xy)
 //! ```
 //!
+//! plus the map terms (paper eq. tilt_S), with `N_w` even phases `t_j = T_w j / N_w`:
+//!
+//! ```text
+//! λ_w Σ_{j<N_w} μ([g^s, t_j]) + λ_v Σ_{j<N_w} σ²([g^s, t_j])
+//! ```
+//!
+//! The map is evaluated in `f64` at the current goal and enters the OCP through its
+//! second-order Taylor model ([`MapValue::taylor`](crate::tilt::MapValue::taylor)), which
+//! carries its exact gradient and Hessian into the solver's dual numbers.
+//!
 //! Parameters `θ = [g^m_x, g^m_y]`: the multirotor's last goal.
+
+use std::rc::Rc;
 
 use solver::{Bounds, OcpDims, OcpModel, Scalar};
 
 use super::weighted;
 use crate::models::unicycle::{NU, NX, Unicycle};
+use crate::tilt::TiltMap;
 
 /// Number of goal variables.
 pub const NP: usize = 2;
@@ -40,7 +53,7 @@ impl Default for PlatformWeights {
 }
 
 /// The platform's OCP.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct PlatformOcp {
     /// Carrier model.
     pub model: Unicycle,
@@ -50,6 +63,18 @@ pub struct PlatformOcp {
     pub dt_secs: f64,
     /// Weights.
     pub weights: PlatformWeights,
+    /// The tilt map of the goal's cost (none: `cooperative`).
+    pub map: Option<Rc<dyn TiltMap>>,
+    /// `λ_w`, weight of the mean tilt term, rad⁻².
+    pub lambda_w: f64,
+    /// `λ_v`, weight of the variance term, rad⁻⁴.
+    pub lambda_v: f64,
+    /// `N_w`, phases sampled over one period.
+    pub n_w: usize,
+    /// Lower bounds of the goal (the arena, or the GP's data box).
+    pub goal_lb: [f64; NP],
+    /// Upper bounds of the goal.
+    pub goal_ub: [f64; NP],
 }
 
 impl Default for PlatformOcp {
@@ -59,21 +84,43 @@ impl Default for PlatformOcp {
             horizon: 20,
             dt_secs: 0.1,
             weights: PlatformWeights::default(),
+            map: None,
+            lambda_w: 0.0,
+            lambda_v: 0.0,
+            n_w: 10,
+            goal_lb: [-1.5, -1.5],
+            goal_ub: [1.5, 1.5],
         }
     }
 }
 
 impl PlatformOcp {
-    /// Box bounds: arena, input limits, goal inside the arena.
+    /// Box bounds: arena, input limits, the goal box.
     #[must_use]
     pub fn bounds(&self) -> Bounds {
         let (xl, xu) = self.model.state_bounds();
         let (ul, uu) = self.model.input_bounds();
-        let a = self.model.arena_half_width;
         Bounds::unbounded(&self.dims())
             .with_state_bounds(&xl, &xu)
             .with_input_bounds(&ul, &uu)
-            .with_global_bounds(&[-a, -a], &[a, a])
+            .with_global_bounds(&self.goal_lb, &self.goal_ub)
+    }
+
+    /// The map cost `N_w (λ_w mean_j μ + λ_v mean_j σ²)` at `q` with its derivatives.
+    #[must_use]
+    pub fn map_cost(&self, q: [f64; 2]) -> crate::tilt::MapValue {
+        let mut total = crate::tilt::MapValue::default();
+        if let Some(map) = &self.map {
+            let n = self.n_w as f64;
+            if self.lambda_w != 0.0 {
+                total = total.add_scaled(self.lambda_w * n, &map.period_mean(q, self.n_w));
+            }
+            if self.lambda_v != 0.0 {
+                let var = map.period_mean_variance(q, self.n_w);
+                total = total.add_scaled(self.lambda_v * n, &var);
+            }
+        }
+        total
     }
 }
 
@@ -129,5 +176,13 @@ impl OcpModel for PlatformOcp {
     fn global_residual<T: Scalar>(&self, p: &[T], th: &[f64], r: &mut [T]) {
         let target = [T::from(th[0]), T::from(th[1])];
         weighted(&self.weights.w, p, &target, r);
+    }
+
+    fn global_cost<T: Scalar>(&self, p: &[T], _th: &[f64]) -> T {
+        if self.map.is_none() || (self.lambda_w == 0.0 && self.lambda_v == 0.0) {
+            return T::zero();
+        }
+        let q0 = [p[0].re(), p[1].re()];
+        self.map_cost(q0).taylor(q0, p)
     }
 }
