@@ -1,11 +1,10 @@
 //! # dmpc-cli
 //!
-//! The command line of dmpc. Subcommands so far:
+//! The command line of dmpc. Subcommands:
 //!
-//! * `demo`: the multirotor's MPC (SPEC 7, without the tilt terms) flying in closed loop,
-//!   real-time iteration at 50 Hz against the same model integrated at 1 ms, toward an
-//!   artificial goal coupled to a fixed platform goal. `run`, `train-gp`, `experiment`,
-//!   `export-ocp` and `solve` arrive with their issues.
+//! * `run`: one simulated landing trial (SPEC 8) from a TOML configuration and flags;
+//! * `train-gp`: make or read tilt samples, fit the GP tilt map, save its model file;
+//! * `demo`: the multirotor's MPC alone in closed loop toward a fixed platform goal.
 
 #![warn(missing_docs)]
 
@@ -17,6 +16,10 @@ use dmpc::models::Multirotor;
 use dmpc::mpc::MultirotorOcp;
 use dmpc::mpc::multirotor::NZ;
 use solver::{AutoDiff, HessianMode, Settings, Solver};
+
+pub mod record;
+pub mod run;
+pub mod train;
 
 /// Command-line arguments.
 #[derive(Debug, Parser)]
@@ -34,6 +37,10 @@ pub struct Cli {
 /// Subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Run one simulated landing trial.
+    Run(run::RunArgs),
+    /// Fit the GP tilt map to samples and save its model file.
+    TrainGp(train::TrainArgs),
     /// Fly the multirotor's MPC in closed loop toward a goal coupled to a platform goal.
     Demo(DemoArgs),
 }
@@ -76,6 +83,8 @@ pub struct DemoArgs {
 /// Invalid arguments or a solver set-up error.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Run(args) => run::run(&args),
+        Command::TrainGp(args) => train::run(&args),
         Command::Demo(args) => demo(&args),
     }
 }

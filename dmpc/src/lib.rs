@@ -1,17 +1,34 @@
 //! # dmpc
 //!
-//! Vehicle models, the two agents' MPCs, and (in later steps) tilt maps, landing logic,
-//! strategies, the kinematic simulator and trial metrics of the learning-based
-//! distributed MPC for landing a multirotor on a tilting platform (see `SPEC.md`).
+//! Vehicle models, tilt maps, the two agents' MPCs, landing logic, strategies, the
+//! kinematic simulator and trial metrics of the learning-based distributed MPC for
+//! landing a multirotor on a tilting platform (see `SPEC.md`).
+//!
+//! ```no_run
+//! use dmpc::{MapChoice, TrialConfig, run_trial, sim::NoObserver};
+//! let config = TrialConfig::default(); // proposed, harsh waves, platform from (1, 1)
+//! let result = run_trial(&config, &MapChoice::Oracle, &mut NoObserver).unwrap();
+//! println!("{:?} at {:.1}°", result.outcome, result.touchdown_tilt_deg);
+//! ```
 //!
 //! Every model is written once, generic over the scalar type, and used both inside the
 //! MPCs (with dual numbers, for exact derivatives) and by the simulator (with `f64`).
 
 #![warn(missing_docs)]
 
+pub mod agent;
+pub mod channel;
+pub mod config;
 pub mod landing;
+pub mod learn;
 pub mod models;
 pub mod mpc;
+pub mod sim;
+pub mod strategy;
 pub mod tilt;
+
+pub use config::TrialConfig;
+pub use sim::{MapChoice, Outcome, TrialResult, run_trial};
+pub use strategy::Strategy;
 
 pub use solver;

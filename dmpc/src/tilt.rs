@@ -103,7 +103,8 @@ pub fn rms_tilt_over_period(map: &dyn TiltMap, q: [f64; 2], n: usize) -> f64 {
 /// ```text
 /// θ(q, t) = A (qx + b) sin(π (T0 + t + qx))   [deg],   f_w = (π θ / 180)²   [rad²]
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct WaveModel {
     /// Amplitude `A`, degrees per metre (2.3 "calm", 8 "harsh").
     pub amplitude_deg: f64,
@@ -111,6 +112,13 @@ pub struct WaveModel {
     pub offset_m: f64,
     /// Phase `T0`, s.
     pub phase_secs: f64,
+}
+
+impl Default for WaveModel {
+    /// The harsh sea.
+    fn default() -> Self {
+        Self::harsh()
+    }
 }
 
 impl WaveModel {

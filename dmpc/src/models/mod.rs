@@ -3,10 +3,12 @@
 
 pub mod double_integrator;
 pub mod multirotor;
+pub mod pad;
 pub mod unicycle;
 
 pub use double_integrator::DoubleIntegrator;
 pub use multirotor::Multirotor;
+pub use pad::{PadPlane, TiltingPad};
 pub use unicycle::Unicycle;
 
 /// Standard gravity, m/s².

@@ -23,7 +23,8 @@ pub const NX: usize = 8;
 pub const NU: usize = 3;
 
 /// Parameters of the multirotor model and its limits.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Multirotor {
     /// Gravity, m/s².
     pub gravity: f64,

@@ -10,7 +10,8 @@ pub const NX: usize = 3;
 pub const NU: usize = 2;
 
 /// Parameters and limits of the unicycle carrier.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Unicycle {
     /// Speed bound |v|, m/s.
     pub max_speed: f64,

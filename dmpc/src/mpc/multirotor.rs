@@ -58,7 +58,8 @@ pub const NP: usize = 3;
 pub const NZ: usize = NX + NU + NP;
 
 /// Diagonal weights of the multirotor OCP.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct MultirotorWeights {
     /// State tracking `Q_m`.
     pub q: [f64; NX],
@@ -96,6 +97,8 @@ pub struct MultirotorOcp {
     pub goal_ub: [f64; NP],
     /// Holding height `h_d` of the landing function, m.
     pub holding_height_m: f64,
+    /// Weight `ρ_v` of the soft speed limit, per (m/s)² (see [`MultirotorOcp::bounds`]).
+    pub speed_penalty: f64,
 }
 
 impl Default for MultirotorOcp {
@@ -108,15 +111,24 @@ impl Default for MultirotorOcp {
             goal_lb: [-1.5, -1.5, 1.0],
             goal_ub: [1.5, 1.5, 3.0],
             holding_height_m: 0.16,
+            speed_penalty: 1e3,
         }
     }
 }
 
 impl MultirotorOcp {
-    /// Box bounds: the model's state and input limits and the goal box.
+    /// Box bounds: the model's state and input limits and the goal box, except the speed
+    /// limit `|v_i| ≤ v_max`, which is soft: the residual `√(2ρ_v) max(0, |v_i| − v_max)`
+    /// on every stage. A hard speed bound makes the QP infeasible whenever the vehicle is
+    /// at the limit with its attitude still accelerating it (the attitude lags the command
+    /// by τ ≈ 0.2 s, so no input can stop the speed from growing in the first stages).
     #[must_use]
     pub fn bounds(&self) -> Bounds {
-        let (xl, xu) = self.model.state_bounds();
+        let (mut xl, mut xu) = self.model.state_bounds();
+        for i in 3..6 {
+            xl[i] = f64::NEG_INFINITY;
+            xu[i] = f64::INFINITY;
+        }
         let (ul, uu) = self.model.input_bounds();
         Bounds::unbounded(&self.dims())
             .with_state_bounds(&xl, &xu)
@@ -127,7 +139,18 @@ impl MultirotorOcp {
     fn tracking<T: Scalar>(&self, x: &[T], goal: &[T], r: &mut [T]) {
         let zero = T::zero();
         let xg = [goal[0], goal[1], goal[2], zero, zero, zero, zero, zero];
-        weighted(&self.weights.q, x, &xg, r);
+        weighted(&self.weights.q, x, &xg, &mut r[..NX]);
+        let (v_max, scale) = (self.model.max_speed, (2.0 * self.speed_penalty).sqrt());
+        for i in 0..3 {
+            let v = x[3 + i];
+            r[NX + i] = if v.re() > v_max {
+                (v - v_max) * scale
+            } else if v.re() < -v_max {
+                (v + v_max) * scale
+            } else {
+                T::zero()
+            };
+        }
     }
 }
 
@@ -139,8 +162,8 @@ impl OcpModel for MultirotorOcp {
             nu: NU,
             np: NP,
             n_param: N_PARAM,
-            nr: NX + NU,
-            nr_terminal: NX,
+            nr: NX + 3 + NU,
+            nr_terminal: NX + 3,
             nr_global: NP,
             ..Default::default()
         }
@@ -169,12 +192,12 @@ impl OcpModel for MultirotorOcp {
     ) {
         if k == 0 {
             // x_0 is fixed; the SPEC's state sum starts at k = 1.
-            r[..NX].fill(T::zero());
+            r[..NX + 3].fill(T::zero());
         } else {
-            self.tracking(x, p, &mut r[..NX]);
+            self.tracking(x, p, &mut r[..NX + 3]);
         }
         let hover = self.model.hover_input().map(T::from);
-        weighted(&self.weights.r, u, &hover, &mut r[NX..]);
+        weighted(&self.weights.r, u, &hover, &mut r[NX + 3..]);
     }
 
     fn terminal_residual<T: Scalar>(&self, x: &[T], p: &[T], _th: &[f64], r: &mut [T]) {
@@ -192,5 +215,27 @@ impl OcpModel for MultirotorOcp {
             return T::zero();
         }
         landing_function(p[2] - th[4], self.holding_height_m) * th[3]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speed_limit_is_a_soft_residual_beyond_the_limit_only() {
+        let ocp = MultirotorOcp::default();
+        let mut r = [0.0; NX + 3 + NU];
+        let goal = [0.0, 0.0, 1.0];
+        let u = [0.0, 0.0, 9.81];
+        let x = [0.0, 0.0, 1.0, 2.5, -1.0, -3.0, 0.0, 0.0];
+        ocp.stage_residual(1, &x, &u, &goal, &[0.0; N_PARAM], &mut r);
+        let s = (2.0 * 1e3_f64).sqrt();
+        assert!((r[NX] - 0.5 * s).abs() < 1e-12);
+        assert_eq!(r[NX + 1], 0.0);
+        assert!((r[NX + 2] + 1.0 * s).abs() < 1e-12);
+        // The speed entries of the box are free; attitude stays hard.
+        let b = ocp.bounds();
+        assert!(b.x_ub[3][3].is_infinite() && b.x_ub[3][6] == 0.5);
     }
 }

@@ -31,7 +31,8 @@ pub const NP: usize = 2;
 pub const NZ: usize = NX + NU + NP;
 
 /// Diagonal weights of the platform OCP.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PlatformWeights {
     /// Position tracking `Q_s`.
     pub q: [f64; 2],

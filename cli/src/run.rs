@@ -1,0 +1,267 @@
+//! `dmpc-cli run`: one simulated landing trial from a TOML configuration plus flags.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::ValueEnum;
+use dmpc::config::SolveMode;
+use dmpc::sim::{NoObserver, TrialObserver};
+use dmpc::tilt::WaveModel;
+use dmpc::{MapChoice, Strategy, TrialConfig, TrialResult, run_trial};
+
+/// Wave presets (SPEC 5).
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum WaveArg {
+    /// A = 2.3 (Experiment 1).
+    Calm,
+    /// A = 8 (Experiments 2 and 3).
+    Harsh,
+}
+
+/// Solve mode on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ModeArg {
+    /// One SQP iteration per period.
+    Rti,
+    /// SQP to convergence.
+    Converged,
+}
+
+/// Arguments of `run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// TOML configuration (every key optional; SPEC defaults when absent).
+    pub config: Option<PathBuf>,
+    /// Strategy: cooperative, uav-tilt, usv-tilt, proposed, gp-mean, gp-mean-var.
+    #[arg(long)]
+    pub strategy: Option<Strategy>,
+    /// Wave preset.
+    #[arg(long, value_enum)]
+    pub wave: Option<WaveArg>,
+    /// Platform start x y, m.
+    #[arg(long, num_args = 2, value_names = ["X", "Y"], allow_negative_numbers = true)]
+    pub platform_start: Option<Vec<f64>>,
+    /// Seed of the trial.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// GP model file (JSON) for the GP strategies, or `online` to learn the map online
+    /// starting from the built-in Experiment 3 data set.
+    #[arg(long)]
+    pub gp: Option<String>,
+    /// Both agents' solve mode.
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
+    /// Print the full configuration (TOML) and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Save a rerun recording to this file (needs the `rerun` feature).
+    #[arg(long)]
+    pub rrd: Option<PathBuf>,
+    /// Spawn a rerun viewer and stream to it (needs the `rerun` feature).
+    #[arg(long)]
+    pub spawn: bool,
+    /// Stream to a rerun viewer at this address (needs the `rerun` feature).
+    #[arg(long)]
+    pub connect: Option<String>,
+}
+
+/// The configuration of `args`: the file (or the defaults), then the flags.
+///
+/// # Errors
+/// An unreadable or invalid file, or a flag that makes the configuration invalid.
+pub fn config_of(args: &RunArgs) -> Result<TrialConfig> {
+    let mut config = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            TrialConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?
+        }
+        None => TrialConfig::default(),
+    };
+    if let Some(s) = args.strategy {
+        config.strategy = s;
+    }
+    if let Some(w) = args.wave {
+        config.wave.model = match w {
+            WaveArg::Calm => WaveModel::calm(),
+            WaveArg::Harsh => WaveModel::harsh(),
+        };
+    }
+    if let Some(p) = &args.platform_start {
+        config.platform.start[0] = p[0];
+        config.platform.start[1] = p[1];
+    }
+    if let Some(seed) = args.seed {
+        config.seed = seed;
+    }
+    if let Some(m) = args.mode {
+        let mode = match m {
+            ModeArg::Rti => SolveMode::Rti,
+            ModeArg::Converged => SolveMode::Converged,
+        };
+        config.multirotor.mpc.mode = mode;
+        config.platform.mpc.mode = mode;
+    }
+    match args.gp.as_deref() {
+        Some("online") => config.gp.online = true,
+        Some(path) => config.gp.model = Some(PathBuf::from(path)),
+        None => {}
+    }
+    config.validate()?;
+    Ok(config)
+}
+
+/// The map a trial of `config` uses: the oracle, or the GP of the model file, or the GP
+/// trained on the built-in Experiment 3 data set.
+///
+/// # Errors
+/// An unreadable or invalid model file, or a failed fit.
+pub fn map_of(config: &TrialConfig) -> Result<MapChoice> {
+    if !config.strategy.uses_gp() {
+        return Ok(MapChoice::Oracle);
+    }
+    if let Some(path) = &config.gp.model {
+        let gp = gp::GaussianProcess::load_json(path)
+            .with_context(|| format!("loading the GP model {}", path.display()))?;
+        return Ok(MapChoice::Gp(gp));
+    }
+    let plan = dmpc::learn::SamplingPlan {
+        seed: config.gp.train_seed,
+        ..dmpc::learn::SamplingPlan::default()
+    };
+    let data = dmpc::learn::sample_wave(&config.wave.model, &plan)?;
+    let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 4, config.gp.train_seed)?;
+    Ok(MapChoice::Gp(fit.gp))
+}
+
+/// Runs `run`.
+///
+/// # Errors
+/// A bad configuration, a missing feature, or a trial that could not start.
+pub fn run(args: &RunArgs) -> Result<()> {
+    let config = config_of(args)?;
+    if args.print_config {
+        print!("{}", config.to_toml()?);
+        return Ok(());
+    }
+    let map = map_of(&config)?;
+    let wants_recording = args.rrd.is_some() || args.spawn || args.connect.is_some();
+    let result = if wants_recording {
+        let mut recorder =
+            crate::record::open(args.rrd.as_deref(), args.spawn, args.connect.as_deref())?;
+        let r = run_trial(&config, &map, recorder.as_observer())?;
+        recorder.finish(&r)?;
+        r
+    } else {
+        run_trial(&config, &map, &mut NoObserver as &mut dyn TrialObserver)?
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&result)?);
+    } else {
+        print!("{}", table(&result));
+    }
+    // A failed landing is a result, not an error: the exit status stays 0.
+    Ok(())
+}
+
+/// The result as a two-column table.
+#[must_use]
+pub fn table(r: &TrialResult) -> String {
+    let mut rows: Vec<(String, String)> = vec![
+        ("strategy".into(), r.strategy.clone()),
+        ("seed".into(), r.seed.to_string()),
+        (
+            "outcome".into(),
+            format!("{:?} ({})", r.outcome, r.outcome.reason()),
+        ),
+        (
+            "touchdown tilt".into(),
+            format!("{:.2}°", r.touchdown_tilt_deg),
+        ),
+        (
+            "touchdown time".into(),
+            format!("{:.3} s", r.touchdown_time_secs),
+        ),
+        (
+            "touchdown point (world)".into(),
+            format!(
+                "({:.3}, {:.3}, {:.3}) m",
+                r.touchdown_world_m[0], r.touchdown_world_m[1], r.touchdown_world_m[2]
+            ),
+        ),
+        (
+            "touchdown point (pad)".into(),
+            format!(
+                "({:.3}, {:.3}) m",
+                r.touchdown_pad_m[0], r.touchdown_pad_m[1]
+            ),
+        ),
+        (
+            "touchdown speed rel. pad".into(),
+            format!("{:.3} m/s", r.touchdown_speed_m_s),
+        ),
+        (
+            "landing allowed at".into(),
+            format!("{:.3} s", r.landing_allowed_secs),
+        ),
+        ("descents aborted".into(), r.aborts.to_string()),
+        (
+            "platform linear KE (mean)".into(),
+            format!("{:.4} J", r.mean_linear_energy_j),
+        ),
+        (
+            "pad rotational KE (mean)".into(),
+            format!("{:.5} J", r.mean_rotational_energy_j),
+        ),
+        (
+            "platform distance".into(),
+            format!("{:.3} m", r.platform_distance_m),
+        ),
+        (
+            "(λ_w, λ_v)".into(),
+            format!(
+                "({:.4e}, {:.4e})",
+                r.platform_lambdas[0], r.platform_lambdas[1]
+            ),
+        ),
+        (
+            "wave clock offset".into(),
+            format!("{:.3} s", r.wave_offset_secs),
+        ),
+    ];
+    for (name, s) in [
+        ("multirotor", &r.multirotor_solves),
+        ("platform", &r.platform_solves),
+    ] {
+        rows.push((
+            format!("{name} solves"),
+            format!(
+                "{} (median {:.0} µs, p95 {:.0} µs, max {:.0} µs; {:.1} QP it/solve; {} failed)",
+                s.count, s.median_us, s.p95_us, s.max_us, s.mean_qp_iterations, s.failures
+            ),
+        ));
+    }
+    for (name, c) in [
+        ("messages to platform", &r.messages_to_platform),
+        ("messages to multirotor", &r.messages_to_multirotor),
+    ] {
+        rows.push((
+            name.into(),
+            format!("{} sent, {} dropped", c.sent, c.dropped),
+        ));
+    }
+    rows.push(("messages rejected".into(), r.messages_rejected.to_string()));
+    let w = rows
+        .iter()
+        .map(|(k, _)| k.chars().count())
+        .max()
+        .unwrap_or(0);
+    let mut out = String::new();
+    for (k, v) in rows {
+        out.push_str(&format!("{k:<w$}  {v}\n"));
+    }
+    out
+}

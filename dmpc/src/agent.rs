@@ -1,0 +1,673 @@
+//! The two agents (SPEC 7): each solves its own OCP at its own rate from its own pose
+//! measurement and the last goal received from the other, and sends its goal back.
+//!
+//! The multirotor runs the landing logic of SPEC 7.1 ([`LandingPhase`]). A failed solve
+//! never stops an agent: it falls back to the previous plan, shifted to the current time,
+//! while that plan lasts, and then to a safe action (the multirotor holds the holding
+//! height, the platform stops); every failure is counted.
+
+use std::rc::Rc;
+
+use serde::{Deserialize, Serialize};
+use solver::{AutoDiff, HessianMode, Settings, SolveError, Solver, Status};
+
+use crate::channel::{AgentKind, GoalInbox, GoalMessage};
+use crate::config::{MultirotorConfig, PlatformConfig, SolveMode};
+use crate::models::multirotor::{NU as MR_NU, NX as MR_NX};
+use crate::models::unicycle::{NU as UC_NU, NX as UC_NX};
+use crate::mpc::multirotor::{self, MultirotorOcp, Param};
+use crate::mpc::platform::{self, PlatformOcp};
+use crate::strategy::{self, Strategy};
+use crate::tilt::{TiltMap, rms_tilt_over_period};
+
+/// Phases sampled per period to compute the rms tilt at the landing location.
+const RMS_PHASES: usize = 40;
+
+/// Where the multirotor is in the landing logic (SPEC 7.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LandingPhase {
+    /// Coupling in x-y at the holding height above the deck.
+    Approach,
+    /// Landing allowed (latched): coupling to the deck, tilt term active.
+    Descent,
+}
+
+/// Why the multirotor abandoned a descent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AbortReason {
+    /// The platform's goal is older than the staleness limit.
+    StaleGoal,
+    /// The platform no longer reports "landing possible".
+    LandingNotPossible,
+    /// The solver failed during the descent.
+    SolverFailure,
+}
+
+/// How an agent's command of one period was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CommandSource {
+    /// The solve of this period.
+    Solver,
+    /// The previous plan, shifted to now (the solve failed).
+    PreviousPlan,
+    /// The safe action (the solve failed and no plan was left).
+    SafeAction,
+}
+
+/// Wall-clock solve times of an agent and its failure count.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SolveStats {
+    /// Every solve's wall time, s.
+    pub times_secs: Vec<f64>,
+    /// Solves that failed (error, infeasible QP or numerical failure, non-finite output).
+    pub failures: u64,
+    /// Periods commanded from the previous plan.
+    pub fallback_plan: u64,
+    /// Periods commanded by the safe action.
+    pub fallback_safe: u64,
+    /// SQP iterations, summed.
+    pub sqp_iterations: u64,
+    /// Interior-point iterations, summed.
+    pub qp_iterations: u64,
+}
+
+/// A plan kept for the fallback: inputs from the solve at `t0`, step `dt`.
+#[derive(Debug, Clone, Default)]
+struct Plan {
+    t0_secs: f64,
+    inputs: Vec<f64>,
+    states: Vec<f64>,
+}
+
+impl Plan {
+    fn input_at(&self, now: f64, dt: f64, nu: usize) -> Option<&[f64]> {
+        let k = ((now - self.t0_secs) / dt).floor();
+        let n = self.inputs.len() / nu;
+        if self.inputs.is_empty() || !(0.0..n as f64).contains(&k) {
+            return None;
+        }
+        let k = k as usize;
+        Some(&self.inputs[k * nu..(k + 1) * nu])
+    }
+}
+
+fn clamp_into(x: &mut [f64], lb: &[f64], ub: &[f64]) {
+    for i in 0..x.len() {
+        // Just inside, so the solver's strict interior is not at the bound.
+        let margin = 1e-6 * (ub[i] - lb[i]).min(1.0);
+        if lb[i].is_finite() && ub[i].is_finite() {
+            x[i] = x[i].clamp(lb[i] + margin, ub[i] - margin);
+        }
+    }
+}
+
+fn settings_for(mode: SolveMode, hessian: HessianMode, max_iter: usize, tol: f64) -> Settings {
+    Settings {
+        hessian,
+        max_iter: if mode == SolveMode::Rti { 1 } else { max_iter },
+        tol,
+        ..Settings::default()
+    }
+}
+
+fn usable(status: Status) -> bool {
+    matches!(
+        status,
+        Status::Converged | Status::MaxIterations | Status::MaxTime
+    )
+}
+
+/// What the multirotor decided in one period.
+#[derive(Debug, Clone)]
+pub struct MultirotorDecision {
+    /// Command `[φ_c, θ_c, T]` to hold until the next period.
+    pub input: [f64; MR_NU],
+    /// Its goal message.
+    pub message: GoalMessage,
+    /// Landing phase after this period.
+    pub phase: LandingPhase,
+    /// Where the command came from.
+    pub source: CommandSource,
+    /// An abort in this period.
+    pub abort: Option<AbortReason>,
+    /// The predicted positions `p_0..p_N` of this solve (empty after a failure).
+    pub predicted_positions: Vec<[f64; 3]>,
+    /// `φ_open` used by the gate this period, rad (0 without a map).
+    pub phi_open_rad: f64,
+    /// The rms tilt predicted over the horizon at the platform's goal, rad.
+    pub predicted_rms_tilt_rad: f64,
+}
+
+/// The multirotor agent.
+#[derive(Debug)]
+pub struct MultirotorAgent {
+    config: MultirotorConfig,
+    strategy: Strategy,
+    deck_height_m: f64,
+    solver: Solver<AutoDiff<MultirotorOcp, { multirotor::NZ }>>,
+    goal_lb: [f64; 3],
+    goal_ub: [f64; 3],
+    state_lb: [f64; MR_NX],
+    state_ub: [f64; MR_NX],
+    map: Option<Rc<dyn TiltMap>>,
+    inbox: GoalInbox,
+    phase: LandingPhase,
+    goal: [f64; 3],
+    seq: u64,
+    plan: Plan,
+    stats: SolveStats,
+    aborts: u64,
+}
+
+impl MultirotorAgent {
+    /// Builds the agent and its solver.
+    ///
+    /// # Errors
+    /// A solver set-up error (bad bounds or settings).
+    pub fn new(
+        config: &MultirotorConfig,
+        strategy: Strategy,
+        deck_height_m: f64,
+        arena_half_width: f64,
+        map: Option<Rc<dyn TiltMap>>,
+    ) -> Result<Self, SolveError> {
+        let a = arena_half_width;
+        let ocp = MultirotorOcp {
+            model: config.model.clone(),
+            horizon: config.mpc.horizon,
+            dt_secs: config.mpc.dt_secs,
+            weights: config.weights.clone(),
+            goal_lb: [-a, -a, deck_height_m],
+            goal_ub: [a, a, deck_height_m + 3.0],
+            holding_height_m: config.holding_height_m,
+            speed_penalty: config.speed_penalty,
+        };
+        let bounds = ocp.bounds();
+        let (state_lb, state_ub) = ocp.model.state_bounds();
+        let (goal_lb, goal_ub) = (ocp.goal_lb, ocp.goal_ub);
+        let settings = settings_for(
+            config.mpc.mode,
+            HessianMode::GaussNewton,
+            config.mpc.max_iter,
+            config.mpc.tol,
+        );
+        let solver = Solver::new(AutoDiff::new(ocp)?, &bounds, settings)?;
+        let mut goal = config.start_m;
+        goal[2] = goal[2].max(deck_height_m);
+        Ok(Self {
+            config: config.clone(),
+            strategy,
+            deck_height_m,
+            solver,
+            goal_lb,
+            goal_ub,
+            state_lb,
+            state_ub,
+            map: if strategy.multirotor_uses_map() {
+                map
+            } else {
+                None
+            },
+            inbox: GoalInbox::new(AgentKind::Platform, a, deck_height_m),
+            phase: LandingPhase::Approach,
+            goal,
+            seq: 0,
+            plan: Plan::default(),
+            stats: SolveStats::default(),
+            aborts: 0,
+        })
+    }
+
+    /// Offers a received message to the inbox (rejected ones are counted there).
+    pub fn receive(&mut self, msg: &GoalMessage) {
+        let _ = self.inbox.offer(msg);
+    }
+
+    /// The inbox (counters of rejected messages).
+    #[must_use]
+    pub fn inbox(&self) -> &GoalInbox {
+        &self.inbox
+    }
+
+    /// Solve statistics.
+    #[must_use]
+    pub fn stats(&self) -> &SolveStats {
+        &self.stats
+    }
+
+    /// The strategy.
+    #[must_use]
+    pub fn strategy(&self) -> Strategy {
+        self.strategy
+    }
+
+    /// Descents abandoned.
+    #[must_use]
+    pub fn aborts(&self) -> u64 {
+        self.aborts
+    }
+
+    /// Current phase.
+    #[must_use]
+    pub fn phase(&self) -> LandingPhase {
+        self.phase
+    }
+
+    /// The current goal `g^m`.
+    #[must_use]
+    pub fn goal(&self) -> [f64; 3] {
+        self.goal
+    }
+
+    /// `φ_open` at the landing location `q*`, rad.
+    fn phi_open(&self, map: &dyn TiltMap, q: [f64; 2]) -> f64 {
+        match self.config.phi_open_deg {
+            Some(deg) => deg.to_radians(),
+            None => self.config.rho_open * rms_tilt_over_period(map, q, RMS_PHASES),
+        }
+    }
+
+    /// One period at trial time `now_secs` with the wave clock `t_wave_secs` and the
+    /// measured state.
+    pub fn step(
+        &mut self,
+        now_secs: f64,
+        t_wave_secs: f64,
+        measured: &[f64; MR_NX],
+    ) -> MultirotorDecision {
+        let cfg = &self.config;
+        let z_d = self.deck_height_m;
+        let fresh = self.inbox.fresh(now_secs, cfg.stale_after_secs).copied();
+        let platform_goal = fresh
+            .or_else(|| self.inbox.latest().copied())
+            .map_or([self.goal[0], self.goal[1]], |m| [m.goal[0], m.goal[1]]);
+
+        // The map's prediction at the landing location over the horizon.
+        let n = cfg.mpc.horizon;
+        let (mut phi_open, mut mean_f, mut lambda_u) = (0.0, 0.0, 0.0);
+        if let Some(map) = &self.map {
+            phi_open = self.phi_open(map.as_ref(), platform_goal);
+            mean_f = (1..=n)
+                .map(|k| {
+                    let t = t_wave_secs + cfg.mpc.dt_secs * k as f64;
+                    map.eval(platform_goal, t).value
+                })
+                .sum::<f64>()
+                / n as f64;
+            lambda_u = cfg.lambda_u.unwrap_or_else(|| {
+                strategy::lambda_u_star(cfg.weights.w[2], cfg.holding_height_m, n, phi_open)
+            });
+        }
+        let predicted_rms = mean_f.max(0.0).sqrt();
+
+        // SPEC 7.1: abort, or latch.
+        let mut abort = None;
+        match self.phase {
+            LandingPhase::Descent => {
+                if fresh.is_none() {
+                    abort = Some(AbortReason::StaleGoal);
+                } else if fresh.is_some_and(|m| !m.landing_possible) {
+                    abort = Some(AbortReason::LandingNotPossible);
+                }
+            }
+            LandingPhase::Approach => {
+                let p = &measured[..3];
+                let dist = ((p[0] - self.goal[0]).powi(2)
+                    + (p[1] - self.goal[1]).powi(2)
+                    + (p[2] - self.goal[2]).powi(2))
+                .sqrt();
+                let gate_closed = self.map.is_none() || predicted_rms > phi_open;
+                if fresh.is_some_and(|m| m.landing_possible)
+                    && dist <= cfg.epsilon_q_m
+                    && gate_closed
+                {
+                    self.phase = LandingPhase::Descent;
+                }
+            }
+        }
+        if abort.is_some() {
+            self.phase = LandingPhase::Approach;
+            self.aborts += 1;
+        }
+
+        let descending = self.phase == LandingPhase::Descent;
+        let param = Param {
+            platform_goal,
+            coupling_altitude_m: if descending {
+                z_d
+            } else {
+                z_d + cfg.holding_height_m + 0.02
+            },
+            tilt_weight: if descending {
+                lambda_u * mean_f.max(0.0) * n as f64
+            } else {
+                0.0
+            },
+            deck_height_m: z_d,
+        }
+        .to_array();
+
+        // The goal altitude's trust region (SPEC 7.1 step 3).
+        let mut lb = self.goal_lb;
+        let mut ub = self.goal_ub;
+        lb[2] = (self.goal[2] - cfg.goal_step_m).max(self.goal_lb[2]);
+        ub[2] = (self.goal[2] + cfg.goal_step_m)
+            .min(self.goal_ub[2])
+            .max(lb[2]);
+        let mut x0 = *measured;
+        clamp_into(&mut x0, &self.state_lb, &self.state_ub);
+
+        let outcome = self
+            .solver
+            .set_global_bounds(&lb, &ub)
+            .and_then(|()| match cfg.mpc.mode {
+                SolveMode::Rti => self.solver.solve_rti(&x0, &param),
+                SolveMode::Converged => self.solver.solve(&x0, &param),
+            });
+        let mut predicted_positions = Vec::new();
+        let mut source = CommandSource::Solver;
+        let input: [f64; MR_NU] = match outcome {
+            Ok(sol)
+                if usable(sol.status)
+                    && sol
+                        .u
+                        .iter()
+                        .chain(&sol.p)
+                        .chain(&sol.x)
+                        .all(|v| v.is_finite()) =>
+            {
+                self.stats.times_secs.push(sol.solve_time.as_secs_f64());
+                self.stats.sqp_iterations += sol.iterations as u64;
+                self.stats.qp_iterations += sol.qp_iterations as u64;
+                self.goal.copy_from_slice(&sol.p);
+                self.plan.t0_secs = now_secs;
+                self.plan.inputs.clone_from(&sol.u);
+                self.plan.states.clone_from(&sol.x);
+                predicted_positions = sol
+                    .x
+                    .chunks_exact(MR_NX)
+                    .map(|x| [x[0], x[1], x[2]])
+                    .collect();
+                let u = sol.input(0);
+                [u[0], u[1], u[2]]
+            }
+            other => {
+                if std::env::var_os("DMPC_DEBUG").is_some() {
+                    match &other {
+                        Ok(sol) => eprintln!(
+                            "t={now_secs:.3} mr status {:?} kkt {:.2e} x0 {:?}",
+                            sol.status, sol.kkt_residual, x0
+                        ),
+                        Err(e) => eprintln!("t={now_secs:.3} mr error {e}"),
+                    }
+                }
+                if let Ok(sol) = other {
+                    self.stats.times_secs.push(sol.solve_time.as_secs_f64());
+                }
+                self.stats.failures += 1;
+                self.solver.reset();
+                if self.phase == LandingPhase::Descent {
+                    self.phase = LandingPhase::Approach;
+                    self.aborts += 1;
+                    abort = Some(AbortReason::SolverFailure);
+                }
+                if let Some(u) = self.plan.input_at(now_secs, cfg.mpc.dt_secs, MR_NU) {
+                    source = CommandSource::PreviousPlan;
+                    self.stats.fallback_plan += 1;
+                    [u[0], u[1], u[2]]
+                } else {
+                    source = CommandSource::SafeAction;
+                    self.stats.fallback_safe += 1;
+                    self.hold_holding_height(measured)
+                }
+            }
+        };
+        self.seq += 1;
+        MultirotorDecision {
+            input,
+            message: GoalMessage {
+                sender: AgentKind::Multirotor,
+                seq: self.seq,
+                stamp_secs: now_secs,
+                goal: self.goal,
+                landing_possible: false,
+            },
+            phase: self.phase,
+            source,
+            abort,
+            predicted_positions,
+            phi_open_rad: phi_open,
+            predicted_rms_tilt_rad: predicted_rms,
+        }
+    }
+
+    /// The safe action: level the attitude, damp the horizontal velocity, and hold the
+    /// holding height above the deck by a PD law on the thrust,
+    /// `T = g + 4 (z_h − z) − 3 v_z`, `θ_c = −0.3 v_x`, `φ_c = 0.3 v_y` (clamped to the limits).
+    fn hold_holding_height(&self, x: &[f64; MR_NX]) -> [f64; MR_NU] {
+        let m = &self.config.model;
+        let z_hold = self.deck_height_m + self.config.holding_height_m + 0.02;
+        let t = (m.gravity + 4.0 * (z_hold - x[2]) - 3.0 * x[5])
+            .clamp(m.thrust_range[0], m.thrust_range[1]);
+        let c = m.max_tilt_cmd_rad;
+        [(0.3 * x[4]).clamp(-c, c), (-0.3 * x[3]).clamp(-c, c), t]
+    }
+}
+
+/// What the platform decided in one period.
+#[derive(Debug, Clone)]
+pub struct PlatformDecision {
+    /// Command `[v, ω]` to hold until the next period.
+    pub input: [f64; UC_NU],
+    /// Its goal message (with "landing possible").
+    pub message: GoalMessage,
+    /// Where the command came from.
+    pub source: CommandSource,
+    /// The predicted positions `q_0..q_N` of this solve.
+    pub predicted_positions: Vec<[f64; 2]>,
+}
+
+/// The platform agent.
+#[derive(Debug)]
+pub struct PlatformAgent {
+    config: PlatformConfig,
+    stale_after_secs: f64,
+    solver: Solver<AutoDiff<PlatformOcp, { platform::NZ }>>,
+    state_lb: [f64; UC_NX],
+    state_ub: [f64; UC_NX],
+    inbox: GoalInbox,
+    goal: [f64; 2],
+    seq: u64,
+    plan: Plan,
+    stats: SolveStats,
+    lambda_w: f64,
+    lambda_v: f64,
+}
+
+impl PlatformAgent {
+    /// Builds the agent; the map weights are the configured ones or the derived λ*
+    /// (SPEC 7.2) for `strategy`, and with `data_box` the goal is kept inside it.
+    ///
+    /// # Errors
+    /// A solver set-up error.
+    pub fn new(
+        config: &PlatformConfig,
+        strategy: Strategy,
+        stale_after_secs: f64,
+        map: Option<Rc<dyn TiltMap>>,
+        data_box: Option<([f64; 2], [f64; 2])>,
+    ) -> Result<Self, SolveError> {
+        let a = config.model.arena_half_width;
+        let mut goal_lb = [-a, -a];
+        let mut goal_ub = [a, a];
+        if let Some((lo, hi)) = data_box
+            && config.goal_in_data_box
+        {
+            for i in 0..2 {
+                goal_lb[i] = lo[i].max(-a);
+                goal_ub[i] = hi[i].min(a).max(goal_lb[i]);
+            }
+        }
+        let map = if strategy.platform_uses_map() {
+            map
+        } else {
+            None
+        };
+        let w_s = config.weights.w[0].max(config.weights.w[1]);
+        let (mut lambda_w, mut lambda_v) = (0.0, 0.0);
+        if let Some(m) = &map {
+            lambda_w = config.lambda_w.unwrap_or_else(|| {
+                if strategy.uses_gp() {
+                    strategy::lambda_w_star_gp(m.as_ref(), goal_lb, goal_ub, w_s, config.n_w)
+                } else {
+                    strategy::lambda_w_star_oracle(m.as_ref(), a, w_s, config.n_w)
+                }
+            });
+            if strategy.uses_variance() {
+                lambda_v = config.lambda_v.unwrap_or_else(|| {
+                    strategy::lambda_v_star(m.as_ref(), goal_lb, goal_ub, lambda_w, config.n_w)
+                });
+            }
+        }
+        let ocp = PlatformOcp {
+            model: config.model.clone(),
+            horizon: config.mpc.horizon,
+            dt_secs: config.mpc.dt_secs,
+            weights: config.weights.clone(),
+            map,
+            lambda_w,
+            lambda_v,
+            n_w: config.n_w,
+            goal_lb,
+            goal_ub,
+        };
+        let bounds = ocp.bounds();
+        let (state_lb, state_ub) = ocp.model.state_bounds();
+        let settings = settings_for(
+            config.mpc.mode,
+            HessianMode::Exact,
+            config.mpc.max_iter,
+            config.mpc.tol,
+        );
+        let solver = Solver::new(AutoDiff::new(ocp)?, &bounds, settings)?;
+        let goal = [
+            config.start[0].clamp(goal_lb[0], goal_ub[0]),
+            config.start[1].clamp(goal_lb[1], goal_ub[1]),
+        ];
+        Ok(Self {
+            config: config.clone(),
+            stale_after_secs,
+            solver,
+            state_lb,
+            state_ub,
+            inbox: GoalInbox::new(AgentKind::Multirotor, a, config.deck_height_m),
+            goal,
+            seq: 0,
+            plan: Plan::default(),
+            stats: SolveStats::default(),
+            lambda_w,
+            lambda_v,
+        })
+    }
+
+    /// The map weights in use `(λ_w, λ_v)`.
+    #[must_use]
+    pub fn lambdas(&self) -> (f64, f64) {
+        (self.lambda_w, self.lambda_v)
+    }
+
+    /// Offers a received message to the inbox.
+    pub fn receive(&mut self, msg: &GoalMessage) {
+        let _ = self.inbox.offer(msg);
+    }
+
+    /// The inbox (counters of rejected messages).
+    #[must_use]
+    pub fn inbox(&self) -> &GoalInbox {
+        &self.inbox
+    }
+
+    /// Solve statistics.
+    #[must_use]
+    pub fn stats(&self) -> &SolveStats {
+        &self.stats
+    }
+
+    /// The current goal `g^s`.
+    #[must_use]
+    pub fn goal(&self) -> [f64; 2] {
+        self.goal
+    }
+
+    /// One period at `now_secs` with the measured state `[px, py, ψ]`.
+    pub fn step(&mut self, now_secs: f64, measured: &[f64; UC_NX]) -> PlatformDecision {
+        let fresh = self.inbox.fresh(now_secs, self.stale_after_secs).copied();
+        let target = self
+            .inbox
+            .latest()
+            .map_or(self.goal, |m| [m.goal[0], m.goal[1]]);
+        let mut x0 = *measured;
+        clamp_into(&mut x0, &self.state_lb, &self.state_ub);
+        let outcome = match self.config.mpc.mode {
+            SolveMode::Rti => self.solver.solve_rti(&x0, &target),
+            SolveMode::Converged => self.solver.solve(&x0, &target),
+        };
+        let mut source = CommandSource::Solver;
+        let mut predicted_positions = Vec::new();
+        let input = match outcome {
+            Ok(sol)
+                if usable(sol.status)
+                    && sol
+                        .u
+                        .iter()
+                        .chain(&sol.p)
+                        .chain(&sol.x)
+                        .all(|v| v.is_finite()) =>
+            {
+                self.stats.times_secs.push(sol.solve_time.as_secs_f64());
+                self.stats.sqp_iterations += sol.iterations as u64;
+                self.stats.qp_iterations += sol.qp_iterations as u64;
+                self.goal.copy_from_slice(&sol.p);
+                self.plan.t0_secs = now_secs;
+                self.plan.inputs.clone_from(&sol.u);
+                self.plan.states.clone_from(&sol.x);
+                predicted_positions = sol.x.chunks_exact(UC_NX).map(|x| [x[0], x[1]]).collect();
+                let u = sol.input(0);
+                [u[0], u[1]]
+            }
+            other => {
+                if let Ok(sol) = other {
+                    self.stats.times_secs.push(sol.solve_time.as_secs_f64());
+                }
+                self.stats.failures += 1;
+                self.solver.reset();
+                if let Some(u) = self.plan.input_at(now_secs, self.config.mpc.dt_secs, UC_NU) {
+                    source = CommandSource::PreviousPlan;
+                    self.stats.fallback_plan += 1;
+                    [u[0], u[1]]
+                } else {
+                    source = CommandSource::SafeAction;
+                    self.stats.fallback_safe += 1;
+                    [0.0, 0.0]
+                }
+            }
+        };
+        let dist = (measured[0] - self.goal[0]).hypot(measured[1] - self.goal[1]);
+        self.seq += 1;
+        PlatformDecision {
+            input,
+            message: GoalMessage {
+                sender: AgentKind::Platform,
+                seq: self.seq,
+                stamp_secs: now_secs,
+                goal: [self.goal[0], self.goal[1], self.config.deck_height_m],
+                landing_possible: fresh.is_some() && dist <= self.config.epsilon_p_m,
+            },
+            source,
+            predicted_positions,
+        }
+    }
+}

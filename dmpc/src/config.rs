@@ -1,0 +1,690 @@
+//! The trial configuration: every SPEC parameter, with the SPEC's defaults when absent.
+//!
+//! A configuration is TOML; every table rejects unknown keys, naming the key and the
+//! valid ones. [`TrialConfig::validate`] checks ranges and consistency and names the
+//! field (`multirotor.mpc.horizon`, ...).
+
+use serde::{Deserialize, Serialize};
+
+use crate::models::{Multirotor, TiltingPad, Unicycle};
+use crate::mpc::{MultirotorWeights, PlatformWeights};
+use crate::strategy::Strategy;
+use crate::tilt::WaveModel;
+
+/// A configuration error, naming the field.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The TOML text does not parse, or names an unknown key (the message lists the valid
+    /// ones).
+    #[error("configuration: {0}")]
+    Parse(String),
+    /// A value is out of range or inconsistent with another.
+    #[error("configuration field `{field}`: {reason}")]
+    Invalid {
+        /// Dotted path of the field.
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+fn invalid(field: &str, reason: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+/// How an agent's MPC is solved each period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SolveMode {
+    /// One SQP iteration per period (real-time iteration).
+    Rti,
+    /// SQP to convergence (with the iteration and time limits).
+    Converged,
+}
+
+/// The defaults of one agent's MPC loop (absent keys of its table take these).
+pub trait MpcDefaults: std::fmt::Debug + Clone + PartialEq {
+    /// The defaults.
+    fn defaults() -> MpcConfig<Self>;
+}
+
+/// The multirotor's MPC defaults: N = 20, δ = 0.02 s, 50 Hz (paper).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MultirotorMpc;
+
+/// The platform's MPC defaults: N = 20, δ = 0.1 s, 10 Hz (paper).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlatformMpc;
+
+impl MpcDefaults for MultirotorMpc {
+    fn defaults() -> MpcConfig<Self> {
+        MpcConfig {
+            horizon: 20,
+            dt_secs: 0.02,
+            rate_hz: 50.0,
+            mode: SolveMode::Rti,
+            max_iter: 30,
+            tol: 1e-6,
+            start_offset_secs: 0.0,
+            agent: std::marker::PhantomData,
+        }
+    }
+}
+
+impl MpcDefaults for PlatformMpc {
+    fn defaults() -> MpcConfig<Self> {
+        MpcConfig {
+            horizon: 20,
+            dt_secs: 0.1,
+            rate_hz: 10.0,
+            mode: SolveMode::Rti,
+            max_iter: 30,
+            tol: 1e-6,
+            start_offset_secs: 0.005,
+            agent: std::marker::PhantomData,
+        }
+    }
+}
+
+impl<D: MpcDefaults> Default for MpcConfig<D> {
+    fn default() -> Self {
+        D::defaults()
+    }
+}
+
+/// The settings of one agent's MPC loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, bound = "D: MpcDefaults")]
+pub struct MpcConfig<D: MpcDefaults> {
+    /// Horizon N.
+    pub horizon: usize,
+    /// Step δ of the OCP, s.
+    pub dt_secs: f64,
+    /// Rate at which the MPC is solved, Hz.
+    pub rate_hz: f64,
+    /// RTI or converged.
+    pub mode: SolveMode,
+    /// SQP iteration limit in converged mode.
+    pub max_iter: usize,
+    /// KKT tolerance in converged mode.
+    pub tol: f64,
+    /// Offset of the first solve after the trial starts, s (agents run asynchronously).
+    pub start_offset_secs: f64,
+    #[serde(skip)]
+    agent: std::marker::PhantomData<D>,
+}
+
+impl<D: MpcDefaults> MpcConfig<D> {
+    fn validate(&self, path: &str) -> Result<(), ConfigError> {
+        if self.horizon < 2 || self.horizon > 500 {
+            return Err(invalid(&format!("{path}.horizon"), "must be in 2..=500"));
+        }
+        positive(&format!("{path}.dt_secs"), self.dt_secs)?;
+        positive(&format!("{path}.rate_hz"), self.rate_hz)?;
+        positive(&format!("{path}.tol"), self.tol)?;
+        if self.max_iter == 0 {
+            return Err(invalid(&format!("{path}.max_iter"), "must be at least 1"));
+        }
+        nonnegative(&format!("{path}.start_offset_secs"), self.start_offset_secs)
+    }
+}
+
+/// The multirotor agent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MultirotorConfig {
+    /// Vehicle model and limits (SPEC 4.1).
+    pub model: Multirotor,
+    /// MPC loop.
+    pub mpc: MpcConfig<MultirotorMpc>,
+    /// OCP weights (SPEC 7.3).
+    pub weights: MultirotorWeights,
+    /// Start position, m.
+    pub start_m: [f64; 3],
+    /// Holding height `h_d` above the deck, m.
+    pub holding_height_m: f64,
+    /// Landing is allowed when `|p − g^m| ≤ ε_q`, m.
+    pub epsilon_q_m: f64,
+    /// Feet below the reference point, `l_f`, m.
+    pub feet_offset_m: f64,
+    /// Trust region of the goal altitude per solve, `Δz_g`, m.
+    pub goal_step_m: f64,
+    /// Relative gate threshold `ρ_open` (`φ_open = ρ_open φ_rms,period(q*)`).
+    pub rho_open: f64,
+    /// Absolute gate threshold φ_open, deg (overrides `rho_open` when set).
+    pub phi_open_deg: Option<f64>,
+    /// `λ_u` (overrides the derived λ_u* when set), 1/rad².
+    pub lambda_u: Option<f64>,
+    /// Goals older than this are stale, s.
+    pub stale_after_secs: f64,
+    /// Weight of the soft speed limit `|v_i| ≤ max_speed`, per (m/s)².
+    pub speed_penalty: f64,
+}
+
+impl Default for MultirotorConfig {
+    fn default() -> Self {
+        Self {
+            model: Multirotor::default(),
+            mpc: MpcConfig::default(),
+            weights: MultirotorWeights::default(),
+            start_m: [0.0, 0.0, 1.3],
+            holding_height_m: 0.16,
+            epsilon_q_m: 0.05,
+            feet_offset_m: 0.03,
+            goal_step_m: 0.02,
+            rho_open: 0.77,
+            phi_open_deg: None,
+            lambda_u: None,
+            stale_after_secs: 0.5,
+            speed_penalty: 1e3,
+        }
+    }
+}
+
+/// The platform agent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlatformConfig {
+    /// Carrier model and limits (SPEC 4.2).
+    pub model: Unicycle,
+    /// MPC loop.
+    pub mpc: MpcConfig<PlatformMpc>,
+    /// OCP weights (SPEC 7.3).
+    pub weights: PlatformWeights,
+    /// Start `[px, py, ψ]`, m and rad.
+    pub start: [f64; 3],
+    /// Deck height `z_d`, m.
+    pub deck_height_m: f64,
+    /// "Landing possible" when `|q − g^s| ≤ ε_p`, m.
+    pub epsilon_p_m: f64,
+    /// Phases per period in the map cost, `N_w`.
+    pub n_w: usize,
+    /// `λ_w` (overrides the derived λ_w* when set), 1/rad².
+    pub lambda_w: Option<f64>,
+    /// `λ_v` (overrides the derived λ_v* when set), 1/rad⁴.
+    pub lambda_v: Option<f64>,
+    /// Keep the goal inside the GP's training box (SPEC 9); ignored with the oracle map.
+    pub goal_in_data_box: bool,
+}
+
+impl Default for PlatformConfig {
+    fn default() -> Self {
+        Self {
+            model: Unicycle::default(),
+            mpc: MpcConfig::default(),
+            weights: PlatformWeights::default(),
+            start: [1.0, 1.0, 0.0],
+            deck_height_m: 1.0,
+            epsilon_p_m: 0.05,
+            n_w: 10,
+            lambda_w: None,
+            lambda_v: None,
+            goal_in_data_box: true,
+        }
+    }
+}
+
+/// The wave driving the pad.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WaveConfig {
+    /// The prescribed wave model (SPEC 5).
+    pub model: WaveModel,
+    /// Draw the wave clock's offset uniformly over one period from the seed (SPEC 8);
+    /// otherwise use `phase_offset_secs`.
+    pub random_phase: bool,
+    /// Offset of the wave clock from the trial clock, s (when not random).
+    pub phase_offset_secs: f64,
+}
+
+impl Default for WaveConfig {
+    fn default() -> Self {
+        Self {
+            model: WaveModel::harsh(),
+            random_phase: true,
+            phase_offset_secs: 0.0,
+        }
+    }
+}
+
+/// Pose feedback (SPEC 8: 240 Hz, as the paper's Vicon).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensingConfig {
+    /// Feedback rate, Hz.
+    pub rate_hz: f64,
+    /// Standard deviation of position noise, m.
+    pub position_noise_m: f64,
+    /// Standard deviation of the estimated velocity's noise, m/s.
+    pub velocity_noise_m_s: f64,
+    /// Standard deviation of attitude and heading noise, rad.
+    pub attitude_noise_rad: f64,
+    /// Standard deviation of the platform's own tilt measurement (online GP), deg.
+    pub tilt_noise_deg: f64,
+}
+
+impl Default for SensingConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 240.0,
+            position_noise_m: 1e-3,
+            velocity_noise_m_s: 5e-3,
+            attitude_noise_rad: 2e-3,
+            tilt_noise_deg: 0.5,
+        }
+    }
+}
+
+/// The goal-message link between the agents.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ChannelConfig {
+    /// Mean one-way latency, s.
+    pub latency_secs: f64,
+    /// Latency jitter (standard deviation, truncated at zero latency), s.
+    pub jitter_secs: f64,
+    /// Probability that a message is lost.
+    pub drop_probability: f64,
+    /// Windows `[start, end)` (trial time, s) in which every message is lost.
+    pub outages: Vec<[f64; 2]>,
+}
+
+impl Default for ChannelConfig {
+    fn default() -> Self {
+        Self {
+            latency_secs: 0.005,
+            jitter_secs: 0.001,
+            drop_probability: 0.0,
+            outages: Vec::new(),
+        }
+    }
+}
+
+/// The touchdown outcome (SPEC 8, our choice).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TouchdownConfig {
+    /// Largest vertical speed relative to the pad at contact, m/s.
+    pub max_speed_m_s: f64,
+    /// Static friction `μ_s`: success needs `tan φ_tilt ≤ μ_s`.
+    pub friction: f64,
+}
+
+impl Default for TouchdownConfig {
+    fn default() -> Self {
+        Self {
+            max_speed_m_s: 0.5,
+            friction: 0.30,
+        }
+    }
+}
+
+/// Where the GP map comes from, and online learning (SPEC 6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GpConfig {
+    /// A model file (JSON); without one the GP strategies train on the Experiment 3 data
+    /// set of the configured wave (50 LHS points) with `train_seed`.
+    pub model: Option<std::path::PathBuf>,
+    /// Seed of the built-in training set when no model file is given.
+    pub train_seed: u64,
+    /// Learn online: the platform measures its tilt as it drives and updates the map.
+    pub online: bool,
+    /// Sliding-window size `N_d` in online mode.
+    pub window: usize,
+    /// Tilt sampling period in online mode, s.
+    pub sample_period_secs: f64,
+    /// Re-conditioning period in online mode, s.
+    pub recondition_period_secs: f64,
+}
+
+impl Default for GpConfig {
+    fn default() -> Self {
+        Self {
+            model: None,
+            train_seed: 3,
+            online: false,
+            window: 150,
+            sample_period_secs: 0.1,
+            recondition_period_secs: 1.0,
+        }
+    }
+}
+
+/// One trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrialConfig {
+    /// Seed of every random draw of the trial.
+    pub seed: u64,
+    /// The strategy (SPEC 7.2).
+    pub strategy: Strategy,
+    /// Time limit, s (a trial without touchdown by then is a time-out).
+    pub time_limit_secs: f64,
+    /// Simulator step, s.
+    pub sim_dt_secs: f64,
+    /// Multirotor agent.
+    pub multirotor: MultirotorConfig,
+    /// Platform agent.
+    pub platform: PlatformConfig,
+    /// Tilting pad.
+    pub pad: TiltingPad,
+    /// Wave.
+    pub wave: WaveConfig,
+    /// Pose feedback.
+    pub sensing: SensingConfig,
+    /// Goal-message link.
+    pub channel: ChannelConfig,
+    /// Touchdown outcome.
+    pub touchdown: TouchdownConfig,
+    /// GP map.
+    pub gp: GpConfig,
+}
+
+impl Default for TrialConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            strategy: Strategy::Proposed,
+            time_limit_secs: 30.0,
+            sim_dt_secs: 1e-3,
+            multirotor: MultirotorConfig::default(),
+            platform: PlatformConfig::default(),
+            pad: TiltingPad::default(),
+            wave: WaveConfig::default(),
+            sensing: SensingConfig::default(),
+            channel: ChannelConfig::default(),
+            touchdown: TouchdownConfig::default(),
+            gp: GpConfig::default(),
+        }
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("must be finite, got {v}")))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    finite(field, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("must be positive, got {v}")))
+    }
+}
+
+fn nonnegative(field: &str, v: f64) -> Result<(), ConfigError> {
+    finite(field, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("must not be negative, got {v}")))
+    }
+}
+
+fn all_nonnegative(field: &str, v: &[f64]) -> Result<(), ConfigError> {
+    for (i, &x) in v.iter().enumerate() {
+        nonnegative(&format!("{field}[{i}]"), x)?;
+    }
+    Ok(())
+}
+
+impl TrialConfig {
+    /// Parses TOML; absent keys take the SPEC defaults.
+    ///
+    /// # Errors
+    /// [`ConfigError::Parse`] for a syntax error, a wrong type or an unknown key (naming it
+    /// and the valid keys), [`ConfigError::Invalid`] from [`TrialConfig::validate`].
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The configuration as TOML (every key, with its value).
+    ///
+    /// # Errors
+    /// [`ConfigError::Parse`] if a value cannot be written (a non-finite number).
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string(self).map_err(|e| ConfigError::Parse(e.to_string()))
+    }
+
+    /// Checks ranges and consistency.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("time_limit_secs", self.time_limit_secs)?;
+        positive("sim_dt_secs", self.sim_dt_secs)?;
+        if self.sim_dt_secs > 0.01 {
+            return Err(invalid("sim_dt_secs", "must be at most 0.01 s"));
+        }
+        if self.time_limit_secs / self.sim_dt_secs > 1e8 {
+            return Err(invalid("time_limit_secs", "more than 1e8 simulator steps"));
+        }
+        let m = &self.multirotor;
+        m.mpc.validate("multirotor.mpc")?;
+        let mm = &m.model;
+        positive("multirotor.model.gravity", mm.gravity)?;
+        positive("multirotor.model.tau_roll_secs", mm.tau_roll_secs)?;
+        positive("multirotor.model.tau_pitch_secs", mm.tau_pitch_secs)?;
+        positive("multirotor.model.gain_roll", mm.gain_roll)?;
+        positive("multirotor.model.gain_pitch", mm.gain_pitch)?;
+        all_nonnegative("multirotor.model.drag", &mm.drag)?;
+        positive("multirotor.model.max_tilt_cmd_rad", mm.max_tilt_cmd_rad)?;
+        positive("multirotor.model.max_tilt_rad", mm.max_tilt_rad)?;
+        positive("multirotor.model.max_speed", mm.max_speed)?;
+        let [t_lo, t_hi] = mm.thrust_range;
+        finite("multirotor.model.thrust_range[0]", t_lo)?;
+        finite("multirotor.model.thrust_range[1]", t_hi)?;
+        if !(t_lo < mm.gravity && mm.gravity < t_hi) {
+            return Err(invalid(
+                "multirotor.model.thrust_range",
+                format!(
+                    "[{t_lo}, {t_hi}] must contain hover thrust g = {}",
+                    mm.gravity
+                ),
+            ));
+        }
+        all_nonnegative("multirotor.weights.q", &m.weights.q)?;
+        all_nonnegative("multirotor.weights.r", &m.weights.r)?;
+        all_nonnegative("multirotor.weights.w", &m.weights.w)?;
+        if m.weights.r.iter().any(|&r| r == 0.0) {
+            return Err(invalid(
+                "multirotor.weights.r",
+                "input weights must be positive",
+            ));
+        }
+        for (i, &x) in m.start_m.iter().enumerate() {
+            finite(&format!("multirotor.start_m[{i}]"), x)?;
+        }
+        positive("multirotor.holding_height_m", m.holding_height_m)?;
+        positive("multirotor.epsilon_q_m", m.epsilon_q_m)?;
+        nonnegative("multirotor.feet_offset_m", m.feet_offset_m)?;
+        positive("multirotor.goal_step_m", m.goal_step_m)?;
+        positive("multirotor.rho_open", m.rho_open)?;
+        if let Some(phi) = m.phi_open_deg {
+            positive("multirotor.phi_open_deg", phi)?;
+        }
+        if let Some(l) = m.lambda_u {
+            nonnegative("multirotor.lambda_u", l)?;
+        }
+        positive("multirotor.stale_after_secs", m.stale_after_secs)?;
+        nonnegative("multirotor.speed_penalty", m.speed_penalty)?;
+
+        let p = &self.platform;
+        p.mpc.validate("platform.mpc")?;
+        positive("platform.model.max_speed", p.model.max_speed)?;
+        positive("platform.model.max_turn_rate", p.model.max_turn_rate)?;
+        positive("platform.model.arena_half_width", p.model.arena_half_width)?;
+        positive("platform.model.mass_kg", p.model.mass_kg)?;
+        all_nonnegative("platform.weights.q", &p.weights.q)?;
+        all_nonnegative("platform.weights.r", &p.weights.r)?;
+        all_nonnegative("platform.weights.w", &p.weights.w)?;
+        if p.weights.r.iter().any(|&r| r == 0.0) {
+            return Err(invalid(
+                "platform.weights.r",
+                "input weights must be positive",
+            ));
+        }
+        let a = p.model.arena_half_width;
+        for (i, &x) in p.start.iter().enumerate() {
+            finite(&format!("platform.start[{i}]"), x)?;
+        }
+        if p.start[0].abs() > a || p.start[1].abs() > a {
+            return Err(invalid(
+                "platform.start",
+                format!(
+                    "({}, {}) is outside the arena |x|, |y| ≤ {a}",
+                    p.start[0], p.start[1]
+                ),
+            ));
+        }
+        if m.start_m[0].abs() > a || m.start_m[1].abs() > a {
+            return Err(invalid(
+                "multirotor.start_m",
+                format!("outside the arena ±{a}"),
+            ));
+        }
+        finite("platform.deck_height_m", p.deck_height_m)?;
+        if m.start_m[2] - m.feet_offset_m <= p.deck_height_m {
+            return Err(invalid(
+                "multirotor.start_m",
+                "the multirotor must start above the deck",
+            ));
+        }
+        positive("platform.epsilon_p_m", p.epsilon_p_m)?;
+        if p.n_w == 0 || p.n_w > 1000 {
+            return Err(invalid("platform.n_w", "must be in 1..=1000"));
+        }
+        if let Some(l) = p.lambda_w {
+            nonnegative("platform.lambda_w", l)?;
+        }
+        if let Some(l) = p.lambda_v {
+            nonnegative("platform.lambda_v", l)?;
+        }
+
+        positive("pad.range_rad", self.pad.range_rad)?;
+        positive("pad.resolution_rad", self.pad.resolution_rad)?;
+        positive("pad.max_rate_rad_s", self.pad.max_rate_rad_s)?;
+        positive("pad.side_m", self.pad.side_m)?;
+        positive("pad.inertia_kg_m2", self.pad.inertia_kg_m2)?;
+
+        finite("wave.model.amplitude_deg", self.wave.model.amplitude_deg)?;
+        finite("wave.model.offset_m", self.wave.model.offset_m)?;
+        finite("wave.model.phase_secs", self.wave.model.phase_secs)?;
+        finite("wave.phase_offset_secs", self.wave.phase_offset_secs)?;
+
+        let s = &self.sensing;
+        positive("sensing.rate_hz", s.rate_hz)?;
+        nonnegative("sensing.position_noise_m", s.position_noise_m)?;
+        nonnegative("sensing.velocity_noise_m_s", s.velocity_noise_m_s)?;
+        nonnegative("sensing.attitude_noise_rad", s.attitude_noise_rad)?;
+        nonnegative("sensing.tilt_noise_deg", s.tilt_noise_deg)?;
+
+        let c = &self.channel;
+        nonnegative("channel.latency_secs", c.latency_secs)?;
+        nonnegative("channel.jitter_secs", c.jitter_secs)?;
+        finite("channel.drop_probability", c.drop_probability)?;
+        if !(0.0..=1.0).contains(&c.drop_probability) {
+            return Err(invalid("channel.drop_probability", "must be in [0, 1]"));
+        }
+        for (i, w) in c.outages.iter().enumerate() {
+            finite(&format!("channel.outages[{i}][0]"), w[0])?;
+            finite(&format!("channel.outages[{i}][1]"), w[1])?;
+            if w[1] < w[0] {
+                return Err(invalid(
+                    &format!("channel.outages[{i}]"),
+                    "the end is before the start",
+                ));
+            }
+        }
+        positive("touchdown.max_speed_m_s", self.touchdown.max_speed_m_s)?;
+        positive("touchdown.friction", self.touchdown.friction)?;
+        let g = &self.gp;
+        if g.window < 2 {
+            return Err(invalid("gp.window", "must be at least 2"));
+        }
+        positive("gp.sample_period_secs", g.sample_period_secs)?;
+        positive("gp.recondition_period_secs", g.recondition_period_secs)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_text_is_the_spec_default() {
+        let c = TrialConfig::from_toml("").unwrap();
+        assert_eq!(c, TrialConfig::default());
+        assert_eq!(c.multirotor.mpc.horizon, 20);
+        assert_eq!(c.platform.mpc.rate_hz, 10.0);
+        assert_eq!(c.sensing.rate_hz, 240.0);
+    }
+
+    #[test]
+    fn round_trips_through_toml() {
+        let mut c = TrialConfig::default();
+        c.seed = 7;
+        c.strategy = Strategy::UavTilt;
+        c.channel.outages = vec![[1.0, 2.0]];
+        c.multirotor.lambda_u = Some(3.0);
+        let text = c.to_toml().unwrap();
+        assert_eq!(TrialConfig::from_toml(&text).unwrap(), c);
+    }
+
+    #[test]
+    fn unknown_keys_are_named_with_the_valid_ones() {
+        let e = TrialConfig::from_toml("[platform]\nstart_pos = [0.0, 0.0, 0.0]\n").unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("start_pos") && msg.contains("deck_height_m"),
+            "{msg}"
+        );
+        let e = TrialConfig::from_toml("sead = 3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sead") && e.contains("strategy"), "{e}");
+        let e = TrialConfig::from_toml("strategy = \"bold\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bold") && e.contains("proposed"), "{e}");
+    }
+
+    #[test]
+    fn malformed_values_name_their_field() {
+        for (text, field) in [
+            ("[multirotor.mpc]\nhorizon = 1\n", "multirotor.mpc.horizon"),
+            ("[platform]\nstart = [3.0, 0.0, 0.0]\n", "platform.start"),
+            (
+                "[channel]\ndrop_probability = 1.5\n",
+                "channel.drop_probability",
+            ),
+            ("[channel]\noutages = [[2.0, 1.0]]\n", "channel.outages[0]"),
+            (
+                "[multirotor.model]\nthrust_range = [10.0, 17.0]\n",
+                "thrust_range",
+            ),
+            ("[sensing]\nrate_hz = 0.0\n", "sensing.rate_hz"),
+            ("time_limit_secs = -1.0\n", "time_limit_secs"),
+            (
+                "[multirotor]\nstart_m = [0.0, 0.0, 1.0]\n",
+                "multirotor.start_m",
+            ),
+        ] {
+            let e = TrialConfig::from_toml(text).unwrap_err().to_string();
+            assert!(e.contains(field), "{text}: {e}");
+        }
+        assert!(TrialConfig::from_toml("seed = \"x\"").is_err());
+        assert!(TrialConfig::from_toml("[[[").is_err());
+    }
+}
