@@ -150,8 +150,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let map = map_of(&config)?;
     let wants_recording = args.rrd.is_some() || args.spawn || args.connect.is_some();
     let result = if wants_recording {
-        let mut recorder =
-            crate::record::open(args.rrd.as_deref(), args.spawn, args.connect.as_deref())?;
+        let scene = crate::record::Scene::of(&config);
+        let mut recorder = crate::record::open(
+            &scene,
+            args.rrd.as_deref(),
+            args.spawn,
+            args.connect.as_deref(),
+        )?;
         let r = run_trial(&config, &map, recorder.as_observer())?;
         recorder.finish(&r)?;
         r
@@ -170,6 +175,23 @@ pub fn run(args: &RunArgs) -> Result<()> {
 /// The result as a two-column table.
 #[must_use]
 pub fn table(r: &TrialResult) -> String {
+    let rows = rows(r);
+    let w = rows
+        .iter()
+        .map(|(k, _)| k.chars().count())
+        .max()
+        .unwrap_or(0);
+    let mut out = String::new();
+    for (k, v) in rows {
+        out.push_str(&format!("{k:<w$}  {v}\n"));
+    }
+    out
+}
+
+/// The result as `(name, value)` rows, formatted for people (the table and the recording's
+/// result document).
+#[must_use]
+pub fn rows(r: &TrialResult) -> Vec<(String, String)> {
     let mut rows: Vec<(String, String)> = vec![
         ("strategy".into(), r.strategy.clone()),
         ("seed".into(), r.seed.to_string()),
@@ -254,14 +276,5 @@ pub fn table(r: &TrialResult) -> String {
         ));
     }
     rows.push(("messages rejected".into(), r.messages_rejected.to_string()));
-    let w = rows
-        .iter()
-        .map(|(k, _)| k.chars().count())
-        .max()
-        .unwrap_or(0);
-    let mut out = String::new();
-    for (k, v) in rows {
-        out.push_str(&format!("{k:<w$}  {v}\n"));
-    }
-    out
+    rows
 }
