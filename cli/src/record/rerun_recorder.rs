@@ -9,9 +9,10 @@ use dmpc::TrialResult;
 use dmpc::agent::{AbortReason, CommandSource, LandingPhase};
 use dmpc::models::PadPlane;
 use dmpc::sim::{Sample, TrialObserver};
+use rerun::blueprint::components::{PanelState, PlayState};
 use rerun::blueprint::{
-    Blueprint, ContainerLike, Horizontal, Spatial3DView, Tabs, TextDocumentView, TextLogView,
-    TimeSeriesView, Vertical,
+    Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial3DView, Tabs,
+    TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
 use rerun::components::TextLogLevel;
 use rerun::sink::{FileSink, GrpcSink, LogSink};
@@ -127,6 +128,15 @@ fn blueprint() -> Blueprint {
         ])
         .with_column_shares([0.6, 0.4]),
     )
+    // Open on simulated time at the latest data (the whole trial, for a file; live, for a
+    // stream), side panels folded away.
+    .with_time_panel(
+        TimePanel::new()
+            .with_timeline(TIMELINE)
+            .with_play_state(PlayState::Following),
+    )
+    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
 }
 
 impl RerunRecorder {
