@@ -77,7 +77,7 @@ impl Decoded {
     fn series<C: rerun::Component + Clone>(
         &self,
         entity: &str,
-        component: &str,
+        component: &'static str,
     ) -> Vec<(f64, C)> {
         let id = ComponentIdentifier::from(component);
         let mut out = vec![];
@@ -190,7 +190,12 @@ fn a_default_trial_records_the_scene_the_series_and_the_result() {
         has("/plots/solve_time_us/platform", "Scalars:scalars"),
         result.platform_solves.count
     );
-    for series in ["tilt_deg", "height_above_deck_m", "goal_distance_m", "phase"] {
+    for series in [
+        "tilt_deg",
+        "height_above_deck_m",
+        "goal_distance_m",
+        "phase",
+    ] {
         assert_eq!(has(&format!("/plots/{series}"), "SeriesLines:names"), 1);
     }
     // The end.
@@ -198,12 +203,18 @@ fn a_default_trial_records_the_scene_the_series_and_the_result() {
     assert_eq!(has("/world/touchdown", "Points3D:positions"), 1);
     assert_eq!(has("/world/multirotor_path", "LineStrips3D:strips"), 1);
     assert_eq!(has("/result", "TextDocument:text"), 1);
-    assert!(has("/events", "TextLog:text") >= 2, "landing allowed, outcome");
+    assert!(
+        has("/events", "TextLog:text") >= 2,
+        "landing allowed, outcome"
+    );
 
     // The pad is the 0.5 m square, 1 cm thick, its top face at deck height.
     let half = d.series::<rerun::components::HalfSize3D>("/world/pad", "Boxes3D:half_sizes");
     let h = half[0].1.0.0;
-    assert!((h[0] - 0.25).abs() < 1e-6 && (h[1] - 0.25).abs() < 1e-6, "{h:?}");
+    assert!(
+        (h[0] - 0.25).abs() < 1e-6 && (h[1] - 0.25).abs() < 1e-6,
+        "{h:?}"
+    );
     assert!((h[2] - 0.005).abs() < 1e-6, "{h:?}");
     // Its attitude tilts the normal by the logged tilt at every sample.
     let quats = d.series::<rerun::components::RotationQuat>("/world/pad", "Transform3D:quaternion");
@@ -253,7 +264,9 @@ fn a_default_trial_records_the_scene_the_series_and_the_result() {
 
 /// `rerun rrd verify FILE` when the pip `rerun` program is installed.
 fn verify_with_the_rerun_cli(path: &Path) {
-    let version = std::process::Command::new("rerun").arg("--version").output();
+    let version = std::process::Command::new("rerun")
+        .arg("--version")
+        .output();
     match version {
         Ok(v) if v.status.success() => {
             let out = std::process::Command::new("rerun")
@@ -282,17 +295,15 @@ fn run_with_rrd_records_a_timed_out_trial_without_a_touchdown() {
     let _ = std::fs::remove_file(&path);
     let config = tmp("short-trial.toml");
     std::fs::write(&config, "time_limit_secs = 0.5\n").unwrap();
-    run(&[
-        config.to_str().unwrap(),
-        "--rrd",
-        path.to_str().unwrap(),
-    ])
-    .unwrap();
+    run(&[config.to_str().unwrap(), "--rrd", path.to_str().unwrap()]).unwrap();
     let d = Decoded::read(&path);
     let rows = d.rows();
     assert!(!rows.contains_key("/world/touchdown"), "{rows:#?}");
     assert_eq!(rows["/result"]["TextDocument:text"], 1);
-    assert_eq!(rows["/world/pad"]["Transform3D:quaternion"], 26, "0..=0.5 s at 50 Hz");
+    assert_eq!(
+        rows["/world/pad"]["Transform3D:quaternion"], 26,
+        "0..=0.5 s at 50 Hz"
+    );
     let doc = d.series::<rerun::components::Text>("/result", "TextDocument:text");
     assert!(doc[0].1.0.to_string().contains("TimedOut"));
     let t = d.series::<rerun::components::Scalar>("/plots/tilt_deg", "Scalars:scalars");

@@ -22,9 +22,9 @@
 use std::path::Path;
 
 use anyhow::Result;
+use dmpc::TrialConfig;
 use dmpc::TrialResult;
 use dmpc::sim::TrialObserver;
-use dmpc::TrialConfig;
 
 #[cfg(feature = "rerun")]
 mod rerun_recorder;
@@ -75,7 +75,11 @@ impl Default for Scene {
 pub fn body_rotation(roll_rad: f64, pitch_rad: f64) -> [[f64; 3]; 3] {
     let (sf, cf) = roll_rad.sin_cos();
     let (st, ct) = pitch_rad.sin_cos();
-    [[ct, st * sf, st * cf], [0.0, cf, -sf], [-st, ct * sf, ct * cf]]
+    [
+        [ct, st * sf, st * cf],
+        [0.0, cf, -sf],
+        [-st, ct * sf, ct * cf],
+    ]
 }
 
 /// The unit quaternion `[x, y, z, w]` of a rotation matrix (row-major), with `w ≥ 0`.
@@ -255,10 +259,7 @@ mod tests {
                 }
             }
         }
-        assert_eq!(
-            quaternion_xyzw(&[[f64::NAN; 3]; 3]),
-            [0.0, 0.0, 0.0, 1.0]
-        );
+        assert_eq!(quaternion_xyzw(&[[f64::NAN; 3]; 3]), [0.0, 0.0, 0.0, 1.0]);
     }
 
     #[test]

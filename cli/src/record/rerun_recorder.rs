@@ -129,9 +129,10 @@ fn blueprint() -> Blueprint {
         .with_column_shares([0.6, 0.4]),
     )
     // Open on simulated time at the latest data (the whole trial, for a file; live, for a
-    // stream), side panels folded away.
+    // stream), the panels folded to leave the room to the views.
     .with_time_panel(
         TimePanel::new()
+            .with_state(PanelState::Collapsed)
             .with_timeline(TIMELINE)
             .with_play_state(PlayState::Following),
     )
@@ -213,7 +214,11 @@ impl RerunRecorder {
     }
 
     fn set_time(&mut self, t_secs: f64) -> Result<()> {
-        let t = if t_secs.is_finite() { t_secs.max(0.0) } else { self.last_t };
+        let t = if t_secs.is_finite() {
+            t_secs.max(0.0)
+        } else {
+            self.last_t
+        };
         self.last_t = self.last_t.max(t);
         self.stream()?.set_duration_secs(TIMELINE, t);
         Ok(())
@@ -543,7 +548,9 @@ impl TrialObserver for RerunRecorder {
         let r = self.set_time(t_secs).and_then(|()| {
             let why = match reason {
                 AbortReason::StaleGoal => "the platform's goal is stale",
-                AbortReason::LandingNotPossible => "the platform no longer reports landing possible",
+                AbortReason::LandingNotPossible => {
+                    "the platform no longer reports landing possible"
+                }
                 AbortReason::SolverFailure => "the solver failed during the descent",
             };
             self.event(
