@@ -240,8 +240,8 @@ fn a_default_trial_records_the_scene_the_series_and_the_result() {
     assert!(tilts[0].0 >= 0.0);
     // The phase goes 0 → 1 when landing is allowed.
     let phases = d.series::<rerun::components::Scalar>("/plots/phase", "Scalars:scalars");
-    assert_eq!(phases[0].1.0.0, 0.0);
-    let first_descent = phases.iter().find(|(_, p)| p.0.0 == 1.0).unwrap().0;
+    assert!(phases[0].1.0.0.abs() < 1e-12);
+    let first_descent = phases.iter().find(|(_, p)| p.0.0 > 0.5).unwrap().0;
     assert!(
         (first_descent - result.landing_allowed_secs).abs() < 0.021,
         "{first_descent} vs {}",

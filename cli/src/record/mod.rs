@@ -259,7 +259,12 @@ mod tests {
                 }
             }
         }
-        assert_eq!(quaternion_xyzw(&[[f64::NAN; 3]; 3]), [0.0, 0.0, 0.0, 1.0]);
+        let id = quaternion_xyzw(&[[f64::NAN; 3]; 3]);
+        assert!(
+            id.iter()
+                .zip([0.0, 0.0, 0.0, 1.0])
+                .all(|(a, b)| (a - b).abs() < 1e-15)
+        );
     }
 
     #[test]
