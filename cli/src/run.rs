@@ -126,7 +126,7 @@ pub fn map_of(config: &TrialConfig) -> Result<MapChoice> {
     if let Some(path) = &config.gp.model {
         let gp = gp::GaussianProcess::load_json(path)
             .with_context(|| format!("loading the GP model {}", path.display()))?;
-        return Ok(MapChoice::Gp(gp));
+        return Ok(MapChoice::Gp(Box::new(gp)));
     }
     let plan = dmpc::learn::SamplingPlan {
         seed: config.gp.train_seed,
@@ -134,7 +134,7 @@ pub fn map_of(config: &TrialConfig) -> Result<MapChoice> {
     };
     let data = dmpc::learn::sample_wave(&config.wave.model, &plan)?;
     let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 4, config.gp.train_seed)?;
-    Ok(MapChoice::Gp(fit.gp))
+    Ok(MapChoice::Gp(Box::new(fit.gp)))
 }
 
 /// Runs `run`.

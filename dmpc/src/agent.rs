@@ -395,14 +395,14 @@ impl MultirotorAgent {
                 [u[0], u[1], u[2]]
             }
             other => {
-                if std::env::var_os("DMPC_DEBUG").is_some() {
-                    match &other {
-                        Ok(sol) => eprintln!(
-                            "t={now_secs:.3} mr status {:?} kkt {:.2e} x0 {:?}",
-                            sol.status, sol.kkt_residual, x0
-                        ),
-                        Err(e) => eprintln!("t={now_secs:.3} mr error {e}"),
-                    }
+                match &other {
+                    Ok(sol) => tracing::debug!(
+                        t = now_secs,
+                        status = ?sol.status,
+                        kkt = sol.kkt_residual,
+                        "multirotor solve failed"
+                    ),
+                    Err(e) => tracing::debug!(t = now_secs, error = %e, "multirotor solve failed"),
                 }
                 if let Ok(sol) = other {
                     self.stats.times_secs.push(sol.solve_time.as_secs_f64());
@@ -488,8 +488,9 @@ pub struct PlatformAgent {
 }
 
 impl PlatformAgent {
-    /// Builds the agent; the map weights are the configured ones or the derived λ*
-    /// (SPEC 7.2) for `strategy`, and with `data_box` the goal is kept inside it.
+    /// Builds the agent; the map weights are the configured ones or the λ* (SPEC 7.2)
+    /// for `strategy` derived from `weights_map` (default: `map`), and with `data_box` the
+    /// goal is kept inside it.
     ///
     /// # Errors
     /// A solver set-up error.
@@ -498,6 +499,7 @@ impl PlatformAgent {
         strategy: Strategy,
         stale_after_secs: f64,
         map: Option<Rc<dyn TiltMap>>,
+        weights_map: Option<Rc<dyn TiltMap>>,
         data_box: Option<([f64; 2], [f64; 2])>,
     ) -> Result<Self, SolveError> {
         let a = config.model.arena_half_width;
@@ -518,7 +520,9 @@ impl PlatformAgent {
         };
         let w_s = config.weights.w[0].max(config.weights.w[1]);
         let (mut lambda_w, mut lambda_v) = (0.0, 0.0);
-        if let Some(m) = &map {
+        if let Some(m) = weights_map.as_ref().or(map.as_ref())
+            && strategy.platform_uses_map()
+        {
             lambda_w = config.lambda_w.unwrap_or_else(|| {
                 if strategy.uses_gp() {
                     strategy::lambda_w_star_gp(m.as_ref(), goal_lb, goal_ub, w_s, config.n_w)
@@ -639,6 +643,15 @@ impl PlatformAgent {
                 [u[0], u[1]]
             }
             other => {
+                match &other {
+                    Ok(sol) => tracing::debug!(
+                        t = now_secs,
+                        status = ?sol.status,
+                        kkt = sol.kkt_residual,
+                        "platform solve failed"
+                    ),
+                    Err(e) => tracing::debug!(t = now_secs, error = %e, "platform solve failed"),
+                }
                 if let Ok(sol) = other {
                     self.stats.times_secs.push(sol.solve_time.as_secs_f64());
                 }
@@ -669,5 +682,112 @@ impl PlatformAgent {
             source,
             predicted_positions,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tilt::WaveModel;
+
+    const HOVER: [f64; MR_NX] = [0.0, 0.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0];
+
+    fn platform_msg(seq: u64, t: f64, landing_possible: bool) -> GoalMessage {
+        GoalMessage {
+            sender: AgentKind::Platform,
+            seq,
+            stamp_secs: t,
+            goal: [0.0, 0.0, 1.0],
+            landing_possible,
+        }
+    }
+
+    fn agent(strategy: Strategy) -> MultirotorAgent {
+        let map: Rc<dyn TiltMap> = Rc::new(WaveModel::harsh());
+        MultirotorAgent::new(&MultirotorConfig::default(), strategy, 1.0, 1.5, Some(map)).unwrap()
+    }
+
+    #[test]
+    fn landing_is_allowed_only_on_a_fresh_flag_near_the_goal_and_latches() {
+        let mut a = agent(Strategy::Cooperative);
+        // No message: approach.
+        assert_eq!(a.step(0.0, 0.0, &HOVER).phase, LandingPhase::Approach);
+        // The flag, but 0.6 s old: stale.
+        a.receive(&platform_msg(1, 0.0, true));
+        assert_eq!(a.step(0.6, 0.6, &HOVER).phase, LandingPhase::Approach);
+        // Fresh, but the vehicle is 0.2 m from its goal.
+        a.receive(&platform_msg(2, 0.6, true));
+        let mut far = HOVER;
+        far[0] = 0.2;
+        assert_eq!(a.step(0.62, 0.62, &far).phase, LandingPhase::Approach);
+        // Fresh and near (at the goal): landing allowed.
+        let mut near = HOVER;
+        near[..3].copy_from_slice(&a.goal());
+        let d = a.step(0.64, 0.64, &near);
+        assert_eq!((d.phase, d.abort), (LandingPhase::Descent, None));
+        // It latches although the vehicle is now far from its goal.
+        let d = a.step(0.66, 0.66, &far);
+        assert_eq!(d.phase, LandingPhase::Descent);
+        // No new message for more than 0.5 s: abort on a stale goal.
+        let d = a.step(1.2, 1.2, &HOVER);
+        assert_eq!(
+            (d.phase, d.abort),
+            (LandingPhase::Approach, Some(AbortReason::StaleGoal))
+        );
+        assert_eq!(a.aborts(), 1);
+        // Allowed again, then the platform withdraws the flag.
+        a.receive(&platform_msg(3, 1.2, true));
+        near[..3].copy_from_slice(&a.goal());
+        assert_eq!(a.step(1.22, 1.22, &near).phase, LandingPhase::Descent);
+        a.receive(&platform_msg(4, 1.23, false));
+        let d = a.step(1.24, 1.24, &HOVER);
+        assert_eq!(d.abort, Some(AbortReason::LandingNotPossible));
+        assert_eq!(a.aborts(), 2);
+        // The goal message carries an increasing sequence number and the time.
+        assert_eq!((d.message.seq, d.message.stamp_secs), (8, 1.24));
+    }
+
+    #[test]
+    fn the_gate_latches_only_while_closed() {
+        // At q* = (0, 0) the harsh wave is θ = 28° sin(π(5 + t)); φ_open = 0.77 · 28°/√2 =
+        // 15.2°. The horizon (0.02..0.4 s) around the zero crossing at t = 1 has an rms of
+        // 9.8° (open: no latch); around the crest at t = 0.5 it is 26° (closed: latch).
+        let mut a = agent(Strategy::UavTilt);
+        a.receive(&platform_msg(1, 0.0, true));
+        let d = a.step(0.0, 0.8, &HOVER);
+        assert!((d.phi_open_rad.to_degrees() - 0.77 * 28.0 / 2f64.sqrt()).abs() < 0.05);
+        assert!(d.predicted_rms_tilt_rad.to_degrees() < 11.0);
+        assert_eq!(d.phase, LandingPhase::Approach);
+        let d = a.step(0.02, 0.3, &HOVER);
+        assert!(d.predicted_rms_tilt_rad.to_degrees() > 20.0);
+        assert_eq!(d.phase, LandingPhase::Descent);
+    }
+
+    #[test]
+    fn a_failed_solve_falls_back_to_the_plan_then_to_the_safe_action() {
+        let mut a = agent(Strategy::Cooperative);
+        let good = a.step(0.0, 0.0, &HOVER);
+        assert_eq!(good.source, CommandSource::Solver);
+        let mut bad = HOVER;
+        bad[2] = f64::NAN;
+        // Within the 0.4 s plan: its input at the elapsed stage.
+        let d = a.step(0.1, 0.1, &bad);
+        assert_eq!(d.source, CommandSource::PreviousPlan);
+        assert!(d.input.iter().all(|v| v.is_finite()));
+        // Past the plan: the safe action, which climbs back toward the holding height.
+        let mut low_nan = HOVER;
+        low_nan[2] = 1.05;
+        low_nan[0] = f64::NAN;
+        let d = a.step(0.5, 0.5, &low_nan);
+        assert_eq!(d.source, CommandSource::SafeAction);
+        assert!(
+            d.input[2] > 9.81,
+            "thrust above hover to climb: {:?}",
+            d.input
+        );
+        assert_eq!(a.stats().failures, 2);
+        assert_eq!((a.stats().fallback_plan, a.stats().fallback_safe), (1, 1));
+        // And the solver recovers once the measurement is good again.
+        assert_eq!(a.step(0.52, 0.52, &HOVER).source, CommandSource::Solver);
     }
 }

@@ -335,6 +335,9 @@ pub struct GpConfig {
     pub online: bool,
     /// Sliding-window size `N_d` in online mode.
     pub window: usize,
+    /// Online mode starts from the model's hyperparameters and its first this many
+    /// training points.
+    pub initial_samples: usize,
     /// Tilt sampling period in online mode, s.
     pub sample_period_secs: f64,
     /// Re-conditioning period in online mode, s.
@@ -348,6 +351,7 @@ impl Default for GpConfig {
             train_seed: 3,
             online: false,
             window: 150,
+            initial_samples: 5,
             sample_period_secs: 0.1,
             recondition_period_secs: 1.0,
         }
@@ -496,7 +500,7 @@ impl TrialConfig {
         all_nonnegative("multirotor.weights.q", &m.weights.q)?;
         all_nonnegative("multirotor.weights.r", &m.weights.r)?;
         all_nonnegative("multirotor.weights.w", &m.weights.w)?;
-        if m.weights.r.iter().any(|&r| r == 0.0) {
+        if m.weights.r.contains(&0.0) {
             return Err(invalid(
                 "multirotor.weights.r",
                 "input weights must be positive",
@@ -528,7 +532,7 @@ impl TrialConfig {
         all_nonnegative("platform.weights.q", &p.weights.q)?;
         all_nonnegative("platform.weights.r", &p.weights.r)?;
         all_nonnegative("platform.weights.w", &p.weights.w)?;
-        if p.weights.r.iter().any(|&r| r == 0.0) {
+        if p.weights.r.contains(&0.0) {
             return Err(invalid(
                 "platform.weights.r",
                 "input weights must be positive",
@@ -609,6 +613,9 @@ impl TrialConfig {
         positive("touchdown.max_speed_m_s", self.touchdown.max_speed_m_s)?;
         positive("touchdown.friction", self.touchdown.friction)?;
         let g = &self.gp;
+        if g.initial_samples == 0 {
+            return Err(invalid("gp.initial_samples", "must be at least 1"));
+        }
         if g.window < 2 {
             return Err(invalid("gp.window", "must be at least 2"));
         }
@@ -619,6 +626,7 @@ impl TrialConfig {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // exact values by construction
 mod tests {
     use super::*;
 
@@ -633,9 +641,11 @@ mod tests {
 
     #[test]
     fn round_trips_through_toml() {
-        let mut c = TrialConfig::default();
-        c.seed = 7;
-        c.strategy = Strategy::UavTilt;
+        let mut c = TrialConfig {
+            seed: 7,
+            strategy: Strategy::UavTilt,
+            ..TrialConfig::default()
+        };
         c.channel.outages = vec![[1.0, 2.0]];
         c.multirotor.lambda_u = Some(3.0);
         let text = c.to_toml().unwrap();

@@ -57,7 +57,7 @@ pub fn sample_wave(wave: &WaveModel, plan: &SamplingPlan) -> Result<Dataset, GpE
         &[plan.q_hi[0], plan.q_hi[1], period],
         plan.seed,
     )?;
-    let mut rng = ChaCha8Rng::seed_from_u64(plan.seed ^ 0x5eed_0f_7117);
+    let mut rng = ChaCha8Rng::seed_from_u64(plan.seed ^ 0x005e_ed0f_7117);
     let mut targets = Vec::with_capacity(plan.n);
     for a in design.chunks_exact(3) {
         let pitch = wave.pitch_deg(a[0], a[2]) + plan.noise_deg * standard_normal(&mut rng);

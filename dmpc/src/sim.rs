@@ -264,7 +264,31 @@ pub enum MapChoice {
     /// The oracle: the wave model itself.
     Oracle,
     /// A GP (online learning per the configuration).
-    Gp(gp::GaussianProcess),
+    Gp(Box<gp::GaussianProcess>),
+}
+
+/// The GP the online map starts from: the prior's hyperparameters (learned beforehand)
+/// conditioned on its first `n` training points only. The λ* and the goal box still come
+/// from the prior, so the weights do not depend on how little the map knows yet.
+///
+/// # Errors
+/// [`gp::GpError`] if the GP cannot be rebuilt.
+pub fn online_start(
+    prior: &gp::GaussianProcess,
+    n: usize,
+) -> Result<gp::GaussianProcess, gp::GpError> {
+    let n = n.clamp(1, prior.len());
+    let d = prior.input_dim();
+    let data = gp::Dataset::from_flat(
+        d,
+        prior.inputs()[..n * d].to_vec(),
+        prior.targets()[..n].to_vec(),
+    )?;
+    gp::GaussianProcess::builder(prior.kernel().clone(), data)
+        .noise_variance(prior.noise_variance())
+        .prior_mean(prior.prior_mean())
+        .input_period(prior.input_period())
+        .build()
 }
 
 /// Samples per second handed to the observer.
@@ -310,23 +334,30 @@ pub fn run_trial(
     let mut to_platform = SimChannel::new(config.channel.clone(), seeds.random::<u64>());
     let mut to_multirotor = SimChannel::new(config.channel.clone(), seeds.random::<u64>());
 
-    // The map both agents use.
+    // The map both agents use (and, online, the prior that sets the weights and the box).
     let mut gp_map: Option<Rc<GpMap>> = None;
+    let mut weights_map: Option<Rc<dyn TiltMap>> = None;
+    let mut data_box = None;
     let map: Rc<dyn TiltMap> = if strategy.uses_gp() {
         let MapChoice::Gp(gp) = map_choice else {
             return Err(SimError::MissingGp(strategy.name()));
         };
-        let m = Rc::new(if config.gp.online {
-            GpMap::online(gp.clone(), config.gp.window)?
+        let prior = GpMap::new(gp.as_ref().clone())?;
+        data_box = Some(prior.data_box());
+        let m = if config.gp.online {
+            weights_map = Some(Rc::new(prior));
+            Rc::new(GpMap::online(
+                online_start(gp, config.gp.initial_samples)?,
+                config.gp.window,
+            )?)
         } else {
-            GpMap::new(gp.clone())?
-        });
+            Rc::new(prior)
+        };
         gp_map = Some(Rc::clone(&m));
         m
     } else {
         Rc::new(wave)
     };
-    let data_box = gp_map.as_ref().map(|m| m.data_box());
 
     let pc = &config.platform;
     let mc = &config.multirotor;
@@ -342,6 +373,7 @@ pub fn run_trial(
         strategy,
         mc.stale_after_secs,
         Some(Rc::clone(&map)),
+        weights_map,
         data_box,
     )
     .map_err(|source| SimError::Solver {

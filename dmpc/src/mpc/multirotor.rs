@@ -219,6 +219,7 @@ impl OcpModel for MultirotorOcp {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // exact values by construction
 mod tests {
     use super::*;
 

@@ -204,6 +204,7 @@ impl TiltMap for GpMap {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // exact values by construction
 mod tests {
     use super::*;
     use crate::tilt::WaveModel;

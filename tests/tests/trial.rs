@@ -1,0 +1,209 @@
+//! Whole trials in the simulator (issue 4's acceptance): reproducibility, the harsh-wave
+//! comparison of `proposed` against `cooperative`, calm waves, and no panic on malformed
+//! configurations or model files.
+
+#![allow(clippy::unwrap_used, clippy::float_cmp)]
+
+use dmpc::sim::{NoObserver, Trace};
+use dmpc::{MapChoice, Outcome, Strategy, TrialConfig, TrialResult, run_trial};
+use proptest::prelude::*;
+
+fn trial(strategy: Strategy, seed: u64, amplitude_deg: f64) -> TrialResult {
+    let mut c = TrialConfig {
+        strategy,
+        seed,
+        ..TrialConfig::default()
+    };
+    c.wave.model.amplitude_deg = amplitude_deg;
+    run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The result without wall-clock measurements.
+fn deterministic_part(r: &TrialResult) -> serde_json::Value {
+    let mut v = serde_json::to_value(r).unwrap();
+    for agent in ["multirotor_solves", "platform_solves"] {
+        for key in ["median_us", "p95_us", "max_us"] {
+            v[agent].as_object_mut().unwrap().remove(key);
+        }
+    }
+    v
+}
+
+#[test]
+fn a_seeded_trial_reproduces_bit_for_bit() {
+    let mut c = TrialConfig {
+        seed: 42,
+        ..TrialConfig::default()
+    };
+    c.channel.drop_probability = 0.1;
+    c.channel.jitter_secs = 0.01;
+    let mut t1 = Trace::default();
+    let mut t2 = Trace::default();
+    let r1 = run_trial(&c, &MapChoice::Oracle, &mut t1).unwrap();
+    let r2 = run_trial(&c, &MapChoice::Oracle, &mut t2).unwrap();
+    assert_eq!(deterministic_part(&r1), deterministic_part(&r2));
+    assert_eq!(t1.samples, t2.samples, "every sample, bit for bit");
+    // Another seed is another trial (wave phase, noise, drops).
+    c.seed = 43;
+    let r3 = run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap();
+    assert_ne!(r1.wave_offset_secs, r3.wave_offset_secs);
+    assert_ne!(deterministic_part(&r1), deterministic_part(&r3));
+}
+
+#[test]
+fn in_harsh_waves_proposed_lands_every_seed_far_flatter_than_cooperative() {
+    let seeds = 0..5;
+    let proposed: Vec<TrialResult> = seeds
+        .clone()
+        .map(|s| trial(Strategy::Proposed, s, 8.0))
+        .collect();
+    let cooperative: Vec<TrialResult> = seeds
+        .map(|s| trial(Strategy::Cooperative, s, 8.0))
+        .collect();
+    for r in &proposed {
+        assert_eq!(r.outcome, Outcome::Success, "seed {}: {r:?}", r.seed);
+        // The landing logic ran in order: allowed, then touchdown.
+        assert!(r.landing_allowed_secs < r.touchdown_time_secs);
+        assert_eq!(r.multirotor_solves.failures + r.platform_solves.failures, 0);
+    }
+    let tilt = |rs: &[TrialResult]| median(rs.iter().map(|r| r.touchdown_tilt_deg).collect());
+    let (p, c) = (tilt(&proposed), tilt(&cooperative));
+    assert!(
+        p <= 0.4 * c,
+        "median touchdown tilt: proposed {p:.2}° vs cooperative {c:.2}°"
+    );
+}
+
+#[test]
+fn in_calm_waves_every_strategy_lands() {
+    for strategy in [
+        Strategy::Cooperative,
+        Strategy::UavTilt,
+        Strategy::UsvTilt,
+        Strategy::Proposed,
+    ] {
+        for seed in 0..2 {
+            let r = trial(strategy, seed, 2.3);
+            assert_eq!(r.outcome, Outcome::Success, "{strategy} seed {seed}: {r:?}");
+            assert!(r.touchdown_tilt_deg < 16.7);
+        }
+    }
+}
+
+#[test]
+fn a_gp_strategy_without_a_gp_is_an_error_not_a_panic() {
+    let c = TrialConfig {
+        strategy: Strategy::GpMean,
+        ..TrialConfig::default()
+    };
+    let e = run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap_err();
+    assert!(e.to_string().contains("gp-mean"), "{e}");
+}
+
+#[test]
+fn a_lossy_link_is_survived_and_counted() {
+    let mut c = TrialConfig::default();
+    c.channel.drop_probability = 0.5;
+    c.channel.outages = vec![[0.5, 1.5]];
+    let r = run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap();
+    let sent = r.messages_to_platform.sent + r.messages_to_multirotor.sent;
+    let dropped = r.messages_to_platform.dropped + r.messages_to_multirotor.dropped;
+    assert!(
+        dropped as f64 > 0.5 * sent as f64 * 0.8,
+        "{dropped} of {sent}"
+    );
+    assert!(r.outcome != Outcome::MissedPad, "{r:?}");
+}
+
+fn default_toml() -> String {
+    TrialConfig::default().to_toml().unwrap()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Random edits of a valid configuration: parsing never panics, and whatever parses
+    /// also validates, and runs a short trial without panicking.
+    #[test]
+    fn malformed_configurations_never_panic(
+        edits in proptest::collection::vec((0usize..4000, any::<u8>()), 1..6),
+        run in 0u8..8,
+    ) {
+        let mut bytes = default_toml().into_bytes();
+        for (pos, b) in edits {
+            let i = pos % bytes.len();
+            bytes[i] = b;
+        }
+        let text = String::from_utf8_lossy(&bytes);
+        if let Ok(mut c) = TrialConfig::from_toml(&text)
+            && run == 0
+        {
+            c.time_limit_secs = c.time_limit_secs.min(0.3);
+            let _ = run_trial(&c, &MapChoice::Oracle, &mut NoObserver);
+        }
+    }
+
+    /// Random edits of a valid GP model file: loading returns a GP or an error.
+    #[test]
+    fn malformed_model_files_never_panic(
+        edits in proptest::collection::vec((0usize..100_000, any::<u8>()), 1..6),
+    ) {
+        let mut bytes = model_json().into_bytes();
+        for (pos, b) in edits {
+            let i = pos % bytes.len();
+            bytes[i] = b;
+        }
+        let text = String::from_utf8_lossy(&bytes);
+        if let Ok(file) = gp::ModelFile::from_json(&text)
+            && let Ok(g) = file.into_gp()
+        {
+            // Whatever loads is a usable map or a clear error.
+            let _ = dmpc::tilt::GpMap::new(g);
+        }
+    }
+}
+
+fn model_json() -> String {
+    use std::sync::OnceLock;
+    static JSON: OnceLock<String> = OnceLock::new();
+    JSON.get_or_init(|| {
+        let plan = dmpc::learn::SamplingPlan {
+            n: 12,
+            ..Default::default()
+        };
+        let data = dmpc::learn::sample_wave(&dmpc::tilt::WaveModel::harsh(), &plan).unwrap();
+        let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 0, 1).unwrap();
+        gp::ModelFile::from_gp(&fit.gp).to_json().unwrap()
+    })
+    .clone()
+}
+
+#[test]
+fn hand_picked_bad_files_get_errors_naming_the_cause() {
+    for (text, needle) in [
+        (
+            "[multirotor]\nholding_height_m = nan\n",
+            "multirotor.holding_height_m",
+        ),
+        ("[wave.model]\namplitude = 8.0\n", "amplitude"),
+        ("[platform.mpc]\nmode = \"fast\"\n", "fast"),
+        ("[gp]\nwindow = 1\n", "gp.window"),
+    ] {
+        let e = TrialConfig::from_toml(text).unwrap_err().to_string();
+        assert!(e.contains(needle), "{text}: {e}");
+    }
+    let e = gp::ModelFile::from_json("{\"version\": 1}")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("kernel"), "{e}");
+}
