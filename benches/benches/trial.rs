@@ -12,7 +12,9 @@ use dmpc::{MapChoice, Strategy, TrialConfig, run_trial};
 
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("trial");
-    group.sample_size(10).measurement_time(Duration::from_secs(8));
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(8));
     for strategy in [Strategy::Proposed, Strategy::Cooperative] {
         let config = TrialConfig {
             strategy,

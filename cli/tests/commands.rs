@@ -1,0 +1,161 @@
+//! The `dmpc-cli` binary end to end: `run` (table, JSON, configuration files, errors) and
+//! `train-gp` feeding `run --gp`.
+
+#![allow(clippy::unwrap_used)]
+
+use std::process::Command;
+
+fn cli(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_dmpc-cli"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("dmpc-cli-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn run_prints_the_outcome_and_json_with_every_metric() {
+    let (ok, out, err) = cli(&[
+        "run",
+        "--wave",
+        "calm",
+        "--strategy",
+        "cooperative",
+        "--seed",
+        "1",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("outcome") && out.contains("Success"), "{out}");
+    let (ok, out, err) = cli(&["run", "--platform-start", "-1", "0", "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    for key in [
+        "outcome",
+        "touchdown_tilt_deg",
+        "touchdown_time_secs",
+        "touchdown_world_m",
+        "touchdown_pad_m",
+        "mean_linear_energy_j",
+        "mean_rotational_energy_j",
+        "multirotor_solves",
+        "platform_solves",
+        "messages_to_platform",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(v["platform_start"][0].as_f64(), Some(-1.0));
+    assert_eq!(v["strategy"], "proposed");
+}
+
+#[test]
+fn configuration_files_round_trip_and_bad_keys_are_named() {
+    let (ok, printed, _) = cli(&["run", "--print-config", "--seed", "9"]);
+    assert!(ok);
+    let path = temp("printed.toml");
+    std::fs::write(&path, &printed).unwrap();
+    let (ok, again, err) = cli(&["run", path.to_str().unwrap(), "--print-config"]);
+    assert!(ok, "{err}");
+    assert_eq!(printed, again);
+    assert!(printed.contains("seed = 9"));
+
+    let bad = temp("bad.toml");
+    std::fs::write(&bad, "[platform]\nstrat = [0.0, 0.0, 0.0]\n").unwrap();
+    let (ok, _, err) = cli(&["run", bad.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(
+        err.contains("strat") && err.contains("deck_height_m"),
+        "{err}"
+    );
+    let (ok, _, err) = cli(&["run", "--platform-start", "4", "0"]);
+    assert!(!ok && err.contains("platform.start"), "{err}");
+    let (ok, _, err) = cli(&["run", "/nonexistent/x.toml"]);
+    assert!(!ok && err.contains("/nonexistent/x.toml"), "{err}");
+    // Every shipped configuration parses.
+    for entry in std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs")).unwrap() {
+        let p = entry.unwrap().path();
+        let (ok, _, err) = cli(&["run", p.to_str().unwrap(), "--print-config"]);
+        assert!(ok, "{}: {err}", p.display());
+    }
+}
+
+#[test]
+fn train_gp_writes_a_model_that_run_flies_on() {
+    let model = temp("tilt-gp.json");
+    let (ok, out, err) = cli(&[
+        "train-gp",
+        "--out",
+        model.to_str().unwrap(),
+        "--restarts",
+        "2",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("log marginal likelihood") && out.contains("held-out RMSE"),
+        "{out}"
+    );
+    let (ok, out, err) = cli(&[
+        "run",
+        "--strategy",
+        "gp-mean",
+        "--gp",
+        model.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["strategy"], "gp-mean");
+    // The goal stayed inside the data box [−0.5, 0.5]² (plus ε_p).
+    let x = v["touchdown_world_m"][0].as_f64().unwrap();
+    assert!(x.abs() < 0.56, "{x}");
+    // A corrupt model file is an error naming the file.
+    let bad = temp("bad-gp.json");
+    std::fs::write(&bad, "{\"version\": 1, \"kernel\": 3}").unwrap();
+    let (ok, _, err) = cli(&[
+        "run",
+        "--strategy",
+        "gp-mean",
+        "--gp",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("bad-gp.json"), "{err}");
+    // Recorded samples from CSV; a bad row names its line.
+    let csv = temp("samples.csv");
+    let mut text = String::from("qx,qy,t_wave,tilt_deg\n");
+    for i in 0..30 {
+        let (qx, t) = (-0.5 + i as f64 / 29.0, 0.07 * i as f64);
+        let tilt = 8.0 * (qx + 3.5) * (std::f64::consts::PI * (5.0 + t + qx)).sin();
+        text.push_str(&format!("{qx},0.1,{t},{tilt}\n"));
+    }
+    std::fs::write(&csv, &text).unwrap();
+    let (ok, out, err) = cli(&[
+        "train-gp",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+        "--restarts",
+        "1",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("30 samples"), "{out}");
+    text.push_str("0.1,0.2,x,3\n");
+    std::fs::write(&csv, &text).unwrap();
+    let (ok, _, err) = cli(&[
+        "train-gp",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("line 32"), "{err}");
+}
