@@ -4,6 +4,7 @@
 //!
 //! * `run`: one simulated landing trial (SPEC 8) from a TOML configuration and flags;
 //! * `train-gp`: make or read tilt samples, fit the GP tilt map, save its model file;
+//! * `experiment`: the paper's Experiments 1-3 (SPEC 9), parallel and resumable;
 //! * `demo`: the multirotor's MPC alone in closed loop toward a fixed platform goal.
 
 #![warn(missing_docs)]
@@ -17,6 +18,7 @@ use dmpc::mpc::MultirotorOcp;
 use dmpc::mpc::multirotor::NZ;
 use solver::{AutoDiff, HessianMode, Settings, Solver};
 
+pub mod experiment;
 pub mod record;
 pub mod run;
 pub mod train;
@@ -41,6 +43,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Fit the GP tilt map to samples and save its model file.
     TrainGp(train::TrainArgs),
+    /// Run the paper's experiments (SPEC 9) in parallel, resumably.
+    Experiment(experiment::ExperimentArgs),
     /// Fly the multirotor's MPC in closed loop toward a goal coupled to a platform goal.
     Demo(DemoArgs),
 }
@@ -85,6 +89,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => run::run(&args),
         Command::TrainGp(args) => train::run(&args),
+        Command::Experiment(args) => experiment::run(&args),
         Command::Demo(args) => demo(&args),
     }
 }

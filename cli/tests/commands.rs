@@ -159,3 +159,59 @@ fn train_gp_writes_a_model_that_run_flies_on() {
     ]);
     assert!(!ok && err.contains("line 32"), "{err}");
 }
+
+#[test]
+fn an_experiment_writes_every_file_and_resumes() {
+    let out = temp("exp3");
+    let _ = std::fs::remove_dir_all(&out);
+    let (ok, stdout, err) = cli(&[
+        "experiment",
+        "exp3",
+        "--out",
+        out.to_str().unwrap(),
+        "--trials",
+        "1",
+        "--quiet",
+    ]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("9 trials run"), "{stdout}");
+    for f in ["exp3-trials.csv", "exp3-summary.json", "exp3-summary.md"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    assert_eq!(std::fs::read_dir(out.join("trials")).unwrap().count(), 9);
+    let csv = std::fs::read_to_string(out.join("exp3-trials.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 10, "header and nine rows");
+    // Resume: a finished trial is not rerun; a deleted one is.
+    std::fs::remove_file(out.join("trials/exp3-gp-mean-s1-t0.json")).unwrap();
+    let (ok, stdout, err) = cli(&[
+        "experiment",
+        "exp3",
+        "--out",
+        out.to_str().unwrap(),
+        "--trials",
+        "1",
+        "--quiet",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        stdout.contains("1 trials run") && stdout.contains("8 already done"),
+        "{stdout}"
+    );
+    let again = std::fs::read_to_string(out.join("exp3-trials.csv")).unwrap();
+    // The rerun trial is the same trial (seeded): identical rows but for wall-clock times.
+    let strip = |s: &str| -> Vec<String> {
+        s.lines()
+            .map(|l| {
+                l.split(',')
+                    .enumerate()
+                    .filter(|(i, _)| ![22, 23, 25, 26].contains(i))
+                    .map(|(_, f)| f.to_owned())
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .collect()
+    };
+    assert_eq!(strip(&csv), strip(&again));
+    let (ok, _, err) = cli(&["experiment", "exp9", "--out", out.to_str().unwrap()]);
+    assert!(!ok && err.contains("exp9"), "{err}");
+}

@@ -19,10 +19,12 @@
 pub mod agent;
 pub mod channel;
 pub mod config;
+pub mod experiment;
 pub mod landing;
 pub mod learn;
 pub mod models;
 pub mod mpc;
+mod serde_nan;
 pub mod sim;
 pub mod strategy;
 pub mod tilt;

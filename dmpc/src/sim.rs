@@ -82,10 +82,13 @@ pub struct SolveTimeSummary {
     /// Solves.
     pub count: usize,
     /// Median, µs.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub median_us: f64,
     /// 95th percentile, µs.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub p95_us: f64,
     /// Maximum, µs.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub max_us: f64,
     /// Failed solves.
     pub failures: u64,
@@ -94,8 +97,10 @@ pub struct SolveTimeSummary {
     /// Periods commanded by the safe action.
     pub fallback_safe: u64,
     /// Mean SQP iterations per solve.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub mean_sqp_iterations: f64,
     /// Mean interior-point iterations per solve.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub mean_qp_iterations: f64,
 }
 
@@ -151,24 +156,33 @@ pub struct TrialResult {
     /// `true` iff the outcome is a success.
     pub success: bool,
     /// Tilt of the pad at touchdown, deg (NaN without touchdown).
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub touchdown_tilt_deg: f64,
     /// Trial time of touchdown, s (NaN without).
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub touchdown_time_secs: f64,
     /// Contact point, world, m.
+    #[serde(with = "crate::serde_nan::array_nan")]
     pub touchdown_world_m: [f64; 3],
     /// Contact point in the pad's frame `[x, y]`, m.
+    #[serde(with = "crate::serde_nan::array_nan")]
     pub touchdown_pad_m: [f64; 2],
     /// Vertical speed relative to the pad at contact, m/s (positive downward).
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub touchdown_speed_m_s: f64,
     /// Time at which landing was first allowed, s (NaN if never).
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub landing_allowed_secs: f64,
     /// Descents abandoned.
     pub aborts: u64,
     /// Average linear kinetic energy of the platform `½ m v²` until the end, J.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub mean_linear_energy_j: f64,
     /// Average rotational kinetic energy of the pad `½ I (α̇² + β̇²)`, J.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub mean_rotational_energy_j: f64,
     /// Distance driven by the platform, m.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub platform_distance_m: f64,
     /// Multirotor solve times.
     pub multirotor_solves: SolveTimeSummary,

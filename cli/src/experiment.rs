@@ -1,0 +1,236 @@
+//! `dmpc-cli experiment exp1|exp2|exp3|all --out DIR`: the paper's experiments (SPEC 9)
+//! in parallel, resumable, with a progress bar; per trial a JSON record, per experiment a
+//! CSV of every trial and a summary (JSON and a Markdown table).
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use dmpc::experiment::{
+    CSV_HEADER, CellSummary, Experiment, TrialKey, TrialRecord, csv_row, summarise, trial_keys,
+};
+use dmpc::sim::NoObserver;
+use dmpc::{MapChoice, TrialConfig, run_trial};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+
+/// Arguments of `experiment`.
+#[derive(Debug, clap::Args)]
+pub struct ExperimentArgs {
+    /// `exp1`, `exp2`, `exp3` or `all`.
+    pub which: String,
+    /// Output directory (finished trials found there are not rerun).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Trials per strategy and start.
+    #[arg(long, default_value_t = 5)]
+    pub trials: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Base configuration (TOML); the experiment sets strategy, wave, start and seed.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn experiments(which: &str) -> Result<Vec<Experiment>> {
+    if which == "all" {
+        return Ok(Experiment::ALL.to_vec());
+    }
+    which
+        .parse::<Experiment>()
+        .map(|e| vec![e])
+        .map_err(|e| anyhow::anyhow!("{e} (or `all`)"))
+}
+
+fn record_path(out: &Path, key: &TrialKey) -> PathBuf {
+    out.join("trials").join(format!("{}.json", key.id()))
+}
+
+fn load(path: &Path) -> Option<TrialRecord> {
+    let text = std::fs::read_to_string(path).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Runs `experiment`.
+///
+/// # Errors
+/// A bad argument or configuration, an unwritable directory, or a trial that could not
+/// start (a failed landing is a result, not an error).
+pub fn run(args: &ExperimentArgs) -> Result<()> {
+    let exps = experiments(&args.which)?;
+    if args.trials == 0 {
+        bail!("--trials must be at least 1");
+    }
+    let base = match &args.config {
+        Some(p) => TrialConfig::from_toml(
+            &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        )
+        .with_context(|| format!("in {}", p.display()))?,
+        None => TrialConfig::default(),
+    };
+    std::fs::create_dir_all(args.out.join("trials"))
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs.unwrap_or(0))
+        .build()
+        .context("starting the worker threads")?;
+
+    // The GP of Experiment 3: trained once on the harsh wave's Exp-3 data set.
+    let gp_map = if exps.contains(&Experiment::Exp3) {
+        let mut c = base.clone();
+        c.wave.model = Experiment::Exp3.wave();
+        c.strategy = dmpc::Strategy::GpMean;
+        Some(crate::run::map_of(&c)?)
+    } else {
+        None
+    };
+
+    let keys: Vec<TrialKey> = exps
+        .iter()
+        .flat_map(|&e| trial_keys(e, args.trials))
+        .collect();
+    let todo: Vec<TrialKey> = keys
+        .iter()
+        .copied()
+        .filter(|k| load(&record_path(&args.out, k)).is_none())
+        .collect();
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(todo.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} trials, ETA {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let skipped = keys.len() - todo.len();
+    if skipped > 0 {
+        bar.println(format!(
+            "{skipped} finished trials found in {}, not rerun",
+            args.out.display()
+        ));
+    }
+    let started = Instant::now();
+    let errors = Mutex::new(Vec::<String>::new());
+    pool.install(|| {
+        todo.par_iter().for_each(|key| {
+            let config = key.config(&base);
+            let map = if key.strategy.uses_gp() {
+                gp_map.clone().unwrap_or(MapChoice::Oracle)
+            } else {
+                MapChoice::Oracle
+            };
+            let outcome = run_trial(&config, &map, &mut NoObserver)
+                .map_err(anyhow::Error::from)
+                .and_then(|result| {
+                    let record = TrialRecord { key: *key, result };
+                    let text = serde_json::to_string_pretty(&record)?;
+                    // Write then rename, so an interrupted run never leaves half a record.
+                    let path = record_path(&args.out, key);
+                    let tmp = path.with_extension("json.tmp");
+                    std::fs::write(&tmp, text)?;
+                    std::fs::rename(&tmp, &path)?;
+                    Ok(())
+                });
+            if let Err(e) = outcome
+                && let Ok(mut errs) = errors.lock()
+            {
+                errs.push(format!("{}: {e:#}", key.id()));
+            }
+            bar.inc(1);
+        });
+    });
+    bar.finish_and_clear();
+    let errors = errors.into_inner().unwrap_or_default();
+    if !errors.is_empty() {
+        bail!(
+            "{} trials failed to run:\n{}",
+            errors.len(),
+            errors.join("\n")
+        );
+    }
+    let wall = started.elapsed().as_secs_f64();
+
+    let records: Vec<TrialRecord> = keys
+        .iter()
+        .filter_map(|k| load(&record_path(&args.out, k)))
+        .collect();
+    for &e in &exps {
+        write_experiment(&args.out, e, &records)?;
+    }
+    println!(
+        "{} trials run in {wall:.1} s ({} already done); results in {}",
+        todo.len(),
+        skipped,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn write_experiment(out: &Path, e: Experiment, records: &[TrialRecord]) -> Result<()> {
+    let mine: Vec<&TrialRecord> = records.iter().filter(|r| r.key.experiment == e).collect();
+    let mut csv = String::from(CSV_HEADER);
+    csv.push('\n');
+    for r in &mine {
+        csv.push_str(&csv_row(r));
+        csv.push('\n');
+    }
+    let name = e.name();
+    std::fs::write(out.join(format!("{name}-trials.csv")), csv)?;
+    let cells = summarise(e, records);
+    std::fs::write(
+        out.join(format!("{name}-summary.json")),
+        serde_json::to_string_pretty(&cells)?,
+    )?;
+    let table = summary_table(e, &cells);
+    std::fs::write(out.join(format!("{name}-summary.md")), &table)?;
+    println!("{table}");
+    Ok(())
+}
+
+/// The summary of one experiment as a Markdown table.
+#[must_use]
+pub fn summary_table(e: Experiment, cells: &[CellSummary]) -> String {
+    let mut s = format!(
+        "### {} ({} waves, A = {}°/m)\n\n| strategy | start | success | tilt median [IQR] | vs cooperative | linear KE | rotational KE | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        e.name(),
+        if e == Experiment::Exp1 {
+            "calm"
+        } else {
+            "harsh"
+        },
+        e.wave().amplitude_deg
+    );
+    for c in cells {
+        let start = c.start.map_or("all".to_string(), |i| {
+            let p = e.starts()[i];
+            format!("({}, {})", p[0], p[1])
+        });
+        s.push_str(&format!(
+            "| {} | {start} | {}/{} | {:.1}° [{:.1}, {:.1}] | {} | {:.2} J | {:.4} J | {:.0} / {:.0} µs |\n",
+            c.strategy,
+            c.successes,
+            c.trials,
+            c.tilt_median_deg,
+            c.tilt_q1_deg,
+            c.tilt_q3_deg,
+            if c.tilt_reduction_vs_cooperative.is_finite() && c.strategy != dmpc::Strategy::Cooperative {
+                format!("{:+.0} %", -100.0 * c.tilt_reduction_vs_cooperative)
+            } else {
+                "—".into()
+            },
+            c.mean_linear_energy_j,
+            c.mean_rotational_energy_j,
+            c.multirotor_solve_median_us,
+            c.platform_solve_median_us
+        ));
+    }
+    s
+}

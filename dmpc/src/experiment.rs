@@ -1,0 +1,486 @@
+//! The paper's experiments (SPEC 9) as grids of trials, and their statistics.
+//!
+//! An experiment is strategies × platform starts × seeded trials on one wave. Each trial
+//! is a [`TrialConfig`] derived from a base configuration; its result is stored as one
+//! JSON file named by its key, so a run can resume. [`summarise`] computes, per strategy
+//! and start, the success rate, the touchdown tilt's median and IQR, the reduction of the
+//! median tilt against `cooperative`, the mean kinetic energies and solve-time percentiles.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::TrialConfig;
+use crate::sim::{TrialResult, quantile};
+use crate::strategy::Strategy;
+use crate::tilt::WaveModel;
+
+/// One of the paper's experiments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Experiment {
+    /// Calm waves (A = 2.3), four strategies, six starts.
+    Exp1,
+    /// Harsh waves (A = 8), four strategies, six starts.
+    Exp2,
+    /// Harsh waves on a GP learned from 50 LHS points, three strategies, three starts.
+    Exp3,
+}
+
+impl Experiment {
+    /// All three.
+    pub const ALL: [Experiment; 3] = [Experiment::Exp1, Experiment::Exp2, Experiment::Exp3];
+
+    /// `exp1`, `exp2`, `exp3`.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Experiment::Exp1 => "exp1",
+            Experiment::Exp2 => "exp2",
+            Experiment::Exp3 => "exp3",
+        }
+    }
+
+    /// The wave.
+    #[must_use]
+    pub fn wave(self) -> WaveModel {
+        match self {
+            Experiment::Exp1 => WaveModel::calm(),
+            Experiment::Exp2 | Experiment::Exp3 => WaveModel::harsh(),
+        }
+    }
+
+    /// The strategies compared.
+    #[must_use]
+    pub fn strategies(self) -> &'static [Strategy] {
+        match self {
+            Experiment::Exp1 | Experiment::Exp2 => &[
+                Strategy::Cooperative,
+                Strategy::UavTilt,
+                Strategy::UsvTilt,
+                Strategy::Proposed,
+            ],
+            Experiment::Exp3 => &[Strategy::Cooperative, Strategy::GpMeanVar, Strategy::GpMean],
+        }
+    }
+
+    /// The platform's start positions (SPEC 9, our choice).
+    #[must_use]
+    pub fn starts(self) -> &'static [[f64; 2]] {
+        match self {
+            Experiment::Exp1 | Experiment::Exp2 => &[
+                [1.0, 1.0],
+                [1.0, -1.0],
+                [-1.0, 1.0],
+                [-1.0, -1.0],
+                [1.0, 0.0],
+                [-1.0, 0.0],
+            ],
+            Experiment::Exp3 => &[[0.5, 0.5], [0.5, -0.5], [-0.5, 0.0]],
+        }
+    }
+}
+
+impl std::str::FromStr for Experiment {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Experiment::ALL
+            .into_iter()
+            .find(|e| e.name() == s)
+            .ok_or_else(|| format!("unknown experiment `{s}` (valid: exp1, exp2, exp3)"))
+    }
+}
+
+/// One trial of an experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrialKey {
+    /// The experiment.
+    pub experiment: Experiment,
+    /// The strategy.
+    pub strategy: Strategy,
+    /// Index of the start in [`Experiment::starts`].
+    pub start: usize,
+    /// Trial number within the cell (also the seed offset).
+    pub trial: usize,
+}
+
+impl TrialKey {
+    /// A file-name-safe identifier, e.g. `exp2-proposed-s3-t4`.
+    #[must_use]
+    pub fn id(&self) -> String {
+        format!(
+            "{}-{}-s{}-t{}",
+            self.experiment.name(),
+            self.strategy.name(),
+            self.start,
+            self.trial
+        )
+    }
+
+    /// The platform start.
+    #[must_use]
+    pub fn start_position(&self) -> [f64; 2] {
+        self.experiment.starts()[self.start]
+    }
+
+    /// The trial's configuration: `base` with this experiment's wave, strategy, start and
+    /// seed. The seed depends on the start and trial number only, so every strategy of a
+    /// cell meets the same wave phases and noise.
+    #[must_use]
+    pub fn config(&self, base: &TrialConfig) -> TrialConfig {
+        let mut c = base.clone();
+        c.strategy = self.strategy;
+        c.wave.model = self.experiment.wave();
+        let [x, y] = self.start_position();
+        c.platform.start[0] = x;
+        c.platform.start[1] = y;
+        c.seed = base
+            .seed
+            .wrapping_mul(1_000_003)
+            .wrapping_add((self.start * 1000 + self.trial) as u64);
+        c
+    }
+}
+
+/// Every trial of `experiment`, `trials` per strategy and start.
+#[must_use]
+pub fn trial_keys(experiment: Experiment, trials: usize) -> Vec<TrialKey> {
+    let mut keys = Vec::new();
+    for &strategy in experiment.strategies() {
+        for start in 0..experiment.starts().len() {
+            for trial in 0..trials {
+                keys.push(TrialKey {
+                    experiment,
+                    strategy,
+                    start,
+                    trial,
+                });
+            }
+        }
+    }
+    keys
+}
+
+/// A stored trial: its key and result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// Which trial.
+    pub key: TrialKey,
+    /// Its result.
+    pub result: TrialResult,
+}
+
+/// Statistics of one strategy at one start (or over all starts with `start = None`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellSummary {
+    /// The strategy.
+    pub strategy: Strategy,
+    /// The start index, or `None` for all starts together.
+    pub start: Option<usize>,
+    /// Trials.
+    pub trials: usize,
+    /// Successful landings.
+    pub successes: usize,
+    /// `successes / trials`.
+    pub success_rate: f64,
+    /// Median touchdown tilt over the trials that touched down, deg.
+    pub tilt_median_deg: f64,
+    /// Lower quartile, deg.
+    pub tilt_q1_deg: f64,
+    /// Upper quartile, deg.
+    pub tilt_q3_deg: f64,
+    /// `1 − median / median(cooperative)` at the same start(s), or NaN.
+    pub tilt_reduction_vs_cooperative: f64,
+    /// Mean of the trials' mean linear kinetic energy, J.
+    pub mean_linear_energy_j: f64,
+    /// Mean of the trials' mean rotational kinetic energy, J.
+    pub mean_rotational_energy_j: f64,
+    /// Median over the trials of the multirotor's median solve time, µs.
+    pub multirotor_solve_median_us: f64,
+    /// Largest 95th percentile of the multirotor's solve times, µs.
+    pub multirotor_solve_p95_us: f64,
+    /// Median over the trials of the platform's median solve time, µs.
+    pub platform_solve_median_us: f64,
+    /// Largest 95th percentile of the platform's solve times, µs.
+    pub platform_solve_p95_us: f64,
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+fn sorted(v: impl Iterator<Item = f64>) -> Vec<f64> {
+    let mut v: Vec<f64> = v.filter(|x| x.is_finite()).collect();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+fn cell(strategy: Strategy, start: Option<usize>, records: &[&TrialRecord]) -> CellSummary {
+    let n = records.len();
+    let successes = records.iter().filter(|r| r.result.success).count();
+    let tilts = sorted(records.iter().map(|r| r.result.touchdown_tilt_deg));
+    let mr = sorted(records.iter().map(|r| r.result.multirotor_solves.median_us));
+    let pf = sorted(records.iter().map(|r| r.result.platform_solves.median_us));
+    let max = |v: Vec<f64>| v.last().copied().unwrap_or(f64::NAN);
+    CellSummary {
+        strategy,
+        start,
+        trials: n,
+        successes,
+        success_rate: if n == 0 {
+            f64::NAN
+        } else {
+            successes as f64 / n as f64
+        },
+        tilt_median_deg: quantile(&tilts, 0.5),
+        tilt_q1_deg: quantile(&tilts, 0.25),
+        tilt_q3_deg: quantile(&tilts, 0.75),
+        tilt_reduction_vs_cooperative: f64::NAN,
+        mean_linear_energy_j: mean(records.iter().map(|r| r.result.mean_linear_energy_j)),
+        mean_rotational_energy_j: mean(records.iter().map(|r| r.result.mean_rotational_energy_j)),
+        multirotor_solve_median_us: quantile(&mr, 0.5),
+        multirotor_solve_p95_us: max(sorted(
+            records.iter().map(|r| r.result.multirotor_solves.p95_us),
+        )),
+        platform_solve_median_us: quantile(&pf, 0.5),
+        platform_solve_p95_us: max(sorted(
+            records.iter().map(|r| r.result.platform_solves.p95_us),
+        )),
+    }
+}
+
+/// Per strategy and start, and per strategy over all starts (`start = None`), for the
+/// records of one experiment; the tilt reduction is filled in against `cooperative`.
+#[must_use]
+pub fn summarise(experiment: Experiment, records: &[TrialRecord]) -> Vec<CellSummary> {
+    let mine: Vec<&TrialRecord> = records
+        .iter()
+        .filter(|r| r.key.experiment == experiment)
+        .collect();
+    let mut cells = Vec::new();
+    for &strategy in experiment.strategies() {
+        for start in 0..experiment.starts().len() {
+            let rs: Vec<&TrialRecord> = mine
+                .iter()
+                .copied()
+                .filter(|r| r.key.strategy == strategy && r.key.start == start)
+                .collect();
+            cells.push(cell(strategy, Some(start), &rs));
+        }
+        let rs: Vec<&TrialRecord> = mine
+            .iter()
+            .copied()
+            .filter(|r| r.key.strategy == strategy)
+            .collect();
+        cells.push(cell(strategy, None, &rs));
+    }
+    let reference: Vec<(Option<usize>, f64)> = cells
+        .iter()
+        .filter(|c| c.strategy == Strategy::Cooperative)
+        .map(|c| (c.start, c.tilt_median_deg))
+        .collect();
+    for c in &mut cells {
+        if let Some((_, m)) = reference.iter().find(|(s, _)| *s == c.start)
+            && m.is_finite()
+            && *m > 0.0
+        {
+            c.tilt_reduction_vs_cooperative = 1.0 - c.tilt_median_deg / m;
+        }
+    }
+    cells
+}
+
+/// The CSV header of [`csv_row`].
+pub const CSV_HEADER: &str = "id,experiment,strategy,start_x,start_y,trial,seed,outcome,success,\
+touchdown_tilt_deg,touchdown_time_secs,touchdown_x_m,touchdown_y_m,touchdown_z_m,pad_x_m,pad_y_m,\
+touchdown_speed_m_s,landing_allowed_secs,aborts,mean_linear_energy_j,mean_rotational_energy_j,\
+platform_distance_m,multirotor_solve_median_us,multirotor_solve_p95_us,multirotor_failures,\
+platform_solve_median_us,platform_solve_p95_us,platform_failures,messages_sent,messages_dropped,\
+messages_rejected,lambda_w,lambda_v,wave_offset_secs,sim_duration_secs";
+
+/// One CSV row of a record (floats in Rust's shortest round-trip form).
+#[must_use]
+pub fn csv_row(r: &TrialRecord) -> String {
+    let k = &r.key;
+    let t = &r.result;
+    let outcome = serde_json::to_value(t.outcome)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_default();
+    let f = |x: f64| format!("{x}");
+    let fields = [
+        k.id(),
+        k.experiment.name().into(),
+        k.strategy.name().into(),
+        f(k.start_position()[0]),
+        f(k.start_position()[1]),
+        k.trial.to_string(),
+        t.seed.to_string(),
+        outcome,
+        t.success.to_string(),
+        f(t.touchdown_tilt_deg),
+        f(t.touchdown_time_secs),
+        f(t.touchdown_world_m[0]),
+        f(t.touchdown_world_m[1]),
+        f(t.touchdown_world_m[2]),
+        f(t.touchdown_pad_m[0]),
+        f(t.touchdown_pad_m[1]),
+        f(t.touchdown_speed_m_s),
+        f(t.landing_allowed_secs),
+        t.aborts.to_string(),
+        f(t.mean_linear_energy_j),
+        f(t.mean_rotational_energy_j),
+        f(t.platform_distance_m),
+        f(t.multirotor_solves.median_us),
+        f(t.multirotor_solves.p95_us),
+        t.multirotor_solves.failures.to_string(),
+        f(t.platform_solves.median_us),
+        f(t.platform_solves.p95_us),
+        t.platform_solves.failures.to_string(),
+        (t.messages_to_platform.sent + t.messages_to_multirotor.sent).to_string(),
+        (t.messages_to_platform.dropped + t.messages_to_multirotor.dropped).to_string(),
+        t.messages_rejected.to_string(),
+        f(t.platform_lambdas[0]),
+        f(t.platform_lambdas[1]),
+        f(t.wave_offset_secs),
+        f(t.sim_duration_secs),
+    ];
+    fields.join(",")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{Outcome, SolveTimeSummary};
+
+    fn record(
+        strategy: Strategy,
+        start: usize,
+        trial: usize,
+        tilt: f64,
+        success: bool,
+    ) -> TrialRecord {
+        let key = TrialKey {
+            experiment: Experiment::Exp2,
+            strategy,
+            start,
+            trial,
+        };
+        TrialRecord {
+            key,
+            result: TrialResult {
+                strategy: strategy.name().into(),
+                seed: 0,
+                platform_start: key.start_position(),
+                wave_amplitude_deg: 8.0,
+                wave_offset_secs: 0.0,
+                outcome: if success {
+                    Outcome::Success
+                } else {
+                    Outcome::TooSteep
+                },
+                success,
+                touchdown_tilt_deg: tilt,
+                touchdown_time_secs: 3.0,
+                touchdown_world_m: [0.0; 3],
+                touchdown_pad_m: [0.0; 2],
+                touchdown_speed_m_s: 0.3,
+                landing_allowed_secs: 2.0,
+                aborts: 0,
+                mean_linear_energy_j: tilt,
+                mean_rotational_energy_j: 2.0 * tilt,
+                platform_distance_m: 1.0,
+                multirotor_solves: SolveTimeSummary {
+                    median_us: 100.0 + tilt,
+                    p95_us: 200.0 + tilt,
+                    ..SolveTimeSummary::default()
+                },
+                platform_solves: SolveTimeSummary::default(),
+                messages_to_platform: Default::default(),
+                messages_to_multirotor: Default::default(),
+                messages_rejected: 0,
+                platform_lambdas: [0.0, 0.0],
+                sim_duration_secs: 3.0,
+            },
+        }
+    }
+
+    #[test]
+    fn statistics_on_known_inputs() {
+        // Cooperative at start 0: tilts 10, 20, 30, 40 (two failures); proposed: 1, 2, 3, 4.
+        let mut rs = Vec::new();
+        for (i, t) in [10.0, 20.0, 30.0, 40.0].into_iter().enumerate() {
+            rs.push(record(Strategy::Cooperative, 0, i, t, t < 25.0));
+            rs.push(record(Strategy::Proposed, 0, i, t / 10.0, true));
+        }
+        let cells = summarise(Experiment::Exp2, &rs);
+        let get = |s, start| {
+            cells
+                .iter()
+                .find(|c| c.strategy == s && c.start == start)
+                .unwrap()
+        };
+        let c = get(Strategy::Cooperative, Some(0));
+        assert_eq!((c.trials, c.successes), (4, 2));
+        assert!((c.success_rate - 0.5).abs() < 1e-15);
+        // Linear-interpolated quartiles of 10, 20, 30, 40: 17.5, 25, 32.5.
+        assert!((c.tilt_median_deg - 25.0).abs() < 1e-12);
+        assert!((c.tilt_q1_deg - 17.5).abs() < 1e-12 && (c.tilt_q3_deg - 32.5).abs() < 1e-12);
+        assert!((c.mean_rotational_energy_j - 50.0).abs() < 1e-12);
+        assert!((c.multirotor_solve_median_us - 125.0).abs() < 1e-12);
+        assert!((c.multirotor_solve_p95_us - 240.0).abs() < 1e-12);
+        let p = get(Strategy::Proposed, Some(0));
+        assert!((p.tilt_reduction_vs_cooperative - 0.9).abs() < 1e-12);
+        assert!(c.tilt_reduction_vs_cooperative.abs() < 1e-15);
+        // The all-starts cell pools the same trials; an empty cell is NaN, not a panic.
+        assert_eq!(get(Strategy::Proposed, None).trials, 4);
+        let empty = get(Strategy::UavTilt, Some(3));
+        assert_eq!(empty.trials, 0);
+        assert!(empty.success_rate.is_nan() && empty.tilt_median_deg.is_nan());
+    }
+
+    #[test]
+    fn keys_configs_and_csv_rows() {
+        let keys = trial_keys(Experiment::Exp2, 5);
+        assert_eq!(keys.len(), 4 * 6 * 5);
+        assert_eq!(
+            trial_keys(Experiment::Exp1, 5).len()
+                + keys.len()
+                + trial_keys(Experiment::Exp3, 5).len(),
+            285
+        );
+        let k = keys[7];
+        let c = k.config(&TrialConfig::default());
+        assert_eq!(c.strategy, k.strategy);
+        assert_eq!(
+            [c.platform.start[0], c.platform.start[1]],
+            k.start_position()
+        );
+        // Same start and trial: same seed whatever the strategy.
+        let other = TrialKey {
+            strategy: Strategy::Proposed,
+            ..k
+        };
+        assert_eq!(other.config(&TrialConfig::default()).seed, c.seed);
+        let row = csv_row(&record(Strategy::Proposed, 1, 2, 3.5, true));
+        assert_eq!(row.split(',').count(), CSV_HEADER.split(',').count());
+        assert!(row.starts_with("exp2-proposed-s1-t2,exp2,proposed,1,-1,2,0,success,true,3.5,"));
+    }
+
+    #[test]
+    fn records_round_trip_through_json() {
+        let r = record(Strategy::UsvTilt, 4, 1, 7.25, true);
+        let text = serde_json::to_string(&r).unwrap();
+        let back: TrialRecord = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, r);
+        // A time-out has NaN fields (JSON null); they come back as NaN.
+        let mut t = record(Strategy::Cooperative, 0, 0, f64::NAN, false);
+        t.result.touchdown_world_m = [f64::NAN; 3];
+        let text = serde_json::to_string(&t).unwrap();
+        assert!(text.contains("null"));
+        let back: TrialRecord = serde_json::from_str(&text).unwrap();
+        assert!(
+            back.result.touchdown_tilt_deg.is_nan() && back.result.touchdown_world_m[2].is_nan()
+        );
+        assert_eq!(serde_json::to_string(&back).unwrap(), text);
+    }
+}
