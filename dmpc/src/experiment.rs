@@ -348,6 +348,7 @@ pub fn csv_row(r: &TrialRecord) -> String {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // exact values by construction
 mod tests {
     use super::*;
     use crate::sim::{Outcome, SolveTimeSummary};
