@@ -165,6 +165,15 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     for &e in &exps {
         write_experiment(&args.out, e, &records)?;
     }
+    crate::report::write_report(
+        &args.out,
+        &exps,
+        &records,
+        &base,
+        gp_map.as_ref(),
+        wall,
+        pool.current_num_threads(),
+    )?;
     println!(
         "{} trials run in {wall:.1} s ({} already done); results in {}",
         todo.len(),

@@ -20,6 +20,7 @@ use solver::{AutoDiff, HessianMode, Settings, Solver};
 
 pub mod experiment;
 pub mod record;
+pub mod report;
 pub mod run;
 pub mod train;
 

@@ -175,10 +175,29 @@ fn an_experiment_writes_every_file_and_resumes() {
     ]);
     assert!(ok, "{err}");
     assert!(stdout.contains("9 trials run"), "{stdout}");
-    for f in ["exp3-trials.csv", "exp3-summary.json", "exp3-summary.md"] {
+    for f in [
+        "exp3-trials.csv",
+        "exp3-summary.json",
+        "exp3-summary.md",
+        "REPORT.md",
+        "exp3-tilt-boxplot.png",
+        "exp3-tilt-boxplot.svg",
+        "exp3-landing-xy.png",
+        "exp3-pad-points.svg",
+        "exp3-energy.png",
+        "exp3-timeseries.png",
+    ] {
         assert!(out.join(f).exists(), "{f}");
     }
     assert_eq!(std::fs::read_dir(out.join("trials")).unwrap().count(), 9);
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    assert!(report.contains("**The paper:**") && report.contains("exp3-tilt-boxplot.png"));
+    assert!(report.contains("```toml"), "the configuration used");
+    // A PNG starts with its signature; the SVG has text drawn with the shipped font.
+    let png = std::fs::read(out.join("exp3-tilt-boxplot.png")).unwrap();
+    assert_eq!(&png[..4], b"\x89PNG");
+    let svg = std::fs::read_to_string(out.join("exp3-tilt-boxplot.svg")).unwrap();
+    assert!(svg.contains("touchdown tilt"));
     let csv = std::fs::read_to_string(out.join("exp3-trials.csv")).unwrap();
     assert_eq!(csv.lines().count(), 10, "header and nine rows");
     // Resume: a finished trial is not rerun; a deleted one is.
