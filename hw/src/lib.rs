@@ -1,19 +1,37 @@
 //! # dmpc-hw
 //!
-//! Drivers for the real testbed (SPEC sections 1 and 11): the tilting pad's serial protocol
-//! (host ↔ Arduino Uno, CRC-16/CCITT-FALSE framed), its firmware, the Crazyflie 2.1 link,
-//! motion-capture pose input and the ground robot's velocity commands.
+//! Drivers for the real testbed (SPEC sections 1, 4.3 and 11).
 //!
-//! This crate is filled by the hardware issue; it depends on `dmpc` for types only and
-//! never on the solver. Until then it exposes the protocol constants every driver shares.
+//! The tilting pad is a 2-DOF platform (pitch α about y, roll β about x) driven by an
+//! Arduino Uno; the host talks to it over USB serial at 115200 baud 8N1 in CRC-16/
+//! CCITT-FALSE framed messages ([`protocol`]). The pad clamps every command to ±60°,
+//! rounds it to 0.5°, moves at most 135°/s and levels itself 500 ms after the last valid
+//! command ([`pad_model`], shared by the firmware in `hw/firmware/`, the [`emulator`] and
+//! the simulator). The host driver [`Pad`] clamps and quantises too, so no command outside
+//! the pad's limits ever leaves the host, and it times out, retries, matches sequence
+//! numbers and reconnects.
+//!
+//! This crate depends on `dmpc` for types only and never on the solver.
 
 #![warn(missing_docs)]
+
+pub mod crc;
+pub mod emulator;
+pub mod error;
+pub mod pad;
+pub mod pad_model;
+pub mod protocol;
+pub mod transport;
+
+pub use error::{HwError, ProtocolError};
+pub use pad::{AppliedTilt, LinkStats, Pad, PadConfig, PongInfo};
+pub use transport::{SerialTransport, Transport};
 
 /// Serial baud rate of the tilting pad (8N1).
 pub const PAD_BAUD: u32 = 115_200;
 
 /// Frame preamble of the tilting-pad protocol.
-pub const PAD_PREAMBLE: [u8; 2] = [0xAA, 0x55];
+pub const PAD_PREAMBLE: [u8; 2] = protocol::PREAMBLE;
 
 #[cfg(test)]
 mod tests {

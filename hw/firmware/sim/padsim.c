@@ -6,6 +6,7 @@
  *
  * stdout, one line each (other lines, e.g. simavr's own, may appear: ignore them):
  *   @@pty /dev/pts/N                       the host side of the UART (open it at any baud)
+ *   @@rx CYCLE N                           N host bytes handed to the UART at CYCLE
  *   @@pulse CH RISE_CYCLE WIDTH_CYCLES     a completed high pulse on servo channel CH
  *                                          (0 pitch A D9, 1 roll A D10, 2 pitch B D5,
  *                                          3 roll B D6); cycles of the 16 MHz clock
@@ -49,7 +50,10 @@ static avr_cycle_count_t rise[4];
 static int high[4];
 
 static void feed_uart(void) {
+    size_t before = host_in_done;
     while (xon && host_in_done < host_in_len) avr_raise_irq(uart_input, host_in[host_in_done++]);
+    if (host_in_done > before)
+        printf("@@rx %llu %zu\n", (unsigned long long)avr->cycle, host_in_done - before);
     if (host_in_done == host_in_len) host_in_done = host_in_len = 0;
 }
 
