@@ -281,7 +281,10 @@ impl Transport for EmulatedTransport {
         }
         if self.failing_reconnects > 0 {
             self.failing_reconnects -= 1;
-            return Err(io::Error::new(io::ErrorKind::NotFound, "device not back yet"));
+            return Err(io::Error::new(
+                io::ErrorKind::NotFound,
+                "device not back yet",
+            ));
         }
         self.inbox.clear();
         self.emulator.reset_link();

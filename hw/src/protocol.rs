@@ -125,7 +125,13 @@ pub struct Frame {
 
 impl fmt::Debug for Frame {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "Frame {{ type: {:#04x}, seq: {}, payload: {:02x?} }}", self.kind, self.seq, self.payload())
+        write!(
+            f,
+            "Frame {{ type: {:#04x}, seq: {}, payload: {:02x?} }}",
+            self.kind,
+            self.seq,
+            self.payload()
+        )
     }
 }
 
@@ -536,7 +542,10 @@ mod tests {
         .to_frame(8);
         let bytes = f.encode();
         // Checked against the firmware's reply in the simavr run: a0 0f = 4000, 90 e8 = -6000.
-        assert_eq!(&bytes.as_slice()[..9], &[0xAA, 0x55, 0x01, 0x08, 0x04, 0xA0, 0x0F, 0x90, 0xE8]);
+        assert_eq!(
+            &bytes.as_slice()[..9],
+            &[0xAA, 0x55, 0x01, 0x08, 0x04, 0xA0, 0x0F, 0x90, 0xE8]
+        );
         let crc = crc16_ccitt_false(&bytes.as_slice()[2..9]);
         assert_eq!(&bytes.as_slice()[9..], &crc.to_le_bytes());
         assert_eq!(Frame::decode(bytes.as_slice()), Ok(f));
@@ -559,7 +568,9 @@ mod tests {
         ];
         let ev = events(&captured);
         assert_eq!(ev.len(), 2);
-        let DecodeEvent::Frame(pong) = ev[0] else { panic!("{ev:?}") };
+        let DecodeEvent::Frame(pong) = ev[0] else {
+            panic!("{ev:?}")
+        };
         assert_eq!(pong.seq(), 7);
         assert_eq!(
             Reply::from_frame(&pong),
@@ -568,7 +579,9 @@ mod tests {
                 firmware: 0x0100
             })
         );
-        let DecodeEvent::Frame(ack) = ev[1] else { panic!("{ev:?}") };
+        let DecodeEvent::Frame(ack) = ev[1] else {
+            panic!("{ev:?}")
+        };
         assert_eq!(
             Reply::from_frame(&ack),
             Ok(Reply::Ack {
@@ -611,7 +624,10 @@ mod tests {
         ];
         for r in replies {
             let f = r.to_frame(9);
-            assert_eq!(Reply::from_frame(&Frame::decode(f.encode().as_slice()).unwrap()), Ok(r));
+            assert_eq!(
+                Reply::from_frame(&Frame::decode(f.encode().as_slice()).unwrap()),
+                Ok(r)
+            );
         }
     }
 
@@ -653,12 +669,22 @@ mod tests {
                 got: u16::from_le_bytes([bad[5], bad[6]])
             })
         );
-        assert_eq!(Frame::decode(&bad[..6]), Err(ProtocolError::Truncated { len: 6 }));
-        assert!(matches!(Frame::new(1, 1, &[0; 9]), Err(ProtocolError::PayloadTooLong { len: 9 })));
+        assert_eq!(
+            Frame::decode(&bad[..6]),
+            Err(ProtocolError::Truncated { len: 6 })
+        );
+        assert!(matches!(
+            Frame::new(1, 1, &[0; 9]),
+            Err(ProtocolError::PayloadTooLong { len: 9 })
+        ));
         let f = Frame::new(msg::ACK, 1, &[1, 2]).unwrap();
         assert!(matches!(
             Reply::from_frame(&f),
-            Err(ProtocolError::PayloadLength { kind: 0x81, expected: 5, got: 2 })
+            Err(ProtocolError::PayloadLength {
+                kind: 0x81,
+                expected: 5,
+                got: 2
+            })
         ));
     }
 
@@ -688,7 +714,10 @@ mod tests {
             .collect();
         assert_eq!(frames, vec![1, 2]);
         let ev = events(&stream);
-        assert!(ev.contains(&DecodeEvent::BadLength { seq: 0x09, len: 0xFF }));
+        assert!(ev.contains(&DecodeEvent::BadLength {
+            seq: 0x09,
+            len: 0xFF
+        }));
         assert!(ev.iter().any(|e| matches!(e, DecodeEvent::BadCrc { .. })));
     }
 }

@@ -119,7 +119,10 @@ impl Transport for SerialTransport {
         let result = self.port().and_then(|p| {
             p.set_timeout(timeout.max(Duration::from_millis(1)))?;
             match p.read(buf) {
-                Ok(0) => Err(io::Error::new(io::ErrorKind::UnexpectedEof, "serial port closed")),
+                Ok(0) => Err(io::Error::new(
+                    io::ErrorKind::UnexpectedEof,
+                    "serial port closed",
+                )),
                 Err(e) if e.kind() == io::ErrorKind::TimedOut => Ok(0),
                 other => other,
             }

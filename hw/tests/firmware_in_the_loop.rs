@@ -57,7 +57,11 @@ fn build() -> &'static Build {
                 let mut it = l.split_whitespace();
                 (it.next()? == "#define").then_some(())?;
                 let name = it.next()?.to_owned();
-                let value = it.next()?.trim_matches(|c| c == '(' || c == ')').parse().ok()?;
+                let value = it
+                    .next()?
+                    .trim_matches(|c| c == '(' || c == ')')
+                    .parse()
+                    .ok()?;
                 Some((name, value))
             })
             .collect();
@@ -70,7 +74,10 @@ fn build() -> &'static Build {
 }
 
 fn cal(name: &str) -> i64 {
-    *build().calibration.get(name).unwrap_or_else(|| panic!("{name} in calibration.h"))
+    *build()
+        .calibration
+        .get(name)
+        .unwrap_or_else(|| panic!("{name} in calibration.h"))
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -112,7 +119,10 @@ impl Sim {
             .unwrap();
         let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
         let pty = loop {
-            let line = lines.next().expect("padsim ended before reporting its pty").unwrap();
+            let line = lines
+                .next()
+                .expect("padsim ended before reporting its pty")
+                .unwrap();
             if let Some(p) = line.strip_prefix("@@pty ") {
                 break p.to_owned();
             }
@@ -226,7 +236,9 @@ fn ping_set_tilt_and_neutral_through_the_firmware() {
     let mut pad = sim.pad();
     let pong = pad.ping().unwrap();
     assert_eq!((pong.protocol, pong.firmware), (1, 0x0100));
-    let a = pad.set_tilt(12.3f64.to_radians(), (-70f64).to_radians()).unwrap();
+    let a = pad
+        .set_tilt(12.3f64.to_radians(), (-70f64).to_radians())
+        .unwrap();
     assert_eq!((a.pitch_cdeg, a.roll_cdeg), (1250, -6000));
     let n = pad.neutral().unwrap();
     assert_eq!((n.pitch_cdeg, n.roll_cdeg), (0, 0));
@@ -264,13 +276,38 @@ fn out_of_range_is_clamped_and_malformed_frames_are_nacked() {
     let cases = [
         (set(i16::MIN, 0, 12), 12, NackCode::OutOfRange),
         (bad_crc, 11, NackCode::BadCrc),
-        (Frame::new(0x44, 13, &[]).unwrap().encode().as_slice().to_vec(), 13, NackCode::UnknownType),
-        (Frame::new(0x02, 14, &[0]).unwrap().encode().as_slice().to_vec(), 14, NackCode::BadLength),
+        (
+            Frame::new(0x44, 13, &[])
+                .unwrap()
+                .encode()
+                .as_slice()
+                .to_vec(),
+            13,
+            NackCode::UnknownType,
+        ),
+        (
+            Frame::new(0x02, 14, &[0])
+                .unwrap()
+                .encode()
+                .as_slice()
+                .to_vec(),
+            14,
+            NackCode::BadLength,
+        ),
         (vec![0xAA, 0x55, 0x01, 15, 0xF0], 15, NackCode::BadLength),
     ];
     for (bytes, seq, code) in cases {
         port.write_all(&bytes).unwrap();
-        assert_eq!(read_reply(&mut port), (seq, Reply::Nack { acked_seq: seq, code }));
+        assert_eq!(
+            read_reply(&mut port),
+            (
+                seq,
+                Reply::Nack {
+                    acked_seq: seq,
+                    code
+                }
+            )
+        );
     }
     // Garbage, then a good frame: the decoder resynchronises.
     let mut bytes = vec![0x13, 0xAA, 0x00, 0xAA, 0xAA];
@@ -296,10 +333,14 @@ fn servo_pulses_show_centres_rate_limit_and_watchdog() {
     sim.wait_frames(3);
     for ch in 0..4 {
         let p = *sim.pulses(ch, 0).last().unwrap();
-        assert!((p.width_us() - centre_us(ch)).abs() <= 0.5, "channel {ch} at level: {p:?}");
+        assert!(
+            (p.width_us() - centre_us(ch)).abs() <= 0.5,
+            "channel {ch} at level: {p:?}"
+        );
     }
     let before = sim.last_rise();
-    pad.set_tilt(40f64.to_radians(), (-20f64).to_radians()).unwrap();
+    pad.set_tilt(40f64.to_radians(), (-20f64).to_radians())
+        .unwrap();
     let command_at = sim.last_rx();
     sim.wait_frames(45);
 
@@ -323,24 +364,43 @@ fn servo_pulses_show_centres_rate_limit_and_watchdog() {
             expected_us(0, cdeg)
         );
     }
-    let max_step = widths.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f64::max);
+    let max_step = widths
+        .windows(2)
+        .map(|w| (w[1] - w[0]).abs())
+        .fold(0.0, f64::max);
     let gain = cal("CAL_GAIN_TENTH_US_PER_DEG") as f64 / 10.0;
     let rate_deg_s = max_step / gain / 0.020;
-    assert!((rate_deg_s - 135.0).abs() < 1.0, "fastest slew {rate_deg_s} °/s");
+    eprintln!("fastest slew seen on pitch A: {rate_deg_s:.2} °/s");
+    assert!(
+        (rate_deg_s - 135.0).abs() < 1.0,
+        "fastest slew {rate_deg_s} °/s"
+    );
     // Held for frames 15..25 after the first step, then the watchdog levels it.
     for k in 14..25 {
-        assert!((widths[k0 + k] - expected_us(0, 4000)).abs() <= 0.5, "hold at {k}");
+        assert!(
+            (widths[k0 + k] - expected_us(0, 4000)).abs() <= 0.5,
+            "hold at {k}"
+        );
     }
-    assert!((widths[k0 + 25] - expected_us(0, 3730)).abs() <= 0.5, "levelling starts at frame 26");
-    assert!((widths.last().unwrap() - centre_us(0)).abs() <= 0.5, "level again");
+    assert!(
+        (widths[k0 + 25] - expected_us(0, 3730)).abs() <= 0.5,
+        "levelling starts at frame 26"
+    );
+    assert!(
+        (widths.last().unwrap() - centre_us(0)).abs() <= 0.5,
+        "level again"
+    );
 
-    // The other servos: mirrored B servo, roll pair, at the hold.
-    let hold_b = sim.pulses(2, before)[k0 + 10];
-    assert!((hold_b.width_us() - expected_us(2, 4000)).abs() <= 0.5, "pitch B {hold_b:?}");
-    let roll_a = sim.pulses(1, before)[k0 + 10];
-    assert!((roll_a.width_us() - expected_us(1, -2000)).abs() <= 0.5, "roll A {roll_a:?}");
-    let roll_b = sim.pulses(3, before)[k0 + 10];
-    assert!((roll_b.width_us() - expected_us(3, -2000)).abs() <= 0.5, "roll B {roll_b:?}");
+    // The other servos in the middle of the hold: the mirrored B servo, the roll pair.
+    let mid_hold = pitch_a[k0 + 20].rise;
+    let at = |ch| *sim.pulses(ch, mid_hold).first().unwrap();
+    for (ch, cdeg) in [(1, -2000), (2, 4000), (3, -2000)] {
+        let p = at(ch);
+        assert!(
+            (p.width_us() - expected_us(ch, cdeg)).abs() <= 0.5,
+            "channel {ch}: {p:?}"
+        );
+    }
 
     // Watchdog timing from the command's arrival: the B pulses rise 10 ms into the
     // frame whose start applied the level target.
@@ -351,7 +411,11 @@ fn servo_pulses_show_centres_rate_limit_and_watchdog() {
         .map(|w| w[1])
         .expect("pitch B never levelled");
     let level_ms = (first_down.rise - FRAME_CYCLES / 2 - command_at) as f64 / 16_000.0;
-    assert!((499.0..=522.0).contains(&level_ms), "levelling began {level_ms} ms after the command");
+    eprintln!("watchdog levelling began {level_ms:.2} ms after the command reached the UART");
+    assert!(
+        (499.0..=522.0).contains(&level_ms),
+        "levelling began {level_ms} ms after the command"
+    );
 }
 
 #[test]
@@ -372,7 +436,13 @@ fn damaged_frames_never_move_the_servos() {
         bad[bit / 8] ^= 1 << (bit % 8);
         port.write_all(&bad).unwrap();
         if let (_, Reply::Nack { code, .. }) = read_reply(&mut port) {
-            assert!(matches!(code, NackCode::BadCrc | NackCode::BadLength | NackCode::UnknownType), "{code}");
+            assert!(
+                matches!(
+                    code,
+                    NackCode::BadCrc | NackCode::BadLength | NackCode::UnknownType
+                ),
+                "{code}"
+            );
             nacks += 1;
         }
     }
@@ -380,12 +450,24 @@ fn damaged_frames_never_move_the_servos() {
     sim.wait_frames(3);
     for ch in 0..4 {
         for p in sim.pulses(ch, start) {
-            assert!((p.width_us() - centre_us(ch)).abs() <= 0.5, "channel {ch} moved: {p:?}");
+            assert!(
+                (p.width_us() - centre_us(ch)).abs() <= 0.5,
+                "channel {ch} moved: {p:?}"
+            );
         }
     }
     port.write_all(good.as_slice()).unwrap();
-    assert!(matches!(read_reply(&mut port).1, Reply::Ack { pitch_cdeg: 3000, .. }));
+    assert!(matches!(
+        read_reply(&mut port).1,
+        Reply::Ack {
+            pitch_cdeg: 3000,
+            ..
+        }
+    ));
     sim.wait_frames(3);
     let last = *sim.pulses(0, 0).last().unwrap();
-    assert!(last.width_us() > centre_us(0) + 20.0, "the good frame moves it: {last:?}");
+    assert!(
+        last.width_us() > centre_us(0) + 20.0,
+        "the good frame moves it: {last:?}"
+    );
 }

@@ -51,7 +51,12 @@ fn ping_set_tilt_neutral_in_memory() {
 #[test]
 fn nan_and_infinity_are_typed_errors_and_send_nothing() {
     let mut pad = pad();
-    for (p, r) in [(f64::NAN, 0.0), (0.0, f64::NAN), (f64::INFINITY, 0.0), (0.0, f64::NEG_INFINITY)] {
+    for (p, r) in [
+        (f64::NAN, 0.0),
+        (0.0, f64::NAN),
+        (f64::INFINITY, 0.0),
+        (0.0, f64::NEG_INFINITY),
+    ] {
         let err = pad.set_tilt(p, r).unwrap_err();
         assert!(matches!(err, HwError::NonFinite { .. }), "{err}");
     }
@@ -92,15 +97,20 @@ fn a_silent_pad_times_out_after_all_attempts() {
         matches!(err, HwError::Timeout { attempts: 3, timeout } if timeout == Duration::from_millis(30)),
         "{err}"
     );
-    assert_eq!(pad.transport_mut().emulator.now(), Duration::from_millis(90));
-    assert!(Pad::new(
-        EmulatedTransport::new(),
-        PadConfig {
-            timeout: Duration::ZERO,
-            ..PadConfig::default()
-        }
-    )
-    .is_err());
+    assert_eq!(
+        pad.transport_mut().emulator.now(),
+        Duration::from_millis(90)
+    );
+    assert!(
+        Pad::new(
+            EmulatedTransport::new(),
+            PadConfig {
+                timeout: Duration::ZERO,
+                ..PadConfig::default()
+            }
+        )
+        .is_err()
+    );
 }
 
 #[test]
@@ -193,7 +203,10 @@ fn a_request_damaged_on_the_way_is_nacked_and_retried() {
     )
     .unwrap();
     let err = pad.ping().unwrap_err();
-    assert!(matches!(err, HwError::Timeout { .. } | HwError::Corrupted { .. }), "{err}");
+    assert!(
+        matches!(err, HwError::Timeout { .. } | HwError::Corrupted { .. }),
+        "{err}"
+    );
     assert!(pad.transport_mut().inner.emulator.applied().is_empty());
 }
 
@@ -215,9 +228,14 @@ fn watchdog_levels_the_pad_500_ms_after_the_last_command() {
     // Commands every 100 ms hold the pad where it is.
     for _ in 0..20 {
         pad.set_tilt(deg(15.0), 0.0).unwrap();
-        pad.transport_mut().emulator.advance(Duration::from_millis(100));
+        pad.transport_mut()
+            .emulator
+            .advance(Duration::from_millis(100));
     }
-    assert_eq!(pad.transport_mut().emulator.model().position_cdeg(), [1500, 0]);
+    assert_eq!(
+        pad.transport_mut().emulator.model().position_cdeg(),
+        [1500, 0]
+    );
 }
 
 #[test]
@@ -226,7 +244,10 @@ fn an_unplugged_pad_is_a_typed_error_and_the_link_comes_back() {
     pad.ping().unwrap();
     pad.transport_mut().unplug();
     let err = pad.set_tilt(deg(10.0), 0.0).unwrap_err();
-    assert!(matches!(err, HwError::Disconnected { attempts: 4, .. }), "{err}");
+    assert!(
+        matches!(err, HwError::Disconnected { attempts: 4, .. }),
+        "{err}"
+    );
     assert_eq!(pad.stats().reconnects, 0);
     // Back, but the first reconnection attempt still fails (USB re-enumeration).
     pad.transport_mut().plug();
@@ -257,7 +278,10 @@ fn every_message_type_through_a_pty() {
     assert_eq!((pong.protocol, pong.firmware), (1, 0x0100));
     let a = pad.set_tilt(deg(-45.26), deg(90.0)).unwrap();
     assert_eq!((a.pitch_cdeg, a.roll_cdeg), (-4550, 6000));
-    assert_eq!(emu.with_emulator(|e| e.model().target_cdeg()), [-4550, 6000]);
+    assert_eq!(
+        emu.with_emulator(|e| e.model().target_cdeg()),
+        [-4550, 6000]
+    );
     let n = pad.neutral().unwrap();
     assert_eq!((n.pitch_cdeg, n.roll_cdeg), (0, 0));
     drop(pad);
@@ -275,8 +299,24 @@ fn every_message_type_through_a_pty() {
     bad_crc[9] ^= 0xFF;
     let cases: Vec<(Vec<u8>, u8, NackCode)> = vec![
         (bad_crc, 40, NackCode::BadCrc),
-        (Frame::new(msg::SET_TILT, 41, &[1, 2, 3]).unwrap().encode().as_slice().to_vec(), 41, NackCode::BadLength),
-        (Frame::new(0x07, 42, &[]).unwrap().encode().as_slice().to_vec(), 42, NackCode::UnknownType),
+        (
+            Frame::new(msg::SET_TILT, 41, &[1, 2, 3])
+                .unwrap()
+                .encode()
+                .as_slice()
+                .to_vec(),
+            41,
+            NackCode::BadLength,
+        ),
+        (
+            Frame::new(0x07, 42, &[])
+                .unwrap()
+                .encode()
+                .as_slice()
+                .to_vec(),
+            42,
+            NackCode::UnknownType,
+        ),
         (
             Request::SetTilt {
                 pitch_cdeg: i16::MIN,
@@ -295,7 +335,13 @@ fn every_message_type_through_a_pty() {
         port.write_all(&bytes).unwrap();
         let reply = read_reply(&mut port);
         assert_eq!(reply.0, seq);
-        assert_eq!(reply.1, Reply::Nack { acked_seq: seq, code });
+        assert_eq!(
+            reply.1,
+            Reply::Nack {
+                acked_seq: seq,
+                code
+            }
+        );
     }
     assert_eq!(emu.with_emulator(|e| e.applied().len()), applied_before);
     // An out-of-range value that is a number is clamped and ACKed with what was applied.
@@ -373,7 +419,10 @@ fn the_pty_emulator_runs_on_the_real_clock() {
     std::thread::sleep(Duration::from_millis(150));
     pad.ping().unwrap(); // lets the emulator thread catch up with the clock
     let p = emu.with_emulator(|e| e.model().position_cdeg()[0]);
-    assert!((1890..=5400).contains(&p), "{p}: 7 or more frames of 270 after 150 ms");
+    assert!(
+        (1890..=5400).contains(&p),
+        "{p}: 7 or more frames of 270 after 150 ms"
+    );
     std::thread::sleep(Duration::from_millis(1000));
     pad.ping().unwrap();
     // The watchdog has levelled it (500-520 ms after the command, then 20 frames).
@@ -397,7 +446,10 @@ fn emulator_state_is_independent_of_how_bytes_are_chunked() {
     let mut whole = PadEmulator::new();
     let out_whole = whole.receive(&stream);
     let mut bytewise = PadEmulator::new();
-    let out_bytewise: Vec<u8> = stream.iter().flat_map(|b| bytewise.receive(&[*b])).collect();
+    let out_bytewise: Vec<u8> = stream
+        .iter()
+        .flat_map(|b| bytewise.receive(&[*b]))
+        .collect();
     assert_eq!(out_whole, out_bytewise);
     assert_eq!(whole.applied(), bytewise.applied());
     assert_eq!(whole.applied().len(), 30);

@@ -16,7 +16,10 @@ enum Damage {
     /// Up to three flipped bits anywhere in the frame: CRC-16 detects all of them.
     Bits(Vec<usize>),
     /// A burst of up to 16 bits: CRC-16 detects all of them.
-    Burst { start: usize, pattern: u16 },
+    Burst {
+        start: usize,
+        pattern: u16,
+    },
     /// The frame's tail is lost (the next bytes take its place).
     Truncate(usize),
     /// Random bytes before the frame.

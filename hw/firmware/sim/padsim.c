@@ -9,7 +9,10 @@
  *   @@rx CYCLE N                           N host bytes handed to the UART at CYCLE
  *   @@pulse CH RISE_CYCLE WIDTH_CYCLES     a completed high pulse on servo channel CH
  *                                          (0 pitch A D9, 1 roll A D10, 2 pitch B D5,
- *                                          3 roll B D6); cycles of the 16 MHz clock
+ *                                          3 roll B D6); cycles of the 16 MHz clock.
+ *                                          Channels 2 and 3 are timed from their pin
+ *                                          edges; channels 0 and 1 (hardware PWM) from
+ *                                          OCR1A/OCR1B at the frame start (see on_pin)
  * It exits when its stdin reaches end of file (the test that started it is gone) or the
  * firmware crashes. --speed scales simulated time to wall time (1 = real time, the
  * default, so host timeouts mean what they mean on the bench; 0 = as fast as possible).
@@ -73,10 +76,27 @@ static void on_uart_byte(struct avr_irq_t *irq, uint32_t value, void *param) {
     if (host_out_len < sizeof host_out) host_out[host_out_len++] = (uint8_t)value;
 }
 
+/* ATmega328P data-space addresses of OCR1A and OCR1B (low byte; high byte follows). */
+static const uint16_t ocr_addr[2] = {0x88, 0x8A};
+
 static void on_pin(struct avr_irq_t *irq, uint32_t value, void *param) {
     (void)irq;
     int ch = (int)(intptr_t)param;
     int level = value ? 1 : 0;
+    if (ch < 2) {
+        /* Hardware PWM (OC1A/OC1B). simavr 1.6 raises the pin at each frame start but
+         * keeps timing the compare from the OCR1x value the timer was configured with,
+         * so the falling edge it produces is stale. The chip latches OCR1x at BOTTOM
+         * (fast PWM mode 14) and holds the pin high for OCR1x + 1 ticks of clk/8: report
+         * that width from the register at the rising edge. */
+        if (level && !high[ch]) {
+            uint16_t ocr = (uint16_t)(avr->data[ocr_addr[ch]] | (avr->data[ocr_addr[ch] + 1] << 8));
+            printf("@@pulse %d %llu %llu\n", ch, (unsigned long long)avr->cycle,
+                   (unsigned long long)(ocr + 1) * 8);
+        }
+        high[ch] = level;
+        return;
+    }
     if (level && !high[ch]) {
         rise[ch] = avr->cycle;
     } else if (!level && high[ch] && rise[ch]) {
