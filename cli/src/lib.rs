@@ -4,10 +4,14 @@
 //!
 //! * `demo`: the multirotor's MPC (SPEC 7, without the tilt terms) flying in closed loop,
 //!   real-time iteration at 50 Hz against the same model integrated at 1 ms, toward an
-//!   artificial goal coupled to a fixed platform goal. `run`, `train-gp`, `experiment`,
-//!   `export-ocp` and `solve` arrive with their issues.
+//!   artificial goal coupled to a fixed platform goal.
+//! * `pad`: the tilting pad over its serial port or its emulator ([`pad`]).
+//!
+//! `run`, `train-gp`, `experiment`, `export-ocp` and `solve` arrive with their issues.
 
 #![warn(missing_docs)]
+
+pub mod pad;
 
 use std::time::Duration;
 
@@ -36,6 +40,8 @@ pub struct Cli {
 pub enum Command {
     /// Fly the multirotor's MPC in closed loop toward a goal coupled to a platform goal.
     Demo(DemoArgs),
+    /// Talk to the tilting pad (ping, set, neutral, wave) or its emulator.
+    Pad(pad::PadArgs),
 }
 
 /// Hessian choice on the command line.
@@ -77,6 +83,7 @@ pub struct DemoArgs {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo(args) => demo(&args),
+        Command::Pad(args) => pad::run(&args),
     }
 }
 

@@ -3,6 +3,7 @@
 use std::io;
 use std::time::Duration;
 
+use crate::pad_model::NonFiniteAngle;
 use crate::protocol::NackCode;
 
 /// A malformed frame or message.
@@ -122,4 +123,13 @@ pub enum HwError {
         /// What is wrong with it.
         reason: &'static str,
     },
+}
+
+impl From<NonFiniteAngle> for HwError {
+    fn from(e: NonFiniteAngle) -> Self {
+        Self::NonFinite {
+            name: e.name,
+            value: e.value,
+        }
+    }
 }

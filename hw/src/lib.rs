@@ -24,7 +24,7 @@ pub mod protocol;
 pub mod transport;
 
 pub use error::{HwError, ProtocolError};
-pub use pad::{AppliedTilt, LinkStats, Pad, PadConfig, PongInfo};
+pub use pad::{AppliedTilt, BOOT_TIMEOUT, LinkStats, Pad, PadConfig, PongInfo};
 pub use transport::{SerialTransport, Transport};
 
 /// Serial baud rate of the tilting pad (8N1).

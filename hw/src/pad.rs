@@ -130,13 +130,29 @@ pub struct Pad<T: Transport> {
     stats: LinkStats,
 }
 
+/// How long [`Pad::open`] waits for the first PONG. Opening an Uno's port resets the board
+/// (DTR), and its bootloader runs for up to about 1.5 s before the firmware starts.
+pub const BOOT_TIMEOUT: Duration = Duration::from_millis(2500);
+
 impl Pad<SerialTransport> {
-    /// Opens the pad's serial port with the default settings.
+    /// Opens the pad's serial port with the default settings and waits until the pad
+    /// answers PING (at most [`BOOT_TIMEOUT`]).
     ///
     /// # Errors
-    /// [`HwError::Open`] if the port cannot be opened.
+    /// [`HwError::Open`] if the port cannot be opened; the errors of
+    /// [`wait_ready`](Self::wait_ready).
     pub fn open(path: &str) -> Result<Self, HwError> {
-        Self::new(SerialTransport::open(path)?, PadConfig::default())
+        Self::open_with(path, PadConfig::default())
+    }
+
+    /// [`open`](Self::open) with the given settings.
+    ///
+    /// # Errors
+    /// As [`open`](Self::open), and [`HwError::Config`] for invalid settings.
+    pub fn open_with(path: &str, config: PadConfig) -> Result<Self, HwError> {
+        let mut pad = Self::new(SerialTransport::open(path)?, config)?;
+        pad.wait_ready(BOOT_TIMEOUT)?;
+        Ok(pad)
     }
 }
 
@@ -173,6 +189,23 @@ impl<T: Transport> Pad<T> {
                 got: protocol,
             }),
             other => Err(unexpected(&other)),
+        }
+    }
+
+    /// Pings until the pad answers or `within` has passed on the link's clock (a pad that
+    /// is still booting stays silent or answers garbage).
+    ///
+    /// # Errors
+    /// The last [`ping`](Self::ping) error once `within` has passed; a protocol version
+    /// mismatch or a link failure at once.
+    pub fn wait_ready(&mut self, within: Duration) -> Result<PongInfo, HwError> {
+        let deadline = self.transport.now() + within;
+        loop {
+            match self.ping() {
+                Err(HwError::Timeout { .. } | HwError::Corrupted { .. })
+                    if self.transport.now() < deadline => {}
+                other => return other,
+            }
         }
     }
 

@@ -11,10 +11,21 @@
 //!   frames the target becomes level, so levelling starts 500-520 ms after the last
 //!   command (20 ms frame granularity, never earlier than 500 ms).
 //! * **Tilt angle.** `φ_tilt = arccos(cos α cos β)` (SPEC 4.3).
+//!
+//! The module depends on nothing else in this crate, so that it can move into `dmpc`
+//! (which the simulator lives in and which `hw` depends on, not the other way round).
 
 use std::time::Duration;
 
-use crate::error::HwError;
+/// An angle that is NaN or infinite.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("{name} must be a finite angle in radians, got {value}")]
+pub struct NonFiniteAngle {
+    /// Which angle.
+    pub name: &'static str,
+    /// Its value.
+    pub value: f64,
+}
 
 /// Range of either axis, centidegrees (±60°).
 pub const LIMIT_CDEG: i16 = 6000;
@@ -54,7 +65,7 @@ pub fn quantise_cdeg(command_cdeg: i16) -> i16 {
 /// result is always within the pad's limits and the pad applies it unchanged.
 ///
 /// # Errors
-/// [`HwError::NonFinite`] for NaN or ±∞ (`name` says which argument).
+/// [`NonFiniteAngle`] for NaN or ±∞ (`name` says which argument).
 ///
 /// ```
 /// use dmpc_hw::pad_model::command_cdeg;
@@ -62,9 +73,9 @@ pub fn quantise_cdeg(command_cdeg: i16) -> i16 {
 /// assert_eq!(command_cdeg(-3.0, "pitch").unwrap(), -6000);
 /// assert!(command_cdeg(f64::NAN, "roll").is_err());
 /// ```
-pub fn command_cdeg(angle_rad: f64, name: &'static str) -> Result<i16, HwError> {
+pub fn command_cdeg(angle_rad: f64, name: &'static str) -> Result<i16, NonFiniteAngle> {
     if !angle_rad.is_finite() {
-        return Err(HwError::NonFinite {
+        return Err(NonFiniteAngle {
             name,
             value: angle_rad,
         });
@@ -135,8 +146,12 @@ impl PadModel {
     /// the target in radians.
     ///
     /// # Errors
-    /// [`HwError::NonFinite`] for NaN or ±∞.
-    pub fn command_rad(&mut self, pitch_rad: f64, roll_rad: f64) -> Result<[f64; 2], HwError> {
+    /// [`NonFiniteAngle`] for NaN or ±∞.
+    pub fn command_rad(
+        &mut self,
+        pitch_rad: f64,
+        roll_rad: f64,
+    ) -> Result<[f64; 2], NonFiniteAngle> {
         let p = command_cdeg(pitch_rad, "pitch")?;
         let r = command_cdeg(roll_rad, "roll")?;
         let [p, r] = self.command_cdeg(p, r);

@@ -49,6 +49,24 @@ fn ping_set_tilt_neutral_in_memory() {
 }
 
 #[test]
+fn wait_ready_pings_through_a_booting_pad() {
+    let mut pad = pad();
+    // A pad that is still booting: silent for the first 5 requests.
+    pad.transport_mut().emulator.faults.drop_replies = 5;
+    let pong = pad.wait_ready(Duration::from_secs(2)).unwrap();
+    assert_eq!(pong.protocol, 1);
+    assert_eq!(pad.stats().timeouts, 5);
+    // One that never answers: a timeout once the boot time has passed.
+    let mut pad = self::pad();
+    pad.transport_mut().emulator.faults.drop_replies = u32::MAX;
+    assert!(matches!(
+        pad.wait_ready(Duration::from_secs(1)),
+        Err(HwError::Timeout { .. })
+    ));
+    assert!(pad.transport_mut().emulator.now() >= Duration::from_secs(1));
+}
+
+#[test]
 fn nan_and_infinity_are_typed_errors_and_send_nothing() {
     let mut pad = pad();
     for (p, r) in [

@@ -106,6 +106,13 @@ static void on_pin(struct avr_irq_t *irq, uint32_t value, void *param) {
     high[ch] = level;
 }
 
+/* simavr's own sleep callback usleep()s for every sleep of the firmware (each 100 us
+ * tick), which on a busy machine runs the simulation slower than real time; the main
+ * loop paces instead, against the wall clock. */
+static void no_sleep(struct avr_t *a, avr_cycle_count_t how_long) {
+    (void)a; (void)how_long;
+}
+
 static void pump_pty(void) {
     if (host_out_len) {
         ssize_t w = write(master, host_out, host_out_len);
@@ -151,6 +158,7 @@ int main(int argc, char **argv) {
     avr->log = LOG_NONE;
     avr->frequency = FREQUENCY;
     avr_load_firmware(avr, &firmware);
+    avr->sleep = no_sleep;
 
     int slave;
     char name[128];
