@@ -115,6 +115,26 @@ pub enum HwError {
     /// A malformed frame or message.
     #[error(transparent)]
     Protocol(#[from] ProtocolError),
+    /// A malformed motion-capture sample.
+    #[error(transparent)]
+    Pose(#[from] crate::pose::PoseError),
+    /// A vehicle command while the vehicle is not armed.
+    #[error("the vehicle is not armed (call arm first)")]
+    NotArmed,
+    /// A command after an emergency stop (latched until reset).
+    #[error("emergency stop is latched; reset it before arming again")]
+    EmergencyStopped,
+    /// A command argument that is NaN or infinite; nothing was sent.
+    #[error("{name} must be finite, got {value}")]
+    NonFiniteCommand {
+        /// Which argument.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// An error of an external link library (crazyflie-lib).
+    #[error("link error: {0}")]
+    Link(String),
     /// An invalid driver setting.
     #[error("invalid setting {name}: {reason}")]
     Config {

@@ -11,15 +11,23 @@
 //! the pad's limits ever leaves the host, and it times out, retries, matches sequence
 //! numbers and reconnects.
 //!
+//! The multirotor's link ([`crazyflie`]: attitude and thrust setpoints, thrust mapping,
+//! arming, emergency stop), the pose input ([`pose`]: UDP motion capture, log replay) and
+//! the ground robot ([`ground`]: clamped `(v, ω)` with a watchdog) are traits with mocks;
+//! the real Crazyflie radio link is behind the `crazyflie` feature.
+//!
 //! This crate depends on `dmpc` for types only and never on the solver.
 
 #![warn(missing_docs)]
 
+pub mod crazyflie;
 pub mod crc;
 pub mod emulator;
 pub mod error;
+pub mod ground;
 pub mod pad;
 pub mod pad_model;
+pub mod pose;
 pub mod protocol;
 pub mod transport;
 
