@@ -78,7 +78,7 @@ impl ThrustMap {
     /// The command for a collective thrust `thrust_mps2`.
     ///
     /// # Errors
-    /// [`HwError::NonFiniteCommand`] for NaN or ±∞.
+    /// [`HwError::NonFinite`] for NaN or ±∞.
     ///
     /// ```
     /// let map = dmpc_hw::crazyflie::ThrustMap::default();
@@ -89,7 +89,7 @@ impl ThrustMap {
     /// ```
     pub fn command(&self, thrust_mps2: f64) -> Result<u16, HwError> {
         if !thrust_mps2.is_finite() {
-            return Err(HwError::NonFiniteCommand {
+            return Err(HwError::NonFinite {
                 name: "thrust",
                 value: thrust_mps2,
             });
@@ -214,7 +214,7 @@ impl<L: CrazyflieLink> Crazyflie<L> {
     ///
     /// # Errors
     /// [`HwError::NotArmed`], [`HwError::EmergencyStopped`],
-    /// [`HwError::NonFiniteCommand`] (nothing is sent), link errors.
+    /// [`HwError::NonFinite`] (nothing is sent), link errors.
     pub fn send(
         &mut self,
         roll_rad: f64,
@@ -234,7 +234,7 @@ impl<L: CrazyflieLink> Crazyflie<L> {
             ("thrust", thrust_mps2),
         ] {
             if !value.is_finite() {
-                return Err(HwError::NonFiniteCommand { name, value });
+                return Err(HwError::NonFinite { name, value });
             }
         }
         let c = &self.config;

@@ -96,8 +96,8 @@ pub enum HwError {
         /// The last NACK code.
         code: NackCode,
     },
-    /// An angle argument is NaN or infinite; nothing was sent.
-    #[error("{name} must be a finite angle in radians, got {value}")]
+    /// A command argument (angle, thrust, velocity) is NaN or infinite; nothing was sent.
+    #[error("{name} must be a finite number, got {value}")]
     NonFinite {
         /// Which argument.
         name: &'static str,
@@ -124,14 +124,6 @@ pub enum HwError {
     /// A command after an emergency stop (latched until reset).
     #[error("emergency stop is latched; reset it before arming again")]
     EmergencyStopped,
-    /// A command argument that is NaN or infinite; nothing was sent.
-    #[error("{name} must be finite, got {value}")]
-    NonFiniteCommand {
-        /// Which argument.
-        name: &'static str,
-        /// Its value.
-        value: f64,
-    },
     /// An error of an external link library (crazyflie-lib).
     #[error("link error: {0}")]
     Link(String),

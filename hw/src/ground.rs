@@ -73,7 +73,7 @@ impl<L: GroundLink> GroundRobot<L> {
     /// Sends `(v, ω)` clamped to the limits at time `now`; returns what was sent.
     ///
     /// # Errors
-    /// [`HwError::NonFiniteCommand`] (nothing is sent), link errors.
+    /// [`HwError::NonFinite`] (nothing is sent), link errors.
     pub fn command(
         &mut self,
         now: Duration,
@@ -82,7 +82,7 @@ impl<L: GroundLink> GroundRobot<L> {
     ) -> Result<[f64; 2], HwError> {
         for (name, value) in [("v", v_mps), ("omega", omega_rad_s)] {
             if !value.is_finite() {
-                return Err(HwError::NonFiniteCommand { name, value });
+                return Err(HwError::NonFinite { name, value });
             }
         }
         let c = &self.config;

@@ -10,6 +10,8 @@
 #![cfg(feature = "firmware-tests")]
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -17,7 +19,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-use dmpc_hw::protocol::{DecodeEvent, Decoder, Frame, NackCode, Reply, Request};
+use common::read_reply;
+
+use dmpc_hw::protocol::{Frame, NackCode, Reply, Request};
 use dmpc_hw::{Pad, PadConfig, SerialTransport, Transport};
 
 /// 16 MHz.
@@ -209,25 +213,6 @@ fn sign(channel: usize) -> f64 {
 fn expected_us(channel: usize, cdeg: i16) -> f64 {
     let gain_us_per_deg = cal("CAL_GAIN_TENTH_US_PER_DEG") as f64 / 10.0;
     centre_us(channel) + sign(channel) * gain_us_per_deg * f64::from(cdeg) / 100.0
-}
-
-fn read_reply(port: &mut SerialTransport) -> (u8, Reply) {
-    let mut decoder = Decoder::new();
-    let mut buf = [0u8; 64];
-    let deadline = Instant::now() + Duration::from_secs(2);
-    while Instant::now() < deadline {
-        let n = port.read(&mut buf, Duration::from_millis(20)).unwrap();
-        let mut found = None;
-        decoder.feed(&buf[..n], &mut |e| {
-            if let DecodeEvent::Frame(f) = e {
-                found = Some((f.seq(), Reply::from_frame(&f).unwrap()));
-            }
-        });
-        if let Some(r) = found {
-            return r;
-        }
-    }
-    panic!("no reply from the firmware within 2 s");
 }
 
 #[test]

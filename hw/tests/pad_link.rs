@@ -3,9 +3,13 @@
 //! the real serial-port transport (every message type, disconnect and reconnect).
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::io;
 use std::path::PathBuf;
 use std::time::Duration;
+
+use common::read_reply;
 
 use dmpc_hw::emulator::{EmulatedTransport, PadEmulator, PtyEmulator};
 use dmpc_hw::protocol::{DecodeEvent, Decoder, Frame, NackCode, Reply, Request, msg};
@@ -384,24 +388,6 @@ fn every_message_type_through_a_pty() {
             }
         )
     );
-}
-
-fn read_reply(port: &mut SerialTransport) -> (u8, Reply) {
-    let mut decoder = Decoder::new();
-    let mut buf = [0u8; 64];
-    for _ in 0..50 {
-        let n = port.read(&mut buf, Duration::from_millis(20)).unwrap();
-        let mut found = None;
-        decoder.feed(&buf[..n], &mut |e| {
-            if let DecodeEvent::Frame(f) = e {
-                found = Some((f.seq(), Reply::from_frame(&f).unwrap()));
-            }
-        });
-        if let Some(r) = found {
-            return r;
-        }
-    }
-    panic!("no reply within a second");
 }
 
 #[test]
