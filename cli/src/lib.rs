@@ -5,6 +5,7 @@
 //! * `run`: one simulated landing trial (SPEC 8) from a TOML configuration and flags;
 //! * `train-gp`: make or read tilt samples, fit the GP tilt map, save its model file;
 //! * `experiment`: the paper's Experiments 1-3 (SPEC 9), parallel and resumable;
+//! * `pad`: the tilting pad over its serial port or its emulator ([`pad`]);
 //! * `demo`: the multirotor's MPC alone in closed loop toward a fixed platform goal.
 
 #![warn(missing_docs)]
@@ -19,6 +20,7 @@ use dmpc::mpc::multirotor::NZ;
 use solver::{AutoDiff, HessianMode, Settings, Solver};
 
 pub mod experiment;
+pub mod pad;
 pub mod record;
 pub mod report;
 pub mod run;
@@ -48,6 +50,8 @@ pub enum Command {
     Experiment(experiment::ExperimentArgs),
     /// Fly the multirotor's MPC in closed loop toward a goal coupled to a platform goal.
     Demo(DemoArgs),
+    /// Talk to the tilting pad (ping, set, neutral, wave) or its emulator.
+    Pad(pad::PadArgs),
 }
 
 /// Hessian choice on the command line.
@@ -92,6 +96,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::TrainGp(args) => train::run(&args),
         Command::Experiment(args) => experiment::run(&args),
         Command::Demo(args) => demo(&args),
+        Command::Pad(args) => pad::run(&args),
     }
 }
 
