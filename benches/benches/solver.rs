@@ -14,7 +14,7 @@ const PARAM: [f64; 3] = [0.4, -0.3, 1.18];
 const START: [f64; 8] = [0.0, 0.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0];
 
 fn solver(horizon: usize) -> Solver<AutoDiff<MultirotorOcp, NZ>> {
-    solver_with(horizon, LinearSolver::Banded)
+    solver_with(horizon, LinearSolver::Stagewise)
 }
 
 fn solver_with(horizon: usize, linear_solver: LinearSolver) -> Solver<AutoDiff<MultirotorOcp, NZ>> {
@@ -72,7 +72,14 @@ fn bench(c: &mut Criterion) {
         group.bench_function("linearisation", |b| {
             b.iter(|| s.prepare_qp(&states[0], &PARAM).unwrap())
         });
-        // The same with faer's supernodal sparse LDLᵀ behind the same interface.
+        // The banded LDLᵀ and faer's supernodal sparse LDLᵀ behind the same interface.
+        let mut bd = solver_with(horizon, LinearSolver::Banded);
+        assert!(bd.prepare_qp(&states[0], &PARAM).unwrap());
+        bd.solve_prepared_qp();
+        group.bench_function("kkt_factorisation_banded", |b| {
+            b.iter(|| bd.factorize_kkt().unwrap())
+        });
+        group.bench_function("qp_cold_banded", |b| b.iter(|| bd.solve_prepared_qp()));
         let mut f = solver_with(horizon, LinearSolver::FaerSupernodal);
         assert!(f.prepare_qp(&states[0], &PARAM).unwrap());
         f.solve_prepared_qp();

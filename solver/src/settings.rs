@@ -19,8 +19,11 @@ pub enum HessianMode {
 /// Which factorisation of the KKT matrix.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LinearSolver {
-    /// The structure-exploiting banded-plus-border LDLᵀ ([`crate::kkt::BandedLdlt`]).
+    /// The stage-structured LDLᵀ ([`crate::kkt::StagewiseLdlt`]): one dense panel per
+    /// stage, read directly from the stage blocks.
     #[default]
+    Stagewise,
+    /// The banded-plus-border LDLᵀ ([`crate::kkt::BandedLdlt`]).
     Banded,
     /// faer's supernodal sparse LDLᵀ.
     FaerSupernodal,
@@ -108,7 +111,7 @@ impl Default for Settings {
             armijo: 1e-4,
             backtrack: 0.5,
             min_step: 1e-10,
-            linear_solver: LinearSolver::Banded,
+            linear_solver: LinearSolver::Stagewise,
         }
     }
 }

@@ -179,6 +179,7 @@ fn kkt_backends_agree() {
     let bounds = tight_bounds(&lq, 0.3, 4.0, 0.2);
     let mut solutions = Vec::new();
     for ls in [
+        LinearSolver::Stagewise,
         LinearSolver::Banded,
         LinearSolver::FaerSupernodal,
         LinearSolver::FaerSimplicial,

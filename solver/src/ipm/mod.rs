@@ -12,7 +12,7 @@
 use std::time::Instant;
 
 use crate::functions::StageEval;
-use crate::kkt::{FactorError, KktFactor, KktLayout, KktPattern};
+use crate::kkt::{FactorError, KktFactor, KktLayout, KktParts, KktPattern};
 use crate::settings::Settings;
 
 /// The inequality rows of the QP: box rows on single variables, then general rows
@@ -135,9 +135,13 @@ pub struct Ipm {
     tmp_m: Vec<f64>,
     sigma: Vec<f64>,
     diag: Vec<f64>,
+    /// Assembled values of `K` (only for backends that factor assembled values).
     k_values: Vec<f64>,
-    k0_values: Vec<f64>,
+    /// Condensed stage Hessians `H_s + C_sᵀΣC_s` (the stage Hessian where the stage has no
+    /// general inequalities).
     hc: Vec<Vec<f64>>,
+    /// Scratch of the block products (`2 nz`).
+    scratch: Vec<f64>,
     /// Primal shift of the inertia correction of the current QP (it only grows within one).
     pub inertia_shift: f64,
     /// The shift the previous QP needed (the next one starts from a third of it).
@@ -172,8 +176,8 @@ impl Ipm {
             sigma: w(),
             diag: v(),
             k_values: vec![0.0; pattern.nnz()],
-            k0_values: vec![0.0; pattern.nnz()],
             hc: vec![vec![0.0; nz * nz]; layout.zmaps.len()],
+            scratch: vec![0.0; 2 * nz],
             inertia_shift: 0.0,
             last_shift: 0.0,
         }
@@ -194,18 +198,11 @@ impl Ipm {
         self.last_shift = self.inertia_shift;
         self.inertia_shift = 0.0;
 
-        // K0 = [H Eᵀ; E 0]: the unregularised matrix without Σ, for the residuals.
+        // Condensed Hessians: stages without general inequalities keep the stage Hessian
+        // for the whole QP; the others are recomputed with each Σ.
         for (s, e) in qp.evals.iter().enumerate() {
             self.hc[s].copy_from_slice(&e.hess);
         }
-        self.diag.fill(0.0);
-        qp.pattern.fill(
-            qp.layout,
-            &self.hc,
-            qp.evals,
-            &self.diag,
-            &mut self.k0_values,
-        );
 
         // Starting point: the least-squares problem with Σ = I.
         self.sigma.fill(1.0);
@@ -239,8 +236,16 @@ impl Ipm {
         let mut last_res_p = f64::INFINITY;
         for iter in 0..settings.qp_max_iter {
             info.iterations = iter + 1;
-            // Residuals r = K0 v + r0 + [Cᵀz; 0],  r_i = C d + s − b.
-            qp.pattern.sym_matvec(&self.k0_values, &self.v, &mut self.r);
+            // Residuals r = K0 v + r0 + [Cᵀz; 0],  r_i = C d + s − b, with
+            // K0 = [H Eᵀ; E 0] the matrix without Σ and regularisation.
+            let evals = qp.evals;
+            qp.layout.mul_blocks(
+                |s| &evals[s].hess,
+                evals,
+                &self.v,
+                &mut self.r,
+                &mut self.scratch,
+            );
             for i in 0..n {
                 self.r[i] += qp.r0[i];
                 if qp.layout.signs[i] > 0 {
@@ -371,7 +376,14 @@ impl Ipm {
         let n_dual = qp.layout.signs.iter().filter(|&&s| s < 0).count();
         loop {
             self.assemble_k(qp, settings);
-            let result = factor.factor(&self.k_values, !check_inertia);
+            let parts = KktParts {
+                layout: qp.layout,
+                pattern: qp.pattern,
+                hc: &self.hc,
+                evals: qp.evals,
+                diag: &self.diag,
+            };
+            let result = factor.factor_parts(&parts, &mut self.k_values, !check_inertia);
             match result {
                 Ok(fi) => {
                     info.dynamic_reg_count += fi.dynamic_reg_count;
@@ -418,6 +430,9 @@ impl Ipm {
         factor: &mut impl KktFactor,
         settings: &Settings,
     ) -> Result<crate::kkt::FactorInfo, FactorError> {
+        for (s, e) in qp.evals.iter().enumerate() {
+            self.hc[s].copy_from_slice(&e.hess);
+        }
         for i in 0..qp.ineq.len() {
             self.sigma[i] = if self.s[i] > 0.0 {
                 self.z[i] / self.s[i]
@@ -426,14 +441,26 @@ impl Ipm {
             };
         }
         self.assemble_k(qp, settings);
-        factor.factor(&self.k_values, true)
+        let parts = KktParts {
+            layout: qp.layout,
+            pattern: qp.pattern,
+            hc: &self.hc,
+            evals: qp.evals,
+            diag: &self.diag,
+        };
+        factor.factor_parts(&parts, &mut self.k_values, true)
     }
 
+    /// The pieces of `K` with the current `Σ`: condensed Hessians of the stages with
+    /// general inequalities, and the diagonal.
     fn assemble_k(&mut self, qp: &QpData<'_>, settings: &Settings) {
         let nz = qp.layout.dims.nz();
         let ineq = qp.ineq;
         let nb = ineq.n_box();
         for (s, e) in qp.evals.iter().enumerate() {
+            if ineq.gen_start[s] == ineq.gen_start[s + 1] {
+                continue;
+            }
             let hc = &mut self.hc[s];
             hc.copy_from_slice(&e.hess);
             for row in ineq.gen_start[s]..ineq.gen_start[s + 1] {
@@ -461,13 +488,6 @@ impl Ipm {
         for i in 0..nb {
             self.diag[ineq.box_pos[i]] += self.sigma[i];
         }
-        qp.pattern.fill(
-            qp.layout,
-            &self.hc,
-            qp.evals,
-            &self.diag,
-            &mut self.k_values,
-        );
     }
 
     /// `rhs = [−r_d − Cᵀ S⁻¹(r_sz + Z r_i); −r_p]` (without inequalities: `−r`).
@@ -501,15 +521,22 @@ impl Ipm {
         factor.solve(&mut self.dv);
         let rhs_norm = norm_inf(&self.rhs).max(1e-300);
         for _ in 0..steps {
-            qp.pattern
-                .sym_matvec(&self.k_values, &self.dv, &mut self.res);
+            // res = rhs − K dv with K = [Hc Eᵀ; E 0] + diag − (ρ, −δ).
+            let hc = &self.hc;
+            qp.layout.mul_blocks(
+                |s| &hc[s],
+                qp.evals,
+                &self.dv,
+                &mut self.res,
+                &mut self.scratch,
+            );
             for i in 0..n {
                 let reg = if qp.layout.signs[i] > 0 {
                     settings.static_reg_primal
                 } else {
                     -settings.static_reg_dual
                 };
-                self.res[i] = self.rhs[i] - (self.res[i] - reg * self.dv[i]);
+                self.res[i] = self.rhs[i] - (self.res[i] + (self.diag[i] - reg) * self.dv[i]);
             }
             if norm_inf(&self.res) <= settings.refine_tol * rhs_norm {
                 break;

@@ -149,6 +149,79 @@ impl KktLayout {
     }
 }
 
+/// The KKT matrix given by its pieces rather than by assembled values: what a
+/// structure-exploiting backend reads directly (see [`super::KktFactor::factor_parts`]).
+#[derive(Debug, Clone, Copy)]
+pub struct KktParts<'a> {
+    /// Layout of the unknowns.
+    pub layout: &'a KktLayout,
+    /// The fixed pattern (for backends that factor assembled values).
+    pub pattern: &'a KktPattern,
+    /// Condensed stage Hessians, `nz × nz` row-major (the stage Hessian plus `CᵀΣC` of the
+    /// stage's general inequalities); only their upper triangles are read.
+    pub hc: &'a [Vec<f64>],
+    /// Stage evaluations (the dynamics Jacobians).
+    pub evals: &'a [StageEval],
+    /// Diagonal `ρ + shift + Σ_box` on primal, `−δ` on dual unknowns.
+    pub diag: &'a [f64],
+}
+
+impl KktLayout {
+    /// `out = [H Eᵀ; E 0] v`, the KKT matrix without its diagonal term, computed stage by
+    /// stage from the blocks: `hess(s)` is stage `s`'s Hessian (`nz × nz` row-major, upper
+    /// triangle read as in [`Self::assemble`]), `evals[k].jac_f` the dynamics Jacobians.
+    /// `scratch` holds at least `2 nz` entries.
+    pub fn mul_blocks<'h>(
+        &self,
+        hess: impl Fn(usize) -> &'h [f64],
+        evals: &[StageEval],
+        v: &[f64],
+        out: &mut [f64],
+        scratch: &mut [f64],
+    ) {
+        let (n_stages, nx) = (self.dims.horizon, self.dims.nx);
+        let nz = self.dims.nz();
+        let (vz, rest) = scratch.split_at_mut(nz);
+        let hz = &mut rest[..nz];
+        out.fill(0.0);
+        for (s, zmap) in self.zmaps.iter().enumerate() {
+            vz.fill(0.0);
+            hz.fill(0.0);
+            for &(a, pa) in zmap {
+                vz[a] = v[pa];
+            }
+            // hz = H vz from the upper triangle: row a contributes h[a][a..] · vz[a..] to
+            // hz[a] and h[a][a+1..] vz[a] to hz[a+1..].
+            let h = hess(s);
+            for &(a, _) in zmap {
+                let row = &h[a * nz + a..(a + 1) * nz];
+                hz[a] += super::dense::dot(row, &vz[a..]);
+                if vz[a] != 0.0 {
+                    super::dense::axpy(vz[a], &row[1..], &mut hz[a + 1..]);
+                }
+            }
+            if s < n_stages {
+                // Dynamics rows λ_{k+1}: J vz − x_{k+1}; columns: Jᵀ y − y on x_{k+1}.
+                let jac = &evals[s].jac_f;
+                let lam = self.pos_lam[s + 1];
+                let xn = self.pos_x[s + 1];
+                for j in 0..nx {
+                    let row = &jac[j * nz..(j + 1) * nz];
+                    out[lam + j] = super::dense::dot(row, vz) - v[xn + j];
+                    let y = v[lam + j];
+                    if y != 0.0 {
+                        super::dense::axpy(y, row, hz);
+                    }
+                    out[xn + j] -= y;
+                }
+            }
+            for &(a, pa) in zmap {
+                out[pa] += hz[a];
+            }
+        }
+    }
+}
+
 /// Receives the entries of the KKT matrix, `row ≥ col`.
 pub trait Sink {
     /// One entry; entries at the same position add up.

@@ -72,18 +72,7 @@ impl BandedLdlt {
     }
 
     fn regularise(&self, d: f64, sign: i8, hints: bool, info: &mut FactorInfo) -> f64 {
-        if hints {
-            if sign > 0 && d <= self.eps {
-                info.dynamic_reg_count += 1;
-                return self.delta;
-            }
-            if sign < 0 && d >= -self.eps {
-                return -self.delta;
-            }
-        } else if d == 0.0 {
-            return if sign < 0 { -self.delta } else { self.delta };
-        }
-        d
+        super::factor::regularise_pivot(d, sign, hints, self.delta, self.eps, info)
     }
 }
 

@@ -1,7 +1,7 @@
 //! Factorisation of the KKT matrix behind one trait, so that backends can be swapped and
-//! checked against each other. The default backend is faer's sparse LDLᵀ with dynamic
-//! regularisation, symbolic analysis once per pattern, natural (stage-interleaved)
-//! ordering, and a workspace allocated at set-up.
+//! checked against each other: the stage-structured LDLᵀ (default), the banded LDLᵀ, and
+//! faer's sparse LDLᵀ with dynamic regularisation, symbolic analysis once per pattern,
+//! natural (stage-interleaved) ordering, and a workspace allocated at set-up.
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
@@ -14,7 +14,7 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 use thiserror::Error;
 
-use super::assembly::KktPattern;
+use super::assembly::{KktParts, KktPattern};
 
 /// Result of a numeric factorisation.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -53,8 +53,51 @@ pub trait KktFactor {
     /// tiny pivots are replaced, keeping their sign, so that the inertia can be read.
     fn factor(&mut self, values: &[f64], sign_hints: bool) -> Result<FactorInfo, FactorError>;
 
+    /// Factorises the matrix given by its pieces, like [`Self::factor`]. The default
+    /// assembles the values into `values` (the pattern's order) and calls
+    /// [`Self::factor`]; a structure-exploiting backend reads the pieces directly.
+    ///
+    /// # Errors
+    /// As [`Self::factor`].
+    fn factor_parts(
+        &mut self,
+        parts: &KktParts<'_>,
+        values: &mut [f64],
+        sign_hints: bool,
+    ) -> Result<FactorInfo, FactorError> {
+        parts
+            .pattern
+            .fill(parts.layout, parts.hc, parts.evals, parts.diag, values);
+        self.factor(values, sign_hints)
+    }
+
     /// Overwrites `rhs` with `K⁻¹ rhs` using the last factorisation.
     fn solve(&mut self, rhs: &mut [f64]);
+}
+
+/// The dynamic regularisation shared by the backends: with sign hints a pivot of the
+/// wrong sign or below `eps` becomes `±delta` (primal ones are counted); without, only an
+/// exact zero is replaced, by `±delta` with the unknown's sign.
+pub(crate) fn regularise_pivot(
+    d: f64,
+    sign: i8,
+    hints: bool,
+    delta: f64,
+    eps: f64,
+    info: &mut FactorInfo,
+) -> f64 {
+    if hints {
+        if sign > 0 && d <= eps {
+            info.dynamic_reg_count += 1;
+            return delta;
+        }
+        if sign < 0 && d >= -eps {
+            return -delta;
+        }
+    } else if d == 0.0 {
+        return if sign < 0 { -delta } else { delta };
+    }
+    d
 }
 
 /// faer's sparse LDLᵀ.
@@ -243,6 +286,8 @@ pub enum KktBackend {
     Faer(FaerLdlt),
     /// The banded-plus-border LDLᵀ.
     Banded(super::banded::BandedLdlt),
+    /// The stage-structured LDLᵀ.
+    Stagewise(super::stagewise::StagewiseLdlt),
 }
 
 impl KktFactor for KktBackend {
@@ -250,6 +295,20 @@ impl KktFactor for KktBackend {
         match self {
             Self::Faer(f) => f.factor(values, sign_hints),
             Self::Banded(f) => f.factor(values, sign_hints),
+            Self::Stagewise(f) => f.factor(values, sign_hints),
+        }
+    }
+
+    fn factor_parts(
+        &mut self,
+        parts: &KktParts<'_>,
+        values: &mut [f64],
+        sign_hints: bool,
+    ) -> Result<FactorInfo, FactorError> {
+        match self {
+            Self::Faer(f) => f.factor_parts(parts, values, sign_hints),
+            Self::Banded(f) => f.factor_parts(parts, values, sign_hints),
+            Self::Stagewise(f) => f.factor_parts(parts, values, sign_hints),
         }
     }
 
@@ -257,6 +316,7 @@ impl KktFactor for KktBackend {
         match self {
             Self::Faer(f) => f.solve(rhs),
             Self::Banded(f) => f.solve(rhs),
+            Self::Stagewise(f) => f.solve(rhs),
         }
     }
 }

@@ -7,8 +7,11 @@
 
 pub mod assembly;
 pub mod banded;
+mod dense;
 pub mod factor;
+pub mod stagewise;
 
-pub use assembly::{KktLayout, KktPattern};
+pub use assembly::{KktLayout, KktParts, KktPattern};
 pub use banded::BandedLdlt;
 pub use factor::{FactorError, FactorInfo, FaerLdlt, KktBackend, KktFactor};
+pub use stagewise::StagewiseLdlt;

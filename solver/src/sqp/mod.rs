@@ -8,7 +8,9 @@ use std::time::Instant;
 use crate::error::{ProblemError, SolveError, VarKind};
 use crate::functions::{HessianRequest, OcpFunctions, Stage, StageEval};
 use crate::ipm::{Inequalities, Ipm, QpData, QpInfo, QpStatus, norm_inf, norm_inf_masked};
-use crate::kkt::{BandedLdlt, FaerLdlt, KktBackend, KktFactor, KktLayout, KktPattern};
+use crate::kkt::{
+    BandedLdlt, FaerLdlt, KktBackend, KktFactor, KktLayout, KktPattern, StagewiseLdlt,
+};
 use crate::observer::{IterationStats, NoObserver, Observer};
 use crate::problem::{Bounds, OcpDims, check_finite, check_len};
 use crate::settings::{HessianMode, LinearSolver, Settings, WarmStart};
@@ -103,6 +105,16 @@ impl<F: OcpFunctions> Solver<F> {
         let diag = vec![0.0; layout.n];
         let pattern = KktPattern::new(&layout, &hc, &evals, &diag);
         let factor = match settings.linear_solver {
+            LinearSolver::Stagewise => KktBackend::Stagewise(
+                StagewiseLdlt::new(
+                    dims,
+                    &pattern,
+                    &layout.signs,
+                    settings.dynamic_reg_delta,
+                    settings.dynamic_reg_eps,
+                )
+                .map_err(|e| SolveError::Symbolic(e.to_string()))?,
+            ),
             LinearSolver::Banded => KktBackend::Banded(BandedLdlt::new(
                 &pattern,
                 &layout.signs,
