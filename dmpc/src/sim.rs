@@ -82,10 +82,13 @@ pub struct SolveTimeSummary {
     /// Solves.
     pub count: usize,
     /// Median, µs.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub median_us: f64,
     /// 95th percentile, µs.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub p95_us: f64,
     /// Maximum, µs.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub max_us: f64,
     /// Failed solves.
     pub failures: u64,
@@ -94,8 +97,10 @@ pub struct SolveTimeSummary {
     /// Periods commanded by the safe action.
     pub fallback_safe: u64,
     /// Mean SQP iterations per solve.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub mean_sqp_iterations: f64,
     /// Mean interior-point iterations per solve.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub mean_qp_iterations: f64,
 }
 
@@ -151,24 +156,33 @@ pub struct TrialResult {
     /// `true` iff the outcome is a success.
     pub success: bool,
     /// Tilt of the pad at touchdown, deg (NaN without touchdown).
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub touchdown_tilt_deg: f64,
     /// Trial time of touchdown, s (NaN without).
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub touchdown_time_secs: f64,
     /// Contact point, world, m.
+    #[serde(with = "crate::serde_nan::array_nan")]
     pub touchdown_world_m: [f64; 3],
     /// Contact point in the pad's frame `[x, y]`, m.
+    #[serde(with = "crate::serde_nan::array_nan")]
     pub touchdown_pad_m: [f64; 2],
     /// Vertical speed relative to the pad at contact, m/s (positive downward).
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub touchdown_speed_m_s: f64,
     /// Time at which landing was first allowed, s (NaN if never).
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub landing_allowed_secs: f64,
     /// Descents abandoned.
     pub aborts: u64,
     /// Average linear kinetic energy of the platform `½ m v²` until the end, J.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub mean_linear_energy_j: f64,
     /// Average rotational kinetic energy of the pad `½ I (α̇² + β̇²)`, J.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub mean_rotational_energy_j: f64,
     /// Distance driven by the platform, m.
+    #[serde(with = "crate::serde_nan::f64_nan")]
     pub platform_distance_m: f64,
     /// Multirotor solve times.
     pub multirotor_solves: SolveTimeSummary,
@@ -264,7 +278,31 @@ pub enum MapChoice {
     /// The oracle: the wave model itself.
     Oracle,
     /// A GP (online learning per the configuration).
-    Gp(gp::GaussianProcess),
+    Gp(Box<gp::GaussianProcess>),
+}
+
+/// The GP the online map starts from: the prior's hyperparameters (learned beforehand)
+/// conditioned on its first `n` training points only. The λ* and the goal box still come
+/// from the prior, so the weights do not depend on how little the map knows yet.
+///
+/// # Errors
+/// [`gp::GpError`] if the GP cannot be rebuilt.
+pub fn online_start(
+    prior: &gp::GaussianProcess,
+    n: usize,
+) -> Result<gp::GaussianProcess, gp::GpError> {
+    let n = n.clamp(1, prior.len());
+    let d = prior.input_dim();
+    let data = gp::Dataset::from_flat(
+        d,
+        prior.inputs()[..n * d].to_vec(),
+        prior.targets()[..n].to_vec(),
+    )?;
+    gp::GaussianProcess::builder(prior.kernel().clone(), data)
+        .noise_variance(prior.noise_variance())
+        .prior_mean(prior.prior_mean())
+        .input_period(prior.input_period())
+        .build()
 }
 
 /// Samples per second handed to the observer.
@@ -310,23 +348,30 @@ pub fn run_trial(
     let mut to_platform = SimChannel::new(config.channel.clone(), seeds.random::<u64>());
     let mut to_multirotor = SimChannel::new(config.channel.clone(), seeds.random::<u64>());
 
-    // The map both agents use.
+    // The map both agents use (and, online, the prior that sets the weights and the box).
     let mut gp_map: Option<Rc<GpMap>> = None;
+    let mut weights_map: Option<Rc<dyn TiltMap>> = None;
+    let mut data_box = None;
     let map: Rc<dyn TiltMap> = if strategy.uses_gp() {
         let MapChoice::Gp(gp) = map_choice else {
             return Err(SimError::MissingGp(strategy.name()));
         };
-        let m = Rc::new(if config.gp.online {
-            GpMap::online(gp.clone(), config.gp.window)?
+        let prior = GpMap::new(gp.as_ref().clone())?;
+        data_box = Some(prior.data_box());
+        let m = if config.gp.online {
+            weights_map = Some(Rc::new(prior));
+            Rc::new(GpMap::online(
+                online_start(gp, config.gp.initial_samples)?,
+                config.gp.window,
+            )?)
         } else {
-            GpMap::new(gp.clone())?
-        });
+            Rc::new(prior)
+        };
         gp_map = Some(Rc::clone(&m));
         m
     } else {
         Rc::new(wave)
     };
-    let data_box = gp_map.as_ref().map(|m| m.data_box());
 
     let pc = &config.platform;
     let mc = &config.multirotor;
@@ -342,6 +387,7 @@ pub fn run_trial(
         strategy,
         mc.stale_after_secs,
         Some(Rc::clone(&map)),
+        weights_map,
         data_box,
     )
     .map_err(|source| SimError::Solver {
