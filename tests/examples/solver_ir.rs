@@ -18,7 +18,7 @@ use dmpc::mpc::MultirotorOcp;
 use dmpc::mpc::multirotor::NZ;
 use solver::{AutoDiff, Settings, Solver};
 
-const PARAM: [f64; 3] = [0.4, -0.3, 1.18];
+const PARAM: [f64; 5] = [0.4, -0.3, 1.18, 0.0, 1.0];
 const START: [f64; 8] = [0.0, 0.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0];
 
 type S = Solver<AutoDiff<MultirotorOcp, NZ>>;
