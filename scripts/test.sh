@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The test suite: every crate's unit, integration and doc tests, and each criterion
 # benchmark run once as a test (the numerical tests use the optimised test profile), then
-# the pad firmware in the loop (built with avr-gcc, run in simavr: a few seconds), a
-# build of the real Crazyflie link (feature `crazyflie`, never run: it needs a radio), and
-# the rerun recording test (feature `rerun` of dmpc-cli).
+# the pad firmware in the loop (built with avr-gcc, run in simavr: a few seconds), a build
+# of the real Crazyflie link (feature `crazyflie`, never run: it needs a radio), and the
+# rerun recording test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo test --workspace --all-targets
