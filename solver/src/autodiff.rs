@@ -100,8 +100,23 @@ impl<M: OcpModel, const NZ: usize> AutoDiff<M, NZ> {
     }
 }
 
+/// `true` when every entry is finite: `x − x` is `0` for a finite `x` and NaN otherwise,
+/// so the sum over four independent lanes is NaN exactly when some entry is not finite
+/// (branch-free, and vectorised, unlike `all(is_finite)`).
 fn finite(v: &[f64]) -> bool {
-    v.iter().all(|x| x.is_finite())
+    let mut acc = [0.0_f64; 4];
+    let chunks = v.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for r in 0..4 {
+            acc[r] += c[r] - c[r];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for x in rest {
+        s += x - x;
+    }
+    !s.is_nan()
 }
 
 /// Evaluates the pieces of `stage` with scalar type `T` on `z`, calling `sink` for each
@@ -230,11 +245,18 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
                     1 => {
                         cost += 0.5 * vj.re * vj.re;
                         if let Some(e) = row {
+                            // Residual rows are sparse (a weighted difference touches one
+                            // or two variables): skip the zero entries of J_r.
                             for a in 0..nz {
-                                grad[a] += vj.re * e[a];
+                                let ea = e[a];
+                                if ea == 0.0 {
+                                    continue;
+                                }
+                                grad[a] += vj.re * ea;
                                 if gn {
-                                    for b in 0..nz {
-                                        hess[a * nz + b] += e[a] * e[b];
+                                    let h = &mut hess[a * nz..(a + 1) * nz];
+                                    for (hb, eb) in h.iter_mut().zip(e.iter()) {
+                                        *hb += ea * eb;
                                     }
                                 }
                             }
@@ -304,5 +326,24 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
             return Err(err("constraint value or Jacobian"));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::finite;
+
+    #[test]
+    fn finite_detects_every_non_finite_entry() {
+        let base = [1.0, -2.5, 1e308, -1e308, 5e-324, 0.0, 3.0];
+        assert!(finite(&base));
+        assert!(finite(&[]));
+        for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            for i in 0..base.len() {
+                let mut v = base;
+                v[i] = bad;
+                assert!(!finite(&v), "{bad} at {i}");
+            }
+        }
     }
 }

@@ -134,11 +134,17 @@ pub struct Ipm {
     tmp: Vec<f64>,
     tmp_m: Vec<f64>,
     sigma: Vec<f64>,
+    /// `1/s` of the current iterate.
+    inv_s: Vec<f64>,
+    /// 1 on primal, 0 on dual unknowns (masks without branches).
+    primal: Vec<f64>,
     diag: Vec<f64>,
     /// Assembled values of `K` (only for backends that factor assembled values).
     k_values: Vec<f64>,
-    /// Condensed stage Hessians `H_s + C_sᵀΣC_s` (the stage Hessian where the stage has no
-    /// general inequalities).
+    /// The stage Hessians of the QP, symmetrised (from their upper triangles).
+    h0: Vec<Vec<f64>>,
+    /// Condensed stage Hessians `H_s + C_sᵀΣC_s` (`h0` where the stage has no general
+    /// inequalities).
     hc: Vec<Vec<f64>>,
     /// Scratch of the block products (`2 nz`).
     scratch: Vec<f64>,
@@ -174,8 +180,15 @@ impl Ipm {
             tmp: v(),
             tmp_m: w(),
             sigma: w(),
+            inv_s: w(),
+            primal: layout
+                .signs
+                .iter()
+                .map(|&s| if s > 0 { 1.0 } else { 0.0 })
+                .collect(),
             diag: v(),
             k_values: vec![0.0; pattern.nnz()],
+            h0: vec![vec![0.0; nz * nz]; layout.zmaps.len()],
             hc: vec![vec![0.0; nz * nz]; layout.zmaps.len()],
             scratch: vec![0.0; 2 * nz],
             inertia_shift: 0.0,
@@ -198,11 +211,7 @@ impl Ipm {
         self.last_shift = self.inertia_shift;
         self.inertia_shift = 0.0;
 
-        // Condensed Hessians: stages without general inequalities keep the stage Hessian
-        // for the whole QP; the others are recomputed with each Σ.
-        for (s, e) in qp.evals.iter().enumerate() {
-            self.hc[s].copy_from_slice(&e.hess);
-        }
+        self.load_hessians(qp);
 
         // Starting point: the least-squares problem with Σ = I.
         self.sigma.fill(1.0);
@@ -238,34 +247,36 @@ impl Ipm {
             info.iterations = iter + 1;
             // Residuals r = K0 v + r0 + [Cᵀz; 0],  r_i = C d + s − b, with
             // K0 = [H Eᵀ; E 0] the matrix without Σ and regularisation.
-            let evals = qp.evals;
+            let h0 = &self.h0;
             qp.layout.mul_blocks(
-                |s| &evals[s].hess,
-                evals,
+                |s| &h0[s],
+                qp.evals,
                 &self.v,
                 &mut self.r,
                 &mut self.scratch,
             );
-            for i in 0..n {
-                self.r[i] += qp.r0[i];
-                if qp.layout.signs[i] > 0 {
-                    // The inertia correction is part of the QP's Hessian.
-                    self.r[i] += self.inertia_shift * self.v[i];
-                }
+            // The inertia correction is part of the QP's Hessian.
+            let shift = self.inertia_shift;
+            for (((r, &r0), &v), &pm) in self.r.iter_mut().zip(qp.r0).zip(&self.v).zip(&self.primal)
+            {
+                *r += r0 + shift * pm * v;
             }
             mul_ct(qp, &self.z, &mut self.r);
-            mul_c(qp, &self.v, &mut self.r_i);
-            for i in 0..m {
-                self.r_i[i] += self.s[i] - qp.b[i];
+            let (mut res_d, mut res_eq) = (0.0_f64, 0.0_f64);
+            for (&r, &pm) in self.r.iter().zip(&self.primal) {
+                res_d = res_d.max(r.abs() * pm);
+                res_eq = res_eq.max(r.abs() * (1.0 - pm));
             }
-            let mu = if m > 0 {
-                dot(&self.s, &self.z) / m as f64
-            } else {
-                0.0
-            };
+            mul_c(qp, &self.v, &mut self.r_i);
+            let (mut sz, mut res_in) = (0.0, 0.0_f64);
+            for (((ri, &s), &z), &b) in self.r_i.iter_mut().zip(&self.s).zip(&self.z).zip(qp.b) {
+                *ri += s - b;
+                sz += s * z;
+                res_in = res_in.max(ri.abs());
+            }
+            let mu = if m > 0 { sz / m as f64 } else { 0.0 };
             info.mu = mu;
-            let res_d = norm_inf_masked(&self.r, &qp.layout.signs, 1);
-            let res_p = norm_inf_masked(&self.r, &qp.layout.signs, -1).max(norm_inf(&self.r_i));
+            let res_p = res_eq.max(res_in);
             last_res_p = res_p;
             let [tol_d, tol_p, tol_mu] = qp.abs_tol;
             if res_d
@@ -297,8 +308,14 @@ impl Ipm {
             }
 
             // Factorise K with Σ = Z/S.
-            for i in 0..m {
-                self.sigma[i] = self.z[i] / self.s[i];
+            for ((sig, inv), (&s, &z)) in self
+                .sigma
+                .iter_mut()
+                .zip(&mut self.inv_s)
+                .zip(self.s.iter().zip(&self.z))
+            {
+                *inv = 1.0 / s;
+                *sig = z * *inv;
             }
             if let Err(status) = self.factorize(qp, factor, settings, check_inertia, &mut info) {
                 info.status = status;
@@ -316,17 +333,18 @@ impl Ipm {
                 continue;
             }
             // Predictor (affine scaling): r_sz = −s∘z.
-            for i in 0..m {
-                self.r_sz[i] = -self.s[i] * self.z[i];
+            for ((r, &s), &z) in self.r_sz.iter_mut().zip(&self.s).zip(&self.z) {
+                *r = -s * z;
             }
             self.newton_rhs(qp, true);
             self.solve_refined(qp, factor, settings, 0);
             self.recover_dz_ds(qp);
             let alpha_aff = self.step_length(1.0);
             let mut mu_aff = 0.0;
-            for i in 0..m {
-                mu_aff +=
-                    (self.s[i] + alpha_aff * self.ds[i]) * (self.z[i] + alpha_aff * self.dz[i]);
+            for ((&s, &ds), (&z, &dz)) in
+                self.s.iter().zip(&self.ds).zip(self.z.iter().zip(&self.dz))
+            {
+                mu_aff += (s + alpha_aff * ds) * (z + alpha_aff * dz);
             }
             mu_aff /= m as f64;
             let sigma_c = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
@@ -334,20 +352,30 @@ impl Ipm {
             std::mem::swap(&mut self.dz, &mut self.dz_aff);
             std::mem::swap(&mut self.ds, &mut self.ds_aff);
             // Corrector: r_sz = −s∘z − Δs_aff∘Δz_aff + σμ.
-            for i in 0..m {
-                self.r_sz[i] =
-                    -self.s[i] * self.z[i] - self.ds_aff[i] * self.dz_aff[i] + sigma_c * mu;
+            let target = sigma_c * mu;
+            for ((r, (&s, &z)), (&ds, &dz)) in self
+                .r_sz
+                .iter_mut()
+                .zip(self.s.iter().zip(&self.z))
+                .zip(self.ds_aff.iter().zip(&self.dz_aff))
+            {
+                *r = -s * z - ds * dz + target;
             }
             self.newton_rhs(qp, true);
             self.solve_refined(qp, factor, settings, settings.refine_max_iter);
             self.recover_dz_ds(qp);
             let alpha = self.step_length(tau);
-            for i in 0..n {
-                self.v[i] += alpha * self.dv[i];
+            for (v, &dv) in self.v.iter_mut().zip(&self.dv) {
+                *v += alpha * dv;
             }
-            for i in 0..m {
-                self.s[i] += alpha * self.ds[i];
-                self.z[i] += alpha * self.dz[i];
+            for ((s, z), (&ds, &dz)) in self
+                .s
+                .iter_mut()
+                .zip(&mut self.z)
+                .zip(self.ds.iter().zip(&self.dz))
+            {
+                *s += alpha * ds;
+                *z += alpha * dz;
             }
             info.time_solve += t.elapsed();
         }
@@ -430,9 +458,7 @@ impl Ipm {
         factor: &mut impl KktFactor,
         settings: &Settings,
     ) -> Result<crate::kkt::FactorInfo, FactorError> {
-        for (s, e) in qp.evals.iter().enumerate() {
-            self.hc[s].copy_from_slice(&e.hess);
-        }
+        self.load_hessians(qp);
         for i in 0..qp.ineq.len() {
             self.sigma[i] = if self.s[i] > 0.0 {
                 self.z[i] / self.s[i]
@@ -451,6 +477,18 @@ impl Ipm {
         factor.factor_parts(&parts, &mut self.k_values, true)
     }
 
+    /// Symmetrised copies of the QP's stage Hessians (`h0`), which the condensed
+    /// Hessians start from: stages without general inequalities keep them for the whole
+    /// QP, the others are recomputed with each Σ.
+    fn load_hessians(&mut self, qp: &QpData<'_>) {
+        let nz = qp.layout.dims.nz();
+        for (s, e) in qp.evals.iter().enumerate() {
+            self.h0[s].copy_from_slice(&e.hess);
+            crate::kkt::assembly::symmetrize(&mut self.h0[s], nz);
+            self.hc[s].copy_from_slice(&self.h0[s]);
+        }
+    }
+
     /// The pieces of `K` with the current `Σ`: condensed Hessians of the stages with
     /// general inequalities, and the diagonal.
     fn assemble_k(&mut self, qp: &QpData<'_>, settings: &Settings) {
@@ -462,7 +500,7 @@ impl Ipm {
                 continue;
             }
             let hc = &mut self.hc[s];
-            hc.copy_from_slice(&e.hess);
+            hc.copy_from_slice(&self.h0[s]);
             for row in ineq.gen_start[s]..ineq.gen_start[s + 1] {
                 let sig = self.sigma[nb + row];
                 let j = ineq.gen_row[row];
@@ -492,14 +530,17 @@ impl Ipm {
 
     /// `rhs = [−r_d − Cᵀ S⁻¹(r_sz + Z r_i); −r_p]` (without inequalities: `−r`).
     fn newton_rhs(&mut self, qp: &QpData<'_>, with_ineq: bool) {
-        let n = qp.layout.n;
-        for i in 0..n {
-            self.rhs[i] = -self.r[i];
+        for (rhs, &r) in self.rhs.iter_mut().zip(&self.r) {
+            *rhs = -r;
         }
         if with_ineq {
-            let m = qp.ineq.len();
-            for i in 0..m {
-                self.tmp_m[i] = -(self.r_sz[i] + self.z[i] * self.r_i[i]) / self.s[i];
+            for ((t, &rsz), ((&z, &ri), &inv)) in self
+                .tmp_m
+                .iter_mut()
+                .zip(&self.r_sz)
+                .zip(self.z.iter().zip(&self.r_i).zip(&self.inv_s))
+            {
+                *t = -(rsz + z * ri) * inv;
             }
             mul_ct(qp, &self.tmp_m, &mut self.rhs);
         }
@@ -552,22 +593,33 @@ impl Ipm {
     /// `Δs = −r_i − CΔd`, `Δz = (r_sz − ZΔs)/S`.
     fn recover_dz_ds(&mut self, qp: &QpData<'_>) {
         mul_c(qp, &self.dv, &mut self.ds);
-        for i in 0..qp.ineq.len() {
-            self.ds[i] = -self.r_i[i] - self.ds[i];
-            self.dz[i] = (self.r_sz[i] - self.z[i] * self.ds[i]) / self.s[i];
+        for ((ds, dz), ((&ri, &rsz), (&z, &inv))) in self.ds.iter_mut().zip(&mut self.dz).zip(
+            self.r_i
+                .iter()
+                .zip(&self.r_sz)
+                .zip(self.z.iter().zip(&self.inv_s)),
+        ) {
+            *ds = -ri - *ds;
+            *dz = (rsz - z * *ds) * inv;
         }
     }
 
-    /// Largest `α ≤ 1` with `s + αΔs ≥ (1 − τ)s`, `z + αΔz ≥ (1 − τ)z`.
+    /// Largest `α ≤ 1` with `s + αΔs ≥ (1 − τ)s`, `z + αΔz ≥ (1 − τ)z` (branch-free: the
+    /// ratio of a non-negative step is replaced by +∞).
     fn step_length(&self, tau: f64) -> f64 {
         let mut alpha: f64 = 1.0;
-        for i in 0..self.s.len() {
-            if self.ds[i] < 0.0 {
-                alpha = alpha.min(-tau * self.s[i] / self.ds[i]);
-            }
-            if self.dz[i] < 0.0 {
-                alpha = alpha.min(-tau * self.z[i] / self.dz[i]);
-            }
+        for ((&s, &ds), (&z, &dz)) in self.s.iter().zip(&self.ds).zip(self.z.iter().zip(&self.dz)) {
+            let a_s = if ds < 0.0 {
+                -tau * s / ds
+            } else {
+                f64::INFINITY
+            };
+            let a_z = if dz < 0.0 {
+                -tau * z / dz
+            } else {
+                f64::INFINITY
+            };
+            alpha = alpha.min(a_s.min(a_z));
         }
         alpha
     }
@@ -618,12 +670,16 @@ pub(crate) fn mul_c(qp: &QpData<'_>, v: &[f64], out: &mut [f64]) {
     let ineq = qp.ineq;
     let nb = ineq.n_box();
     let nz = qp.layout.dims.nz();
-    for i in 0..nb {
-        out[i] = ineq.box_sign[i] * v[ineq.box_pos[i]];
+    let (out_box, out_gen) = out.split_at_mut(nb);
+    for ((o, &pos), &sign) in out_box.iter_mut().zip(&ineq.box_pos).zip(&ineq.box_sign) {
+        *o = sign * v[pos];
     }
-    for (row, (&s, &j)) in ineq.gen_stage.iter().zip(&ineq.gen_row).enumerate() {
+    for (o, (&s, &j)) in out_gen
+        .iter_mut()
+        .zip(ineq.gen_stage.iter().zip(&ineq.gen_row))
+    {
         let g = &qp.evals[s].jac_g[j * nz..(j + 1) * nz];
-        out[nb + row] = qp.layout.zmaps[s].iter().map(|&(a, pa)| g[a] * v[pa]).sum();
+        *o = qp.layout.zmaps[s].iter().map(|&(a, pa)| g[a] * v[pa]).sum();
     }
 }
 
@@ -632,12 +688,12 @@ pub(crate) fn mul_ct(qp: &QpData<'_>, z: &[f64], out: &mut [f64]) {
     let ineq = qp.ineq;
     let nb = ineq.n_box();
     let nz = qp.layout.dims.nz();
-    for i in 0..nb {
-        out[ineq.box_pos[i]] += ineq.box_sign[i] * z[i];
+    let (z_box, z_gen) = z.split_at(nb);
+    for ((&zi, &pos), &sign) in z_box.iter().zip(&ineq.box_pos).zip(&ineq.box_sign) {
+        out[pos] += sign * zi;
     }
-    for (row, (&s, &j)) in ineq.gen_stage.iter().zip(&ineq.gen_row).enumerate() {
+    for (&zr, (&s, &j)) in z_gen.iter().zip(ineq.gen_stage.iter().zip(&ineq.gen_row)) {
         let g = &qp.evals[s].jac_g[j * nz..(j + 1) * nz];
-        let zr = z[nb + row];
         for &(a, pa) in &qp.layout.zmaps[s] {
             out[pa] += g[a] * zr;
         }

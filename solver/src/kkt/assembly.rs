@@ -168,9 +168,9 @@ pub struct KktParts<'a> {
 
 impl KktLayout {
     /// `out = [H Eᵀ; E 0] v`, the KKT matrix without its diagonal term, computed stage by
-    /// stage from the blocks: `hess(s)` is stage `s`'s Hessian (`nz × nz` row-major, upper
-    /// triangle read as in [`Self::assemble`]), `evals[k].jac_f` the dynamics Jacobians.
-    /// `scratch` holds at least `2 nz` entries.
+    /// stage from the blocks: `hess(s)` is stage `s`'s Hessian (`nz × nz` row-major, read
+    /// in full rows: it must be symmetric, see [`symmetrize`]), `evals[k].jac_f` the
+    /// dynamics Jacobians. `scratch` holds at least `2 nz` entries.
     pub fn mul_blocks<'h>(
         &self,
         hess: impl Fn(usize) -> &'h [f64],
@@ -186,19 +186,12 @@ impl KktLayout {
         out.fill(0.0);
         for (s, zmap) in self.zmaps.iter().enumerate() {
             vz.fill(0.0);
-            hz.fill(0.0);
             for &(a, pa) in zmap {
                 vz[a] = v[pa];
             }
-            // hz = H vz from the upper triangle: row a contributes h[a][a..] · vz[a..] to
-            // hz[a] and h[a][a+1..] vz[a] to hz[a+1..].
             let h = hess(s);
             for &(a, _) in zmap {
-                let row = &h[a * nz + a..(a + 1) * nz];
-                hz[a] += super::dense::dot(row, &vz[a..]);
-                if vz[a] != 0.0 {
-                    super::dense::axpy(vz[a], &row[1..], &mut hz[a + 1..]);
-                }
+                hz[a] = super::dense::dot(&h[a * nz..(a + 1) * nz], vz);
             }
             if s < n_stages {
                 // Dynamics rows λ_{k+1}: J vz − x_{k+1}; columns: Jᵀ y − y on x_{k+1}.
@@ -218,6 +211,16 @@ impl KktLayout {
             for &(a, pa) in zmap {
                 out[pa] += hz[a];
             }
+        }
+    }
+}
+
+/// Mirrors the upper triangle of the row-major `nz × nz` matrix `h` into its lower one
+/// (the assembly and the factorisations read the upper triangle of a stage Hessian).
+pub fn symmetrize(h: &mut [f64], nz: usize) {
+    for a in 0..nz {
+        for b in a + 1..nz {
+            h[b * nz + a] = h[a * nz + b];
         }
     }
 }

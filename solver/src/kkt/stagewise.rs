@@ -1,38 +1,49 @@
 //! A stage-structured LDLᵀ of the interleaved KKT matrix: the band of the banded backend
-//! cut into one dense *panel* per stage, so that every kernel runs on contiguous,
-//! 4-aligned columns of fixed structure (a forward Riccati recursion written as an LDLᵀ).
+//! cut into one dense *panel* per stage (a forward Riccati recursion written as an LDLᵀ).
 //!
 //! Group `k` holds the pivots `[λ_k, x_k, u_k]` (group 0: `[u_0]`, group N: `[λ_N, x_N]`),
-//! contiguous in the KKT order. Its panel is column-major with one column per pivot and
-//! three row segments, each padded to a multiple of four rows:
+//! contiguous in the KKT order. Its panel has one column per pivot and the rows
 //!
 //! ```text
 //! [ own pivots (m) | λ_{k+1} (nx, absent for k = N) | p (np) ]
 //! ```
 //!
 //! which are all the rows a pivot of the group can reach: the next stage only through
-//! its dynamics multipliers, and the global variables.
+//! its dynamics multipliers, and the global variables. The first `m + nx` rows are
+//! contiguous in the KKT order. Columns are stored in quads, each quad row-major with
+//! the four columns interleaved (`[f64; 4]` per row, "panel-major"): an update of four
+//! target columns by four pivots is one pass over rows of 4-wide vectors.
 //!
-//! Right-looking elimination in the KKT order, four pivots (one chunk of rows) at a
-//! time: the block's own columns by rank-1 updates, the rest of the panel by one rank-4
-//! update per column, and the Schur complement on `(λ_{k+1}, p)` by a rank-`m` update
-//! into a small carry block that is added to the next panel and to the dense `p` block,
-//! factorised last. Kernels work on whole chunks of four rows; the rows above a
-//! column's diagonal inside its first chunk take meaningless values and are never read.
-//! Structural zeros are skipped: a λ pivot `λ_q` reaches only the λ rows, the x rows
-//! `x_0..=x_q` (its column is `−I` on `x_k` before elimination) and the p rows, and
-//! columns whose multipliers are exactly zero are not updated.
+//! Right-looking elimination in the KKT order, one quad of pivots at a time: its 4 × 4
+//! diagonal triangle, its rows below (one recurrence per row), then each later quad of
+//! the panel and of the *carry* (the Schur complement on `(λ_{k+1}, p)`, added to the
+//! next panel and to the dense `p` block, which is factorised last). Structural zeros
+//! are skipped: a λ pivot `λ_q` reaches only the λ rows, the x rows `x_0..=x_q` (its
+//! column is `−I` on `x_k` before elimination) and the p rows, and quads whose weights
+//! are exactly zero are not updated.
 //!
 //! Pivots, their order and their regularisation are those of the banded and faer
 //! backends (`±δ` for wrong-sign or tiny pivots with sign hints, only exact zeros
 //! without), so `D` gives the same inertia.
 
 use super::assembly::{KktParts, KktPattern};
-use super::dense::{Chunk, dots, sub_rank};
 use super::factor::{FactorError, FactorInfo, KktFactor, regularise_pivot};
 use crate::problem::OcpDims;
 
-/// One group of pivots and its panel (sizes of row segments in chunks of four rows).
+/// Four columns of one row.
+type Chunk = [f64; 4];
+
+/// Keeps LLVM's loop vectoriser off a loop over rows of chunks. Each row is already one
+/// 4-wide operation, which the SLP vectoriser turns into two SSE2 (or one AVX)
+/// instructions per step; left alone, the loop vectoriser instead interleaves two rows
+/// with lane shuffles and a long prologue, about twice the instructions at our row counts
+/// (callgrind). The empty `black_box` emits no instruction.
+#[inline(always)]
+fn row_barrier() {
+    std::hint::black_box(());
+}
+
+/// One group of pivots and its panel.
 #[derive(Debug, Clone, Copy)]
 struct Group {
     /// KKT position of the first pivot.
@@ -43,30 +54,26 @@ struct Group {
     lam: usize,
     /// Rows of the next stage's multipliers (`nx`, or 0 for the last group).
     next: usize,
-    /// Chunks of the own, λ_{k+1} and p segments.
-    a4: usize,
-    b4: usize,
-    c4: usize,
-    /// Chunks per column.
-    r4: usize,
-    /// Stored columns: `m` rounded up to a multiple of four (the extra ones stay zero).
-    mc: usize,
-    /// Chunk offset of the panel in the store.
+    /// Panel rows `m + next + np`.
+    rows: usize,
+    /// Quads of columns, `⌈m / 4⌉`.
+    quads: usize,
+    /// Chunk offset of the panel in the store (quad `b` at `off + b · rows`).
     off: usize,
-    /// Range of this group's blocks in `blocks`.
-    blocks: (usize, usize),
 }
 
-/// Up to four consecutive pivots, aligned to a chunk, eliminated together.
-#[derive(Debug, Clone, Copy)]
-struct Block {
-    /// Local pivot range `j0..j1` (`j0` a multiple of four).
-    j0: usize,
-    j1: usize,
-    /// The block's columns are nonzero below the block in chunks `j1/4..e1` and, for
-    /// λ-only blocks, in the p segment; other blocks reach the whole column (`e1 = r4`).
-    e1: usize,
-    lam_only: bool,
+impl Group {
+    /// The rows below quad `b` that its columns reach: `(first, own_end)`; for a λ-only
+    /// quad the own rows end at `x_{j1−1}` and the p rows follow separately, otherwise
+    /// the range runs to the end of the panel.
+    #[inline(always)]
+    fn reach(&self, b: usize) -> (usize, usize, usize, bool) {
+        let j0 = 4 * b;
+        let j1 = (j0 + 4).min(self.m);
+        let lam_only = j1 <= self.lam;
+        let own_end = if lam_only { self.lam + j1 } else { self.rows };
+        (j0, j1, own_end, lam_only)
+    }
 }
 
 /// Stage-structured LDLᵀ (see the module documentation).
@@ -76,16 +83,13 @@ pub struct StagewiseLdlt {
     n: usize,
     pos_p: usize,
     groups: Vec<Group>,
-    blocks: Vec<Block>,
-    /// Panels, chunk-major.
+    /// Panels.
     store: Vec<Chunk>,
     /// The dense `np × np` block of the global variables, column-major.
     pp: Vec<f64>,
-    /// Schur complement on `(λ_{k+1}, p)` of one group, square over the panel's padded
-    /// λ_{k+1} and p segments (carry row and column `c` = panel row `4 a4 + c`).
+    /// Schur complement on `(λ_{k+1}, p)` of one group, in quads like a panel: carry row
+    /// and column `c` are panel row `m + c`.
     carry: Vec<Chunk>,
-    /// One panel column of the right-hand side in the triangular solves.
-    y: Vec<Chunk>,
     d: Vec<f64>,
     inv_d: Vec<f64>,
     signs: Vec<i8>,
@@ -96,92 +100,137 @@ pub struct StagewiseLdlt {
     csc_target: Vec<usize>,
 }
 
-/// Calls `$body` with `$ls` bound to `[&[Chunk]; B]`, the block's columns of `$panel`
-/// (`$r4` chunks each, from column `$j0`), for the block width `B = $b ∈ 1..=4`.
-macro_rules! with_block {
-    ($b:expr, $panel:expr, $j0:expr, $r4:expr, |$ls:ident| $body:expr) => {{
-        let col = |q: usize| &$panel[($j0 + q) * $r4..($j0 + q + 1) * $r4];
-        match $b {
-            1 => {
-                let $ls = [col(0)];
-                $body
-            }
-            2 => {
-                let $ls = [col(0), col(1)];
-                $body
-            }
-            3 => {
-                let $ls = [col(0), col(1), col(2)];
-                $body
-            }
-            _ => {
-                let $ls = [col(0), col(1), col(2), col(3)];
-                $body
+/// Element `(row, col)` of a panel at chunk offset `off` with `rows` rows.
+#[inline(always)]
+fn at(off: usize, rows: usize, row: usize, col: usize) -> (usize, usize) {
+    (off + (col / 4) * rows + row, col % 4)
+}
+
+/// The rows below a quad of `B ≤ 4` pivots: `a_q ← (a_q − Σ_{p<q} w[p][q] a_p) / d_q`
+/// lane by lane in pivot order, with the in-block multipliers `w[p][q] = d_p l_p[q]`.
+#[inline(always)]
+fn quad_rows<const B: usize>(rows: &mut [Chunk], w: &[[f64; 4]; 4], inv: &[f64; 4]) {
+    for a in rows {
+        row_barrier();
+        let v0 = a[0] * inv[0];
+        a[0] = v0;
+        if B > 1 {
+            let v1 = (a[1] - w[0][1] * v0) * inv[1];
+            a[1] = v1;
+            if B > 2 {
+                let v2 = (a[2] - (w[0][2] * v0 + w[1][2] * v1)) * inv[2];
+                a[2] = v2;
+                if B > 3 {
+                    a[3] = (a[3] - (w[0][3] * v0 + w[1][3] * v1 + w[2][3] * v2)) * inv[3];
+                }
             }
         }
-    }};
+    }
 }
 
-const fn chunks(rows: usize) -> usize {
-    rows.div_ceil(4)
+/// A quad of four target columns loses `Σ_q l_q ⊗ wt[q]` on its rows `dst`, with the
+/// source quad's rows `src` (`wt[q][r] = d_q l_q[t_r]`, the weight of pivot `q` for target
+/// `r`). Not inlined: the two slice arguments do not alias, so the loop needs no checks.
+#[inline(never)]
+fn quad_update<const B: usize>(dst: &mut [Chunk], src: &[Chunk], wt: &[Chunk; 4]) {
+    let src = &src[..dst.len()];
+    for (t, l) in dst.iter_mut().zip(src) {
+        row_barrier();
+        let mut acc = [0.0; 4];
+        for r in 0..4 {
+            acc[r] = l[0] * wt[0][r];
+        }
+        for q in 1..B {
+            for r in 0..4 {
+                acc[r] += l[q] * wt[q][r];
+            }
+        }
+        for r in 0..4 {
+            t[r] -= acc[r];
+        }
+    }
 }
 
-/// Where a block's columns act, in panel rows and quads of columns.
-#[derive(Debug, Clone, Copy)]
-struct BlockJob {
-    /// Panel rows per column.
-    rp: usize,
-    /// First row below the block.
-    below: usize,
-    /// End of the own/λ_{k+1} rows the block reaches.
-    row_end: usize,
-    /// Start of the p rows when the first range stops short of them (else `rp`).
-    p_start: usize,
-    /// Quads of panel columns after the block that it updates.
-    t_quads: usize,
-    /// First and end carry quad it updates.
-    carry_q: (usize, usize),
-    /// First panel row of the carry (`4 a4`).
-    carry_row: usize,
+/// `wt[q][r] = d_q l_q[row r]` for the (up to) four rows `src`; `None` when all are zero.
+#[inline(always)]
+fn weights<const B: usize>(src: &[Chunk], d: &[f64; 4]) -> Option<[Chunk; 4]> {
+    let mut wt = [[0.0; 4]; 4];
+    let mut any = false;
+    for (r, row) in src.iter().take(4).enumerate() {
+        for q in 0..B {
+            wt[q][r] = d[q] * row[q];
+            any |= wt[q][r] != 0.0;
+        }
+    }
+    any.then_some(wt)
 }
 
-/// The pivot rule of a block: sign hints, regularisation, and where pivots go.
+/// Calls `$f::<B>` for the block width `B = $b ∈ 1..=4`.
+macro_rules! by_width {
+    ($b:expr, $f:ident ($($arg:expr),* $(,)?)) => {
+        match $b {
+            1 => $f::<1>($($arg),*),
+            2 => $f::<2>($($arg),*),
+            3 => $f::<3>($($arg),*),
+            _ => $f::<4>($($arg),*),
+        }
+    };
+}
+
+/// The pivot rule of a quad: sign hints, regularisation, and where pivots go.
 #[derive(Debug)]
 struct Pivots<'a> {
-    /// Expected signs of the block's pivots.
+    /// Expected signs of the quad's pivots.
     signs: &'a [i8],
     hints: bool,
     delta: f64,
     eps: f64,
-    /// The block's entries of `D` and `D⁻¹`.
+    /// The quad's entries of `D` and `D⁻¹`.
     d: &'a mut [f64],
     inv_d: &'a mut [f64],
 }
 
-/// One block of `B ≤ 4` pivots whose first row is `j0` (a multiple of four): its diagonal
-/// triangle (fixed size, scalar), then everything the block does, in one pass per target:
-/// the block's own rows below it, `a_q ← (a_q − Σ_{p<q} w[p][q] a_p) / d_q` with the
-/// in-block multipliers `w[p][q] = d_p l_p[q]`; then each quad of later panel columns and
-/// of the carry loses `Σ_q d_q l_q[t] l_q`, with the block's multipliers loaded once for
-/// four target columns. Quads whose weights are all zero are skipped. `quad` holds the
-/// block's four (padded) columns, `rest` the panel's columns after them. Returns the local
-/// index of a non-finite pivot.
-#[inline(never)]
-#[allow(clippy::too_many_arguments)]
-fn process_block<const B: usize>(
+/// Where a quad's columns act, in panel rows.
+#[derive(Debug, Clone, Copy)]
+struct QuadJob {
+    /// The quad's first pivot (a multiple of four).
     j0: usize,
-    quad: &mut [f64],
-    rest: &mut [f64],
-    carry: &mut [f64],
+    /// First row below the quad (`j0 + B`).
+    below: usize,
+    /// End of the first range of rows below (own and λ_{k+1} rows, and p unless λ-only).
+    own_end: usize,
+    /// The p rows of a λ-only quad (else empty).
+    p_rows: (usize, usize),
+    /// Later quads of the panel it updates.
+    t_quads: usize,
+    /// First carry quad it updates, and the carry's quads.
+    carry_q: (usize, usize),
+    /// Panel row of carry row 0 (`m`), the carry's rows, and their stride (padded).
+    carry_row: usize,
+    carry_rows: usize,
+    carry_stride: usize,
+}
+
+/// One quad of `B ≤ 4` pivots: its diagonal triangle (fixed size), then its rows below,
+/// then every later quad of the panel and of the carry it reaches. `quad` holds its rows,
+/// `rest` the panel's later quads. Returns the local index of a non-finite pivot.
+#[inline(never)]
+fn process_quad<const B: usize>(
+    quad: &mut [Chunk],
+    rest: &mut [Chunk],
+    carry: &mut [Chunk],
     piv: Pivots<'_>,
     info: &mut FactorInfo,
-    job: &BlockJob,
+    job: &QuadJob,
 ) -> Result<(), usize> {
-    let rp = job.rp;
-    // The diagonal triangle on a local copy: a[t][r] = column t, row j0 + r.
+    let j0 = job.j0;
+    let rows = quad.len();
+    // The diagonal triangle on a local copy: a[t][r] = column j0 + t, row j0 + r.
     let mut a = [[0.0; 4]; 4];
-    for t in 0..B {
-        a[t].copy_from_slice(&quad[t * rp + j0..t * rp + j0 + 4]);
+    for r in 0..B {
+        for t in 0..=r {
+            a[t][r] = quad[j0 + r][t];
+        }
     }
     let mut w = [[0.0; 4]; 4];
     let mut inv = [0.0; 4];
@@ -203,195 +252,47 @@ fn process_block<const B: usize>(
             }
         }
     }
-    for t in 0..B {
-        quad[t * rp + j0..t * rp + j0 + B].copy_from_slice(&a[t][..B]);
+    for r in 0..B {
+        for t in 0..=r {
+            quad[j0 + r][t] = a[t][r];
+        }
     }
     piv.d[..B].copy_from_slice(&d[..B]);
     piv.inv_d[..B].copy_from_slice(&inv[..B]);
-    let (w, inv, d) = (&w, &inv, &d);
-    let ranges = [job.below..job.row_end, job.p_start..rp];
-    {
-        let (c0, r) = quad.split_at_mut(rp);
-        let (c1, r) = r.split_at_mut(rp);
-        let (c2, c3) = r.split_at_mut(rp);
-        for rows in ranges.clone() {
-            let n = rows.len();
-            let (a0, a1, a2, a3) = (
-                &mut c0[rows.clone()],
-                &mut c1[rows.start..rows.start + if B > 1 { n } else { 0 }],
-                &mut c2[rows.start..rows.start + if B > 2 { n } else { 0 }],
-                &mut c3[rows.start..rows.start + if B > 3 { n } else { 0 }],
-            );
-            for i in 0..n {
-                let v0 = a0[i] * inv[0];
-                a0[i] = v0;
-                if B > 1 {
-                    let v1 = (a1[i] - w[0][1] * v0) * inv[1];
-                    a1[i] = v1;
-                    if B > 2 {
-                        let v2 = (a2[i] - (w[0][2] * v0 + w[1][2] * v1)) * inv[2];
-                        a2[i] = v2;
-                        if B > 3 {
-                            a3[i] = (a3[i] - (w[0][3] * v0 + w[1][3] * v1 + w[2][3] * v2)) * inv[3];
-                        }
-                    }
-                }
-            }
-        }
-    }
-    let l: [&[f64]; B] = std::array::from_fn(|q| &quad[q * rp..(q + 1) * rp]);
-    for (tq, dst) in rest.chunks_exact_mut(4 * rp).take(job.t_quads).enumerate() {
-        let t0 = job.below + 4 * tq;
-        let Some(wt) = weights(&l, d, t0) else {
+    // The rows below.
+    let p_rows = job.p_rows.0..job.p_rows.1;
+    quad_rows::<B>(&mut quad[job.below..job.own_end], &w, &inv);
+    quad_rows::<B>(&mut quad[p_rows.clone()], &w, &inv);
+    let quad = &*quad;
+    // Later quads of the panel: target quad `tq` starts at row (and column) `t0`.
+    for (tq, dst) in rest.chunks_exact_mut(rows).take(job.t_quads).enumerate() {
+        let t0 = j0 + 4 * (tq + 1);
+        let Some(wt) = weights::<B>(&quad[t0..], &d) else {
             continue;
         };
-        for rows in [t0..job.row_end, ranges[1].clone()] {
-            if !rows.is_empty() {
-                quad_update(&l, dst, rp, rows, 0, &wt);
-            }
+        if t0 < job.own_end {
+            quad_update::<B>(&mut dst[t0..job.own_end], &quad[t0..job.own_end], &wt);
         }
+        quad_update::<B>(&mut dst[p_rows.clone()], &quad[p_rows.clone()], &wt);
     }
-    let qp = rp - job.carry_row;
-    for cq in job.carry_q.0..job.carry_q.1 {
+    // The carry: quad `cq` of carry columns starts at carry row `c0`.
+    let (cr, qr) = (job.carry_row, job.carry_rows);
+    if qr == 0 {
+        return Ok(());
+    }
+    for (cq, dst) in carry
+        .chunks_exact_mut(job.carry_stride)
+        .enumerate()
+        .take(job.carry_q.1)
+        .skip(job.carry_q.0)
+    {
         let c0 = 4 * cq;
-        if let Some(wt) = weights(&l, d, job.carry_row + c0) {
-            let dst = &mut carry[c0 * qp..(c0 + 4) * qp];
-            quad_update(&l, dst, qp, c0..qp, job.carry_row, &wt);
-        }
+        let Some(wt) = weights::<B>(&quad[cr + c0..cr + qr], &d) else {
+            continue;
+        };
+        quad_update::<B>(&mut dst[c0..qr], &quad[cr + c0..cr + qr], &wt);
     }
     Ok(())
-}
-
-/// `wt[r][q] = d_q l_q[row + r]`, the weights of the four targets `row..row + 4`; `None`
-/// when all are zero.
-#[inline(always)]
-fn weights<const B: usize>(l: &[&[f64]; B], d: &[f64; 4], row: usize) -> Option<[[f64; 4]; 4]> {
-    let mut wt = [[0.0; 4]; 4];
-    let mut any = false;
-    for q in 0..B {
-        let lr = &l[q][row..row + 4];
-        for r in 0..4 {
-            wt[r][q] = d[q] * lr[r];
-            any |= wt[r][q] != 0.0;
-        }
-    }
-    any.then_some(wt)
-}
-
-/// The four target columns of `dst` (`stride` apart) lose `Σ_q wt[r][q] l_q` on `rows`,
-/// with `l_q` read at `src_off + row`.
-#[inline(always)]
-fn quad_update<const B: usize>(
-    l: &[&[f64]; B],
-    dst: &mut [f64],
-    stride: usize,
-    rows: std::ops::Range<usize>,
-    src_off: usize,
-    wt: &[[f64; 4]; 4],
-) {
-    let n = rows.len();
-    let (t0, r) = dst.split_at_mut(stride);
-    let (t1, r) = r.split_at_mut(stride);
-    let (t2, t3) = r.split_at_mut(stride);
-    let (t0, t1, t2, t3) = (
-        &mut t0[rows.clone()],
-        &mut t1[rows.clone()],
-        &mut t2[rows.clone()],
-        &mut t3[rows.start..rows.start + n],
-    );
-    let ls: [&[f64]; B] = l.map(|c| &c[src_off + rows.start..src_off + rows.start + n]);
-    for i in 0..n {
-        let lv: [f64; B] = std::array::from_fn(|q| ls[q][i]);
-        let mut acc = [0.0; 4];
-        for r in 0..4 {
-            acc[r] = wt[r][0] * lv[0];
-            for q in 1..B {
-                acc[r] += wt[r][q] * lv[q];
-            }
-        }
-        t0[i] -= acc[0];
-        t1[i] -= acc[1];
-        t2[i] -= acc[2];
-        t3[i] -= acc[3];
-    }
-}
-
-/// Calls `$f::<B>` for the block width `B = $b ∈ 1..=4`.
-macro_rules! by_width {
-    ($b:expr, $f:ident ($($arg:expr),* $(,)?)) => {
-        match $b {
-            1 => $f::<1>($($arg),*),
-            2 => $f::<2>($($arg),*),
-            3 => $f::<3>($($arg),*),
-            _ => $f::<4>($($arg),*),
-        }
-    };
-}
-
-/// Forward substitution `L z = b` on one group's rows `y` (as one panel column).
-#[inline(never)]
-fn forward_group(g: &Group, blocks: &[Block], panel: &[Chunk], y: &mut [Chunk]) {
-    let r4 = g.r4;
-    for b in blocks {
-        let (j0, j1, e1) = (b.j0, b.j1, b.e1);
-        {
-            let yf = y.as_flattened_mut();
-            let pf = panel.as_flattened();
-            for j in j0..j1 {
-                let v = yf[j];
-                let col = &pf[j * 4 * r4..(j + 1) * 4 * r4];
-                for t in j + 1..j1 {
-                    yf[t] -= col[t] * v;
-                }
-            }
-        }
-        let c_start = if b.lam_only { g.a4 + g.b4 } else { r4 };
-        let mut v = [0.0; 4];
-        v[..j1 - j0].copy_from_slice(&y.as_flattened()[j0..j1]);
-        // Rows below the block start at the next chunk (a block that ends inside a chunk
-        // is the group's last).
-        let below = j1.div_ceil(4);
-        let (head, tail) = y.split_at_mut(e1.max(below));
-        let off = c_start.max(e1) - e1.max(below);
-        with_block!(j1 - j0, panel, j0, r4, |ls| {
-            let mut vb = ls.map(|_| 0.0);
-            vb.copy_from_slice(&v[..ls.len()]);
-            sub_rank(&mut head[below..], ls.map(|l| &l[below..e1]), vb);
-            sub_rank(&mut tail[off..], ls.map(|l| &l[c_start.max(e1)..]), vb);
-        });
-    }
-}
-
-/// Backward substitution `Lᵀ x = z` on one group's rows `y`.
-#[inline(never)]
-fn backward_group(g: &Group, blocks: &[Block], panel: &[Chunk], y: &mut [Chunk]) {
-    let r4 = g.r4;
-    for b in blocks.iter().rev() {
-        let (j0, j1, e1) = (b.j0, b.j1, b.e1);
-        let c_start = if b.lam_only { g.a4 + g.b4 } else { r4 };
-        let below = j1.div_ceil(4);
-        let mut acc = [0.0; 4];
-        with_block!(j1 - j0, panel, j0, r4, |ls| {
-            let a = dots(ls.map(|l| &l[below..e1]), &y[below..e1]);
-            let p = dots(ls.map(|l| &l[c_start.max(e1)..]), &y[c_start.max(e1)..]);
-            for q in 0..a.len() {
-                acc[q] = a[q] + p[q];
-            }
-        });
-        let yf = y.as_flattened_mut();
-        for q in 0..j1 - j0 {
-            yf[j0 + q] -= acc[q];
-        }
-        let pf = panel.as_flattened();
-        for j in (j0..j1).rev() {
-            let col = &pf[j * 4 * r4..(j + 1) * 4 * r4];
-            let mut s = 0.0;
-            for t in j + 1..j1 {
-                s += col[t] * yf[t];
-            }
-            yf[j] -= s;
-        }
-    }
 }
 
 impl StagewiseLdlt {
@@ -409,44 +310,24 @@ impl StagewiseLdlt {
     ) -> Result<Self, FactorError> {
         let (n_stages, nx, nu, np) = (dims.horizon, dims.nx, dims.nu, dims.np);
         let mut groups = Vec::with_capacity(n_stages + 1);
-        let mut blocks = Vec::new();
-        let (mut start, mut off, mut max_r4) = (0, 0, 0);
+        let (mut start, mut off) = (0, 0);
         for k in 0..=n_stages {
             let lam = if k > 0 { nx } else { 0 };
             let m = lam + if k > 0 { nx } else { 0 } + if k < n_stages { nu } else { 0 };
             let next = if k < n_stages { nx } else { 0 };
-            let (a4, b4, c4) = (chunks(m), chunks(next), chunks(np));
-            let r4 = a4 + b4 + c4;
-            let b0 = blocks.len();
-            let mut j0 = 0;
-            while j0 < m {
-                let j1 = (j0 + 4).min(m);
-                let lam_only = j1 <= lam;
-                let e1 = if lam_only { chunks(lam + j1) } else { r4 };
-                blocks.push(Block {
-                    j0,
-                    j1,
-                    e1,
-                    lam_only,
-                });
-                j0 = j1;
-            }
+            let rows = m + next + np;
+            let quads = m.div_ceil(4);
             groups.push(Group {
                 start,
                 m,
                 lam,
                 next,
-                a4,
-                b4,
-                c4,
-                r4,
-                mc: 4 * chunks(m),
+                rows,
+                quads,
                 off,
-                blocks: (b0, blocks.len()),
             });
             start += m;
-            off += 4 * chunks(m) * r4;
-            max_r4 = max_r4.max(r4);
+            off += quads * rows;
         }
         let n = start + np;
         if n != pattern.n || n != signs.len() {
@@ -455,17 +336,17 @@ impl StagewiseLdlt {
                 pattern.n
             )));
         }
-        let q4 = chunks(nx) + chunks(np);
+        let q = nx + np;
+        // Padded rows of the carry quads so that a quad's four rows always exist.
+        let carry_rows = 4 * q.div_ceil(4);
         let mut s = Self {
             dims,
             n,
             pos_p: start,
             groups,
-            blocks,
-            store: vec![[0.0; 4]; off],
+            store: vec![[0.0; 4]; off + 4],
             pp: vec![0.0; np * np],
-            carry: vec![[0.0; 4]; 4 * q4 * q4],
-            y: vec![[0.0; 4]; max_r4],
+            carry: vec![[0.0; 4]; q.div_ceil(4) * carry_rows],
             d: vec![0.0; n],
             inv_d: vec![0.0; n],
             signs: signs.to_vec(),
@@ -490,18 +371,17 @@ impl StagewiseLdlt {
         let k = self.groups.partition_point(|g| g.start + g.m <= c);
         let g = self.groups[k];
         let j = c - g.start;
-        let i = if r < g.start + g.m {
+        let i = if r < g.start + g.m + g.next {
             r - g.start
-        } else if r < g.start + g.m + g.next {
-            4 * g.a4 + (r - g.start - g.m)
         } else if r >= self.pos_p {
-            4 * (g.a4 + g.b4) + (r - self.pos_p)
+            g.m + g.next + (r - self.pos_p)
         } else {
             return None;
         };
         // A λ column is structurally nonzero on λ, x and p rows only.
-        let in_structure = j >= g.lam || i < 2 * g.lam || i >= 4 * (g.a4 + g.b4);
-        in_structure.then_some(4 * (g.off + j * g.r4) + i)
+        let in_structure = j >= g.lam || i < 2 * g.lam || i >= g.m + g.next;
+        let (chunk, lane) = at(g.off, g.rows, i, j);
+        in_structure.then_some(4 * chunk + lane)
     }
 
     fn map_pattern(&mut self, pattern: &KktPattern) -> Result<(), FactorError> {
@@ -540,19 +420,37 @@ impl StagewiseLdlt {
         for a in 0..np {
             pp[a * np + a] += diag[self.pos_p + a];
         }
+        // Only the entries the elimination reads are written: every lower-triangle entry of
+        // a non-λ column, and the λ columns' λ, x and p rows (their fill and the `−I`);
+        // the λ columns' other rows are zeroed for quads that mix λ and x columns, and the
+        // padding columns of the last quad are zeroed.
         for (k, g) in self.groups.iter().enumerate() {
-            let rp = 4 * g.r4;
-            let panel = self.store[g.off..g.off + g.mc * g.r4].as_flattened_mut();
-            panel[g.m * rp..].fill(0.0);
-            let (row_b, row_c) = (4 * g.a4, 4 * (g.a4 + g.b4));
+            let rows = g.rows;
+            let panel = &mut self.store[g.off..g.off + g.quads * rows];
+            let row_c = g.m + g.next;
             if g.lam > 0 {
                 let jac = &evals[k - 1].jac_f;
                 for j in 0..g.lam {
-                    let col = &mut panel[j * rp..(j + 1) * rp];
-                    col.fill(0.0);
-                    col[j] = diag[g.start + j];
-                    col[g.lam + j] = -1.0;
-                    col[row_c..row_c + np].copy_from_slice(&jac[j * nz + nx + nu..(j + 1) * nz]);
+                    let (quad, lane) = (&mut panel[(j / 4) * rows..(j / 4 + 1) * rows], j % 4);
+                    let end = if 4 * (j / 4 + 1) <= g.lam {
+                        2 * g.lam
+                    } else {
+                        row_c
+                    };
+                    for row in &mut quad[j..end] {
+                        row[lane] = 0.0;
+                    }
+                    quad[j][lane] = diag[g.start + j];
+                    quad[g.lam + j][lane] = -1.0;
+                    for a in 0..np {
+                        quad[row_c + a][lane] = jac[j * nz + nx + nu + a];
+                    }
+                }
+            }
+            for j in g.m..4 * g.quads {
+                let (quad, lane) = (&mut panel[(j / 4) * rows..(j / 4 + 1) * rows], j % 4);
+                for row in quad.iter_mut() {
+                    row[lane] = 0.0;
                 }
             }
             // z-index of the first non-λ pivot: x_k for k ≥ 1, u_0 for k = 0.
@@ -562,18 +460,21 @@ impl StagewiseLdlt {
             for a in 0..nt {
                 let j = g.lam + a;
                 let za = z0 + a;
-                let col = &mut panel[j * rp..(j + 1) * rp];
-                col.fill(0.0);
+                let (quad, lane) = (&mut panel[(j / 4) * rows..(j / 4 + 1) * rows], j % 4);
                 let hrow = &h[za * nz..(za + 1) * nz];
-                col[j..g.m].copy_from_slice(&hrow[za..z0 + nt]);
-                col[j] += diag[g.start + j];
+                for (row, &v) in quad[j..g.m].iter_mut().zip(&hrow[za..z0 + nt]) {
+                    row[lane] = v;
+                }
+                quad[j][lane] += diag[g.start + j];
                 if k < n_stages {
                     let jac = &evals[k].jac_f;
-                    for (jr, v) in col[row_b..row_b + nx].iter_mut().enumerate() {
-                        *v = jac[jr * nz + za];
+                    for (jr, row) in quad[g.m..row_c].iter_mut().enumerate() {
+                        row[lane] = jac[jr * nz + za];
                     }
                 }
-                col[row_c..row_c + np].copy_from_slice(&hrow[nx + nu..]);
+                for (row, &v) in quad[row_c..rows].iter_mut().zip(&hrow[nx + nu..]) {
+                    row[lane] = v;
+                }
             }
         }
     }
@@ -587,7 +488,20 @@ impl StagewiseLdlt {
         let np = self.dims.np;
         for a in 0..np {
             let raw = self.pp[a * np + a];
-            let d = self.pivot(raw, self.pos_p + a, sign_hints, &mut info)?;
+            let index = self.pos_p + a;
+            let d = regularise_pivot(
+                raw,
+                self.signs[index],
+                sign_hints,
+                self.delta,
+                self.eps,
+                &mut info,
+            );
+            if !d.is_finite() {
+                return Err(FactorError::ZeroPivot { index });
+            }
+            self.d[index] = d;
+            self.inv_d[index] = 1.0 / d;
             let inv = 1.0 / d;
             let (left, right) = self.pp.split_at_mut((a + 1) * np);
             let col = &mut left[a * np..];
@@ -608,29 +522,6 @@ impl StagewiseLdlt {
         Ok(info)
     }
 
-    fn pivot(
-        &mut self,
-        raw: f64,
-        index: usize,
-        sign_hints: bool,
-        info: &mut FactorInfo,
-    ) -> Result<f64, FactorError> {
-        let d = regularise_pivot(
-            raw,
-            self.signs[index],
-            sign_hints,
-            self.delta,
-            self.eps,
-            info,
-        );
-        if !d.is_finite() {
-            return Err(FactorError::ZeroPivot { index });
-        }
-        self.d[index] = d;
-        self.inv_d[index] = 1.0 / d;
-        Ok(d)
-    }
-
     fn eliminate_group(
         &mut self,
         k: usize,
@@ -646,28 +537,21 @@ impl StagewiseLdlt {
             d,
             inv_d,
             signs,
-            blocks,
             groups,
             delta,
             eps,
             ..
         } = self;
-        let (rp, c_start) = (4 * g.r4, g.a4 + g.b4);
-        let q4 = g.b4 + g.c4;
-        let qp = 4 * q4;
-        let carry = carry[..qp * q4].as_flattened_mut();
-        carry.fill(0.0);
-        let panel = store[g.off..g.off + g.mc * g.r4].as_flattened_mut();
-        for &Block {
-            j0,
-            j1,
-            e1,
-            lam_only,
-        } in &blocks[g.blocks.0..g.blocks.1]
-        {
-            let bw = j1 - j0;
-            let (_, tail) = panel.split_at_mut(j0 * rp);
-            let (quad, rest) = tail.split_at_mut(4 * rp);
+        let rows = g.rows;
+        let q = g.next + np;
+        let (cq, cr) = (q.div_ceil(4), 4 * q.div_ceil(4));
+        let carry = &mut carry[..cq * cr];
+        carry.fill([0.0; 4]);
+        let panel = &mut store[g.off..g.off + g.quads * rows];
+        for b in 0..g.quads {
+            let (j0, j1, own_end, lam_only) = g.reach(b);
+            let (_, tail) = panel.split_at_mut(b * rows);
+            let (quad, rest) = tail.split_at_mut(rows);
             let pivots = g.start + j0..g.start + j1;
             let piv = Pivots {
                 signs: &signs[pivots.clone()],
@@ -677,51 +561,119 @@ impl StagewiseLdlt {
                 d: &mut d[pivots.clone()],
                 inv_d: &mut inv_d[pivots],
             };
-            // A λ-only block reaches the λ columns after it and the x columns
-            // x_0..x_{j1−1}, on those rows and the p rows; the carry only on p.
+            // A λ-only quad reaches the λ columns after it and the x columns
+            // x_0..x_{j1−1}; the carry only on p.
             let t_end = if lam_only { g.lam + j1 } else { g.m };
-            let below = 4 * j1.div_ceil(4);
-            let job = BlockJob {
-                rp,
-                below,
-                row_end: 4 * e1,
-                p_start: if lam_only { 4 * c_start } else { rp },
-                t_quads: (4 * t_end.div_ceil(4)).saturating_sub(below) / 4,
-                carry_q: (if lam_only { g.b4 } else { 0 }, q4),
-                carry_row: 4 * g.a4,
+            let job = QuadJob {
+                j0,
+                below: j1,
+                own_end,
+                p_rows: if lam_only {
+                    (g.m + g.next, rows)
+                } else {
+                    (rows, rows)
+                },
+                t_quads: t_end.div_ceil(4).saturating_sub(b + 1),
+                carry_q: (if lam_only { g.next / 4 } else { 0 }, cq),
+                carry_row: g.m,
+                carry_rows: q,
+                carry_stride: cr,
             };
-            by_width!(bw, process_block(j0, quad, rest, carry, piv, info, &job)).map_err(|j| {
+            by_width!(j1 - j0, process_quad(quad, rest, carry, piv, info, &job)).map_err(|j| {
                 FactorError::ZeroPivot {
                     index: g.start + j0 + j,
                 }
             })?;
         }
         // Into the next panel's λ columns (λ and p rows) and the p block.
-        let (cb, cf) = (4 * g.b4, &*carry);
         if let Some(h) = groups.get(k + 1) {
-            let (hp, h_row_c) = (4 * h.r4, 4 * (h.a4 + h.b4));
-            let next_panel = store[h.off..h.off + g.next * h.r4].as_flattened_mut();
+            let h_row_c = h.m + h.next;
             for a in 0..g.next {
-                let src = &cf[a * qp..(a + 1) * qp];
-                let col = &mut next_panel[a * hp..(a + 1) * hp];
-                for (x, v) in col[a..g.next].iter_mut().zip(&src[a..g.next]) {
-                    *x += v;
+                let src = &carry[(a / 4) * cr..(a / 4 + 1) * cr];
+                let dst = &mut store[h.off + (a / 4) * h.rows..h.off + (a / 4 + 1) * h.rows];
+                let lane = a % 4;
+                for b in a..g.next {
+                    dst[b][lane] += src[b][lane];
                 }
-                for (x, v) in col[h_row_c..h_row_c + np].iter_mut().zip(&src[cb..cb + np]) {
-                    *x += v;
+                for i in 0..np {
+                    dst[h_row_c + i][lane] += src[g.next + i][lane];
                 }
             }
         }
         for a in 0..np {
-            let src = &cf[(cb + a) * qp..(cb + a + 1) * qp];
-            for (x, v) in pp[a * np + a..(a + 1) * np]
-                .iter_mut()
-                .zip(&src[cb + a..cb + np])
-            {
-                *x += v;
+            let c = g.next + a;
+            let src = &carry[(c / 4) * cr..(c / 4 + 1) * cr];
+            for b in a..np {
+                pp[a * np + b] += src[g.next + b][c % 4];
             }
         }
         Ok(())
+    }
+}
+
+/// Forward substitution `L z = b` on one group: `own` are the right-hand side's rows of
+/// the group and the next stage's multipliers, `p` those of the global variables.
+#[inline(never)]
+fn forward_group(g: &Group, panel: &[Chunk], own: &mut [f64], p: &mut [f64]) {
+    let rows = g.rows;
+    let row_c = g.m + g.next;
+    for b in 0..g.quads {
+        let (j0, j1, own_end, lam_only) = g.reach(b);
+        let quad = &panel[b * rows..(b + 1) * rows];
+        let mut v = [0.0; 4];
+        for j in j0..j1 {
+            let mut x = own[j];
+            for t in j0..j {
+                x -= quad[j][t - j0] * v[t - j0];
+            }
+            v[j - j0] = x;
+            own[j] = x;
+        }
+        let own_rows = j1..own_end.min(row_c);
+        for (y, l) in own[own_rows.clone()].iter_mut().zip(&quad[own_rows]) {
+            row_barrier();
+            *y -= (l[0] * v[0] + l[1] * v[1]) + (l[2] * v[2] + l[3] * v[3]);
+        }
+        if lam_only || own_end > row_c {
+            for (y, l) in p.iter_mut().zip(&quad[row_c..rows]) {
+                row_barrier();
+                *y -= (l[0] * v[0] + l[1] * v[1]) + (l[2] * v[2] + l[3] * v[3]);
+            }
+        }
+    }
+}
+
+/// Backward substitution `Lᵀ x = z` on one group (rows as in [`forward_group`]).
+#[inline(never)]
+fn backward_group(g: &Group, panel: &[Chunk], own: &mut [f64], p: &[f64]) {
+    let rows = g.rows;
+    let row_c = g.m + g.next;
+    for b in (0..g.quads).rev() {
+        let (j0, j1, own_end, lam_only) = g.reach(b);
+        let quad = &panel[b * rows..(b + 1) * rows];
+        let mut acc = [0.0; 4];
+        let own_rows = j1..own_end.min(row_c);
+        for (y, l) in own[own_rows.clone()].iter().zip(&quad[own_rows]) {
+            row_barrier();
+            for r in 0..4 {
+                acc[r] += l[r] * y;
+            }
+        }
+        if lam_only || own_end > row_c {
+            for (y, l) in p.iter().zip(&quad[row_c..rows]) {
+                row_barrier();
+                for r in 0..4 {
+                    acc[r] += l[r] * y;
+                }
+            }
+        }
+        for j in (j0..j1).rev() {
+            let mut x = own[j] - acc[j - j0];
+            for t in j + 1..j1 {
+                x -= quad[t][j - j0] * own[t];
+            }
+            own[j] = x;
+        }
     }
 }
 
@@ -751,34 +703,17 @@ impl KktFactor for StagewiseLdlt {
     fn solve(&mut self, rhs: &mut [f64]) {
         let np = self.dims.np;
         let pos_p = self.pos_p;
-        let (store, pp, y) = (&self.store, &self.pp, &mut self.y);
-        // A group's rows of the right-hand side, as one panel column.
-        let gather = |g: &Group, rhs: &[f64], y: &mut [Chunk]| {
-            let y = y[..g.r4].as_flattened_mut();
-            y.fill(0.0);
-            y[..g.m].copy_from_slice(&rhs[g.start..g.start + g.m]);
-            let row_b = 4 * g.a4;
-            y[row_b..row_b + g.next].copy_from_slice(&rhs[g.start + g.m..g.start + g.m + g.next]);
-            let row_c = 4 * (g.a4 + g.b4);
-            y[row_c..row_c + np].copy_from_slice(&rhs[pos_p..pos_p + np]);
-        };
+        let (store, pp) = (&self.store, &self.pp);
+        let (head, p) = rhs.split_at_mut(pos_p);
         // Forward: L z = b.
         for g in &self.groups {
-            gather(g, rhs, y);
-            let panel = &store[g.off..g.off + g.m * g.r4];
-            let yv = &mut y[..g.r4];
-            forward_group(g, &self.blocks[g.blocks.0..g.blocks.1], panel, yv);
-            let yf = yv.as_flattened();
-            rhs[g.start..g.start + g.m].copy_from_slice(&yf[..g.m]);
-            let row_b = 4 * g.a4;
-            rhs[g.start + g.m..g.start + g.m + g.next].copy_from_slice(&yf[row_b..row_b + g.next]);
-            let row_c = 4 * (g.a4 + g.b4);
-            rhs[pos_p..pos_p + np].copy_from_slice(&yf[row_c..row_c + np]);
+            let panel = &store[g.off..g.off + g.quads * g.rows];
+            forward_group(g, panel, &mut head[g.start..g.start + g.m + g.next], p);
         }
         for a in 0..np {
-            let v = rhs[pos_p + a];
+            let v = p[a];
             for b in a + 1..np {
-                rhs[pos_p + b] -= pp[a * np + b] * v;
+                p[b] -= pp[a * np + b] * v;
             }
         }
         // Diagonal.
@@ -786,19 +721,17 @@ impl KktFactor for StagewiseLdlt {
             *x *= inv;
         }
         // Backward: Lᵀ x = z.
+        let (head, p) = rhs.split_at_mut(pos_p);
         for a in (0..np).rev() {
             let mut acc = 0.0;
             for b in a + 1..np {
-                acc += pp[a * np + b] * rhs[pos_p + b];
+                acc += pp[a * np + b] * p[b];
             }
-            rhs[pos_p + a] -= acc;
+            p[a] -= acc;
         }
         for g in self.groups.iter().rev() {
-            gather(g, rhs, y);
-            let panel = &store[g.off..g.off + g.m * g.r4];
-            let yv = &mut y[..g.r4];
-            backward_group(g, &self.blocks[g.blocks.0..g.blocks.1], panel, yv);
-            rhs[g.start..g.start + g.m].copy_from_slice(&yv.as_flattened()[..g.m]);
+            let panel = &store[g.off..g.off + g.quads * g.rows];
+            backward_group(g, panel, &mut head[g.start..g.start + g.m + g.next], p);
         }
     }
 }
@@ -986,10 +919,12 @@ mod tests {
             (0..layout.n).fold(0.0_f64, |m, i| m.max((kx[i] - rhs[i]).abs()))
         };
         let (rb, rs) = (residual(&mut banded), residual(&mut staged));
+        // Backward error of an elimination with pivot growth 1/δ: about ε/δ (|b| ≤ 1).
+        let bound = 10.0 * f64::EPSILON / 1e-9;
         assert!(
-            rs <= 2.0 * rb + 1e-12,
+            rb < bound && rs < bound,
             "stagewise {rs:.2e}, banded {rb:.2e}"
         );
-        assert!(rs < 1e-5);
+        assert!(rs <= 10.0 * rb, "stagewise {rs:.2e}, banded {rb:.2e}");
     }
 }
