@@ -225,7 +225,15 @@ impl Ipm {
             self.rhs[i] = -qp.r0[i];
         }
         mul_ct(qp, qp.b, &mut self.rhs);
-        self.solve_refined(qp, factor, settings, settings.refine_max_iter.max(2));
+        // With inequalities the least-squares point only seeds the interior point (it is
+        // shifted into the interior next), so it takes no refinement; an equality-only QP
+        // is solved by it and its Newton step, which take two steps.
+        let start_steps = if m > 0 {
+            settings.refine_max_iter
+        } else {
+            settings.refine_max_iter.max(2)
+        };
+        self.solve_refined(qp, factor, settings, start_steps);
         self.v.copy_from_slice(&self.dv);
         info.time_solve += t.elapsed();
         if m > 0 {
