@@ -580,6 +580,32 @@ impl TrialConfig {
         positive("pad.max_rate_rad_s", self.pad.max_rate_rad_s)?;
         positive("pad.side_m", self.pad.side_m)?;
         positive("pad.inertia_kg_m2", self.pad.inertia_kg_m2)?;
+        if self.pad.servo_frames {
+            let firmware = TiltingPad::default();
+            let fields = [
+                ("pad.range_rad", self.pad.range_rad, firmware.range_rad),
+                (
+                    "pad.resolution_rad",
+                    self.pad.resolution_rad,
+                    firmware.resolution_rad,
+                ),
+                (
+                    "pad.max_rate_rad_s",
+                    self.pad.max_rate_rad_s,
+                    firmware.max_rate_rad_s,
+                ),
+            ];
+            for (field, value, fixed) in fields {
+                if (value - fixed).abs() > 1e-12 {
+                    return Err(invalid(
+                        field,
+                        format!(
+                            "is fixed by the firmware ({fixed}) when pad.servo_frames is set, got {value}"
+                        ),
+                    ));
+                }
+            }
+        }
 
         finite("wave.model.amplitude_deg", self.wave.model.amplitude_deg)?;
         finite("wave.model.offset_m", self.wave.model.offset_m)?;
@@ -685,6 +711,10 @@ mod tests {
                 "thrust_range",
             ),
             ("[sensing]\nrate_hz = 0.0\n", "sensing.rate_hz"),
+            (
+                "[pad]\nservo_frames = true\nmax_rate_rad_s = 3.0\n",
+                "pad.max_rate_rad_s",
+            ),
             ("time_limit_secs = -1.0\n", "time_limit_secs"),
             (
                 "[multirotor]\nstart_m = [0.0, 0.0, 1.0]\n",
@@ -694,6 +724,7 @@ mod tests {
             let e = TrialConfig::from_toml(text).unwrap_err().to_string();
             assert!(e.contains(field), "{text}: {e}");
         }
+        assert!(TrialConfig::from_toml("[pad]\nservo_frames = true\n").is_ok());
         assert!(TrialConfig::from_toml("seed = \"x\"").is_err());
         assert!(TrialConfig::from_toml("[[[").is_err());
     }

@@ -15,7 +15,7 @@ use crate::agent::{
 use crate::channel::{Channel, ChannelStats, GoalMessage, SimChannel, standard_normal};
 use crate::config::TrialConfig;
 use crate::models::multirotor::NX as MR_NX;
-use crate::models::{PadPlane, TiltingPad};
+use crate::models::{PadPlane, ServoPad, TiltingPad};
 use crate::tilt::{GpMap, TiltMap, WaveModel};
 
 /// Why a trial could not run.
@@ -413,6 +413,8 @@ pub fn run_trial(
     x_m[..3].copy_from_slice(&mc.start_m);
     let mut x_s = pc.start;
     let mut pad = [0.0_f64; 2];
+    // The firmware's frames, when the configuration asks for them.
+    let mut servo = pad_model.servo_frames.then(ServoPad::new);
     let mut u_m = mc.model.hover_input();
     let mut u_s = [0.0; 2];
     let mut meas_m = x_m;
@@ -538,7 +540,16 @@ pub fn run_trial(
         distance += (sn[0] - x_s[0]).hypot(sn[1] - x_s[1]);
         x_s = sn;
         let command = [wave.pitch_deg(x_s[0], t_wave + dt).to_radians(), 0.0];
-        let pad_next = pad_model.step(pad, command, dt);
+        let pad_next = match servo.as_mut() {
+            Some(servo) => {
+                // The host sends the wave's command every step (a non-finite one is not
+                // sent); the firmware moves in whole frames.
+                servo.command_rad(command[0], command[1]).ok();
+                servo.advance_secs(dt);
+                servo.position_rad()
+            }
+            None => pad_model.step(pad, command, dt),
+        };
         let rate = [(pad_next[0] - pad[0]) / dt, (pad_next[1] - pad[1]) / dt];
         pad = pad_next;
         linear_energy += 0.5 * pc.model.mass_kg * u_s[0] * u_s[0] * dt;

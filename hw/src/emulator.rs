@@ -1,6 +1,6 @@
 //! A pad emulator that behaves like the firmware: the same decoder
 //! ([`Decoder`]), the same answers (NACK codes, seq echo), the same motion
-//! ([`PadModel`]: clamp, 0.5° grid, 135°/s, 500 ms watchdog), on a clock it is told about.
+//! ([`ServoPad`]: clamp, 0.5° grid, 135°/s, 500 ms watchdog), on a clock it is told about.
 //!
 //! * [`PadEmulator`]: the pure state machine; bytes in, reply bytes out, time advanced
 //!   explicitly. With [`Faults`] it drops or damages replies and adds stale ones.
@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 use serialport::{SerialPort, TTYPort};
 
 use crate::error::HwError;
-use crate::pad_model::PadModel;
+use crate::pad_model::ServoPad;
 use crate::protocol::{DecodeEvent, Decoder, NackCode, PROTOCOL_VERSION, Reply, Request};
 use crate::transport::Transport;
 
@@ -57,7 +57,7 @@ pub struct Applied {
 /// The firmware, emulated.
 #[derive(Debug, Clone, Default)]
 pub struct PadEmulator {
-    model: PadModel,
+    model: ServoPad,
     decoder: Decoder,
     clock: Duration,
     applied: Vec<Applied>,
@@ -181,7 +181,7 @@ impl PadEmulator {
 
     /// The pad's motion state.
     #[must_use]
-    pub fn model(&self) -> &PadModel {
+    pub fn model(&self) -> &ServoPad {
         &self.model
     }
 

@@ -6,8 +6,8 @@
 //! Arduino Uno; the host talks to it over USB serial at 115200 baud 8N1 in CRC-16/
 //! CCITT-FALSE framed messages ([`protocol`]). The pad clamps every command to ±60°,
 //! rounds it to 0.5°, moves at most 135°/s and levels itself 500 ms after the last valid
-//! command ([`pad_model`], shared by the firmware in `hw/firmware/`, the [`emulator`] and
-//! the simulator). The host driver [`Pad`] clamps and quantises too, so no command outside
+//! command ([`pad_model`], which is `dmpc::models::servo_pad`: the one model of the pad's
+//! frames, shared by the firmware in `hw/firmware/`, the [`emulator`] and the simulator). The host driver [`Pad`] clamps and quantises too, so no command outside
 //! the pad's limits ever leaves the host, and it times out, retries, matches sequence
 //! numbers and reconnects.
 //!
@@ -26,7 +26,9 @@ pub mod emulator;
 pub mod error;
 pub mod ground;
 pub mod pad;
-pub mod pad_model;
+/// The pad's servo-frame model, centidegrees (`dmpc::models::servo_pad`, re-exported
+/// under the name the protocol and firmware documentation use).
+pub use dmpc::models::servo_pad as pad_model;
 pub mod pose;
 pub mod protocol;
 pub mod transport;

@@ -103,6 +103,7 @@ impl<M: OcpModel, const NZ: usize> AutoDiff<M, NZ> {
 /// `true` when every entry is finite: `x − x` is `0` for a finite `x` and NaN otherwise,
 /// so the sum over four independent lanes is NaN exactly when some entry is not finite
 /// (branch-free, and vectorised, unlike `all(is_finite)`).
+#[expect(clippy::eq_op, reason = "x − x is the finiteness test")]
 fn finite(v: &[f64]) -> bool {
     let mut acc = [0.0_f64; 4];
     let chunks = v.chunks_exact(4);

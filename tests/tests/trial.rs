@@ -101,6 +101,37 @@ fn in_calm_waves_every_strategy_lands() {
 }
 
 #[test]
+fn with_the_firmwares_servo_frames_the_pad_rests_on_its_grid_and_proposed_still_lands() {
+    let mut c = TrialConfig {
+        strategy: Strategy::Proposed,
+        ..TrialConfig::default()
+    };
+    c.wave.model.amplitude_deg = 8.0;
+    c.pad.servo_frames = true;
+    let mut trace = Trace::default();
+    let r = run_trial(&c, &MapChoice::Oracle, &mut trace).unwrap();
+    assert_eq!(r.outcome, Outcome::Success, "{r:?}");
+    // Every attitude is a whole number of centidegrees and changes only at 20 ms frames,
+    // by at most 2.7°.
+    let mut changes = 0;
+    for w in trace.samples.windows(2) {
+        for axis in 0..2 {
+            let cdeg = w[1].pad[axis].to_degrees() * 100.0;
+            assert!((cdeg - cdeg.round()).abs() < 1e-6, "{cdeg} cdeg");
+            let step = (w[1].pad[axis] - w[0].pad[axis]).to_degrees();
+            assert!(step.abs() <= 2.7 + 1e-9, "{step}°");
+            changes += usize::from(step != 0.0);
+        }
+    }
+    let duration = trace.samples.last().unwrap().t_secs - trace.samples[0].t_secs;
+    assert!(changes > 0, "the wave moves the pad");
+    assert!(
+        (changes as f64) <= duration / 0.02 + 2.0,
+        "{changes} changes in {duration} s: at most one per frame"
+    );
+}
+
+#[test]
 fn a_gp_strategy_without_a_gp_is_an_error_not_a_panic() {
     let c = TrialConfig {
         strategy: Strategy::GpMean,

@@ -4,11 +4,13 @@
 pub mod double_integrator;
 pub mod multirotor;
 pub mod pad;
+pub mod servo_pad;
 pub mod unicycle;
 
 pub use double_integrator::DoubleIntegrator;
 pub use multirotor::Multirotor;
 pub use pad::{PadPlane, TiltingPad};
+pub use servo_pad::ServoPad;
 pub use unicycle::Unicycle;
 
 /// Standard gravity, m/s².

@@ -17,6 +17,11 @@ pub struct TiltingPad {
     pub side_m: f64,
     /// Moment of inertia about either axis, kg·m².
     pub inertia_kg_m2: f64,
+    /// Move the pad as its firmware does ([`ServoPad`](super::ServoPad)) instead of
+    /// continuously: commands through the host's centidegree conversion, 50 Hz servo
+    /// frames of at most 2.7°, levelling 500 ms after the last command. The range,
+    /// resolution and rate are then the firmware's, which are this struct's defaults.
+    pub servo_frames: bool,
 }
 
 impl Default for TiltingPad {
@@ -27,6 +32,7 @@ impl Default for TiltingPad {
             max_rate_rad_s: 135f64.to_radians(),
             side_m: 0.5,
             inertia_kg_m2: 0.014,
+            servo_frames: false,
         }
     }
 }

@@ -1,6 +1,8 @@
 //! The tilting pad's motion (SPEC 4.3), in integer centidegrees, exactly as the firmware
-//! computes it (`hw/firmware/pad.c`); the emulator uses this module and so can the
-//! simulator, so all three move the pad the same way.
+//! computes it (`hw/firmware/pad.c`). The hardware crate's emulator and pad driver use
+//! this module, and so does the simulator when `pad.servo_frames` is set, so all three
+//! move the pad the same way. [`TiltingPad`](super::TiltingPad) is the continuous
+//! idealisation of the same pad (the paper's kinematic model).
 //!
 //! * **Command.** An angle is clamped to ±60° (±6000 cdeg) and rounded to the nearest
 //!   0.5° (50 cdeg), ties away from zero: that is the *target*, which the ACK reports.
@@ -10,10 +12,7 @@
 //! * **Watchdog.** A frame counter restarts at every valid SET_TILT; once it exceeds 25
 //!   frames the target becomes level, so levelling starts 500-520 ms after the last
 //!   command (20 ms frame granularity, never earlier than 500 ms).
-//! * **Tilt angle.** `φ_tilt = arccos(cos α cos β)` (SPEC 4.3).
-//!
-//! The module depends on nothing else in this crate, so that it can move into `dmpc`
-//! (which the simulator lives in and which `hw` depends on, not the other way round).
+//! * **Tilt angle.** `φ_tilt = arccos(cos α cos β)` ([`TiltingPad::tilt_rad`](super::TiltingPad::tilt_rad)).
 
 use std::time::Duration;
 
@@ -42,7 +41,7 @@ pub const WATCHDOG_FRAMES: u8 = 25;
 /// firmware's `pad_quantise`).
 ///
 /// ```
-/// use dmpc_hw::pad_model::quantise_cdeg;
+/// use dmpc::models::servo_pad::quantise_cdeg;
 /// assert_eq!(quantise_cdeg(1224), 1200);
 /// assert_eq!(quantise_cdeg(1225), 1250);
 /// assert_eq!(quantise_cdeg(-1225), -1250);
@@ -68,7 +67,7 @@ pub fn quantise_cdeg(command_cdeg: i16) -> i16 {
 /// [`NonFiniteAngle`] for NaN or ±∞ (`name` says which argument).
 ///
 /// ```
-/// use dmpc_hw::pad_model::command_cdeg;
+/// use dmpc::models::servo_pad::command_cdeg;
 /// assert_eq!(command_cdeg(0.1, "pitch").unwrap(), 550); // 5.73° → 5.5°
 /// assert_eq!(command_cdeg(-3.0, "pitch").unwrap(), -6000);
 /// assert!(command_cdeg(f64::NAN, "roll").is_err());
@@ -98,12 +97,12 @@ pub fn cdeg_to_rad(cdeg: i16) -> f64 {
 /// The tilt angle `φ_tilt = arccos(cos α cos β)` of a pitch α and roll β, radians.
 #[must_use]
 pub fn tilt_rad(pitch_rad: f64, roll_rad: f64) -> f64 {
-    (pitch_rad.cos() * roll_rad.cos()).clamp(-1.0, 1.0).acos()
+    super::TiltingPad::tilt_rad([pitch_rad, roll_rad])
 }
 
 /// The pad's state: target, position and watchdog, advanced in whole servo frames.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct PadModel {
+pub struct ServoPad {
     target: [i16; 2],
     position: [i16; 2],
     frames_since_command: u8,
@@ -111,17 +110,17 @@ pub struct PadModel {
     phase: Duration,
 }
 
-impl Default for PadModel {
+impl Default for ServoPad {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl PadModel {
+impl ServoPad {
     /// A level pad at rest, watchdog expired (as after power-up).
     ///
     /// ```
-    /// let pad = dmpc_hw::pad_model::PadModel::new();
+    /// let pad = dmpc::models::servo_pad::ServoPad::new();
     /// assert_eq!(pad.position_cdeg(), [0, 0]);
     /// ```
     #[must_use]
@@ -265,7 +264,7 @@ mod tests {
 
     #[test]
     fn rate_limit_and_watchdog_timing() {
-        let mut pad = PadModel::new();
+        let mut pad = ServoPad::new();
         assert_eq!(pad.command_cdeg(4012, -9000), [4000, -6000]);
         // 40° at 2.7° per frame: 14 full steps (37.8°) and a last one of 2.2°.
         for k in 1..=14 {
@@ -295,7 +294,7 @@ mod tests {
 
     #[test]
     fn advance_counts_whole_frames() {
-        let mut pad = PadModel::new();
+        let mut pad = ServoPad::new();
         pad.command_cdeg(1000, 0);
         assert_eq!(pad.advance(Duration::from_millis(19)), 0);
         assert_eq!(pad.advance(Duration::from_millis(1)), 1);
@@ -308,12 +307,21 @@ mod tests {
         assert_eq!(pad.advance_secs(5e-5), 0);
         assert_eq!(pad.position_cdeg(), before.position_cdeg());
         // The slew rate seen from outside: 135°/s.
-        let mut pad = PadModel::new();
+        let mut pad = ServoPad::new();
         pad.command_cdeg(6000, 0);
         pad.advance(Duration::from_millis(200));
         assert_eq!(pad.position_cdeg()[0], 2700);
         assert!((pad.position_rad()[0] - 27f64.to_radians()).abs() < 1e-12);
         assert!((pad.tilt_rad() - 27f64.to_radians()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn constants_are_the_continuous_pads_defaults() {
+        let pad = super::super::TiltingPad::default();
+        assert!((cdeg_to_rad(LIMIT_CDEG) - pad.range_rad).abs() < 1e-15);
+        assert!((cdeg_to_rad(QUANTUM_CDEG) - pad.resolution_rad).abs() < 1e-15);
+        let step_rad = pad.max_rate_rad_s * FRAME_PERIOD.as_secs_f64();
+        assert!((cdeg_to_rad(STEP_CDEG) - step_rad).abs() < 1e-15);
     }
 
     #[test]
