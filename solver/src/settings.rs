@@ -87,6 +87,10 @@ pub struct Settings {
     pub min_step: f64,
     /// KKT factorisation backend (fixed at set-up).
     pub linear_solver: LinearSolver,
+    /// Warm-start each QP after the first from the current multipliers (step zero, slacks
+    /// `b` and multipliers floored at 1e-2) instead of the least-squares start; a QP that
+    /// does not end solved from it is solved again from the least-squares start.
+    pub qp_warm_start: bool,
 }
 
 impl Default for Settings {
@@ -112,6 +116,7 @@ impl Default for Settings {
             backtrack: 0.5,
             min_step: 1e-10,
             linear_solver: LinearSolver::Stagewise,
+            qp_warm_start: true,
         }
     }
 }

@@ -29,7 +29,12 @@ fn solver(horizon: usize) -> S {
         ..MultirotorOcp::default()
     };
     let bounds = ocp.bounds();
-    Solver::new(AutoDiff::new(ocp).unwrap(), &bounds, Settings::default()).unwrap()
+    // QPW=0 switches the QP warm start off (to compare).
+    let settings = Settings {
+        qp_warm_start: std::env::var("QPW").map_or(true, |v| v != "0"),
+        ..Settings::default()
+    };
+    Solver::new(AutoDiff::new(ocp).unwrap(), &bounds, settings).unwrap()
 }
 
 fn approach(horizon: usize, steps: usize) -> Vec<[f64; 8]> {

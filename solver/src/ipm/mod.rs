@@ -109,6 +109,10 @@ pub struct QpData<'a> {
     /// SQP sets them from its own tolerance, so that the QP is solved at least as
     /// accurately as the NLP needs; `∞` leaves only the relative `qp_tol`).
     pub abs_tol: [f64; 3],
+    /// A warm start `(y, z)`: dynamics multipliers in KKT order (read on the dual
+    /// positions) and inequality multipliers; the step starts at zero and the slacks at
+    /// `b`, both pushed into the interior. `None`: the least-squares start.
+    pub warm: Option<(&'a [f64], &'a [f64])>,
 }
 
 /// Workspace and result of the interior-point method; allocated once.
@@ -206,19 +210,57 @@ impl Ipm {
         check_inertia: bool,
     ) -> QpInfo {
         let mut info = QpInfo::default();
-        let m = qp.ineq.len();
-        let n = qp.layout.n;
         self.last_shift = self.inertia_shift;
         self.inertia_shift = 0.0;
 
         self.load_hessians(qp);
 
-        // Starting point: the least-squares problem with Σ = I.
-        self.sigma.fill(1.0);
-        if let Err(status) = self.factorize(qp, factor, settings, check_inertia, &mut info) {
+        if let Some((y, z)) = qp.warm {
+            for ((v, &yi), &pm) in self.v.iter_mut().zip(y).zip(&self.primal) {
+                *v = (1.0 - pm) * yi;
+            }
+            for ((s, zi), (&b, &zw)) in self.s.iter_mut().zip(&mut self.z).zip(qp.b.iter().zip(z)) {
+                *s = b.max(WARM_FLOOR);
+                *zi = zw.max(WARM_FLOOR);
+            }
+            let warm = self.iterate(qp, factor, settings, check_inertia, info);
+            match warm.status {
+                QpStatus::Solved | QpStatus::MaxTime => return warm,
+                // Anything else is retried from the least-squares start.
+                _ => {
+                    info.iterations = warm.iterations;
+                    info.time_factor = warm.time_factor;
+                    info.time_solve = warm.time_solve;
+                    info.dynamic_reg_count = warm.dynamic_reg_count;
+                }
+            }
+        }
+        let done = info.iterations;
+        if let Err(status) =
+            self.least_squares_start(qp, factor, settings, check_inertia, &mut info)
+        {
             info.status = status;
             return info;
         }
+        let mut cold = self.iterate(qp, factor, settings, check_inertia, info);
+        cold.iterations += done;
+        cold
+    }
+
+    /// The least-squares start: `[v; s; z]` from the QP with `Σ = I`, shifted into the
+    /// interior.
+    fn least_squares_start(
+        &mut self,
+        qp: &QpData<'_>,
+        factor: &mut impl KktFactor,
+        settings: &Settings,
+        check_inertia: bool,
+        info: &mut QpInfo,
+    ) -> Result<(), QpStatus> {
+        let m = qp.ineq.len();
+        let n = qp.layout.n;
+        self.sigma.fill(1.0);
+        self.factorize(qp, factor, settings, check_inertia, info)?;
         let t = Instant::now();
         // rhs = [−q + Cᵀb; −c]
         for i in 0..n {
@@ -245,7 +287,20 @@ impl Ipm {
             shift_positive(&mut self.s);
             shift_positive(&mut self.z);
         }
+        Ok(())
+    }
 
+    /// The predictor-corrector iterations from the current `(v, s, z)`.
+    fn iterate(
+        &mut self,
+        qp: &QpData<'_>,
+        factor: &mut impl KktFactor,
+        settings: &Settings,
+        check_inertia: bool,
+        mut info: QpInfo,
+    ) -> QpInfo {
+        let m = qp.ineq.len();
+        let n = qp.layout.n;
         let tol = settings.qp_tol;
         let q_norm = norm_inf_masked(qp.r0, &qp.layout.signs, 1);
         let c_norm = norm_inf_masked(qp.r0, &qp.layout.signs, -1).max(norm_inf(qp.b));
@@ -722,6 +777,9 @@ pub(crate) fn norm_inf_masked(a: &[f64], signs: &[i8], sign: i8) -> f64 {
         .filter(|(_, s)| **s == sign)
         .fold(0.0, |m, (x, _)| m.max(x.abs()))
 }
+
+/// The warm start's floor on slacks and multipliers (as the least-squares start's).
+const WARM_FLOOR: f64 = 1e-2;
 
 /// Shifts `v` so that its smallest entry is at least 1 when any entry is not positive.
 fn shift_positive(v: &mut [f64]) {

@@ -30,6 +30,7 @@ macro_rules! qp_data {
             b: &$s.b,
             deadline: $deadline,
             abs_tol: $abs_tol,
+            warm: None,
         }
     };
 }
@@ -65,6 +66,8 @@ pub struct Solver<F> {
     lam_kkt: Vec<f64>,
     merit_penalty: f64,
     initialized: bool,
+    /// The multipliers come from a QP (a warm start for the next one).
+    have_multipliers: bool,
     solution: Solution,
 }
 
@@ -185,6 +188,7 @@ impl<F: OcpFunctions> Solver<F> {
             lam_kkt: vec![0.0; layout.n],
             merit_penalty: 1.0,
             initialized: false,
+            have_multipliers: false,
             solution,
         })
     }
@@ -332,6 +336,7 @@ impl<F: OcpFunctions> Solver<F> {
         ps.copy_from_slice(p);
         self.lam.fill(0.0);
         self.z.fill(0.0);
+        self.have_multipliers = false;
         self.initialized = true;
         Ok(())
     }
@@ -517,7 +522,7 @@ impl<F: OcpFunctions> Solver<F> {
                 break;
             }
             // QP subproblem.
-            let qp = qp_data!(
+            let mut qp = qp_data!(
                 self,
                 deadline,
                 [
@@ -526,6 +531,9 @@ impl<F: OcpFunctions> Solver<F> {
                     0.1 * self.settings.tol,
                 ]
             );
+            if self.settings.qp_warm_start && self.have_multipliers {
+                qp.warm = Some((&self.lam_kkt, &self.z));
+            }
             let check_inertia = self.settings.hessian == HessianMode::Exact;
             let info: QpInfo = self
                 .ipm
@@ -596,6 +604,7 @@ impl<F: OcpFunctions> Solver<F> {
         }
         self.lam.fill(0.0);
         self.z.fill(0.0);
+        self.have_multipliers = false;
         self.merit_penalty = 1.0;
     }
 
@@ -834,6 +843,7 @@ impl<F: OcpFunctions> Solver<F> {
         for (zi, &zq) in self.z.iter_mut().zip(&self.ipm.z) {
             *zi += alpha * (zq - *zi);
         }
+        self.have_multipliers = true;
     }
 
     fn write_solution(
