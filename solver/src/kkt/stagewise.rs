@@ -100,6 +100,36 @@ pub struct StagewiseLdlt {
     csc_target: Vec<usize>,
 }
 
+/// Column `j` (a non-λ pivot, lane `lane` of `quad`) of group `g`, without the diagonal
+/// term: Hessian rows, Jacobian rows, p rows.
+#[allow(clippy::too_many_arguments)]
+fn load_column(
+    quad: &mut [Chunk],
+    lane: usize,
+    j: usize,
+    g: &Group,
+    z0: usize,
+    h: &[f64],
+    jac: Option<&[f64]>,
+    nz: usize,
+    p0: usize,
+) {
+    let za = z0 + (j - g.lam);
+    let row_c = g.m + g.next;
+    let hrow = &h[za * nz..(za + 1) * nz];
+    for (row, &v) in quad[j..g.m].iter_mut().zip(&hrow[za..]) {
+        row[lane] = v;
+    }
+    if let Some(jac) = jac {
+        for (jr, row) in quad[g.m..row_c].iter_mut().enumerate() {
+            row[lane] = jac[jr * nz + za];
+        }
+    }
+    for (row, &v) in quad[row_c..].iter_mut().zip(&hrow[p0..]) {
+        row[lane] = v;
+    }
+}
+
 /// Element `(row, col)` of a panel at chunk offset `off` with `rows` rows.
 #[inline(always)]
 fn at(off: usize, rows: usize, row: usize, col: usize) -> (usize, usize) {
@@ -447,33 +477,52 @@ impl StagewiseLdlt {
                     }
                 }
             }
+            // z-index of the first non-λ pivot: x_k for k ≥ 1, u_0 for k = 0.
+            let z0 = if k == 0 { nx } else { 0 };
+            let h = &hc[k];
+            let jac = (k < n_stages).then(|| &evals[k].jac_f[..]);
+            for b in g.lam / 4..g.quads {
+                let j0 = 4 * b;
+                let quad = &mut panel[b * rows..(b + 1) * rows];
+                if j0 < g.lam {
+                    // A quad mixing λ and x columns: entry by entry.
+                    for j in g.lam..(j0 + 4).min(g.m) {
+                        load_column(quad, j % 4, j, g, z0, h, jac, nz, nx + nu);
+                    }
+                } else if z0 + (j0 - g.lam) + 4 <= nz {
+                    // The Hessian is symmetric (the IPM mirrors it), so row `i` of a quad
+                    // of x/u columns is four consecutive entries of one row of `h`, of
+                    // the Jacobian or of the p rows of `h`. Entries above the diagonal and
+                    // in padding columns are never read.
+                    let za0 = z0 + (j0 - g.lam);
+                    let copy = |rows: &mut [Chunk], src: &[f64], first: usize| {
+                        for (r, row) in rows.iter_mut().enumerate() {
+                            let s = &src[(first + r) * nz + za0..(first + r) * nz + za0 + 4];
+                            *row = [s[0], s[1], s[2], s[3]];
+                        }
+                    };
+                    let (own, rest) = quad.split_at_mut(g.m);
+                    let (lam_next, p_rows) = rest.split_at_mut(g.next);
+                    copy(&mut own[j0..], h, z0 + j0 - g.lam);
+                    if let Some(jac) = jac {
+                        copy(lam_next, jac, 0);
+                    }
+                    copy(p_rows, h, nx + nu);
+                } else {
+                    // The last quad of a small problem reaches past the end of a row.
+                    for j in j0..(j0 + 4).min(g.m) {
+                        load_column(quad, j % 4, j, g, z0, h, jac, nz, nx + nu);
+                    }
+                }
+                for j in j0.max(g.lam)..(j0 + 4).min(g.m) {
+                    quad[j][j % 4] += diag[g.start + j];
+                }
+            }
+            // Padding columns of the last quad are zero (the solves read them times zero).
             for j in g.m..4 * g.quads {
                 let (quad, lane) = (&mut panel[(j / 4) * rows..(j / 4 + 1) * rows], j % 4);
                 for row in quad.iter_mut() {
                     row[lane] = 0.0;
-                }
-            }
-            // z-index of the first non-λ pivot: x_k for k ≥ 1, u_0 for k = 0.
-            let z0 = if k == 0 { nx } else { 0 };
-            let nt = g.m - g.lam;
-            let h = &hc[k];
-            for a in 0..nt {
-                let j = g.lam + a;
-                let za = z0 + a;
-                let (quad, lane) = (&mut panel[(j / 4) * rows..(j / 4 + 1) * rows], j % 4);
-                let hrow = &h[za * nz..(za + 1) * nz];
-                for (row, &v) in quad[j..g.m].iter_mut().zip(&hrow[za..z0 + nt]) {
-                    row[lane] = v;
-                }
-                quad[j][lane] += diag[g.start + j];
-                if k < n_stages {
-                    let jac = &evals[k].jac_f;
-                    for (jr, row) in quad[g.m..row_c].iter_mut().enumerate() {
-                        row[lane] = jac[jr * nz + za];
-                    }
-                }
-                for (row, &v) in quad[row_c..rows].iter_mut().zip(&hrow[nx + nu..]) {
-                    row[lane] = v;
                 }
             }
         }

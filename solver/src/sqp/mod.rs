@@ -56,6 +56,9 @@ pub struct Solver<F> {
     /// Dynamics multipliers λ_1..λ_N and inequality multipliers.
     lam: Vec<f64>,
     z: Vec<f64>,
+    /// For each inequality row, the row one stage later that [`Self::shift`] copies from.
+    z_shift: Vec<usize>,
+    z_tmp: Vec<f64>,
     evals: Vec<StageEval>,
     trial: Vec<StageEval>,
     zbuf: Vec<f64>,
@@ -152,6 +155,7 @@ impl<F: OcpFunctions> Solver<F> {
         let nw = (n_stages + 1) * dims.nx + n_stages * dims.nu + dims.np;
         let (lb, ub) = flatten_bounds(bounds, &dims);
         let ineq = build_inequalities(&layout, &lb, &ub);
+        let z_shift = shift_map(&ineq, &dims);
         let m = ineq.len();
         let ipm = Ipm::new(&layout, &pattern, m);
         let solution = Solution {
@@ -179,6 +183,8 @@ impl<F: OcpFunctions> Solver<F> {
             dw: vec![0.0; nw],
             lam: vec![0.0; n_stages * dims.nx],
             z: vec![0.0; m],
+            z_shift,
+            z_tmp: vec![0.0; m],
             evals,
             trial,
             zbuf: vec![0.0; dims.nz()],
@@ -363,9 +369,12 @@ impl<F: OcpFunctions> Solver<F> {
         let len = xs.len();
         xs.copy_within(len - 2 * d.nx..len - d.nx, len - d.nx);
         self.lam.copy_within(d.nx.., 0);
-        // Inequality multipliers stay as they are: they only seed the first KKT check
-        // (each QP starts its own interior point), and the box rows of stage 0 differ
-        // from the others (x_0 has none), so a stage shift would misalign them.
+        // Inequality multipliers (they warm-start the next QP): each row takes the value
+        // of its row one stage later (same variable and side), the last stage repeated.
+        self.z_tmp.copy_from_slice(&self.z);
+        for (z, &src) in self.z.iter_mut().zip(&self.z_shift) {
+            *z = self.z_tmp[src];
+        }
     }
 
     /// Solves to convergence from the warm start.
@@ -905,6 +914,41 @@ fn flatten_bounds(bounds: &Bounds, dims: &OcpDims) -> (Vec<f64>, Vec<f64>) {
     lb.extend_from_slice(&bounds.p_lb);
     ub.extend_from_slice(&bounds.p_ub);
     (lb, ub)
+}
+
+/// For each inequality row, the row one stage later: box rows of `x_k` (`u_k`) map to the
+/// row of `x_{k+1}` (`u_{k+1}`) with the same side, path rows of stage `k` to the same row
+/// of stage `k + 1`; rows without such a partner (the last stage, `p`, a bound that is
+/// infinite one stage later) map to themselves.
+fn shift_map(ineq: &Inequalities, dims: &OcpDims) -> Vec<usize> {
+    let (nx, nu, n) = (dims.nx, dims.nu, dims.horizon);
+    let uoff = (n + 1) * nx;
+    let poff = uoff + n * nu;
+    let nb = ineq.n_box();
+    let mut row_of = std::collections::HashMap::new();
+    for i in 0..nb {
+        row_of.insert((ineq.box_flat[i], ineq.box_sign[i] > 0.0), i);
+    }
+    let mut map: Vec<usize> = (0..ineq.len()).collect();
+    for i in 0..nb {
+        let flat = ineq.box_flat[i];
+        let next = if flat < n * nx {
+            Some(flat + nx)
+        } else if flat >= uoff && flat + nu < poff {
+            Some(flat + nu)
+        } else {
+            None
+        };
+        if let Some(&j) = next.and_then(|f| row_of.get(&(f, ineq.box_sign[i] > 0.0))) {
+            map[i] = j;
+        }
+    }
+    for (row, (&st, &j)) in ineq.gen_stage.iter().zip(&ineq.gen_row).enumerate() {
+        if st + 1 < n {
+            map[nb + row] = nb + ineq.gen_start[st + 1] + j;
+        }
+    }
+    map
 }
 
 /// Box rows for every finite bound (stage-major, lower before upper), then the general
