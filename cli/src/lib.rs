@@ -6,7 +6,9 @@
 //! * `train-gp`: make or read tilt samples, fit the GP tilt map, save its model file;
 //! * `experiment`: the paper's Experiments 1-3 (SPEC 9), parallel and resumable;
 //! * `pad`: the tilting pad over its serial port or its emulator ([`pad`]);
-//! * `demo`: the multirotor's MPC alone in closed loop toward a fixed platform goal.
+//! * `demo`: the multirotor's MPC alone in closed loop toward a fixed platform goal;
+//! * `export-ocp`, `solve`, `peer`: OCP instance files (SPEC 10), solved alone or beside
+//!   IPOPT's results ([`instance`]).
 
 #![warn(missing_docs)]
 
@@ -20,6 +22,7 @@ use dmpc::mpc::multirotor::NZ;
 use solver::{AutoDiff, HessianMode, Settings, Solver};
 
 pub mod experiment;
+pub mod instance;
 pub mod pad;
 pub mod record;
 pub mod report;
@@ -52,6 +55,12 @@ pub enum Command {
     Demo(DemoArgs),
     /// Talk to the tilting pad (ping, set, neutral, wave) or its emulator.
     Pad(pad::PadArgs),
+    /// Write an agent's OCP at moments of a simulated trial as instance files (SPEC 10).
+    ExportOcp(instance::ExportArgs),
+    /// Solve an OCP instance file and print the objective, solution, KKT residuals, time.
+    Solve(instance::SolveArgs),
+    /// Solve a directory of instances (converged and RTI) beside IPOPT's results.
+    Peer(instance::PeerArgs),
 }
 
 /// Hessian choice on the command line.
@@ -97,6 +106,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Experiment(args) => experiment::run(&args),
         Command::Demo(args) => demo(&args),
         Command::Pad(args) => pad::run(&args),
+        Command::ExportOcp(args) => instance::export(&args),
+        Command::Solve(args) => instance::solve(&args),
+        Command::Peer(args) => instance::peer(&args),
     }
 }
 

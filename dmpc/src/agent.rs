@@ -13,6 +13,7 @@ use solver::{AutoDiff, HessianMode, Settings, SolveError, Solver, Status};
 
 use crate::channel::{AgentKind, GoalInbox, GoalMessage};
 use crate::config::{MultirotorConfig, PlatformConfig, SolveMode};
+use crate::instance::{self, OcpInstance};
 use crate::models::multirotor::{NU as MR_NU, NX as MR_NX};
 use crate::models::unicycle::{NU as UC_NU, NX as UC_NX};
 use crate::mpc::multirotor::{self, MultirotorOcp, Param};
@@ -160,6 +161,10 @@ pub struct MultirotorAgent {
     plan: Plan,
     stats: SolveStats,
     aborts: u64,
+    /// Whether the solver holds a usable previous solution (its warm start).
+    warm: bool,
+    capture: bool,
+    captured: Option<Box<OcpInstance>>,
 }
 
 impl MultirotorAgent {
@@ -218,6 +223,9 @@ impl MultirotorAgent {
             plan: Plan::default(),
             stats: SolveStats::default(),
             aborts: 0,
+            warm: false,
+            capture: false,
+            captured: None,
         })
     }
 
@@ -260,6 +268,94 @@ impl MultirotorAgent {
     #[must_use]
     pub fn goal(&self) -> [f64; 3] {
         self.goal
+    }
+
+    /// Asks the next [`Self::step`] to record its OCP as an instance file (SPEC 10).
+    pub fn capture_next_solve(&mut self) {
+        self.capture = true;
+    }
+
+    /// The OCP recorded by the last step after [`Self::capture_next_solve`].
+    pub fn take_captured(&mut self) -> Option<OcpInstance> {
+        self.captured.take().map(|b| *b)
+    }
+
+    /// The instance of the solve about to run: the OCP in the solver, the goal box with
+    /// its trust region, `x_0`, θ, and the solver's start as the initial guess.
+    #[allow(clippy::too_many_arguments)]
+    fn instance_of(
+        &mut self,
+        now_secs: f64,
+        t_wave_secs: f64,
+        x0: &[f64; MR_NX],
+        param: &[f64; multirotor::N_PARAM],
+        lambda_u: f64,
+        lb: [f64; 3],
+        ub: [f64; 3],
+    ) -> OcpInstance {
+        let ocp = self.solver.functions_mut().model().clone();
+        let bounds = ocp.bounds().with_global_bounds(&lb, &ub);
+        let prev = self.solver.solution();
+        let guess = instance::solver_start(
+            self.warm
+                .then_some((prev.x.as_slice(), prev.u.as_slice(), prev.p.as_slice())),
+            x0,
+            &bounds,
+            ocp.horizon,
+        );
+        let settings = self.solver.settings();
+        OcpInstance {
+            format: instance::INSTANCE_FORMAT.into(),
+            version: instance::INSTANCE_VERSION,
+            agent: AgentKind::Multirotor,
+            source: Some(instance::InstanceSource {
+                strategy: Some(self.strategy.name().into()),
+                seed: None,
+                phase: Some(
+                    match self.phase {
+                        LandingPhase::Approach => "approach",
+                        LandingPhase::Descent => "descent",
+                    }
+                    .into(),
+                ),
+                note: None,
+            }),
+            t0_secs: now_secs,
+            t_wave_secs,
+            horizon: ocp.horizon,
+            dt_secs: ocp.dt_secs,
+            x0: x0.to_vec(),
+            multirotor: Some(instance::MultirotorSpec {
+                model: (&ocp.model).into(),
+                weights: instance::MultirotorWeightsSpec {
+                    q: ocp.weights.q,
+                    r: ocp.weights.r,
+                    w: ocp.weights.w,
+                },
+                holding_height_m: ocp.holding_height_m,
+                speed_penalty: ocp.speed_penalty,
+                goal_lb: lb,
+                goal_ub: ub,
+                landing: self.phase == LandingPhase::Descent,
+                lambda_u,
+                platform_goal: [param[0], param[1]],
+                coupling_altitude_m: param[2],
+                tilt_weight: param[3],
+                deck_height_m: param[4],
+            }),
+            platform: None,
+            map: self.map.as_ref().and_then(|m| m.spec()),
+            initial_guess: Some(guess),
+            solver: Some(instance::SolverSpec {
+                hessian: match settings.hessian {
+                    HessianMode::Exact => instance::HessianSpec::Exact,
+                    HessianMode::GaussNewton => instance::HessianSpec::GaussNewton,
+                },
+                mode: self.config.mpc.mode,
+                tol: settings.tol,
+                max_iter: self.config.mpc.max_iter,
+            }),
+        }
     }
 
     /// `φ_open` at the landing location `q*`, rad.
@@ -359,11 +455,15 @@ impl MultirotorAgent {
             .max(lb[2]);
         let mut x0 = *measured;
         clamp_into(&mut x0, &self.state_lb, &self.state_ub);
+        if std::mem::take(&mut self.capture) && x0.iter().all(|v| v.is_finite()) {
+            let inst = self.instance_of(now_secs, t_wave_secs, &x0, &param, lambda_u, lb, ub);
+            self.captured = Some(Box::new(inst));
+        }
 
         let outcome = self
             .solver
             .set_global_bounds(&lb, &ub)
-            .and_then(|()| match cfg.mpc.mode {
+            .and_then(|()| match self.config.mpc.mode {
                 SolveMode::Rti => self.solver.solve_rti(&x0, &param),
                 SolveMode::Converged => self.solver.solve(&x0, &param),
             });
@@ -383,6 +483,7 @@ impl MultirotorAgent {
                 self.stats.sqp_iterations += sol.iterations as u64;
                 self.stats.qp_iterations += sol.qp_iterations as u64;
                 self.goal.copy_from_slice(&sol.p);
+                self.warm = true;
                 self.plan.t0_secs = now_secs;
                 self.plan.inputs.clone_from(&sol.u);
                 self.plan.states.clone_from(&sol.x);
@@ -409,12 +510,13 @@ impl MultirotorAgent {
                 }
                 self.stats.failures += 1;
                 self.solver.reset();
+                self.warm = false;
                 if self.phase == LandingPhase::Descent {
                     self.phase = LandingPhase::Approach;
                     self.aborts += 1;
                     abort = Some(AbortReason::SolverFailure);
                 }
-                if let Some(u) = self.plan.input_at(now_secs, cfg.mpc.dt_secs, MR_NU) {
+                if let Some(u) = self.plan.input_at(now_secs, self.config.mpc.dt_secs, MR_NU) {
                     source = CommandSource::PreviousPlan;
                     self.stats.fallback_plan += 1;
                     [u[0], u[1], u[2]]
@@ -485,6 +587,10 @@ pub struct PlatformAgent {
     stats: SolveStats,
     lambda_w: f64,
     lambda_v: f64,
+    warm: bool,
+    /// The wave clock of the capture requested for the next step.
+    capture: Option<f64>,
+    captured: Option<Box<OcpInstance>>,
 }
 
 impl PlatformAgent {
@@ -574,7 +680,84 @@ impl PlatformAgent {
             stats: SolveStats::default(),
             lambda_w,
             lambda_v,
+            warm: false,
+            capture: None,
+            captured: None,
         })
+    }
+
+    /// Asks the next [`Self::step`] to record its OCP as an instance file (SPEC 10);
+    /// `t_wave_secs` is the wave clock at that step (informational: the platform's OCP
+    /// averages the map over a whole period).
+    pub fn capture_next_solve(&mut self, t_wave_secs: f64) {
+        self.capture = Some(t_wave_secs);
+    }
+
+    /// The OCP recorded by the last step after [`Self::capture_next_solve`].
+    pub fn take_captured(&mut self) -> Option<OcpInstance> {
+        self.captured.take().map(|b| *b)
+    }
+
+    fn instance_of(
+        &mut self,
+        now_secs: f64,
+        t_wave_secs: f64,
+        x0: &[f64; UC_NX],
+        target: [f64; 2],
+    ) -> OcpInstance {
+        let ocp = self.solver.functions_mut().model().clone();
+        let bounds = ocp.bounds();
+        let prev = self.solver.solution();
+        let guess = instance::solver_start(
+            self.warm
+                .then_some((prev.x.as_slice(), prev.u.as_slice(), prev.p.as_slice())),
+            x0,
+            &bounds,
+            ocp.horizon,
+        );
+        let settings = self.solver.settings();
+        OcpInstance {
+            format: instance::INSTANCE_FORMAT.into(),
+            version: instance::INSTANCE_VERSION,
+            agent: AgentKind::Platform,
+            source: None,
+            t0_secs: now_secs,
+            t_wave_secs,
+            horizon: ocp.horizon,
+            dt_secs: ocp.dt_secs,
+            x0: x0.to_vec(),
+            multirotor: None,
+            platform: Some(instance::PlatformSpec {
+                model: instance::PlatformModelSpec {
+                    max_speed: ocp.model.max_speed,
+                    max_turn_rate: ocp.model.max_turn_rate,
+                    arena_half_width: ocp.model.arena_half_width,
+                    mass_kg: ocp.model.mass_kg,
+                },
+                weights: instance::PlatformWeightsSpec {
+                    q: ocp.weights.q,
+                    r: ocp.weights.r,
+                    w: ocp.weights.w,
+                },
+                lambda_w: ocp.lambda_w,
+                lambda_v: ocp.lambda_v,
+                n_w: ocp.n_w,
+                goal_lb: ocp.goal_lb,
+                goal_ub: ocp.goal_ub,
+                multirotor_goal: target,
+            }),
+            map: ocp.map.as_ref().and_then(|m| m.spec()),
+            initial_guess: Some(guess),
+            solver: Some(instance::SolverSpec {
+                hessian: match settings.hessian {
+                    HessianMode::Exact => instance::HessianSpec::Exact,
+                    HessianMode::GaussNewton => instance::HessianSpec::GaussNewton,
+                },
+                mode: self.config.mpc.mode,
+                tol: settings.tol,
+                max_iter: self.config.mpc.max_iter,
+            }),
+        }
     }
 
     /// The map weights in use `(λ_w, λ_v)`.
@@ -615,6 +798,12 @@ impl PlatformAgent {
             .map_or(self.goal, |m| [m.goal[0], m.goal[1]]);
         let mut x0 = *measured;
         clamp_into(&mut x0, &self.state_lb, &self.state_ub);
+        if let Some(t_wave) = self.capture.take()
+            && x0.iter().all(|v| v.is_finite())
+        {
+            let inst = self.instance_of(now_secs, t_wave, &x0, target);
+            self.captured = Some(Box::new(inst));
+        }
         let outcome = match self.config.mpc.mode {
             SolveMode::Rti => self.solver.solve_rti(&x0, &target),
             SolveMode::Converged => self.solver.solve(&x0, &target),
@@ -635,6 +824,7 @@ impl PlatformAgent {
                 self.stats.sqp_iterations += sol.iterations as u64;
                 self.stats.qp_iterations += sol.qp_iterations as u64;
                 self.goal.copy_from_slice(&sol.p);
+                self.warm = true;
                 self.plan.t0_secs = now_secs;
                 self.plan.inputs.clone_from(&sol.u);
                 self.plan.states.clone_from(&sol.x);
@@ -657,6 +847,7 @@ impl PlatformAgent {
                 }
                 self.stats.failures += 1;
                 self.solver.reset();
+                self.warm = false;
                 if let Some(u) = self.plan.input_at(now_secs, self.config.mpc.dt_secs, UC_NU) {
                     source = CommandSource::PreviousPlan;
                     self.stats.fallback_plan += 1;

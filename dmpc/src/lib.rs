@@ -20,6 +20,7 @@ pub mod agent;
 pub mod channel;
 pub mod config;
 pub mod experiment;
+pub mod instance;
 pub mod landing;
 pub mod learn;
 pub mod models;

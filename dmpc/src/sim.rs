@@ -12,7 +12,10 @@ use serde::{Deserialize, Serialize};
 use crate::agent::{
     AbortReason, CommandSource, LandingPhase, MultirotorAgent, PlatformAgent, SolveStats,
 };
-use crate::channel::{Channel, ChannelStats, GoalMessage, SimChannel, standard_normal};
+use crate::channel::{
+    AgentKind, Channel, ChannelStats, GoalMessage, SimChannel, standard_normal,
+};
+use crate::instance::{InstanceSource, OcpInstance};
 use crate::config::TrialConfig;
 use crate::models::multirotor::NX as MR_NX;
 use crate::models::{PadPlane, TiltingPad};
@@ -253,6 +256,17 @@ pub trait TrialObserver {
     fn abort(&mut self, t_secs: f64, reason: AbortReason) {
         let _ = (t_secs, reason);
     }
+    /// Asked before each solve of `agent` at trial time `t_secs`: `true` records that
+    /// solve's OCP as an instance file (SPEC 10), handed to [`Self::instance`].
+    fn wants_instance(&mut self, agent: AgentKind, t_secs: f64) -> bool {
+        let _ = (agent, t_secs);
+        false
+    }
+    /// The OCP of a solve that [`Self::wants_instance`] asked for, exactly as it was
+    /// solved (its initial guess is the solver's warm start).
+    fn instance(&mut self, instance: OcpInstance) {
+        let _ = instance;
+    }
 }
 
 /// An observer that does nothing.
@@ -464,7 +478,19 @@ pub fn run_trial(
             for m in inbox_buf.drain(..) {
                 platform.receive(&m);
             }
+            if observer.wants_instance(AgentKind::Platform, t) {
+                platform.capture_next_solve(t_wave);
+            }
             let d = platform.step(t, &meas_s);
+            if let Some(mut inst) = platform.take_captured() {
+                inst.source = Some(InstanceSource {
+                    strategy: Some(strategy.name().into()),
+                    seed: Some(config.seed),
+                    phase: Some(phase_name(multirotor.phase()).into()),
+                    note: None,
+                });
+                observer.instance(inst);
+            }
             u_s = d.input;
             to_multirotor.send(t, d.message);
             let us = platform
@@ -481,7 +507,16 @@ pub fn run_trial(
             for m in inbox_buf.drain(..) {
                 multirotor.receive(&m);
             }
+            if observer.wants_instance(AgentKind::Multirotor, t) {
+                multirotor.capture_next_solve();
+            }
             let d = multirotor.step(t, t_wave, &meas_m);
+            if let Some(mut inst) = multirotor.take_captured() {
+                if let Some(src) = &mut inst.source {
+                    src.seed = Some(config.seed);
+                }
+                observer.instance(inst);
+            }
             u_m = d.input;
             to_platform.send(t, d.message);
             if d.phase == LandingPhase::Descent && landing_allowed.is_nan() {
@@ -618,6 +653,13 @@ pub fn run_trial(
         platform_lambdas: [lambda_w, lambda_v],
         sim_duration_secs: t_end,
     })
+}
+
+fn phase_name(phase: LandingPhase) -> &'static str {
+    match phase {
+        LandingPhase::Approach => "approach",
+        LandingPhase::Descent => "descent",
+    }
 }
 
 #[allow(clippy::too_many_arguments)]

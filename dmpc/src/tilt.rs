@@ -77,6 +77,12 @@ pub trait TiltMap: std::fmt::Debug {
         period_average(|t| self.eval(q, t), self.period_secs(), n)
     }
 
+    /// The map as an instance file writes it (SPEC 10); `None` for a map that cannot be
+    /// written (the default).
+    fn spec(&self) -> Option<crate::instance::MapSpec> {
+        None
+    }
+
     /// The variance's mean over one period, as [`TiltMap::period_mean`].
     fn period_mean_variance(&self, q: [f64; 2], n: usize) -> MapValue {
         period_average(|t| self.variance(q, t), self.period_secs(), n)
@@ -175,6 +181,15 @@ impl TiltMap for WaveModel {
 
     fn period_secs(&self) -> f64 {
         2.0
+    }
+
+    fn spec(&self) -> Option<crate::instance::MapSpec> {
+        Some(crate::instance::MapSpec::Oracle {
+            amplitude_deg: self.amplitude_deg,
+            offset_m: self.offset_m,
+            phase_secs: self.phase_secs,
+            period_secs: self.period_secs(),
+        })
     }
 }
 

@@ -201,6 +201,16 @@ impl TiltMap for GpMap {
     fn period_secs(&self) -> f64 {
         self.period_secs
     }
+
+    fn spec(&self) -> Option<crate::instance::MapSpec> {
+        let inner = self.inner.borrow();
+        let gp = inner.model.gp();
+        Some(crate::instance::MapSpec::Gp {
+            model: gp::ModelFile::from_gp(gp),
+            jitter: gp.jitter(),
+            period_secs: self.period_secs,
+        })
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,516 @@
+//! `dmpc-cli export-ocp`, `solve` and `peer`: OCP instance files (SPEC 10) written from a
+//! moment of a simulated trial, solved with our solver, and compared with IPOPT's results.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail, ensure};
+use clap::ValueEnum;
+use dmpc::channel::AgentKind;
+use dmpc::config::SolveMode;
+use dmpc::instance::{InstanceSolver, OcpInstance};
+use dmpc::sim::TrialObserver;
+use dmpc::run_trial;
+use serde::{Deserialize, Serialize};
+
+use crate::run::{ModeArg, RunArgs, WaveArg, config_of, map_of};
+
+/// Agent on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AgentArg {
+    /// The multirotor's OCP.
+    Multirotor,
+    /// The platform's OCP.
+    Platform,
+}
+
+impl From<AgentArg> for AgentKind {
+    fn from(a: AgentArg) -> Self {
+        match a {
+            AgentArg::Multirotor => AgentKind::Multirotor,
+            AgentArg::Platform => AgentKind::Platform,
+        }
+    }
+}
+
+/// Arguments of `export-ocp`.
+#[derive(Debug, clap::Args)]
+pub struct ExportArgs {
+    /// TOML configuration of the trial (as `run`; SPEC defaults when absent).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Which agent's OCP.
+    #[arg(long, value_enum, default_value_t = AgentArg::Multirotor)]
+    pub agent: AgentArg,
+    /// Trial time(s) of the solve to capture, s: the first solve of the agent at or after
+    /// each (repeatable). Without `--at` and `--every`, the first solve (t = 0).
+    #[arg(long)]
+    pub at: Vec<f64>,
+    /// Capture a solve every this many seconds (from `--from` to `--until`).
+    #[arg(long)]
+    pub every: Option<f64>,
+    /// Start of `--every`, s.
+    #[arg(long, default_value_t = 0.0)]
+    pub from: f64,
+    /// End of `--every`, s (default: the trial's time limit).
+    #[arg(long)]
+    pub until: Option<f64>,
+    /// Strategy (as `run`).
+    #[arg(long)]
+    pub strategy: Option<dmpc::Strategy>,
+    /// Wave preset.
+    #[arg(long, value_enum)]
+    pub wave: Option<WaveArg>,
+    /// Platform start x y, m.
+    #[arg(long, num_args = 2, value_names = ["X", "Y"], allow_negative_numbers = true)]
+    pub platform_start: Option<Vec<f64>>,
+    /// Seed of the trial.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// GP model file, or `online` (as `run`).
+    #[arg(long)]
+    pub gp: Option<String>,
+    /// Both agents' solve mode in the trial.
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
+    /// Output file (one instance) or directory (several; file names
+    /// `<prefix><agent>-<strategy>-s<seed>-t<time>.json`).
+    #[arg(short = 'o', long)]
+    pub out: PathBuf,
+    /// File-name prefix in directory mode.
+    #[arg(long, default_value = "")]
+    pub prefix: String,
+}
+
+/// Captures the requested solves of one agent.
+#[derive(Debug)]
+struct Capture {
+    agent: AgentKind,
+    times: Vec<f64>,
+    next: usize,
+    got: Vec<OcpInstance>,
+}
+
+impl TrialObserver for Capture {
+    fn wants_instance(&mut self, agent: AgentKind, t_secs: f64) -> bool {
+        if agent != self.agent || self.next >= self.times.len() {
+            return false;
+        }
+        if t_secs + 1e-9 >= self.times[self.next] {
+            // Several requested times before this solve collapse into it.
+            while self.next < self.times.len() && t_secs + 1e-9 >= self.times[self.next] {
+                self.next += 1;
+            }
+            return true;
+        }
+        false
+    }
+
+    fn instance(&mut self, instance: OcpInstance) {
+        self.got.push(instance);
+    }
+}
+
+/// Runs the trial of `args` and returns the captured instances.
+///
+/// # Errors
+/// A bad configuration or arguments.
+pub fn capture(args: &ExportArgs) -> Result<Vec<OcpInstance>> {
+    let run_args = RunArgs {
+        config: args.config.clone(),
+        strategy: args.strategy,
+        wave: args.wave,
+        platform_start: args.platform_start.clone(),
+        seed: args.seed,
+        gp: args.gp.clone(),
+        mode: args.mode,
+        print_config: false,
+        json: false,
+        rrd: None,
+        spawn: false,
+        connect: None,
+    };
+    let config = config_of(&run_args)?;
+    let mut times: Vec<f64> = args.at.clone();
+    if let Some(every) = args.every {
+        ensure!(every > 0.0 && every.is_finite(), "--every must be positive");
+        let until = args.until.unwrap_or(config.time_limit_secs);
+        let mut t = args.from;
+        while t <= until + 1e-9 {
+            times.push(t);
+            t += every;
+        }
+    }
+    if times.is_empty() {
+        times.push(0.0);
+    }
+    for t in &times {
+        ensure!(t.is_finite() && *t >= 0.0, "--at {t}: must be a time ≥ 0");
+    }
+    times.sort_by(f64::total_cmp);
+    let map = map_of(&config)?;
+    let mut cap = Capture {
+        agent: args.agent.into(),
+        times,
+        next: 0,
+        got: Vec::new(),
+    };
+    run_trial(&config, &map, &mut cap)?;
+    Ok(cap.got)
+}
+
+/// Runs `export-ocp`.
+///
+/// # Errors
+/// A bad configuration, no solve at the requested time, or an unwritable output.
+pub fn export(args: &ExportArgs) -> Result<()> {
+    let got = capture(args)?;
+    let single = args.at.len() <= 1 && args.every.is_none();
+    if got.is_empty() {
+        bail!("the trial ended before a solve at the requested time(s)");
+    }
+    if single {
+        write(&got[0], &args.out)?;
+        println!("{}", args.out.display());
+        return Ok(());
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    for inst in &got {
+        let src = inst.source.clone().unwrap_or_default();
+        let name = format!(
+            "{}{}-{}-s{}-t{:05.2}.json",
+            args.prefix,
+            match inst.agent {
+                AgentKind::Multirotor => "multirotor",
+                AgentKind::Platform => "platform",
+            },
+            src.strategy.as_deref().unwrap_or("trial"),
+            src.seed.unwrap_or(0),
+            inst.t0_secs
+        );
+        let path = args.out.join(name);
+        write(inst, &path)?;
+        println!("{}", path.display());
+    }
+    Ok(())
+}
+
+fn write(inst: &OcpInstance, path: &Path) -> Result<()> {
+    let mut text = inst.to_json()?;
+    text.push('\n');
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Arguments of `solve`.
+#[derive(Debug, clap::Args)]
+pub struct SolveArgs {
+    /// Instance file (JSON, SPEC 10).
+    pub file: PathBuf,
+    /// Converged SQP (KKT residual ≤ `--tol`) or one real-time iteration.
+    #[arg(long, value_enum, default_value_t = ModeArg::Converged)]
+    pub mode: ModeArg,
+    /// Hessian (default: the instance's `solver.hessian`, else Gauss-Newton for the
+    /// multirotor, exact for the platform).
+    #[arg(long, value_enum)]
+    pub hessian: Option<crate::HessianArg>,
+    /// KKT tolerance of the converged solve.
+    #[arg(long, default_value_t = 1e-8)]
+    pub tol: f64,
+    /// Solve this many times from the same initial guess and report the median wall time.
+    #[arg(long, default_value_t = 1)]
+    pub repeat: usize,
+    /// Print everything as JSON (with the full primal solution).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What `solve` reports.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SolveReport {
+    /// The file.
+    pub file: String,
+    /// Agent.
+    pub agent: AgentKind,
+    /// `rti` or `converged`.
+    pub mode: String,
+    /// Decision variables `(N+1) nx + N nu + np`.
+    pub n_variables: usize,
+    /// Solver status.
+    pub status: String,
+    /// Objective at the returned point.
+    pub objective: f64,
+    /// Objective at the initial guess.
+    pub objective_initial: f64,
+    /// Scaled KKT residual (of the last linearisation point).
+    pub kkt_residual: f64,
+    /// Stationarity.
+    pub stationarity: f64,
+    /// Primal infeasibility.
+    pub primal_residual: f64,
+    /// Complementarity.
+    pub complementarity: f64,
+    /// SQP iterations.
+    pub iterations: usize,
+    /// Interior-point iterations, summed.
+    pub qp_iterations: usize,
+    /// Median wall time over the repeats, s.
+    pub time_median_secs: f64,
+    /// Every repeat's wall time, s.
+    pub times_secs: Vec<f64>,
+    /// The goal.
+    pub goal: Vec<f64>,
+    /// States `x_0..x_N`.
+    pub states: Vec<Vec<f64>>,
+    /// Inputs `u_0..u_{N−1}`.
+    pub inputs: Vec<Vec<f64>>,
+}
+
+/// Solves `inst` `repeat` times from its initial guess.
+///
+/// # Errors
+/// An invalid instance or a solver input error.
+pub fn solve_instance(
+    inst: &OcpInstance,
+    mode: SolveMode,
+    hessian: Option<crate::HessianArg>,
+    tol: f64,
+    repeat: usize,
+) -> Result<SolveReport> {
+    ensure!(tol > 0.0 && tol.is_finite(), "--tol must be positive");
+    let mut settings = InstanceSolver::default_settings(inst);
+    settings.tol = tol;
+    if let Some(h) = hessian {
+        settings.hessian = match h {
+            crate::HessianArg::GaussNewton => solver::HessianMode::GaussNewton,
+            crate::HessianArg::Exact => solver::HessianMode::Exact,
+        };
+    }
+    let mut s = InstanceSolver::new(inst, settings)?;
+    let mut times = Vec::new();
+    for _ in 0..repeat.max(1) {
+        let sol = s.solve(mode)?;
+        times.push(sol.solve_time.as_secs_f64());
+    }
+    let sol = s.solve(mode)?.clone();
+    let objective = s.objective_at(&sol.x, &sol.u, &sol.p);
+    let objective_initial = inst
+        .flat_guess()
+        .map_or(f64::NAN, |(x, u, p)| s.objective_at(&x, &u, &p));
+    let mut sorted = times.clone();
+    sorted.sort_by(f64::total_cmp);
+    let (nx, nu, _) = inst.sizes();
+    Ok(SolveReport {
+        file: String::new(),
+        agent: inst.agent,
+        mode: match mode {
+            SolveMode::Rti => "rti".into(),
+            SolveMode::Converged => "converged".into(),
+        },
+        n_variables: inst.n_variables(),
+        status: format!("{:?}", sol.status),
+        objective,
+        objective_initial,
+        kkt_residual: sol.kkt_residual,
+        stationarity: sol.stationarity,
+        primal_residual: sol.primal_residual,
+        complementarity: sol.complementarity,
+        iterations: sol.iterations,
+        qp_iterations: sol.qp_iterations,
+        time_median_secs: dmpc::sim::quantile(&sorted, 0.5),
+        times_secs: times,
+        goal: sol.p.clone(),
+        states: sol.x.chunks_exact(nx).map(<[f64]>::to_vec).collect(),
+        inputs: sol.u.chunks_exact(nu).map(<[f64]>::to_vec).collect(),
+    })
+}
+
+fn mode_of(m: ModeArg) -> SolveMode {
+    match m {
+        ModeArg::Rti => SolveMode::Rti,
+        ModeArg::Converged => SolveMode::Converged,
+    }
+}
+
+/// Runs `solve`.
+///
+/// # Errors
+/// An unreadable or invalid instance.
+pub fn solve(args: &SolveArgs) -> Result<()> {
+    let inst = OcpInstance::load(&args.file)?;
+    let mut r = solve_instance(
+        &inst,
+        mode_of(args.mode),
+        args.hessian,
+        args.tol,
+        args.repeat,
+    )?;
+    r.file = args.file.display().to_string();
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
+    }
+    let fmt = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.6}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let n = r.states.len() - 1;
+    println!("instance           {}", r.file);
+    println!("agent              {:?}, N = {n}, {} variables", r.agent, r.n_variables);
+    println!("mode               {}", r.mode);
+    println!("status             {}", r.status);
+    println!("objective          {:.12e}", r.objective);
+    println!("objective (guess)  {:.12e}", r.objective_initial);
+    println!(
+        "KKT residual       {:.3e} (stationarity {:.3e}, primal {:.3e}, complementarity {:.3e})",
+        r.kkt_residual, r.stationarity, r.primal_residual, r.complementarity
+    );
+    println!(
+        "iterations         {} SQP, {} interior-point",
+        r.iterations, r.qp_iterations
+    );
+    println!(
+        "wall time          {:.1} µs (median of {})",
+        r.time_median_secs * 1e6,
+        r.times_secs.len()
+    );
+    println!("goal               [{}]", fmt(&r.goal));
+    println!("u_0                [{}]", fmt(&r.inputs[0]));
+    println!("x_1                [{}]", fmt(&r.states[1]));
+    println!("x_N                [{}]", fmt(&r.states[n]));
+    Ok(())
+}
+
+/// Arguments of `peer`.
+#[derive(Debug, clap::Args)]
+pub struct PeerArgs {
+    /// Directory of instance files.
+    pub dir: PathBuf,
+    /// IPOPT's results (written by `benches/peer/ipopt_peer.py`).
+    #[arg(long)]
+    pub ipopt: Option<PathBuf>,
+    /// Solves per instance and mode (the median is reported).
+    #[arg(long, default_value_t = 20)]
+    pub repeat: usize,
+    /// Write our results as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// One instance's IPOPT result, as the peer script writes it.
+#[derive(Debug, Clone, Deserialize)]
+pub struct IpoptResult {
+    /// Objective at IPOPT's solution.
+    pub objective: f64,
+    /// IPOPT's iterations.
+    pub iterations: usize,
+    /// Median wall time of IPOPT's solve, s.
+    pub time_median_secs: f64,
+    /// IPOPT's return status.
+    pub status: String,
+    /// Variables of IPOPT's NLP.
+    pub n_variables: usize,
+}
+
+/// The instance files of `dir`, sorted by name.
+///
+/// # Errors
+/// An unreadable directory.
+pub fn instance_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+/// Runs `peer`: our converged and RTI solves of every instance beside IPOPT's.
+///
+/// # Errors
+/// An unreadable directory, instance or IPOPT file.
+pub fn peer(args: &PeerArgs) -> Result<()> {
+    let ipopt: std::collections::BTreeMap<String, IpoptResult> = match &args.ipopt {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let v: serde_json::Value = serde_json::from_str(&text)?;
+            serde_json::from_value(v["instances"].clone())
+                .with_context(|| format!("{}: `instances`", p.display()))?
+        }
+        None => Default::default(),
+    };
+    let files = instance_files(&args.dir)?;
+    ensure!(!files.is_empty(), "no *.json instances in {}", args.dir.display());
+    println!(
+        "| instance | vars | IPOPT it | IPOPT median | ours it (SQP/IPM) | ours converged median | ratio | RTI median | ratio RTI | ΔJ rel |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    let mut all = Vec::new();
+    let mut ratios: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    for f in &files {
+        let name = f
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let inst = OcpInstance::load(f).with_context(|| format!("loading {}", f.display()))?;
+        let conv = solve_instance(&inst, SolveMode::Converged, None, 1e-8, args.repeat)?;
+        let rti = solve_instance(&inst, SolveMode::Rti, None, 1e-8, args.repeat)?;
+        let ip = ipopt.get(&name);
+        let ms = |s: f64| format!("{:.3} ms", s * 1e3);
+        let (ip_it, ip_t, ratio, ratio_rti, dj) = match ip {
+            Some(r) => {
+                let d = (conv.objective - r.objective).abs() / r.objective.abs().max(1e-12);
+                ratios[0].push(r.time_median_secs / conv.time_median_secs);
+                ratios[1].push(r.time_median_secs / rti.time_median_secs);
+                (
+                    r.iterations.to_string(),
+                    ms(r.time_median_secs),
+                    format!("{:.2}×", r.time_median_secs / conv.time_median_secs),
+                    format!("{:.1}×", r.time_median_secs / rti.time_median_secs),
+                    format!("{d:.1e}"),
+                )
+            }
+            None => ("—".into(), "—".into(), "—".into(), "—".into(), "—".into()),
+        };
+        println!(
+            "| {} | {} | {} | {} | {}/{} | {} | {} | {:.0} µs | {} | {} |",
+            name.trim_end_matches(".json"),
+            inst.n_variables(),
+            ip_it,
+            ip_t,
+            conv.iterations,
+            conv.qp_iterations,
+            ms(conv.time_median_secs),
+            ratio,
+            rti.time_median_secs * 1e6,
+            ratio_rti,
+            dj
+        );
+        all.push(serde_json::json!({
+            "instance": name,
+            "converged": {"objective": conv.objective, "status": conv.status,
+                "iterations": conv.iterations, "qp_iterations": conv.qp_iterations,
+                "time_median_secs": conv.time_median_secs, "kkt_residual": conv.kkt_residual},
+            "rti": {"objective": rti.objective, "qp_iterations": rti.qp_iterations,
+                "time_median_secs": rti.time_median_secs},
+        }));
+    }
+    for (label, r) in ["converged", "RTI"].iter().zip(ratios.iter_mut()) {
+        if !r.is_empty() {
+            r.sort_by(f64::total_cmp);
+            println!(
+                "\nmedian ratio IPOPT / ours ({label}): {:.2}× over {} instances",
+                dmpc::sim::quantile(r, 0.5),
+                r.len()
+            );
+        }
+    }
+    if let Some(p) = &args.json {
+        std::fs::write(p, serde_json::to_string_pretty(&all)?)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(())
+}
