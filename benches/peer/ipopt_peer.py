@@ -124,8 +124,8 @@ class GpMap:
             raise ValueError(f"map.model.prior_mean: unknown type {pm['type']!r}")
         self.m = m
         self.alpha = self._solve(y - m)
-        self.kinv = np.linalg.inv(kxx)
-        self.kinv = 0.5 * (self.kinv + self.kinv.T)
+        # sigma^2 = k(a, a) - |L^-1 k(X, a)|^2, with the lower-triangular L^-1 kept sparse.
+        self.linv = ca.sparsify(ca.DM(np.tril(np.linalg.inv(self.l))))
 
     def _solve(self, b):
         z = np.linalg.solve(self.l, b)
@@ -147,7 +147,8 @@ class GpMap:
         a = self._query(q, t)
         kv = self._kvec(a)
         kaa = kernel_eval(self.kernel, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])  # stationary
-        return kaa - ca.dot(kv, ca.mtimes(ca.DM(self.kinv), kv))
+        v = ca.mtimes(self.linv, kv)
+        return kaa - ca.dot(v, v)
 
 
 def make_map(spec):
@@ -337,12 +338,16 @@ def solve(path, repeat):
     nlp, w0, lbw, ubw, lbg, ubg, (nx, nu, npg, n), info = build(inst)
     opts = {
         "print_time": False,
+        "record_time": True,
         "ipopt": {
             "tol": 1e-8,
             "print_level": 0,
             "hessian_approximation": "exact",
             "linear_solver": "mumps",
             "max_iter": 3000,
+            # Solve the bounds as written (IPOPT relaxes them by 1e-8 by default, which
+            # moves a goal at the arena's edge and the objective by ~1e-8 relative).
+            "bound_relax_factor": 0.0,
             "sb": "yes",
         },
     }
@@ -353,7 +358,7 @@ def solve(path, repeat):
         t = time.perf_counter()
         sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
         times.append(time.perf_counter() - t)
-        walls.append(solver.stats().get("t_wall_total", float("nan")))
+        walls.append(solver.stats().get("t_wall_total"))
     st = solver.stats()
     wopt = np.array(sol["x"]).ravel()
     goal = wopt[-npg:].tolist()
@@ -364,7 +369,8 @@ def solve(path, repeat):
         "status": st["return_status"],
         "success": bool(st["success"]),
         "time_median_secs": statistics.median(times),
-        "ipopt_wall_median_secs": statistics.median(walls),
+        # IPOPT's own wall clock inside the call (without CasADi's call overhead).
+        "ipopt_wall_median_secs": None if None in walls else statistics.median(walls),
         "n_variables": int(wopt.size),
         "goal": goal,
         "u0": wopt[(n + 1) * nx:(n + 1) * nx + nu].tolist(),

@@ -72,7 +72,7 @@ pub struct ExportArgs {
     /// Both agents' solve mode in the trial.
     #[arg(long, value_enum)]
     pub mode: Option<ModeArg>,
-    /// Output file (one instance) or directory (several; file names
+    /// Output file (one instance) or directory (several, or an existing directory; names
     /// `<prefix><agent>-<strategy>-s<seed>-t<time>.json`).
     #[arg(short = 'o', long)]
     pub out: PathBuf,
@@ -164,7 +164,7 @@ pub fn capture(args: &ExportArgs) -> Result<Vec<OcpInstance>> {
 /// A bad configuration, no solve at the requested time, or an unwritable output.
 pub fn export(args: &ExportArgs) -> Result<()> {
     let got = capture(args)?;
-    let single = args.at.len() <= 1 && args.every.is_none();
+    let single = args.at.len() <= 1 && args.every.is_none() && !args.out.is_dir();
     if got.is_empty() {
         bail!("the trial ended before a solve at the requested time(s)");
     }
@@ -396,6 +396,9 @@ pub struct PeerArgs {
     /// Write our results as JSON to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Hessian of our SQP (default: the agent's, as `solve`).
+    #[arg(long, value_enum)]
+    pub hessian: Option<crate::HessianArg>,
 }
 
 /// One instance's IPOPT result, as the peer script writes it.
@@ -449,6 +452,8 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
     );
     println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     let mut all = Vec::new();
+    // Per agent: IPOPT times, our converged and RTI times, relative objective differences.
+    let mut per_agent: std::collections::BTreeMap<String, [Vec<f64>; 4]> = Default::default();
     let mut ratios: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     for f in &files {
         let name = f
@@ -456,13 +461,24 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let inst = OcpInstance::load(f).with_context(|| format!("loading {}", f.display()))?;
-        let conv = solve_instance(&inst, SolveMode::Converged, None, 1e-8, args.repeat)?;
-        let rti = solve_instance(&inst, SolveMode::Rti, None, 1e-8, args.repeat)?;
+        let conv = solve_instance(
+            &inst,
+            SolveMode::Converged,
+            args.hessian,
+            1e-8,
+            args.repeat,
+        )?;
+        let rti = solve_instance(&inst, SolveMode::Rti, args.hessian, 1e-8, args.repeat)?;
         let ip = ipopt.get(&name);
         let ms = |s: f64| format!("{:.3} ms", s * 1e3);
         let (ip_it, ip_t, ratio, ratio_rti, dj) = match ip {
             Some(r) => {
                 let d = (conv.objective - r.objective).abs() / r.objective.abs().max(1e-12);
+                let e = per_agent.entry(format!("{:?}", inst.agent)).or_default();
+                e[0].push(r.time_median_secs);
+                e[1].push(conv.time_median_secs);
+                e[2].push(rti.time_median_secs);
+                e[3].push(d);
                 ratios[0].push(r.time_median_secs / conv.time_median_secs);
                 ratios[1].push(r.time_median_secs / rti.time_median_secs);
                 (
@@ -497,6 +513,29 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
             "rti": {"objective": rti.objective, "qp_iterations": rti.qp_iterations,
                 "time_median_secs": rti.time_median_secs},
         }));
+    }
+    if !per_agent.is_empty() {
+        println!(
+            "\n| agent | instances | IPOPT median | ours converged median | ratio | RTI median | ratio RTI | max ΔJ rel |"
+        );
+        println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    }
+    for (agent, v) in &mut per_agent {
+        for x in v.iter_mut() {
+            x.sort_by(f64::total_cmp);
+        }
+        let med = |x: &[f64]| dmpc::sim::quantile(x, 0.5);
+        let (ip, cv, rt) = (med(&v[0]), med(&v[1]), med(&v[2]));
+        println!(
+            "| {agent} | {} | {:.3} ms | {:.3} ms | {:.2}× | {:.0} µs | {:.1}× | {:.1e} |",
+            v[0].len(),
+            ip * 1e3,
+            cv * 1e3,
+            ip / cv,
+            rt * 1e6,
+            ip / rt,
+            v[3].last().copied().unwrap_or(f64::NAN)
+        );
     }
     for (label, r) in ["converged", "RTI"].iter().zip(ratios.iter_mut()) {
         if !r.is_empty() {

@@ -541,7 +541,7 @@ impl OcpInstance {
     /// [`InstanceError::Json`] (a non-finite number cannot be written).
     pub fn to_json(&self) -> Result<String, InstanceError> {
         self.validate()?;
-        Ok(serde_json::to_string_pretty(self)?)
+        Ok(compact_number_arrays(&serde_json::to_string_pretty(self)?))
     }
 
     /// State and input dimensions and the goal's `(nx, nu, np)` of the agent.
@@ -816,6 +816,48 @@ impl OcpInstance {
             )
         })
     }
+}
+
+/// Pretty JSON with every array that holds no array or object on one line (a state, a
+/// weight vector, a GP input), so that files stay short and readable.
+fn compact_number_arrays(pretty: &str) -> String {
+    let b = pretty.as_bytes();
+    let mut out = String::with_capacity(pretty.len());
+    let (mut i, mut start, mut in_string) = (0, 0, false);
+    while i < b.len() {
+        let c = b[i];
+        if in_string {
+            if c == b'\\' {
+                i += 1;
+            } else if c == b'"' {
+                in_string = false;
+            }
+        } else if c == b'"' {
+            in_string = true;
+        } else if c == b'['
+            && let Some(len) = b[i + 1..]
+                .iter()
+                .position(|&d| matches!(d, b']' | b'[' | b'{' | b'"'))
+            && b[i + 1 + len] == b']'
+        {
+            // Only numbers up to the closing bracket: one line.
+            out.push_str(&pretty[start..i]);
+            let items: Vec<&str> = pretty[i + 1..i + 1 + len]
+                .split(',')
+                .map(str::trim)
+                .filter(|t| !t.is_empty())
+                .collect();
+            out.push('[');
+            out.push_str(&items.join(", "));
+            out.push(']');
+            i += len + 2;
+            start = i;
+            continue;
+        }
+        i += 1;
+    }
+    out.push_str(&pretty[start..]);
+    out
 }
 
 /// The objective `J(w) = Σ_k ½‖r_k‖² + l_k` of `ocp` at `(x, u, p)` (flat, `x` with
