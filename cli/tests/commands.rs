@@ -234,3 +234,76 @@ fn an_experiment_writes_every_file_and_resumes() {
     let (ok, _, err) = cli(&["experiment", "exp9", "--out", out.to_str().unwrap()]);
     assert!(!ok && err.contains("exp9"), "{err}");
 }
+
+#[test]
+fn export_ocp_then_solve_prints_and_writes_the_solution() {
+    let file = temp("platform-instance.json");
+    let f = file.to_str().unwrap();
+    let (ok, _, err) = cli(&[
+        "export-ocp",
+        "--agent",
+        "platform",
+        "--strategy",
+        "proposed",
+        "--at",
+        "0.5",
+        "-o",
+        f,
+    ]);
+    assert!(ok, "{err}");
+    let inst: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert_eq!(inst["agent"], "platform");
+    assert_eq!(inst["version"], 1);
+    assert_eq!(inst["map"]["type"], "oracle");
+    let t0 = inst["t0_secs"].as_f64().unwrap();
+    assert!((0.5..0.61).contains(&t0), "{t0}");
+    assert_eq!(inst["initial_guess"]["states"].as_array().unwrap().len(), 21);
+
+    let (ok, out, err) = cli(&["solve", f]);
+    assert!(ok, "{err}");
+    assert!(out.contains("Converged") && out.contains("objective"), "{out}");
+    let (ok, out, err) = cli(&["solve", f, "--json"]);
+    assert!(ok, "{err}");
+    let conv: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(conv["status"], "Converged");
+    assert!(conv["kkt_residual"].as_f64().unwrap() <= 1e-8);
+    assert_eq!(conv["states"].as_array().unwrap().len(), 21);
+    assert_eq!(conv["inputs"].as_array().unwrap().len(), 20);
+    assert_eq!(conv["n_variables"], 105);
+    let (ok, out, err) = cli(&["solve", f, "--mode", "rti", "--json"]);
+    assert!(ok, "{err}");
+    let rti: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(rti["iterations"], 1);
+    // One RTI step from the warm start gets close to the optimum, not to it exactly.
+    let (jc, jr) = (
+        conv["objective"].as_f64().unwrap(),
+        rti["objective"].as_f64().unwrap(),
+    );
+    assert!(jr >= jc - 1e-9 * jc.abs() && (jr - jc).abs() < 0.05 * jc.abs(), "{jc} {jr}");
+
+    // A batch into a directory.
+    let dir = temp("instances");
+    let (ok, out, err) = cli(&[
+        "export-ocp",
+        "--agent",
+        "multirotor",
+        "--every",
+        "0.5",
+        "--until",
+        "1.0",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(out.lines().count(), 3, "{out}");
+
+    // A bad file: the error names the field.
+    let mut bad = inst.clone();
+    bad["platform"]["goal_lb"][0] = 2.0.into();
+    let bad_file = temp("bad-instance.json");
+    std::fs::write(&bad_file, bad.to_string()).unwrap();
+    let (ok, _, err) = cli(&["solve", bad_file.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("platform.goal_lb[0]"), "{err}");
+}

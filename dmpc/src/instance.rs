@@ -587,14 +587,6 @@ impl OcpInstance {
             return Err(invalid("horizon", "must be in 1..=500"));
         }
         positive("dt_secs", self.dt_secs)?;
-        let (nx, nu, np) = self.sizes();
-        if self.x0.len() != nx {
-            return Err(invalid(
-                "x0",
-                format!("expected {nx} entries, got {}", self.x0.len()),
-            ));
-        }
-        finite("x0", &self.x0)?;
         match self.agent {
             AgentKind::Multirotor => {
                 let m = self
@@ -660,6 +652,14 @@ impl OcpInstance {
                 }
             }
         }
+        let (nx, nu, np) = self.sizes();
+        if self.x0.len() != nx {
+            return Err(invalid(
+                "x0",
+                format!("expected {nx} entries, got {}", self.x0.len()),
+            ));
+        }
+        finite("x0", &self.x0)?;
         if let Some(MapSpec::Gp { jitter, .. }) = &self.map {
             nonnegative("map.jitter", &[*jitter])?;
         }
