@@ -23,7 +23,10 @@ fn instance(name: &str) -> OcpInstance {
 fn with_horizon(mut inst: OcpInstance, n: usize) -> OcpInstance {
     inst.horizon = n;
     if let Some(g) = &mut inst.initial_guess {
-        let (x, u) = (g.states.last().unwrap().clone(), g.inputs.last().unwrap().clone());
+        let (x, u) = (
+            g.states.last().unwrap().clone(),
+            g.inputs.last().unwrap().clone(),
+        );
         g.states.resize(n + 1, x);
         g.inputs.resize(n, u);
     }
@@ -38,7 +41,8 @@ fn bench(c: &mut Criterion) {
     for (label, file) in cases {
         for n in [20, 50] {
             let inst = with_horizon(instance(file), n);
-            let mut s = InstanceSolver::new(&inst, InstanceSolver::default_settings(&inst)).unwrap();
+            let mut s =
+                InstanceSolver::new(&inst, InstanceSolver::default_settings(&inst)).unwrap();
             let sol = s.solve(SolveMode::Converged).unwrap();
             println!(
                 "platform {label} N={n}: converged in {} SQP / {} IPM iterations ({:?})",

@@ -8,8 +8,8 @@ use clap::ValueEnum;
 use dmpc::channel::AgentKind;
 use dmpc::config::SolveMode;
 use dmpc::instance::{InstanceSolver, OcpInstance};
-use dmpc::sim::TrialObserver;
 use dmpc::run_trial;
+use dmpc::sim::TrialObserver;
 use serde::{Deserialize, Serialize};
 
 use crate::run::{ModeArg, RunArgs, WaveArg, config_of, map_of};
@@ -357,7 +357,10 @@ pub fn solve(args: &SolveArgs) -> Result<()> {
     };
     let n = r.states.len() - 1;
     println!("instance           {}", r.file);
-    println!("agent              {:?}, N = {n}, {} variables", r.agent, r.n_variables);
+    println!(
+        "agent              {:?}, N = {n}, {} variables",
+        r.agent, r.n_variables
+    );
     println!("mode               {}", r.mode);
     println!("status             {}", r.status);
     println!("objective          {:.12e}", r.objective);
@@ -446,7 +449,11 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
         None => Default::default(),
     };
     let files = instance_files(&args.dir)?;
-    ensure!(!files.is_empty(), "no *.json instances in {}", args.dir.display());
+    ensure!(
+        !files.is_empty(),
+        "no *.json instances in {}",
+        args.dir.display()
+    );
     println!(
         "| instance | vars | IPOPT it | IPOPT median | ours it (SQP/IPM) | ours converged median | ratio | RTI median | ratio RTI | ΔJ rel |"
     );
@@ -461,13 +468,7 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let inst = OcpInstance::load(f).with_context(|| format!("loading {}", f.display()))?;
-        let conv = solve_instance(
-            &inst,
-            SolveMode::Converged,
-            args.hessian,
-            1e-8,
-            args.repeat,
-        )?;
+        let conv = solve_instance(&inst, SolveMode::Converged, args.hessian, 1e-8, args.repeat)?;
         let rti = solve_instance(&inst, SolveMode::Rti, args.hessian, 1e-8, args.repeat)?;
         let ip = ipopt.get(&name);
         let ms = |s: f64| format!("{:.3} ms", s * 1e3);

@@ -258,11 +258,17 @@ fn export_ocp_then_solve_prints_and_writes_the_solution() {
     assert_eq!(inst["map"]["type"], "oracle");
     let t0 = inst["t0_secs"].as_f64().unwrap();
     assert!((0.5..0.61).contains(&t0), "{t0}");
-    assert_eq!(inst["initial_guess"]["states"].as_array().unwrap().len(), 21);
+    assert_eq!(
+        inst["initial_guess"]["states"].as_array().unwrap().len(),
+        21
+    );
 
     let (ok, out, err) = cli(&["solve", f]);
     assert!(ok, "{err}");
-    assert!(out.contains("Converged") && out.contains("objective"), "{out}");
+    assert!(
+        out.contains("Converged") && out.contains("objective"),
+        "{out}"
+    );
     let (ok, out, err) = cli(&["solve", f, "--json"]);
     assert!(ok, "{err}");
     let conv: serde_json::Value = serde_json::from_str(&out).unwrap();
@@ -280,7 +286,10 @@ fn export_ocp_then_solve_prints_and_writes_the_solution() {
         conv["objective"].as_f64().unwrap(),
         rti["objective"].as_f64().unwrap(),
     );
-    assert!(jr >= jc - 1e-9 * jc.abs() && (jr - jc).abs() < 0.05 * jc.abs(), "{jc} {jr}");
+    assert!(
+        jr >= jc - 1e-9 * jc.abs() && (jr - jc).abs() < 0.05 * jc.abs(),
+        "{jc} {jr}"
+    );
 
     // A batch into a directory.
     let dir = temp("instances");

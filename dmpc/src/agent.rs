@@ -460,13 +460,13 @@ impl MultirotorAgent {
             self.captured = Some(Box::new(inst));
         }
 
-        let outcome = self
-            .solver
-            .set_global_bounds(&lb, &ub)
-            .and_then(|()| match self.config.mpc.mode {
-                SolveMode::Rti => self.solver.solve_rti(&x0, &param),
-                SolveMode::Converged => self.solver.solve(&x0, &param),
-            });
+        let outcome =
+            self.solver
+                .set_global_bounds(&lb, &ub)
+                .and_then(|()| match self.config.mpc.mode {
+                    SolveMode::Rti => self.solver.solve_rti(&x0, &param),
+                    SolveMode::Converged => self.solver.solve(&x0, &param),
+                });
         let mut predicted_positions = Vec::new();
         let mut source = CommandSource::Solver;
         let input: [f64; MR_NU] = match outcome {

@@ -122,7 +122,10 @@ fn ordered(lb_field: &str, lb: &[f64], ub_field: &str, ub: &[f64]) -> Result<(),
         if lb[i] > ub[i] {
             return Err(invalid(
                 format!("{lb_field}[{i}]"),
-                format!("lower bound {} above upper bound {ub_field}[{i}] = {}", lb[i], ub[i]),
+                format!(
+                    "lower bound {} above upper bound {ub_field}[{i}] = {}",
+                    lb[i], ub[i]
+                ),
             ));
         }
     }
@@ -667,13 +670,20 @@ impl OcpInstance {
             if g.states.len() != self.horizon + 1 {
                 return Err(invalid(
                     "initial_guess.states",
-                    format!("expected {} states, got {}", self.horizon + 1, g.states.len()),
+                    format!(
+                        "expected {} states, got {}",
+                        self.horizon + 1,
+                        g.states.len()
+                    ),
                 ));
             }
             for (k, x) in g.states.iter().enumerate() {
                 let f = format!("initial_guess.states[{k}]");
                 if x.len() != nx {
-                    return Err(invalid(f, format!("expected {nx} entries, got {}", x.len())));
+                    return Err(invalid(
+                        f,
+                        format!("expected {nx} entries, got {}", x.len()),
+                    ));
                 }
                 finite(&f, x)?;
             }
@@ -686,7 +696,10 @@ impl OcpInstance {
             for (k, u) in g.inputs.iter().enumerate() {
                 let f = format!("initial_guess.inputs[{k}]");
                 if u.len() != nu {
-                    return Err(invalid(f, format!("expected {nu} entries, got {}", u.len())));
+                    return Err(invalid(
+                        f,
+                        format!("expected {nu} entries, got {}", u.len()),
+                    ));
                 }
                 finite(&f, u)?;
             }
@@ -808,13 +821,9 @@ impl OcpInstance {
     /// Flat initial guess `(x, u, p)`, if any.
     #[must_use]
     pub fn flat_guess(&self) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
-        self.initial_guess.as_ref().map(|g| {
-            (
-                g.states.concat(),
-                g.inputs.concat(),
-                g.goal.clone(),
-            )
-        })
+        self.initial_guess
+            .as_ref()
+            .map(|g| (g.states.concat(), g.inputs.concat(), g.goal.clone()))
     }
 }
 
@@ -1023,8 +1032,7 @@ pub fn solver_start(
     let (nx, nu) = (x0.len(), bounds.u_lb.first().map_or(0, Vec::len));
     let n = horizon;
     let np = bounds.p_lb.len();
-    let (mut states, mut inputs, mut goal): (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<f64>) = match prev
-    {
+    let (mut states, mut inputs, mut goal): (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<f64>) = match prev {
         Some((x, u, p)) => {
             let st = |k: usize| x[k * nx..(k + 1) * nx].to_vec();
             let inp = |k: usize| u[k * nu..(k + 1) * nu].to_vec();
@@ -1034,7 +1042,11 @@ pub fn solver_start(
                 p.to_vec(),
             )
         }
-        None => (vec![x0.to_vec(); n + 1], vec![vec![0.0; nu]; n], vec![0.0; np]),
+        None => (
+            vec![x0.to_vec(); n + 1],
+            vec![vec![0.0; nu]; n],
+            vec![0.0; np],
+        ),
     };
     states[0] = x0.to_vec();
     for k in 1..=n {

@@ -12,11 +12,9 @@ use serde::{Deserialize, Serialize};
 use crate::agent::{
     AbortReason, CommandSource, LandingPhase, MultirotorAgent, PlatformAgent, SolveStats,
 };
-use crate::channel::{
-    AgentKind, Channel, ChannelStats, GoalMessage, SimChannel, standard_normal,
-};
-use crate::instance::{InstanceSource, OcpInstance};
+use crate::channel::{AgentKind, Channel, ChannelStats, GoalMessage, SimChannel, standard_normal};
 use crate::config::TrialConfig;
+use crate::instance::{InstanceSource, OcpInstance};
 use crate::models::multirotor::NX as MR_NX;
 use crate::models::{PadPlane, TiltingPad};
 use crate::tilt::{GpMap, TiltMap, WaveModel};

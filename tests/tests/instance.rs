@@ -6,10 +6,10 @@
 
 use std::path::PathBuf;
 
+use dmpc::agent::CommandSource;
 use dmpc::channel::AgentKind;
 use dmpc::config::SolveMode;
 use dmpc::instance::{InstanceSolver, MapSpec, OcpInstance};
-use dmpc::agent::CommandSource;
 use dmpc::sim::TrialObserver;
 use dmpc::{MapChoice, Strategy, TrialConfig, run_trial};
 use solver::Status;
@@ -70,7 +70,10 @@ fn committed_instances_converge_to_ipopts_objective() {
         assert!(sol.kkt_residual <= 1e-8, "{name}: KKT {}", sol.kkt_residual);
         let j = s.objective_at(&sol.x, &sol.u, &sol.p);
         // The solver's own objective is the OCP's at its solution.
-        assert!((j - sol.objective).abs() <= 1e-12 * j.abs().max(1.0), "{name}");
+        assert!(
+            (j - sol.objective).abs() <= 1e-12 * j.abs().max(1.0),
+            "{name}"
+        );
         let rel = (j - j_ipopt).abs() / j_ipopt.abs().max(1e-12);
         worst = worst.max(rel);
         assert!(
@@ -85,11 +88,21 @@ fn committed_instances_converge_to_ipopts_objective() {
             .map(|v| v.as_f64().unwrap())
             .collect();
         for (a, b) in sol.p.iter().zip(&g_ipopt) {
-            assert!((a - b).abs() < 1e-4, "{name}: goal {:?} vs {g_ipopt:?}", sol.p);
+            assert!(
+                (a - b).abs() < 1e-4,
+                "{name}: goal {:?} vs {g_ipopt:?}",
+                sol.p
+            );
         }
     }
-    assert!(n_mr >= 10 && n_pf >= 10, "{n_mr} multirotor, {n_pf} platform");
-    assert!(descent >= 4 && approach >= 4, "{descent} descent, {approach} approach");
+    assert!(
+        n_mr >= 10 && n_pf >= 10,
+        "{n_mr} multirotor, {n_pf} platform"
+    );
+    assert!(
+        descent >= 4 && approach >= 4,
+        "{descent} descent, {approach} approach"
+    );
     assert!(gp >= 4 && oracle >= 4, "{gp} GP, {oracle} oracle");
     eprintln!("worst relative objective difference {worst:.2e}");
 }
@@ -168,7 +181,11 @@ fn an_exported_rti_step_is_the_step_the_multirotor_took() {
         .iter()
         .find(|i| i.agent == AgentKind::Multirotor)
         .unwrap();
-    assert!(inst.t0_secs >= 1.0 && inst.t0_secs < 1.03, "{}", inst.t0_secs);
+    assert!(
+        inst.t0_secs >= 1.0 && inst.t0_secs < 1.03,
+        "{}",
+        inst.t0_secs
+    );
     let inst = round_trip(inst);
     let mut s = InstanceSolver::new(&inst, InstanceSolver::default_settings(&inst)).unwrap();
     let sol = s.solve(SolveMode::Rti).unwrap();
@@ -180,7 +197,10 @@ fn an_exported_rti_step_is_the_step_the_multirotor_took() {
             err = err.max((sol.state(k)[i] - p[i]).abs());
         }
     }
-    assert!(err < 1e-7, "RTI step differs from the trial's by {err:.2e} m");
+    assert!(
+        err < 1e-7,
+        "RTI step differs from the trial's by {err:.2e} m"
+    );
 }
 
 #[test]
@@ -209,7 +229,11 @@ fn an_exported_converged_solve_is_the_solve_of_the_trial() {
                     .fold(0.0, f64::max)
             }
         };
-        assert!(err < 1e-5, "{:?}: {err:.2e} m from the trial's solve", inst.agent);
+        assert!(
+            err < 1e-5,
+            "{:?}: {err:.2e} m from the trial's solve",
+            inst.agent
+        );
         // Rebuilding twice gives bit-identical solutions.
         let mut s2 = InstanceSolver::new(&inst, InstanceSolver::default_settings(&inst)).unwrap();
         let sol2 = s2.solve(SolveMode::Converged).unwrap();
@@ -254,7 +278,10 @@ fn bad_instance_files_get_errors_naming_the_field() {
         .unwrap()
         .remove("r");
     let e = error_of(&v);
-    assert!(e.contains("multirotor.weights") && e.contains("missing field `r`"), "{e}");
+    assert!(
+        e.contains("multirotor.weights") && e.contains("missing field `r`"),
+        "{e}"
+    );
 
     let mut v = good.clone();
     v.as_object_mut().unwrap().remove("x0");
