@@ -281,13 +281,14 @@ fn export_ocp_then_solve_prints_and_writes_the_solution() {
     assert!(ok, "{err}");
     let rti: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(rti["iterations"], 1);
-    // One RTI step from the warm start gets close to the optimum, not to it exactly.
+    // One RTI step from the warm start gets close to the optimum, not to it exactly (its
+    // point need not be feasible, so its objective may be on either side).
     let (jc, jr) = (
         conv["objective"].as_f64().unwrap(),
         rti["objective"].as_f64().unwrap(),
     );
     assert!(
-        jr >= jc - 1e-9 * jc.abs() && (jr - jc).abs() < 0.05 * jc.abs(),
+        (jr - jc).abs() > 1e-12 * jc.abs() && (jr - jc).abs() < 1e-3 * jc.abs(),
         "{jc} {jr}"
     );
 
