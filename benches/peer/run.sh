@@ -10,6 +10,7 @@ B=${DMPC_CLI:-target/release/dmpc-cli}
 REPEAT=20
 if [ "${1:-}" = "--repeat" ]; then REPEAT=$2; shift 2; fi
 OUT=${PEER_OUT:-$(mktemp -d)}
+mkdir -p "$OUT"
 python3 benches/peer/ipopt_peer.py benches/peer/instances -o "$OUT/ipopt.json" --repeat "$REPEAT" >/dev/null
 "$B" peer benches/peer/instances --ipopt "$OUT/ipopt.json" --repeat "$REPEAT" --json "$OUT/ours.json" "$@"
 echo "(IPOPT's results: $OUT/ipopt.json, ours: $OUT/ours.json)"

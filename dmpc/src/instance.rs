@@ -1068,3 +1068,50 @@ pub fn solver_start(
         goal,
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::float_cmp)] // exact copies by construction
+mod tests {
+    use super::*;
+
+    #[test]
+    fn number_arrays_go_on_one_line_and_strings_are_untouched() {
+        let v =
+            serde_json::json!({"a": [1.0, -2.5], "b": [[1, 2], [3]], "s": "x [1, 2]\n", "e": []});
+        let text = compact_number_arrays(&serde_json::to_string_pretty(&v).unwrap());
+        assert!(text.contains("\"a\": [1.0, -2.5]"), "{text}");
+        assert!(text.contains("[1, 2]") && text.contains("[3]"), "{text}");
+        assert!(text.contains("\"e\": []"), "{text}");
+        let back: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, v);
+    }
+
+    #[test]
+    fn the_solver_start_is_the_shifted_solution_clamped_or_the_cold_start() {
+        let ocp = PlatformOcp {
+            horizon: 3,
+            ..PlatformOcp::default()
+        };
+        let b = ocp.bounds().with_global_bounds(&[-1.0, -1.0], &[1.0, 1.0]);
+        let x: Vec<f64> = (0..12).map(|v| f64::from(v) / 10.0).collect();
+        let u = [0.1, 0.2, 0.3, 0.4, 0.5, 3.0];
+        let p = [0.5, 2.0];
+        let x0 = [0.05, 0.0, 0.0];
+        let g = solver_start(Some((&x, &u, &p)), &x0, &b, 3);
+        assert_eq!(g.states[0], x0.to_vec());
+        // x_1 ← x_2, x_2 ← x_3, x_3 ← x_3 (inside the arena).
+        assert_eq!(g.states[1], vec![0.6, 0.7, 0.8]);
+        assert_eq!(g.states[2], vec![0.9, 1.0, 1.1]);
+        assert_eq!(g.states[3], vec![0.9, 1.0, 1.1]);
+        // u_0 ← u_1, u_1 ← u_2, u_2 ← u_2; ω clamped at 2 rad/s.
+        assert_eq!(
+            g.inputs,
+            vec![vec![0.3, 0.4], vec![0.5, 2.0], vec![0.5, 2.0]]
+        );
+        assert_eq!(g.goal, vec![0.5, 1.0]);
+        let cold = solver_start(None, &x0, &b, 3);
+        assert!(cold.states.iter().all(|s| s == &x0.to_vec()));
+        assert!(cold.inputs.iter().all(|u| u == &vec![0.0, 0.0]));
+        assert_eq!(cold.goal, vec![0.0, 0.0]);
+    }
+}
