@@ -60,13 +60,33 @@ pub enum InstanceError {
     },
     /// The GP of the map could not be rebuilt.
     #[error("instance field `map.model`: {0}")]
-    Gp(#[from] gp::GpError),
+    Gp(gp::GpError),
     /// The solver rejected the rebuilt problem.
     #[error("solver: {0}")]
-    Solve(#[from] solver::SolveError),
+    Solve(solver::SolveError),
     /// Writing JSON failed.
     #[error("instance JSON: {0}")]
-    Json(#[from] serde_json::Error),
+    Json(serde_json::Error),
+}
+
+// The wrapped errors are part of the message, not a source (so an error chain does not
+// print them twice).
+impl From<gp::GpError> for InstanceError {
+    fn from(e: gp::GpError) -> Self {
+        InstanceError::Gp(e)
+    }
+}
+
+impl From<solver::SolveError> for InstanceError {
+    fn from(e: solver::SolveError) -> Self {
+        InstanceError::Solve(e)
+    }
+}
+
+impl From<serde_json::Error> for InstanceError {
+    fn from(e: serde_json::Error) -> Self {
+        InstanceError::Json(e)
+    }
 }
 
 fn invalid(field: impl Into<String>, reason: impl Into<String>) -> InstanceError {
@@ -724,6 +744,23 @@ impl OcpInstance {
     /// A validation error, or a map that cannot be rebuilt.
     pub fn build(&self) -> Result<BuiltOcp, InstanceError> {
         self.validate()?;
+        let built = self.build_unchecked()?;
+        let bounds = match &built {
+            BuiltOcp::Multirotor { bounds, .. } | BuiltOcp::Platform { bounds, .. } => bounds,
+        };
+        for (i, v) in self.x0.iter().enumerate() {
+            let (l, u) = (bounds.x_lb[0][i], bounds.x_ub[0][i]);
+            if *v < l || *v > u {
+                return Err(invalid(
+                    format!("x0[{i}]"),
+                    format!("{v} outside the state bounds [{l}, {u}] the model implies"),
+                ));
+            }
+        }
+        Ok(built)
+    }
+
+    fn build_unchecked(&self) -> Result<BuiltOcp, InstanceError> {
         let map = self.map.as_ref().map(MapSpec::to_map).transpose()?;
         match self.agent {
             AgentKind::Multirotor => {

@@ -327,6 +327,13 @@ fn bad_instance_files_get_errors_naming_the_field() {
     v["surprise"] = 1.into();
     assert!(error_of(&v).contains("surprise"));
 
+    // Outside the state box the model implies (|θ| ≤ 0.5 rad): refused when building.
+    let mut v = good.clone();
+    v["x0"][7] = 0.7.into();
+    let inst = OcpInstance::from_json(&v.to_string()).unwrap();
+    let e = inst.build().unwrap_err().to_string();
+    assert!(e.contains("x0[7]") && e.contains("outside"), "{e}");
+
     let mut v = good;
     v["dt_secs"] = 0.0.into();
     assert!(error_of(&v).contains("`dt_secs`"));
