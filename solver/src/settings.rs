@@ -57,6 +57,10 @@ pub struct Settings {
     pub max_time: Option<Duration>,
     /// Tolerance of the QP subproblem's residuals and complementarity.
     pub qp_tol: f64,
+    /// Tolerance of the QP of a real-time iteration (relative residuals and
+    /// complementarity, no absolute floor): one SQP step's QP needs no more accuracy than
+    /// its linearisation has, and the next call re-linearises anyway.
+    pub rti_qp_tol: f64,
     /// Maximum interior-point iterations per QP.
     pub qp_max_iter: usize,
     /// Fraction to the boundary of the interior-point steps, in (0, 1).
@@ -102,6 +106,7 @@ impl Default for Settings {
             max_iter: 100,
             max_time: None,
             qp_tol: 1e-10,
+            rti_qp_tol: 1e-6,
             qp_max_iter: 50,
             qp_step_fraction: 0.995,
             static_reg_primal: 1e-9,
@@ -220,6 +225,7 @@ impl Settings {
         }
         positive("tol", self.tol)?;
         positive("qp_tol", self.qp_tol)?;
+        positive("rti_qp_tol", self.rti_qp_tol)?;
         at_least_one("max_iter", self.max_iter)?;
         at_least_one("qp_max_iter", self.qp_max_iter)?;
         open_unit("qp_step_fraction", self.qp_step_fraction)?;

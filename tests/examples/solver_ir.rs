@@ -32,6 +32,11 @@ fn solver(horizon: usize) -> S {
     // QPW=0 switches the QP warm start off (to compare).
     let settings = Settings {
         qp_warm_start: std::env::var("QPW").map_or(true, |v| v != "0"),
+        // RTI_QP_TOL=1e-8 … compares QP tolerances of the real-time iteration.
+        rti_qp_tol: std::env::var("RTI_QP_TOL")
+            .ok()
+            .and_then(|t| t.parse().ok())
+            .unwrap_or(Settings::default().rti_qp_tol),
         ..Settings::default()
     };
     Solver::new(AutoDiff::new(ocp).unwrap(), &bounds, settings).unwrap()

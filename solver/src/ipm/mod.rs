@@ -109,6 +109,9 @@ pub struct QpData<'a> {
     /// SQP sets them from its own tolerance, so that the QP is solved at least as
     /// accurately as the NLP needs; `∞` leaves only the relative `qp_tol`).
     pub abs_tol: [f64; 3],
+    /// Relative tolerance of residuals and complementarity (`Settings::qp_tol`, or
+    /// `Settings::rti_qp_tol` in a real-time iteration).
+    pub tol: f64,
     /// A warm start `(y, z)`: dynamics multipliers in KKT order (read on the dual
     /// positions) and inequality multipliers; the step starts at zero and the slacks at
     /// `b`, both pushed into the interior. `None`: the least-squares start.
@@ -301,7 +304,7 @@ impl Ipm {
     ) -> QpInfo {
         let m = qp.ineq.len();
         let n = qp.layout.n;
-        let tol = settings.qp_tol;
+        let tol = qp.tol;
         let q_norm = norm_inf_masked(qp.r0, &qp.layout.signs, 1);
         let c_norm = norm_inf_masked(qp.r0, &qp.layout.signs, -1).max(norm_inf(qp.b));
         let tau = settings.qp_step_fraction;

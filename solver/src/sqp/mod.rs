@@ -20,7 +20,7 @@ use crate::status::Status;
 /// The QP view of the solver's fields (disjoint borrows, so the interior point and the
 /// factorisation can be borrowed mutably beside it).
 macro_rules! qp_data {
-    ($s:ident, $deadline:expr, $abs_tol:expr) => {
+    ($s:ident, $deadline:expr, $abs_tol:expr, $tol:expr) => {
         QpData {
             layout: &$s.layout,
             pattern: &$s.pattern,
@@ -30,6 +30,7 @@ macro_rules! qp_data {
             b: &$s.b,
             deadline: $deadline,
             abs_tol: $abs_tol,
+            tol: $tol,
             warm: None,
         }
     };
@@ -440,7 +441,7 @@ impl<F: OcpFunctions> Solver<F> {
 
     /// Profiling hook: solves the QP formed by [`Self::prepare_qp`] (no step is taken).
     pub fn solve_prepared_qp(&mut self) -> QpInfo {
-        let qp = qp_data!(self, None, [f64::INFINITY; 3]);
+        let qp = qp_data!(self, None, [f64::INFINITY; 3], self.settings.qp_tol);
         let check_inertia = self.settings.hessian == HessianMode::Exact;
         self.ipm
             .solve(&qp, &mut self.factor, &self.settings, check_inertia)
@@ -452,7 +453,7 @@ impl<F: OcpFunctions> Solver<F> {
     /// # Errors
     /// The backend's factorisation error.
     pub fn factorize_kkt(&mut self) -> Result<crate::kkt::FactorInfo, crate::kkt::FactorError> {
-        let qp = qp_data!(self, None, [f64::INFINITY; 3]);
+        let qp = qp_data!(self, None, [f64::INFINITY; 3], self.settings.qp_tol);
         self.ipm.refactor(&qp, &mut self.factor, &self.settings)
     }
 
@@ -531,15 +532,21 @@ impl<F: OcpFunctions> Solver<F> {
                 break;
             }
             // QP subproblem.
-            let mut qp = qp_data!(
-                self,
-                deadline,
-                [
-                    0.1 * self.settings.tol * res.stationarity_scale,
-                    0.1 * self.settings.tol,
-                    0.1 * self.settings.tol,
-                ]
-            );
+            // A real-time iteration's QP: relative tolerance only; a converged solve's QP
+            // at least as accurate as the NLP tolerance needs.
+            let (abs_tol, qp_tol) = if rti {
+                ([f64::INFINITY; 3], self.settings.rti_qp_tol)
+            } else {
+                (
+                    [
+                        0.1 * self.settings.tol * res.stationarity_scale,
+                        0.1 * self.settings.tol,
+                        0.1 * self.settings.tol,
+                    ],
+                    self.settings.qp_tol,
+                )
+            };
+            let mut qp = qp_data!(self, deadline, abs_tol, qp_tol);
             if self.settings.qp_warm_start && self.have_multipliers {
                 qp.warm = Some((&self.lam_kkt, &self.z));
             }
@@ -714,7 +721,7 @@ impl<F: OcpFunctions> Solver<F> {
         for i in 0..layout.n {
             self.grad_l[i] = if layout.signs[i] > 0 { self.r0[i] } else { 0.0 };
         }
-        let qp = qp_data!(self, None, [f64::INFINITY; 3]);
+        let qp = qp_data!(self, None, [f64::INFINITY; 3], self.settings.qp_tol);
         crate::ipm::mul_et(&qp, &self.lam_kkt, &mut self.grad_l);
         crate::ipm::mul_ct(&qp, &self.z, &mut self.grad_l);
         let stationarity = norm_inf_masked(&self.grad_l, &layout.signs, 1);
