@@ -566,6 +566,72 @@ fn checks(e: Experiment, cells: &[CellSummary]) -> Vec<(bool, String)> {
     v
 }
 
+/// Where our numbers differ from the paper's (SPEC 9), by how much, and why.
+fn differences(e: Experiment, cells: &[CellSummary]) -> Vec<String> {
+    let n_starts = e.starts().len();
+    let reductions: Vec<f64> = (0..n_starts)
+        .filter_map(|i| {
+            get(cells, Strategy::Proposed, Some(i)).map(|c| c.tilt_reduction_vs_cooperative)
+        })
+        .collect();
+    let lo = reductions.iter().copied().fold(f64::INFINITY, f64::min) * 100.0;
+    let hi = reductions.iter().copied().fold(f64::NEG_INFINITY, f64::max) * 100.0;
+    let rate = |s: Strategy| get(cells, s, None).map_or(f64::NAN, |c| c.success_rate);
+    let tilt = |s: Strategy| get(cells, s, None).map_or(f64::NAN, |c| c.tilt_median_deg);
+    let simulator = "our trials run in the kinematic simulator of SPEC 8, the paper's on its \
+        physical testbed (paper section V): here the pad follows the wave command with only \
+        its clamp, 0.5° quantum and 135°/s rate limit, and the vehicles have no tracking \
+        error beyond SPEC 8's feedback noise, so what the testbed adds (servo lag and \
+        backlash, the Crazyflie's tracking error, radio and WiFi delays) is absent here";
+    match e {
+        Experiment::Exp1 => vec![format!(
+            "Tilt reduction {lo:.0}-{hi:.0} % against the paper's 71-83 % ({:+.0} to {:+.0} \
+             points). Proposed lands at the pad's quantum (median {:.1}°, cooperative \
+             {:.1}°): {simulator}.",
+            lo - 71.0,
+            hi - 83.0,
+            tilt(Strategy::Proposed),
+            tilt(Strategy::Cooperative),
+        )],
+        Experiment::Exp2 => {
+            let (p, c, u) = (
+                rate(Strategy::Proposed),
+                rate(Strategy::Cooperative),
+                rate(Strategy::UavTilt),
+            );
+            vec![
+                format!(
+                    "Success-rate gain of proposed over cooperative {:+.0} points against the \
+                     paper's +53 ({:+.0}); tilt reduction {lo:.0}-{hi:.0} % against 68-89 %.",
+                    100.0 * (p - c),
+                    100.0 * (p - c) - 53.0
+                ),
+                format!(
+                    "uav-tilt gains {:+.0} points against the paper's +17 ({:+.0}): its gate \
+                     reads the exact wave map here (the oracle), and {simulator}.",
+                    100.0 * (u - c),
+                    100.0 * (u - c) - 17.0
+                ),
+            ]
+        }
+        Experiment::Exp3 => {
+            let (g, c) = (rate(Strategy::GpMean), rate(Strategy::Cooperative));
+            let red = 100.0 * (1.0 - tilt(Strategy::GpMean) / tilt(Strategy::Cooperative));
+            vec![format!(
+                "gp-mean lowers the median tilt by {red:.0} % against the paper's 23-32 % \
+                 ({:+.0} points) and raises success by {:+.0} points against +53. As in the \
+                 paper the GP is learned from 50 LHS samples of the Experiment 2 wave model \
+                 (here with 0.5° noise; `dmpc-cli train-gp` prints its held-out RMSE), and \
+                 in simulation that model is exactly the wave the pad follows, so the \
+                 learned map is close to the truth; on the testbed the pad's real motion \
+                 departs from the model. Besides, {simulator}.",
+                red - 32.0,
+                100.0 * (g - c)
+            )]
+        }
+    }
+}
+
 /// Writes REPORT.md and the figures into `dir`.
 ///
 /// # Errors
@@ -595,6 +661,10 @@ pub fn write_report(
         md.push_str("**Ours, in kind:**\n\n");
         for (ok, text) in checks(e, &cells) {
             let _ = writeln!(md, "- {} {text}", if ok { "✓" } else { "✗" });
+        }
+        md.push_str("\n**Where we differ, and why:**\n\n");
+        for text in differences(e, &cells) {
+            let _ = writeln!(md, "- {text}");
         }
         md.push('\n');
         for (stem, caption) in figures(dir, e, records, base, gp_map)? {

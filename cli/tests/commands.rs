@@ -193,6 +193,11 @@ fn an_experiment_writes_every_file_and_resumes() {
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
     assert!(report.contains("**The paper:**") && report.contains("exp3-tilt-boxplot.png"));
     assert!(report.contains("```toml"), "the configuration used");
+    assert!(
+        report.contains("**Where we differ, and why:**")
+            && report.contains("against the paper's 23-32 %"),
+        "the differences from the paper, quantified"
+    );
     // A PNG starts with its signature; the SVG has text drawn with the shipped font.
     let png = std::fs::read(out.join("exp3-tilt-boxplot.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");
