@@ -12,7 +12,7 @@ use dmpc::run_trial;
 use dmpc::sim::TrialObserver;
 use serde::{Deserialize, Serialize};
 
-use crate::run::{ModeArg, RunArgs, WaveArg, config_of, map_of};
+use crate::run::{ModeArg, TrialArgs, config_of, map_of};
 
 /// Agent on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -54,24 +54,9 @@ pub struct ExportArgs {
     /// End of `--every`, s (default: the trial's time limit).
     #[arg(long)]
     pub until: Option<f64>,
-    /// Strategy (as `run`).
-    #[arg(long)]
-    pub strategy: Option<dmpc::Strategy>,
-    /// Wave preset.
-    #[arg(long, value_enum)]
-    pub wave: Option<WaveArg>,
-    /// Platform start x y, m.
-    #[arg(long, num_args = 2, value_names = ["X", "Y"], allow_negative_numbers = true)]
-    pub platform_start: Option<Vec<f64>>,
-    /// Seed of the trial.
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// GP model file, or `online` (as `run`).
-    #[arg(long)]
-    pub gp: Option<String>,
-    /// Both agents' solve mode in the trial.
-    #[arg(long, value_enum)]
-    pub mode: Option<ModeArg>,
+    /// The trial's flags (as `run`).
+    #[command(flatten)]
+    pub trial: TrialArgs,
     /// Output file (one instance) or directory (several, or an existing directory; names
     /// `<prefix><agent>-<strategy>-s<seed>-t<time>.json`).
     #[arg(short = 'o', long)]
@@ -115,21 +100,7 @@ impl TrialObserver for Capture {
 /// # Errors
 /// A bad configuration or arguments.
 pub fn capture(args: &ExportArgs) -> Result<Vec<OcpInstance>> {
-    let run_args = RunArgs {
-        config: args.config.clone(),
-        strategy: args.strategy,
-        wave: args.wave,
-        platform_start: args.platform_start.clone(),
-        seed: args.seed,
-        gp: args.gp.clone(),
-        mode: args.mode,
-        print_config: false,
-        json: false,
-        rrd: None,
-        spawn: false,
-        connect: None,
-    };
-    let config = config_of(&run_args)?;
+    let config = config_of(args.config.as_deref(), &args.trial)?;
     let mut times: Vec<f64> = args.at.clone();
     if let Some(every) = args.every {
         ensure!(every > 0.0 && every.is_finite(), "--every must be positive");

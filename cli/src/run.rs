@@ -1,6 +1,6 @@
 //! `dmpc-cli run`: one simulated landing trial from a TOML configuration plus flags.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::ValueEnum;
@@ -27,11 +27,9 @@ pub enum ModeArg {
     Converged,
 }
 
-/// Arguments of `run`.
-#[derive(Debug, clap::Args)]
-pub struct RunArgs {
-    /// TOML configuration (every key optional; SPEC defaults when absent).
-    pub config: Option<PathBuf>,
+/// The flags that set up a trial on top of its configuration file (`run`, `export-ocp`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct TrialArgs {
     /// Strategy: cooperative, uav-tilt, usv-tilt, proposed, gp-mean, gp-mean-var.
     #[arg(long)]
     pub strategy: Option<Strategy>,
@@ -51,6 +49,16 @@ pub struct RunArgs {
     /// Both agents' solve mode.
     #[arg(long, value_enum)]
     pub mode: Option<ModeArg>,
+}
+
+/// Arguments of `run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// TOML configuration (every key optional; SPEC defaults when absent).
+    pub config: Option<PathBuf>,
+    /// The trial's flags.
+    #[command(flatten)]
+    pub trial: TrialArgs,
     /// Print the full configuration (TOML) and exit.
     #[arg(long)]
     pub print_config: bool,
@@ -68,12 +76,12 @@ pub struct RunArgs {
     pub connect: Option<String>,
 }
 
-/// The configuration of `args`: the file (or the defaults), then the flags.
+/// The configuration of a trial: the file (or the defaults), then the flags.
 ///
 /// # Errors
 /// An unreadable or invalid file, or a flag that makes the configuration invalid.
-pub fn config_of(args: &RunArgs) -> Result<TrialConfig> {
-    let mut config = match &args.config {
+pub fn config_of(file: Option<&Path>, args: &TrialArgs) -> Result<TrialConfig> {
+    let mut config = match file {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
@@ -142,7 +150,7 @@ pub fn map_of(config: &TrialConfig) -> Result<MapChoice> {
 /// # Errors
 /// A bad configuration, a missing feature, or a trial that could not start.
 pub fn run(args: &RunArgs) -> Result<()> {
-    let config = config_of(args)?;
+    let config = config_of(args.config.as_deref(), &args.trial)?;
     if args.print_config {
         print!("{}", config.to_toml()?);
         return Ok(());
