@@ -1,6 +1,7 @@
-//! `dmpc-cli experiment exp1|exp2|exp3|all --out DIR`: the paper's experiments (SPEC 9)
-//! in parallel, resumable, with a progress bar; per trial a JSON record, per experiment a
-//! CSV of every trial and a summary (JSON and a Markdown table).
+//! `dmpc-cli experiment exp1|exp2|exp3|all|comms|waves --out DIR`: the paper's
+//! experiments (SPEC 9) and our sweeps beyond them, in parallel, resumable, with a
+//! progress bar; per trial a JSON record, per experiment a CSV of every trial and a
+//! summary (JSON and a Markdown table); REPORT.md covers every experiment found in DIR.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -18,14 +19,19 @@ use rayon::prelude::*;
 /// Arguments of `experiment`.
 #[derive(Debug, clap::Args)]
 pub struct ExperimentArgs {
-    /// `exp1`, `exp2`, `exp3` or `all`.
+    /// `exp1`, `exp2`, `exp3`, `all` (the paper's three), or a sweep beyond the paper:
+    /// `comms` (goal-message drops 0-50 %, latency 0-300 ms; cooperative vs proposed) or
+    /// `waves` (wave amplitude A from 0 to 12 °/m; the four strategies of Exp 2).
     pub which: String,
     /// Output directory (finished trials found there are not rerun).
     #[arg(long)]
     pub out: PathBuf,
-    /// Trials per strategy and start.
+    /// Trials per strategy, start (and sweep condition).
     #[arg(long, default_value_t = 5)]
     pub trials: usize,
+    /// Use only the first N platform starts of the experiment (a quicker look).
+    #[arg(long)]
+    pub starts: Option<usize>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -47,6 +53,20 @@ fn experiments(which: &str) -> Result<Vec<Experiment>> {
         .map_err(|e| anyhow::anyhow!("{e} (or `all`)"))
 }
 
+/// Every record in `DIR/trials`, in a stable order (by file name); unreadable files are
+/// skipped (a half-written record never has the final name).
+fn load_all(out: &Path) -> Vec<TrialRecord> {
+    let Ok(dir) = std::fs::read_dir(out.join("trials")) else {
+        return Vec::new();
+    };
+    let mut paths: Vec<PathBuf> = dir
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    paths.sort();
+    paths.iter().filter_map(|p| load(p)).collect()
+}
+
 fn record_path(out: &Path, key: &TrialKey) -> PathBuf {
     out.join("trials").join(format!("{}.json", key.id()))
 }
@@ -66,6 +86,9 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     if args.trials == 0 {
         bail!("--trials must be at least 1");
     }
+    if args.starts == Some(0) {
+        bail!("--starts must be at least 1");
+    }
     let base = match &args.config {
         Some(p) => TrialConfig::from_toml(
             &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
@@ -80,8 +103,15 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         .build()
         .context("starting the worker threads")?;
 
+    // The report covers every experiment with records in DIR, not only this run's.
+    let earlier: Vec<TrialRecord> = load_all(&args.out)
+        .into_iter()
+        .filter(|r| !exps.contains(&r.key.experiment))
+        .collect();
     // The GP of Experiment 3: trained once on the harsh wave's Exp-3 data set.
-    let gp_map = if exps.contains(&Experiment::Exp3) {
+    let gp_map = if exps.contains(&Experiment::Exp3)
+        || earlier.iter().any(|r| r.key.experiment == Experiment::Exp3)
+    {
         let mut c = base.clone();
         c.wave.model = Experiment::Exp3.wave();
         c.strategy = dmpc::Strategy::GpMean;
@@ -93,6 +123,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let keys: Vec<TrialKey> = exps
         .iter()
         .flat_map(|&e| trial_keys(e, args.trials))
+        .filter(|k| args.starts.is_none_or(|n| k.start < n))
         .collect();
     let todo: Vec<TrialKey> = keys
         .iter()
@@ -158,16 +189,22 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     }
     let wall = started.elapsed().as_secs_f64();
 
-    let records: Vec<TrialRecord> = keys
+    let mut records: Vec<TrialRecord> = keys
         .iter()
         .filter_map(|k| load(&record_path(&args.out, k)))
         .collect();
     for &e in &exps {
         write_experiment(&args.out, e, &records)?;
     }
+    records.extend(earlier);
+    let present: Vec<Experiment> = Experiment::ALL
+        .into_iter()
+        .chain(Experiment::SWEEPS)
+        .filter(|e| records.iter().any(|r| r.key.experiment == *e))
+        .collect();
     crate::report::write_report(
         &args.out,
-        &exps,
+        &present,
         &records,
         &base,
         gp_map.as_ref(),
@@ -207,6 +244,9 @@ fn write_experiment(out: &Path, e: Experiment, records: &[TrialRecord]) -> Resul
 /// The summary of one experiment as a Markdown table.
 #[must_use]
 pub fn summary_table(e: Experiment, cells: &[CellSummary]) -> String {
+    if e.is_sweep() {
+        return sweep_table(e, cells);
+    }
     let mut s = format!(
         "### {} ({} waves, A = {}°/m)\n\n| strategy | start | success | tilt median [IQR] | vs cooperative | linear KE | rotational KE | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
         e.name(),
@@ -230,13 +270,46 @@ pub fn summary_table(e: Experiment, cells: &[CellSummary]) -> String {
             c.tilt_median_deg,
             c.tilt_q1_deg,
             c.tilt_q3_deg,
-            if c.tilt_reduction_vs_cooperative.is_finite() && c.strategy != dmpc::Strategy::Cooperative {
-                format!("{:+.0} %", -100.0 * c.tilt_reduction_vs_cooperative)
-            } else {
-                "—".into()
-            },
+            reduction(c),
             c.mean_linear_energy_j,
             c.mean_rotational_energy_j,
+            c.multirotor_solve_median_us,
+            c.platform_solve_median_us
+        ));
+    }
+    s
+}
+
+fn reduction(c: &CellSummary) -> String {
+    if c.tilt_reduction_vs_cooperative.is_finite() && c.strategy != dmpc::Strategy::Cooperative {
+        format!("{:+.0} %", -100.0 * c.tilt_reduction_vs_cooperative)
+    } else {
+        "—".into()
+    }
+}
+
+/// A sweep's summary: one row per strategy and condition, over every start.
+fn sweep_table(e: Experiment, cells: &[CellSummary]) -> String {
+    let mut s = format!(
+        "### {} (harsh waves unless A varies; every start pooled)\n\n| strategy | condition | success | tilt median [IQR] | vs cooperative | touchdown time | messages lost | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        e.name()
+    );
+    for c in cells {
+        let condition = e
+            .conditions()
+            .get(c.point)
+            .map_or_else(|| "?".into(), |x| x.label());
+        s.push_str(&format!(
+            "| {} | {condition} | {}/{} | {:.1}° [{:.1}, {:.1}] | {} | {:.2} s | {:.0} % | {:.0} / {:.0} µs |\n",
+            c.strategy,
+            c.successes,
+            c.trials,
+            c.tilt_median_deg,
+            c.tilt_q1_deg,
+            c.tilt_q3_deg,
+            reduction(c),
+            c.touchdown_time_median_secs,
+            100.0 * c.messages_dropped_fraction,
             c.multirotor_solve_median_us,
             c.platform_solve_median_us
         ));

@@ -4,7 +4,7 @@
 //!
 //! * `run`: one simulated landing trial (SPEC 8) from a TOML configuration and flags;
 //! * `train-gp`: make or read tilt samples, fit the GP tilt map, save its model file;
-//! * `experiment`: the paper's Experiments 1-3 (SPEC 9), parallel and resumable;
+//! * `experiment`: the paper's Experiments 1-3 (SPEC 9) and the `comms` and `waves` sweeps, parallel and resumable;
 //! * `pad`: the tilting pad over its serial port or its emulator ([`pad`]);
 //! * `demo`: the multirotor's MPC alone in closed loop toward a fixed platform goal;
 //! * `export-ocp`, `solve`, `peer`: OCP instance files (SPEC 10), solved alone or beside
@@ -49,7 +49,7 @@ pub enum Command {
     Run(run::RunArgs),
     /// Fit the GP tilt map to samples and save its model file.
     TrainGp(train::TrainArgs),
-    /// Run the paper's experiments (SPEC 9) in parallel, resumably.
+    /// Run the paper's experiments (SPEC 9), or the comms and waves sweeps, in parallel, resumably.
     Experiment(experiment::ExperimentArgs),
     /// Fly the multirotor's MPC in closed loop toward a goal coupled to a platform goal.
     Demo(DemoArgs),

@@ -306,6 +306,257 @@ impl Figure for TimeSeries<'_> {
     }
 }
 
+/// One sweep axis against its conditions: success rate, touchdown tilt (median, IQR bars)
+/// and touchdown time (median), a line per strategy.
+struct SweepChart<'a> {
+    title: String,
+    axis: &'static str,
+    /// The condition indices on this axis, with their display values.
+    points: Vec<(usize, f64)>,
+    cells: &'a [CellSummary],
+    strategies: &'a [Strategy],
+}
+
+impl Figure for SweepChart<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &Area<'_, DB>) -> Result<()> {
+        let root = root.titled(&self.title, ("sans-serif", 22)).map_err(err)?;
+        let panels = root.split_evenly((3, 1));
+        let x_lo = self
+            .points
+            .iter()
+            .map(|p| p.1)
+            .fold(f64::INFINITY, f64::min);
+        let x_hi = self
+            .points
+            .iter()
+            .map(|p| p.1)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let pad = 0.04 * (x_hi - x_lo).max(1e-9);
+        let x_range = (x_lo - pad)..(x_hi + pad);
+        let cell = |s: Strategy, i: usize| {
+            self.cells
+                .iter()
+                .find(|c| c.strategy == s && c.point == i && c.start.is_none())
+        };
+        let max_of = |f: fn(&CellSummary) -> f64| {
+            self.cells
+                .iter()
+                .map(f)
+                .filter(|v| v.is_finite())
+                .fold(0.0_f64, f64::max)
+        };
+        let tilt_hi = max_of(|c| c.tilt_q3_deg).max(5.0) * 1.1;
+        let time_hi = max_of(|c| c.touchdown_time_median_secs).max(1.0) * 1.1;
+        for (k, area) in panels.iter().enumerate() {
+            let (y_hi, y_desc) = match k {
+                0 => (105.0, "success rate (%)"),
+                1 => (tilt_hi, "touchdown tilt (deg)"),
+                _ => (time_hi, "touchdown time (s)"),
+            };
+            let mut chart = ChartBuilder::on(area)
+                .margin(8)
+                .x_label_area_size(35)
+                .y_label_area_size(60)
+                .build_cartesian_2d(x_range.clone(), 0.0..y_hi)
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc(if k == 2 { self.axis } else { "" })
+                .y_desc(y_desc)
+                .draw()
+                .map_err(err)?;
+            if k == 1 {
+                let limit = 0.3f64.atan().to_degrees();
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        vec![(x_range.start, limit), (x_range.end, limit)],
+                        BLACK.mix(0.4),
+                    )))
+                    .map_err(err)?;
+            }
+            for (j, &s) in self.strategies.iter().enumerate() {
+                let style = colour(s);
+                // Strategies side by side by a hair, so IQR bars do not hide each other.
+                let shift = pad * 0.25 * (j as f64 - 0.5 * (self.strategies.len() - 1) as f64);
+                let pts: Vec<(f64, f64, f64, f64)> = self
+                    .points
+                    .iter()
+                    .filter_map(|&(i, x)| {
+                        let c = cell(s, i)?;
+                        let v = match k {
+                            0 => (100.0 * c.success_rate, f64::NAN, f64::NAN),
+                            1 => (c.tilt_median_deg, c.tilt_q1_deg, c.tilt_q3_deg),
+                            _ => (c.touchdown_time_median_secs, f64::NAN, f64::NAN),
+                        };
+                        v.0.is_finite().then_some((x + shift, v.0, v.1, v.2))
+                    })
+                    .collect();
+                chart
+                    .draw_series(LineSeries::new(
+                        pts.iter().map(|p| (p.0, p.1)),
+                        style.stroke_width(2),
+                    ))
+                    .map_err(err)?
+                    .label(s.name())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 14, y)], style.stroke_width(2))
+                    });
+                chart
+                    .draw_series(
+                        pts.iter()
+                            .map(|p| Circle::new((p.0, p.1), 3, style.filled())),
+                    )
+                    .map_err(err)?;
+                chart
+                    .draw_series(pts.iter().filter(|p| p.2.is_finite()).map(|p| {
+                        ErrorBar::new_vertical(p.0, p.2, p.1, p.3, style.stroke_width(1), 6)
+                    }))
+                    .map_err(err)?;
+            }
+            if k == 0 {
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::MiddleLeft)
+                    .background_style(WHITE.mix(0.9))
+                    .border_style(BLACK.mix(0.3))
+                    .draw()
+                    .map_err(err)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A sweep's conditions grouped by axis, in order: `(axis, [(index, display value)])`.
+fn sweep_axes(e: Experiment) -> Vec<(&'static str, Vec<(usize, f64)>)> {
+    let mut axes: Vec<(&'static str, Vec<(usize, f64)>)> = Vec::new();
+    for (i, c) in e.conditions().iter().enumerate() {
+        let Some(axis) = c.axis() else { continue };
+        match axes.iter_mut().find(|(a, _)| *a == axis) {
+            Some((_, v)) => v.push((i, c.display_value())),
+            None => axes.push((axis, vec![(i, c.display_value())])),
+        }
+    }
+    axes
+}
+
+fn axis_slug(axis: &str) -> &'static str {
+    if axis.contains("drop") {
+        "drop"
+    } else if axis.contains("latency") {
+        "latency"
+    } else {
+        "amplitude"
+    }
+}
+
+/// The figures of a sweep: one per axis.
+fn sweep_figures(
+    dir: &Path,
+    e: Experiment,
+    cells: &[CellSummary],
+) -> Result<Vec<(String, String)>> {
+    let mut out = Vec::new();
+    for (axis, points) in sweep_axes(e) {
+        let stem = format!("{}-{}", e.name(), axis_slug(axis));
+        render(
+            dir,
+            &stem,
+            (900, 1000),
+            &SweepChart {
+                title: format!(
+                    "{}: success, touchdown tilt and time against the {axis}",
+                    e.name()
+                ),
+                axis,
+                points,
+                cells,
+                strategies: e.strategies(),
+            },
+        )?;
+        out.push((
+            stem,
+            format!(
+                "Success rate, touchdown tilt (median and IQR; the grey line is the friction limit, 16.7°) and touchdown time (median) against the {axis}, per strategy, over every start."
+            ),
+        ));
+    }
+    Ok(out)
+}
+
+/// What a sweep shows, in sentences computed from its cells.
+fn sweep_findings(e: Experiment, cells: &[CellSummary]) -> Vec<String> {
+    let mut v = Vec::new();
+    let get = |s: Strategy, i: usize| {
+        cells
+            .iter()
+            .find(|c| c.strategy == s && c.point == i && c.start.is_none())
+    };
+    let pct = |x: f64| format!("{:.0} %", 100.0 * x);
+    for (axis, points) in sweep_axes(e) {
+        let axis = axis.split(" (").next().unwrap_or(axis);
+        let (first, last) = (points[0], points[points.len() - 1]);
+        let label = |i: usize| e.conditions()[i].label();
+        for &s in e.strategies() {
+            let (Some(a), Some(b)) = (get(s, first.0), get(s, last.0)) else {
+                continue;
+            };
+            // The largest value up to which every condition keeps success ≥ 90 %.
+            let holds = points
+                .iter()
+                .take_while(|&&(i, _)| get(s, i).is_some_and(|c| c.success_rate >= 0.9))
+                .last()
+                .map(|&(i, _)| i);
+            let holds = match holds {
+                Some(i) if i == last.0 => "success stays ≥ 90 % over the whole sweep".to_string(),
+                Some(i) => format!("success stays ≥ 90 % up to {}", label(i)),
+                None => "success is below 90 % from the start of the sweep".to_string(),
+            };
+            v.push(format!(
+                "{s}, {axis}: success {} at {} → {} at {}; median tilt {:.1}° → {:.1}°; median touchdown time {:.2} s → {:.2} s; {holds}.",
+                pct(a.success_rate),
+                label(first.0),
+                pct(b.success_rate),
+                label(last.0),
+                a.tilt_median_deg,
+                b.tilt_median_deg,
+                a.touchdown_time_median_secs,
+                b.touchdown_time_median_secs,
+            ));
+        }
+        if e.strategies().contains(&Strategy::Proposed) {
+            let above: Vec<bool> = points
+                .iter()
+                .filter_map(|&(i, _)| {
+                    Some(
+                        get(Strategy::Proposed, i)?.success_rate
+                            >= get(Strategy::Cooperative, i)?.success_rate,
+                    )
+                })
+                .collect();
+            let n = above.iter().filter(|&&b| b).count();
+            v.push(format!(
+                "Along the {axis}, proposed's success rate is at least cooperative's at {n} of {} conditions.",
+                above.len()
+            ));
+        }
+    }
+    v
+}
+
+/// What a sweep varies, and why it is worth running.
+fn sweep_says(e: Experiment) -> &'static str {
+    match e {
+        Experiment::Comms => {
+            "not in the paper. Each agent plans on the last goal it received from the other, so a lossy or slow link leaves it planning on stale goals. Harsh waves, cooperative against proposed; goal messages are dropped with probability 0-50 % (latency at the base's), then delayed by 0-300 ms (no drops). Seeds are paired across conditions."
+        }
+        Experiment::Waves => {
+            "not in the paper. The four strategies of Experiment 2 as the wave amplitude A grows from a still deck (0) past calm (2.3) and harsh (8) to 12 °/m. Seeds are paired across conditions."
+        }
+        _ => "",
+    }
+}
+
 /// The figures of one experiment; returns their file stems.
 ///
 /// # Errors
@@ -413,6 +664,7 @@ pub fn figures(
         let key = TrialKey {
             experiment: e,
             strategy: s,
+            point: 0,
             start: 0,
             trial: 0,
         };
@@ -461,6 +713,7 @@ fn paper_says(e: Experiment) -> &'static str {
         Experiment::Exp3 => {
             "gp-mean lowers the tilt by 23-32 % and raises success by 53 points over cooperative; gp-mean-var can land at a higher tilt than gp-mean."
         }
+        Experiment::Comms | Experiment::Waves => sweep_says(e),
     }
 }
 
@@ -562,6 +815,8 @@ fn checks(e: Experiment, cells: &[CellSummary]) -> Vec<(bool, String)> {
                 format!("gp-mean-var's median tilt {vt:.1}° against gp-mean's {gt:.1}° (the paper: it can be higher)"),
             ));
         }
+        // Sweeps have findings, not the paper's claims (see `sweep_findings`).
+        Experiment::Comms | Experiment::Waves => {}
     }
     v
 }
@@ -629,6 +884,7 @@ fn differences(e: Experiment, cells: &[CellSummary]) -> Vec<String> {
                 100.0 * (g - c)
             )]
         }
+        Experiment::Comms | Experiment::Waves => Vec::new(),
     }
 }
 
@@ -657,6 +913,21 @@ pub fn write_report(
         let cells = summarise(e, records);
         let _ = writeln!(md, "## {}\n", e.name());
         md.push_str(&crate::experiment::summary_table(e, &cells));
+        if e.is_sweep() {
+            let _ = writeln!(md, "\n**The paper:** {}\n", paper_says(e));
+            md.push_str("**What the sweep shows:**\n\n");
+            for text in sweep_findings(e, &cells) {
+                let _ = writeln!(md, "- {text}");
+            }
+            md.push('\n');
+            for (stem, caption) in sweep_figures(dir, e, &cells)? {
+                let _ = writeln!(
+                    md,
+                    "![{caption}]({stem}.png)\n\n*{caption}* ([SVG]({stem}.svg))\n"
+                );
+            }
+            continue;
+        }
         let _ = writeln!(md, "\n**The paper:** {}\n", paper_says(e));
         md.push_str("**Ours, in kind:**\n\n");
         for (ok, text) in checks(e, &cells) {

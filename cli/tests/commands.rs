@@ -241,6 +241,66 @@ fn an_experiment_writes_every_file_and_resumes() {
 }
 
 #[test]
+fn a_sweep_writes_its_figures_and_the_report_keeps_earlier_experiments() {
+    let out = temp("sweep");
+    let _ = std::fs::remove_dir_all(&out);
+    let dir = out.to_str().unwrap();
+    let quick = ["--trials", "1", "--starts", "1", "--quiet"];
+    let (ok, stdout, err) = cli(&[&["experiment", "exp1", "--out", dir], &quick[..]].concat());
+    assert!(ok, "{err}");
+    assert!(stdout.contains("4 trials run"), "{stdout}");
+    let (ok, stdout, err) = cli(&[&["experiment", "waves", "--out", dir], &quick[..]].concat());
+    assert!(ok, "{err}");
+    assert!(
+        stdout.contains("32 trials run"),
+        "4 strategies × 8 amplitudes: {stdout}"
+    );
+    for f in [
+        "waves-trials.csv",
+        "waves-summary.json",
+        "waves-summary.md",
+        "waves-amplitude.png",
+        "waves-amplitude.svg",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let cells: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("waves-summary.json")).unwrap())
+            .unwrap();
+    let cells = cells.as_array().unwrap();
+    assert_eq!(cells.len(), 4 * 8, "one cell per strategy and amplitude");
+    // On a still deck (A = 0, condition 0) every strategy lands flat.
+    for c in cells.iter().filter(|c| c["point"] == 0) {
+        assert_eq!(c["successes"], 1, "{c}");
+        assert_eq!(c["tilt_median_deg"], 0.0, "{c}");
+    }
+    let csv = std::fs::read_to_string(out.join("waves-trials.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 33);
+    assert!(
+        csv.lines().nth(1).unwrap().ends_with(",A = 0 °/m,0"),
+        "{csv}"
+    );
+    let svg = std::fs::read_to_string(out.join("waves-amplitude.svg")).unwrap();
+    assert!(svg.contains("wave amplitude A"));
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    assert!(
+        report.contains("## exp1") && report.contains("## waves"),
+        "both experiments"
+    );
+    assert!(report.contains("**What the sweep shows:**") && report.contains("waves-amplitude.png"));
+    assert!(
+        report.contains("proposed, wave amplitude A: success 100 % at A = 0 °/m"),
+        "{report}"
+    );
+    let (ok, _, err) = cli(&[
+        &["experiment", "comms", "--out", dir, "--starts", "0"],
+        &quick[..2],
+    ]
+    .concat());
+    assert!(!ok && err.contains("--starts"), "{err}");
+}
+
+#[test]
 fn export_ocp_then_solve_prints_and_writes_the_solution() {
     let file = temp("platform-instance.json");
     let f = file.to_str().unwrap();

@@ -24,6 +24,11 @@ use crate::tilt::{TiltMap, rms_tilt_over_period};
 /// Phases sampled per period to compute the rms tilt at the landing location.
 const RMS_PHASES: usize = 40;
 
+/// The smallest gate threshold φ_open, deg: half the pad's 0.5° quantum. A tilt finer than
+/// that cannot be timed, and on a still deck the relative φ_open (`ρ_open · 0`) would be 0
+/// and λ_u* infinite (docs/DECISIONS.md, "A still deck").
+pub const PHI_OPEN_FLOOR_DEG: f64 = 0.25;
+
 /// Where the multirotor is in the landing logic (SPEC 7.1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -358,12 +363,15 @@ impl MultirotorAgent {
         }
     }
 
-    /// `φ_open` at the landing location `q*`, rad.
-    fn phi_open(&self, map: &dyn TiltMap, q: [f64; 2]) -> f64 {
-        match self.config.phi_open_deg {
+    /// `(φ_open, φ_rms,period)` at the landing location `q*`, rad: the configured or
+    /// relative threshold `ρ_open φ_rms,period(q*)`, at least [`PHI_OPEN_FLOOR_DEG`].
+    fn phi_open(&self, map: &dyn TiltMap, q: [f64; 2]) -> (f64, f64) {
+        let rms = rms_tilt_over_period(map, q, RMS_PHASES);
+        let phi = match self.config.phi_open_deg {
             Some(deg) => deg.to_radians(),
-            None => self.config.rho_open * rms_tilt_over_period(map, q, RMS_PHASES),
-        }
+            None => self.config.rho_open * rms,
+        };
+        (phi.max(PHI_OPEN_FLOOR_DEG.to_radians()), rms)
     }
 
     /// One period at trial time `now_secs` with the wave clock `t_wave_secs` and the
@@ -384,8 +392,13 @@ impl MultirotorAgent {
         // The map's prediction at the landing location over the horizon.
         let n = cfg.mpc.horizon;
         let (mut phi_open, mut mean_f, mut lambda_u) = (0.0, 0.0, 0.0);
+        // Whether the gate can close at all: the deck's rms tilt over a whole period at the
+        // landing location is above φ_open (it is not on a still deck, or near a node line).
+        let mut gate_can_close = false;
         if let Some(map) = &self.map {
-            phi_open = self.phi_open(map.as_ref(), platform_goal);
+            let (phi, period_rms) = self.phi_open(map.as_ref(), platform_goal);
+            phi_open = phi;
+            gate_can_close = period_rms > phi;
             mean_f = (1..=n)
                 .map(|k| {
                     let t = t_wave_secs + cfg.mpc.dt_secs * k as f64;
@@ -415,10 +428,12 @@ impl MultirotorAgent {
                     + (p[1] - self.goal[1]).powi(2)
                     + (p[2] - self.goal[2]).powi(2))
                 .sqrt();
+                // Latch only while the gate is closed (SPEC 7.1), unless it never closes:
+                // then there is no window to wait for.
                 let gate_closed = self.map.is_none() || predicted_rms > phi_open;
                 if fresh.is_some_and(|m| m.landing_possible)
                     && dist <= cfg.epsilon_q_m
-                    && gate_closed
+                    && (gate_closed || !gate_can_close)
                 {
                     self.phase = LandingPhase::Descent;
                 }

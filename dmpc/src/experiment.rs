@@ -1,10 +1,15 @@
-//! The paper's experiments (SPEC 9) as grids of trials, and their statistics.
+//! The paper's experiments (SPEC 9) and our sweeps beyond them, as grids of trials, and
+//! their statistics.
 //!
-//! An experiment is strategies × platform starts × seeded trials on one wave. Each trial
-//! is a [`TrialConfig`] derived from a base configuration; its result is stored as one
-//! JSON file named by its key, so a run can resume. [`summarise`] computes, per strategy
-//! and start, the success rate, the touchdown tilt's median and IQR, the reduction of the
-//! median tilt against `cooperative`, the mean kinetic energies and solve-time percentiles.
+//! An experiment is strategies × conditions × platform starts × seeded trials. The
+//! paper's three experiments have one condition (the nominal one, on their wave); the
+//! sweeps vary one quantity per condition: [`Experiment::Comms`] the goal link's drop
+//! probability and latency, [`Experiment::Waves`] the wave amplitude A. Each trial is a
+//! [`TrialConfig`] derived from a base configuration; its result is stored as one JSON
+//! file named by its key, so a run can resume. [`summarise`] computes, per strategy and
+//! start (paper experiments) or per strategy and condition (sweeps, pooled over starts),
+//! the success rate, the touchdown tilt's median and IQR, the reduction of the median tilt
+//! against `cooperative`, the mean kinetic energies and solve-time percentiles.
 
 use serde::{Deserialize, Serialize};
 
@@ -23,11 +28,116 @@ pub enum Experiment {
     Exp2,
     /// Harsh waves on a GP learned from 50 LHS points, three strategies, three starts.
     Exp3,
+    /// Beyond the paper: harsh waves, cooperative and proposed, goal messages dropped with
+    /// probability 0 to 50 % and delayed by 0 to 300 ms (one quantity varied at a time).
+    Comms,
+    /// Beyond the paper: the four strategies of Experiment 2 as the wave amplitude A runs
+    /// from 0 (a still deck) to 12 °/m (harsher than Experiment 2).
+    Waves,
 }
 
+/// The condition of the trials at one point of an experiment: the base configuration, or
+/// the base with one quantity replaced.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "axis", content = "value", rename_all = "kebab-case")]
+pub enum Condition {
+    /// The experiment's own configuration.
+    Nominal,
+    /// `channel.drop_probability`, in [0, 1].
+    DropProbability(f64),
+    /// `channel.latency_secs`, s (the jitter stays the base's).
+    LatencySecs(f64),
+    /// `wave.model.amplitude_deg`, deg/m.
+    WaveAmplitudeDeg(f64),
+}
+
+impl Condition {
+    /// The configuration under this condition.
+    pub fn apply(self, c: &mut TrialConfig) {
+        match self {
+            Condition::Nominal => {}
+            Condition::DropProbability(p) => c.channel.drop_probability = p,
+            Condition::LatencySecs(l) => c.channel.latency_secs = l,
+            Condition::WaveAmplitudeDeg(a) => c.wave.model.amplitude_deg = a,
+        }
+    }
+
+    /// The varied quantity's name (for axes and tables), `None` for [`Condition::Nominal`].
+    #[must_use]
+    pub fn axis(self) -> Option<&'static str> {
+        match self {
+            Condition::Nominal => None,
+            Condition::DropProbability(_) => Some("goal-message drop probability (%)"),
+            Condition::LatencySecs(_) => Some("goal-message latency (ms)"),
+            Condition::WaveAmplitudeDeg(_) => Some("wave amplitude A (deg/m)"),
+        }
+    }
+
+    /// The varied quantity in its display unit (%, ms, deg/m); NaN for the nominal one.
+    #[must_use]
+    pub fn display_value(self) -> f64 {
+        match self {
+            Condition::Nominal => f64::NAN,
+            Condition::DropProbability(p) => 100.0 * p,
+            Condition::LatencySecs(l) => 1000.0 * l,
+            Condition::WaveAmplitudeDeg(a) => a,
+        }
+    }
+
+    /// A short label, e.g. `drop 20 %`, `latency 100 ms`, `A = 4 °/m`.
+    #[must_use]
+    pub fn label(self) -> String {
+        // Rounded to 1e-3 so that 100 × 0.3 prints as 30, not 30.000000000000004.
+        let v = (self.display_value() * 1e3).round() / 1e3;
+        match self {
+            Condition::Nominal => "nominal".into(),
+            Condition::DropProbability(_) => format!("drop {v} %"),
+            Condition::LatencySecs(_) => format!("latency {v} ms"),
+            Condition::WaveAmplitudeDeg(_) => format!("A = {v} °/m"),
+        }
+    }
+}
+
+const NOMINAL: [Condition; 1] = [Condition::Nominal];
+
+const COMMS: [Condition; 12] = [
+    Condition::DropProbability(0.0),
+    Condition::DropProbability(0.1),
+    Condition::DropProbability(0.2),
+    Condition::DropProbability(0.3),
+    Condition::DropProbability(0.4),
+    Condition::DropProbability(0.5),
+    Condition::LatencySecs(0.0),
+    Condition::LatencySecs(0.05),
+    Condition::LatencySecs(0.1),
+    Condition::LatencySecs(0.15),
+    Condition::LatencySecs(0.2),
+    Condition::LatencySecs(0.3),
+];
+
+const WAVES: [Condition; 8] = [
+    Condition::WaveAmplitudeDeg(0.0),
+    Condition::WaveAmplitudeDeg(1.0),
+    Condition::WaveAmplitudeDeg(2.3),
+    Condition::WaveAmplitudeDeg(4.0),
+    Condition::WaveAmplitudeDeg(6.0),
+    Condition::WaveAmplitudeDeg(8.0),
+    Condition::WaveAmplitudeDeg(10.0),
+    Condition::WaveAmplitudeDeg(12.0),
+];
+
 impl Experiment {
-    /// All three.
+    /// The paper's three (what `experiment all` runs).
     pub const ALL: [Experiment; 3] = [Experiment::Exp1, Experiment::Exp2, Experiment::Exp3];
+
+    /// Our sweeps beyond the paper.
+    pub const SWEEPS: [Experiment; 2] = [Experiment::Comms, Experiment::Waves];
+
+    /// Whether this is a sweep (several conditions, summarised per condition).
+    #[must_use]
+    pub fn is_sweep(self) -> bool {
+        Experiment::SWEEPS.contains(&self)
+    }
 
     /// `exp1`, `exp2`, `exp3`.
     #[must_use]
@@ -36,15 +146,27 @@ impl Experiment {
             Experiment::Exp1 => "exp1",
             Experiment::Exp2 => "exp2",
             Experiment::Exp3 => "exp3",
+            Experiment::Comms => "comms",
+            Experiment::Waves => "waves",
         }
     }
 
-    /// The wave.
+    /// The wave (a condition may change its amplitude).
     #[must_use]
     pub fn wave(self) -> WaveModel {
         match self {
             Experiment::Exp1 => WaveModel::calm(),
-            Experiment::Exp2 | Experiment::Exp3 => WaveModel::harsh(),
+            _ => WaveModel::harsh(),
+        }
+    }
+
+    /// The conditions compared; one, [`Condition::Nominal`], for the paper's experiments.
+    #[must_use]
+    pub fn conditions(self) -> &'static [Condition] {
+        match self {
+            Experiment::Exp1 | Experiment::Exp2 | Experiment::Exp3 => &NOMINAL,
+            Experiment::Comms => &COMMS,
+            Experiment::Waves => &WAVES,
         }
     }
 
@@ -52,21 +174,22 @@ impl Experiment {
     #[must_use]
     pub fn strategies(self) -> &'static [Strategy] {
         match self {
-            Experiment::Exp1 | Experiment::Exp2 => &[
+            Experiment::Exp1 | Experiment::Exp2 | Experiment::Waves => &[
                 Strategy::Cooperative,
                 Strategy::UavTilt,
                 Strategy::UsvTilt,
                 Strategy::Proposed,
             ],
             Experiment::Exp3 => &[Strategy::Cooperative, Strategy::GpMeanVar, Strategy::GpMean],
+            Experiment::Comms => &[Strategy::Cooperative, Strategy::Proposed],
         }
     }
 
-    /// The platform's start positions (SPEC 9, our choice).
+    /// The platform's start positions (SPEC 9, our choice; the sweeps use Experiment 2's).
     #[must_use]
     pub fn starts(self) -> &'static [[f64; 2]] {
         match self {
-            Experiment::Exp1 | Experiment::Exp2 => &[
+            Experiment::Exp1 | Experiment::Exp2 | Experiment::Comms | Experiment::Waves => &[
                 [1.0, 1.0],
                 [1.0, -1.0],
                 [-1.0, 1.0],
@@ -84,8 +207,11 @@ impl std::str::FromStr for Experiment {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         Experiment::ALL
             .into_iter()
+            .chain(Experiment::SWEEPS)
             .find(|e| e.name() == s)
-            .ok_or_else(|| format!("unknown experiment `{s}` (valid: exp1, exp2, exp3)"))
+            .ok_or_else(|| {
+                format!("unknown experiment `{s}` (valid: exp1, exp2, exp3, comms, waves)")
+            })
     }
 }
 
@@ -96,6 +222,9 @@ pub struct TrialKey {
     pub experiment: Experiment,
     /// The strategy.
     pub strategy: Strategy,
+    /// Index of the condition in [`Experiment::conditions`] (0 for the paper's).
+    #[serde(default)]
+    pub point: usize,
     /// Index of the start in [`Experiment::starts`].
     pub start: usize,
     /// Trial number within the cell (also the seed offset).
@@ -103,16 +232,32 @@ pub struct TrialKey {
 }
 
 impl TrialKey {
-    /// A file-name-safe identifier, e.g. `exp2-proposed-s3-t4`.
+    /// A file-name-safe identifier, e.g. `exp2-proposed-s3-t4`, or for a sweep with the
+    /// condition's index, `comms-proposed-p7-s3-t4`.
     #[must_use]
     pub fn id(&self) -> String {
+        let point = if self.experiment.is_sweep() {
+            format!("-p{}", self.point)
+        } else {
+            String::new()
+        };
         format!(
-            "{}-{}-s{}-t{}",
+            "{}-{}{point}-s{}-t{}",
             self.experiment.name(),
             self.strategy.name(),
             self.start,
             self.trial
         )
+    }
+
+    /// The condition (the nominal one for an index out of range).
+    #[must_use]
+    pub fn condition(&self) -> Condition {
+        self.experiment
+            .conditions()
+            .get(self.point)
+            .copied()
+            .unwrap_or(Condition::Nominal)
     }
 
     /// The platform start.
@@ -121,14 +266,16 @@ impl TrialKey {
         self.experiment.starts()[self.start]
     }
 
-    /// The trial's configuration: `base` with this experiment's wave, strategy, start and
-    /// seed. The seed depends on the start and trial number only, so every strategy of a
-    /// cell meets the same wave phases and noise.
+    /// The trial's configuration: `base` with this experiment's wave, strategy, condition,
+    /// start and seed. The seed depends on the start and trial number only, so every
+    /// strategy of a cell, and every condition of a sweep, meets the same wave phases and
+    /// noise (paired comparisons).
     #[must_use]
     pub fn config(&self, base: &TrialConfig) -> TrialConfig {
         let mut c = base.clone();
         c.strategy = self.strategy;
         c.wave.model = self.experiment.wave();
+        self.condition().apply(&mut c);
         let [x, y] = self.start_position();
         c.platform.start[0] = x;
         c.platform.start[1] = y;
@@ -140,19 +287,22 @@ impl TrialKey {
     }
 }
 
-/// Every trial of `experiment`, `trials` per strategy and start.
+/// Every trial of `experiment`, `trials` per strategy, condition and start.
 #[must_use]
 pub fn trial_keys(experiment: Experiment, trials: usize) -> Vec<TrialKey> {
     let mut keys = Vec::new();
     for &strategy in experiment.strategies() {
-        for start in 0..experiment.starts().len() {
-            for trial in 0..trials {
-                keys.push(TrialKey {
-                    experiment,
-                    strategy,
-                    start,
-                    trial,
-                });
+        for point in 0..experiment.conditions().len() {
+            for start in 0..experiment.starts().len() {
+                for trial in 0..trials {
+                    keys.push(TrialKey {
+                        experiment,
+                        strategy,
+                        point,
+                        start,
+                        trial,
+                    });
+                }
             }
         }
     }
@@ -173,6 +323,9 @@ pub struct TrialRecord {
 pub struct CellSummary {
     /// The strategy.
     pub strategy: Strategy,
+    /// The condition's index in [`Experiment::conditions`].
+    #[serde(default)]
+    pub point: usize,
     /// The start index, or `None` for all starts together.
     pub start: Option<usize>,
     /// Trials.
@@ -189,6 +342,10 @@ pub struct CellSummary {
     pub tilt_q3_deg: f64,
     /// `1 − median / median(cooperative)` at the same start(s), or NaN.
     pub tilt_reduction_vs_cooperative: f64,
+    /// Median time of touchdown over the trials that touched down, s.
+    pub touchdown_time_median_secs: f64,
+    /// Mean over the trials of the fraction of goal messages lost (both directions).
+    pub messages_dropped_fraction: f64,
     /// Mean of the trials' mean linear kinetic energy, J.
     pub mean_linear_energy_j: f64,
     /// Mean of the trials' mean rotational kinetic energy, J.
@@ -214,7 +371,22 @@ fn sorted(v: impl Iterator<Item = f64>) -> Vec<f64> {
     v
 }
 
-fn cell(strategy: Strategy, start: Option<usize>, records: &[&TrialRecord]) -> CellSummary {
+fn dropped_fraction(t: &TrialResult) -> f64 {
+    let sent = t.messages_to_platform.sent + t.messages_to_multirotor.sent;
+    let dropped = t.messages_to_platform.dropped + t.messages_to_multirotor.dropped;
+    if sent == 0 {
+        f64::NAN
+    } else {
+        dropped as f64 / sent as f64
+    }
+}
+
+fn cell(
+    strategy: Strategy,
+    point: usize,
+    start: Option<usize>,
+    records: &[&TrialRecord],
+) -> CellSummary {
     let n = records.len();
     let successes = records.iter().filter(|r| r.result.success).count();
     let tilts = sorted(records.iter().map(|r| r.result.touchdown_tilt_deg));
@@ -223,6 +395,7 @@ fn cell(strategy: Strategy, start: Option<usize>, records: &[&TrialRecord]) -> C
     let max = |v: Vec<f64>| v.last().copied().unwrap_or(f64::NAN);
     CellSummary {
         strategy,
+        point,
         start,
         trials: n,
         successes,
@@ -235,6 +408,16 @@ fn cell(strategy: Strategy, start: Option<usize>, records: &[&TrialRecord]) -> C
         tilt_q1_deg: quantile(&tilts, 0.25),
         tilt_q3_deg: quantile(&tilts, 0.75),
         tilt_reduction_vs_cooperative: f64::NAN,
+        touchdown_time_median_secs: quantile(
+            &sorted(records.iter().map(|r| r.result.touchdown_time_secs)),
+            0.5,
+        ),
+        messages_dropped_fraction: mean(
+            records
+                .iter()
+                .map(|r| dropped_fraction(&r.result))
+                .filter(|f| f.is_finite()),
+        ),
         mean_linear_energy_j: mean(records.iter().map(|r| r.result.mean_linear_energy_j)),
         mean_rotational_energy_j: mean(records.iter().map(|r| r.result.mean_rotational_energy_j)),
         multirotor_solve_median_us: quantile(&mr, 0.5),
@@ -248,8 +431,10 @@ fn cell(strategy: Strategy, start: Option<usize>, records: &[&TrialRecord]) -> C
     }
 }
 
-/// Per strategy and start, and per strategy over all starts (`start = None`), for the
-/// records of one experiment; the tilt reduction is filled in against `cooperative`.
+/// The cells of one experiment's records. For the paper's experiments: per strategy and
+/// start, and per strategy over all starts (`start = None`). For a sweep: per strategy
+/// and condition, over all starts. The tilt reduction is filled in against `cooperative`
+/// in the same cell (condition and start).
 #[must_use]
 pub fn summarise(experiment: Experiment, records: &[TrialRecord]) -> Vec<CellSummary> {
     let mine: Vec<&TrialRecord> = records
@@ -258,28 +443,31 @@ pub fn summarise(experiment: Experiment, records: &[TrialRecord]) -> Vec<CellSum
         .collect();
     let mut cells = Vec::new();
     for &strategy in experiment.strategies() {
-        for start in 0..experiment.starts().len() {
-            let rs: Vec<&TrialRecord> = mine
-                .iter()
-                .copied()
-                .filter(|r| r.key.strategy == strategy && r.key.start == start)
-                .collect();
-            cells.push(cell(strategy, Some(start), &rs));
+        for point in 0..experiment.conditions().len() {
+            let here = |r: &&TrialRecord| r.key.strategy == strategy && r.key.point == point;
+            if !experiment.is_sweep() {
+                for start in 0..experiment.starts().len() {
+                    let rs: Vec<&TrialRecord> = mine
+                        .iter()
+                        .copied()
+                        .filter(|r| here(r) && r.key.start == start)
+                        .collect();
+                    cells.push(cell(strategy, point, Some(start), &rs));
+                }
+            }
+            let rs: Vec<&TrialRecord> = mine.iter().copied().filter(here).collect();
+            cells.push(cell(strategy, point, None, &rs));
         }
-        let rs: Vec<&TrialRecord> = mine
-            .iter()
-            .copied()
-            .filter(|r| r.key.strategy == strategy)
-            .collect();
-        cells.push(cell(strategy, None, &rs));
     }
-    let reference: Vec<(Option<usize>, f64)> = cells
+    let reference: Vec<(usize, Option<usize>, f64)> = cells
         .iter()
         .filter(|c| c.strategy == Strategy::Cooperative)
-        .map(|c| (c.start, c.tilt_median_deg))
+        .map(|c| (c.point, c.start, c.tilt_median_deg))
         .collect();
     for c in &mut cells {
-        if let Some((_, m)) = reference.iter().find(|(s, _)| *s == c.start)
+        if let Some((_, _, m)) = reference
+            .iter()
+            .find(|(p, s, _)| *p == c.point && *s == c.start)
             && m.is_finite()
             && *m > 0.0
         {
@@ -295,7 +483,7 @@ touchdown_tilt_deg,touchdown_time_secs,touchdown_x_m,touchdown_y_m,touchdown_z_m
 touchdown_speed_m_s,landing_allowed_secs,aborts,mean_linear_energy_j,mean_rotational_energy_j,\
 platform_distance_m,multirotor_solve_median_us,multirotor_solve_p95_us,multirotor_failures,\
 platform_solve_median_us,platform_solve_p95_us,platform_failures,messages_sent,messages_dropped,\
-messages_rejected,lambda_w,lambda_v,wave_offset_secs,sim_duration_secs";
+messages_rejected,lambda_w,lambda_v,wave_offset_secs,sim_duration_secs,condition,condition_value";
 
 /// One CSV row of a record (floats in Rust's shortest round-trip form).
 #[must_use]
@@ -343,6 +531,8 @@ pub fn csv_row(r: &TrialRecord) -> String {
         f(t.platform_lambdas[1]),
         f(t.wave_offset_secs),
         f(t.sim_duration_secs),
+        k.condition().label(),
+        f(k.condition().display_value()),
     ];
     fields.join(",")
 }
@@ -363,6 +553,7 @@ mod tests {
         let key = TrialKey {
             experiment: Experiment::Exp2,
             strategy,
+            point: 0,
             start,
             trial,
         };
@@ -465,6 +656,93 @@ mod tests {
         let row = csv_row(&record(Strategy::Proposed, 1, 2, 3.5, true));
         assert_eq!(row.split(',').count(), CSV_HEADER.split(',').count());
         assert!(row.starts_with("exp2-proposed-s1-t2,exp2,proposed,1,-1,2,0,success,true,3.5,"));
+    }
+
+    #[test]
+    fn sweeps_vary_one_quantity_with_paired_seeds() {
+        let base = TrialConfig::default();
+        let keys = trial_keys(Experiment::Comms, 2);
+        assert_eq!(keys.len(), 2 * 12 * 6 * 2);
+        assert_eq!(trial_keys(Experiment::Waves, 1).len(), 4 * 8 * 6);
+        let ids: std::collections::HashSet<String> = keys.iter().map(TrialKey::id).collect();
+        assert_eq!(ids.len(), keys.len(), "ids are unique");
+        let at = |point: usize| TrialKey {
+            experiment: Experiment::Comms,
+            strategy: Strategy::Proposed,
+            point,
+            start: 2,
+            trial: 1,
+        };
+        let c3 = at(3).config(&base);
+        assert_eq!(c3.channel.drop_probability, 0.3);
+        assert_eq!(c3.channel.latency_secs, base.channel.latency_secs);
+        let c9 = at(9).config(&base);
+        assert_eq!(
+            (c9.channel.latency_secs, c9.channel.drop_probability),
+            (0.15, 0.0)
+        );
+        assert_eq!(c9.wave.model.amplitude_deg, 8.0);
+        assert_eq!(c3.seed, c9.seed, "paired seeds across conditions");
+        assert_eq!(at(9).id(), "comms-proposed-p9-s2-t1");
+        assert_eq!(at(3).condition().label(), "drop 30 %");
+        assert_eq!(at(9).condition().label(), "latency 150 ms");
+        let w = TrialKey {
+            experiment: Experiment::Waves,
+            point: 2,
+            ..at(0)
+        };
+        assert_eq!(w.config(&base).wave.model.amplitude_deg, 2.3);
+        // A paper experiment's key has no condition index in its id (old files resume).
+        assert_eq!(keys_of_exp2_id(), "exp2-proposed-s1-t2");
+        let old = r#"{"experiment":"exp1","strategy":"proposed","start":1,"trial":2}"#;
+        let k: TrialKey = serde_json::from_str(old).unwrap();
+        assert_eq!((k.point, k.condition()), (0, Condition::Nominal));
+    }
+
+    fn keys_of_exp2_id() -> String {
+        record(Strategy::Proposed, 1, 2, 1.0, true).key.id()
+    }
+
+    #[test]
+    fn sweep_cells_pool_starts_per_condition() {
+        // Two conditions of the comms sweep, three starts, tilts known per condition.
+        let mut rs = Vec::new();
+        for point in [0, 4] {
+            for start in 0..3 {
+                for s in [Strategy::Cooperative, Strategy::Proposed] {
+                    let mut r = record(s, start, 0, 0.0, true);
+                    r.key.experiment = Experiment::Comms;
+                    r.key.point = point;
+                    let tilt = (1 + start + 10 * point) as f64;
+                    r.result.touchdown_tilt_deg = if s == Strategy::Proposed {
+                        tilt / 4.0
+                    } else {
+                        tilt
+                    };
+                    r.result.success = !(point == 4 && start == 0 && s == Strategy::Cooperative);
+                    r.result.messages_to_platform.sent = 10;
+                    r.result.messages_to_platform.dropped = point as u64;
+                    rs.push(r);
+                }
+            }
+        }
+        let cells = summarise(Experiment::Comms, &rs);
+        assert_eq!(cells.len(), 2 * 12, "one cell per strategy and condition");
+        assert!(cells.iter().all(|c| c.start.is_none()));
+        let get = |s, p| {
+            cells
+                .iter()
+                .find(|c| c.strategy == s && c.point == p)
+                .unwrap()
+        };
+        let c = get(Strategy::Cooperative, 4);
+        assert_eq!((c.trials, c.successes), (3, 2));
+        assert!((c.tilt_median_deg - 42.0).abs() < 1e-12);
+        assert!((c.messages_dropped_fraction - 0.4).abs() < 1e-12);
+        let p = get(Strategy::Proposed, 4);
+        assert!((p.tilt_reduction_vs_cooperative - 0.75).abs() < 1e-12);
+        assert!((get(Strategy::Proposed, 0).tilt_median_deg - 0.5).abs() < 1e-12);
+        assert_eq!(get(Strategy::Proposed, 7).trials, 0);
     }
 
     #[test]

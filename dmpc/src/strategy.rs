@@ -179,7 +179,17 @@ pub fn lambda_w_star_oracle(map: &dyn TiltMap, arena_half_width: f64, w_s: f64, 
     let min = slopes.iter().copied().fold(f64::INFINITY, f64::min);
     let median = median(slopes);
     let slope = if min > 1e-3 * median { min } else { median };
-    20.0 * w_s / slope.max(1e-12)
+    flat_or(slope, 20.0 * w_s)
+}
+
+/// `numerator / slope`, or 0 where the map is flat (`slope ≤ 1e-12`): a flat map's tilt
+/// term is identically zero, whatever its weight.
+fn flat_or(slope: f64, numerator: f64) -> f64 {
+    if slope.is_finite() && slope > 1e-12 {
+        numerator / slope
+    } else {
+        0.0
+    }
 }
 
 /// λ_w,gp* (SPEC 7.2): the slope rule with the median of `|∇_q Σ_j μ|` over a 21×21 grid
@@ -207,7 +217,7 @@ pub fn lambda_w_star_gp(
             slopes.push(period_sum_slope(map, q, n_w));
         }
     }
-    20.0 * w_s / median(slopes).max(1e-12)
+    flat_or(median(slopes), 20.0 * w_s)
 }
 
 /// λ_v* (SPEC 7.2): the smallest `λ_v` at which the map cost `λ_w Σμ + λ_v Σσ²` rises

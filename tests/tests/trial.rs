@@ -101,6 +101,29 @@ fn in_calm_waves_every_strategy_lands() {
 }
 
 #[test]
+fn on_a_still_deck_every_strategy_lands_at_once() {
+    // A = 0: the gate has no window to wait for (it never closes), so the tilt-timing
+    // strategies must latch as soon as the vehicles meet, not hover until the time limit.
+    // Without the floor on φ_open and the "gate never closes" rule, uav-tilt and proposed
+    // timed out here (found by `experiment waves`).
+    let reference = trial(Strategy::Cooperative, 0, 0.0);
+    assert_eq!(reference.outcome, Outcome::Success);
+    for strategy in [Strategy::UavTilt, Strategy::UsvTilt, Strategy::Proposed] {
+        let r = trial(strategy, 0, 0.0);
+        assert_eq!(r.outcome, Outcome::Success, "{strategy}: {r:?}");
+        assert_eq!(r.touchdown_tilt_deg, 0.0, "{strategy}");
+        // No waiting: within half a second of cooperative's touchdown.
+        assert!(
+            r.touchdown_time_secs < reference.touchdown_time_secs + 0.5,
+            "{strategy}: {} s vs {} s",
+            r.touchdown_time_secs,
+            reference.touchdown_time_secs
+        );
+        assert!(r.platform_lambdas.iter().all(|l| l.is_finite()));
+    }
+}
+
+#[test]
 fn with_the_firmwares_servo_frames_the_pad_rests_on_its_grid_and_proposed_still_lands() {
     let mut c = TrialConfig {
         strategy: Strategy::Proposed,
