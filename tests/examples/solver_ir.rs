@@ -10,6 +10,8 @@
 //!
 //! Modes: `rti` (100 RTI steps), `warm` (100 converged warm solves), `cold` (5 cold solves),
 //! `qp` (20 cold QPs), `lin` (100 linearisations). Divide the collected `Ir` by the count.
+//! `ROUNDS=k` repeats the calls k times and prints the median wall time per call (a quick
+//! A/B of two builds; criterion remains the measurement of record).
 
 #![allow(clippy::unwrap_used)]
 
@@ -107,16 +109,30 @@ fn main() {
         }
         _ => {}
     }
+    let rounds: usize = std::env::var("ROUNDS")
+        .ok()
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(1);
     let (mut sqp, mut ipm) = (0, 0);
-    for i in 0..count {
-        let x = if mode == "cold" || mode == "qp" {
-            &states[0]
-        } else {
-            &states[i % states.len()]
-        };
-        let (a, b) = measured(&mut s, &mode, x);
-        sqp += a;
-        ipm += b;
+    let mut times = Vec::with_capacity(rounds * count);
+    for _ in 0..rounds {
+        for i in 0..count {
+            let x = if mode == "cold" || mode == "qp" {
+                &states[0]
+            } else {
+                &states[i % states.len()]
+            };
+            let t = std::time::Instant::now();
+            let (a, b) = measured(&mut s, &mode, x);
+            times.push(t.elapsed().as_secs_f64());
+            sqp += a;
+            ipm += b;
+        }
+    }
+    let count = rounds * count;
+    times.sort_by(f64::total_cmp);
+    if rounds > 1 {
+        println!("median {:.1} µs per call", 1e6 * times[times.len() / 2]);
     }
     println!(
         "{mode} N={horizon}: {count} calls, {:.2} SQP and {:.2} IPM iterations per call",

@@ -9,6 +9,7 @@ pub mod assembly;
 pub mod banded;
 mod dense;
 pub mod factor;
+pub mod isa;
 pub mod stagewise;
 
 pub use assembly::{KktLayout, KktParts, KktPattern};

@@ -98,6 +98,8 @@ pub struct StagewiseLdlt {
     /// For each stored entry of the CSC pattern, its element index in `store`
     /// (`usize::MAX - i` for entry `i` of `pp`).
     csc_target: Vec<usize>,
+    /// Run the AVX2 + FMA kernels ([`super::isa`]).
+    v3: bool,
 }
 
 /// Column `j` (a non-λ pivot, lane `lane` of `quad`) of group `g`, without the diagonal
@@ -160,9 +162,10 @@ fn quad_rows<const B: usize>(rows: &mut [Chunk], w: &[[f64; 4]; 4], inv: &[f64; 
 
 /// A quad of four target columns loses `Σ_q l_q ⊗ wt[q]` on its rows `dst`, with the
 /// source quad's rows `src` (`wt[q][r] = d_q l_q[t_r]`, the weight of pivot `q` for target
-/// `r`). Not inlined: the two slice arguments do not alias, so the loop needs no checks.
-#[inline(never)]
-fn quad_update<const B: usize>(dst: &mut [Chunk], src: &[Chunk], wt: &[Chunk; 4]) {
+/// `r`). Called through non-inlined wrappers ([`quad_update`], [`quad_update_v3`]): the
+/// two slice arguments do not alias, so the loop needs no checks.
+#[inline(always)]
+fn quad_update_body<const B: usize>(dst: &mut [Chunk], src: &[Chunk], wt: &[Chunk; 4]) {
     let src = &src[..dst.len()];
     for (t, l) in dst.iter_mut().zip(src) {
         row_barrier();
@@ -179,6 +182,34 @@ fn quad_update<const B: usize>(dst: &mut [Chunk], src: &[Chunk], wt: &[Chunk; 4]
             t[r] -= acc[r];
         }
     }
+}
+
+/// [`quad_update_body`] for the baseline instruction set.
+#[inline(never)]
+fn quad_update<const B: usize>(dst: &mut [Chunk], src: &[Chunk], wt: &[Chunk; 4]) {
+    quad_update_body::<B>(dst, src, wt);
+}
+
+/// [`quad_update_body`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[inline(never)]
+#[target_feature(enable = "avx2,fma")]
+fn quad_update_v3<const B: usize>(dst: &mut [Chunk], src: &[Chunk], wt: &[Chunk; 4]) {
+    quad_update_body::<B>(dst, src, wt);
+}
+
+/// [`quad_update`], or [`quad_update_v3`] when `V3`.
+#[inline(always)]
+#[allow(unsafe_code)]
+fn update<const B: usize, const V3: bool>(dst: &mut [Chunk], src: &[Chunk], wt: &[Chunk; 4]) {
+    #[cfg(target_arch = "x86_64")]
+    if V3 {
+        // SAFETY: `V3` is true only in kernels entered after `isa::avx2_fma()` detected
+        // AVX2 and FMA on this CPU.
+        unsafe { quad_update_v3::<B>(dst, src, wt) };
+        return;
+    }
+    quad_update::<B>(dst, src, wt);
 }
 
 /// `wt[q][r] = d_q l_q[row r]` for the (up to) four rows `src`; `None` when all are zero.
@@ -243,9 +274,10 @@ struct QuadJob {
 
 /// One quad of `B ≤ 4` pivots: its diagonal triangle (fixed size), then its rows below,
 /// then every later quad of the panel and of the carry it reaches. `quad` holds its rows,
-/// `rest` the panel's later quads. Returns the local index of a non-finite pivot.
-#[inline(never)]
-fn process_quad<const B: usize>(
+/// `rest` the panel's later quads. Returns the local index of a non-finite pivot. `V3`:
+/// inlined into the AVX2 + FMA kernel ([`process_quad`] picks).
+#[inline(always)]
+fn process_quad_body<const B: usize, const V3: bool>(
     quad: &mut [Chunk],
     rest: &mut [Chunk],
     carry: &mut [Chunk],
@@ -301,9 +333,9 @@ fn process_quad<const B: usize>(
             continue;
         };
         if t0 < job.own_end {
-            quad_update::<B>(&mut dst[t0..job.own_end], &quad[t0..job.own_end], &wt);
+            update::<B, V3>(&mut dst[t0..job.own_end], &quad[t0..job.own_end], &wt);
         }
-        quad_update::<B>(&mut dst[p_rows.clone()], &quad[p_rows.clone()], &wt);
+        update::<B, V3>(&mut dst[p_rows.clone()], &quad[p_rows.clone()], &wt);
     }
     // The carry: quad `cq` of carry columns starts at carry row `c0`.
     let (cr, qr) = (job.carry_row, job.carry_rows);
@@ -320,9 +352,57 @@ fn process_quad<const B: usize>(
         let Some(wt) = weights::<B>(&quad[cr + c0..cr + qr], &d) else {
             continue;
         };
-        quad_update::<B>(&mut dst[c0..qr], &quad[cr + c0..cr + qr], &wt);
+        update::<B, V3>(&mut dst[c0..qr], &quad[cr + c0..cr + qr], &wt);
     }
     Ok(())
+}
+
+/// [`process_quad_body`] for the baseline instruction set.
+#[inline(never)]
+fn process_quad_portable<const B: usize>(
+    quad: &mut [Chunk],
+    rest: &mut [Chunk],
+    carry: &mut [Chunk],
+    piv: Pivots<'_>,
+    info: &mut FactorInfo,
+    job: &QuadJob,
+) -> Result<(), usize> {
+    process_quad_body::<B, false>(quad, rest, carry, piv, info, job)
+}
+
+/// [`process_quad_body`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[inline(never)]
+#[target_feature(enable = "avx2,fma")]
+fn process_quad_v3<const B: usize>(
+    quad: &mut [Chunk],
+    rest: &mut [Chunk],
+    carry: &mut [Chunk],
+    piv: Pivots<'_>,
+    info: &mut FactorInfo,
+    job: &QuadJob,
+) -> Result<(), usize> {
+    process_quad_body::<B, true>(quad, rest, carry, piv, info, job)
+}
+
+/// One quad of pivots with the kernels of the instruction set `v3` (AVX2 + FMA) or not.
+#[inline(always)]
+#[allow(unsafe_code)]
+fn process_quad<const B: usize>(
+    v3: bool,
+    quad: &mut [Chunk],
+    rest: &mut [Chunk],
+    carry: &mut [Chunk],
+    piv: Pivots<'_>,
+    info: &mut FactorInfo,
+    job: &QuadJob,
+) -> Result<(), usize> {
+    #[cfg(target_arch = "x86_64")]
+    if v3 {
+        // SAFETY: `v3` is `isa::avx2_fma()`, which detected AVX2 and FMA on this CPU.
+        return unsafe { process_quad_v3::<B>(quad, rest, carry, piv, info, job) };
+    }
+    process_quad_portable::<B>(quad, rest, carry, piv, info, job)
 }
 
 impl StagewiseLdlt {
@@ -383,9 +463,23 @@ impl StagewiseLdlt {
             delta,
             eps,
             csc_target: Vec::new(),
+            v3: super::isa::avx2_fma(),
         };
         s.map_pattern(pattern)?;
         Ok(s)
+    }
+
+    /// Uses the baseline kernels even where AVX2 + FMA are available (to compare the two).
+    #[must_use]
+    pub fn with_portable_kernels(mut self) -> Self {
+        self.v3 = false;
+        self
+    }
+
+    /// Whether the AVX2 + FMA kernels run ([`super::isa::avx2_fma`]).
+    #[must_use]
+    pub fn uses_avx2_fma(&self) -> bool {
+        self.v3
     }
 
     /// The element index in `store` (or `usize::MAX - i` for entry `i` of `pp`) of the
@@ -579,6 +673,7 @@ impl StagewiseLdlt {
     ) -> Result<(), FactorError> {
         let g = self.groups[k];
         let np = self.dims.np;
+        let v3 = self.v3;
         let Self {
             store,
             pp,
@@ -628,10 +723,12 @@ impl StagewiseLdlt {
                 carry_rows: q,
                 carry_stride: cr,
             };
-            by_width!(j1 - j0, process_quad(quad, rest, carry, piv, info, &job)).map_err(|j| {
-                FactorError::ZeroPivot {
-                    index: g.start + j0 + j,
-                }
+            by_width!(
+                j1 - j0,
+                process_quad(v3, quad, rest, carry, piv, info, &job)
+            )
+            .map_err(|j| FactorError::ZeroPivot {
+                index: g.start + j0 + j,
             })?;
         }
         // Into the next panel's λ columns (λ and p rows) and the p block.
@@ -911,6 +1008,25 @@ mod tests {
                 staged.solve(&mut xc);
                 for i in 0..layout.n {
                     assert!((xc[i] - xs[i]).abs() <= 1e-12 * scale);
+                }
+                // The baseline kernels agree with the AVX2 + FMA ones (when this CPU has
+                // them; FMA rounds once per multiply-add, so not bit for bit).
+                let mut portable = StagewiseLdlt::new(dims, &pattern, &layout.signs, 1e-7, 1e-13)
+                    .unwrap()
+                    .with_portable_kernels();
+                assert!(!portable.uses_avx2_fma());
+                let ip = portable.factor_parts(&parts, &mut [], hints).unwrap();
+                assert_eq!(ip.negative_pivots, is.negative_pivots);
+                assert_eq!(ip.dynamic_reg_count, is.dynamic_reg_count);
+                let mut xp = rhs.clone();
+                portable.solve(&mut xp);
+                for i in 0..layout.n {
+                    assert!(
+                        (xp[i] - xs[i]).abs() <= 1e-11 * scale,
+                        "{dims:?}: portable x[{i}] {} vs {}",
+                        xp[i],
+                        xs[i]
+                    );
                 }
                 // And the solution solves K x = b (checked with the block product).
                 let mut kx = vec![0.0; layout.n];
