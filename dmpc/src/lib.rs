@@ -29,6 +29,7 @@ mod serde_nan;
 pub mod sim;
 pub mod strategy;
 pub mod tilt;
+pub mod wire;
 
 pub use config::TrialConfig;
 pub use sim::{MapChoice, Outcome, TrialResult, run_trial};

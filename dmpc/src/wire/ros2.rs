@@ -1,0 +1,394 @@
+//! ROS 2 messages in CDR: `geometry_msgs/msg/PoseStamped` (poses in) and
+//! `geometry_msgs/msg/Twist` (carrier commands out), as rmw implementations and
+//! zenoh-bridge-ros2dds put them on the wire.
+//!
+//! A serialised message is a 4-byte encapsulation header (`00 01 00 00` little endian,
+//! `00 00 00 00` big endian; both are read, little endian is written) and the fields in
+//! declaration order, each primitive aligned to its own size counted from the end of the
+//! header; a string is a `u32` length that counts its terminating NUL, the bytes, the NUL.
+//!
+//! ```text
+//! PoseStamped: header { stamp { sec: i32, nanosec: u32 }, frame_id: string },
+//!              pose { position { x, y, z: f64 }, orientation { x, y, z, w: f64 } }
+//! Twist:       linear { x, y, z: f64 }, angular { x, y, z: f64 }
+//! ```
+//!
+//! The carrier's command maps onto a Twist as REP 103 has it for a ground robot's base
+//! frame: `linear.x = v`, `angular.z = ω`, the rest zero. The test fixtures come from an
+//! independent serialiser (rosbags; `dmpc/fixtures/make_ros2_cdr.py`).
+
+use super::{Command, Pose, Vehicle, WireError};
+
+/// Little-endian CDR encapsulation header.
+pub const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
+/// Big-endian CDR encapsulation header.
+pub const CDR_BE: [u8; 4] = [0x00, 0x00, 0x00, 0x00];
+/// The longest `frame_id` accepted, bytes.
+pub const MAX_FRAME_ID: usize = 256;
+
+/// `geometry_msgs/msg/PoseStamped`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseStamped {
+    /// `header.stamp.sec`.
+    pub sec: i32,
+    /// `header.stamp.nanosec`, below 1e9.
+    pub nanosec: u32,
+    /// `header.frame_id`.
+    pub frame_id: String,
+    /// `pose.position`, m.
+    pub position_m: [f64; 3],
+    /// `pose.orientation` in ROS order `[x, y, z, w]`.
+    pub orientation_xyzw: [f64; 4],
+}
+
+/// `geometry_msgs/msg/Twist`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Twist {
+    /// `linear`, m/s.
+    pub linear: [f64; 3],
+    /// `angular`, rad/s.
+    pub angular: [f64; 3],
+}
+
+/// `(sec, nanosec)` of a time in seconds (floor, nanoseconds rounded, carried).
+#[must_use]
+pub fn stamp(t_secs: f64) -> (i32, u32) {
+    let mut sec = t_secs.floor();
+    let mut nanos = ((t_secs - sec) * 1e9).round();
+    if nanos >= 1e9 {
+        sec += 1.0;
+        nanos -= 1e9;
+    }
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    (
+        sec.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32,
+        nanos as u32,
+    )
+}
+
+impl PoseStamped {
+    /// The ROS message of a pose at `t_secs` in `frame_id`.
+    #[must_use]
+    pub fn from_pose(pose: &Pose, t_secs: f64, frame_id: &str) -> Self {
+        let (sec, nanosec) = stamp(t_secs);
+        let [w, x, y, z] = pose.orientation_wxyz;
+        PoseStamped {
+            sec,
+            nanosec,
+            frame_id: frame_id.to_owned(),
+            position_m: pose.position_m,
+            orientation_xyzw: [x, y, z, w],
+        }
+    }
+
+    /// The pose of `vehicle` this message gives, and its time in seconds. ROS poses carry
+    /// no velocity: `velocity_mps` is zero, for the receiver to estimate.
+    #[must_use]
+    pub fn to_pose(&self, vehicle: Vehicle) -> (f64, Pose) {
+        let [x, y, z, w] = self.orientation_xyzw;
+        (
+            f64::from(self.sec) + 1e-9 * f64::from(self.nanosec),
+            Pose {
+                vehicle,
+                position_m: self.position_m,
+                orientation_wxyz: [w, x, y, z],
+                velocity_mps: [0.0; 3],
+            },
+        )
+    }
+
+    /// The little-endian CDR serialisation.
+    #[must_use]
+    pub fn to_cdr(&self) -> Vec<u8> {
+        let mut w = Writer::new();
+        w.u32(self.sec.to_le_bytes());
+        w.u32(self.nanosec.to_le_bytes());
+        w.string(&self.frame_id);
+        for v in self.position_m.iter().chain(&self.orientation_xyzw) {
+            w.f64(*v);
+        }
+        w.out
+    }
+
+    /// Reads a CDR-serialised PoseStamped (either byte order).
+    ///
+    /// # Errors
+    /// A [`WireError`] naming the field: a bad header or length, a frame id that is too
+    /// long, not NUL-terminated or not UTF-8, nanoseconds of 1e9 or more, a non-finite
+    /// number, or an orientation whose norm is off by more than 1 % (one within 1 % is
+    /// normalised).
+    pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
+        let mut r = CdrReader::new(bytes, "PoseStamped")?;
+        let sec = i32::from_ne_bytes(r.word4()?);
+        let nanosec = u32::from_ne_bytes(r.word4()?);
+        if nanosec >= 1_000_000_000 {
+            return Err(WireError::Invalid {
+                field: "PoseStamped.header.stamp.nanosec",
+                value: f64::from(nanosec),
+            });
+        }
+        let frame_id = r.string("PoseStamped.header.frame_id")?;
+        let position_m = [
+            r.f64("PoseStamped.pose.position")?,
+            r.f64("PoseStamped.pose.position")?,
+            r.f64("PoseStamped.pose.position")?,
+        ];
+        let mut q = [0.0; 4];
+        for v in &mut q {
+            *v = r.f64("PoseStamped.pose.orientation")?;
+        }
+        r.finish()?;
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if (norm - 1.0).abs() > 0.01 {
+            return Err(WireError::Invalid {
+                field: "PoseStamped.pose.orientation (norm)",
+                value: norm,
+            });
+        }
+        Ok(PoseStamped {
+            sec,
+            nanosec,
+            frame_id,
+            position_m,
+            orientation_xyzw: q.map(|v| v / norm),
+        })
+    }
+}
+
+impl Twist {
+    /// The Twist of a command to the carrier (`None` for a multirotor command).
+    #[must_use]
+    pub fn from_command(c: &Command) -> Option<Self> {
+        match *c {
+            Command::Carrier { v_mps, omega_rad_s } => Some(Twist {
+                linear: [v_mps, 0.0, 0.0],
+                angular: [0.0, 0.0, omega_rad_s],
+            }),
+            Command::Multirotor { .. } => None,
+        }
+    }
+
+    /// The carrier command of this Twist (`linear.x`, `angular.z`; a unicycle ignores the
+    /// other components).
+    #[must_use]
+    pub fn to_command(&self) -> Command {
+        Command::Carrier {
+            v_mps: self.linear[0],
+            omega_rad_s: self.angular[2],
+        }
+    }
+
+    /// The little-endian CDR serialisation.
+    #[must_use]
+    pub fn to_cdr(&self) -> Vec<u8> {
+        let mut w = Writer::new();
+        for v in self.linear.iter().chain(&self.angular) {
+            w.f64(*v);
+        }
+        w.out
+    }
+
+    /// Reads a CDR-serialised Twist (either byte order).
+    ///
+    /// # Errors
+    /// A bad header or length, or a non-finite number, naming the field.
+    pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
+        let mut r = CdrReader::new(bytes, "Twist")?;
+        let mut v = [0.0; 6];
+        for (i, x) in v.iter_mut().enumerate() {
+            *x = r.f64(if i < 3 {
+                "Twist.linear"
+            } else {
+                "Twist.angular"
+            })?;
+        }
+        r.finish()?;
+        Ok(Twist {
+            linear: [v[0], v[1], v[2]],
+            angular: [v[3], v[4], v[5]],
+        })
+    }
+}
+
+/// Little-endian CDR writer (alignment counted after the encapsulation header).
+struct Writer {
+    out: Vec<u8>,
+}
+
+impl Writer {
+    fn new() -> Self {
+        Writer {
+            out: CDR_LE.to_vec(),
+        }
+    }
+    fn align(&mut self, n: usize) {
+        while !(self.out.len() - 4).is_multiple_of(n) {
+            self.out.push(0);
+        }
+    }
+    fn u32(&mut self, le: [u8; 4]) {
+        self.align(4);
+        self.out.extend_from_slice(&le);
+    }
+    fn f64(&mut self, v: f64) {
+        self.align(8);
+        self.out.extend_from_slice(&v.to_le_bytes());
+    }
+    fn string(&mut self, s: &str) {
+        let len = u32::try_from(s.len() + 1).unwrap_or(u32::MAX);
+        self.u32(len.to_le_bytes());
+        self.out.extend_from_slice(s.as_bytes());
+        self.out.push(0);
+    }
+}
+
+/// CDR reader of either byte order; words come back in native order.
+struct CdrReader<'a> {
+    body: &'a [u8],
+    at: usize,
+    big_endian: bool,
+    what: &'static str,
+}
+
+impl<'a> CdrReader<'a> {
+    fn new(bytes: &'a [u8], what: &'static str) -> Result<Self, WireError> {
+        let header = bytes.get(..4).ok_or(WireError::Length {
+            kind: what,
+            expected: 4,
+            got: bytes.len(),
+        })?;
+        let big_endian = match header {
+            h if h == CDR_LE => false,
+            h if h == CDR_BE => true,
+            _ => {
+                return Err(WireError::Invalid {
+                    field: "CDR encapsulation header",
+                    value: f64::from(u16::from_be_bytes([header[0], header[1]])),
+                });
+            }
+        };
+        Ok(CdrReader {
+            body: &bytes[4..],
+            at: 0,
+            big_endian,
+            what,
+        })
+    }
+
+    fn bytes<const N: usize>(&mut self) -> Result<[u8; N], WireError> {
+        self.at = self.at.div_ceil(N) * N;
+        let s = self
+            .body
+            .get(self.at..self.at + N)
+            .ok_or(WireError::Length {
+                kind: self.what,
+                expected: 4 + self.at + N,
+                got: 4 + self.body.len(),
+            })?;
+        let mut b = [0u8; N];
+        b.copy_from_slice(s);
+        if self.big_endian == cfg!(target_endian = "little") {
+            b.reverse();
+        }
+        self.at += N;
+        Ok(b)
+    }
+
+    fn word4(&mut self) -> Result<[u8; 4], WireError> {
+        self.bytes::<4>()
+    }
+
+    fn f64(&mut self, field: &'static str) -> Result<f64, WireError> {
+        let v = f64::from_ne_bytes(self.bytes::<8>()?);
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(WireError::Invalid { field, value: v })
+        }
+    }
+
+    fn string(&mut self, field: &'static str) -> Result<String, WireError> {
+        let len = u32::from_ne_bytes(self.word4()?) as usize;
+        if len == 0 || len > MAX_FRAME_ID + 1 {
+            return Err(WireError::Invalid {
+                field,
+                value: len as f64,
+            });
+        }
+        let s = self
+            .body
+            .get(self.at..self.at + len)
+            .ok_or(WireError::Length {
+                kind: self.what,
+                expected: 4 + self.at + len,
+                got: 4 + self.body.len(),
+            })?;
+        self.at += len;
+        let (text, nul) = s.split_at(len - 1);
+        if nul != [0] {
+            return Err(WireError::Invalid {
+                field,
+                value: f64::from(nul[0]),
+            });
+        }
+        String::from_utf8(text.to_vec()).map_err(|e| WireError::Invalid {
+            field,
+            value: e.utf8_error().valid_up_to() as f64,
+        })
+    }
+
+    /// Accepts at most 3 bytes of trailing padding (some serialisers round up to 4).
+    fn finish(&self) -> Result<(), WireError> {
+        if self.body.len() > self.at + 3 {
+            return Err(WireError::Length {
+                kind: self.what,
+                expected: 4 + self.at,
+                got: 4 + self.body.len(),
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::float_cmp)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stamps_split_and_carry() {
+        assert_eq!(stamp(12.5), (12, 500_000_000));
+        assert_eq!(stamp(3.999_999_999_9), (4, 0));
+        assert_eq!(stamp(-0.25), (-1, 750_000_000));
+    }
+
+    #[test]
+    fn a_pose_goes_to_ros_and_back() {
+        let pose = Pose {
+            vehicle: Vehicle::Multirotor,
+            position_m: [1.0, -2.0, 0.5],
+            orientation_wxyz: [0.6, 0.0, 0.0, 0.8],
+            velocity_mps: [0.0; 3],
+        };
+        let ros = PoseStamped::from_pose(&pose, 12.25, "world");
+        assert_eq!(ros.orientation_xyzw, [0.0, 0.0, 0.8, 0.6]);
+        let back = PoseStamped::from_cdr(&ros.to_cdr()).unwrap();
+        assert_eq!(back, ros);
+        let (t, p) = back.to_pose(Vehicle::Multirotor);
+        assert_eq!((t, p), (12.25, pose));
+        let cmd = Command::Carrier {
+            v_mps: 0.5,
+            omega_rad_s: -0.2,
+        };
+        let tw = Twist::from_command(&cmd).unwrap();
+        assert_eq!(Twist::from_cdr(&tw.to_cdr()).unwrap().to_command(), cmd);
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn random_bytes_never_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..120)) {
+            let _ = PoseStamped::from_cdr(&bytes);
+            let _ = Twist::from_cdr(&bytes);
+        }
+    }
+}
