@@ -6,11 +6,12 @@
 #                           simavr: a few seconds; scripts/setup.sh installs them);
 #   dmpc-hw/crazyflie       the real Crazyflie link (built and unit-tested, never flown:
 #                           it needs a radio);
-#   dmpc-cli/rerun          the rerun recorder (the SDK; a test decodes a recorded .rrd).
+#   dmpc-cli/rerun          the rerun recorder (the SDK; a test decodes a recorded .rrd);
+#   dmpc/zenoh              the inter-process goal link (sessions on loopback).
 # Then a type check of the default build, the one `cargo run -p dmpc-cli` makes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-features="dmpc-hw/firmware-tests,dmpc-hw/crazyflie,dmpc-cli/rerun"
+features="dmpc-hw/firmware-tests,dmpc-hw/crazyflie,dmpc-cli/rerun,dmpc/zenoh"
 cargo test --workspace --all-targets --features "$features"
 cargo test --workspace --doc --features "$features"
 cargo check --workspace --all-targets

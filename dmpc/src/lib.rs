@@ -25,6 +25,8 @@ pub mod landing;
 pub mod learn;
 pub mod models;
 pub mod mpc;
+#[cfg(feature = "zenoh")]
+pub mod net;
 mod serde_nan;
 pub mod sim;
 pub mod strategy;

@@ -1,0 +1,321 @@
+//! The inter-process transport (issue 7): [`crate::wire`] messages over zenoh, behind the
+//! same [`Channel`] interface the simulator's in-process link implements.
+//!
+//! A [`Node`] is one zenoh session in peer mode with the endpoints it listens on and
+//! connects to (`tcp/127.0.0.1:7447`, …), multicast scouting off unless asked for. It
+//! publishes messages under `{prefix}/v1/…` ([`crate::wire::Topic`]), numbering them per
+//! topic, and opens [`Inbox`]es that decode what arrives, drop and count what is
+//! malformed or from a sender id it was not told to accept. [`ZenohChannel`] is an agent's
+//! goal link: it publishes the agent's own goals and receives the other agent's.
+//!
+//! The whole module is behind the `zenoh` feature of `dmpc`.
+
+use std::collections::HashMap;
+
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::sample::Sample;
+use zenoh::{Session, Wait};
+
+use crate::channel::{AgentKind, Channel, ChannelStats, GoalMessage};
+use crate::wire::{Message, Payload, Topic};
+
+/// A transport failure.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    /// The configuration was refused (names the key).
+    #[error("zenoh configuration `{key}`: {reason}")]
+    Config {
+        /// The configuration key.
+        key: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// zenoh failed to open the session, declare an entity or send.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+}
+
+fn zerr(e: impl std::fmt::Display) -> NetError {
+    NetError::Zenoh(e.to_string())
+}
+
+/// Where a node listens and whom it accepts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetConfig {
+    /// Key prefix shared by the nodes of one system, e.g. `dmpc/lab1`.
+    pub prefix: String,
+    /// This node's sender id (written in every message it sends).
+    pub node_id: u32,
+    /// Sender ids whose messages are accepted; empty accepts any.
+    pub accept_from: Vec<u32>,
+    /// zenoh endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// zenoh endpoints to connect to.
+    pub connect: Vec<String>,
+    /// Discover peers by UDP multicast (off: only the configured endpoints).
+    pub multicast_scouting: bool,
+}
+
+impl Default for NetConfig {
+    fn default() -> Self {
+        NetConfig {
+            prefix: "dmpc".into(),
+            node_id: 1,
+            accept_from: Vec::new(),
+            listen: Vec::new(),
+            connect: Vec::new(),
+            multicast_scouting: false,
+        }
+    }
+}
+
+/// One zenoh session of the system.
+pub struct Node {
+    session: Session,
+    config: NetConfig,
+    publishers: HashMap<String, Publisher<'static>>,
+    seq: HashMap<String, u64>,
+    buf: Vec<u8>,
+}
+
+impl std::fmt::Debug for Node {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Node")
+            .field("config", &self.config)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Node {
+    /// Opens a peer session with `config`'s endpoints.
+    ///
+    /// # Errors
+    /// [`NetError::Config`] for an endpoint zenoh refuses, [`NetError::Zenoh`] when the
+    /// session cannot open (for example a listening port in use).
+    pub fn open(config: &NetConfig) -> Result<Self, NetError> {
+        let mut z = zenoh::Config::default();
+        let set = |z: &mut zenoh::Config, key: &'static str, value: String| {
+            z.insert_json5(key, &value).map_err(|e| NetError::Config {
+                key,
+                reason: e.to_string(),
+            })
+        };
+        let list = |v: &[String]| {
+            let quoted: Vec<String> = v.iter().map(|s| format!("{s:?}")).collect();
+            format!("[{}]", quoted.join(","))
+        };
+        set(&mut z, "mode", "\"peer\"".into())?;
+        set(&mut z, "listen/endpoints", list(&config.listen))?;
+        set(&mut z, "connect/endpoints", list(&config.connect))?;
+        set(
+            &mut z,
+            "scouting/multicast/enabled",
+            config.multicast_scouting.to_string(),
+        )?;
+        let session = zenoh::open(z).wait().map_err(zerr)?;
+        Ok(Node {
+            session,
+            config: config.clone(),
+            publishers: HashMap::new(),
+            seq: HashMap::new(),
+            buf: Vec::with_capacity(128),
+        })
+    }
+
+    /// Publishes `payload` stamped `stamp_secs` on its topic, with the next sequence
+    /// number of that topic. Returns the message sent.
+    ///
+    /// # Errors
+    /// [`NetError::Zenoh`] when the publisher cannot be declared or the put fails.
+    pub fn publish(&mut self, stamp_secs: f64, payload: Payload) -> Result<Message, NetError> {
+        let key = Topic::of(&payload).key(&self.config.prefix);
+        let seq = self.seq.entry(key.clone()).or_insert(0);
+        *seq += 1;
+        let msg = Message {
+            sender_id: self.config.node_id,
+            seq: *seq,
+            stamp_secs,
+            payload,
+        };
+        self.send(&key, &msg)?;
+        Ok(msg)
+    }
+
+    /// Publishes `msg` as it is (its own sender id and sequence number) on its topic.
+    ///
+    /// # Errors
+    /// As [`Node::publish`].
+    pub fn publish_message(&mut self, msg: &Message) -> Result<(), NetError> {
+        let key = Topic::of(&msg.payload).key(&self.config.prefix);
+        self.send(&key, msg)
+    }
+
+    fn send(&mut self, key: &str, msg: &Message) -> Result<(), NetError> {
+        if !self.publishers.contains_key(key) {
+            let p = self
+                .session
+                .declare_publisher(key.to_owned())
+                .wait()
+                .map_err(zerr)?;
+            self.publishers.insert(key.to_owned(), p);
+        }
+        self.buf.clear();
+        msg.encode(&mut self.buf);
+        let p = self
+            .publishers
+            .get(key)
+            .ok_or_else(|| NetError::Zenoh(format!("no publisher for {key}")))?;
+        p.put(self.buf.clone()).wait().map_err(zerr)
+    }
+
+    /// Puts raw bytes on `topic` (for tests of what receivers do with garbage).
+    ///
+    /// # Errors
+    /// [`NetError::Zenoh`] when the put fails.
+    pub fn put_raw(&self, topic: Topic, bytes: Vec<u8>) -> Result<(), NetError> {
+        self.session
+            .put(topic.key(&self.config.prefix), bytes)
+            .wait()
+            .map_err(zerr)
+    }
+
+    /// Subscribes to `topic`.
+    ///
+    /// # Errors
+    /// [`NetError::Zenoh`] when the subscriber cannot be declared.
+    pub fn subscribe(&self, topic: Topic) -> Result<Inbox, NetError> {
+        let sub = self
+            .session
+            .declare_subscriber(topic.key(&self.config.prefix))
+            .wait()
+            .map_err(zerr)?;
+        Ok(Inbox {
+            sub,
+            accept_from: self.config.accept_from.clone(),
+            stats: InboxStats::default(),
+        })
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub fn config(&self) -> &NetConfig {
+        &self.config
+    }
+}
+
+/// Counters of an inbox.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct InboxStats {
+    /// Messages decoded and accepted.
+    pub accepted: u64,
+    /// Payloads that did not decode ([`Message::decode`] failed).
+    pub malformed: u64,
+    /// Messages from a sender id not in `accept_from`.
+    pub unknown_sender: u64,
+}
+
+/// Messages arriving on one topic.
+pub struct Inbox {
+    sub: Subscriber<FifoChannelHandler<Sample>>,
+    accept_from: Vec<u32>,
+    stats: InboxStats,
+}
+
+impl std::fmt::Debug for Inbox {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Inbox")
+            .field("accept_from", &self.accept_from)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Inbox {
+    /// Moves every message that has arrived into `out` (in arrival order), dropping and
+    /// counting malformed ones and those from unknown senders. Never blocks.
+    pub fn drain(&mut self, out: &mut Vec<Message>) {
+        while let Ok(Some(sample)) = self.sub.try_recv() {
+            match Message::decode(&sample.payload().to_bytes()) {
+                Err(_) => self.stats.malformed += 1,
+                Ok(m)
+                    if !self.accept_from.is_empty() && !self.accept_from.contains(&m.sender_id) =>
+                {
+                    self.stats.unknown_sender += 1;
+                }
+                Ok(m) => {
+                    self.stats.accepted += 1;
+                    out.push(m);
+                }
+            }
+        }
+    }
+
+    /// The counters.
+    #[must_use]
+    pub fn stats(&self) -> InboxStats {
+        self.stats
+    }
+}
+
+/// An agent's goal link over zenoh: [`Channel::send`] publishes this agent's goals,
+/// [`Channel::receive`] gives the other agent's. Send errors are counted as drops (the
+/// agents treat a lost goal like a dropped one).
+#[derive(Debug)]
+pub struct ZenohChannel {
+    node: Node,
+    inbox: Inbox,
+    stats: ChannelStats,
+    scratch: Vec<Message>,
+}
+
+impl ZenohChannel {
+    /// The link of agent `me` on `node`: it subscribes to the other agent's goals.
+    ///
+    /// # Errors
+    /// [`NetError::Zenoh`] when the subscriber cannot be declared.
+    pub fn new(node: Node, me: AgentKind) -> Result<Self, NetError> {
+        let other = match me {
+            AgentKind::Multirotor => AgentKind::Platform,
+            AgentKind::Platform => AgentKind::Multirotor,
+        };
+        let inbox = node.subscribe(Topic::Goal(other))?;
+        Ok(ZenohChannel {
+            node,
+            inbox,
+            stats: ChannelStats::default(),
+            scratch: Vec::new(),
+        })
+    }
+
+    /// The inbox's counters (malformed messages, unknown senders).
+    #[must_use]
+    pub fn inbox_stats(&self) -> InboxStats {
+        self.inbox.stats()
+    }
+}
+
+impl Channel for ZenohChannel {
+    fn send(&mut self, _now_secs: f64, msg: GoalMessage) {
+        self.stats.sent += 1;
+        let wire = Message::goal(self.node.config.node_id, &msg);
+        if self.node.publish_message(&wire).is_err() {
+            self.stats.dropped += 1;
+        }
+    }
+
+    fn receive(&mut self, _now_secs: f64, out: &mut Vec<GoalMessage>) {
+        self.scratch.clear();
+        self.inbox.drain(&mut self.scratch);
+        for m in &self.scratch {
+            if let Some(g) = m.to_goal() {
+                self.stats.delivered += 1;
+                out.push(g);
+            }
+        }
+    }
+
+    fn stats(&self) -> ChannelStats {
+        self.stats
+    }
+}
