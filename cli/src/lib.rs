@@ -22,6 +22,7 @@ use dmpc::mpc::multirotor::NZ;
 use solver::{AutoDiff, HessianMode, Settings, Solver};
 
 pub mod experiment;
+pub mod hwrun;
 pub mod instance;
 pub mod pad;
 pub mod record;

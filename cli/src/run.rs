@@ -74,6 +74,14 @@ pub struct RunArgs {
     /// Stream to a rerun viewer at this address (needs the `rerun` feature).
     #[arg(long)]
     pub connect: Option<String>,
+    /// Run the trial on the hardware of the configuration's `[hw]` table (pre-flight
+    /// checks, geofence, watchdogs, abort path on any fault or Ctrl-C).
+    #[arg(long)]
+    pub hw: bool,
+    /// With `--hw`: spawn the pad emulator behind a pseudo-terminal instead of opening
+    /// `hw.pad_port` (a dry run without the pad).
+    #[arg(long, requires = "hw")]
+    pub emulate_pad: bool,
 }
 
 /// The configuration of a trial: the file (or the defaults), then the flags.
@@ -89,6 +97,13 @@ pub fn config_of(file: Option<&Path>, args: &TrialArgs) -> Result<TrialConfig> {
         }
         None => TrialConfig::default(),
     };
+    apply_args(&mut config, args);
+    config.validate()?;
+    Ok(config)
+}
+
+/// Applies the trial's flags to a configuration (not validated).
+pub fn apply_args(config: &mut TrialConfig, args: &TrialArgs) {
     if let Some(s) = args.strategy {
         config.strategy = s;
     }
@@ -118,8 +133,6 @@ pub fn config_of(file: Option<&Path>, args: &TrialArgs) -> Result<TrialConfig> {
         Some(path) => config.gp.model = Some(PathBuf::from(path)),
         None => {}
     }
-    config.validate()?;
-    Ok(config)
 }
 
 /// The map a trial of `config` uses: the oracle, or the GP of the model file, or the GP
@@ -150,6 +163,9 @@ pub fn map_of(config: &TrialConfig) -> Result<MapChoice> {
 /// # Errors
 /// A bad configuration, a missing feature, or a trial that could not start.
 pub fn run(args: &RunArgs) -> Result<()> {
+    if args.hw {
+        return crate::hwrun::run_cli(args);
+    }
     let config = config_of(args.config.as_deref(), &args.trial)?;
     if args.print_config {
         print!("{}", config.to_toml()?);

@@ -550,13 +550,27 @@ impl MultirotorAgent {
     /// holding height above the deck by a PD law on the thrust,
     /// `T = g + 4 (z_h − z) − 3 v_z`, `θ_c = −0.3 v_x`, `φ_c = 0.3 v_y` (clamped to the limits).
     fn hold_holding_height(&self, x: &[f64; MR_NX]) -> [f64; MR_NU] {
-        let m = &self.config.model;
         let z_hold = self.deck_height_m + self.config.holding_height_m + 0.02;
-        let t = (m.gravity + 4.0 * (z_hold - x[2]) - 3.0 * x[5])
-            .clamp(m.thrust_range[0], m.thrust_range[1]);
-        let c = m.max_tilt_cmd_rad;
-        [(0.3 * x[4]).clamp(-c, c), (-0.3 * x[3]).clamp(-c, c), t]
+        safe_altitude_input(&self.config.model, x, z_hold, 0.0)
     }
+}
+
+/// The safe action's control law (the agent's fallback, and the hardware abort and
+/// take-off paths): level the attitude, damp the horizontal velocity, and track the
+/// altitude `z_ref` (m) with the vertical speed `vz_ref` (m/s) by a PD law on the thrust,
+/// `T = g + 4 (z_ref − z) + 3 (vz_ref − v_z)`, `θ_c = −0.3 v_x`, `φ_c = 0.3 v_y`, each
+/// clamped to the model's input limits (SPEC 4.1).
+#[must_use]
+pub fn safe_altitude_input(
+    model: &crate::models::Multirotor,
+    x: &[f64; MR_NX],
+    z_ref: f64,
+    vz_ref: f64,
+) -> [f64; MR_NU] {
+    let t = (model.gravity + 4.0 * (z_ref - x[2]) + 3.0 * (vz_ref - x[5]))
+        .clamp(model.thrust_range[0], model.thrust_range[1]);
+    let c = model.max_tilt_cmd_rad;
+    [(0.3 * x[4]).clamp(-c, c), (-0.3 * x[3]).clamp(-c, c), t]
 }
 
 /// What the platform decided in one period.

@@ -77,6 +77,25 @@ impl Outcome {
     }
 }
 
+/// The outcome of a touchdown on the pad (SPEC 8): [`Outcome::TooFast`] if the vertical
+/// speed relative to the pad `speed_m_s` (positive downward) exceeds the limit,
+/// [`Outcome::TooSteep`] if `tan φ_tilt > μ_s` for the tilt `tilt_rad`, else
+/// [`Outcome::Success`].
+#[must_use]
+pub fn classify_touchdown(
+    touchdown: &crate::config::TouchdownConfig,
+    speed_m_s: f64,
+    tilt_rad: f64,
+) -> Outcome {
+    if speed_m_s > touchdown.max_speed_m_s {
+        Outcome::TooFast
+    } else if tilt_rad.tan() > touchdown.friction {
+        Outcome::TooSteep
+    } else {
+        Outcome::Success
+    }
+}
+
 /// Percentiles of one agent's solve times.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SolveTimeSummary {
@@ -121,7 +140,9 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 impl SolveTimeSummary {
-    fn from_stats(s: &SolveStats) -> Self {
+    /// The summary of an agent's solve statistics.
+    #[must_use]
+    pub fn from_stats(s: &SolveStats) -> Self {
         let mut t: Vec<f64> = s.times_secs.iter().map(|t| t * 1e6).collect();
         t.sort_by(f64::total_cmp);
         let n = t.len().max(1) as f64;
@@ -334,32 +355,27 @@ impl Noise {
     }
 }
 
-/// Runs one trial.
+/// The two agents of a trial, on the map of its strategy.
+#[derive(Debug)]
+pub struct Agents {
+    /// The multirotor agent.
+    pub multirotor: MultirotorAgent,
+    /// The platform agent.
+    pub platform: PlatformAgent,
+    /// The GP map both use, when the strategy uses one (online learning updates it).
+    pub gp_map: Option<Rc<GpMap>>,
+}
+
+/// Builds both agents of `config` on the map its strategy asks for: the oracle (the wave
+/// model itself) or the GP of `map_choice` (online: started from the prior's first
+/// points, with the prior setting the weights and the goal box). The simulator and the
+/// hardware loop (`dmpc-cli run --hw`) both start here.
 ///
 /// # Errors
-/// An invalid configuration, a GP strategy without a GP, or a solver set-up error. Once
-/// running, a trial always ends with an [`Outcome`]: solver failures degrade to fallbacks.
-pub fn run_trial(
-    config: &TrialConfig,
-    map_choice: &MapChoice,
-    observer: &mut dyn TrialObserver,
-) -> Result<TrialResult, SimError> {
-    config.validate()?;
+/// A GP strategy without a GP, a GP that cannot be built, or a solver set-up error.
+pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agents, SimError> {
     let strategy = config.strategy;
     let wave: WaveModel = config.wave.model;
-    let pad_model: TiltingPad = config.pad.clone();
-    let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
-    let wave_offset = if config.wave.random_phase {
-        seeds.random::<f64>() * wave.period_secs()
-    } else {
-        config.wave.phase_offset_secs
-    };
-    let mut noise = Noise {
-        rng: ChaCha8Rng::seed_from_u64(seeds.random::<u64>()),
-    };
-    let mut to_platform = SimChannel::new(config.channel.clone(), seeds.random::<u64>());
-    let mut to_multirotor = SimChannel::new(config.channel.clone(), seeds.random::<u64>());
-
     // The map both agents use (and, online, the prior that sets the weights and the box).
     let mut gp_map: Option<Rc<GpMap>> = None;
     let mut weights_map: Option<Rc<dyn TiltMap>> = None;
@@ -389,12 +405,12 @@ pub fn run_trial(
     let mc = &config.multirotor;
     let z_d = pc.deck_height_m;
     let arena = pc.model.arena_half_width;
-    let mut multirotor = MultirotorAgent::new(mc, strategy, z_d, arena, Some(Rc::clone(&map)))
+    let multirotor = MultirotorAgent::new(mc, strategy, z_d, arena, Some(Rc::clone(&map)))
         .map_err(|source| SimError::Solver {
             agent: "multirotor",
             source,
         })?;
-    let mut platform = PlatformAgent::new(
+    let platform = PlatformAgent::new(
         pc,
         strategy,
         mc.stale_after_secs,
@@ -406,6 +422,59 @@ pub fn run_trial(
         agent: "platform",
         source,
     })?;
+    Ok(Agents {
+        multirotor,
+        platform,
+        gp_map,
+    })
+}
+
+/// The trial's wave-clock offset, s: drawn uniformly over one period from the seed
+/// (the first draw of the trial's seed stream, SPEC 8) or the configured fixed offset.
+#[must_use]
+pub fn wave_offset_secs(config: &TrialConfig) -> f64 {
+    draw_wave_offset(config, &mut ChaCha8Rng::seed_from_u64(config.seed))
+}
+
+fn draw_wave_offset(config: &TrialConfig, seeds: &mut ChaCha8Rng) -> f64 {
+    if config.wave.random_phase {
+        seeds.random::<f64>() * config.wave.model.period_secs()
+    } else {
+        config.wave.phase_offset_secs
+    }
+}
+
+/// Runs one trial.
+///
+/// # Errors
+/// An invalid configuration, a GP strategy without a GP, or a solver set-up error. Once
+/// running, a trial always ends with an [`Outcome`]: solver failures degrade to fallbacks.
+pub fn run_trial(
+    config: &TrialConfig,
+    map_choice: &MapChoice,
+    observer: &mut dyn TrialObserver,
+) -> Result<TrialResult, SimError> {
+    config.validate()?;
+    let strategy = config.strategy;
+    let wave: WaveModel = config.wave.model;
+    let pad_model: TiltingPad = config.pad.clone();
+    let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
+    let wave_offset = draw_wave_offset(config, &mut seeds);
+    let mut noise = Noise {
+        rng: ChaCha8Rng::seed_from_u64(seeds.random::<u64>()),
+    };
+    let mut to_platform = SimChannel::new(config.channel.clone(), seeds.random::<u64>());
+    let mut to_multirotor = SimChannel::new(config.channel.clone(), seeds.random::<u64>());
+
+    let Agents {
+        mut multirotor,
+        mut platform,
+        gp_map,
+    } = build_agents(config, map_choice)?;
+    let pc = &config.platform;
+    let mc = &config.multirotor;
+    let z_d = pc.deck_height_m;
+    let arena = pc.model.arena_half_width;
 
     let dt = config.sim_dt_secs;
     let steps = (config.time_limit_secs / dt).ceil() as u64;
@@ -599,13 +668,7 @@ pub fn run_trial(
             let surface_rate = (surface - plane_before.height_at(feet[0], feet[1])) / dt;
             let speed = surface_rate - x_m[5];
             let tilt = TiltingPad::tilt_rad(pad);
-            outcome = if speed > config.touchdown.max_speed_m_s {
-                Outcome::TooFast
-            } else if tilt.tan() > config.touchdown.friction {
-                Outcome::TooSteep
-            } else {
-                Outcome::Success
-            };
+            outcome = classify_touchdown(&config.touchdown, speed, tilt);
             touchdown = Some((on_pad_point, [local[0], local[1]], speed, tilt, t + dt));
             end_step = i + 1;
             break;

@@ -43,6 +43,15 @@ pub trait CrazyflieLink {
     /// # Errors
     /// The link failed.
     fn stop_motors(&mut self) -> Result<(), HwError>;
+
+    /// The battery voltage, V, if the link reports telemetry (`None` if it does not; the
+    /// default).
+    ///
+    /// # Errors
+    /// The link failed.
+    fn battery_volts(&mut self) -> Result<Option<f64>, HwError> {
+        Ok(None)
+    }
 }
 
 /// Collective thrust `T` (m/s², mass-normalised) to the commander's `u16`.
@@ -283,6 +292,20 @@ impl<L: CrazyflieLink> Crazyflie<L> {
     /// The link.
     pub fn link_mut(&mut self) -> &mut L {
         &mut self.link
+    }
+
+    /// The limits and mapping.
+    #[must_use]
+    pub fn config(&self) -> &CrazyflieConfig {
+        &self.config
+    }
+
+    /// The battery voltage the link reports, V (`None` without telemetry).
+    ///
+    /// # Errors
+    /// Link errors.
+    pub fn battery_volts(&mut self) -> Result<Option<f64>, HwError> {
+        self.link.battery_volts()
     }
 }
 

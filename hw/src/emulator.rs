@@ -7,9 +7,13 @@
 //! * [`EmulatedTransport`]: a [`Transport`] straight into a `PadEmulator` on a simulated
 //!   clock (a read that times out advances the clock by its timeout), for deterministic
 //!   driver tests; it can be unplugged.
-//! * [`PtyEmulator`]: the emulator on a thread behind a pseudo-terminal, on the real
-//!   clock, reachable through a symlink path like a real serial device; unplugging
-//!   removes the device and replugging makes a new one behind the same path.
+//! * [`PtyEmulator`]: the emulator on a thread behind a pseudo-terminal, reachable
+//!   through a symlink path like a real serial device; unplugging removes the device and
+//!   replugging makes a new one behind the same path. Its clock is the real time since
+//!   spawning ([`EmulatorClock::RealTime`]), or one that only moves when told to
+//!   ([`EmulatorClock::Manual`], through an [`EmulatorHandle`]), so a simulated world can
+//!   run the pad's servo frames and watchdog in lockstep with its own time, faster than
+//!   real time, while the bytes still go through a real serial port.
 
 use std::collections::VecDeque;
 use std::io::{self, Read, Write};
@@ -300,9 +304,35 @@ impl Transport for EmulatedTransport {
     }
 }
 
+/// Which clock a [`PtyEmulator`] runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EmulatorClock {
+    /// The real time since spawning.
+    #[default]
+    RealTime,
+    /// Time moves only by [`PadEmulator::advance`]/[`PadEmulator::advance_to`] through
+    /// [`PtyEmulator::with_emulator`] or an [`EmulatorHandle`].
+    Manual,
+}
+
+/// A shared handle to the emulator behind a [`PtyEmulator`] (cloneable; the device lives
+/// as long as the [`PtyEmulator`]).
+#[derive(Debug, Clone)]
+pub struct EmulatorHandle {
+    shared: Arc<Mutex<PtyShared>>,
+}
+
+impl EmulatorHandle {
+    /// Runs `f` on the emulator.
+    pub fn with_emulator<R>(&self, f: impl FnOnce(&mut PadEmulator) -> R) -> R {
+        f(&mut lock(&self.shared).emulator)
+    }
+}
+
 #[derive(Debug)]
 struct PtyShared {
     emulator: PadEmulator,
+    clock: EmulatorClock,
     want_plugged: bool,
     plugged: bool,
     stop: bool,
@@ -332,9 +362,21 @@ impl PtyEmulator {
     /// # Errors
     /// [`HwError::Io`] if the pty or the symlink cannot be made.
     pub fn spawn(link: impl Into<PathBuf>) -> Result<Self, HwError> {
+        Self::spawn_with_clock(link, EmulatorClock::RealTime)
+    }
+
+    /// [`spawn`](Self::spawn) on the given clock.
+    ///
+    /// # Errors
+    /// As [`spawn`](Self::spawn).
+    pub fn spawn_with_clock(
+        link: impl Into<PathBuf>,
+        clock: EmulatorClock,
+    ) -> Result<Self, HwError> {
         let link = link.into();
         let shared = Arc::new(Mutex::new(PtyShared {
             emulator: PadEmulator::new(),
+            clock,
             want_plugged: true,
             plugged: false,
             stop: false,
@@ -362,9 +404,18 @@ impl PtyEmulator {
         &self.link
     }
 
-    /// Runs `f` on the emulator (its clock is the real time since spawning).
+    /// Runs `f` on the emulator (its clock is the real time since spawning, or the
+    /// manual one).
     pub fn with_emulator<R>(&self, f: impl FnOnce(&mut PadEmulator) -> R) -> R {
         f(&mut lock(&self.shared).emulator)
+    }
+
+    /// A shared handle to the emulator.
+    #[must_use]
+    pub fn handle(&self) -> EmulatorHandle {
+        EmulatorHandle {
+            shared: Arc::clone(&self.shared),
+        }
     }
 
     /// Removes the device: the pty closes (an open port sees a hangup) and the path
@@ -473,7 +524,9 @@ fn serve(shared: &Mutex<PtyShared>, link: &Path) {
         };
         let reply = {
             let mut s = lock(shared);
-            s.emulator.advance_to(start.elapsed());
+            if s.clock == EmulatorClock::RealTime {
+                s.emulator.advance_to(start.elapsed());
+            }
             s.emulator.receive(&buf[..n])
         };
         if !reply.is_empty() {

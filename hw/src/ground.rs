@@ -124,6 +124,12 @@ impl<L: GroundLink> GroundRobot<L> {
     pub fn link_mut(&mut self) -> &mut L {
         &mut self.link
     }
+
+    /// The limits.
+    #[must_use]
+    pub fn config(&self) -> &GroundConfig {
+        &self.config
+    }
 }
 
 /// A link that records everything.

@@ -50,6 +50,26 @@ impl PoseSample {
         (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
     }
 
+    /// Roll φ (about x), pitch θ (about y) and yaw ψ (about z) of the orientation, rad:
+    /// the Z-Y-X Euler angles of `R = Rz(ψ) Ry(θ) Rx(φ)`, the convention of the
+    /// multirotor model (SPEC 4.1: with ψ = 0 the thrust axis is
+    /// `(cos φ sin θ, −sin φ, cos φ cos θ)`). Pitch is clamped to ±90° at the singularity.
+    ///
+    /// ```
+    /// use dmpc_hw::pose::{PoseSample, quaternion_from_rpy};
+    /// let s = PoseSample { t_secs: 0.0, body: 0, position_m: [0.0; 3],
+    ///                      orientation_wxyz: quaternion_from_rpy(0.1, -0.2, 0.3) };
+    /// let [r, p, y] = s.roll_pitch_yaw_rad();
+    /// assert!((r - 0.1).abs() < 1e-12 && (p + 0.2).abs() < 1e-12 && (y - 0.3).abs() < 1e-12);
+    /// ```
+    #[must_use]
+    pub fn roll_pitch_yaw_rad(&self) -> [f64; 3] {
+        let [w, x, y, z] = self.orientation_wxyz;
+        let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+        let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
+        [roll, pitch, self.yaw_rad()]
+    }
+
     /// The version-1 datagram of this sample.
     #[must_use]
     pub fn encode(&self) -> [u8; DATAGRAM_LEN] {
@@ -118,6 +138,21 @@ impl PoseSample {
             orientation_wxyz: q.map(|x| x / norm),
         })
     }
+}
+
+/// The world-from-body unit quaternion `[w, x, y, z]` of the Z-Y-X Euler angles roll φ,
+/// pitch θ, yaw ψ (rad), the inverse of [`PoseSample::roll_pitch_yaw_rad`].
+#[must_use]
+pub fn quaternion_from_rpy(roll_rad: f64, pitch_rad: f64, yaw_rad: f64) -> [f64; 4] {
+    let (sr, cr) = (0.5 * roll_rad).sin_cos();
+    let (sp, cp) = (0.5 * pitch_rad).sin_cos();
+    let (sy, cy) = (0.5 * yaw_rad).sin_cos();
+    [
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ]
 }
 
 /// A malformed pose.

@@ -1,0 +1,435 @@
+//! The `[hw]` table of a hardware trial's configuration: which devices, the geofence, the
+//! staleness limits, the abort policy and the loop's timing. Every key is optional (the
+//! defaults are below); unknown keys are rejected naming the key, and
+//! [`HwConfig::validate`] names the field (`hw.geofence.z`, ...).
+//!
+//! ```toml
+//! [hw]
+//! pad_port = "/dev/ttyACM0"      # the pad's serial port (`--emulate-pad` replaces it)
+//! crazyflie = "sim"              # or a radio URI, e.g. "radio://0/80/2M/E7E7E7E7E7"
+//! ground = "sim"                 # "sim" (simulated carrier) or "parked" (no robot link)
+//! abort_policy = "hold"          # "hold": back to the holding height, then land in place
+//! control_period_secs = 0.02     # "land": land in place at once
+//! max_duration_secs = 60.0
+//!
+//! [hw.pose]
+//! source = "sim"                 # "udp" (address) or "replay" (file) or "sim"
+//! address = "0.0.0.0:51001"
+//! multirotor_body = 0
+//! platform_body = 1
+//!
+//! [hw.geofence]                  # box the multirotor must stay in (x, y also the carrier)
+//! x = [-1.8, 1.8]
+//! y = [-1.8, 1.8]
+//! z = [-0.05, 2.2]
+//! ```
+
+use std::path::PathBuf;
+
+use dmpc::TrialConfig;
+use dmpc::config::ConfigError;
+use serde::{Deserialize, Serialize};
+
+/// What the multirotor does on a fault (our choice: `hold`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AbortPolicy {
+    /// Climb (or descend) to the holding height above the deck, hold it for
+    /// `abort_hold_secs`, then land in place.
+    Hold,
+    /// Land in place at once.
+    Land,
+}
+
+/// Where poses come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseSourceKind {
+    /// The simulated world (a dry run; needs `crazyflie = "sim"` and `ground = "sim"`).
+    Sim,
+    /// Motion capture over UDP (the datagram format of `dmpc_hw::pose`), at `address`.
+    Udp,
+    /// A CSV log replayed in real time, from `file`.
+    Replay,
+}
+
+/// The ground robot's link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GroundKind {
+    /// The simulated carrier of the dry run.
+    Sim,
+    /// No robot link: the carrier stands still where motion capture sees it and its
+    /// commands are only logged (a testbed without the Husky's bridge).
+    Parked,
+}
+
+/// Pose input.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PoseConfig {
+    /// The source.
+    pub source: PoseSourceKind,
+    /// UDP bind address (`udp`).
+    pub address: Option<String>,
+    /// CSV log (`replay`).
+    pub file: Option<PathBuf>,
+    /// Rigid-body id of the multirotor.
+    pub multirotor_body: u8,
+    /// Rigid-body id of the carrier (its reference point is under the pad's centre).
+    pub platform_body: u8,
+    /// Time constant of the first-order filter on the finite-difference velocity, s
+    /// (0: the raw difference).
+    pub velocity_filter_secs: f64,
+}
+
+impl Default for PoseConfig {
+    fn default() -> Self {
+        Self {
+            source: PoseSourceKind::Sim,
+            address: None,
+            file: None,
+            multirotor_body: 0,
+            platform_body: 1,
+            velocity_filter_secs: 0.01,
+        }
+    }
+}
+
+/// An axis-aligned box, m: `[min, max]` per axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Geofence {
+    /// x range, m.
+    pub x: [f64; 2],
+    /// y range, m.
+    pub y: [f64; 2],
+    /// z range (multirotor only), m.
+    pub z: [f64; 2],
+}
+
+impl Default for Geofence {
+    /// The SPEC arena (±1.5 m) with 0.3 m of margin; from the floor to 2.2 m.
+    fn default() -> Self {
+        Self {
+            x: [-1.8, 1.8],
+            y: [-1.8, 1.8],
+            z: [-0.05, 2.2],
+        }
+    }
+}
+
+impl Geofence {
+    /// The first axis of `p` outside the box (the carrier is checked in x-y only:
+    /// `with_z = false`), as `(axis name, value, range)`.
+    #[must_use]
+    pub fn violation(&self, p: [f64; 3], with_z: bool) -> Option<(&'static str, f64, [f64; 2])> {
+        let axes = [
+            ("x", p[0], self.x),
+            ("y", p[1], self.y),
+            ("z", p[2], self.z),
+        ];
+        let n = if with_z { 3 } else { 2 };
+        axes.into_iter()
+            .take(n)
+            .find(|(_, v, r)| !(r[0]..=r[1]).contains(v))
+    }
+}
+
+/// The `[hw]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HwConfig {
+    /// The pad's serial port.
+    pub pad_port: String,
+    /// Per-attempt timeout of a pad request, s (the driver retries `pad_retries` times).
+    pub pad_timeout_secs: f64,
+    /// Retries after a pad request's first attempt.
+    pub pad_retries: u32,
+    /// Oldest firmware accepted, `[major, minor]`.
+    pub min_pad_firmware: [u8; 2],
+    /// Largest time since the pad's last acknowledgement, s, before it is a fault.
+    pub max_pad_silence_secs: f64,
+    /// `"sim"` or the Crazyflie's radio URI.
+    pub crazyflie: String,
+    /// Lowest battery voltage at pre-flight, V (checked when the link reports it).
+    pub min_battery_volts: f64,
+    /// Consecutive Crazyflie (or ground) link errors before it is a fault.
+    pub max_link_errors: u32,
+    /// The ground robot's link.
+    pub ground: GroundKind,
+    /// Pose input.
+    pub pose: PoseConfig,
+    /// The geofence.
+    pub geofence: Geofence,
+    /// Largest age of the newest pose of either body, s (host clock, from reception).
+    pub max_pose_age_secs: f64,
+    /// How long pre-flight waits for the first poses of both bodies, s.
+    pub preflight_pose_wait_secs: f64,
+    /// What the multirotor does on a fault.
+    pub abort_policy: AbortPolicy,
+    /// How long the `hold` policy holds the holding height before landing in place, s.
+    pub abort_hold_secs: f64,
+    /// Descent speed when landing in place (abort), m/s.
+    pub land_speed_m_s: f64,
+    /// Climb speed of the take-off to the start altitude, m/s.
+    pub takeoff_speed_m_s: f64,
+    /// An abort that has not landed after this long ends in an emergency stop, s.
+    pub abort_timeout_secs: f64,
+    /// Consecutive periods in which an agent's solve failed (fallback commands) before it
+    /// is a fault.
+    pub max_solver_failures: u32,
+    /// Period of the host loop, s (the multirotor's MPC runs every period; the platform's
+    /// at its own rate, rounded to whole periods).
+    pub control_period_secs: f64,
+    /// Largest duration of the whole run (take-off, trial, abort), s.
+    pub max_duration_secs: f64,
+    /// Touchdown: the feet are within this height above the pad's surface (or the floor,
+    /// landing in place), m; the thrust is cut.
+    pub touchdown_height_m: f64,
+}
+
+impl Default for HwConfig {
+    fn default() -> Self {
+        Self {
+            pad_port: "/dev/ttyACM0".into(),
+            pad_timeout_secs: 0.05,
+            pad_retries: 2,
+            min_pad_firmware: [1, 0],
+            max_pad_silence_secs: 0.25,
+            crazyflie: "sim".into(),
+            min_battery_volts: 3.5,
+            max_link_errors: 3,
+            ground: GroundKind::Sim,
+            pose: PoseConfig::default(),
+            geofence: Geofence::default(),
+            max_pose_age_secs: 0.1,
+            preflight_pose_wait_secs: 1.0,
+            abort_policy: AbortPolicy::Hold,
+            abort_hold_secs: 1.0,
+            land_speed_m_s: 0.3,
+            takeoff_speed_m_s: 0.5,
+            abort_timeout_secs: 15.0,
+            max_solver_failures: 25,
+            control_period_secs: 0.02,
+            max_duration_secs: 60.0,
+            touchdown_height_m: 0.02,
+        }
+    }
+}
+
+fn invalid(field: &str, reason: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        field: format!("hw.{field}"),
+        reason: reason.into(),
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(
+            field,
+            format!("must be positive and finite, got {v}"),
+        ))
+    }
+}
+
+impl HwConfig {
+    /// Whether the vehicles are the simulated world's (`pose.source = "sim"`).
+    #[must_use]
+    pub fn simulated(&self) -> bool {
+        self.pose.source == PoseSourceKind::Sim
+    }
+
+    /// Checks ranges and consistency, naming the field.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.pad_port.trim().is_empty() {
+            return Err(invalid("pad_port", "must name a serial port"));
+        }
+        for (name, v) in [
+            ("pad_timeout_secs", self.pad_timeout_secs),
+            ("max_pad_silence_secs", self.max_pad_silence_secs),
+            ("max_pose_age_secs", self.max_pose_age_secs),
+            ("preflight_pose_wait_secs", self.preflight_pose_wait_secs),
+            ("land_speed_m_s", self.land_speed_m_s),
+            ("takeoff_speed_m_s", self.takeoff_speed_m_s),
+            ("abort_timeout_secs", self.abort_timeout_secs),
+            ("control_period_secs", self.control_period_secs),
+            ("max_duration_secs", self.max_duration_secs),
+            ("touchdown_height_m", self.touchdown_height_m),
+            ("min_battery_volts", self.min_battery_volts),
+        ] {
+            positive(name, v)?;
+        }
+        if !(self.abort_hold_secs.is_finite() && self.abort_hold_secs >= 0.0) {
+            return Err(invalid("abort_hold_secs", "must be finite and ≥ 0"));
+        }
+        if !(self.pose.velocity_filter_secs.is_finite() && self.pose.velocity_filter_secs >= 0.0) {
+            return Err(invalid(
+                "pose.velocity_filter_secs",
+                "must be finite and ≥ 0",
+            ));
+        }
+        if self.control_period_secs > 0.1 {
+            return Err(invalid(
+                "control_period_secs",
+                "must be at most 0.1 s (the Crazyflie's commander levels after 0.5 s)",
+            ));
+        }
+        if self.max_pad_silence_secs < self.control_period_secs {
+            return Err(invalid(
+                "max_pad_silence_secs",
+                "must be at least one control period",
+            ));
+        }
+        if self.max_pose_age_secs < self.control_period_secs {
+            return Err(invalid(
+                "max_pose_age_secs",
+                "must be at least one control period",
+            ));
+        }
+        if self.max_link_errors == 0 {
+            return Err(invalid("max_link_errors", "must be at least 1"));
+        }
+        if self.max_solver_failures == 0 {
+            return Err(invalid("max_solver_failures", "must be at least 1"));
+        }
+        if self.pose.multirotor_body == self.pose.platform_body {
+            return Err(invalid(
+                "pose.platform_body",
+                "must differ from pose.multirotor_body",
+            ));
+        }
+        for (axis, r) in [
+            ("x", self.geofence.x),
+            ("y", self.geofence.y),
+            ("z", self.geofence.z),
+        ] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
+                return Err(invalid(
+                    &format!("geofence.{axis}"),
+                    format!("must be [min, max] with min < max, got {r:?}"),
+                ));
+            }
+        }
+        let cf_sim = self.crazyflie == "sim";
+        match self.pose.source {
+            PoseSourceKind::Sim => {
+                if !cf_sim {
+                    return Err(invalid(
+                        "crazyflie",
+                        "must be \"sim\" with pose.source = \"sim\" (the simulated vehicles \
+                         come together)",
+                    ));
+                }
+                if self.ground != GroundKind::Sim {
+                    return Err(invalid(
+                        "ground",
+                        "must be \"sim\" with pose.source = \"sim\"",
+                    ));
+                }
+            }
+            PoseSourceKind::Udp | PoseSourceKind::Replay => {
+                if cf_sim {
+                    return Err(invalid(
+                        "crazyflie",
+                        "\"sim\" needs pose.source = \"sim\"; give the radio URI",
+                    ));
+                }
+                if !self.crazyflie.starts_with("radio://") && !self.crazyflie.starts_with("usb://")
+                {
+                    return Err(invalid(
+                        "crazyflie",
+                        format!(
+                            "must be \"sim\" or a radio://… or usb://… URI, got {:?}",
+                            self.crazyflie
+                        ),
+                    ));
+                }
+                if self.ground == GroundKind::Sim {
+                    return Err(invalid(
+                        "ground",
+                        "\"sim\" needs pose.source = \"sim\"; use \"parked\"",
+                    ));
+                }
+                if self.pose.source == PoseSourceKind::Udp && self.pose.address.is_none() {
+                    return Err(invalid("pose.address", "needed with source = \"udp\""));
+                }
+                if self.pose.source == PoseSourceKind::Replay && self.pose.file.is_none() {
+                    return Err(invalid("pose.file", "needed with source = \"replay\""));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A hardware trial's configuration: the trial (every table of `dmpc::TrialConfig`) and
+/// its `[hw]` table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HwTrialConfig {
+    /// The trial: agents, strategy, wave, touchdown limits.
+    pub trial: TrialConfig,
+    /// The hardware.
+    pub hw: HwConfig,
+}
+
+impl HwTrialConfig {
+    /// Parses TOML: the `[hw]` table into [`HwConfig`], the rest into [`TrialConfig`],
+    /// both validated.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the unknown key or the bad field.
+    ///
+    /// ```
+    /// use dmpc_cli::hwrun::HwTrialConfig;
+    /// let c = HwTrialConfig::from_toml("seed = 3\n[hw]\nabort_policy = \"land\"\n").unwrap();
+    /// assert_eq!(c.trial.seed, 3);
+    /// let e = HwTrialConfig::from_toml("[hw]\npad_prot = \"x\"\n").unwrap_err();
+    /// assert!(e.to_string().contains("pad_prot"), "{e}");
+    /// ```
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let mut table: toml::Table =
+            toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let hw = match table.remove("hw") {
+            Some(value) => HwConfig::deserialize(value)
+                .map_err(|e| ConfigError::Parse(format!("in [hw]: {e}")))?,
+            None => HwConfig::default(),
+        };
+        let rest = toml::to_string(&table).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let trial = TrialConfig::from_toml(&rest)?;
+        let config = Self { trial, hw };
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks both parts, and that the trial fits the hardware loop.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.trial.validate()?;
+        self.hw.validate()?;
+        if self.trial.gp.online {
+            return Err(ConfigError::Invalid {
+                field: "gp.online".into(),
+                reason: "online learning is not available on hardware yet (the pad has no \
+                         tilt sensor); use a GP model file"
+                    .into(),
+            });
+        }
+        let start = self.trial.multirotor.start_m;
+        if let Some((axis, v, r)) = self.hw.geofence.violation(start, true) {
+            return Err(ConfigError::Invalid {
+                field: "multirotor.start_m".into(),
+                reason: format!("{axis} = {v} is outside the geofence {r:?} (hw.geofence.{axis})"),
+            });
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,389 @@
+//! `dmpc-cli run --hw CONFIG`: the simulator's agents on the testbed (SPEC 1), with
+//! pre-flight checks, a geofence, watchdogs and an abort path on any fault or Ctrl-C.
+//!
+//! * [`config`]: the `[hw]` table of the configuration.
+//! * [`trial`]: the loop ([`run_hw_trial`]), its pre-flight checks and abort path.
+//! * [`world`]: the simulated vehicles behind the hardware traits, for dry runs and tests.
+//!
+//! A dry run without any hardware: `pose.source = "sim"` (and the default
+//! `crazyflie = "sim"`, `ground = "sim"`) with `--emulate-pad` spawns the pad emulator
+//! behind a pseudo-terminal on a manual clock and runs the real pad driver against it, in
+//! lockstep with the simulated vehicles, faster than real time:
+//!
+//! ```text
+//! dmpc-cli run --hw configs/hw-dry-run.toml --emulate-pad
+//! ```
+//!
+//! The loop lives here, not in `dmpc-hw`, because it runs the agents (and so the solver),
+//! and `dmpc-hw` depends on `dmpc` for types only.
+
+pub mod config;
+pub mod trial;
+pub mod world;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result, bail};
+use hw::crazyflie::{Crazyflie, CrazyflieConfig, CrazyflieLink};
+use hw::emulator::{EmulatorClock, PtyEmulator};
+use hw::ground::{GroundConfig, GroundRobot, MockGroundLink};
+use hw::pose::{Pacing, PoseSample, PoseSource, ReplayPoseSource, UdpPoseSource};
+use hw::{HwError, Pad, PadConfig, SerialTransport};
+
+pub use config::{AbortPolicy, HwConfig, HwTrialConfig};
+pub use trial::{
+    Clock, Fault, HwRunError, HwTrialResult, Rig, RunEnd, WallClock, preflight, run_hw_trial,
+};
+pub use world::{SharedWorld, SimClock, SimCrazyflie, SimGround, SimPoses, World};
+
+use crate::run::RunArgs;
+
+/// The Crazyflie limits of a trial: the model's tilt and thrust limits (SPEC 4.1), the
+/// default thrust map.
+#[must_use]
+pub fn crazyflie_config(config: &HwTrialConfig) -> CrazyflieConfig {
+    let m = &config.trial.multirotor.model;
+    CrazyflieConfig {
+        max_tilt_rad: m.max_tilt_cmd_rad,
+        max_thrust_mps2: m.thrust_range[1],
+        ..CrazyflieConfig::default()
+    }
+}
+
+/// The ground robot's limits of a trial: the unicycle's (SPEC 4.2), the default watchdog.
+#[must_use]
+pub fn ground_config(config: &HwTrialConfig) -> GroundConfig {
+    let u = &config.trial.platform.model;
+    GroundConfig {
+        max_speed_mps: u.max_speed,
+        max_yaw_rate_rad_s: u.max_turn_rate,
+        ..GroundConfig::default()
+    }
+}
+
+/// Opens the pad on `port` and waits for it to answer (pre-flight's first check).
+///
+/// # Errors
+/// [`HwRunError::PadLink`] naming the port.
+pub fn open_pad(port: &str, hw: &HwConfig) -> Result<Pad<SerialTransport>, HwRunError> {
+    let config = PadConfig {
+        timeout: std::time::Duration::from_secs_f64(hw.pad_timeout_secs),
+        retries: hw.pad_retries,
+        ..PadConfig::default()
+    };
+    Pad::open_with(port, config).map_err(|source| HwRunError::PadLink {
+        port: port.to_owned(),
+        source,
+    })
+}
+
+/// The simulated vehicles with the real pad driver on `pad_port`: the rig and its world.
+/// `pad` is the emulator behind the port (on [`EmulatorClock::Manual`]) whose servo model
+/// gives the world its pad attitude; without it the world's pad stays level.
+///
+/// # Errors
+/// The pad cannot be opened ([`HwRunError::PadLink`]).
+pub fn sim_rig(
+    config: &HwTrialConfig,
+    pad_port: &str,
+    pad: Option<&PtyEmulator>,
+) -> Result<
+    (
+        Rig<SimCrazyflie, SimGround, SimPoses, SerialTransport, SimClock>,
+        SharedWorld,
+    ),
+    HwRunError,
+> {
+    let cf = crazyflie_config(config);
+    let mut world = World::new(&config.trial, cf.thrust, pad.map(PtyEmulator::handle));
+    world.bodies = [config.hw.pose.multirotor_body, config.hw.pose.platform_body];
+    let world = world.shared();
+    let rig = Rig {
+        crazyflie: Crazyflie::new(SimCrazyflie(world.clone()), cf),
+        ground: GroundRobot::new(SimGround(world.clone()), ground_config(config)),
+        poses: SimPoses(world.clone()),
+        pad: open_pad(pad_port, &config.hw)?,
+        pad_port: pad_port.to_owned(),
+        clock: SimClock(world.clone()),
+    };
+    Ok((rig, world))
+}
+
+/// A pose source chosen by the configuration.
+#[derive(Debug)]
+pub enum AnyPoseSource {
+    /// Motion capture over UDP.
+    Udp(UdpPoseSource),
+    /// A replayed log.
+    Replay(ReplayPoseSource),
+}
+
+impl PoseSource for AnyPoseSource {
+    fn next_pose(&mut self, timeout: std::time::Duration) -> Result<Option<PoseSample>, HwError> {
+        match self {
+            Self::Udp(s) => s.next_pose(timeout),
+            Self::Replay(s) => s.next_pose(timeout),
+        }
+    }
+}
+
+fn pose_source(hw: &HwConfig) -> Result<AnyPoseSource> {
+    use config::PoseSourceKind;
+    Ok(match hw.pose.source {
+        PoseSourceKind::Udp => {
+            let addr = hw.pose.address.as_deref().unwrap_or("0.0.0.0:51001");
+            AnyPoseSource::Udp(
+                UdpPoseSource::bind(addr)
+                    .with_context(|| format!("binding the pose socket {addr} (hw.pose.address)"))?,
+            )
+        }
+        PoseSourceKind::Replay => {
+            let file = hw.pose.file.clone().unwrap_or_default();
+            let text = std::fs::read_to_string(&file)
+                .with_context(|| format!("reading {} (hw.pose.file)", file.display()))?;
+            AnyPoseSource::Replay(
+                ReplayPoseSource::from_csv(&text, Pacing::RealTime)
+                    .with_context(|| format!("in {}", file.display()))?,
+            )
+        }
+        PoseSourceKind::Sim => bail!("hw.pose.source = \"sim\" has no real pose source"),
+    })
+}
+
+/// Reads and validates a hardware trial's configuration, then applies the flags.
+///
+/// # Errors
+/// An unreadable or invalid file.
+pub fn config_of(args: &RunArgs) -> Result<HwTrialConfig> {
+    let Some(path) = args.config.as_deref() else {
+        bail!("run --hw needs a configuration file with a [hw] table");
+    };
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut config =
+        HwTrialConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?;
+    crate::run::apply_args(&mut config.trial, &args.trial);
+    config
+        .validate()
+        .with_context(|| format!("in {} (with the flags)", path.display()))?;
+    Ok(config)
+}
+
+/// Installs the SIGINT handler that raises `flag` (once per process; later calls reuse
+/// the first flag's handler and fail, which is ignored).
+fn ctrl_c_flag() -> Arc<AtomicBool> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let f = Arc::clone(&flag);
+        if let Err(e) = ctrlc::set_handler(move || {
+            f.store(true, std::sync::atomic::Ordering::SeqCst);
+        }) {
+            eprintln!("warning: no Ctrl-C handler ({e}); abort with the geofence or a timeout");
+        }
+        flag
+    })
+    .clone()
+}
+
+/// Runs `run --hw`.
+///
+/// # Errors
+/// A bad configuration, a failed pre-flight check, a missing device or feature.
+pub fn run_cli(args: &RunArgs) -> Result<()> {
+    let config = config_of(args)?;
+    if args.print_config {
+        print!("{}", config.trial.to_toml()?);
+        println!("# [hw]: {:?}", config.hw);
+        return Ok(());
+    }
+    if args.rrd.is_some() || args.spawn || args.connect.is_some() {
+        bail!("recordings (--rrd, --spawn, --connect) are not available with --hw yet");
+    }
+    let map = crate::run::map_of(&config.trial)?;
+    let flag = ctrl_c_flag();
+    let simulated = config.hw.simulated();
+    let emulator = if args.emulate_pad {
+        let link = std::env::temp_dir().join(format!("dmpc-hw-pad-{}", std::process::id()));
+        let clock = if simulated {
+            EmulatorClock::Manual
+        } else {
+            EmulatorClock::RealTime
+        };
+        let emu =
+            PtyEmulator::spawn_with_clock(&link, clock).context("starting the pad emulator")?;
+        eprintln!("emulated pad at {}", link.display());
+        Some(emu)
+    } else {
+        None
+    };
+    let port: PathBuf = emulator.as_ref().map_or_else(
+        || PathBuf::from(&config.hw.pad_port),
+        |e| e.path().to_path_buf(),
+    );
+    let port = port.display().to_string();
+    let result = if simulated {
+        let (mut rig, _world) = sim_rig(&config, &port, emulator.as_ref())?;
+        run_hw_trial(&config, &map, &mut rig, &flag)?
+    } else {
+        real_run(&config, &map, &port, &flag)?
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&result)?);
+    } else {
+        print!("{}", table(&result));
+    }
+    Ok(())
+}
+
+fn real_run(
+    config: &HwTrialConfig,
+    map: &dmpc::MapChoice,
+    port: &str,
+    flag: &AtomicBool,
+) -> Result<HwTrialResult> {
+    let poses = pose_source(&config.hw)?;
+    let pad = open_pad(port, &config.hw)?;
+    let ground = GroundRobot::new(MockGroundLink::default(), ground_config(config));
+    let link = real_crazyflie(&config.hw.crazyflie)?;
+    let mut rig = Rig {
+        crazyflie: Crazyflie::new(link, crazyflie_config(config)),
+        ground,
+        poses,
+        pad,
+        pad_port: port.to_owned(),
+        clock: WallClock::default(),
+    };
+    Ok(run_hw_trial(config, map, &mut rig, flag)?)
+}
+
+#[cfg(feature = "crazyflie")]
+fn real_crazyflie(uri: &str) -> Result<hw::crazyflie::CrazyflieLibLink> {
+    hw::crazyflie::CrazyflieLibLink::connect(uri)
+        .with_context(|| format!("pre-flight: Crazyflie link {uri} (hw.crazyflie)"))
+}
+
+#[cfg(not(feature = "crazyflie"))]
+fn real_crazyflie(uri: &str) -> Result<NoRadio> {
+    bail!(
+        "hw.crazyflie = {uri:?} needs the real radio link: build with `--features crazyflie` \
+         (dmpc-cli), or use \"sim\""
+    )
+}
+
+/// Stands in for the radio link in builds without it (never constructed).
+#[cfg(not(feature = "crazyflie"))]
+#[derive(Debug)]
+enum NoRadio {}
+
+#[cfg(not(feature = "crazyflie"))]
+impl CrazyflieLink for NoRadio {
+    fn send_rpyt(&mut self, _: &hw::crazyflie::RpytSetpoint) -> Result<(), HwError> {
+        match *self {}
+    }
+    fn stop_motors(&mut self) -> Result<(), HwError> {
+        match *self {}
+    }
+}
+
+/// The result as a two-column table.
+#[must_use]
+pub fn table(r: &HwTrialResult) -> String {
+    let mut rows: Vec<(String, String)> = vec![
+        ("strategy".into(), r.strategy.clone()),
+        ("seed".into(), r.seed.to_string()),
+        ("end".into(), format!("{:?}", r.end)),
+        (
+            "pad".into(),
+            format!(
+                "{} (protocol {}, firmware {})",
+                r.preflight.pad_port, r.preflight.pad_protocol, r.preflight.pad_firmware
+            ),
+        ),
+        (
+            "battery".into(),
+            r.preflight
+                .battery_volts
+                .map_or_else(|| "not reported".into(), |v| format!("{v:.2} V")),
+        ),
+        (
+            "trial started at".into(),
+            format!("{:.3} s (after take-off)", r.trial_start_secs),
+        ),
+    ];
+    if let Some(t) = &r.touchdown {
+        rows.push((
+            "outcome".into(),
+            format!("{:?} ({})", t.outcome, t.outcome.reason()),
+        ));
+        rows.push(("touchdown tilt".into(), format!("{:.2}°", t.tilt_deg)));
+        rows.push((
+            "touchdown time".into(),
+            format!("{:.3} s (trial time)", t.trial_time_secs),
+        ));
+        rows.push((
+            "touchdown point (pad)".into(),
+            format!("({:.3}, {:.3}) m", t.pad_m[0], t.pad_m[1]),
+        ));
+        rows.push((
+            "touchdown speed rel. pad".into(),
+            format!("{:.3} m/s", t.speed_m_s),
+        ));
+    }
+    if let Some(a) = &r.abort {
+        rows.push((
+            "abort".into(),
+            format!("{} at {:.3} s, policy {:?}", a.reason, a.t_secs, a.policy),
+        ));
+        if let Some(p) = a.landed_at_m {
+            rows.push((
+                "landed in place at".into(),
+                format!("({:.3}, {:.3}, {:.3}) m", p[0], p[1], p[2]),
+            ));
+        }
+        if let Some(e) = &a.emergency_stop {
+            rows.push(("emergency stop".into(), e.clone()));
+        }
+        rows.push(("pad levelled".into(), a.pad_level.to_string()));
+    }
+    rows.push((
+        "landing allowed at".into(),
+        r.landing_allowed_secs
+            .map_or_else(|| "never".into(), |t| format!("{t:.3} s")),
+    ));
+    rows.push(("descents aborted".into(), r.descents_aborted.to_string()));
+    rows.push(("duration".into(), format!("{:.3} s", r.duration_secs)));
+    rows.push((
+        "sent".into(),
+        format!(
+            "{} setpoints, {} ground commands, {} pad commands ({} timeouts, {} reconnects)",
+            r.sent.setpoints,
+            r.sent.ground_commands,
+            r.sent.pad_commands,
+            r.sent.pad_timeouts,
+            r.sent.pad_reconnects
+        ),
+    ));
+    for (name, s) in [
+        ("multirotor", &r.multirotor_solves),
+        ("platform", &r.platform_solves),
+    ] {
+        rows.push((
+            format!("{name} solves"),
+            format!(
+                "{} (median {:.0} µs, p95 {:.0} µs, max {:.0} µs; {} failed)",
+                s.count, s.median_us, s.p95_us, s.max_us, s.failures
+            ),
+        ));
+    }
+    let w = rows
+        .iter()
+        .map(|(k, _)| k.chars().count())
+        .max()
+        .unwrap_or(0);
+    rows.iter()
+        .map(|(k, v)| format!("{k:<w$}  {v}\n"))
+        .collect()
+}

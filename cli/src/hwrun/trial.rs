@@ -1,0 +1,1098 @@
+//! The hardware trial loop: the simulator's two agents (dmpc's
+//! [`MultirotorAgent`](dmpc::agent::MultirotorAgent) and
+//! [`PlatformAgent`](dmpc::agent::PlatformAgent), built by [`build_agents`], with their landing logic and goal
+//! messages through a [`SimChannel`]) with their I/O through the hardware traits.
+//!
+//! Each control period (`hw.control_period_secs`, the multirotor's MPC period) at host
+//! time `t`:
+//! 1. drain the [`PoseSource`]; each body's velocity is the first-order-filtered finite
+//!    difference of its positions (`v ← v + α (Δp/Δt − v)`, `α = Δt / (τ + Δt)`), its
+//!    roll and pitch (multirotor) or heading (carrier) come from the quaternion;
+//! 2. the watchdogs: Ctrl-C (the abort flag), pose age of either body, pad silence,
+//!    geofence (multirotor in x, y, z; carrier in x, y), link errors, consecutive
+//!    solver failures, the run's duration;
+//! 3. the phase: take-off (the safe altitude law [`safe_altitude_input`] ramps up to the
+//!    start altitude at `takeoff_speed_m_s`), the trial (agents; the pad plays the wave
+//!    `θ(q_x, t)` of SPEC 5 at the carrier's measured position), or the abort path;
+//! 4. send: `u = [φ_c, θ_c, T]` through [`Crazyflie::send`] (clamped, thrust mapped by
+//!    the [`hw::crazyflie::ThrustMap`], a yaw rate `−2 ψ` holds yaw at 0), the carrier's
+//!    `(v, ω)` through [`GroundRobot::command`] at the platform's rate (clamped, with its
+//!    watchdog), the pad's angles through [`Pad::set_tilt`] (clamped to ±60°, 0.5° grid);
+//! 5. sleep until `t + period` on the [`Clock`] (the simulated world integrates then).
+//!
+//! The pad attitude the loop believes is the firmware's own servo model
+//! ([`ServoPad`]) fed with the targets the pad acknowledged. Touchdown is the feet within
+//! `touchdown_height_m` of the pad's tilted surface inside its footprint: the thrust is
+//! cut (one zero-thrust setpoint, then disarm), the pad commanded level, the robot
+//! stopped, and the touchdown classified as in the simulator ([`classify_touchdown`]).
+//!
+//! The abort path, on the first fault: the pad is commanded level (NEUTRAL, retried each
+//! period until acknowledged), the robot stopped, and the multirotor — under the `hold`
+//! policy — goes to the holding height `z_d + h_d + 0.02` and holds it for
+//! `abort_hold_secs`, then lands in place at `land_speed_m_s` on whatever is below it (the
+//! level pad or the floor); under `land` it lands in place at once. A second Ctrl-C, poses
+//! lost during the abort, a Crazyflie link that stays down, or an abort that outlasts
+//! `abort_timeout_secs` stops the motors at once (emergency stop).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use dmpc::agent::{CommandSource, LandingPhase, safe_altitude_input};
+use dmpc::channel::{Channel, ChannelStats, GoalMessage, SimChannel};
+use dmpc::models::multirotor::NX as MR_NX;
+use dmpc::models::servo_pad::ServoPad;
+use dmpc::models::{PadPlane, TiltingPad};
+use dmpc::sim::{
+    Agents, MapChoice, Outcome, SimError, SolveTimeSummary, build_agents, classify_touchdown,
+    wave_offset_secs,
+};
+use hw::crazyflie::{Crazyflie, CrazyflieLink};
+use hw::ground::{GroundLink, GroundRobot};
+use hw::pose::{PoseSample, PoseSource};
+use hw::{HwError, Pad, Transport};
+use serde::{Deserialize, Serialize};
+
+use super::config::{AbortPolicy, HwTrialConfig};
+
+/// The loop's clock: seconds since the run started.
+pub trait Clock {
+    /// Now, s.
+    fn now(&self) -> f64;
+    /// Returns at `t_secs` (at once if it has passed).
+    fn sleep_until(&mut self, t_secs: f64);
+}
+
+/// The host's monotonic clock.
+#[derive(Debug, Clone, Copy)]
+pub struct WallClock {
+    start: Instant,
+}
+
+impl Default for WallClock {
+    fn default() -> Self {
+        Self {
+            start: Instant::now(),
+        }
+    }
+}
+
+impl Clock for WallClock {
+    fn now(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    fn sleep_until(&mut self, t_secs: f64) {
+        let dt = t_secs - self.now();
+        if dt > 0.0 {
+            std::thread::sleep(Duration::from_secs_f64(dt));
+        }
+    }
+}
+
+/// The devices of a hardware trial.
+#[derive(Debug)]
+pub struct Rig<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock> {
+    /// The multirotor.
+    pub crazyflie: Crazyflie<C>,
+    /// The carrier.
+    pub ground: GroundRobot<G>,
+    /// Motion capture.
+    pub poses: P,
+    /// The tilting pad (open; pre-flight pings it).
+    pub pad: Pad<T>,
+    /// The port the pad was opened on (for messages).
+    pub pad_port: String,
+    /// The clock.
+    pub clock: K,
+}
+
+/// Why a hardware trial could not start (pre-flight and set-up).
+#[derive(Debug, thiserror::Error)]
+pub enum HwRunError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] dmpc::config::ConfigError),
+    /// The pad's serial port could not be opened or the pad did not answer.
+    #[error("pre-flight: pad on {port}: {source}")]
+    PadLink {
+        /// The port.
+        port: String,
+        /// The driver's error.
+        #[source]
+        source: HwError,
+    },
+    /// The pad answered, but not as it must.
+    #[error("pre-flight: pad on {port}: {reason}")]
+    PadCheck {
+        /// The port.
+        port: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// No pose of a body within the wait.
+    #[error("pre-flight: no pose of the {body} (rigid body {id}) within {wait_secs} s")]
+    NoPose {
+        /// Which body.
+        body: &'static str,
+        /// Its id.
+        id: u8,
+        /// How long pre-flight waited, s.
+        wait_secs: f64,
+    },
+    /// A body outside the geofence.
+    #[error(
+        "pre-flight: the {body} is outside the geofence: {axis} = {value:.3} m, allowed {range:?} (hw.geofence.{axis})"
+    )]
+    OutsideGeofence {
+        /// Which body.
+        body: &'static str,
+        /// The axis.
+        axis: &'static str,
+        /// Its coordinate, m.
+        value: f64,
+        /// The allowed range, m.
+        range: [f64; 2],
+    },
+    /// The pose source failed.
+    #[error("pre-flight: pose source: {0}")]
+    PoseSource(#[source] HwError),
+    /// The Crazyflie link is down, or the vehicle not ready.
+    #[error("pre-flight: Crazyflie: {0}")]
+    Crazyflie(String),
+    /// The ground robot's link does not respond.
+    #[error("pre-flight: ground robot: {0}")]
+    Ground(#[source] HwError),
+    /// The agents could not be set up.
+    #[error(transparent)]
+    Setup(#[from] SimError),
+}
+
+/// A fault that sent the run down the abort path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum Fault {
+    /// Ctrl-C (the abort flag).
+    #[error("abort requested (Ctrl-C)")]
+    UserAbort,
+    /// A body's newest pose is too old.
+    #[error("poses of the {body} stale: newest {age_secs:.3} s old")]
+    StalePose {
+        /// Which body.
+        body: String,
+        /// Age of its newest pose (infinite if none came), s.
+        #[serde(with = "dmpc_nan")]
+        age_secs: f64,
+    },
+    /// The pad did not acknowledge.
+    #[error("pad link: {reason}")]
+    PadLink {
+        /// What happened.
+        reason: String,
+    },
+    /// The Crazyflie link failed repeatedly.
+    #[error("Crazyflie link: {reason}")]
+    CrazyflieLink {
+        /// The last error.
+        reason: String,
+    },
+    /// The ground robot's link failed repeatedly.
+    #[error("ground robot link: {reason}")]
+    GroundLink {
+        /// The last error.
+        reason: String,
+    },
+    /// A body left the geofence.
+    #[error("the {body} left the geofence: {axis} = {value:.3} m, allowed {range:?}")]
+    Geofence {
+        /// Which body.
+        body: String,
+        /// The axis.
+        axis: String,
+        /// Its coordinate, m.
+        value: f64,
+        /// The allowed range, m.
+        range: [f64; 2],
+    },
+    /// An agent's solves failed in too many consecutive periods.
+    #[error("{agent} MPC failed {periods} periods in a row")]
+    SolverFailures {
+        /// Which agent.
+        agent: String,
+        /// Consecutive failed periods.
+        periods: u32,
+    },
+    /// The feet went below the deck outside the pad.
+    #[error("feet below the deck outside the pad")]
+    MissedPad,
+    /// The run lasted `max_duration_secs`.
+    #[error("maximum duration of {secs} s reached")]
+    MaxDuration {
+        /// The limit, s.
+        secs: f64,
+    },
+}
+
+/// Infinite ages serialise as `null` in JSON.
+mod dmpc_nan {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+    }
+}
+
+/// How a hardware run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunEnd {
+    /// Touchdown on the pad during the trial (see `touchdown.outcome`).
+    Landed,
+    /// A fault; the abort path landed the multirotor in place.
+    AbortedLanded,
+    /// A fault; the abort path ended in an emergency stop.
+    AbortedStopped,
+}
+
+/// What pre-flight saw.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Preflight {
+    /// The pad's port.
+    pub pad_port: String,
+    /// The pad's protocol version.
+    pub pad_protocol: u8,
+    /// The pad's firmware version, `major.minor`.
+    pub pad_firmware: String,
+    /// The Crazyflie's battery, V (if the link reports it).
+    pub battery_volts: Option<f64>,
+    /// The multirotor's position, m.
+    pub multirotor_m: [f64; 3],
+    /// The carrier's position, m.
+    pub platform_m: [f64; 3],
+}
+
+/// A touchdown.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Touchdown {
+    /// The simulator's classification (SPEC 8).
+    pub outcome: Outcome,
+    /// Host time, s since the run started.
+    pub t_secs: f64,
+    /// Trial time (since the agents started), s.
+    pub trial_time_secs: f64,
+    /// Pad tilt (the host's servo model), deg.
+    pub tilt_deg: f64,
+    /// Feet, world, m.
+    pub world_m: [f64; 3],
+    /// Feet in the pad's frame, m.
+    pub pad_m: [f64; 2],
+    /// Vertical speed relative to the pad (positive downward), m/s.
+    pub speed_m_s: f64,
+}
+
+/// The abort.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AbortReport {
+    /// The fault.
+    pub reason: Fault,
+    /// Host time of the fault, s.
+    pub t_secs: f64,
+    /// The policy applied.
+    pub policy: AbortPolicy,
+    /// Altitude the multirotor held (`hold`), m.
+    pub holding_altitude_m: Option<f64>,
+    /// Where it landed in place (feet), m.
+    pub landed_at_m: Option<[f64; 3]>,
+    /// Why the motors were stopped instead (an emergency stop), if they were.
+    pub emergency_stop: Option<String>,
+    /// Whether the pad acknowledged NEUTRAL.
+    pub pad_level: bool,
+}
+
+/// Counts of what was sent.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Sent {
+    /// Crazyflie setpoints.
+    pub setpoints: u64,
+    /// Ground commands.
+    pub ground_commands: u64,
+    /// Pad requests (SET_TILT and NEUTRAL).
+    pub pad_commands: u64,
+    /// Pad request attempts that timed out.
+    pub pad_timeouts: u64,
+    /// Pad reconnections.
+    pub pad_reconnects: u64,
+}
+
+/// The result of a hardware run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HwTrialResult {
+    /// Strategy.
+    pub strategy: String,
+    /// Seed.
+    pub seed: u64,
+    /// How it ended.
+    pub end: RunEnd,
+    /// Pre-flight.
+    pub preflight: Preflight,
+    /// Host time at which the agents started (after take-off), s.
+    pub trial_start_secs: f64,
+    /// The touchdown, if the trial landed.
+    pub touchdown: Option<Touchdown>,
+    /// The abort, if there was one.
+    pub abort: Option<AbortReport>,
+    /// Trial time at which landing was first allowed, s.
+    pub landing_allowed_secs: Option<f64>,
+    /// Descents abandoned by the landing logic (SPEC 7.1 step 5).
+    pub descents_aborted: u64,
+    /// Duration of the run, s.
+    pub duration_secs: f64,
+    /// Wave clock offset, s.
+    pub wave_offset_secs: f64,
+    /// What was sent.
+    pub sent: Sent,
+    /// Multirotor solves.
+    pub multirotor_solves: SolveTimeSummary,
+    /// Platform solves.
+    pub platform_solves: SolveTimeSummary,
+    /// Multirotor → platform messages.
+    pub messages_to_platform: ChannelStats,
+    /// Platform → multirotor messages.
+    pub messages_to_multirotor: ChannelStats,
+}
+
+/// One body's estimate from poses.
+#[derive(Debug, Clone, Copy, Default)]
+struct BodyEstimate {
+    last: Option<PoseSample>,
+    received_at: f64,
+    velocity: [f64; 3],
+    rpy: [f64; 3],
+}
+
+impl BodyEstimate {
+    fn update(&mut self, s: PoseSample, now: f64, tau: f64) {
+        if let Some(prev) = self.last {
+            let dt = s.t_secs - prev.t_secs;
+            if dt > 0.0 {
+                let a = dt / (tau + dt);
+                for i in 0..3 {
+                    let raw = (s.position_m[i] - prev.position_m[i]) / dt;
+                    self.velocity[i] += a * (raw - self.velocity[i]);
+                }
+            } else if dt < 0.0 {
+                return; // out of order
+            }
+        }
+        self.rpy = s.roll_pitch_yaw_rad();
+        self.last = Some(s);
+        self.received_at = now;
+    }
+
+    fn age(&self, now: f64) -> f64 {
+        if self.last.is_some() {
+            now - self.received_at
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    fn position(&self) -> [f64; 3] {
+        self.last.map_or([f64::NAN; 3], |s| s.position_m)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    Takeoff { z_ref: f64 },
+    Trial,
+    AbortHold { since: f64 },
+    AbortLand { z_ref: f64 },
+    Done,
+}
+
+fn drain<P: PoseSource>(
+    poses: &mut P,
+    bodies: [u8; 2],
+    est: &mut [BodyEstimate; 2],
+    now: f64,
+    tau: f64,
+) -> Result<(), HwError> {
+    // A bounded drain: a flood of datagrams must not stall the loop.
+    for _ in 0..10_000 {
+        match poses.next_pose(Duration::ZERO) {
+            Ok(Some(s)) => {
+                if let Some(i) = bodies.iter().position(|b| *b == s.body) {
+                    est[i].update(s, now, tau);
+                }
+            }
+            Ok(None) => return Ok(()),
+            // A malformed sample is skipped; the source stays usable.
+            Err(HwError::Pose(_)) => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
+}
+
+const BODY_NAMES: [&str; 2] = ["multirotor", "carrier"];
+
+/// The pre-flight checks, in order, each failing with an error naming what failed: the
+/// pad (PING: protocol and firmware version; NEUTRAL acknowledged level), poses of both
+/// bodies (within `preflight_pose_wait_secs`, inside the geofence), the Crazyflie (not
+/// emergency-stopped, battery above `min_battery_volts` when reported), the ground robot
+/// (a stop is accepted).
+///
+/// # Errors
+/// [`HwRunError`] naming the failed check.
+pub fn preflight<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    config: &HwTrialConfig,
+    rig: &mut Rig<C, G, P, T, K>,
+) -> Result<Preflight, HwRunError> {
+    checks(config, rig).map(|(p, _)| p)
+}
+
+fn checks<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    config: &HwTrialConfig,
+    rig: &mut Rig<C, G, P, T, K>,
+) -> Result<(Preflight, [BodyEstimate; 2]), HwRunError> {
+    let hw = &config.hw;
+    let port = rig.pad_port.clone();
+    let pong = rig.pad.ping().map_err(|source| HwRunError::PadLink {
+        port: port.clone(),
+        source,
+    })?;
+    let [major, minor] = pong.firmware.to_be_bytes();
+    if [major, minor] < hw.min_pad_firmware {
+        return Err(HwRunError::PadCheck {
+            port,
+            reason: format!(
+                "firmware {major}.{minor} is older than the required {}.{} (hw.min_pad_firmware)",
+                hw.min_pad_firmware[0], hw.min_pad_firmware[1]
+            ),
+        });
+    }
+    let level = rig.pad.neutral().map_err(|source| HwRunError::PadLink {
+        port: port.clone(),
+        source,
+    })?;
+    if (level.pitch_cdeg, level.roll_cdeg) != (0, 0) {
+        return Err(HwRunError::PadCheck {
+            port,
+            reason: format!(
+                "NEUTRAL acknowledged ({}, {}) cdeg instead of level",
+                level.pitch_cdeg, level.roll_cdeg
+            ),
+        });
+    }
+
+    // Poses of both bodies.
+    let bodies = [hw.pose.multirotor_body, hw.pose.platform_body];
+    let mut est = [BodyEstimate::default(); 2];
+    let t0 = rig.clock.now();
+    loop {
+        let now = rig.clock.now();
+        drain(
+            &mut rig.poses,
+            bodies,
+            &mut est,
+            now,
+            hw.pose.velocity_filter_secs,
+        )
+        .map_err(HwRunError::PoseSource)?;
+        if est.iter().all(|e| e.last.is_some()) {
+            break;
+        }
+        if now - t0 >= hw.preflight_pose_wait_secs {
+            let i = est.iter().position(|e| e.last.is_none()).unwrap_or(0);
+            return Err(HwRunError::NoPose {
+                body: BODY_NAMES[i],
+                id: bodies[i],
+                wait_secs: hw.preflight_pose_wait_secs,
+            });
+        }
+        rig.clock.sleep_until(now + 0.005);
+    }
+    for (i, e) in est.iter().enumerate() {
+        if let Some((axis, value, range)) = hw.geofence.violation(e.position(), i == 0) {
+            return Err(HwRunError::OutsideGeofence {
+                body: BODY_NAMES[i],
+                axis,
+                value,
+                range,
+            });
+        }
+    }
+
+    // The Crazyflie.
+    if rig.crazyflie.state() == hw::crazyflie::ArmState::EmergencyStopped {
+        return Err(HwRunError::Crazyflie(
+            "an emergency stop is latched; reset it first".into(),
+        ));
+    }
+    let battery = rig
+        .crazyflie
+        .battery_volts()
+        .map_err(|e| HwRunError::Crazyflie(format!("link down: {e}")))?;
+    if let Some(v) = battery
+        && v < hw.min_battery_volts
+    {
+        return Err(HwRunError::Crazyflie(format!(
+            "battery {v:.2} V is below {:.2} V (hw.min_battery_volts)",
+            hw.min_battery_volts
+        )));
+    }
+
+    // The ground robot.
+    rig.ground.stop().map_err(HwRunError::Ground)?;
+
+    let report = Preflight {
+        pad_port: port,
+        pad_protocol: pong.protocol,
+        pad_firmware: format!("{major}.{minor}"),
+        battery_volts: battery,
+        multirotor_m: est[0].position(),
+        platform_m: est[1].position(),
+    };
+    Ok((report, est))
+}
+
+/// The loop's state between periods.
+struct Run<'a> {
+    config: &'a HwTrialConfig,
+    fault: Option<(Fault, f64)>,
+    abort: Option<AbortReport>,
+    touchdown: Option<Touchdown>,
+    pad_level_pending: bool,
+    last_pad_ack: f64,
+    cf_errors: u32,
+    ground_errors: u32,
+    sent: Sent,
+}
+
+impl Run<'_> {
+    fn raise(&mut self, fault: Fault, now: f64) {
+        if self.fault.is_none() {
+            tracing::warn!(t = now, %fault, "fault: abort");
+            self.fault = Some((fault, now));
+        }
+    }
+}
+
+/// Runs pre-flight, then the trial with its watchdogs and abort path, and leaves the
+/// multirotor disarmed (or stopped), the pad level and the robot stopped.
+///
+/// # Errors
+/// [`HwRunError`] for a failed pre-flight check or set-up; once armed, every fault ends
+/// in the abort path and a result.
+#[allow(clippy::too_many_lines)]
+pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    config: &HwTrialConfig,
+    map: &MapChoice,
+    rig: &mut Rig<C, G, P, T, K>,
+    abort_flag: &AtomicBool,
+) -> Result<HwTrialResult, HwRunError> {
+    config.validate()?;
+    let hw = &config.hw;
+    let tc = &config.trial;
+    let Agents {
+        mut multirotor,
+        mut platform,
+        gp_map: _,
+    } = build_agents(tc, map)?;
+    let (pre, mut est) = checks(config, rig)?;
+
+    let mc = &tc.multirotor;
+    let pc = &tc.platform;
+    let model = &mc.model;
+    let z_d = pc.deck_height_m;
+    let z_hold = z_d + mc.holding_height_m + 0.02;
+    let period = hw.control_period_secs;
+    let pf_every = ((1.0 / pc.mpc.rate_hz) / period).round().max(1.0) as u64;
+    let wave = tc.wave.model;
+    let wave_offset = wave_offset_secs(tc);
+    let half_side = 0.5 * tc.pad.side_m;
+    let bodies = [hw.pose.multirotor_body, hw.pose.platform_body];
+    let tau = hw.pose.velocity_filter_secs;
+
+    let mut to_platform = SimChannel::new(tc.channel.clone(), tc.seed ^ 0x5157);
+    let mut to_multirotor = SimChannel::new(tc.channel.clone(), tc.seed ^ 0xA11C);
+    let mut inbox: Vec<GoalMessage> = Vec::new();
+
+    let mut servo = ServoPad::new();
+    let mut run = Run {
+        config,
+        fault: None,
+        abort: None,
+        touchdown: None,
+        pad_level_pending: false,
+        last_pad_ack: rig.clock.now(),
+        cf_errors: 0,
+        ground_errors: 0,
+        sent: Sent::default(),
+    };
+    let start_z = mc.start_m[2];
+    let t_begin = rig.clock.now();
+    let mut phase = Phase::Takeoff {
+        z_ref: f64::NAN, // set from the first pose
+    };
+    let mut trial_start = f64::NAN;
+    let mut landing_allowed = None;
+    let mut mr_failures = 0u32;
+    let mut pf_failures = 0u32;
+    let mut k_trial = 0u64;
+    let mut prev_surface: Option<f64> = None;
+    let mut last_time = t_begin;
+
+    rig.crazyflie
+        .arm()
+        .map_err(|e| HwRunError::Crazyflie(format!("arming: {e}")))?;
+    run.sent.setpoints += 1;
+
+    let mut next = t_begin;
+    while phase != Phase::Done {
+        let now = rig.clock.now();
+        let dt_host = (now - last_time).max(0.0);
+        last_time = now;
+        if let Err(e) = drain(&mut rig.poses, bodies, &mut est, now, tau) {
+            run.raise(
+                Fault::StalePose {
+                    body: format!("pose source ({e})"),
+                    age_secs: f64::INFINITY,
+                },
+                now,
+            );
+        }
+        // The host's pad model advances on the host clock.
+        servo.advance_secs(dt_host);
+
+        let aborting = matches!(phase, Phase::AbortHold { .. } | Phase::AbortLand { .. });
+        // Watchdogs.
+        if abort_flag.swap(false, Ordering::SeqCst) {
+            if aborting {
+                emergency(rig, &mut run, "a second Ctrl-C during the abort", now);
+                break;
+            }
+            run.raise(Fault::UserAbort, now);
+        }
+        for (i, e) in est.iter().enumerate() {
+            let age = e.age(now);
+            if age > hw.max_pose_age_secs {
+                if aborting && i == 0 {
+                    emergency(rig, &mut run, "multirotor poses lost during the abort", now);
+                    phase = Phase::Done;
+                }
+                run.raise(
+                    Fault::StalePose {
+                        body: BODY_NAMES[i].into(),
+                        age_secs: age,
+                    },
+                    now,
+                );
+            }
+        }
+        if phase == Phase::Done {
+            break;
+        }
+        if !aborting {
+            for (i, e) in est.iter().enumerate() {
+                if let Some((axis, value, range)) = hw.geofence.violation(e.position(), i == 0) {
+                    run.raise(
+                        Fault::Geofence {
+                            body: BODY_NAMES[i].into(),
+                            axis: axis.into(),
+                            value,
+                            range,
+                        },
+                        now,
+                    );
+                }
+            }
+            if now - t_begin >= hw.max_duration_secs {
+                run.raise(
+                    Fault::MaxDuration {
+                        secs: hw.max_duration_secs,
+                    },
+                    now,
+                );
+            }
+        } else if let Some((_, t_fault)) = run.fault
+            && now - t_fault > hw.abort_timeout_secs
+        {
+            emergency(rig, &mut run, "the abort did not land in time", now);
+            break;
+        }
+        if now - run.last_pad_ack > hw.max_pad_silence_secs && !run.pad_level_pending {
+            run.raise(
+                Fault::PadLink {
+                    reason: format!(
+                        "no acknowledgement for {:.3} s (hw.max_pad_silence_secs)",
+                        now - run.last_pad_ack
+                    ),
+                },
+                now,
+            );
+        }
+
+        // The measured states.
+        let m = &est[0];
+        let mut x_m = [0.0; MR_NX];
+        x_m[..3].copy_from_slice(&m.position());
+        x_m[3..6].copy_from_slice(&m.velocity);
+        x_m[6] = m.rpy[0];
+        x_m[7] = m.rpy[1];
+        let yaw_m = m.rpy[2];
+        let s = &est[1];
+        let sp = s.position();
+        let x_s = [sp[0], sp[1], s.rpy[2]];
+        let plane = PadPlane {
+            centre: [x_s[0], x_s[1], z_d],
+            heading_rad: x_s[2],
+            attitude: servo.position_rad(),
+        };
+        let feet = [x_m[0], x_m[1], x_m[2] - mc.feet_offset_m];
+        let surface = plane.height_at(feet[0], feet[1]);
+        let local = plane.to_pad_frame([feet[0], feet[1], surface]);
+        let inside = local[0].abs() <= half_side && local[1].abs() <= half_side;
+        let surface_rate = prev_surface.map_or(0.0, |p| (surface - p) / dt_host.max(1e-6));
+        prev_surface = Some(surface);
+
+        // Enter the abort path on a new fault.
+        if let Some((fault, t_fault)) = run.fault.clone()
+            && run.abort.is_none()
+        {
+            run.abort = Some(AbortReport {
+                reason: fault,
+                t_secs: t_fault,
+                policy: hw.abort_policy,
+                holding_altitude_m: (hw.abort_policy == AbortPolicy::Hold).then_some(z_hold),
+                landed_at_m: None,
+                emergency_stop: None,
+                pad_level: false,
+            });
+            run.pad_level_pending = true;
+            stop_ground(rig, &mut run, now);
+            phase = match hw.abort_policy {
+                AbortPolicy::Hold => Phase::AbortHold { since: now },
+                AbortPolicy::Land => Phase::AbortLand { z_ref: x_m[2] },
+            };
+        }
+
+        // The phase's commands.
+        let mut u_m = None;
+        let mut pad_cmd = None; // Some(angles) = SET_TILT; None = NEUTRAL if pending
+        match phase {
+            Phase::Takeoff { z_ref } => {
+                let z_ref = if z_ref.is_nan() { x_m[2] } else { z_ref };
+                let z_ref = (z_ref + hw.takeoff_speed_m_s * period).min(start_z);
+                let vz = if z_ref < start_z {
+                    hw.takeoff_speed_m_s
+                } else {
+                    0.0
+                };
+                u_m = Some(safe_altitude_input(model, &x_m, z_ref, vz));
+                run.pad_level_pending = true;
+                phase = Phase::Takeoff { z_ref };
+                if (x_m[2] - start_z).abs() < 0.05 && x_m[5].abs() < 0.1 {
+                    phase = Phase::Trial;
+                    trial_start = now;
+                }
+            }
+            Phase::Trial => {
+                let t = now - trial_start;
+                let t_wave = t + wave_offset;
+                if k_trial.is_multiple_of(pf_every) {
+                    to_platform.receive(t, &mut inbox);
+                    for msg in inbox.drain(..) {
+                        platform.receive(&msg);
+                    }
+                    let d = platform.step(t, &x_s);
+                    to_multirotor.send(t, d.message);
+                    pf_failures = count_failure(pf_failures, d.source);
+                    match rig.ground.command(secs(now), d.input[0], d.input[1]) {
+                        Ok(_) => {
+                            run.sent.ground_commands += 1;
+                            run.ground_errors = 0;
+                        }
+                        Err(e) => ground_error(&mut run, &e, now),
+                    }
+                }
+                to_multirotor.receive(t, &mut inbox);
+                for msg in inbox.drain(..) {
+                    multirotor.receive(&msg);
+                }
+                let d = multirotor.step(t, t_wave, &x_m);
+                to_platform.send(t, d.message);
+                mr_failures = count_failure(mr_failures, d.source);
+                if d.phase == LandingPhase::Descent && landing_allowed.is_none() {
+                    landing_allowed = Some(t);
+                }
+                u_m = Some(d.input);
+                for (agent, n) in [("multirotor", mr_failures), ("platform", pf_failures)] {
+                    if n >= hw.max_solver_failures {
+                        run.raise(
+                            Fault::SolverFailures {
+                                agent: agent.into(),
+                                periods: n,
+                            },
+                            now,
+                        );
+                    }
+                }
+                pad_cmd = Some([wave.pitch_deg(x_s[0], t_wave + period).to_radians(), 0.0]);
+                run.pad_level_pending = false;
+                k_trial += 1;
+
+                // Touchdown, or a miss.
+                let height = feet[2] - surface;
+                if inside && height <= hw.touchdown_height_m {
+                    let speed = surface_rate - x_m[5];
+                    let tilt = TiltingPad::tilt_rad(servo.position_rad());
+                    run.touchdown = Some(Touchdown {
+                        outcome: classify_touchdown(&tc.touchdown, speed, tilt),
+                        t_secs: now,
+                        trial_time_secs: t,
+                        tilt_deg: tilt.to_degrees(),
+                        world_m: [feet[0], feet[1], surface],
+                        pad_m: [local[0], local[1]],
+                        speed_m_s: speed,
+                    });
+                    cut_thrust(rig, &mut run);
+                    run.pad_level_pending = true;
+                    stop_ground(rig, &mut run, now);
+                    level_pad(rig, &mut run, now);
+                    phase = Phase::Done;
+                    u_m = None;
+                    pad_cmd = None;
+                } else if !inside && feet[2] <= z_d {
+                    run.raise(Fault::MissedPad, now);
+                }
+            }
+            Phase::AbortHold { since } => {
+                u_m = Some(safe_altitude_input(model, &x_m, z_hold, 0.0));
+                if now - since >= hw.abort_hold_secs
+                    && (x_m[2] - z_hold).abs() < 0.05
+                    && x_m[5].abs() < 0.1
+                {
+                    phase = Phase::AbortLand { z_ref: x_m[2] };
+                }
+            }
+            Phase::AbortLand { z_ref } => {
+                // Whatever is below: the (level) pad inside its footprint, else the floor.
+                let below = if inside { surface } else { 0.0 };
+                let z_ref =
+                    (z_ref - hw.land_speed_m_s * period).max(below + mc.feet_offset_m - 0.05);
+                u_m = Some(safe_altitude_input(model, &x_m, z_ref, -hw.land_speed_m_s));
+                phase = Phase::AbortLand { z_ref };
+                if feet[2] - below <= hw.touchdown_height_m {
+                    cut_thrust(rig, &mut run);
+                    if let Some(a) = run.abort.as_mut() {
+                        a.landed_at_m = Some([feet[0], feet[1], below]);
+                    }
+                    u_m = None;
+                    phase = Phase::Done;
+                }
+            }
+            Phase::Done => {}
+        }
+
+        // Send.
+        if let Some(u) = u_m {
+            match rig.crazyflie.send(u[0], u[1], -2.0 * yaw_m, u[2]) {
+                Ok(_) => {
+                    run.sent.setpoints += 1;
+                    run.cf_errors = 0;
+                }
+                Err(e) => {
+                    run.cf_errors += 1;
+                    if run.cf_errors >= hw.max_link_errors {
+                        if run.abort.is_some() {
+                            emergency(rig, &mut run, &format!("Crazyflie link down: {e}"), now);
+                            break;
+                        }
+                        run.raise(
+                            Fault::CrazyflieLink {
+                                reason: e.to_string(),
+                            },
+                            now,
+                        );
+                    }
+                }
+            }
+        }
+        if let Some([pitch, roll]) = pad_cmd {
+            match rig.pad.set_tilt(pitch, roll) {
+                Ok(applied) => {
+                    run.sent.pad_commands += 1;
+                    run.last_pad_ack = rig.clock.now();
+                    servo.command_cdeg(applied.pitch_cdeg, applied.roll_cdeg);
+                }
+                Err(e) => run.raise(
+                    Fault::PadLink {
+                        reason: e.to_string(),
+                    },
+                    now,
+                ),
+            }
+        } else if run.pad_level_pending && phase != Phase::Done {
+            level_pad(rig, &mut run, now);
+        }
+        if let Err(e) = rig.ground.tick(secs(now)) {
+            ground_error(&mut run, &e, now);
+        }
+        if phase == Phase::Done {
+            break;
+        }
+        next += period;
+        if next < rig.clock.now() {
+            next = rig.clock.now(); // overrun: do not try to catch up
+        }
+        rig.clock.sleep_until(next);
+    }
+
+    // Leave everything safe.
+    if run.pad_level_pending {
+        level_pad(rig, &mut run, rig.clock.now());
+    }
+    stop_ground(rig, &mut run, rig.clock.now());
+    rig.crazyflie.disarm();
+
+    let end = match (&run.abort, &run.touchdown) {
+        (Some(a), _) if a.emergency_stop.is_some() => RunEnd::AbortedStopped,
+        (Some(_), _) => RunEnd::AbortedLanded,
+        (None, _) => RunEnd::Landed,
+    };
+    let stats = rig.pad.stats();
+    run.sent.pad_timeouts = stats.timeouts;
+    run.sent.pad_reconnects = stats.reconnects;
+    Ok(HwTrialResult {
+        strategy: tc.strategy.name().into(),
+        seed: tc.seed,
+        end,
+        preflight: pre,
+        trial_start_secs: trial_start - t_begin,
+        touchdown: run.touchdown,
+        abort: run.abort,
+        landing_allowed_secs: landing_allowed,
+        descents_aborted: multirotor.aborts(),
+        duration_secs: rig.clock.now() - t_begin,
+        wave_offset_secs: wave_offset,
+        sent: run.sent,
+        multirotor_solves: SolveTimeSummary::from_stats(multirotor.stats()),
+        platform_solves: SolveTimeSummary::from_stats(platform.stats()),
+        messages_to_platform: to_platform.stats(),
+        messages_to_multirotor: to_multirotor.stats(),
+    })
+}
+
+fn count_failure(n: u32, source: CommandSource) -> u32 {
+    if source == CommandSource::Solver {
+        0
+    } else {
+        n.saturating_add(1)
+    }
+}
+
+fn ground_error(run: &mut Run<'_>, e: &HwError, now: f64) {
+    run.ground_errors += 1;
+    if run.ground_errors >= run.config.hw.max_link_errors {
+        run.raise(
+            Fault::GroundLink {
+                reason: e.to_string(),
+            },
+            now,
+        );
+    }
+}
+
+fn stop_ground<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    rig: &mut Rig<C, G, P, T, K>,
+    run: &mut Run<'_>,
+    now: f64,
+) {
+    match rig.ground.stop() {
+        Ok(()) => run.sent.ground_commands += 1,
+        Err(e) => ground_error(run, &e, now),
+    }
+}
+
+fn level_pad<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    rig: &mut Rig<C, G, P, T, K>,
+    run: &mut Run<'_>,
+    now: f64,
+) {
+    match rig.pad.neutral() {
+        Ok(_) => {
+            run.sent.pad_commands += 1;
+            run.last_pad_ack = rig.clock.now();
+            run.pad_level_pending = false;
+            if let Some(a) = run.abort.as_mut() {
+                a.pad_level = true;
+            }
+        }
+        Err(e) => {
+            // Retried next period; the firmware also levels by itself 0.5 s after the
+            // last SET_TILT.
+            tracing::warn!(t = now, error = %e, "pad NEUTRAL not acknowledged");
+        }
+    }
+}
+
+/// Touchdown: one zero-thrust setpoint, then no more setpoints (the commander stops the
+/// motors).
+fn cut_thrust<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    rig: &mut Rig<C, G, P, T, K>,
+    run: &mut Run<'_>,
+) {
+    match rig.crazyflie.send(0.0, 0.0, 0.0, 0.0) {
+        Ok(_) => run.sent.setpoints += 1,
+        Err(e) => {
+            tracing::warn!(error = %e, "thrust cut not delivered: emergency stop");
+            let _ = rig.crazyflie.emergency_stop();
+        }
+    }
+    rig.crazyflie.disarm();
+}
+
+fn emergency<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    rig: &mut Rig<C, G, P, T, K>,
+    run: &mut Run<'_>,
+    why: &str,
+    now: f64,
+) {
+    tracing::error!(t = now, why, "emergency stop");
+    let delivered = rig.crazyflie.emergency_stop();
+    let why = match delivered {
+        Ok(()) => why.to_owned(),
+        Err(e) => format!("{why} (STOP not delivered: {e})"),
+    };
+    if run.abort.is_none() {
+        let (reason, t) = run.fault.clone().unwrap_or((Fault::UserAbort, now));
+        run.abort = Some(AbortReport {
+            reason,
+            t_secs: t,
+            policy: run.config.hw.abort_policy,
+            holding_altitude_m: None,
+            landed_at_m: None,
+            emergency_stop: None,
+            pad_level: false,
+        });
+    }
+    if let Some(a) = run.abort.as_mut() {
+        a.emergency_stop = Some(why);
+    }
+    run.pad_level_pending = true;
+    stop_ground(rig, run, now);
+}
+
+/// Host seconds as a `Duration` (negative or non-finite as zero).
+fn secs(t: f64) -> Duration {
+    Duration::try_from_secs_f64(t).unwrap_or_default()
+}
