@@ -567,10 +567,30 @@ pub fn safe_altitude_input(
     z_ref: f64,
     vz_ref: f64,
 ) -> [f64; MR_NU] {
+    safe_hold_input(model, x, None, z_ref, vz_ref)
+}
+
+/// [`safe_altitude_input`] that also holds a horizontal position `xy_ref` (m) when given:
+/// `θ_c = 0.3 (x_ref − x) − 0.3 v_x`, `φ_c = −0.3 (y_ref − y) + 0.3 v_y` (with
+/// `v̇x ≈ g θ`, `v̇y ≈ −g φ` about hover this is `ë = −2.94 e − 2.94 ė` per axis:
+/// ω_n = 1.7 rad/s, ζ = 0.86, slower than the attitude response), then clamped.
+#[must_use]
+pub fn safe_hold_input(
+    model: &crate::models::Multirotor,
+    x: &[f64; MR_NX],
+    xy_ref: Option<[f64; 2]>,
+    z_ref: f64,
+    vz_ref: f64,
+) -> [f64; MR_NU] {
     let t = (model.gravity + 4.0 * (z_ref - x[2]) + 3.0 * (vz_ref - x[5]))
         .clamp(model.thrust_range[0], model.thrust_range[1]);
     let c = model.max_tilt_cmd_rad;
-    [(0.3 * x[4]).clamp(-c, c), (-0.3 * x[3]).clamp(-c, c), t]
+    let (ex, ey) = xy_ref.map_or((0.0, 0.0), |r| (r[0] - x[0], r[1] - x[1]));
+    [
+        (-0.3 * ey + 0.3 * x[4]).clamp(-c, c),
+        (0.3 * ex - 0.3 * x[3]).clamp(-c, c),
+        t,
+    ]
 }
 
 /// What the platform decided in one period.

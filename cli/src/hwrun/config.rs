@@ -213,7 +213,7 @@ impl Default for HwConfig {
             max_solver_failures: 25,
             control_period_secs: 0.02,
             max_duration_secs: 60.0,
-            touchdown_height_m: 0.02,
+            touchdown_height_m: 0.01,
         }
     }
 }

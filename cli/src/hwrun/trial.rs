@@ -28,8 +28,9 @@
 //!
 //! The abort path, on the first fault: the pad is commanded level (NEUTRAL, retried each
 //! period until acknowledged), the robot stopped, and the multirotor — under the `hold`
-//! policy — goes to the holding height `z_d + h_d + 0.02` and holds it for
-//! `abort_hold_secs`, then lands in place at `land_speed_m_s` on whatever is below it (the
+//! policy — goes to the holding height `z_d + h_d + 0.02` above the fault's x-y position
+//! ([`safe_hold_input`]) and, once settled there (within 5 cm, |v_z| < 0.1 m/s), holds it
+//! for `abort_hold_secs`, then lands in place at `land_speed_m_s` on whatever is below it (the
 //! level pad or the floor); under `land` it lands in place at once. A second Ctrl-C, poses
 //! lost during the abort, a Crazyflie link that stays down, or an abort that outlasts
 //! `abort_timeout_secs` stops the motors at once (emergency stop).
@@ -37,7 +38,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use dmpc::agent::{CommandSource, LandingPhase, safe_altitude_input};
+use dmpc::agent::{CommandSource, LandingPhase, safe_altitude_input, safe_hold_input};
 use dmpc::channel::{Channel, ChannelStats, GoalMessage, SimChannel};
 use dmpc::models::multirotor::NX as MR_NX;
 use dmpc::models::servo_pad::ServoPad;
@@ -411,10 +412,20 @@ impl BodyEstimate {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
-    Takeoff { z_ref: f64 },
+    Takeoff {
+        z_ref: f64,
+    },
     Trial,
-    AbortHold { since: f64 },
-    AbortLand { z_ref: f64 },
+    /// `settled`: since when the multirotor has been within 5 cm of the holding altitude
+    /// with |v_z| < 0.1 m/s.
+    AbortHold {
+        settled: Option<f64>,
+        xy: [f64; 2],
+    },
+    AbortLand {
+        z_ref: f64,
+        xy: [f64; 2],
+    },
     Done,
 }
 
@@ -779,9 +790,16 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
             });
             run.pad_level_pending = true;
             stop_ground(rig, &mut run, now);
+            // Hold the horizontal position of the fault (land in place); a position
+            // outside the geofence is brought back to its edge first.
+            let fence = &hw.geofence;
+            let xy = [
+                x_m[0].clamp(fence.x[0], fence.x[1]),
+                x_m[1].clamp(fence.y[0], fence.y[1]),
+            ];
             phase = match hw.abort_policy {
-                AbortPolicy::Hold => Phase::AbortHold { since: now },
-                AbortPolicy::Land => Phase::AbortLand { z_ref: x_m[2] },
+                AbortPolicy::Hold => Phase::AbortHold { settled: None, xy },
+                AbortPolicy::Land => Phase::AbortLand { z_ref: x_m[2], xy },
             };
         }
 
@@ -875,22 +893,30 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
                     run.raise(Fault::MissedPad, now);
                 }
             }
-            Phase::AbortHold { since } => {
-                u_m = Some(safe_altitude_input(model, &x_m, z_hold, 0.0));
-                if now - since >= hw.abort_hold_secs
-                    && (x_m[2] - z_hold).abs() < 0.05
-                    && x_m[5].abs() < 0.1
-                {
-                    phase = Phase::AbortLand { z_ref: x_m[2] };
-                }
+            Phase::AbortHold { settled, xy } => {
+                u_m = Some(safe_hold_input(model, &x_m, Some(xy), z_hold, 0.0));
+                let in_band = (x_m[2] - z_hold).abs() < 0.05 && x_m[5].abs() < 0.1;
+                let settled = if in_band { settled.or(Some(now)) } else { None };
+                phase = match settled {
+                    Some(t0) if now - t0 >= hw.abort_hold_secs => {
+                        Phase::AbortLand { z_ref: x_m[2], xy }
+                    }
+                    _ => Phase::AbortHold { settled, xy },
+                };
             }
-            Phase::AbortLand { z_ref } => {
+            Phase::AbortLand { z_ref, xy } => {
                 // Whatever is below: the (level) pad inside its footprint, else the floor.
                 let below = if inside { surface } else { 0.0 };
                 let z_ref =
                     (z_ref - hw.land_speed_m_s * period).max(below + mc.feet_offset_m - 0.05);
-                u_m = Some(safe_altitude_input(model, &x_m, z_ref, -hw.land_speed_m_s));
-                phase = Phase::AbortLand { z_ref };
+                u_m = Some(safe_hold_input(
+                    model,
+                    &x_m,
+                    Some(xy),
+                    z_ref,
+                    -hw.land_speed_m_s,
+                ));
+                phase = Phase::AbortLand { z_ref, xy };
                 if feet[2] - below <= hw.touchdown_height_m {
                     cut_thrust(rig, &mut run);
                     if let Some(a) = run.abort.as_mut() {

@@ -68,9 +68,9 @@ pub struct CommandLog {
 pub struct WorldFaults {
     /// From this world time on, no pose of the multirotor arrives.
     pub multirotor_poses_stop_at: Option<f64>,
-    /// From this world time on, the multirotor is pushed by a horizontal acceleration
-    /// `[ax, ay]` (m/s², a gust).
-    pub gust_from: Option<(f64, [f64; 2])>,
+    /// From `t0` to `t1` (world time, s) the multirotor is pushed by a horizontal
+    /// acceleration `[ax, ay]` (m/s², a gust): `(t0, t1, [ax, ay])`.
+    pub gust: Option<(f64, f64, [f64; 2])>,
 }
 
 /// The simulated world.
@@ -250,8 +250,8 @@ impl World {
         // The multirotor (no thrust at all below the commander's smallest command).
         let mut xn = [0.0; MR_NX];
         mc.model.step(&self.x_m, &self.u_m, dt, &mut xn);
-        if let Some((t0, a)) = self.faults.gust_from
-            && self.t >= t0
+        if let Some((t0, t1, a)) = self.faults.gust
+            && (t0..t1).contains(&self.t)
         {
             xn[3] += a[0] * dt;
             xn[4] += a[1] * dt;
