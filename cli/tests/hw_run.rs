@@ -2,6 +2,7 @@
 //! (on a manual clock, in lockstep with the simulated vehicles), the simulated Crazyflie,
 //! carrier and motion capture behind the hardware traits, and the same agents as the
 //! simulator. Every command that left the host is checked against its limits.
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns
 
 use std::cell::RefCell;
 use std::path::PathBuf;
@@ -36,7 +37,7 @@ fn config(extra: &str) -> HwTrialConfig {
 struct Traced {
     inner: SimClock,
     world: SharedWorld,
-    trace: Rc<RefCell<Vec<(f64, [f64; NX])>>>,
+    trace: Trace,
     flag_at: Option<(f64, Arc<AtomicBool>)>,
 }
 
@@ -57,13 +58,16 @@ impl Clock for Traced {
     }
 }
 
+/// World time and multirotor state after each period.
+type Trace = Rc<RefCell<Vec<(f64, [f64; NX])>>>;
+
 type TracedRig = Rig<SimCrazyflie, SimGround, SimPoses, SerialTransport, Traced>;
 
 struct Setup {
     emu: PtyEmulator,
     world: SharedWorld,
     rig: TracedRig,
-    trace: Rc<RefCell<Vec<(f64, [f64; NX])>>>,
+    trace: Trace,
     flag: Arc<AtomicBool>,
 }
 
@@ -452,4 +456,37 @@ fn the_cli_dry_run_lands() {
         "--json",
     ]);
     dmpc_cli::run(cli).unwrap();
+}
+
+#[test]
+fn takes_off_from_the_floor_before_the_trial() {
+    let config = config("");
+    let mut s = setup("takeoff", &config, None);
+    let mut x = [0.0; NX];
+    x[2] = config.trial.multirotor.feet_offset_m + 0.001; // standing on the floor
+    s.world.borrow_mut().set_multirotor(x);
+    let flag = s.flag.clone();
+    let r = run_hw_trial(&config, &MapChoice::Oracle, &mut s.rig, &flag).unwrap();
+    eprintln!("{}", dmpc_cli::hwrun::table(&r));
+    // About 1.27 m at 0.5 m/s, then the settling band.
+    assert!(
+        (2.0..5.0).contains(&r.trial_start_secs),
+        "{}",
+        r.trial_start_secs
+    );
+    let trace = s.trace.borrow();
+    let climb_peak = trace
+        .iter()
+        .filter(|(t, _)| *t <= r.trial_start_secs)
+        .map(|(_, x)| x[2])
+        .fold(f64::MIN, f64::max);
+    assert!(
+        (climb_peak - config.trial.multirotor.start_m[2]).abs() < 0.05,
+        "{climb_peak}"
+    );
+    drop(trace);
+    assert_eq!(r.end, RunEnd::Landed, "{r:?}");
+    assert!(r.touchdown.as_ref().unwrap().outcome.is_success());
+    assert_within_limits(&config, &s);
+    assert_left_safe(&s, &r);
 }

@@ -567,10 +567,12 @@ pub fn safe_altitude_input(
     z_ref: f64,
     vz_ref: f64,
 ) -> [f64; MR_NU] {
-    safe_hold_input(model, x, None, z_ref, vz_ref)
+    safe_hold_input(model, x, None, [z_ref, vz_ref, 0.0])
 }
 
-/// [`safe_altitude_input`] that also holds a horizontal position `xy_ref` (m) when given:
+/// [`safe_altitude_input`] with a vertical reference `[z_ref, vz_ref, az_ref]` (m, m/s,
+/// m/s²; the acceleration is fed forward: `T = g + az_ref + 4 (z_ref − z) + 3 (vz_ref −
+/// v_z)`), that also holds a horizontal position `xy_ref` (m) when given:
 /// `θ_c = 0.3 (x_ref − x) − 0.3 v_x`, `φ_c = −0.3 (y_ref − y) + 0.3 v_y` (with
 /// `v̇x ≈ g θ`, `v̇y ≈ −g φ` about hover this is `ë = −2.94 e − 2.94 ė` per axis:
 /// ω_n = 1.7 rad/s, ζ = 0.86, slower than the attitude response), then clamped.
@@ -579,10 +581,10 @@ pub fn safe_hold_input(
     model: &crate::models::Multirotor,
     x: &[f64; MR_NX],
     xy_ref: Option<[f64; 2]>,
-    z_ref: f64,
-    vz_ref: f64,
+    vertical: [f64; 3],
 ) -> [f64; MR_NU] {
-    let t = (model.gravity + 4.0 * (z_ref - x[2]) + 3.0 * (vz_ref - x[5]))
+    let [z_ref, vz_ref, az_ref] = vertical;
+    let t = (model.gravity + az_ref + 4.0 * (z_ref - x[2]) + 3.0 * (vz_ref - x[5]))
         .clamp(model.thrust_range[0], model.thrust_range[1]);
     let c = model.max_tilt_cmd_rad;
     let (ex, ey) = xy_ref.map_or((0.0, 0.0), |r| (r[0] - x[0], r[1] - x[1]));

@@ -79,6 +79,9 @@ pub fn open_pad(port: &str, hw: &HwConfig) -> Result<Pad<SerialTransport>, HwRun
     })
 }
 
+/// The simulated vehicles, the real pad driver and the world's clock.
+pub type SimRig = Rig<SimCrazyflie, SimGround, SimPoses, SerialTransport, SimClock>;
+
 /// The simulated vehicles with the real pad driver on `pad_port`: the rig and its world.
 /// `pad` is the emulator behind the port (on [`EmulatorClock::Manual`]) whose servo model
 /// gives the world its pad attitude; without it the world's pad stays level.
@@ -89,13 +92,7 @@ pub fn sim_rig(
     config: &HwTrialConfig,
     pad_port: &str,
     pad: Option<&PtyEmulator>,
-) -> Result<
-    (
-        Rig<SimCrazyflie, SimGround, SimPoses, SerialTransport, SimClock>,
-        SharedWorld,
-    ),
-    HwRunError,
-> {
+) -> Result<(SimRig, SharedWorld), HwRunError> {
     let cf = crazyflie_config(config);
     let mut world = World::new(&config.trial, cf.thrust, pad.map(PtyEmulator::handle));
     world.bodies = [config.hw.pose.multirotor_body, config.hw.pose.platform_body];
@@ -195,8 +192,12 @@ fn ctrl_c_flag() -> Arc<AtomicBool> {
 pub fn run_cli(args: &RunArgs) -> Result<()> {
     let config = config_of(args)?;
     if args.print_config {
+        #[derive(serde::Serialize)]
+        struct HwTable<'a> {
+            hw: &'a HwConfig,
+        }
         print!("{}", config.trial.to_toml()?);
-        println!("# [hw]: {:?}", config.hw);
+        print!("\n{}", toml::to_string(&HwTable { hw: &config.hw })?);
         return Ok(());
     }
     if args.rrd.is_some() || args.spawn || args.connect.is_some() {

@@ -11,8 +11,9 @@
 //! 2. the watchdogs: Ctrl-C (the abort flag), pose age of either body, pad silence,
 //!    geofence (multirotor in x, y, z; carrier in x, y), link errors, consecutive
 //!    solver failures, the run's duration;
-//! 3. the phase: take-off (the safe altitude law [`safe_altitude_input`] ramps up to the
-//!    start altitude at `takeoff_speed_m_s`), the trial (agents; the pad plays the wave
+//! 3. the phase: take-off (the safe action's altitude law, [`safe_hold_input`], on a
+//!    reference that climbs at `takeoff_speed_m_s` and brakes at 1 m/s² into the start
+//!    altitude), the trial (agents; the pad plays the wave
 //!    `θ(q_x, t)` of SPEC 5 at the carrier's measured position), or the abort path;
 //! 4. send: `u = [φ_c, θ_c, T]` through [`Crazyflie::send`] (clamped, thrust mapped by
 //!    the [`hw::crazyflie::ThrustMap`], a yaw rate `−2 ψ` holds yaw at 0), the carrier's
@@ -38,7 +39,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use dmpc::agent::{CommandSource, LandingPhase, safe_altitude_input, safe_hold_input};
+use dmpc::agent::{CommandSource, LandingPhase, safe_hold_input};
 use dmpc::channel::{Channel, ChannelStats, GoalMessage, SimChannel};
 use dmpc::models::multirotor::NX as MR_NX;
 use dmpc::models::servo_pad::ServoPad;
@@ -808,14 +809,18 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
         let mut pad_cmd = None; // Some(angles) = SET_TILT; None = NEUTRAL if pending
         match phase {
             Phase::Takeoff { z_ref } => {
+                // A reference that climbs at takeoff_speed_m_s and brakes at 1 m/s² into
+                // the start altitude: v_ref = min(v_max, sqrt(2 · 1 · (z_start − z_ref))).
                 let z_ref = if z_ref.is_nan() { x_m[2] } else { z_ref };
-                let z_ref = (z_ref + hw.takeoff_speed_m_s * period).min(start_z);
-                let vz = if z_ref < start_z {
-                    hw.takeoff_speed_m_s
+                let braking = (2.0 * (start_z - z_ref).max(0.0)).sqrt();
+                let vz = hw.takeoff_speed_m_s.min(braking);
+                let az = if braking < hw.takeoff_speed_m_s && vz > 0.0 {
+                    -1.0
                 } else {
                     0.0
                 };
-                u_m = Some(safe_altitude_input(model, &x_m, z_ref, vz));
+                let z_ref = (z_ref + vz * period).min(start_z);
+                u_m = Some(safe_hold_input(model, &x_m, None, [z_ref, vz, az]));
                 run.pad_level_pending = true;
                 phase = Phase::Takeoff { z_ref };
                 if (x_m[2] - start_z).abs() < 0.05 && x_m[5].abs() < 0.1 {
@@ -894,7 +899,7 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
                 }
             }
             Phase::AbortHold { settled, xy } => {
-                u_m = Some(safe_hold_input(model, &x_m, Some(xy), z_hold, 0.0));
+                u_m = Some(safe_hold_input(model, &x_m, Some(xy), [z_hold, 0.0, 0.0]));
                 let in_band = (x_m[2] - z_hold).abs() < 0.05 && x_m[5].abs() < 0.1;
                 let settled = if in_band { settled.or(Some(now)) } else { None };
                 phase = match settled {
@@ -913,8 +918,7 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
                     model,
                     &x_m,
                     Some(xy),
-                    z_ref,
-                    -hw.land_speed_m_s,
+                    [z_ref, -hw.land_speed_m_s, 0.0],
                 ));
                 phase = Phase::AbortLand { z_ref, xy };
                 if feet[2] - below <= hw.touchdown_height_m {
