@@ -93,7 +93,10 @@ pub fn config_of(file: Option<&Path>, args: &TrialArgs) -> Result<TrialConfig> {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
-            TrialConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?
+            // A hardware configuration's `[hw]` table is checked and then ignored here.
+            crate::hwrun::config::split_toml(&text)
+                .with_context(|| format!("in {}", path.display()))?
+                .0
         }
         None => TrialConfig::default(),
     };

@@ -490,3 +490,19 @@ fn takes_off_from_the_floor_before_the_trial() {
     assert_within_limits(&config, &s);
     assert_left_safe(&s, &r);
 }
+
+#[test]
+fn the_trial_time_limit_aborts_and_lands_in_place() {
+    let config = config("time_limit_secs = 1.0\n");
+    let mut s = setup("time-limit", &config, None);
+    let flag = s.flag.clone();
+    let r = run_hw_trial(&config, &MapChoice::Oracle, &mut s.rig, &flag).unwrap();
+    assert_eq!(r.end, RunEnd::AbortedLanded, "{r:?}");
+    let a = r.abort.as_ref().unwrap();
+    assert_eq!(a.reason, Fault::TimeLimit { secs: 1.0 });
+    assert!((a.t_secs - 1.0).abs() < 0.05, "{a:?}");
+    assert_within_limits(&config, &s);
+    assert_left_safe(&s, &r);
+    let json = serde_json::to_string(&r).unwrap();
+    assert!(json.contains("\"kind\":\"time-limit\""), "{json}");
+}

@@ -16,7 +16,10 @@
 //! the ground robot ([`ground`]: clamped `(v, ω)` with a watchdog) are traits with mocks;
 //! the real Crazyflie radio link is behind the `crazyflie` feature.
 //!
-//! This crate depends on `dmpc` for types only and never on the solver.
+//! This crate depends on `dmpc` for types only and never on the solver. The hardware
+//! trial loop that ties these drivers to the agents (`dmpc-cli run --hw`: pre-flight
+//! checks, geofence, watchdogs, abort path, simulated vehicles behind these traits for
+//! dry runs) runs the solver, so it lives in the cli crate (`dmpc_cli::hwrun`).
 
 #![warn(missing_docs)]
 

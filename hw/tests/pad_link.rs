@@ -459,3 +459,22 @@ fn emulator_state_is_independent_of_how_bytes_are_chunked() {
     assert_eq!(whole.applied().len(), 30);
     assert_eq!(sent_frames(&out_whole).len(), 30);
 }
+
+#[test]
+fn a_manual_clock_moves_only_when_told() {
+    use dmpc_hw::emulator::EmulatorClock;
+    let emu = PtyEmulator::spawn_with_clock(link_path("manual"), EmulatorClock::Manual).unwrap();
+    let handle = emu.handle();
+    let path = emu.path().to_str().unwrap().to_owned();
+    let mut pad = Pad::new(SerialTransport::open(&path).unwrap(), fast_config()).unwrap();
+    pad.set_tilt(deg(10.0), 0.0).unwrap();
+    std::thread::sleep(Duration::from_millis(100)); // real time passes; the pad's does not
+    assert_eq!(handle.with_emulator(|e| e.model().position_cdeg()), [0, 0]);
+    assert_eq!(handle.with_emulator(|e| e.now()), Duration::ZERO);
+    // 40 ms: two servo frames of 2.7°.
+    handle.with_emulator(|e| e.advance_to(Duration::from_millis(40)));
+    assert_eq!(emu.with_emulator(|e| e.model().position_cdeg()), [540, 0]);
+    // The watchdog runs on that clock too: levelled 0.5 s after the command.
+    handle.with_emulator(|e| e.advance_to(Duration::from_millis(1000)));
+    assert_eq!(emu.with_emulator(|e| e.model().target_cdeg()), [0, 0]);
+}

@@ -369,6 +369,28 @@ impl HwConfig {
     }
 }
 
+/// Parses a configuration that may carry a `[hw]` table: the trial (not validated) and
+/// the `[hw]` table if present (validated, so `dmpc-cli run` on a hardware configuration
+/// still reports a typo in it).
+///
+/// # Errors
+/// [`ConfigError`] naming the unknown key or the bad field.
+pub fn split_toml(text: &str) -> Result<(TrialConfig, Option<HwConfig>), ConfigError> {
+    let mut table: toml::Table =
+        toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+    let hw = match table.remove("hw") {
+        Some(value) => {
+            let hw = HwConfig::deserialize(value)
+                .map_err(|e| ConfigError::Parse(format!("in [hw]: {e}")))?;
+            hw.validate()?;
+            Some(hw)
+        }
+        None => None,
+    };
+    let rest = toml::to_string(&table).map_err(|e| ConfigError::Parse(e.to_string()))?;
+    Ok((TrialConfig::from_toml(&rest)?, hw))
+}
+
 /// A hardware trial's configuration: the trial (every table of `dmpc::TrialConfig`) and
 /// its `[hw]` table.
 #[derive(Debug, Clone, PartialEq)]
@@ -394,16 +416,11 @@ impl HwTrialConfig {
     /// assert!(e.to_string().contains("pad_prot"), "{e}");
     /// ```
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let mut table: toml::Table =
-            toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        let hw = match table.remove("hw") {
-            Some(value) => HwConfig::deserialize(value)
-                .map_err(|e| ConfigError::Parse(format!("in [hw]: {e}")))?,
-            None => HwConfig::default(),
+        let (trial, hw) = split_toml(text)?;
+        let config = Self {
+            trial,
+            hw: hw.unwrap_or_default(),
         };
-        let rest = toml::to_string(&table).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        let trial = TrialConfig::from_toml(&rest)?;
-        let config = Self { trial, hw };
         config.validate()?;
         Ok(config)
     }

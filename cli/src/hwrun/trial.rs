@@ -10,7 +10,8 @@
 //!    roll and pitch (multirotor) or heading (carrier) come from the quaternion;
 //! 2. the watchdogs: Ctrl-C (the abort flag), pose age of either body, pad silence,
 //!    geofence (multirotor in x, y, z; carrier in x, y), link errors, consecutive
-//!    solver failures, the run's duration;
+//!    solver failures, the trial's time limit (`time_limit_secs`, trial time) and the
+//!    run's (`hw.max_duration_secs`, take-off included);
 //! 3. the phase: take-off (the safe action's altitude law, [`safe_hold_input`], on a
 //!    reference that climbs at `takeoff_speed_m_s` and brakes at 1 m/s² into the start
 //!    altitude), the trial (agents; the pad plays the wave
@@ -182,7 +183,7 @@ pub enum Fault {
         /// Which body.
         body: String,
         /// Age of its newest pose (infinite if none came), s.
-        #[serde(with = "dmpc_nan")]
+        #[serde(with = "inf_as_null")]
         age_secs: f64,
     },
     /// The pad did not acknowledge.
@@ -226,6 +227,12 @@ pub enum Fault {
     /// The feet went below the deck outside the pad.
     #[error("feet below the deck outside the pad")]
     MissedPad,
+    /// No touchdown within the trial's `time_limit_secs` (trial time).
+    #[error("no touchdown within the trial's time limit of {secs} s")]
+    TimeLimit {
+        /// The limit, s.
+        secs: f64,
+    },
     /// The run lasted `max_duration_secs`.
     #[error("maximum duration of {secs} s reached")]
     MaxDuration {
@@ -235,7 +242,7 @@ pub enum Fault {
 }
 
 /// Infinite ages serialise as `null` in JSON.
-mod dmpc_nan {
+mod inf_as_null {
     use serde::{Deserialize, Deserializer, Serializer};
 
     pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
@@ -868,6 +875,14 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
                             now,
                         );
                     }
+                }
+                if t >= tc.time_limit_secs {
+                    run.raise(
+                        Fault::TimeLimit {
+                            secs: tc.time_limit_secs,
+                        },
+                        now,
+                    );
                 }
                 pad_cmd = Some([wave.pitch_deg(x_s[0], t_wave + period).to_radians(), 0.0]);
                 run.pad_level_pending = false;
