@@ -26,7 +26,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result, bail};
-use hw::crazyflie::{Crazyflie, CrazyflieConfig, CrazyflieLink};
+use hw::crazyflie::{Crazyflie, CrazyflieConfig};
 use hw::emulator::{EmulatorClock, PtyEmulator};
 use hw::ground::{GroundConfig, GroundRobot, MockGroundLink};
 use hw::pose::{Pacing, PoseSample, PoseSource, ReplayPoseSource, UdpPoseSource};
@@ -280,7 +280,7 @@ fn real_crazyflie(uri: &str) -> Result<NoRadio> {
 enum NoRadio {}
 
 #[cfg(not(feature = "crazyflie"))]
-impl CrazyflieLink for NoRadio {
+impl hw::crazyflie::CrazyflieLink for NoRadio {
     fn send_rpyt(&mut self, _: &hw::crazyflie::RpytSetpoint) -> Result<(), HwError> {
         match *self {}
     }
