@@ -25,10 +25,12 @@ fn link_path(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("dmpc-hwrun-{name}-{}", std::process::id()))
 }
 
+/// A simulated-vehicle configuration. The pad's per-attempt timeout is generous: the
+/// emulator thread shares two cores with the other tests (a real pad answers in ~2 ms).
 fn config(extra: &str) -> HwTrialConfig {
     let text = format!(
         "seed = 1\nstrategy = \"proposed\"\n{extra}\n[hw]\ncrazyflie = \"sim\"\nground = \"sim\"\n\
-         [hw.pose]\nsource = \"sim\"\n"
+         pad_timeout_secs = 0.25\npad_retries = 3\n[hw.pose]\nsource = \"sim\"\n"
     );
     HwTrialConfig::from_toml(&text).unwrap()
 }

@@ -359,12 +359,14 @@ pub fn table(r: &HwTrialResult) -> String {
     rows.push((
         "sent".into(),
         format!(
-            "{} setpoints, {} ground commands, {} pad commands ({} timeouts, {} reconnects)",
+            "{} setpoints, {} ground commands, {} pad commands ({} timeouts, {} reconnects); \
+             {} late periods",
             r.sent.setpoints,
             r.sent.ground_commands,
             r.sent.pad_commands,
             r.sent.pad_timeouts,
-            r.sent.pad_reconnects
+            r.sent.pad_reconnects,
+            r.sent.overruns
         ),
     ));
     for (name, s) in [

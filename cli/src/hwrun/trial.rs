@@ -338,6 +338,9 @@ pub struct Sent {
     pub pad_timeouts: u64,
     /// Pad reconnections.
     pub pad_reconnects: u64,
+    /// Periods that started late by more than a whole period (the loop fell behind the
+    /// clock: a slow solve or link; it then restarts from now instead of catching up).
+    pub overruns: u64,
 }
 
 /// The result of a hardware run.
@@ -997,6 +1000,7 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
         }
         next += period;
         if next < rig.clock.now() {
+            run.sent.overruns += 1;
             next = rig.clock.now(); // overrun: do not try to catch up
         }
         rig.clock.sleep_until(next);
