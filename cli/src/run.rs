@@ -82,6 +82,10 @@ pub struct RunArgs {
     /// `hw.pad_port` (a dry run without the pad).
     #[arg(long, requires = "hw")]
     pub emulate_pad: bool,
+    /// With `--hw` and simulated vehicles: pace the simulation to the wall clock (to watch
+    /// it, or try Ctrl-C) instead of running it as fast as it goes.
+    #[arg(long, requires = "hw")]
+    pub real_time: bool,
 }
 
 /// The configuration of a trial: the file (or the defaults), then the flags.

@@ -12,6 +12,7 @@
 //!
 //! ```text
 //! dmpc-cli run --hw configs/hw-dry-run.toml --emulate-pad
+//! dmpc-cli run --hw configs/hw-dry-run.toml --emulate-pad --real-time   # try Ctrl-C
 //! ```
 //!
 //! The loop lives here, not in `dmpc-hw`, because it runs the agents (and so the solver),
@@ -103,7 +104,7 @@ pub fn sim_rig(
         poses: SimPoses(world.clone()),
         pad: open_pad(pad_port, &config.hw)?,
         pad_port: pad_port.to_owned(),
-        clock: SimClock(world.clone()),
+        clock: SimClock::new(world.clone()),
     };
     Ok((rig, world))
 }
@@ -200,6 +201,9 @@ pub fn run_cli(args: &RunArgs) -> Result<()> {
         print!("\n{}", toml::to_string(&HwTable { hw: &config.hw })?);
         return Ok(());
     }
+    if args.real_time && !config.hw.simulated() {
+        bail!("--real-time paces the simulated vehicles; real ones run on the real clock anyway");
+    }
     if args.rrd.is_some() || args.spawn || args.connect.is_some() {
         bail!("recordings (--rrd, --spawn, --connect) are not available with --hw yet");
     }
@@ -227,6 +231,9 @@ pub fn run_cli(args: &RunArgs) -> Result<()> {
     let port = port.display().to_string();
     let result = if simulated {
         let (mut rig, _world) = sim_rig(&config, &port, emulator.as_ref())?;
+        if args.real_time {
+            rig.clock.paced_from = Some(std::time::Instant::now());
+        }
         run_hw_trial(&config, &map, &mut rig, &flag)?
     } else {
         real_run(&config, &map, &port, &flag)?

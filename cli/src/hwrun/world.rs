@@ -363,16 +363,39 @@ impl PoseSource for SimPoses {
     }
 }
 
-/// The world's clock: sleeping integrates the world.
+/// The world's clock: sleeping integrates the world, at once (faster than real time) or
+/// paced to the wall clock (a dry run to watch, or to interrupt with Ctrl-C).
 #[derive(Debug, Clone)]
-pub struct SimClock(pub SharedWorld);
+pub struct SimClock {
+    /// The world.
+    pub world: SharedWorld,
+    /// Pace world time to the wall clock from this instant (world time 0).
+    pub paced_from: Option<std::time::Instant>,
+}
+
+impl SimClock {
+    /// A clock that runs as fast as the loop.
+    #[must_use]
+    pub fn new(world: SharedWorld) -> Self {
+        Self {
+            world,
+            paced_from: None,
+        }
+    }
+}
 
 impl Clock for SimClock {
     fn now(&self) -> f64 {
-        self.0.borrow().t
+        self.world.borrow().t
     }
 
     fn sleep_until(&mut self, t_secs: f64) {
-        self.0.borrow_mut().advance_to(t_secs);
+        if let Some(t0) = self.paced_from
+            && let Ok(due) = Duration::try_from_secs_f64(t_secs.max(0.0))
+        {
+            let wait = (t0 + due).saturating_duration_since(std::time::Instant::now());
+            std::thread::sleep(wait);
+        }
+        self.world.borrow_mut().advance_to(t_secs);
     }
 }
