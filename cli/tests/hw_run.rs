@@ -35,12 +35,15 @@ fn config(extra: &str) -> HwTrialConfig {
     HwTrialConfig::from_toml(&text).unwrap()
 }
 
-/// The loop's clock, with a trace of the world and an abort flag raised at a time.
+/// Something done to the world at a time (a fault).
+type Action = Box<dyn FnMut()>;
+
+/// The loop's clock, with a trace of the world and actions at given times.
 struct Traced {
     inner: SimClock,
     world: SharedWorld,
     trace: Trace,
-    flag_at: Option<(f64, Arc<AtomicBool>)>,
+    actions: Vec<(f64, Action)>,
 }
 
 impl Clock for Traced {
@@ -51,11 +54,13 @@ impl Clock for Traced {
         self.inner.sleep_until(t);
         let w = self.world.borrow();
         self.trace.borrow_mut().push((w.now(), w.multirotor()));
-        if let Some((at, flag)) = &self.flag_at
-            && w.now() >= *at
-        {
-            flag.store(true, Ordering::SeqCst);
-            self.flag_at = None;
+        let now = w.now();
+        drop(w);
+        for (at, action) in &mut self.actions {
+            if now >= *at {
+                action();
+                *at = f64::INFINITY;
+            }
         }
     }
 }
@@ -66,7 +71,7 @@ type Trace = Rc<RefCell<Vec<(f64, [f64; NX])>>>;
 type TracedRig = Rig<SimCrazyflie, SimGround, SimPoses, SerialTransport, Traced>;
 
 struct Setup {
-    emu: PtyEmulator,
+    emu: Rc<PtyEmulator>,
     world: SharedWorld,
     rig: TracedRig,
     trace: Trace,
@@ -74,7 +79,8 @@ struct Setup {
 }
 
 fn setup(name: &str, config: &HwTrialConfig, flag_at: Option<f64>) -> Setup {
-    let emu = PtyEmulator::spawn_with_clock(link_path(name), EmulatorClock::Manual).unwrap();
+    let emu =
+        Rc::new(PtyEmulator::spawn_with_clock(link_path(name), EmulatorClock::Manual).unwrap());
     let port = emu.path().display().to_string();
     let (rig, world) = sim_rig(config, &port, Some(&emu)).unwrap();
     let trace = Rc::new(RefCell::new(Vec::new()));
@@ -89,7 +95,14 @@ fn setup(name: &str, config: &HwTrialConfig, flag_at: Option<f64>) -> Setup {
             inner: rig.clock,
             world: world.clone(),
             trace: trace.clone(),
-            flag_at: flag_at.map(|t| (t, flag.clone())),
+            actions: flag_at
+                .map(|t| {
+                    let flag = flag.clone();
+                    let raise: Action = Box::new(move || flag.store(true, Ordering::SeqCst));
+                    (t, raise)
+                })
+                .into_iter()
+                .collect(),
         },
     };
     Setup {
@@ -425,6 +438,11 @@ fn config_errors_name_the_field() {
             "hw.pose.address",
         ),
         ("[hw]\nmax_pose_age_secs = 0.001\n", "hw.max_pose_age_secs"),
+        (
+            "[hw]\ncrazyflie = \"radio://0/80/2M/E7E7E7E7E7\"\nground = \"parked\"\n\
+             pad_timeout_secs = 0.2\n[hw.pose]\nsource = \"udp\"\naddress = \"0.0.0.0:51001\"\n",
+            "hw.pad_timeout_secs",
+        ),
         ("[hw.geofence]\nz = [0.0, 1.0]\n", "multirotor.start_m"),
         ("[multirotor]\nhorizn = 3\n", "horizn"),
     ];
@@ -507,4 +525,35 @@ fn the_trial_time_limit_aborts_and_lands_in_place() {
     assert_left_safe(&s, &r);
     let json = serde_json::to_string(&r).unwrap();
     assert!(json.contains("\"kind\":\"time-limit\""), "{json}");
+}
+
+#[test]
+fn a_pad_unplugged_mid_approach_aborts_and_the_firmware_levels_it() {
+    let config = config("");
+    let mut s = setup("unplug", &config, None);
+    let emu = s.emu.clone();
+    s.rig
+        .clock
+        .actions
+        .push((1.0, Box::new(move || emu.unplug().unwrap())));
+    let flag = s.flag.clone();
+    let t0 = std::time::Instant::now();
+    let r = run_hw_trial(&config, &MapChoice::Oracle, &mut s.rig, &flag).unwrap();
+    eprintln!("{}", dmpc_cli::hwrun::table(&r));
+    eprintln!("wall time {:?}", t0.elapsed());
+    assert_eq!(r.end, RunEnd::AbortedLanded, "{r:?}");
+    let a = r.abort.as_ref().unwrap();
+    assert!(matches!(a.reason, Fault::PadLink { .. }), "{a:?}");
+    assert!((a.t_secs - 1.0).abs() < 0.1, "{a:?}");
+    assert!(!a.pad_level, "NEUTRAL cannot have been acknowledged");
+    assert!(a.landed_at_m.is_some());
+    // The firmware's watchdog levelled the pad 0.5 s after the last SET_TILT.
+    let levelled = s
+        .emu
+        .with_emulator(|e| (e.model().target_cdeg(), e.model().position_cdeg()));
+    assert_eq!(levelled, ([0, 0], [0, 0]));
+    assert_within_limits(&config, &s);
+    let w = s.world.borrow();
+    assert_eq!(w.log.ground.last().map(|c| c.1), Some([0.0, 0.0]));
+    assert!(w.log.setpoints.last().is_some_and(|(_, sp)| sp.thrust == 0));
 }

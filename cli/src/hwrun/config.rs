@@ -317,6 +317,19 @@ impl HwConfig {
                 ));
             }
         }
+        // A pad request blocks the loop; with real vehicles its worst case must stay well
+        // under the Crazyflie commander's 0.5 s setpoint timeout.
+        let worst = f64::from(self.pad_retries + 1) * self.pad_timeout_secs.max(0.1);
+        if !self.simulated() && worst > 0.4 {
+            return Err(invalid(
+                "pad_timeout_secs",
+                format!(
+                    "a failing pad request blocks the loop for up to (pad_retries + 1) × \
+                     max(pad_timeout_secs, 0.1 s reconnect back-off) = {worst:.2} s; keep it \
+                     under 0.4 s with real vehicles"
+                ),
+            ));
+        }
         let cf_sim = self.crazyflie == "sim";
         match self.pose.source {
             PoseSourceKind::Sim => {

@@ -593,6 +593,9 @@ struct Run<'a> {
     abort: Option<AbortReport>,
     touchdown: Option<Touchdown>,
     pad_level_pending: bool,
+    /// NEUTRAL attempts that failed, and when the last one was made (host time).
+    neutral_failures: u32,
+    last_neutral_try: f64,
     last_pad_ack: f64,
     cf_errors: u32,
     ground_errors: u32,
@@ -655,6 +658,8 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
         abort: None,
         touchdown: None,
         pad_level_pending: false,
+        neutral_failures: 0,
+        last_neutral_try: f64::NEG_INFINITY,
         last_pad_ack: rig.clock.now(),
         cf_errors: 0,
         ground_errors: 0,
@@ -975,7 +980,7 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
                 }
             }
         }
-        if let Some([pitch, roll]) = pad_cmd {
+        if let Some([pitch, roll]) = pad_cmd.filter(|_| run.fault.is_none()) {
             match rig.pad.set_tilt(pitch, roll) {
                 Ok(applied) => {
                     run.sent.pad_commands += 1;
@@ -1072,11 +1077,23 @@ fn stop_ground<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: 
     }
 }
 
+/// NEUTRAL attempts after which the host stops trying (each blocks the loop for up to
+/// `(pad_retries + 1) × pad_timeout_secs`); the firmware levels by itself 0.5 s after its
+/// last SET_TILT anyway.
+const MAX_NEUTRAL_FAILURES: u32 = 3;
+
 fn level_pad<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
     rig: &mut Rig<C, G, P, T, K>,
     run: &mut Run<'_>,
     now: f64,
 ) {
+    // After a failure, retry at most every 0.5 s, a few times.
+    if run.neutral_failures >= MAX_NEUTRAL_FAILURES
+        || (run.neutral_failures > 0 && now - run.last_neutral_try < 0.5)
+    {
+        return;
+    }
+    run.last_neutral_try = now;
     match rig.pad.neutral() {
         Ok(_) => {
             run.sent.pad_commands += 1;
@@ -1087,8 +1104,7 @@ fn level_pad<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Cl
             }
         }
         Err(e) => {
-            // Retried next period; the firmware also levels by itself 0.5 s after the
-            // last SET_TILT.
+            run.neutral_failures += 1;
             tracing::warn!(t = now, error = %e, "pad NEUTRAL not acknowledged");
         }
     }
