@@ -180,7 +180,8 @@ fn assert_left_safe(s: &Setup, result: &HwTrialResult) {
     let w = s.world.borrow();
     assert_eq!(w.log.ground.last().map(|c| c.1), Some([0.0, 0.0]));
     let thrust_cut = w.log.setpoints.last().is_some_and(|(_, sp)| sp.thrust == 0);
-    assert!(thrust_cut || !w.log.stops.is_empty(), "motors still on");
+    let stopped = !w.log.stops.is_empty() || w.faults.radio_dead_from.is_some();
+    assert!(thrust_cut || stopped, "motors still on");
 }
 
 #[test]
@@ -556,4 +557,40 @@ fn a_pad_unplugged_mid_approach_aborts_and_the_firmware_levels_it() {
     let w = s.world.borrow();
     assert_eq!(w.log.ground.last().map(|c| c.1), Some([0.0, 0.0]));
     assert!(w.log.setpoints.last().is_some_and(|(_, sp)| sp.thrust == 0));
+}
+
+#[test]
+fn a_dead_radio_is_a_fault_and_ends_in_an_emergency_stop() {
+    let config = config("");
+    let mut s = setup("radio", &config, None);
+    s.world.borrow_mut().faults.radio_dead_from = Some(1.0);
+    let flag = s.flag.clone();
+    let r = run_hw_trial(&config, &MapChoice::Oracle, &mut s.rig, &flag).unwrap();
+    eprintln!("{}", dmpc_cli::hwrun::table(&r));
+    assert_eq!(r.end, RunEnd::AbortedStopped, "{r:?}");
+    let a = r.abort.as_ref().unwrap();
+    assert!(matches!(a.reason, Fault::CrazyflieLink { .. }), "{a:?}");
+    // max_link_errors failed sends to raise it, as many more in the abort to give up.
+    let n = f64::from(config.hw.max_link_errors);
+    assert!(
+        a.t_secs <= 1.0 + (n + 1.0) * config.hw.control_period_secs,
+        "{a:?}"
+    );
+    let why = a.emergency_stop.as_deref().unwrap();
+    assert!(
+        why.contains("Crazyflie link down") && why.contains("not delivered"),
+        "{why}"
+    );
+    assert_eq!(s.rig.crazyflie.state(), ArmState::EmergencyStopped);
+    // The pad is level and the robot stopped although the vehicle is unreachable; its
+    // commander levels it and stops the motors by itself (the world models that).
+    assert_within_limits(&config, &s);
+    assert_left_safe(&s, &r);
+    s.world.borrow_mut().advance_to(r.duration_secs + 10.0);
+    assert!(
+        s.world.borrow().contact().is_some(),
+        "still flying without setpoints: {:?} at {}",
+        s.world.borrow().multirotor(),
+        s.world.borrow().now()
+    );
 }

@@ -5,7 +5,8 @@
 //!
 //! * [`SimCrazyflie`] inverts the commander's units: roll and pitch from degrees,
 //!   `T = ThrustMap::thrust_mps2(thrust)` (the inverse of the thrust mapping), thrust 0 or a
-//!   STOP is no thrust at all.
+//!   STOP is no thrust at all; like the firmware's commander, the vehicle levels 0.5 s after
+//!   the last setpoint and its motors stop after 2 s.
 //! * [`SimGround`] holds `(v, ω)` until the next command (the robot's base controller).
 //! * [`SimPoses`] hands out the poses of both bodies in time order (exact: the
 //!   simulator's sensing noise is not applied, so the finite-difference velocity is clean).
@@ -71,6 +72,9 @@ pub struct WorldFaults {
     /// From `t0` to `t1` (world time, s) the multirotor is pushed by a horizontal
     /// acceleration `[ax, ay]` (m/s², a gust): `(t0, t1, [ax, ay])`.
     pub gust: Option<(f64, f64, [f64; 2])>,
+    /// From this world time on, the Crazyflie's radio delivers nothing (every send and
+    /// STOP fails).
+    pub radio_dead_from: Option<f64>,
 }
 
 /// The simulated world.
@@ -89,6 +93,7 @@ pub struct World {
     next_pose_t: f64,
     resting: bool,
     contact: Option<Contact>,
+    last_setpoint_t: Option<f64>,
     /// Commands received.
     pub log: CommandLog,
     /// Faults to inject.
@@ -124,6 +129,7 @@ impl World {
             next_pose_t: 0.0,
             resting: false,
             contact: None,
+            last_setpoint_t: None,
             log: CommandLog::default(),
             faults: WorldFaults::default(),
             bodies: [0, 1],
@@ -247,9 +253,19 @@ impl World {
         if self.resting {
             return;
         }
-        // The multirotor (no thrust at all below the commander's smallest command).
+        // The Crazyflie's commander: level 0.5 s after the last setpoint, motors off
+        // after 2 s.
+        let mut u = self.u_m;
+        if let Some(t0) = self.last_setpoint_t {
+            if self.t - t0 > 2.0 {
+                u = [0.0; 3];
+            } else if self.t - t0 > 0.5 {
+                u[0] = 0.0;
+                u[1] = 0.0;
+            }
+        }
         let mut xn = [0.0; MR_NX];
-        mc.model.step(&self.x_m, &self.u_m, dt, &mut xn);
+        mc.model.step(&self.x_m, &u, dt, &mut xn);
         if let Some((t0, t1, a)) = self.faults.gust
             && (t0..t1).contains(&self.t)
         {
@@ -311,10 +327,21 @@ impl World {
 #[derive(Debug, Clone)]
 pub struct SimCrazyflie(pub SharedWorld);
 
+impl SimCrazyflie {
+    fn radio(w: &World) -> Result<(), HwError> {
+        match w.faults.radio_dead_from {
+            Some(t0) if w.t >= t0 => Err(HwError::Link("simulated radio dropout".into())),
+            _ => Ok(()),
+        }
+    }
+}
+
 impl CrazyflieLink for SimCrazyflie {
     fn send_rpyt(&mut self, s: &RpytSetpoint) -> Result<(), HwError> {
         let mut w = self.0.borrow_mut();
+        Self::radio(&w)?;
         let t = w.t;
+        w.last_setpoint_t = Some(t);
         w.log.setpoints.push((t, *s));
         let thrust = w.thrust.thrust_mps2(s.thrust);
         let u = [
@@ -328,6 +355,7 @@ impl CrazyflieLink for SimCrazyflie {
 
     fn stop_motors(&mut self) -> Result<(), HwError> {
         let mut w = self.0.borrow_mut();
+        Self::radio(&w)?;
         let t = w.t;
         w.log.stops.push(t);
         w.set_input([0.0; 3]);
