@@ -594,3 +594,29 @@ fn a_dead_radio_is_a_fault_and_ends_in_an_emergency_stop() {
         s.world.borrow().now()
     );
 }
+
+#[test]
+fn a_dead_ground_link_is_a_fault_and_the_multirotor_lands_in_place() {
+    let config = config("");
+    let mut s = setup("ground", &config, None);
+    s.world.borrow_mut().faults.ground_dead_from = Some(0.5);
+    let flag = s.flag.clone();
+    let r = run_hw_trial(&config, &MapChoice::Oracle, &mut s.rig, &flag).unwrap();
+    eprintln!("{}", dmpc_cli::hwrun::table(&r));
+    assert_eq!(r.end, RunEnd::AbortedLanded, "{r:?}");
+    let a = r.abort.as_ref().unwrap();
+    assert!(matches!(a.reason, Fault::GroundLink { .. }), "{a:?}");
+    assert!(a.pad_level && a.landed_at_m.is_some());
+    assert_within_limits(&config, &s);
+    // The robot's own watchdog stopped it; nothing was delivered after the fault.
+    let w = s.world.borrow();
+    assert!(w.log.ground.iter().all(|(t, _)| *t < 0.5));
+    let p0 = w.platform();
+    drop(w);
+    s.world.borrow_mut().advance_to(r.duration_secs + 1.0);
+    let p1 = s.world.borrow().platform();
+    assert!(
+        (p1[0] - p0[0]).hypot(p1[1] - p0[1]) < 1e-9,
+        "the carrier still moves"
+    );
+}

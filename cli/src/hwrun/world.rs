@@ -75,6 +75,9 @@ pub struct WorldFaults {
     /// From this world time on, the Crazyflie's radio delivers nothing (every send and
     /// STOP fails).
     pub radio_dead_from: Option<f64>,
+    /// From this world time on, the ground robot's link fails; the robot's own base
+    /// controller stops it 0.5 s after its last command.
+    pub ground_dead_from: Option<f64>,
 }
 
 /// The simulated world.
@@ -94,6 +97,7 @@ pub struct World {
     resting: bool,
     contact: Option<Contact>,
     last_setpoint_t: Option<f64>,
+    last_ground_t: f64,
     /// Commands received.
     pub log: CommandLog,
     /// Faults to inject.
@@ -130,6 +134,7 @@ impl World {
             resting: false,
             contact: None,
             last_setpoint_t: None,
+            last_ground_t: 0.0,
             log: CommandLog::default(),
             faults: WorldFaults::default(),
             bodies: [0, 1],
@@ -243,7 +248,10 @@ impl World {
     fn step(&mut self, dt: f64) {
         let mc = &self.config.multirotor;
         let plane_before = self.plane();
-        // The carrier.
+        // The carrier (its base controller stops 0.5 s after the last command).
+        if self.t - self.last_ground_t > 0.5 {
+            self.u_s = [0.0; 2];
+        }
         let mut sn = [0.0; 3];
         self.config
             .platform
@@ -374,7 +382,11 @@ pub struct SimGround(pub SharedWorld);
 impl GroundLink for SimGround {
     fn send_velocity(&mut self, v_mps: f64, omega_rad_s: f64) -> Result<(), HwError> {
         let mut w = self.0.borrow_mut();
+        if w.faults.ground_dead_from.is_some_and(|t0| w.t >= t0) {
+            return Err(HwError::Link("simulated base controller offline".into()));
+        }
         let t = w.t;
+        w.last_ground_t = t;
         w.log.ground.push((t, [v_mps, omega_rad_s]));
         w.u_s = [v_mps, omega_rad_s];
         Ok(())
