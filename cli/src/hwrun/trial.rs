@@ -1,7 +1,8 @@
 //! The hardware trial loop: the simulator's two agents (dmpc's
 //! [`MultirotorAgent`](dmpc::agent::MultirotorAgent) and
-//! [`PlatformAgent`](dmpc::agent::PlatformAgent), built by [`build_agents`], with their landing logic and goal
-//! messages through a [`SimChannel`]) with their I/O through the hardware traits.
+//! [`PlatformAgent`](dmpc::agent::PlatformAgent), built by [`build_agents`], with their
+//! landing logic and goal messages through a [`SimChannel`]) with their I/O through the
+//! hardware traits.
 //!
 //! Each control period (`hw.control_period_secs`, the multirotor's MPC period) at host
 //! time `t`:
@@ -28,8 +29,9 @@
 //! cut (one zero-thrust setpoint, then disarm), the pad commanded level, the robot
 //! stopped, and the touchdown classified as in the simulator ([`classify_touchdown`]).
 //!
-//! The abort path, on the first fault: the pad is commanded level (NEUTRAL, retried each
-//! period until acknowledged), the robot stopped, and the multirotor — under the `hold`
+//! The abort path, on the first fault: no more SET_TILT; the pad is commanded level
+//! (NEUTRAL, retried at most three times, 0.5 s apart, if it fails: the firmware levels
+//! by itself 0.5 s after its last SET_TILT), the robot stopped, and the multirotor — under the `hold`
 //! policy — goes to the holding height `z_d + h_d + 0.02` above the fault's x-y position
 //! ([`safe_hold_input`]) and, once settled there (within 5 cm, |v_z| < 0.1 m/s), holds it
 //! for `abort_hold_secs`, then lands in place at `land_speed_m_s` on whatever is below it (the
