@@ -197,6 +197,13 @@ impl GoalInbox {
         Ok(())
     }
 
+    /// Forgets the newest message, so that the next one is taken whatever its sequence
+    /// number: for a sender that restarted (its numbers start again at 1; see
+    /// [`crate::liveness`]).
+    pub fn reset(&mut self) {
+        self.latest = None;
+    }
+
     /// The newest accepted message.
     #[must_use]
     pub fn latest(&self) -> Option<&GoalMessage> {
@@ -328,5 +335,10 @@ mod tests {
         low.sender = AgentKind::Multirotor;
         low.goal[2] = 0.9;
         assert_eq!(m_inbox.offer(&low), Err(Rejection::OutsideArena));
+        // A restarted sender numbers from 1 again: refused until the inbox is reset.
+        assert_eq!(inbox.offer(&msg(1, 2.0)), Err(Rejection::OutOfOrder));
+        inbox.reset();
+        assert!(inbox.latest().is_none());
+        assert!(inbox.offer(&msg(1, 2.0)).is_ok());
     }
 }

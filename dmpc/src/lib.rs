@@ -23,6 +23,7 @@ pub mod experiment;
 pub mod instance;
 pub mod landing;
 pub mod learn;
+pub mod liveness;
 pub mod models;
 pub mod mpc;
 #[cfg(feature = "zenoh")]

@@ -261,6 +261,11 @@ impl Inbox {
 /// An agent's goal link over zenoh: [`Channel::send`] publishes this agent's goals,
 /// [`Channel::receive`] gives the other agent's. Send errors are counted as drops (the
 /// agents treat a lost goal like a dropped one).
+///
+/// A received goal's `stamp_secs` is replaced by its arrival time on the receiver's clock
+/// (the `now_secs` of [`Channel::receive`]): the sender's clock is another machine's, so
+/// the agents' freshness checks ([`crate::channel::GoalInbox::fresh`]) use relative ages
+/// only.
 #[derive(Debug)]
 pub struct ZenohChannel {
     node: Node,
@@ -304,11 +309,12 @@ impl Channel for ZenohChannel {
         }
     }
 
-    fn receive(&mut self, _now_secs: f64, out: &mut Vec<GoalMessage>) {
+    fn receive(&mut self, now_secs: f64, out: &mut Vec<GoalMessage>) {
         self.scratch.clear();
         self.inbox.drain(&mut self.scratch);
         for m in &self.scratch {
-            if let Some(g) = m.to_goal() {
+            if let Some(mut g) = m.to_goal() {
+                g.stamp_secs = now_secs;
                 self.stats.delivered += 1;
                 out.push(g);
             }

@@ -81,7 +81,16 @@ fn goals_cross_the_link_and_strangers_and_garbage_are_dropped() {
             got.first().copied()
         },
     );
-    assert_eq!(first, goal(AgentKind::Platform, first.seq), "intact");
+    // Intact, but stamped with its arrival on the receiver's clock (here `now` = 0).
+    let sent = goal(AgentKind::Platform, first.seq);
+    assert_eq!(
+        first,
+        GoalMessage {
+            stamp_secs: 0.0,
+            ..sent
+        },
+        "intact"
+    );
     let mut got = Vec::new();
     let back = until(
         |seq| to_pf.send(0.0, goal(AgentKind::Multirotor, seq)),
@@ -90,7 +99,13 @@ fn goals_cross_the_link_and_strangers_and_garbage_are_dropped() {
             got.first().copied()
         },
     );
-    assert_eq!(back, goal(AgentKind::Multirotor, back.seq));
+    assert_eq!(
+        back,
+        GoalMessage {
+            stamp_secs: 0.0,
+            ..goal(AgentKind::Multirotor, back.seq)
+        }
+    );
     assert!(to_pf.stats().delivered >= 1 && to_mr.stats().sent >= 1);
 
     // A stranger (id 99) publishing platform goals, and garbage on the same key.
