@@ -333,11 +333,6 @@ impl Figure for SweepChart<'_> {
             .fold(f64::NEG_INFINITY, f64::max);
         let pad = 0.04 * (x_hi - x_lo).max(1e-9);
         let x_range = (x_lo - pad)..(x_hi + pad);
-        let cell = |s: Strategy, i: usize| {
-            self.cells
-                .iter()
-                .find(|c| c.strategy == s && c.point == i && c.start.is_none())
-        };
         let max_of = |f: fn(&CellSummary) -> f64| {
             self.cells
                 .iter()
@@ -382,7 +377,7 @@ impl Figure for SweepChart<'_> {
                     .points
                     .iter()
                     .filter_map(|&(i, x)| {
-                        let c = cell(s, i)?;
+                        let c = sweep_cell(self.cells, s, i)?;
                         let v = match k {
                             0 => (100.0 * c.success_rate, f64::NAN, f64::NAN),
                             1 => (c.tilt_median_deg, c.tilt_q1_deg, c.tilt_q3_deg),
@@ -425,6 +420,13 @@ impl Figure for SweepChart<'_> {
         }
         Ok(())
     }
+}
+
+/// A sweep's cell of strategy `s` at condition `point` (over every start).
+fn sweep_cell(cells: &[CellSummary], s: Strategy, point: usize) -> Option<&CellSummary> {
+    cells
+        .iter()
+        .find(|c| c.strategy == s && c.point == point && c.start.is_none())
 }
 
 /// A sweep's conditions grouped by axis, in order: `(axis, [(index, display value)])`.
@@ -487,11 +489,7 @@ fn sweep_figures(
 /// What a sweep shows, in sentences computed from its cells.
 fn sweep_findings(e: Experiment, cells: &[CellSummary]) -> Vec<String> {
     let mut v = Vec::new();
-    let get = |s: Strategy, i: usize| {
-        cells
-            .iter()
-            .find(|c| c.strategy == s && c.point == i && c.start.is_none())
-    };
+    let get = |s: Strategy, i: usize| sweep_cell(cells, s, i);
     let pct = |x: f64| format!("{:.0} %", 100.0 * x);
     for (axis, points) in sweep_axes(e) {
         let axis = axis.split(" (").next().unwrap_or(axis);

@@ -11,6 +11,7 @@
 //! The whole module is behind the `zenoh` feature of `dmpc`.
 
 use std::collections::HashMap;
+use std::collections::hash_map::Entry;
 
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -76,7 +77,6 @@ pub struct Node {
     config: NetConfig,
     publishers: HashMap<String, Publisher<'static>>,
     seq: HashMap<String, u64>,
-    buf: Vec<u8>,
 }
 
 impl std::fmt::Debug for Node {
@@ -119,7 +119,6 @@ impl Node {
             config: config.clone(),
             publishers: HashMap::new(),
             seq: HashMap::new(),
-            buf: Vec::with_capacity(128),
         })
     }
 
@@ -152,21 +151,16 @@ impl Node {
     }
 
     fn send(&mut self, key: &str, msg: &Message) -> Result<(), NetError> {
-        if !self.publishers.contains_key(key) {
-            let p = self
-                .session
-                .declare_publisher(key.to_owned())
-                .wait()
-                .map_err(zerr)?;
-            self.publishers.insert(key.to_owned(), p);
-        }
-        self.buf.clear();
-        msg.encode(&mut self.buf);
-        let p = self
-            .publishers
-            .get(key)
-            .ok_or_else(|| NetError::Zenoh(format!("no publisher for {key}")))?;
-        p.put(self.buf.clone()).wait().map_err(zerr)
+        let p = match self.publishers.entry(key.to_owned()) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(e) => e.insert(
+                self.session
+                    .declare_publisher(key.to_owned())
+                    .wait()
+                    .map_err(zerr)?,
+            ),
+        };
+        p.put(msg.to_bytes()).wait().map_err(zerr)
     }
 
     /// Puts raw bytes on `topic` (for tests of what receivers do with garbage).

@@ -229,14 +229,15 @@ impl Payload {
     /// The kind byte and name.
     #[must_use]
     pub fn kind(&self) -> (u8, &'static str) {
-        match self {
-            Payload::Goal { .. } => (1, "goal"),
-            Payload::Pose(_) => (2, "pose"),
-            Payload::Command(_) => (3, "command"),
-            Payload::PadState(_) => (4, "pad state"),
-            Payload::Heartbeat { .. } => (5, "heartbeat"),
-            Payload::Clock(_) => (6, "clock"),
-        }
+        let k: u8 = match self {
+            Payload::Goal { .. } => 1,
+            Payload::Pose(_) => 2,
+            Payload::Command(_) => 3,
+            Payload::PadState(_) => 4,
+            Payload::Heartbeat { .. } => 5,
+            Payload::Clock(_) => 6,
+        };
+        (k, KIND_NAME[usize::from(k)])
     }
 }
 

@@ -128,15 +128,8 @@ impl PoseStamped {
             });
         }
         let frame_id = r.string("PoseStamped.header.frame_id")?;
-        let position_m = [
-            r.f64("PoseStamped.pose.position")?,
-            r.f64("PoseStamped.pose.position")?,
-            r.f64("PoseStamped.pose.position")?,
-        ];
-        let mut q = [0.0; 4];
-        for v in &mut q {
-            *v = r.f64("PoseStamped.pose.orientation")?;
-        }
+        let position_m: [f64; 3] = r.f64s("PoseStamped.pose.position")?;
+        let q: [f64; 4] = r.f64s("PoseStamped.pose.orientation")?;
         r.finish()?;
         let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
         if (norm - 1.0).abs() > 0.01 {
@@ -194,19 +187,10 @@ impl Twist {
     /// A bad header or length, or a non-finite number, naming the field.
     pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
         let mut r = CdrReader::new(bytes, "Twist")?;
-        let mut v = [0.0; 6];
-        for (i, x) in v.iter_mut().enumerate() {
-            *x = r.f64(if i < 3 {
-                "Twist.linear"
-            } else {
-                "Twist.angular"
-            })?;
-        }
+        let linear = r.f64s("Twist.linear")?;
+        let angular = r.f64s("Twist.angular")?;
         r.finish()?;
-        Ok(Twist {
-            linear: [v[0], v[1], v[2]],
-            angular: [v[3], v[4], v[5]],
-        })
+        Ok(Twist { linear, angular })
     }
 }
 
@@ -305,6 +289,14 @@ impl<'a> CdrReader<'a> {
         } else {
             Err(WireError::Invalid { field, value: v })
         }
+    }
+
+    fn f64s<const N: usize>(&mut self, field: &'static str) -> Result<[f64; N], WireError> {
+        let mut v = [0.0; N];
+        for x in &mut v {
+            *x = self.f64(field)?;
+        }
+        Ok(v)
     }
 
     fn string(&mut self, field: &'static str) -> Result<String, WireError> {
