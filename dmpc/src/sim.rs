@@ -18,6 +18,7 @@ use crate::instance::{InstanceSource, OcpInstance};
 use crate::models::multirotor::NX as MR_NX;
 use crate::models::{PadPlane, ServoPad, TiltingPad};
 use crate::tilt::{GpMap, TiltMap, WaveModel};
+use crate::wire::{Pose, Vehicle, quaternion_from_rpy, roll_pitch_yaw_of};
 
 /// Why a trial could not run.
 #[derive(Debug, thiserror::Error)]
@@ -341,6 +342,7 @@ pub fn online_start(
 /// Samples per second handed to the observer.
 const SAMPLE_RATE_HZ: f64 = 50.0;
 
+#[derive(Debug)]
 struct Noise {
     rng: ChaCha8Rng,
 }
@@ -444,6 +446,424 @@ fn draw_wave_offset(config: &TrialConfig, seeds: &mut ChaCha8Rng) -> f64 {
     }
 }
 
+/// The trial's random streams, drawn from its seed in a fixed order (SPEC 8): the wave
+/// clock's offset, then the seeds of the sensor noise and of the two links.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrialSeeds {
+    /// Offset of the wave clock, s.
+    pub wave_offset_secs: f64,
+    /// Seed of the sensor noise (poses, the pad's own tilt measurement).
+    pub noise: u64,
+    /// Seed of the multirotor → platform link.
+    pub to_platform: u64,
+    /// Seed of the platform → multirotor link.
+    pub to_multirotor: u64,
+}
+
+impl TrialSeeds {
+    /// The streams of `config.seed`.
+    #[must_use]
+    pub fn of(config: &TrialConfig) -> Self {
+        let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
+        let wave_offset_secs = draw_wave_offset(config, &mut seeds);
+        let noise = seeds.random::<u64>();
+        let to_platform = seeds.random::<u64>();
+        let to_multirotor = seeds.random::<u64>();
+        Self {
+            wave_offset_secs,
+            noise,
+            to_platform,
+            to_multirotor,
+        }
+    }
+
+    /// The link into `receiver` (the simulator's channel model, seeded).
+    #[must_use]
+    pub fn channel_to(&self, config: &TrialConfig, receiver: AgentKind) -> SimChannel {
+        let seed = match receiver {
+            AgentKind::Platform => self.to_platform,
+            AgentKind::Multirotor => self.to_multirotor,
+        };
+        SimChannel::new(config.channel.clone(), seed)
+    }
+}
+
+/// Which step of the simulator's fixed step `dt` each periodic activity runs on: step
+/// `i` is at trial time `i dt`; an MPC of rate `r` with start offset `t_0` runs on the
+/// steps `i ≥ t_0/dt` with `(i − t_0/dt) mod round(1/(r dt)) = 0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Schedule {
+    /// The simulator's step, s.
+    pub dt_secs: f64,
+    /// Steps until the time limit.
+    pub steps: u64,
+    mr_period: u64,
+    pf_period: u64,
+    mr_offset: u64,
+    pf_offset: u64,
+    sense_period: u64,
+    sample_period: u64,
+    tilt_sample_period: u64,
+    recondition_period: u64,
+}
+
+impl Schedule {
+    /// The schedule of `config`.
+    #[must_use]
+    pub fn of(config: &TrialConfig) -> Self {
+        let dt = config.sim_dt_secs;
+        let period = |rate_hz: f64| ((1.0 / rate_hz) / dt).round().max(1.0) as u64;
+        let (mc, pc) = (&config.multirotor, &config.platform);
+        Self {
+            dt_secs: dt,
+            steps: (config.time_limit_secs / dt).ceil() as u64,
+            mr_period: period(mc.mpc.rate_hz),
+            pf_period: period(pc.mpc.rate_hz),
+            mr_offset: (mc.mpc.start_offset_secs / dt).round() as u64,
+            pf_offset: (pc.mpc.start_offset_secs / dt).round() as u64,
+            sense_period: period(config.sensing.rate_hz),
+            sample_period: period(SAMPLE_RATE_HZ),
+            tilt_sample_period: period(1.0 / config.gp.sample_period_secs),
+            recondition_period: period(1.0 / config.gp.recondition_period_secs),
+        }
+    }
+
+    /// Trial time of step `i`, s.
+    #[must_use]
+    pub fn time_secs(&self, i: u64) -> f64 {
+        i as f64 * self.dt_secs
+    }
+
+    fn offset_period(&self, agent: AgentKind) -> (u64, u64) {
+        match agent {
+            AgentKind::Multirotor => (self.mr_offset, self.mr_period),
+            AgentKind::Platform => (self.pf_offset, self.pf_period),
+        }
+    }
+
+    /// Whether `agent`'s MPC runs on step `i`.
+    #[must_use]
+    pub fn is_due(&self, agent: AgentKind, i: u64) -> bool {
+        let (offset, period) = self.offset_period(agent);
+        i >= offset && (i - offset) % period == 0
+    }
+
+    /// The last step at or before `i` on which `agent`'s MPC ran (`None` before its first).
+    #[must_use]
+    pub fn last_due(&self, agent: AgentKind, i: u64) -> Option<u64> {
+        let (offset, period) = self.offset_period(agent);
+        (i >= offset).then(|| i - (i - offset) % period)
+    }
+
+    /// Whether the poses are measured on step `i`.
+    #[must_use]
+    pub fn senses(&self, i: u64) -> bool {
+        i % self.sense_period == 0
+    }
+
+    /// The last step at or before `i` on which the poses were measured.
+    #[must_use]
+    pub fn last_sense(&self, i: u64) -> u64 {
+        i - i % self.sense_period
+    }
+
+    /// Whether the observer gets a [`Sample`] on step `i`.
+    #[must_use]
+    pub fn samples(&self, i: u64) -> bool {
+        i % self.sample_period == 0
+    }
+
+    /// Whether the platform measures its own tilt on step `i` (online learning).
+    #[must_use]
+    pub fn samples_tilt(&self, i: u64) -> bool {
+        i % self.tilt_sample_period == 0
+    }
+
+    /// Whether the online GP is reconditioned on step `i`.
+    #[must_use]
+    pub fn reconditions(&self, i: u64) -> bool {
+        i > 0 && i % self.recondition_period == 0
+    }
+}
+
+/// The end of a trial on contact with the deck level.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Touchdown {
+    /// How it ended (never [`Outcome::TimedOut`]).
+    pub outcome: Outcome,
+    /// Contact point, world, m (the feet, for a missed pad).
+    pub world_m: [f64; 3],
+    /// Contact point in the pad's frame `[x, y]`, m.
+    pub pad_m: [f64; 2],
+    /// Vertical speed relative to the pad, m/s (positive downward).
+    pub speed_m_s: f64,
+    /// Pad tilt, rad.
+    pub tilt_rad: f64,
+    /// Trial time, s.
+    pub t_secs: f64,
+}
+
+/// The simulated world (SPEC 8): the multirotor, the carrier and the pad playing the
+/// wave, their sensors, integrated on the fixed step with the commands held in between.
+/// The in-process trial ([`run_trial`]) and the simulator process of the distributed
+/// system (`dmpc-cli world`) both run this.
+#[derive(Debug)]
+pub struct World {
+    config: TrialConfig,
+    noise: Noise,
+    wave_offset_secs: f64,
+    /// Multirotor state `[p, v, φ, θ]`.
+    pub x_m: [f64; MR_NX],
+    /// Carrier state `[p_x, p_y, ψ]`.
+    pub x_s: [f64; 3],
+    /// Pad attitude `[α, β]`, rad.
+    pub pad: [f64; 2],
+    servo: Option<ServoPad>,
+    u_s: [f64; 2],
+    linear_energy: f64,
+    rotational_energy: f64,
+    distance: f64,
+}
+
+impl World {
+    /// The world of `config` at its start, with the trial's seeds.
+    #[must_use]
+    pub fn new(config: &TrialConfig, seeds: &TrialSeeds) -> Self {
+        let mut x_m = [0.0; MR_NX];
+        x_m[..3].copy_from_slice(&config.multirotor.start_m);
+        Self {
+            config: config.clone(),
+            noise: Noise {
+                rng: ChaCha8Rng::seed_from_u64(seeds.noise),
+            },
+            wave_offset_secs: seeds.wave_offset_secs,
+            x_m,
+            x_s: config.platform.start,
+            pad: [0.0; 2],
+            servo: config.pad.servo_frames.then(ServoPad::new),
+            u_s: [0.0; 2],
+            linear_energy: 0.0,
+            rotational_energy: 0.0,
+            distance: 0.0,
+        }
+    }
+
+    /// The wave clock at trial time `t_secs`, s.
+    #[must_use]
+    pub fn t_wave_secs(&self, t_secs: f64) -> f64 {
+        t_secs + self.wave_offset_secs
+    }
+
+    /// The pose feedback: both bodies' poses with the sensors' noise (SPEC 8), as motion
+    /// capture and the estimators would give them. The multirotor's orientation is
+    /// `q(φ, θ, 0)`, the carrier's `q(0, 0, ψ)` at the deck height, with its velocity
+    /// `(v cos ψ, v sin ψ, 0)` from the last command.
+    pub fn sense(&mut self) -> [Pose; 2] {
+        let s = &self.config.sensing;
+        let n = &mut self.noise;
+        let x = &self.x_m;
+        let mut p = [0.0; 3];
+        let mut v = [0.0; 3];
+        for i in 0..3 {
+            p[i] = x[i] + n.normal(s.position_noise_m);
+            v[i] = x[3 + i] + n.normal(s.velocity_noise_m_s);
+        }
+        let roll = x[6] + n.normal(s.attitude_noise_rad);
+        let pitch = x[7] + n.normal(s.attitude_noise_rad);
+        let multirotor = Pose {
+            vehicle: Vehicle::Multirotor,
+            position_m: p,
+            orientation_wxyz: quaternion_from_rpy(roll, pitch, 0.0),
+            velocity_mps: v,
+        };
+        let c = &self.x_s;
+        let cx = c[0] + n.normal(s.position_noise_m);
+        let cy = c[1] + n.normal(s.position_noise_m);
+        let heading = c[2] + n.normal(s.attitude_noise_rad);
+        let carrier = Pose {
+            vehicle: Vehicle::Carrier,
+            position_m: [cx, cy, self.config.platform.deck_height_m],
+            orientation_wxyz: quaternion_from_rpy(0.0, 0.0, heading),
+            velocity_mps: [self.u_s[0] * c[2].cos(), self.u_s[0] * c[2].sin(), 0.0],
+        };
+        [multirotor, carrier]
+    }
+
+    /// The platform's own measurement of its tilt for online learning: its position
+    /// `[p_x, p_y]` and the squared tilt `φ_tilt²` (rad²) with the tilt sensor's noise
+    /// (`tilt_noise_deg`, added to the tilt in degrees).
+    pub fn measure_tilt(&mut self) -> ([f64; 2], f64) {
+        let tilt = TiltingPad::tilt_rad(self.pad).to_degrees()
+            + self.noise.normal(self.config.sensing.tilt_noise_deg);
+        ([self.x_s[0], self.x_s[1]], tilt.to_radians().powi(2))
+    }
+
+    /// The pad's plane now.
+    #[must_use]
+    pub fn plane(&self) -> PadPlane {
+        plane_of(&self.x_s, self.pad, self.config.platform.deck_height_m)
+    }
+
+    /// Integrates one step from trial time `t_secs` with the commands `u_m`, `u_s` (the
+    /// carrier clamped to the arena, the pad following the wave's command through its
+    /// rate limit and quantum, or the firmware's frames), and returns the touchdown if
+    /// the feet reached the deck level in this step.
+    pub fn advance(&mut self, t_secs: f64, u_m: &[f64; 3], u_s: &[f64; 2]) -> Option<Touchdown> {
+        let dt = self.config.sim_dt_secs;
+        let (mc, pc) = (&self.config.multirotor, &self.config.platform);
+        let arena = pc.model.arena_half_width;
+        let z_d = pc.deck_height_m;
+        let t_wave = self.t_wave_secs(t_secs);
+        let plane_before = self.plane();
+        let mut xn = [0.0; MR_NX];
+        mc.model.step(&self.x_m, u_m, dt, &mut xn);
+        self.x_m = xn;
+        let mut sn = [0.0; 3];
+        pc.model.step(&self.x_s, u_s, dt, &mut sn);
+        sn[0] = sn[0].clamp(-arena, arena);
+        sn[1] = sn[1].clamp(-arena, arena);
+        self.distance += (sn[0] - self.x_s[0]).hypot(sn[1] - self.x_s[1]);
+        self.x_s = sn;
+        self.u_s = *u_s;
+        let wave = &self.config.wave.model;
+        let command = [wave.pitch_deg(self.x_s[0], t_wave + dt).to_radians(), 0.0];
+        let pad = self.pad;
+        let pad_next = match self.servo.as_mut() {
+            Some(servo) => {
+                // The host sends the wave's command every step (a non-finite one is not
+                // sent); the firmware moves in whole frames.
+                servo.command_rad(command[0], command[1]).ok();
+                servo.advance_secs(dt);
+                servo.position_rad()
+            }
+            None => self.config.pad.step(pad, command, dt),
+        };
+        let rate = [(pad_next[0] - pad[0]) / dt, (pad_next[1] - pad[1]) / dt];
+        self.pad = pad_next;
+        self.linear_energy += 0.5 * pc.model.mass_kg * u_s[0] * u_s[0] * dt;
+        self.rotational_energy += self.config.pad.rotational_energy(rate) * dt;
+
+        // Touchdown.
+        let x_m = &self.x_m;
+        let plane = self.plane();
+        let half_side = 0.5 * self.config.pad.side_m;
+        let feet = [x_m[0], x_m[1], x_m[2] - mc.feet_offset_m];
+        let surface = plane.height_at(feet[0], feet[1]);
+        let on_pad_point = [feet[0], feet[1], surface];
+        let local = plane.to_pad_frame(on_pad_point);
+        let inside = local[0].abs() <= half_side && local[1].abs() <= half_side;
+        let tilt_rad = TiltingPad::tilt_rad(self.pad);
+        if inside && feet[2] <= surface {
+            let surface_rate = (surface - plane_before.height_at(feet[0], feet[1])) / dt;
+            let speed = surface_rate - x_m[5];
+            Some(Touchdown {
+                outcome: classify_touchdown(&self.config.touchdown, speed, tilt_rad),
+                world_m: on_pad_point,
+                pad_m: [local[0], local[1]],
+                speed_m_s: speed,
+                tilt_rad,
+                t_secs: t_secs + dt,
+            })
+        } else if !inside && feet[2] <= z_d {
+            Some(Touchdown {
+                outcome: Outcome::MissedPad,
+                world_m: feet,
+                pad_m: [local[0], local[1]],
+                speed_m_s: -x_m[5],
+                tilt_rad,
+                t_secs: t_secs + dt,
+            })
+        } else {
+            None
+        }
+    }
+
+    /// A snapshot at trial time `t_secs` with the agents' goals and phase.
+    #[must_use]
+    pub fn sample(
+        &self,
+        t_secs: f64,
+        multirotor_goal: [f64; 3],
+        platform_goal: [f64; 2],
+        phase: LandingPhase,
+    ) -> Sample {
+        let x_m = &self.x_m;
+        Sample {
+            t_secs,
+            multirotor: *x_m,
+            platform: self.x_s,
+            pad: self.pad,
+            tilt_deg: TiltingPad::tilt_rad(self.pad).to_degrees(),
+            height_above_deck_m: x_m[2]
+                - self.config.multirotor.feet_offset_m
+                - self.plane().height_at(x_m[0], x_m[1]),
+            multirotor_goal,
+            platform_goal,
+            phase,
+        }
+    }
+
+    /// The world's part of the trial's metrics, ended at trial time `t_end_secs` by
+    /// `touchdown` (or the time limit); the agents' parts (solves, messages, aborts, the
+    /// time landing was allowed, λ) are left at their defaults for the caller.
+    #[must_use]
+    pub fn result(&self, touchdown: Option<&Touchdown>, t_end_secs: f64) -> TrialResult {
+        let c = &self.config;
+        let dt = c.sim_dt_secs;
+        let nan3 = [f64::NAN; 3];
+        TrialResult {
+            strategy: c.strategy.name().to_owned(),
+            seed: c.seed,
+            platform_start: [c.platform.start[0], c.platform.start[1]],
+            wave_amplitude_deg: c.wave.model.amplitude_deg,
+            wave_offset_secs: self.wave_offset_secs,
+            outcome: touchdown.map_or(Outcome::TimedOut, |t| t.outcome),
+            success: touchdown.is_some_and(|t| t.outcome.is_success()),
+            touchdown_tilt_deg: touchdown.map_or(f64::NAN, |t| t.tilt_rad.to_degrees()),
+            touchdown_time_secs: touchdown.map_or(f64::NAN, |t| t.t_secs),
+            touchdown_world_m: touchdown.map_or(nan3, |t| t.world_m),
+            touchdown_pad_m: touchdown.map_or([f64::NAN; 2], |t| t.pad_m),
+            touchdown_speed_m_s: touchdown.map_or(f64::NAN, |t| t.speed_m_s),
+            landing_allowed_secs: f64::NAN,
+            aborts: 0,
+            mean_linear_energy_j: self.linear_energy / t_end_secs.max(dt),
+            mean_rotational_energy_j: self.rotational_energy / t_end_secs.max(dt),
+            platform_distance_m: self.distance,
+            multirotor_solves: SolveTimeSummary::default(),
+            platform_solves: SolveTimeSummary::default(),
+            messages_to_platform: ChannelStats::default(),
+            messages_to_multirotor: ChannelStats::default(),
+            messages_rejected: 0,
+            platform_lambdas: [f64::NAN; 2],
+            sim_duration_secs: t_end_secs,
+        }
+    }
+}
+
+fn plane_of(x_s: &[f64; 3], pad: [f64; 2], deck_height_m: f64) -> PadPlane {
+    PadPlane {
+        centre: [x_s[0], x_s[1], deck_height_m],
+        heading_rad: x_s[2],
+        attitude: pad,
+    }
+}
+
+/// The multirotor's measured state `[p, v, φ, θ]` from its pose (roll and pitch of the
+/// orientation's Z-Y-X angles).
+#[must_use]
+pub fn multirotor_state_of(pose: &Pose) -> [f64; MR_NX] {
+    let [roll, pitch, _] = roll_pitch_yaw_of(pose.orientation_wxyz);
+    let (p, v) = (pose.position_m, pose.velocity_mps);
+    [p[0], p[1], p[2], v[0], v[1], v[2], roll, pitch]
+}
+
+/// The carrier's measured state `[p_x, p_y, ψ]` from its pose.
+#[must_use]
+pub fn carrier_state_of(pose: &Pose) -> [f64; 3] {
+    let [_, _, yaw] = roll_pitch_yaw_of(pose.orientation_wxyz);
+    [pose.position_m[0], pose.position_m[1], yaw]
+}
+
 /// Runs one trial.
 ///
 /// # Errors
@@ -456,93 +876,40 @@ pub fn run_trial(
 ) -> Result<TrialResult, SimError> {
     config.validate()?;
     let strategy = config.strategy;
-    let wave: WaveModel = config.wave.model;
-    let pad_model: TiltingPad = config.pad.clone();
-    let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
-    let wave_offset = draw_wave_offset(config, &mut seeds);
-    let mut noise = Noise {
-        rng: ChaCha8Rng::seed_from_u64(seeds.random::<u64>()),
-    };
-    let mut to_platform = SimChannel::new(config.channel.clone(), seeds.random::<u64>());
-    let mut to_multirotor = SimChannel::new(config.channel.clone(), seeds.random::<u64>());
+    let seeds = TrialSeeds::of(config);
+    let mut world = World::new(config, &seeds);
+    let mut to_platform = seeds.channel_to(config, AgentKind::Platform);
+    let mut to_multirotor = seeds.channel_to(config, AgentKind::Multirotor);
 
     let Agents {
         mut multirotor,
         mut platform,
         gp_map,
     } = build_agents(config, map_choice)?;
-    let pc = &config.platform;
     let mc = &config.multirotor;
-    let z_d = pc.deck_height_m;
-    let arena = pc.model.arena_half_width;
+    let schedule = Schedule::of(config);
 
-    let dt = config.sim_dt_secs;
-    let steps = (config.time_limit_secs / dt).ceil() as u64;
-    let period = |rate_hz: f64| ((1.0 / rate_hz) / dt).round().max(1.0) as u64;
-    let (mr_period, pf_period) = (period(mc.mpc.rate_hz), period(pc.mpc.rate_hz));
-    let (mr_offset, pf_offset) = (
-        (mc.mpc.start_offset_secs / dt).round() as u64,
-        (pc.mpc.start_offset_secs / dt).round() as u64,
-    );
-    let sense_period = period(config.sensing.rate_hz);
-    let sample_period = period(SAMPLE_RATE_HZ);
-    let tilt_sample_period = period(1.0 / config.gp.sample_period_secs);
-    let recondition_period = period(1.0 / config.gp.recondition_period_secs);
-
-    // World state.
-    let mut x_m = [0.0; MR_NX];
-    x_m[..3].copy_from_slice(&mc.start_m);
-    let mut x_s = pc.start;
-    let mut pad = [0.0_f64; 2];
-    // The firmware's frames, when the configuration asks for them.
-    let mut servo = pad_model.servo_frames.then(ServoPad::new);
     let mut u_m = mc.model.hover_input();
     let mut u_s = [0.0; 2];
-    let mut meas_m = x_m;
-    let mut meas_s = x_s;
+    let mut meas_m = world.x_m;
+    let mut meas_s = world.x_s;
     let mut inbox_buf: Vec<GoalMessage> = Vec::new();
-
-    let sense = |noise: &mut Noise, x_m: &[f64; MR_NX], x_s: &[f64; 3]| {
-        let s = &config.sensing;
-        let mut m = *x_m;
-        for i in 0..3 {
-            m[i] += noise.normal(s.position_noise_m);
-            m[3 + i] += noise.normal(s.velocity_noise_m_s);
-        }
-        m[6] += noise.normal(s.attitude_noise_rad);
-        m[7] += noise.normal(s.attitude_noise_rad);
-        let mut p = *x_s;
-        p[0] += noise.normal(s.position_noise_m);
-        p[1] += noise.normal(s.position_noise_m);
-        p[2] += noise.normal(s.attitude_noise_rad);
-        (m, p)
-    };
-
-    let plane_of = |x_s: &[f64; 3], pad: [f64; 2]| PadPlane {
-        centre: [x_s[0], x_s[1], z_d],
-        heading_rad: x_s[2],
-        attitude: pad,
-    };
-
-    let mut linear_energy = 0.0;
-    let mut rotational_energy = 0.0;
-    let mut distance = 0.0;
     let mut landing_allowed = f64::NAN;
-    let mut outcome = Outcome::TimedOut;
-    let mut touchdown = None::<([f64; 3], [f64; 2], f64, f64, f64)>;
-    let mut end_step = steps;
-    let half_side = 0.5 * pad_model.side_m;
+    let mut touchdown = None;
+    let mut end_step = schedule.steps;
 
-    for i in 0..steps {
-        let t = i as f64 * dt;
-        let t_wave = t + wave_offset;
+    for i in 0..schedule.steps {
+        let t = schedule.time_secs(i);
+        let t_wave = world.t_wave_secs(t);
 
-        if i % sense_period == 0 {
-            (meas_m, meas_s) = sense(&mut noise, &x_m, &x_s);
+        if schedule.senses(i) {
+            // What a receiver of the poses decodes (bit for bit the distributed system's).
+            let [m, s] = world.sense().map(Pose::as_received);
+            (meas_m, meas_s) = (multirotor_state_of(&m), carrier_state_of(&s));
         }
 
         // Platform period.
-        if i >= pf_offset && (i - pf_offset) % pf_period == 0 {
+        if schedule.is_due(AgentKind::Platform, i) {
             to_platform.receive(t, &mut inbox_buf);
             for m in inbox_buf.drain(..) {
                 platform.receive(&m);
@@ -571,7 +938,7 @@ pub fn run_trial(
         }
 
         // Multirotor period.
-        if i >= mr_offset && (i - mr_offset) % mr_period == 0 {
+        if schedule.is_due(AgentKind::Multirotor, i) {
             to_multirotor.receive(t, &mut inbox_buf);
             for m in inbox_buf.drain(..) {
                 multirotor.receive(&m);
@@ -606,114 +973,43 @@ pub fn run_trial(
         if let Some(m) = &gp_map
             && config.gp.online
         {
-            if i % tilt_sample_period == 0 {
-                let tilt = TiltingPad::tilt_rad(pad).to_degrees()
-                    + noise.normal(config.sensing.tilt_noise_deg);
-                m.observe([x_s[0], x_s[1]], t_wave, tilt.to_radians().powi(2));
+            if schedule.samples_tilt(i) {
+                let (q, tilt_sq) = world.measure_tilt();
+                m.observe(q, t_wave, tilt_sq);
             }
-            if i > 0 && i % recondition_period == 0 {
+            if schedule.reconditions(i) {
                 // A rejected measurement only leaves the map as it was.
                 let _ = m.recondition();
             }
         }
 
-        if i % sample_period == 0 {
-            observer.sample(&sample(
+        if schedule.samples(i) {
+            observer.sample(&world.sample(
                 t,
-                &x_m,
-                &x_s,
-                pad,
-                &multirotor,
-                &platform,
-                plane_of(&x_s, pad),
-                mc.feet_offset_m,
+                multirotor.goal(),
+                platform.goal(),
+                multirotor.phase(),
             ));
         }
 
-        // Integrate one step.
-        let plane_before = plane_of(&x_s, pad);
-        let mut xn = [0.0; MR_NX];
-        mc.model.step(&x_m, &u_m, dt, &mut xn);
-        x_m = xn;
-        let mut sn = [0.0; 3];
-        pc.model.step(&x_s, &u_s, dt, &mut sn);
-        sn[0] = sn[0].clamp(-arena, arena);
-        sn[1] = sn[1].clamp(-arena, arena);
-        distance += (sn[0] - x_s[0]).hypot(sn[1] - x_s[1]);
-        x_s = sn;
-        let command = [wave.pitch_deg(x_s[0], t_wave + dt).to_radians(), 0.0];
-        let pad_next = match servo.as_mut() {
-            Some(servo) => {
-                // The host sends the wave's command every step (a non-finite one is not
-                // sent); the firmware moves in whole frames.
-                servo.command_rad(command[0], command[1]).ok();
-                servo.advance_secs(dt);
-                servo.position_rad()
-            }
-            None => pad_model.step(pad, command, dt),
-        };
-        let rate = [(pad_next[0] - pad[0]) / dt, (pad_next[1] - pad[1]) / dt];
-        pad = pad_next;
-        linear_energy += 0.5 * pc.model.mass_kg * u_s[0] * u_s[0] * dt;
-        rotational_energy += pad_model.rotational_energy(rate) * dt;
-
-        // Touchdown.
-        let plane = plane_of(&x_s, pad);
-        let feet = [x_m[0], x_m[1], x_m[2] - mc.feet_offset_m];
-        let surface = plane.height_at(feet[0], feet[1]);
-        let on_pad_point = [feet[0], feet[1], surface];
-        let local = plane.to_pad_frame(on_pad_point);
-        let inside = local[0].abs() <= half_side && local[1].abs() <= half_side;
-        if inside && feet[2] <= surface {
-            let surface_rate = (surface - plane_before.height_at(feet[0], feet[1])) / dt;
-            let speed = surface_rate - x_m[5];
-            let tilt = TiltingPad::tilt_rad(pad);
-            outcome = classify_touchdown(&config.touchdown, speed, tilt);
-            touchdown = Some((on_pad_point, [local[0], local[1]], speed, tilt, t + dt));
-            end_step = i + 1;
-            break;
-        } else if !inside && feet[2] <= z_d {
-            outcome = Outcome::MissedPad;
-            let tilt = TiltingPad::tilt_rad(pad);
-            touchdown = Some((feet, [local[0], local[1]], -x_m[5], tilt, t + dt));
+        if let Some(td) = world.advance(t, &u_m, &u_s) {
+            touchdown = Some(td);
             end_step = i + 1;
             break;
         }
     }
-    let t_end = end_step as f64 * dt;
-    observer.sample(&sample(
+    let t_end = schedule.time_secs(end_step);
+    observer.sample(&world.sample(
         t_end,
-        &x_m,
-        &x_s,
-        pad,
-        &multirotor,
-        &platform,
-        plane_of(&x_s, pad),
-        mc.feet_offset_m,
+        multirotor.goal(),
+        platform.goal(),
+        multirotor.phase(),
     ));
 
-    let nan3 = [f64::NAN; 3];
-    let (world, local, speed, tilt, t_td) =
-        touchdown.unwrap_or((nan3, [f64::NAN; 2], f64::NAN, f64::NAN, f64::NAN));
     let (lambda_w, lambda_v) = platform.lambdas();
     Ok(TrialResult {
-        strategy: strategy.name().to_owned(),
-        seed: config.seed,
-        platform_start: [pc.start[0], pc.start[1]],
-        wave_amplitude_deg: wave.amplitude_deg,
-        wave_offset_secs: wave_offset,
-        outcome,
-        success: outcome.is_success(),
-        touchdown_tilt_deg: tilt.to_degrees(),
-        touchdown_time_secs: t_td,
-        touchdown_world_m: world,
-        touchdown_pad_m: local,
-        touchdown_speed_m_s: speed,
         landing_allowed_secs: landing_allowed,
         aborts: multirotor.aborts(),
-        mean_linear_energy_j: linear_energy / t_end.max(dt),
-        mean_rotational_energy_j: rotational_energy / t_end.max(dt),
-        platform_distance_m: distance,
         multirotor_solves: SolveTimeSummary::from_stats(multirotor.stats()),
         platform_solves: SolveTimeSummary::from_stats(platform.stats()),
         messages_to_platform: to_platform.stats(),
@@ -723,7 +1019,7 @@ pub fn run_trial(
             + platform.inbox().rejected_out_of_order
             + platform.inbox().rejected_outside,
         platform_lambdas: [lambda_w, lambda_v],
-        sim_duration_secs: t_end,
+        ..world.result(touchdown.as_ref(), t_end)
     })
 }
 
@@ -731,29 +1027,5 @@ fn phase_name(phase: LandingPhase) -> &'static str {
     match phase {
         LandingPhase::Approach => "approach",
         LandingPhase::Descent => "descent",
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn sample(
-    t: f64,
-    x_m: &[f64; MR_NX],
-    x_s: &[f64; 3],
-    pad: [f64; 2],
-    multirotor: &MultirotorAgent,
-    platform: &PlatformAgent,
-    plane: PadPlane,
-    feet_offset_m: f64,
-) -> Sample {
-    Sample {
-        t_secs: t,
-        multirotor: *x_m,
-        platform: *x_s,
-        pad,
-        tilt_deg: TiltingPad::tilt_rad(pad).to_degrees(),
-        height_above_deck_m: x_m[2] - feet_offset_m - plane.height_at(x_m[0], x_m[1]),
-        multirotor_goal: multirotor.goal(),
-        platform_goal: platform.goal(),
-        phase: multirotor.phase(),
     }
 }

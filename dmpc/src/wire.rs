@@ -30,7 +30,7 @@
 //! | pose | 81 | body u8 (0 multirotor, 1 carrier), position x, y, z (m), orientation w, x, y, z (unit quaternion, world from body), velocity x, y, z (m/s) |
 //! | command | 33 | vehicle u8; multirotor: roll (rad), pitch (rad), yaw rate (rad/s), thrust (m/s²); carrier: v (m/s), ω (rad/s), 0, 0 |
 //! | pad state | 17 | α (pitch, rad), β (roll, rad), link ok u8 (0/1) |
-//! | heartbeat | 2 | role u8 (0 multirotor, 1 platform, 2 world), state u8 (0 starting, 1 running, 2 holding, 3 aborted) |
+//! | heartbeat | 2 | role u8 (0 multirotor, 1 platform, 2 world), state u8 (0 starting, 1 running, 2 holding, 3 aborted, 4 finished) |
 //! | clock | 24 | step u64, time (s), step length (s) |
 //!
 //! [`Message::decode`] rejects a wrong size, magic, version or kind, a non-finite number,
@@ -115,6 +115,52 @@ pub struct Pose {
     pub velocity_mps: [f64; 3],
 }
 
+impl Pose {
+    /// The pose as a receiver decodes it ([`Message::decode`]): the orientation divided by
+    /// its norm. The in-process simulator measures through this, so that its trials and
+    /// the distributed system's are the same bit for bit.
+    #[must_use]
+    pub fn as_received(self) -> Self {
+        let norm = quaternion_norm(&self.orientation_wxyz);
+        Pose {
+            orientation_wxyz: self.orientation_wxyz.map(|v| v / norm),
+            ..self
+        }
+    }
+}
+
+fn quaternion_norm(q: &[f64; 4]) -> f64 {
+    q.iter().map(|v| v * v).sum::<f64>().sqrt()
+}
+
+/// The world-from-body unit quaternion `[w, x, y, z]` of the Z-Y-X Euler angles roll φ,
+/// pitch θ, yaw ψ (rad), `R = Rz(ψ) Ry(θ) Rx(φ)`: the inverse of [`roll_pitch_yaw_of`].
+#[must_use]
+pub fn quaternion_from_rpy(roll_rad: f64, pitch_rad: f64, yaw_rad: f64) -> [f64; 4] {
+    let (sr, cr) = (0.5 * roll_rad).sin_cos();
+    let (sp, cp) = (0.5 * pitch_rad).sin_cos();
+    let (sy, cy) = (0.5 * yaw_rad).sin_cos();
+    [
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ]
+}
+
+/// Roll φ (about x), pitch θ (about y) and yaw ψ (about z), rad, of a unit quaternion
+/// `[w, x, y, z]`: the Z-Y-X Euler angles of `R = Rz(ψ) Ry(θ) Rx(φ)`, the convention of
+/// the multirotor model (SPEC 4.1: with ψ = 0 the thrust axis is
+/// `(cos φ sin θ, −sin φ, cos φ cos θ)`). Pitch is clamped to ±90° at the singularity.
+#[must_use]
+pub fn roll_pitch_yaw_of(q: [f64; 4]) -> [f64; 3] {
+    let [w, x, y, z] = q;
+    let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+    let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
+    let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+    [roll, pitch, yaw]
+}
+
 /// A command to one vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Command {
@@ -183,6 +229,8 @@ pub enum NodeState {
     Holding,
     /// Aborted; will not resume by itself.
     Aborted,
+    /// Done: the trial is over (the world after a touchdown or the time limit).
+    Finished,
 }
 
 /// A lockstep clock tick of the simulator.
@@ -371,6 +419,7 @@ impl Message {
                     NodeState::Running => 1,
                     NodeState::Holding => 2,
                     NodeState::Aborted => 3,
+                    NodeState::Finished => 4,
                 });
             }
             Payload::Clock(c) => {
@@ -442,19 +491,22 @@ impl Message {
                 let vehicle = r.vehicle("pose.vehicle")?;
                 let position_m = r.f64s("pose.position")?;
                 let q: [f64; 4] = r.f64s("pose.orientation")?;
-                let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let norm = quaternion_norm(&q);
                 if (norm - 1.0).abs() > 0.01 {
                     return Err(WireError::Invalid {
                         field: "pose.orientation (norm)",
                         value: norm,
                     });
                 }
-                Payload::Pose(Pose {
-                    vehicle,
-                    position_m,
-                    orientation_wxyz: q.map(|v| v / norm),
-                    velocity_mps: r.f64s("pose.velocity")?,
-                })
+                Payload::Pose(
+                    Pose {
+                        vehicle,
+                        position_m,
+                        orientation_wxyz: q,
+                        velocity_mps: r.f64s("pose.velocity")?,
+                    }
+                    .as_received(),
+                )
             }
             3 => {
                 let vehicle = r.vehicle("command.vehicle")?;
@@ -492,6 +544,7 @@ impl Message {
                     1 => NodeState::Running,
                     2 => NodeState::Holding,
                     3 => NodeState::Aborted,
+                    4 => NodeState::Finished,
                     v => return Err(invalid("heartbeat.state", v)),
                 };
                 Payload::Heartbeat { role, state }

@@ -46,8 +46,7 @@ impl PoseSample {
     /// The yaw angle ψ (about z) of the orientation, rad.
     #[must_use]
     pub fn yaw_rad(&self) -> f64 {
-        let [w, x, y, z] = self.orientation_wxyz;
-        (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+        self.roll_pitch_yaw_rad()[2]
     }
 
     /// Roll φ (about x), pitch θ (about y) and yaw ψ (about z) of the orientation, rad:
@@ -64,10 +63,7 @@ impl PoseSample {
     /// ```
     #[must_use]
     pub fn roll_pitch_yaw_rad(&self) -> [f64; 3] {
-        let [w, x, y, z] = self.orientation_wxyz;
-        let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
-        let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
-        [roll, pitch, self.yaw_rad()]
+        dmpc::wire::roll_pitch_yaw_of(self.orientation_wxyz)
     }
 
     /// The version-1 datagram of this sample.
@@ -141,19 +137,9 @@ impl PoseSample {
 }
 
 /// The world-from-body unit quaternion `[w, x, y, z]` of the Z-Y-X Euler angles roll φ,
-/// pitch θ, yaw ψ (rad), the inverse of [`PoseSample::roll_pitch_yaw_rad`].
-#[must_use]
-pub fn quaternion_from_rpy(roll_rad: f64, pitch_rad: f64, yaw_rad: f64) -> [f64; 4] {
-    let (sr, cr) = (0.5 * roll_rad).sin_cos();
-    let (sp, cp) = (0.5 * pitch_rad).sin_cos();
-    let (sy, cy) = (0.5 * yaw_rad).sin_cos();
-    [
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ]
-}
+/// pitch θ, yaw ψ (rad), the inverse of [`PoseSample::roll_pitch_yaw_rad`] (one definition,
+/// in `dmpc::wire`).
+pub use dmpc::wire::quaternion_from_rpy;
 
 /// A malformed pose.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
