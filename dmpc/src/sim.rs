@@ -545,7 +545,7 @@ impl Schedule {
     #[must_use]
     pub fn is_due(&self, agent: AgentKind, i: u64) -> bool {
         let (offset, period) = self.offset_period(agent);
-        i >= offset && (i - offset) % period == 0
+        i >= offset && (i - offset).is_multiple_of(period)
     }
 
     /// The last step at or before `i` on which `agent`'s MPC ran (`None` before its first).
@@ -558,7 +558,7 @@ impl Schedule {
     /// Whether the poses are measured on step `i`.
     #[must_use]
     pub fn senses(&self, i: u64) -> bool {
-        i % self.sense_period == 0
+        i.is_multiple_of(self.sense_period)
     }
 
     /// The last step at or before `i` on which the poses were measured.
@@ -570,19 +570,19 @@ impl Schedule {
     /// Whether the observer gets a [`Sample`] on step `i`.
     #[must_use]
     pub fn samples(&self, i: u64) -> bool {
-        i % self.sample_period == 0
+        i.is_multiple_of(self.sample_period)
     }
 
     /// Whether the platform measures its own tilt on step `i` (online learning).
     #[must_use]
     pub fn samples_tilt(&self, i: u64) -> bool {
-        i % self.tilt_sample_period == 0
+        i.is_multiple_of(self.tilt_sample_period)
     }
 
     /// Whether the online GP is reconditioned on step `i`.
     #[must_use]
     pub fn reconditions(&self, i: u64) -> bool {
-        i > 0 && i % self.recondition_period == 0
+        i > 0 && i.is_multiple_of(self.recondition_period)
     }
 }
 
