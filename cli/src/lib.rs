@@ -8,7 +8,9 @@
 //! * `pad`: the tilting pad over its serial port or its emulator ([`pad`]);
 //! * `demo`: the multirotor's MPC alone in closed loop toward a fixed platform goal;
 //! * `export-ocp`, `solve`, `peer`: OCP instance files (SPEC 10), solved alone or beside
-//!   IPOPT's results ([`instance`]).
+//!   IPOPT's results ([`instance`]);
+//! * `world`, `agent multirotor|platform`: the simulated world and each agent as its own
+//!   process over zenoh; `run --distributed` starts all three ([`distributed`]).
 
 #![warn(missing_docs)]
 
@@ -21,6 +23,7 @@ use dmpc::mpc::MultirotorOcp;
 use dmpc::mpc::multirotor::NZ;
 use solver::{AutoDiff, HessianMode, Settings, Solver};
 
+pub mod distributed;
 pub mod experiment;
 pub mod hwrun;
 pub mod instance;
@@ -62,6 +65,10 @@ pub enum Command {
     Solve(instance::SolveArgs),
     /// Solve a directory of instances (converged and RTI) beside IPOPT's results.
     Peer(instance::PeerArgs),
+    /// Run the simulated world as its own process (poses, pad, clock over zenoh).
+    World(distributed::WorldArgs),
+    /// Run one agent (multirotor or platform) as its own process over zenoh.
+    Agent(distributed::AgentArgs),
 }
 
 /// Hessian choice on the command line.
@@ -110,6 +117,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::ExportOcp(args) => instance::export(&args),
         Command::Solve(args) => instance::solve(&args),
         Command::Peer(args) => instance::peer(&args),
+        Command::World(args) => distributed::world(&args),
+        Command::Agent(args) => distributed::agent(&args),
     }
 }
 

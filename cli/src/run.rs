@@ -83,9 +83,18 @@ pub struct RunArgs {
     #[arg(long, requires = "hw")]
     pub emulate_pad: bool,
     /// With `--hw` and simulated vehicles: pace the simulation to the wall clock (to watch
-    /// it, or try Ctrl-C) instead of running it as fast as it goes.
-    #[arg(long, requires = "hw")]
+    /// it, or try Ctrl-C) instead of running it as fast as it goes. With `--distributed`:
+    /// the world follows the wall clock and the agents their own (default: lockstep).
+    #[arg(long)]
     pub real_time: bool,
+    /// Run the world and the two agents as three processes talking over zenoh on
+    /// loopback (`dmpc-cli world` and `dmpc-cli agent`; needs the `zenoh` feature).
+    #[arg(long, conflicts_with_all = ["hw", "rrd", "spawn", "connect"])]
+    pub distributed: bool,
+    /// With `--distributed` in lockstep: at most this many simulated seconds per wall
+    /// second (0: as fast as the agents go).
+    #[arg(long, default_value_t = 0.0, requires = "distributed")]
+    pub speed: f64,
 }
 
 /// The configuration of a trial: the file (or the defaults), then the flags.
@@ -173,6 +182,21 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if args.hw {
         return crate::hwrun::run_cli(args);
     }
+    if args.distributed && !args.print_config {
+        return crate::distributed::run_distributed(
+            args.config.as_deref(),
+            &args.trial,
+            crate::distributed::TimingArgs {
+                real_time: args.real_time,
+                speed: args.speed,
+            },
+            args.json,
+        );
+    }
+    anyhow::ensure!(
+        !args.real_time,
+        "--real-time needs --hw or --distributed (an in-process trial runs as fast as it goes)"
+    );
     let config = config_of(args.config.as_deref(), &args.trial)?;
     if args.print_config {
         print!("{}", config.to_toml()?);

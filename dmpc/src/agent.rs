@@ -234,6 +234,13 @@ impl MultirotorAgent {
         })
     }
 
+    /// Forgets the other agent's last goal: it was lost (nothing stale is acted on) or
+    /// it restarted (its numbers start again, and its next goals are taken whatever the
+    /// last accepted sequence number was).
+    pub fn forget_peer_goal(&mut self) {
+        self.inbox.reset();
+    }
+
     /// Offers a received message to the inbox (rejected ones are counted there).
     pub fn receive(&mut self, msg: &GoalMessage) {
         let _ = self.inbox.offer(msg);
@@ -815,6 +822,13 @@ impl PlatformAgent {
     #[must_use]
     pub fn lambdas(&self) -> (f64, f64) {
         (self.lambda_w, self.lambda_v)
+    }
+
+    /// Forgets the other agent's last goal: it was lost (nothing stale is acted on) or
+    /// it restarted (its numbers start again, and its next goals are taken whatever the
+    /// last accepted sequence number was).
+    pub fn forget_peer_goal(&mut self) {
+        self.inbox.reset();
     }
 
     /// Offers a received message to the inbox.

@@ -303,6 +303,53 @@ impl Default for ChannelConfig {
     }
 }
 
+/// What the multirotor does once the platform's agent is lost (`dmpc-cli agent`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LostPeerPolicy {
+    /// Keep holding at the holding height (the MPC, which never descends on stale
+    /// goals) until the platform is back or the trial ends.
+    Hold,
+    /// Hold for `lost_peer_hold_secs`, then land in place (on whatever is below).
+    Land,
+    /// Hold for `lost_peer_hold_secs`, then fly back over the start position at the
+    /// holding height and hold there.
+    Return,
+}
+
+/// The agents as separate processes (issue 7): liveness and faults. Wall-clock times:
+/// they judge the link, not the simulated world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DistributedConfig {
+    /// A node silent for longer than this is lost, wall s.
+    pub peer_timeout_secs: f64,
+    /// Heartbeat period of every node, wall s.
+    pub heartbeat_period_secs: f64,
+    /// How long a node waits for the others at start (and an agent for a lost world
+    /// before it gives up), wall s.
+    pub startup_timeout_secs: f64,
+    /// The multirotor's policy once the platform is lost.
+    pub lost_peer: LostPeerPolicy,
+    /// Trial time the multirotor holds before `land` or `return`, s.
+    pub lost_peer_hold_secs: f64,
+    /// Descent speed of `land`, m/s.
+    pub land_speed_m_s: f64,
+}
+
+impl Default for DistributedConfig {
+    fn default() -> Self {
+        Self {
+            peer_timeout_secs: 0.5,
+            heartbeat_period_secs: 0.05,
+            startup_timeout_secs: 30.0,
+            lost_peer: LostPeerPolicy::Hold,
+            lost_peer_hold_secs: 5.0,
+            land_speed_m_s: 0.3,
+        }
+    }
+}
+
 /// The touchdown outcome (SPEC 8, our choice).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -386,6 +433,8 @@ pub struct TrialConfig {
     pub touchdown: TouchdownConfig,
     /// GP map.
     pub gp: GpConfig,
+    /// The agents as separate processes.
+    pub distributed: DistributedConfig,
 }
 
 impl Default for TrialConfig {
@@ -403,6 +452,7 @@ impl Default for TrialConfig {
             channel: ChannelConfig::default(),
             touchdown: TouchdownConfig::default(),
             gp: GpConfig::default(),
+            distributed: DistributedConfig::default(),
         }
     }
 }
@@ -647,6 +697,18 @@ impl TrialConfig {
         }
         positive("gp.sample_period_secs", g.sample_period_secs)?;
         positive("gp.recondition_period_secs", g.recondition_period_secs)?;
+        let d = &self.distributed;
+        positive("distributed.peer_timeout_secs", d.peer_timeout_secs)?;
+        positive("distributed.heartbeat_period_secs", d.heartbeat_period_secs)?;
+        if d.heartbeat_period_secs >= d.peer_timeout_secs {
+            return Err(invalid(
+                "distributed.heartbeat_period_secs",
+                "must be shorter than distributed.peer_timeout_secs",
+            ));
+        }
+        positive("distributed.startup_timeout_secs", d.startup_timeout_secs)?;
+        nonnegative("distributed.lost_peer_hold_secs", d.lost_peer_hold_secs)?;
+        positive("distributed.land_speed_m_s", d.land_speed_m_s)?;
         Ok(())
     }
 }

@@ -19,6 +19,8 @@
 pub mod agent;
 pub mod channel;
 pub mod config;
+#[cfg(feature = "zenoh")]
+pub mod distributed;
 pub mod experiment;
 pub mod instance;
 pub mod landing;

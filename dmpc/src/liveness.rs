@@ -6,8 +6,9 @@
 //! ([`Payload::Heartbeat`]) carry the peer's role and state and their own sequence
 //! numbers, which tell a restarted peer (its numbers start again at 1) from a late
 //! duplicate: a heartbeat numbered at or below the last one is old, unless the peer had
-//! been lost or the number fell by more than [`RESTART_SEQ_GAP`], in which case the peer
-//! has *rejoined*.
+//! been lost, the number fell by more than [`RESTART_SEQ_GAP`], or the heartbeat says
+//! `Starting` after others that did not (a node is only starting right after it starts),
+//! in which case the peer has *rejoined*.
 
 use std::collections::HashMap;
 
@@ -110,6 +111,7 @@ impl Liveness {
                     Heard::Fresh
                 } else if (was_lost && !first)
                     || peer.last_heartbeat_seq - msg.seq > RESTART_SEQ_GAP
+                    || (state == NodeState::Starting && peer.state != Some(NodeState::Starting))
                 {
                     peer.rejoins += 1;
                     Heard::Rejoined
@@ -267,5 +269,26 @@ mod tests {
             Heard::Rejoined
         );
         assert_eq!(l.peer(2).unwrap().rejoins, 2);
+        // A restart faster than the timeout and before 1000 beats: its first heartbeat
+        // says `Starting` after `Running` ones.
+        for seq in 2..=30 {
+            l.heard(2.4 + 1e-3 * seq as f64, &beat(2, seq, 0.0, NodeState::Running));
+        }
+        assert_eq!(
+            l.heard(2.5, &beat(2, 1, 0.0, NodeState::Starting)),
+            Heard::Rejoined
+        );
+        // A late duplicate of that `Starting` beat cannot be told from another restart
+        // (zenoh's reliable links neither duplicate nor reorder); the cost of taking it
+        // for one is a reset goal inbox.
+        assert_eq!(
+            l.heard(2.51, &beat(2, 2, 0.0, NodeState::Running)),
+            Heard::Fresh
+        );
+        assert_eq!(
+            l.heard(2.52, &beat(2, 1, 0.0, NodeState::Starting)),
+            Heard::Rejoined
+        );
+        assert_eq!(l.peer(2).unwrap().rejoins, 4);
     }
 }

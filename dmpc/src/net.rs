@@ -187,6 +187,27 @@ impl Node {
         Ok(Inbox {
             sub,
             accept_from: self.config.accept_from.clone(),
+            own_id: None,
+            stats: InboxStats::default(),
+        })
+    }
+
+    /// Subscribes to every topic of this system (`{prefix}/v1/**`), in one inbox that
+    /// keeps the arrival order across topics; this node's own messages are left out.
+    ///
+    /// # Errors
+    /// [`NetError::Zenoh`] when the subscriber cannot be declared.
+    pub fn subscribe_all(&self) -> Result<Inbox, NetError> {
+        let key = format!("{}/v{}/**", self.config.prefix, crate::wire::WIRE_VERSION);
+        let sub = self
+            .session
+            .declare_subscriber(key)
+            .wait()
+            .map_err(zerr)?;
+        Ok(Inbox {
+            sub,
+            accept_from: self.config.accept_from.clone(),
+            own_id: Some(self.config.node_id),
             stats: InboxStats::default(),
         })
     }
@@ -199,7 +220,7 @@ impl Node {
 }
 
 /// Counters of an inbox.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct InboxStats {
     /// Messages decoded and accepted.
     pub accepted: u64,
@@ -213,6 +234,7 @@ pub struct InboxStats {
 pub struct Inbox {
     sub: Subscriber<FifoChannelHandler<Sample>>,
     accept_from: Vec<u32>,
+    own_id: Option<u32>,
     stats: InboxStats,
 }
 
@@ -230,17 +252,35 @@ impl Inbox {
     /// counting malformed ones and those from unknown senders. Never blocks.
     pub fn drain(&mut self, out: &mut Vec<Message>) {
         while let Ok(Some(sample)) = self.sub.try_recv() {
-            match Message::decode(&sample.payload().to_bytes()) {
-                Err(_) => self.stats.malformed += 1,
-                Ok(m)
-                    if !self.accept_from.is_empty() && !self.accept_from.contains(&m.sender_id) =>
-                {
-                    self.stats.unknown_sender += 1;
-                }
-                Ok(m) => {
-                    self.stats.accepted += 1;
-                    out.push(m);
-                }
+            self.take(&sample, out);
+        }
+    }
+
+    /// Waits up to `timeout` for a message, then drains like [`Inbox::drain`]. Returns
+    /// whether anything arrived (accepted or not).
+    pub fn wait(&mut self, timeout: std::time::Duration, out: &mut Vec<Message>) -> bool {
+        match self.sub.recv_timeout(timeout) {
+            Ok(Some(sample)) => {
+                self.take(&sample, out);
+                self.drain(out);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    fn take(&mut self, sample: &Sample, out: &mut Vec<Message>) {
+        match Message::decode(&sample.payload().to_bytes()) {
+            Err(_) => self.stats.malformed += 1,
+            Ok(m) if Some(m.sender_id) == self.own_id => {}
+            Ok(m)
+                if !self.accept_from.is_empty() && !self.accept_from.contains(&m.sender_id) =>
+            {
+                self.stats.unknown_sender += 1;
+            }
+            Ok(m) => {
+                self.stats.accepted += 1;
+                out.push(m);
             }
         }
     }

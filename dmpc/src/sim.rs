@@ -218,6 +218,7 @@ pub struct TrialResult {
     /// Messages the inboxes rejected (stale/out of order/outside the arena).
     pub messages_rejected: u64,
     /// `(λ_w, λ_v)` the platform used.
+    #[serde(with = "crate::serde_nan::array_nan")]
     pub platform_lambdas: [f64; 2],
     /// Simulated duration, s.
     pub sim_duration_secs: f64,
@@ -553,6 +554,17 @@ impl Schedule {
     pub fn last_due(&self, agent: AgentKind, i: u64) -> Option<u64> {
         let (offset, period) = self.offset_period(agent);
         (i >= offset).then(|| i - (i - offset) % period)
+    }
+
+    /// The first step at or after `i` on which `agent`'s MPC runs.
+    #[must_use]
+    pub fn next_due(&self, agent: AgentKind, i: u64) -> u64 {
+        let (offset, period) = self.offset_period(agent);
+        if i <= offset {
+            offset
+        } else {
+            offset + (i - offset).div_ceil(period) * period
+        }
     }
 
     /// Whether the poses are measured on step `i`.

@@ -1,0 +1,407 @@
+//! `dmpc-cli world`, `dmpc-cli agent multirotor|platform` and `dmpc-cli run
+//! --distributed`: the simulated world and each agent as its own process, over zenoh
+//! ([`dmpc::distributed`], feature `zenoh` of dmpc-cli).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+#[cfg(feature = "zenoh")]
+use anyhow::{Context, bail};
+use clap::ValueEnum;
+
+use crate::run::TrialArgs;
+
+/// Which agent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AgentArg {
+    /// The multirotor's MPC and landing logic.
+    Multirotor,
+    /// The platform's MPC (the carrier and the pad's goal).
+    Platform,
+}
+
+/// Where a node listens and whom it connects to.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct NetArgs {
+    /// Key prefix shared by the three nodes of one system (keys are `{prefix}/v1/...`).
+    #[arg(long, default_value = "dmpc")]
+    pub prefix: String,
+    /// zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447` (repeatable).
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// zenoh endpoint of another node to connect to, e.g. `tcp/192.168.1.20:7447`
+    /// (repeatable).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Also find peers by UDP multicast scouting (off: only the endpoints given).
+    #[arg(long)]
+    pub multicast: bool,
+}
+
+/// How the world's time runs.
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct TimingArgs {
+    /// Follow the wall clock (default: lockstep with the world's published clock,
+    /// deterministic and faster than real time).
+    #[arg(long)]
+    pub real_time: bool,
+    /// Lockstep only: at most this many simulated seconds per wall second (0: as fast as
+    /// the agents go).
+    #[arg(long, default_value_t = 0.0)]
+    pub speed: f64,
+}
+
+/// Arguments of `world`.
+#[derive(Debug, clap::Args)]
+pub struct WorldArgs {
+    /// TOML configuration (the same file for all three nodes).
+    pub config: Option<PathBuf>,
+    /// The trial's flags.
+    #[command(flatten)]
+    pub trial: TrialArgs,
+    /// Network.
+    #[command(flatten)]
+    pub net: NetArgs,
+    /// Timing.
+    #[command(flatten)]
+    pub timing: TimingArgs,
+    /// Write the world's report (result, 50 Hz trace, events) as JSON to this file.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Print the world's result as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `agent`.
+#[derive(Debug, clap::Args)]
+pub struct AgentArgs {
+    /// Which agent this process runs.
+    #[arg(value_enum)]
+    pub agent: AgentArg,
+    /// TOML configuration (the same file for all three nodes).
+    pub config: Option<PathBuf>,
+    /// The trial's flags.
+    #[command(flatten)]
+    pub trial: TrialArgs,
+    /// Network.
+    #[command(flatten)]
+    pub net: NetArgs,
+    /// Timing (must match the world's).
+    #[command(flatten)]
+    pub timing: TimingArgs,
+    /// Write the agent's report (solves, messages, events) as JSON to this file.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn missing_feature() -> anyhow::Error {
+    anyhow::anyhow!(
+        "this dmpc-cli was built without the distributed system: rebuild with \
+         `cargo build --release -p dmpc-cli --features zenoh`"
+    )
+}
+
+/// Runs `world`.
+///
+/// # Errors
+/// A bad configuration, a missing feature, a transport failure or agents not heard.
+#[cfg(not(feature = "zenoh"))]
+pub fn world(_args: &WorldArgs) -> Result<()> {
+    Err(missing_feature())
+}
+
+/// Runs `agent`.
+///
+/// # Errors
+/// A bad configuration, a missing feature, a transport failure or peers not heard.
+#[cfg(not(feature = "zenoh"))]
+pub fn agent(_args: &AgentArgs) -> Result<()> {
+    Err(missing_feature())
+}
+
+/// Runs `run --distributed`.
+///
+/// # Errors
+/// A bad configuration, a missing feature, or a node that failed.
+#[cfg(not(feature = "zenoh"))]
+pub fn run_distributed(
+    _config: Option<&Path>,
+    _trial: &TrialArgs,
+    _timing: TimingArgs,
+    _json: bool,
+) -> Result<()> {
+    Err(missing_feature())
+}
+
+#[cfg(feature = "zenoh")]
+mod imp {
+    use super::*;
+    use dmpc::channel::AgentKind;
+    use dmpc::distributed::{
+        AgentReport, Timing, WorldReport, merge, net_config, run_agent, run_world,
+    };
+    use dmpc::wire::Role;
+    use std::process::{Child, Command, Stdio};
+    use std::time::{Duration, Instant};
+
+    fn timing(t: TimingArgs) -> Result<Timing> {
+        if !(t.speed.is_finite() && t.speed >= 0.0) {
+            bail!("--speed must be a finite number ≥ 0, got {}", t.speed);
+        }
+        Ok(if t.real_time {
+            Timing::RealTime
+        } else {
+            Timing::Lockstep { speed: t.speed }
+        })
+    }
+
+    fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
+        let text = serde_json::to_string_pretty(value)?;
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// Runs `world`.
+    ///
+    /// # Errors
+    /// A bad configuration, a transport failure or agents not heard.
+    pub fn world(args: &WorldArgs) -> Result<()> {
+        let config = crate::run::config_of(args.config.as_deref(), &args.trial)?;
+        let n = &args.net;
+        let net = net_config(
+            Role::World,
+            &n.prefix,
+            n.listen.clone(),
+            n.connect.clone(),
+            n.multicast,
+        );
+        let report = run_world(&config, &net, timing(args.timing)?)?;
+        if let Some(path) = &args.report {
+            write_json(path, &report)?;
+        }
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&report.result)?);
+        } else {
+            print!("{}", crate::run::table(&report.result));
+            println!(
+                "world: {:.2} s simulated in {:.2} s wall; {} lockstep waits timed out; events: {}",
+                report.result.sim_duration_secs,
+                report.wall_secs,
+                report.waits_timed_out,
+                events(&report.events)
+            );
+        }
+        Ok(())
+    }
+
+    fn events(e: &[dmpc::distributed::PeerEvent]) -> String {
+        if e.is_empty() {
+            return "none".into();
+        }
+        e.iter()
+            .map(|e| format!("{} {} at t = {:.2} s", e.node, e.event, e.t_secs))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Runs `agent`.
+    ///
+    /// # Errors
+    /// A bad configuration, a transport failure, peers not heard, or a lost world.
+    pub fn agent(args: &AgentArgs) -> Result<()> {
+        let config = crate::run::config_of(args.config.as_deref(), &args.trial)?;
+        let map = crate::run::map_of(&config)?;
+        let (kind, role) = match args.agent {
+            AgentArg::Multirotor => (AgentKind::Multirotor, Role::Multirotor),
+            AgentArg::Platform => (AgentKind::Platform, Role::Platform),
+        };
+        let n = &args.net;
+        let net = net_config(
+            role,
+            &n.prefix,
+            n.listen.clone(),
+            n.connect.clone(),
+            n.multicast,
+        );
+        let report = run_agent(kind, &config, &map, &net, timing(args.timing)?)?;
+        if let Some(path) = &args.report {
+            write_json(path, &report)?;
+        }
+        println!(
+            "{}: {} periods, solve median {:.0} µs; {} goals in, {} dropped by the link model, \
+             {} rejected; {} malformed and {} from unknown senders dropped; events: {}",
+            role.name(),
+            report.steps,
+            report.solves.median_us,
+            report.link.sent,
+            report.link.dropped,
+            report.rejected,
+            report.inbox.malformed,
+            report.inbox.unknown_sender,
+            events(&report.events)
+        );
+        Ok(())
+    }
+
+    fn free_port() -> Result<u16> {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port")?;
+        Ok(l.local_addr()?.port())
+    }
+
+    struct Node {
+        name: &'static str,
+        child: Child,
+        report: PathBuf,
+    }
+
+    /// Kills the children still running when dropped (an error on the way).
+    struct Nodes(Vec<Node>);
+
+    impl Drop for Nodes {
+        fn drop(&mut self) {
+            for n in &mut self.0 {
+                let _ = n.child.kill();
+                let _ = n.child.wait();
+            }
+        }
+    }
+
+    /// Runs `run --distributed`: the three nodes as processes of this executable on
+    /// loopback, then the trial's result as `run` reports it.
+    ///
+    /// # Errors
+    /// A bad configuration, or a node that failed (its stderr is shown).
+    pub fn run_distributed(
+        config_file: Option<&Path>,
+        trial: &TrialArgs,
+        timing_args: TimingArgs,
+        json: bool,
+    ) -> Result<()> {
+        let config = crate::run::config_of(config_file, trial)?;
+        if config.gp.online {
+            bail!("online learning (--gp online) runs in-process only for now; drop --distributed");
+        }
+        timing(timing_args)?;
+        let dir = std::env::temp_dir().join(format!(
+            "dmpc-distributed-{}-{}",
+            std::process::id(),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos())
+        ));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let config_path = dir.join("trial.toml");
+        std::fs::write(&config_path, config.to_toml()?)?;
+        let exe = std::env::current_exe().context("locating dmpc-cli")?;
+        let prefix = format!("dmpc/run-{}", std::process::id());
+        let (world_port, multirotor_port) = (free_port()?, free_port()?);
+        let ep = |p: u16| format!("tcp/127.0.0.1:{p}");
+        let mut timing_flags = vec!["--speed".to_owned(), timing_args.speed.to_string()];
+        if timing_args.real_time {
+            timing_flags.push("--real-time".into());
+        }
+        let spawn = |name: &'static str, args: Vec<String>| -> Result<Node> {
+            let report = dir.join(format!("{name}.json"));
+            let stderr = std::fs::File::create(dir.join(format!("{name}.stderr")))?;
+            let child = Command::new(&exe)
+                .args(&args)
+                .arg(&config_path)
+                .args(["--prefix", &prefix])
+                .args(&timing_flags)
+                .arg("--report")
+                .arg(&report)
+                .stdout(Stdio::null())
+                .stderr(stderr)
+                .spawn()
+                .with_context(|| format!("starting the {name} process"))?;
+            Ok(Node {
+                name,
+                child,
+                report,
+            })
+        };
+        let s = |v: &[&str]| v.iter().map(|&x| x.to_owned()).collect::<Vec<_>>();
+        let mut nodes = Nodes(Vec::new());
+        nodes
+            .0
+            .push(spawn("world", s(&["world", "--listen", &ep(world_port)]))?);
+        nodes.0.push(spawn(
+            "multirotor",
+            s(&[
+                "agent",
+                "multirotor",
+                "--listen",
+                &ep(multirotor_port),
+                "--connect",
+                &ep(world_port),
+            ]),
+        )?);
+        nodes.0.push(spawn(
+            "platform",
+            s(&[
+                "agent",
+                "platform",
+                "--connect",
+                &ep(world_port),
+                "--connect",
+                &ep(multirotor_port),
+            ]),
+        )?);
+        // Wait for all three; the first failure stops the others.
+        let deadline = Instant::now()
+            + Duration::from_secs_f64(
+                config.time_limit_secs * if timing_args.real_time { 1.0 } else { 4.0 }
+                    + 2.0 * config.distributed.startup_timeout_secs
+                    + 60.0,
+            );
+        let mut done = [false; 3];
+        while !done.iter().all(|&d| d) {
+            for (k, n) in nodes.0.iter_mut().enumerate() {
+                if done[k] {
+                    continue;
+                }
+                if let Some(status) = n.child.try_wait()? {
+                    done[k] = true;
+                    if !status.success() {
+                        let err = std::fs::read_to_string(dir.join(format!("{}.stderr", n.name)))
+                            .unwrap_or_default();
+                        bail!("the {} process failed ({status}):\n{}", n.name, err.trim());
+                    }
+                }
+            }
+            if Instant::now() > deadline {
+                bail!("the distributed trial did not finish in time (logs in {})", dir.display());
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let read = |n: &Node| -> Result<String> {
+            std::fs::read_to_string(&n.report)
+                .with_context(|| format!("reading the {} report", n.name))
+        };
+        let world: WorldReport = serde_json::from_str(&read(&nodes.0[0])?)?;
+        let multirotor: AgentReport = serde_json::from_str(&read(&nodes.0[1])?)?;
+        let platform: AgentReport = serde_json::from_str(&read(&nodes.0[2])?)?;
+        let result = merge(&world, &multirotor, &platform);
+        if json {
+            println!("{}", serde_json::to_string_pretty(&result)?);
+        } else {
+            print!("{}", crate::run::table(&result));
+            println!(
+                "three processes on loopback ({}): {:.2} s simulated in {:.2} s wall",
+                if timing_args.real_time {
+                    "real time"
+                } else {
+                    "lockstep"
+                },
+                result.sim_duration_secs,
+                world.wall_secs
+            );
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        Ok(())
+    }
+}
+
+#[cfg(feature = "zenoh")]
+pub use imp::{agent, run_distributed, world};

@@ -1,0 +1,922 @@
+//! The two agents and the simulated world as separate processes over zenoh (issue 7).
+//!
+//! Three nodes share one key prefix ([`crate::wire::Topic`]):
+//!
+//! | node | publishes | reads |
+//! | --- | --- | --- |
+//! | world ([`run_world`]) | `pose/multirotor`, `pose/carrier` (at the sensing rate), `clock`, `heartbeat/world` | `cmd/*`, heartbeats |
+//! | multirotor ([`run_agent`]) | `goal/multirotor`, `cmd/multirotor`, `heartbeat/multirotor` | its pose, `goal/platform`, `clock`, heartbeats |
+//! | platform ([`run_agent`]) | `goal/platform`, `cmd/carrier`, `heartbeat/platform` | its pose, `goal/multirotor`, `clock`, heartbeats |
+//!
+//! The agents exchange only goals, as in-process. The world is [`World`], the
+//! simulator's own; on hardware its place is taken by motion capture and the vehicles.
+//!
+//! ## Start
+//! Every node beats `starting` until it has heard both others; the agents then beat
+//! `running`, and the world starts its clock when both agents run. A node heard this way
+//! has its subscriptions in place, so no message of the trial is lost to a late joiner.
+//!
+//! ## Lockstep
+//! The world publishes the poses of a sensing step, then, on a step where an MPC runs,
+//! the clock `(i, t_i, dt)`, and waits for the command stamped `t_i` of each agent due at
+//! step `i`. An agent due at step `i` steps once it holds the poses of step
+//! `last_sense(i)` and the peer's goal of its last due step (the platform's at or before
+//! `i`, the multirotor's before `i`: the in-process order). Each goal goes through the
+//! receiver's copy of the simulator's link model ([`crate::channel::SimChannel`], seeded
+//! from the trial as in-process), on its stamp in trial time. So a lockstep run is the
+//! in-process trial bit for bit, and latency and drops set in `[channel]` act exactly as
+//! they do there. Every wait is bounded by `distributed.peer_timeout_secs` of wall time;
+//! a node that is lost is not waited for.
+//!
+//! ## Real time
+//! The world integrates against the wall clock and applies the latest command of each
+//! vehicle; the agents step on their own clocks at their rates, their trial time is the
+//! world's clock shifted by a measured offset (the smallest `local − stamp` seen, so no
+//! two machines' clocks are assumed equal), and received goals are stamped with their
+//! local arrival time (relative ages only).
+//!
+//! ## Faults
+//! - Liveness is judged on each node's own clock ([`Liveness`]): a node silent for longer
+//!   than `peer_timeout_secs` is lost.
+//! - The multirotor never starts or continues a descent on stale goals (the landing
+//!   logic's `stale_after_secs`, SPEC 7.1). With the platform lost it holds at the holding
+//!   height; after `lost_peer_hold_secs` it lands in place or returns over its start, as
+//!   `distributed.lost_peer` says.
+//! - The platform stops its carrier while the multirotor is lost; the world stops the
+//!   carrier when the platform is lost (the robot's own command watchdog) and levels the
+//!   multirotor and holds its altitude when the multirotor is lost.
+//! - A restarted agent is told by its heartbeats ([`Heard::Rejoined`]); the other agent
+//!   then takes its goals whatever their numbers ([`MultirotorAgent::peer_restarted`]).
+//! - Messages from ids other than the three nodes', and malformed ones, are dropped and
+//!   counted ([`Inbox`]).
+//!
+//! The whole module is behind the `zenoh` feature.
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{LandingPhase, MultirotorAgent, PlatformAgent, safe_altitude_input, safe_hold_input};
+use crate::channel::{AgentKind, Channel, ChannelStats, GoalMessage, SimChannel};
+use crate::config::{LostPeerPolicy, TrialConfig};
+use crate::liveness::{Heard, Liveness, PeerStatus};
+use crate::models::multirotor::NX as MR_NX;
+use crate::net::{Inbox, InboxStats, NetConfig, NetError, Node};
+use crate::sim::{
+    Agents, MapChoice, Schedule, SimError, SolveTimeSummary, Touchdown, TrialResult, TrialSeeds,
+    World, build_agents, carrier_state_of, multirotor_state_of,
+};
+use crate::wire::{Clock, Command, Message, NodeState, Payload, Pose, Role, Vehicle};
+
+/// Sender id of the multirotor's agent.
+pub const MULTIROTOR_NODE_ID: u32 = 1;
+/// Sender id of the platform's agent.
+pub const PLATFORM_NODE_ID: u32 = 2;
+/// Sender id of the world (simulator or hardware bridge).
+pub const WORLD_NODE_ID: u32 = 3;
+
+/// Why a node could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum DistributedError {
+    /// The transport failed.
+    #[error(transparent)]
+    Net(#[from] NetError),
+    /// The trial could not be set up.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// A configuration the distributed system does not run.
+    #[error("{0} is not supported by the distributed system yet (run it in-process)")]
+    Unsupported(&'static str),
+    /// A node was not heard at start.
+    #[error(
+        "no {missing} node heard within {secs} s (is it running, with the same prefix, \
+         and can the endpoints reach each other?)"
+    )]
+    Startup {
+        /// The node.
+        missing: &'static str,
+        /// The wait, wall s.
+        secs: f64,
+    },
+    /// The world fell silent.
+    #[error("the world node has been silent for {secs:.1} s")]
+    WorldLost {
+        /// How long, wall s.
+        secs: f64,
+    },
+}
+
+impl From<crate::config::ConfigError> for DistributedError {
+    fn from(e: crate::config::ConfigError) -> Self {
+        DistributedError::Sim(SimError::Config(e))
+    }
+}
+
+/// How the simulated world's time runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Timing {
+    /// Each step waits for the commands of the agents due at it: deterministic, the
+    /// in-process trial bit for bit. `speed` caps the pace at that multiple of real time
+    /// (0: as fast as the agents go).
+    Lockstep {
+        /// At most this many simulated seconds per wall second (0: no cap).
+        speed: f64,
+    },
+    /// The world follows the wall clock; the agents step on their own clocks.
+    RealTime,
+}
+
+/// The role of an agent.
+#[must_use]
+pub fn role_of(agent: AgentKind) -> Role {
+    match agent {
+        AgentKind::Multirotor => Role::Multirotor,
+        AgentKind::Platform => Role::Platform,
+    }
+}
+
+/// The sender id of a role.
+#[must_use]
+pub fn node_id(role: Role) -> u32 {
+    match role {
+        Role::Multirotor => MULTIROTOR_NODE_ID,
+        Role::Platform => PLATFORM_NODE_ID,
+        Role::World => WORLD_NODE_ID,
+    }
+}
+
+/// The network configuration of `role`'s node: its id, and messages accepted from the
+/// three nodes only.
+#[must_use]
+pub fn net_config(
+    role: Role,
+    prefix: &str,
+    listen: Vec<String>,
+    connect: Vec<String>,
+    multicast_scouting: bool,
+) -> NetConfig {
+    NetConfig {
+        prefix: prefix.to_owned(),
+        node_id: node_id(role),
+        accept_from: vec![MULTIROTOR_NODE_ID, PLATFORM_NODE_ID, WORLD_NODE_ID],
+        listen,
+        connect,
+        multicast_scouting,
+    }
+}
+
+fn other(agent: AgentKind) -> AgentKind {
+    match agent {
+        AgentKind::Multirotor => AgentKind::Platform,
+        AgentKind::Platform => AgentKind::Multirotor,
+    }
+}
+
+/// Heard within the timeout and in the loop (running, or holding safe).
+fn participating(status: PeerStatus) -> bool {
+    matches!(
+        status,
+        PeerStatus::Heard {
+            state: Some(NodeState::Running | NodeState::Holding),
+            ..
+        }
+    )
+}
+
+/// A change in how a node sees another.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PeerEvent {
+    /// Trial time, s.
+    pub t_secs: f64,
+    /// Wall time since this node started, s.
+    pub wall_secs: f64,
+    /// The other node's role.
+    pub node: String,
+    /// `lost` or `rejoined`.
+    pub event: String,
+}
+
+/// One node's zenoh session, inbox, liveness and heartbeat.
+struct Link {
+    node: Node,
+    inbox: Inbox,
+    buf: Vec<Message>,
+    liveness: Liveness,
+    start: Instant,
+    next_beat_secs: f64,
+    beat_period_secs: f64,
+    role: Role,
+    state: NodeState,
+}
+
+impl Link {
+    fn open(net: &NetConfig, role: Role, config: &TrialConfig) -> Result<Self, DistributedError> {
+        let node = Node::open(net)?;
+        let inbox = node.subscribe_all()?;
+        Ok(Link {
+            node,
+            inbox,
+            buf: Vec::new(),
+            liveness: Liveness::new(config.distributed.peer_timeout_secs),
+            start: Instant::now(),
+            next_beat_secs: 0.0,
+            beat_period_secs: config.distributed.heartbeat_period_secs,
+            role,
+            state: NodeState::Starting,
+        })
+    }
+
+    fn wall(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    /// Waits up to `timeout` for messages; each with what it says about its sender.
+    fn poll(&mut self, timeout: Duration) -> Vec<(Message, Heard)> {
+        self.buf.clear();
+        self.inbox.wait(timeout, &mut self.buf);
+        let now = self.wall();
+        self.buf
+            .iter()
+            .map(|m| (*m, self.liveness.heard(now, m)))
+            .collect()
+    }
+
+    /// A heartbeat stamped `t_secs` if one is due.
+    fn beat(&mut self, t_secs: f64) -> Result<(), DistributedError> {
+        let now = self.wall();
+        if now >= self.next_beat_secs {
+            self.next_beat_secs = now + self.beat_period_secs;
+            self.node.publish(
+                t_secs,
+                Payload::Heartbeat {
+                    role: self.role,
+                    state: self.state,
+                },
+            )?;
+        }
+        Ok(())
+    }
+
+    fn set_state(&mut self, state: NodeState) {
+        if state != self.state {
+            self.state = state;
+            self.next_beat_secs = 0.0; // tell the others at once
+        }
+    }
+
+    fn status(&self, role: Role) -> PeerStatus {
+        self.liveness.status(role, self.wall())
+    }
+
+    fn publish(&mut self, t_secs: f64, payload: Payload) -> Result<(), DistributedError> {
+        self.node.publish(t_secs, payload)?;
+        Ok(())
+    }
+}
+
+/// Tracks one other node's participation for the event log.
+#[derive(Debug, Clone, Copy)]
+struct Watch {
+    role: Role,
+    up: bool,
+}
+
+impl Watch {
+    fn new(role: Role) -> Self {
+        Watch { role, up: true }
+    }
+
+    /// Logs a change to lost (or back) seen at trial time `t_secs`.
+    fn update(&mut self, link: &Link, t_secs: f64, events: &mut Vec<PeerEvent>) -> bool {
+        let up = participating(link.status(self.role));
+        if up != self.up {
+            self.up = up;
+            events.push(PeerEvent {
+                t_secs,
+                wall_secs: link.wall(),
+                node: self.role.name().into(),
+                event: if up { "rejoined" } else { "lost" }.into(),
+            });
+        }
+        up
+    }
+}
+
+/// Every node waits for the others at start: it beats `starting` until it has heard
+/// all of `needed` (in `needed_state`, if given), within `startup_timeout_secs`.
+fn wait_for(
+    link: &mut Link,
+    needed: &[Role],
+    running: bool,
+    timeout_secs: f64,
+) -> Result<(), DistributedError> {
+    loop {
+        link.beat(0.0)?;
+        link.poll(Duration::from_millis(5));
+        let missing = needed.iter().find(|&&r| {
+            let s = link.status(r);
+            if running {
+                !s.is_running()
+            } else {
+                !matches!(s, PeerStatus::Heard { .. })
+            }
+        });
+        match missing {
+            None => return Ok(()),
+            Some(r) if link.wall() > timeout_secs => {
+                return Err(DistributedError::Startup {
+                    missing: r.name(),
+                    secs: timeout_secs,
+                });
+            }
+            Some(_) => {}
+        }
+    }
+}
+
+/// One row of the world's trace.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TraceRow {
+    /// Trial time, s.
+    pub t_secs: f64,
+    /// Multirotor position, m.
+    pub multirotor_m: [f64; 3],
+    /// Feet height above the pad surface below them, m.
+    pub height_above_deck_m: f64,
+    /// Carrier position `[x, y]`, m.
+    pub carrier_m: [f64; 2],
+    /// Pad tilt, deg.
+    pub tilt_deg: f64,
+}
+
+/// What the world node saw of a trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldReport {
+    /// The world's part of the trial's metrics (the agents' parts from their reports:
+    /// [`merge`]).
+    pub result: TrialResult,
+    /// The world at 50 Hz of trial time.
+    pub trace: Vec<TraceRow>,
+    /// Agents lost and back.
+    pub events: Vec<PeerEvent>,
+    /// Lockstep waits for a command that ended at the timeout.
+    pub waits_timed_out: u64,
+    /// Steps the carrier was stopped because the platform was lost.
+    pub carrier_stopped_steps: u64,
+    /// Steps the multirotor was held level because its agent was lost.
+    pub multirotor_failsafe_steps: u64,
+    /// The inbox's counters.
+    pub inbox: InboxStats,
+    /// Wall time of the trial loop, s.
+    pub wall_secs: f64,
+}
+
+/// The latest command of each vehicle and its stamp.
+struct Commands {
+    u_m: [f64; 3],
+    u_s: [f64; 2],
+    stamp: [f64; 2],
+}
+
+impl Commands {
+    /// Takes the commands that arrive within `timeout`.
+    fn take(&mut self, link: &mut Link, timeout: Duration) {
+        for (m, _) in link.poll(timeout) {
+            match m.payload {
+                Payload::Command(Command::Multirotor {
+                    roll_rad,
+                    pitch_rad,
+                    thrust_mps2,
+                    ..
+                }) if m.sender_id == MULTIROTOR_NODE_ID => {
+                    self.u_m = [roll_rad, pitch_rad, thrust_mps2];
+                    self.stamp[0] = m.stamp_secs;
+                }
+                Payload::Command(Command::Carrier { v_mps, omega_rad_s })
+                    if m.sender_id == PLATFORM_NODE_ID =>
+                {
+                    self.u_s = [v_mps, omega_rad_s];
+                    self.stamp[1] = m.stamp_secs;
+                }
+                _ => {}
+            }
+        }
+    }
+}
+
+/// Runs the simulated world as its own node until touchdown or the time limit.
+///
+/// # Errors
+/// An invalid configuration, online learning (not distributed yet), a transport failure,
+/// or agents not heard within the start-up timeout.
+pub fn run_world(
+    config: &TrialConfig,
+    net: &NetConfig,
+    timing: Timing,
+) -> Result<WorldReport, DistributedError> {
+    config.validate()?;
+    if config.gp.online {
+        return Err(DistributedError::Unsupported("online learning (gp.online)"));
+    }
+    let d = &config.distributed;
+    let mut link = Link::open(net, Role::World, config)?;
+    wait_for(
+        &mut link,
+        &[Role::Multirotor, Role::Platform],
+        true,
+        d.startup_timeout_secs,
+    )?;
+    link.set_state(NodeState::Running);
+
+    let seeds = TrialSeeds::of(config);
+    let mut world = World::new(config, &seeds);
+    let schedule = Schedule::of(config);
+    let dt = schedule.dt_secs;
+    let model = config.multirotor.model.clone();
+    let roles = [Role::Multirotor, Role::Platform];
+    let agents = [AgentKind::Multirotor, AgentKind::Platform];
+    let mut watch = roles.map(Watch::new);
+    let mut commands = Commands {
+        u_m: model.hover_input(),
+        u_s: [0.0; 2],
+        stamp: [f64::NEG_INFINITY; 2],
+    };
+    let mut events = Vec::new();
+    let mut trace = Vec::new();
+    let (mut waits_timed_out, mut carrier_stopped, mut multirotor_failsafe) = (0, 0, 0);
+    let mut touchdown: Option<Touchdown> = None;
+    let mut end_step = schedule.steps;
+    let wall0 = link.wall();
+
+
+    for i in 0..schedule.steps {
+        let t = schedule.time_secs(i);
+        if schedule.senses(i) {
+            for pose in world.sense() {
+                link.publish(t, Payload::Pose(pose))?;
+            }
+        }
+        let due = agents.map(|a| schedule.is_due(a, i));
+        match timing {
+            Timing::Lockstep { .. } => {
+                if due.contains(&true) {
+                    link.publish(
+                        t,
+                        Payload::Clock(Clock {
+                            step: i,
+                            t_secs: t,
+                            dt_secs: dt,
+                        }),
+                    )?;
+                }
+                let wait_start = link.wall();
+                loop {
+                    let pending = (0..2).any(|k| {
+                        due[k] && commands.stamp[k] < t && participating(link.status(roles[k]))
+                    });
+                    if !pending {
+                        break;
+                    }
+                    if link.wall() - wait_start > d.peer_timeout_secs {
+                        waits_timed_out += 1;
+                        break;
+                    }
+                    commands.take(&mut link, Duration::from_micros(500));
+                }
+            }
+            Timing::RealTime => {
+                if schedule.senses(i) {
+                    link.publish(
+                        t,
+                        Payload::Clock(Clock {
+                            step: i,
+                            t_secs: t,
+                            dt_secs: dt,
+                        }),
+                    )?;
+                }
+                commands.take(&mut link, Duration::ZERO);
+            }
+        }
+        // Failsafes of the vehicles themselves.
+        let up = [
+            watch[0].update(&link, t, &mut events),
+            watch[1].update(&link, t, &mut events),
+        ];
+        let mut u_s_applied = commands.u_s;
+        if !up[1] {
+            u_s_applied = [0.0; 2];
+            carrier_stopped += 1;
+        }
+        let mut u_m_applied = commands.u_m;
+        if !up[0] {
+            u_m_applied = safe_altitude_input(&model, &world.x_m, world.x_m[2], 0.0);
+            multirotor_failsafe += 1;
+        }
+        link.beat(t)?;
+        if schedule.samples(i) {
+            let s = world.sample(t, [f64::NAN; 3], [f64::NAN; 2], LandingPhase::Approach);
+            trace.push(TraceRow {
+                t_secs: t,
+                multirotor_m: [s.multirotor[0], s.multirotor[1], s.multirotor[2]],
+                height_above_deck_m: s.height_above_deck_m,
+                carrier_m: [s.platform[0], s.platform[1]],
+                tilt_deg: s.tilt_deg,
+            });
+        }
+        if let Some(td) = world.advance(t, &u_m_applied, &u_s_applied) {
+            touchdown = Some(td);
+            end_step = i + 1;
+            break;
+        }
+        // Pace.
+        let speed = match timing {
+            Timing::Lockstep { speed } => speed,
+            Timing::RealTime => 1.0,
+        };
+        if speed > 0.0 {
+            let until = wall0 + (t + dt) / speed;
+            while link.wall() < until {
+                let left = Duration::from_secs_f64((until - link.wall()).max(0.0));
+                commands.take(&mut link, left.min(Duration::from_millis(2)));
+            }
+        }
+    }
+    let wall_secs = link.wall() - wall0;
+    link.set_state(NodeState::Finished);
+    for _ in 0..5 {
+        link.beat(schedule.time_secs(end_step))?;
+        std::thread::sleep(Duration::from_millis(20));
+        link.next_beat_secs = 0.0;
+    }
+    Ok(WorldReport {
+        result: world.result(touchdown.as_ref(), schedule.time_secs(end_step)),
+        trace,
+        events,
+        waits_timed_out,
+        carrier_stopped_steps: carrier_stopped,
+        multirotor_failsafe_steps: multirotor_failsafe,
+        inbox: link.inbox.stats(),
+        wall_secs,
+    })
+}
+
+/// What an agent node saw of a trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentReport {
+    /// Which agent.
+    pub agent: AgentKind,
+    /// Its solve times.
+    pub solves: SolveTimeSummary,
+    /// Descents abandoned (multirotor).
+    pub aborts: u64,
+    /// Trial time landing was first allowed, s (multirotor; NaN if never).
+    #[serde(with = "crate::serde_nan::f64_nan")]
+    pub landing_allowed_secs: f64,
+    /// Trial times at which a descent started (multirotor).
+    pub descents_started_secs: Vec<f64>,
+    /// `(λ_w, λ_v)` (platform; NaN for the multirotor).
+    #[serde(with = "crate::serde_nan::array_nan")]
+    pub lambdas: [f64; 2],
+    /// The modelled link into this agent (the `[channel]` model).
+    pub link: ChannelStats,
+    /// Goals the landing logic's inbox rejected.
+    pub rejected: u64,
+    /// The transport inbox's counters (malformed, unknown senders).
+    pub inbox: InboxStats,
+    /// The peer and the world lost and back.
+    pub events: Vec<PeerEvent>,
+    /// Periods stepped.
+    pub steps: u64,
+    /// Periods commanded by the lost-peer policy (multirotor: land or return) or stopped
+    /// (platform) because the peer was lost.
+    pub peer_lost_steps: u64,
+    /// Lockstep waits for a pose or a goal that ended at the timeout.
+    pub waits_timed_out: u64,
+}
+
+enum Me {
+    Multirotor(Box<MultirotorAgent>),
+    Platform(Box<PlatformAgent>),
+}
+
+fn forget_peer_goal(me: &mut Me) {
+    match me {
+        Me::Multirotor(a) => a.forget_peer_goal(),
+        Me::Platform(a) => a.forget_peer_goal(),
+    }
+}
+
+/// Runs one agent as its own node until the world finishes.
+///
+/// # Errors
+/// An invalid configuration, a trial that cannot be set up, a transport failure, the
+/// others not heard at start, or the world silent for longer than the start-up timeout.
+pub fn run_agent(
+    kind: AgentKind,
+    config: &TrialConfig,
+    map_choice: &MapChoice,
+    net: &NetConfig,
+    timing: Timing,
+) -> Result<AgentReport, DistributedError> {
+    config.validate()?;
+    if config.gp.online {
+        return Err(DistributedError::Unsupported("online learning (gp.online)"));
+    }
+    let d = &config.distributed;
+    let Agents {
+        multirotor,
+        platform,
+        ..
+    } = build_agents(config, map_choice)?;
+    let mut me = match kind {
+        AgentKind::Multirotor => Me::Multirotor(Box::new(multirotor)),
+        AgentKind::Platform => Me::Platform(Box::new(platform)),
+    };
+    let peer = other(kind);
+    let peer_role = role_of(peer);
+    let peer_id = node_id(peer_role);
+    let my_vehicle = match kind {
+        AgentKind::Multirotor => Vehicle::Multirotor,
+        AgentKind::Platform => Vehicle::Carrier,
+    };
+    let seeds = TrialSeeds::of(config);
+    let mut link_in: SimChannel = seeds.channel_to(config, kind);
+    let schedule = Schedule::of(config);
+    let lockstep = matches!(timing, Timing::Lockstep { .. });
+
+    let mut link = Link::open(net, role_of(kind), config)?;
+    wait_for(
+        &mut link,
+        &[Role::World, peer_role],
+        false,
+        d.startup_timeout_secs,
+    )?;
+    link.set_state(NodeState::Running);
+
+    let mut report = AgentReport {
+        agent: kind,
+        solves: SolveTimeSummary::default(),
+        aborts: 0,
+        landing_allowed_secs: f64::NAN,
+        descents_started_secs: Vec::new(),
+        lambdas: [f64::NAN; 2],
+        link: ChannelStats::default(),
+        rejected: 0,
+        inbox: InboxStats::default(),
+        events: Vec::new(),
+        steps: 0,
+        peer_lost_steps: 0,
+        waits_timed_out: 0,
+    };
+    let mut pose: Option<(Pose, f64)> = None;
+    let mut peer_goal_stamp = f64::NEG_INFINITY;
+    let mut clocks: VecDeque<(Clock, f64)> = VecDeque::new();
+    // Real time: the world's clock is `local wall − offset`.
+    let mut clock_offset = f64::INFINITY;
+    let mut next_due = 0_u64;
+    let mut last_t = 0.0;
+    let mut lost_since: Option<f64> = None;
+    let mut hold_point: Option<[f64; 3]> = None;
+    let mut peer_watch = Watch::new(peer_role);
+    let mut world_watch = Watch::new(Role::World);
+    let mut inbox_buf: Vec<GoalMessage> = Vec::new();
+    let mut finished = false;
+
+    while !finished {
+        for (m, heard) in link.poll(Duration::from_micros(500)) {
+            if heard == Heard::Rejoined && m.sender_id == peer_id {
+                forget_peer_goal(&mut me);
+            }
+            match m.payload {
+                Payload::Pose(p) if p.vehicle == my_vehicle && m.sender_id == WORLD_NODE_ID => {
+                    pose = Some((p, m.stamp_secs));
+                }
+                Payload::Goal { agent, .. } if agent == peer && m.sender_id == peer_id => {
+                    if let Some(mut g) = m.to_goal() {
+                        peer_goal_stamp = peer_goal_stamp.max(m.stamp_secs);
+                        if !lockstep {
+                            g.stamp_secs = link.wall() - clock_offset;
+                        }
+                        link_in.send(g.stamp_secs, g);
+                    }
+                }
+                Payload::Clock(c) if m.sender_id == WORLD_NODE_ID => {
+                    if lockstep {
+                        clocks.push_back((c, link.wall()));
+                    } else {
+                        clock_offset = clock_offset.min(link.wall() - c.t_secs);
+                    }
+                }
+                Payload::Heartbeat {
+                    role: Role::World,
+                    state: NodeState::Finished,
+                } => finished = true,
+                _ => {}
+            }
+        }
+        if finished {
+            break;
+        }
+        let peer_was_up = peer_watch.up;
+        let peer_up = peer_watch.update(&link, last_t, &mut report.events);
+        if peer_was_up && !peer_up {
+            // Lost: nothing it said is acted on any more (no descent on stale goals).
+            forget_peer_goal(&mut me);
+        }
+        if !world_watch.update(&link, last_t, &mut report.events)
+            && let PeerStatus::Lost { age_secs } = link.status(Role::World)
+            && age_secs > d.startup_timeout_secs
+        {
+            return Err(DistributedError::WorldLost { secs: age_secs });
+        }
+
+        // Which step to take now, if any.
+        let mut step_at: Option<f64> = None;
+        if lockstep {
+            while let Some(&(c, arrived)) = clocks.front() {
+                if !schedule.is_due(kind, c.step) {
+                    clocks.pop_front();
+                    continue;
+                }
+                let pose_stamp = schedule.time_secs(schedule.last_sense(c.step));
+                let pose_ok = pose.is_some_and(|(_, s)| s == pose_stamp);
+                let needed = match kind {
+                    AgentKind::Multirotor => schedule.last_due(AgentKind::Platform, c.step),
+                    AgentKind::Platform => c
+                        .step
+                        .checked_sub(1)
+                        .and_then(|j| schedule.last_due(AgentKind::Multirotor, j)),
+                };
+                let goal_ok = !peer_up
+                    || needed.is_none_or(|j| peer_goal_stamp >= schedule.time_secs(j));
+                let timed_out = link.wall() - arrived > d.peer_timeout_secs;
+                if (pose_ok && goal_ok) || timed_out {
+                    if timed_out && !(pose_ok && goal_ok) {
+                        report.waits_timed_out += 1;
+                    }
+                    clocks.pop_front();
+                    step_at = Some(c.t_secs);
+                }
+                break;
+            }
+        } else if clock_offset.is_finite() {
+            let now = link.wall() - clock_offset;
+            let i_now = (now / schedule.dt_secs).floor().max(0.0) as u64;
+            if next_due <= i_now {
+                step_at = Some(now);
+                next_due = schedule.next_due(kind, i_now + 1);
+            }
+        }
+
+        if let (Some(t), Some((p, _))) = (step_at, pose) {
+            last_t = t;
+            report.steps += 1;
+            link_in.receive(t, &mut inbox_buf);
+            let peer_lost = !participating(link.status(peer_role));
+            match &mut me {
+                Me::Multirotor(a) => {
+                    for g in inbox_buf.drain(..) {
+                        a.receive(&g);
+                    }
+                    let x = multirotor_state_of(&p);
+                    let before = a.phase();
+                    let dec = a.step(t, t + seeds.wave_offset_secs, &x);
+                    if dec.phase == LandingPhase::Descent && before == LandingPhase::Approach {
+                        report.descents_started_secs.push(t);
+                        if report.landing_allowed_secs.is_nan() {
+                            report.landing_allowed_secs = t;
+                        }
+                    }
+                    let mut input = dec.input;
+                    if peer_lost {
+                        let since = *lost_since.get_or_insert(t);
+                        let point = *hold_point.get_or_insert([x[0], x[1], x[2]]);
+                        if d.lost_peer != LostPeerPolicy::Hold && t - since >= d.lost_peer_hold_secs
+                        {
+                            input = lost_peer_input(config, &x, point, t - since);
+                            report.peer_lost_steps += 1;
+                        }
+                    } else {
+                        lost_since = None;
+                        hold_point = None;
+                    }
+                    link.set_state(if peer_lost {
+                        NodeState::Holding
+                    } else {
+                        NodeState::Running
+                    });
+                    link.node
+                        .publish_message(&Message::goal(MULTIROTOR_NODE_ID, &dec.message))?;
+                    link.publish(
+                        t,
+                        Payload::Command(Command::Multirotor {
+                            roll_rad: input[0],
+                            pitch_rad: input[1],
+                            yaw_rate_rad_s: 0.0,
+                            thrust_mps2: input[2],
+                        }),
+                    )?;
+                }
+                Me::Platform(a) => {
+                    for g in inbox_buf.drain(..) {
+                        a.receive(&g);
+                    }
+                    let dec = a.step(t, &carrier_state_of(&p));
+                    let input = if peer_lost {
+                        report.peer_lost_steps += 1;
+                        [0.0; 2]
+                    } else {
+                        dec.input
+                    };
+                    link.set_state(if peer_lost {
+                        NodeState::Holding
+                    } else {
+                        NodeState::Running
+                    });
+                    link.node
+                        .publish_message(&Message::goal(PLATFORM_NODE_ID, &dec.message))?;
+                    link.publish(
+                        t,
+                        Payload::Command(Command::Carrier {
+                            v_mps: input[0],
+                            omega_rad_s: input[1],
+                        }),
+                    )?;
+                }
+            }
+        }
+        link.beat(last_t)?;
+    }
+
+    match &me {
+        Me::Multirotor(a) => {
+            report.solves = SolveTimeSummary::from_stats(a.stats());
+            report.aborts = a.aborts();
+            report.rejected = a.inbox().rejected_out_of_order + a.inbox().rejected_outside;
+        }
+        Me::Platform(a) => {
+            report.solves = SolveTimeSummary::from_stats(a.stats());
+            let (w, v) = a.lambdas();
+            report.lambdas = [w, v];
+            report.rejected = a.inbox().rejected_out_of_order + a.inbox().rejected_outside;
+        }
+    }
+    report.link = link_in.stats();
+    report.inbox = link.inbox.stats();
+    Ok(report)
+}
+
+/// The multirotor's command under the lost-peer policy once it has held for
+/// `lost_peer_hold_secs` (`held_secs` after the platform was lost at `point`): `land`
+/// descends in place at `land_speed_m_s` (a ramp of the altitude reference from the
+/// holding height); `return` flies over the start position at the holding height; `hold`
+/// (not called: the MPC holds) keeps the point. All through [`safe_hold_input`].
+fn lost_peer_input(
+    config: &TrialConfig,
+    x: &[f64; MR_NX],
+    point: [f64; 3],
+    held_secs: f64,
+) -> [f64; 3] {
+    let d = &config.distributed;
+    let mc = &config.multirotor;
+    let z_hold = config.platform.deck_height_m + mc.holding_height_m + 0.02;
+    match d.lost_peer {
+        LostPeerPolicy::Hold => safe_hold_input(&mc.model, x, Some([point[0], point[1]]), [z_hold, 0.0, 0.0]),
+        LostPeerPolicy::Return => safe_hold_input(
+            &mc.model,
+            x,
+            Some([mc.start_m[0], mc.start_m[1]]),
+            [z_hold, 0.0, 0.0],
+        ),
+        LostPeerPolicy::Land => {
+            let descended = d.land_speed_m_s * (held_secs - d.lost_peer_hold_secs).max(0.0);
+            let z_ref = (z_hold - descended).max(-1.0);
+            safe_hold_input(
+                &mc.model,
+                x,
+                Some([point[0], point[1]]),
+                [z_ref, -d.land_speed_m_s, 0.0],
+            )
+        }
+    }
+}
+
+/// The trial's result from the three nodes' reports: the world's metrics with the
+/// agents' solves, messages, aborts, the time landing was allowed and λ.
+#[must_use]
+pub fn merge(world: &WorldReport, multirotor: &AgentReport, platform: &AgentReport) -> TrialResult {
+    TrialResult {
+        landing_allowed_secs: multirotor.landing_allowed_secs,
+        aborts: multirotor.aborts,
+        multirotor_solves: multirotor.solves.clone(),
+        platform_solves: platform.solves.clone(),
+        messages_to_platform: platform.link,
+        messages_to_multirotor: multirotor.link,
+        messages_rejected: multirotor.rejected + platform.rejected,
+        platform_lambdas: platform.lambdas,
+        ..world.result.clone()
+    }
+}
