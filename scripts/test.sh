@@ -11,7 +11,7 @@
 # Then a type check of the default build, the one `cargo run -p dmpc-cli` makes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-features="dmpc-hw/firmware-tests,dmpc-hw/crazyflie,dmpc-cli/rerun,dmpc/zenoh"
+features="dmpc-hw/firmware-tests,dmpc-hw/crazyflie,dmpc-cli/rerun,dmpc/zenoh,dmpc-cli/zenoh"
 cargo test --workspace --all-targets --features "$features"
 cargo test --workspace --doc --features "$features"
 cargo check --workspace --all-targets

@@ -176,7 +176,9 @@ mod imp {
             n.connect.clone(),
             n.multicast,
         );
-        let report = run_world(&config, &net, timing(args.timing)?)?;
+        let report = run_world(&config, &net, timing(args.timing)?, &mut || {
+            announce("world")
+        })?;
         if let Some(path) = &args.report {
             write_json(path, &report)?;
         }
@@ -193,6 +195,14 @@ mod imp {
             );
         }
         Ok(())
+    }
+
+    /// One line on stdout when the node enters its loop (scripts and tests wait for it).
+    fn announce(name: &str) {
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "{name}: running");
+        let _ = out.flush();
     }
 
     fn events(e: &[dmpc::distributed::PeerEvent]) -> String {
@@ -224,7 +234,9 @@ mod imp {
             n.connect.clone(),
             n.multicast,
         );
-        let report = run_agent(kind, &config, &map, &net, timing(args.timing)?)?;
+        let report = run_agent(kind, &config, &map, &net, timing(args.timing)?, &mut || {
+            announce(role.name())
+        })?;
         if let Some(path) = &args.report {
             write_json(path, &report)?;
         }
@@ -371,7 +383,10 @@ mod imp {
                 }
             }
             if Instant::now() > deadline {
-                bail!("the distributed trial did not finish in time (logs in {})", dir.display());
+                bail!(
+                    "the distributed trial did not finish in time (logs in {})",
+                    dir.display()
+                );
             }
             std::thread::sleep(Duration::from_millis(10));
         }

@@ -57,7 +57,9 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use crate::agent::{LandingPhase, MultirotorAgent, PlatformAgent, safe_altitude_input, safe_hold_input};
+use crate::agent::{
+    LandingPhase, MultirotorAgent, PlatformAgent, safe_altitude_input, safe_hold_input,
+};
 use crate::channel::{AgentKind, Channel, ChannelStats, GoalMessage, SimChannel};
 use crate::config::{LostPeerPolicy, TrialConfig};
 use crate::liveness::{Heard, Liveness, PeerStatus};
@@ -288,9 +290,10 @@ impl Watch {
         Watch { role, up: true }
     }
 
-    /// Logs a change to lost (or back) seen at trial time `t_secs`.
+    /// Logs a change to lost (silent for longer than the timeout) or back, seen at trial
+    /// time `t_secs`.
     fn update(&mut self, link: &Link, t_secs: f64, events: &mut Vec<PeerEvent>) -> bool {
-        let up = participating(link.status(self.role));
+        let up = matches!(link.status(self.role), PeerStatus::Heard { .. });
         if up != self.up {
             self.up = up;
             events.push(PeerEvent {
@@ -406,7 +409,8 @@ impl Commands {
     }
 }
 
-/// Runs the simulated world as its own node until touchdown or the time limit.
+/// Runs the simulated world as its own node until touchdown or the time limit;
+/// `on_running` is called once the agents are heard and the clock starts.
 ///
 /// # Errors
 /// An invalid configuration, online learning (not distributed yet), a transport failure,
@@ -415,6 +419,7 @@ pub fn run_world(
     config: &TrialConfig,
     net: &NetConfig,
     timing: Timing,
+    on_running: &mut dyn FnMut(),
 ) -> Result<WorldReport, DistributedError> {
     config.validate()?;
     if config.gp.online {
@@ -429,6 +434,7 @@ pub fn run_world(
         d.startup_timeout_secs,
     )?;
     link.set_state(NodeState::Running);
+    on_running();
 
     let seeds = TrialSeeds::of(config);
     let mut world = World::new(config, &seeds);
@@ -449,7 +455,6 @@ pub fn run_world(
     let mut touchdown: Option<Touchdown> = None;
     let mut end_step = schedule.steps;
     let wall0 = link.wall();
-
 
     for i in 0..schedule.steps {
         let t = schedule.time_secs(i);
@@ -501,13 +506,13 @@ pub fn run_world(
             }
         }
         // Failsafes of the vehicles themselves.
-        let up = [
-            watch[0].update(&link, t, &mut events),
-            watch[1].update(&link, t, &mut events),
-        ];
-        let mut u_s_applied = commands.u_s;
+        for w in &mut watch {
+            w.update(&link, t, &mut events);
+        }
+        let up = roles.map(|r| participating(link.status(r)));
         if !up[1] {
-            u_s_applied = [0.0; 2];
+            // The carrier's own command watchdog; a stale command is never resumed.
+            commands.u_s = [0.0; 2];
             carrier_stopped += 1;
         }
         let mut u_m_applied = commands.u_m;
@@ -515,6 +520,7 @@ pub fn run_world(
             u_m_applied = safe_altitude_input(&model, &world.x_m, world.x_m[2], 0.0);
             multirotor_failsafe += 1;
         }
+        let u_s_applied = commands.u_s;
         link.beat(t)?;
         if schedule.samples(i) {
             let s = world.sample(t, [f64::NAN; 3], [f64::NAN; 2], LandingPhase::Approach);
@@ -609,7 +615,8 @@ fn forget_peer_goal(me: &mut Me) {
     }
 }
 
-/// Runs one agent as its own node until the world finishes.
+/// Runs one agent as its own node until the world finishes; `on_running` is called once
+/// the world and the other agent are heard and the agent enters its loop.
 ///
 /// # Errors
 /// An invalid configuration, a trial that cannot be set up, a transport failure, the
@@ -620,6 +627,7 @@ pub fn run_agent(
     map_choice: &MapChoice,
     net: &NetConfig,
     timing: Timing,
+    on_running: &mut dyn FnMut(),
 ) -> Result<AgentReport, DistributedError> {
     config.validate()?;
     if config.gp.online {
@@ -655,6 +663,7 @@ pub fn run_agent(
         d.startup_timeout_secs,
     )?;
     link.set_state(NodeState::Running);
+    on_running();
 
     let mut report = AgentReport {
         agent: kind,
@@ -742,7 +751,7 @@ pub fn run_agent(
                     continue;
                 }
                 let pose_stamp = schedule.time_secs(schedule.last_sense(c.step));
-                let pose_ok = pose.is_some_and(|(_, s)| s == pose_stamp);
+                let pose_ok = pose.is_some_and(|(_, s)| s >= pose_stamp);
                 let needed = match kind {
                     AgentKind::Multirotor => schedule.last_due(AgentKind::Platform, c.step),
                     AgentKind::Platform => c
@@ -750,8 +759,8 @@ pub fn run_agent(
                         .checked_sub(1)
                         .and_then(|j| schedule.last_due(AgentKind::Multirotor, j)),
                 };
-                let goal_ok = !peer_up
-                    || needed.is_none_or(|j| peer_goal_stamp >= schedule.time_secs(j));
+                let goal_ok =
+                    !peer_up || needed.is_none_or(|j| peer_goal_stamp >= schedule.time_secs(j));
                 let timed_out = link.wall() - arrived > d.peer_timeout_secs;
                 if (pose_ok && goal_ok) || timed_out {
                     if timed_out && !(pose_ok && goal_ok) {
@@ -884,7 +893,9 @@ fn lost_peer_input(
     let mc = &config.multirotor;
     let z_hold = config.platform.deck_height_m + mc.holding_height_m + 0.02;
     match d.lost_peer {
-        LostPeerPolicy::Hold => safe_hold_input(&mc.model, x, Some([point[0], point[1]]), [z_hold, 0.0, 0.0]),
+        LostPeerPolicy::Hold => {
+            safe_hold_input(&mc.model, x, Some([point[0], point[1]]), [z_hold, 0.0, 0.0])
+        }
         LostPeerPolicy::Return => safe_hold_input(
             &mc.model,
             x,

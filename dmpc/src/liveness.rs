@@ -272,7 +272,10 @@ mod tests {
         // A restart faster than the timeout and before 1000 beats: its first heartbeat
         // says `Starting` after `Running` ones.
         for seq in 2..=30 {
-            l.heard(2.4 + 1e-3 * seq as f64, &beat(2, seq, 0.0, NodeState::Running));
+            l.heard(
+                2.4 + 1e-3 * seq as f64,
+                &beat(2, seq, 0.0, NodeState::Running),
+            );
         }
         assert_eq!(
             l.heard(2.5, &beat(2, 1, 0.0, NodeState::Starting)),

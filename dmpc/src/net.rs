@@ -199,11 +199,7 @@ impl Node {
     /// [`NetError::Zenoh`] when the subscriber cannot be declared.
     pub fn subscribe_all(&self) -> Result<Inbox, NetError> {
         let key = format!("{}/v{}/**", self.config.prefix, crate::wire::WIRE_VERSION);
-        let sub = self
-            .session
-            .declare_subscriber(key)
-            .wait()
-            .map_err(zerr)?;
+        let sub = self.session.declare_subscriber(key).wait().map_err(zerr)?;
         Ok(Inbox {
             sub,
             accept_from: self.config.accept_from.clone(),
@@ -273,9 +269,7 @@ impl Inbox {
         match Message::decode(&sample.payload().to_bytes()) {
             Err(_) => self.stats.malformed += 1,
             Ok(m) if Some(m.sender_id) == self.own_id => {}
-            Ok(m)
-                if !self.accept_from.is_empty() && !self.accept_from.contains(&m.sender_id) =>
-            {
+            Ok(m) if !self.accept_from.is_empty() && !self.accept_from.contains(&m.sender_id) => {
                 self.stats.unknown_sender += 1;
             }
             Ok(m) => {

@@ -1,0 +1,366 @@
+//! The distributed system as separate processes on loopback (issue 7): `dmpc-cli world`
+//! and `dmpc-cli agent multirotor|platform` over zenoh.
+//!
+//! - In lockstep, three processes land exactly as the in-process simulation of the same
+//!   configuration and seed, with and without latency and drops on the link.
+//! - Killing the platform's process during the approach makes the multirotor hold and
+//!   never descend; restarting it resumes the landing.
+//! - With the platform gone for good, the multirotor lands in place or returns, as
+//!   configured.
+
+#![cfg(feature = "zenoh")]
+#![allow(clippy::unwrap_used, clippy::float_cmp)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn exe() -> &'static str {
+    env!("CARGO_BIN_EXE_dmpc-cli")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "dmpc-distributed-test-{}-{name}",
+        std::process::id()
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn json_of(args: &[&str]) -> Value {
+    let out = Command::new(exe()).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "dmpc-cli {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Every field of a trial's result except the wall-clock solve times.
+fn without_wall_times(mut r: Value) -> Value {
+    for agent in ["multirotor_solves", "platform_solves"] {
+        let s = r[agent].as_object_mut().unwrap();
+        for k in ["median_us", "p95_us", "max_us"] {
+            s.remove(k);
+        }
+    }
+    r
+}
+
+#[test]
+fn three_processes_in_lockstep_land_exactly_as_the_in_process_trial() {
+    let dir = scratch("lockstep");
+    let cases = [
+        ("nominal", String::new()),
+        (
+            "lossy",
+            "[channel]\nlatency_secs = 0.3\njitter_secs = 0.02\ndrop_probability = 0.5\n".into(),
+        ),
+        (
+            "cooperative",
+            "strategy = \"cooperative\"\nseed = 3\n".into(),
+        ),
+    ];
+    let mut results = Vec::new();
+    for (name, toml) in &cases {
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, toml).unwrap();
+        let p = path.to_str().unwrap();
+        let in_process = json_of(&["run", p, "--json"]);
+        let distributed = json_of(&["run", p, "--distributed", "--json"]);
+        assert_eq!(
+            without_wall_times(distributed.clone()),
+            without_wall_times(in_process.clone()),
+            "{name}: the distributed trial differs from the in-process one"
+        );
+        results.push(in_process);
+    }
+    let (nominal, lossy) = (&results[0], &results[1]);
+    assert_eq!(nominal["outcome"], "success");
+    // The injected link faults act as the channel model says: about half the goals lost
+    // each way, descents abandoned on stale goals, and a later landing than over the
+    // nominal link (7.1 s against 4.1 s).
+    for way in ["messages_to_platform", "messages_to_multirotor"] {
+        let sent = lossy[way]["sent"].as_f64().unwrap();
+        let dropped = lossy[way]["dropped"].as_f64().unwrap();
+        assert!(sent > 30.0, "{way}: {sent} sent");
+        assert!(
+            (0.35..0.65).contains(&(dropped / sent)),
+            "{way}: {dropped}/{sent} dropped"
+        );
+        assert_eq!(nominal[way]["dropped"], 0);
+    }
+    let t = |r: &Value| r["touchdown_time_secs"].as_f64().unwrap_or(f64::INFINITY);
+    assert!(
+        t(lossy) > t(nominal) + 1.0,
+        "lossy {} vs nominal {}",
+        t(lossy),
+        t(nominal)
+    );
+    assert!(lossy["aborts"].as_u64().unwrap() > 0);
+    assert_eq!(nominal["aborts"], 0);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// One node's process, with its stdout read line by line.
+struct Proc {
+    child: Child,
+    stdout: BufReader<ChildStdout>,
+}
+
+impl Proc {
+    fn spawn(args: &[String], stderr: &Path) -> Proc {
+        let mut child = Command::new(exe())
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(stderr).unwrap())
+            .spawn()
+            .unwrap();
+        let stdout = BufReader::new(child.stdout.take().unwrap());
+        Proc { child, stdout }
+    }
+
+    /// Blocks until the node says it is running.
+    fn wait_running(&mut self) {
+        let mut line = String::new();
+        loop {
+            line.clear();
+            assert!(
+                self.stdout.read_line(&mut line).unwrap() > 0,
+                "exited before running"
+            );
+            if line.contains(": running") {
+                return;
+            }
+        }
+    }
+
+    fn wait(mut self, within: Duration) {
+        let deadline = Instant::now() + within;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                assert!(status.success(), "{status}");
+                return;
+            }
+            if Instant::now() > deadline {
+                self.child.kill().ok();
+                panic!("did not finish within {within:?}");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// The three nodes of one system on loopback.
+struct System {
+    dir: PathBuf,
+    config: PathBuf,
+    prefix: String,
+    world_ep: String,
+    multirotor_ep: String,
+}
+
+impl System {
+    fn new(name: &str, toml: &str) -> System {
+        let dir = scratch(name);
+        let config = dir.join("trial.toml");
+        std::fs::write(&config, toml).unwrap();
+        System {
+            config,
+            prefix: format!("dmpc-test/{}/{name}", std::process::id()),
+            world_ep: format!("tcp/127.0.0.1:{}", free_port()),
+            multirotor_ep: format!("tcp/127.0.0.1:{}", free_port()),
+            dir,
+        }
+    }
+
+    fn args(&self, node: &[&str], report: &str, net: &[&str]) -> Vec<String> {
+        let mut a: Vec<String> = node.iter().map(|s| s.to_string()).collect();
+        a.push(self.config.to_str().unwrap().into());
+        a.extend(["--prefix".into(), self.prefix.clone()]);
+        a.extend(net.iter().map(|s| s.to_string()));
+        a.extend([
+            "--report".into(),
+            self.dir.join(report).to_str().unwrap().into(),
+        ]);
+        a
+    }
+
+    fn world(&self, speed: f64) -> Proc {
+        let mut a = self.args(&["world"], "world.json", &["--listen", &self.world_ep]);
+        a.extend(["--speed".into(), speed.to_string()]);
+        Proc::spawn(&a, &self.dir.join("world.stderr"))
+    }
+
+    fn multirotor(&self) -> Proc {
+        let a = self.args(
+            &["agent", "multirotor"],
+            "multirotor.json",
+            &["--listen", &self.multirotor_ep, "--connect", &self.world_ep],
+        );
+        Proc::spawn(&a, &self.dir.join("multirotor.stderr"))
+    }
+
+    fn platform(&self, run: usize) -> Proc {
+        let a = self.args(
+            &["agent", "platform"],
+            &format!("platform-{run}.json"),
+            &[
+                "--connect",
+                &self.world_ep,
+                "--connect",
+                &self.multirotor_ep,
+            ],
+        );
+        Proc::spawn(&a, &self.dir.join(format!("platform-{run}.stderr")))
+    }
+
+    fn report(&self, name: &str) -> Value {
+        let text = std::fs::read_to_string(self.dir.join(name)).unwrap();
+        serde_json::from_str(&text).unwrap()
+    }
+
+    /// Starts all three and returns once the trial runs.
+    fn start(&self, speed: f64) -> (Proc, Proc, Proc) {
+        let mut world = self.world(speed);
+        let mut multirotor = self.multirotor();
+        let mut platform = self.platform(1);
+        world.wait_running();
+        multirotor.wait_running();
+        platform.wait_running();
+        (world, multirotor, platform)
+    }
+}
+
+impl Drop for System {
+    fn drop(&mut self) {
+        std::fs::remove_dir_all(&self.dir).ok();
+    }
+}
+
+fn events(report: &Value, node: &str, event: &str) -> Vec<f64> {
+    report["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["node"] == node && e["event"] == event)
+        .map(|e| e["t_secs"].as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn killing_the_platform_during_the_approach_holds_the_multirotor_and_a_restart_resumes_the_landing()
+{
+    // Landing is first allowed at 3.04 s of this trial (in-process, seed 0).
+    let sys = System::new("restart", "");
+    let (world, multirotor, mut platform) = sys.start(1.0);
+    std::thread::sleep(Duration::from_millis(800));
+    platform.child.kill().unwrap(); // SIGKILL: no goodbye
+    platform.child.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(2500));
+    let mut restarted = sys.platform(2);
+    restarted.wait_running();
+    world.wait(Duration::from_secs(60));
+    multirotor.wait(Duration::from_secs(10));
+    restarted.wait(Duration::from_secs(10));
+
+    let w = sys.report("world.json");
+    let m = sys.report("multirotor.json");
+    let lost = events(&w, "platform", "lost");
+    let back = events(&w, "platform", "rejoined");
+    assert_eq!((lost.len(), back.len()), (1, 1), "{:?}", w["events"]);
+    let (t_lost, t_back) = (lost[0], back[0]);
+    assert!(
+        t_lost < 2.5,
+        "killed at t = {t_lost} s, not in the approach"
+    );
+    assert!(t_back > t_lost + 1.0, "lost {t_lost} s, back {t_back} s");
+    // The multirotor saw it too, and held: no descent while the platform was away, never
+    // below the holding altitude z_d + h_d = 1.16 m less 5 cm (it holds at 1.18 m).
+    assert_eq!(events(&m, "platform", "lost").len(), 1, "{:?}", m["events"]);
+    let descents: Vec<f64> = m["descents_started_secs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(!descents.is_empty());
+    assert!(
+        descents.iter().all(|&t| t < t_lost || t > t_back),
+        "{descents:?}"
+    );
+    let held: Vec<f64> = w["trace"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| (t_lost..=t_back).contains(&r["t_secs"].as_f64().unwrap()))
+        .map(|r| r["multirotor_m"][2].as_f64().unwrap())
+        .collect();
+    assert!(held.len() > 20);
+    let lowest = held.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(
+        lowest > 1.11,
+        "down to z = {lowest} m while the platform was lost"
+    );
+    assert!(w["carrier_stopped_steps"].as_u64().unwrap() > 0);
+    // ...and after the restart the landing resumed and succeeded.
+    let r = &w["result"];
+    assert_eq!(r["outcome"], "success", "{r}");
+    assert!(r["touchdown_time_secs"].as_f64().unwrap() > t_back);
+}
+
+#[test]
+fn with_the_platform_gone_the_multirotor_lands_in_place_or_returns_as_configured() {
+    for policy in ["land", "return"] {
+        let sys = System::new(
+            policy,
+            &format!(
+                "time_limit_secs = 12.0\n[distributed]\nlost_peer = \"{policy}\"\nlost_peer_hold_secs = 1.0\n"
+            ),
+        );
+        let (world, multirotor, mut platform) = sys.start(4.0);
+        std::thread::sleep(Duration::from_millis(250));
+        platform.child.kill().unwrap();
+        platform.child.wait().unwrap();
+        world.wait(Duration::from_secs(60));
+        multirotor.wait(Duration::from_secs(10));
+        let w = sys.report("world.json");
+        let m = sys.report("multirotor.json");
+        let t_lost = events(&w, "platform", "lost")[0];
+        assert!(t_lost < 2.5, "{policy}: killed at t = {t_lost} s");
+        assert!(m["peer_lost_steps"].as_u64().unwrap() > 10, "{policy}");
+        let trace = w["trace"].as_array().unwrap();
+        let last = trace.last().unwrap();
+        let r = &w["result"];
+        match policy {
+            "land" => {
+                // Down in place, gently, after holding for a second.
+                assert_ne!(r["outcome"], "timed-out", "{r}");
+                let t_td = r["touchdown_time_secs"].as_f64().unwrap();
+                assert!(t_td > t_lost + 1.0, "touchdown {t_td} s, lost {t_lost} s");
+                assert!(r["touchdown_speed_m_s"].as_f64().unwrap() < 0.5, "{r}");
+            }
+            _ => {
+                // Back over the start (0, 0) at the holding height, until the time limit.
+                assert_eq!(r["outcome"], "timed-out", "{r}");
+                let p = last["multirotor_m"].as_array().unwrap();
+                let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+                assert!(x.hypot(y) < 0.15, "ended at ({x}, {y})");
+                assert!((p[2].as_f64().unwrap() - 1.18).abs() < 0.05, "{p:?}");
+            }
+        }
+    }
+}
