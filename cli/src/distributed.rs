@@ -36,6 +36,66 @@ pub struct NetArgs {
     /// Also find peers by UDP multicast scouting (off: only the endpoints given).
     #[arg(long)]
     pub multicast: bool,
+    /// Mutual TLS (with `tls/HOST:PORT` endpoints): the certificate authority (PEM) the
+    /// other nodes' certificates must be signed by.
+    #[arg(long, requires_all = ["tls_cert", "tls_key"])]
+    pub tls_root_ca: Option<PathBuf>,
+    /// This node's certificate (PEM), signed by the authority.
+    #[arg(long, requires = "tls_root_ca")]
+    pub tls_cert: Option<PathBuf>,
+    /// This node's private key (PEM).
+    #[arg(long, requires = "tls_root_ca")]
+    pub tls_key: Option<PathBuf>,
+    /// User-password authentication: this node's user name.
+    #[arg(long, requires_all = ["auth_password_file", "auth_dictionary"])]
+    pub auth_user: Option<String>,
+    /// A file holding this node's password (first line).
+    #[arg(long, requires = "auth_user")]
+    pub auth_password_file: Option<PathBuf>,
+    /// The `user:password` lines this node accepts from the others.
+    #[arg(long, requires = "auth_user")]
+    pub auth_dictionary: Option<PathBuf>,
+}
+
+#[cfg(feature = "zenoh")]
+impl NetArgs {
+    /// The network configuration of `role`'s node.
+    ///
+    /// # Errors
+    /// An unreadable password file.
+    pub fn config(&self, role: dmpc::wire::Role) -> Result<dmpc::net::NetConfig> {
+        let mut net = dmpc::distributed::net_config(
+            role,
+            &self.prefix,
+            self.listen.clone(),
+            self.connect.clone(),
+            self.multicast,
+        );
+        if let (Some(ca), Some(cert), Some(key)) =
+            (&self.tls_root_ca, &self.tls_cert, &self.tls_key)
+        {
+            net.tls = Some(dmpc::net::TlsConfig {
+                root_ca: ca.clone(),
+                certificate: cert.clone(),
+                private_key: key.clone(),
+                verify_name: true,
+            });
+        }
+        if let (Some(user), Some(pw), Some(dict)) = (
+            &self.auth_user,
+            &self.auth_password_file,
+            &self.auth_dictionary,
+        ) {
+            let text = std::fs::read_to_string(pw)
+                .with_context(|| format!("reading the password file {}", pw.display()))?;
+            net.auth = Some(dmpc::net::AuthConfig {
+                user: user.clone(),
+                password: text.lines().next().unwrap_or("").to_owned(),
+                dictionary_file: dict.clone(),
+            });
+        }
+        Ok(net)
+    }
 }
 
 /// How the world's time runs.
@@ -139,9 +199,7 @@ pub fn run_distributed(
 mod imp {
     use super::*;
     use dmpc::channel::AgentKind;
-    use dmpc::distributed::{
-        AgentReport, Timing, WorldReport, merge, net_config, run_agent, run_world,
-    };
+    use dmpc::distributed::{AgentReport, Timing, WorldReport, merge, run_agent, run_world};
     use dmpc::wire::Role;
     use std::process::{Child, Command, Stdio};
     use std::time::{Duration, Instant};
@@ -168,14 +226,7 @@ mod imp {
     /// A bad configuration, a transport failure or agents not heard.
     pub fn world(args: &WorldArgs) -> Result<()> {
         let config = crate::run::config_of(args.config.as_deref(), &args.trial)?;
-        let n = &args.net;
-        let net = net_config(
-            Role::World,
-            &n.prefix,
-            n.listen.clone(),
-            n.connect.clone(),
-            n.multicast,
-        );
+        let net = args.net.config(Role::World)?;
         let report = run_world(&config, &net, timing(args.timing)?, &mut || {
             announce("world")
         })?;
@@ -226,14 +277,7 @@ mod imp {
             AgentArg::Multirotor => (AgentKind::Multirotor, Role::Multirotor),
             AgentArg::Platform => (AgentKind::Platform, Role::Platform),
         };
-        let n = &args.net;
-        let net = net_config(
-            role,
-            &n.prefix,
-            n.listen.clone(),
-            n.connect.clone(),
-            n.multicast,
-        );
+        let net = args.net.config(role)?;
         let report = run_agent(kind, &config, &map, &net, timing(args.timing)?, &mut || {
             announce(role.name())
         })?;

@@ -166,6 +166,9 @@ pub fn net_config(
         listen,
         connect,
         multicast_scouting,
+        block_on_congestion: false,
+        tls: None,
+        auth: None,
     }
 }
 
@@ -426,6 +429,10 @@ pub fn run_world(
         return Err(DistributedError::Unsupported("online learning (gp.online)"));
     }
     let d = &config.distributed;
+    let net = &NetConfig {
+        block_on_congestion: matches!(timing, Timing::Lockstep { .. }),
+        ..net.clone()
+    };
     let mut link = Link::open(net, Role::World, config)?;
     wait_for(
         &mut link,
@@ -655,6 +662,10 @@ pub fn run_agent(
     let schedule = Schedule::of(config);
     let lockstep = matches!(timing, Timing::Lockstep { .. });
 
+    let net = &NetConfig {
+        block_on_congestion: lockstep,
+        ..net.clone()
+    };
     let mut link = Link::open(net, role_of(kind), config)?;
     wait_for(
         &mut link,

@@ -15,6 +15,7 @@ use std::collections::hash_map::Entry;
 
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
@@ -56,6 +57,41 @@ pub struct NetConfig {
     pub connect: Vec<String>,
     /// Discover peers by UDP multicast (off: only the configured endpoints).
     pub multicast_scouting: bool,
+    /// A full transmission queue blocks a publication instead of dropping it (zenoh's
+    /// default for data): what a lockstep run needs, where every message counts; real time
+    /// prefers the next, fresher message.
+    pub block_on_congestion: bool,
+    /// Mutual TLS on `tls/...` endpoints (when set).
+    pub tls: Option<TlsConfig>,
+    /// User-password authentication of every session (when set).
+    pub auth: Option<AuthConfig>,
+}
+
+/// Mutual TLS: this node's certificate and key, and the certificate authority its peers'
+/// certificates must be signed by. A peer without such a certificate cannot open a
+/// session; every byte between nodes is encrypted.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TlsConfig {
+    /// The certificate authority (PEM).
+    pub root_ca: std::path::PathBuf,
+    /// This node's certificate (PEM), signed by the authority.
+    pub certificate: std::path::PathBuf,
+    /// This node's private key (PEM).
+    pub private_key: std::path::PathBuf,
+    /// Check that a listener's certificate names the host connected to.
+    pub verify_name: bool,
+}
+
+/// User-password authentication: the credentials this node presents, and the file of
+/// `user:password` lines it accepts from others (the configured peers).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AuthConfig {
+    /// This node's user name.
+    pub user: String,
+    /// Its password.
+    pub password: String,
+    /// The accepted `user:password` lines.
+    pub dictionary_file: std::path::PathBuf,
 }
 
 impl Default for NetConfig {
@@ -67,6 +103,9 @@ impl Default for NetConfig {
             listen: Vec::new(),
             connect: Vec::new(),
             multicast_scouting: false,
+            block_on_congestion: false,
+            tls: None,
+            auth: None,
         }
     }
 }
@@ -113,6 +152,50 @@ impl Node {
             "scouting/multicast/enabled",
             config.multicast_scouting.to_string(),
         )?;
+        let readable = |key: &'static str, path: &std::path::Path| {
+            if path.is_file() {
+                Ok(format!("{:?}", path.display().to_string()))
+            } else {
+                Err(NetError::Config {
+                    key,
+                    reason: format!("{} is not a readable file", path.display()),
+                })
+            }
+        };
+        if let Some(tls) = &config.tls {
+            let ca = readable("tls.root_ca", &tls.root_ca)?;
+            let cert = readable("tls.certificate", &tls.certificate)?;
+            let key = readable("tls.private_key", &tls.private_key)?;
+            set(&mut z, "transport/link/tls/root_ca_certificate", ca)?;
+            set(
+                &mut z,
+                "transport/link/tls/listen_certificate",
+                cert.clone(),
+            )?;
+            set(&mut z, "transport/link/tls/listen_private_key", key.clone())?;
+            set(&mut z, "transport/link/tls/connect_certificate", cert)?;
+            set(&mut z, "transport/link/tls/connect_private_key", key)?;
+            set(&mut z, "transport/link/tls/enable_mtls", "true".into())?;
+            set(
+                &mut z,
+                "transport/link/tls/verify_name_on_connect",
+                tls.verify_name.to_string(),
+            )?;
+        }
+        if let Some(auth) = &config.auth {
+            let dict = readable("auth.dictionary_file", &auth.dictionary_file)?;
+            set(
+                &mut z,
+                "transport/auth/usrpwd/user",
+                format!("{:?}", auth.user),
+            )?;
+            set(
+                &mut z,
+                "transport/auth/usrpwd/password",
+                format!("{:?}", auth.password),
+            )?;
+            set(&mut z, "transport/auth/usrpwd/dictionary_file", dict)?;
+        }
         let session = zenoh::open(z).wait().map_err(zerr)?;
         Ok(Node {
             session,
@@ -156,6 +239,11 @@ impl Node {
             Entry::Vacant(e) => e.insert(
                 self.session
                     .declare_publisher(key.to_owned())
+                    .congestion_control(if self.config.block_on_congestion {
+                        CongestionControl::Block
+                    } else {
+                        CongestionControl::Drop
+                    })
                     .wait()
                     .map_err(zerr)?,
             ),
