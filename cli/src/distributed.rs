@@ -125,6 +125,10 @@ pub struct WorldArgs {
     /// Timing.
     #[command(flatten)]
     pub timing: TimingArgs,
+    /// Also publish both poses as ROS 2 `geometry_msgs/PoseStamped` (CDR) on
+    /// `NS/multirotor/pose` and `NS/carrier/pose`, for a ROS 2 system bridged by zenoh.
+    #[arg(long, value_name = "NS")]
+    pub ros2_poses: Option<String>,
     /// Write the world's report (result, 50 Hz trace, events) as JSON to this file.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -150,6 +154,10 @@ pub struct AgentArgs {
     /// Timing (must match the world's).
     #[command(flatten)]
     pub timing: TimingArgs,
+    /// Platform: also publish the carrier's commands as ROS 2 `geometry_msgs/Twist` (CDR)
+    /// on this key, e.g. `husky/cmd_vel` behind `zenoh-bridge-ros2dds`.
+    #[arg(long, value_name = "KEY")]
+    pub ros2_cmd_vel: Option<String>,
     /// Write the agent's report (solves, messages, events) as JSON to this file.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -199,7 +207,9 @@ pub fn run_distributed(
 mod imp {
     use super::*;
     use dmpc::channel::AgentKind;
-    use dmpc::distributed::{AgentReport, Timing, WorldReport, merge, run_agent, run_world};
+    use dmpc::distributed::{
+        AgentReport, Ros2Keys, Timing, WorldReport, merge, run_agent, run_world,
+    };
     use dmpc::wire::Role;
     use std::process::{Child, Command, Stdio};
     use std::time::{Duration, Instant};
@@ -227,7 +237,11 @@ mod imp {
     pub fn world(args: &WorldArgs) -> Result<()> {
         let config = crate::run::config_of(args.config.as_deref(), &args.trial)?;
         let net = args.net.config(Role::World)?;
-        let report = run_world(&config, &net, timing(args.timing)?, &mut || {
+        let ros2 = Ros2Keys {
+            poses: args.ros2_poses.clone(),
+            cmd_vel: None,
+        };
+        let report = run_world(&config, &net, timing(args.timing)?, &ros2, &mut || {
             announce("world")
         })?;
         if let Some(path) = &args.report {
@@ -278,9 +292,22 @@ mod imp {
             AgentArg::Platform => (AgentKind::Platform, Role::Platform),
         };
         let net = args.net.config(role)?;
-        let report = run_agent(kind, &config, &map, &net, timing(args.timing)?, &mut || {
-            announce(role.name())
-        })?;
+        if args.ros2_cmd_vel.is_some() && kind != AgentKind::Platform {
+            bail!("--ros2-cmd-vel is the platform's (it drives the carrier)");
+        }
+        let ros2 = Ros2Keys {
+            poses: None,
+            cmd_vel: args.ros2_cmd_vel.clone(),
+        };
+        let report = run_agent(
+            kind,
+            &config,
+            &map,
+            &net,
+            timing(args.timing)?,
+            &ros2,
+            &mut || announce(role.name()),
+        )?;
         if let Some(path) = &args.report {
             write_json(path, &report)?;
         }

@@ -69,7 +69,7 @@ use crate::sim::{
     Agents, MapChoice, Schedule, SimError, SolveTimeSummary, Touchdown, TrialResult, TrialSeeds,
     World, build_agents, carrier_state_of, multirotor_state_of,
 };
-use crate::wire::{Clock, Command, Message, NodeState, Payload, Pose, Role, Vehicle};
+use crate::wire::{Clock, Command, Message, NodeState, Payload, Pose, Role, Vehicle, ros2};
 
 /// Sender id of the multirotor's agent.
 pub const MULTIROTOR_NODE_ID: u32 = 1;
@@ -128,6 +128,19 @@ pub enum Timing {
     },
     /// The world follows the wall clock; the agents step on their own clocks.
     RealTime,
+}
+
+/// ROS 2 copies of the streams, for a ROS 2 system bridged through zenoh (for example
+/// `zenoh-bridge-ros2dds`, which maps the ROS topic `/a/b` to the key `a/b`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Ros2Keys {
+    /// World: also publish each body's pose as `geometry_msgs/PoseStamped` (CDR, frame
+    /// `world`, stamped with the trial time) on `{poses}/multirotor/pose` and
+    /// `{poses}/carrier/pose`.
+    pub poses: Option<String>,
+    /// Platform: also publish the carrier's command as `geometry_msgs/Twist` (CDR) on
+    /// this key (a Husky's `cmd_vel`).
+    pub cmd_vel: Option<String>,
 }
 
 /// The role of an agent.
@@ -422,6 +435,7 @@ pub fn run_world(
     config: &TrialConfig,
     net: &NetConfig,
     timing: Timing,
+    ros2: &Ros2Keys,
     on_running: &mut dyn FnMut(),
 ) -> Result<WorldReport, DistributedError> {
     config.validate()?;
@@ -468,6 +482,11 @@ pub fn run_world(
         if schedule.senses(i) {
             for pose in world.sense() {
                 link.publish(t, Payload::Pose(pose))?;
+                if let Some(ns) = &ros2.poses {
+                    let cdr = ros2::PoseStamped::from_pose(&pose, t, "world").to_cdr();
+                    link.node
+                        .put_bytes(&format!("{ns}/{}/pose", pose.vehicle.name()), cdr)?;
+                }
             }
         }
         let due = agents.map(|a| schedule.is_due(a, i));
@@ -634,6 +653,7 @@ pub fn run_agent(
     map_choice: &MapChoice,
     net: &NetConfig,
     timing: Timing,
+    ros2: &Ros2Keys,
     on_running: &mut dyn FnMut(),
 ) -> Result<AgentReport, DistributedError> {
     config.validate()?;
@@ -858,13 +878,16 @@ pub fn run_agent(
                     });
                     link.node
                         .publish_message(&Message::goal(PLATFORM_NODE_ID, &dec.message))?;
-                    link.publish(
-                        t,
-                        Payload::Command(Command::Carrier {
-                            v_mps: input[0],
-                            omega_rad_s: input[1],
-                        }),
-                    )?;
+                    let command = Command::Carrier {
+                        v_mps: input[0],
+                        omega_rad_s: input[1],
+                    };
+                    link.publish(t, Payload::Command(command))?;
+                    if let (Some(key), Some(twist)) =
+                        (&ros2.cmd_vel, ros2::Twist::from_command(&command))
+                    {
+                        link.node.put_bytes(key, twist.to_cdr())?;
+                    }
                 }
             }
         }

@@ -233,7 +233,36 @@ impl Node {
         self.send(&key, msg)
     }
 
+    /// Puts `bytes` on the key expression `key` as they are (a ROS 2 CDR message for a
+    /// bridge, `dmpc::wire::ros2`), through a publisher kept for that key.
+    ///
+    /// # Errors
+    /// [`NetError::Zenoh`] when the publisher cannot be declared or the put fails.
+    pub fn put_bytes(&mut self, key: &str, bytes: Vec<u8>) -> Result<(), NetError> {
+        self.publisher(key)?.put(bytes).wait().map_err(zerr)
+    }
+
+    /// Subscribes to the key expression `key` (any bytes, not decoded).
+    ///
+    /// # Errors
+    /// [`NetError::Zenoh`] when the subscriber cannot be declared.
+    pub fn subscribe_bytes(&self, key: &str) -> Result<RawInbox, NetError> {
+        let sub = self
+            .session
+            .declare_subscriber(key.to_owned())
+            .wait()
+            .map_err(zerr)?;
+        Ok(RawInbox { sub })
+    }
+
     fn send(&mut self, key: &str, msg: &Message) -> Result<(), NetError> {
+        self.publisher(key)?
+            .put(msg.to_bytes())
+            .wait()
+            .map_err(zerr)
+    }
+
+    fn publisher(&mut self, key: &str) -> Result<&Publisher<'static>, NetError> {
         let p = match self.publishers.entry(key.to_owned()) {
             Entry::Occupied(e) => e.into_mut(),
             Entry::Vacant(e) => e.insert(
@@ -248,7 +277,7 @@ impl Node {
                     .map_err(zerr)?,
             ),
         };
-        p.put(msg.to_bytes()).wait().map_err(zerr)
+        Ok(p)
     }
 
     /// Puts raw bytes on `topic` (for tests of what receivers do with garbage).
@@ -300,6 +329,29 @@ impl Node {
     #[must_use]
     pub fn config(&self) -> &NetConfig {
         &self.config
+    }
+}
+
+/// Payloads arriving on a key expression, undecoded.
+pub struct RawInbox {
+    sub: Subscriber<FifoChannelHandler<Sample>>,
+}
+
+impl std::fmt::Debug for RawInbox {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RawInbox").finish_non_exhaustive()
+    }
+}
+
+impl RawInbox {
+    /// Moves every `(key, payload)` that has arrived into `out`, in arrival order.
+    pub fn drain(&mut self, out: &mut Vec<(String, Vec<u8>)>) {
+        while let Ok(Some(sample)) = self.sub.try_recv() {
+            out.push((
+                sample.key_expr().as_str().to_owned(),
+                sample.payload().to_bytes().into_owned(),
+            ));
+        }
     }
 }
 
