@@ -489,3 +489,27 @@ fn poses_and_carrier_commands_also_go_out_as_ros2_messages() {
             .any(|(_, p)| p.vehicle == Vehicle::Carrier)
     );
 }
+
+#[test]
+fn in_real_time_the_three_processes_land_as_in_process_within_a_period() {
+    // Against the wall clock the agents step on their own clocks (offset measured from
+    // the world's), so the run is close to, not bit for bit, the in-process trial.
+    let in_process = json_of(&["run", "--json"]);
+    let start = Instant::now();
+    let real_time = json_of(&["run", "--distributed", "--real-time", "--json"]);
+    let wall = start.elapsed().as_secs_f64();
+    assert_eq!(real_time["outcome"], "success", "{real_time}");
+    let t = |r: &Value, k: &str| r[k].as_f64().unwrap();
+    let sim = t(&real_time, "sim_duration_secs");
+    assert!(
+        wall > sim,
+        "{wall} s wall for {sim} s simulated: not real time"
+    );
+    assert!(
+        (t(&real_time, "touchdown_time_secs") - t(&in_process, "touchdown_time_secs")).abs() < 0.1
+    );
+    assert!(
+        (t(&real_time, "touchdown_tilt_deg") - t(&in_process, "touchdown_tilt_deg")).abs() < 1.0
+    );
+    assert_eq!(real_time["messages_to_platform"]["dropped"], 0);
+}

@@ -1041,3 +1041,31 @@ fn phase_name(phase: LandingPhase) -> &'static str {
         LandingPhase::Descent => "descent",
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_schedule_s_last_and_next_due_steps_agree_with_a_scan() {
+        let mut config = TrialConfig::default();
+        config.multirotor.mpc.start_offset_secs = 0.007;
+        config.platform.mpc.start_offset_secs = 0.0;
+        let s = Schedule::of(&config);
+        for agent in [AgentKind::Multirotor, AgentKind::Platform] {
+            for i in 0..400 {
+                let last = (0..=i).rev().find(|&j| s.is_due(agent, j));
+                assert_eq!(s.last_due(agent, i), last, "{agent:?} last at {i}");
+                let next = (i..).find(|&j| s.is_due(agent, j)).unwrap();
+                assert_eq!(s.next_due(agent, i), next, "{agent:?} next at {i}");
+            }
+        }
+        assert!(s.is_due(AgentKind::Multirotor, 7) && !s.is_due(AgentKind::Multirotor, 0));
+        for i in 0..100 {
+            assert_eq!(
+                s.last_sense(i),
+                (0..=i).rev().find(|&j| s.senses(j)).unwrap()
+            );
+        }
+    }
+}
