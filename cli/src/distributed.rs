@@ -362,9 +362,6 @@ mod imp {
         json: bool,
     ) -> Result<()> {
         let config = crate::run::config_of(config_file, trial)?;
-        if config.gp.online {
-            bail!("online learning (--gp online) runs in-process only for now; drop --distributed");
-        }
         timing(timing_args)?;
         let dir = std::env::temp_dir().join(format!(
             "dmpc-distributed-{}-{}",

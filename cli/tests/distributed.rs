@@ -2,7 +2,8 @@
 //! and `dmpc-cli agent multirotor|platform` over zenoh.
 //!
 //! - In lockstep, three processes land exactly as the in-process simulation of the same
-//!   configuration and seed, with and without latency and drops on the link.
+//!   configuration and seed, with and without latency and drops on the link, and with
+//!   the tilt map learned online.
 //! - Killing the platform's process during the approach makes the multirotor hold and
 //!   never descend; restarting it resumes the landing.
 //! - With the platform gone for good, the multirotor lands in place or returns, as
@@ -72,6 +73,11 @@ fn three_processes_in_lockstep_land_exactly_as_the_in_process_trial() {
         (
             "cooperative",
             "strategy = \"cooperative\"\nseed = 3\n".into(),
+        ),
+        // Online learning: the pad's samples reach both agents' maps in step order.
+        (
+            "online",
+            "strategy = \"gp-mean-var\"\n[gp]\nonline = true\n".into(),
         ),
     ];
     let mut results = Vec::new();

@@ -69,7 +69,10 @@ use crate::sim::{
     Agents, MapChoice, Schedule, SimError, SolveTimeSummary, Touchdown, TrialResult, TrialSeeds,
     World, build_agents, carrier_state_of, multirotor_state_of,
 };
-use crate::wire::{Clock, Command, Message, NodeState, Payload, Pose, Role, Vehicle, ros2};
+use crate::tilt::GpMap;
+use crate::wire::{
+    Clock, Command, Message, NodeState, Payload, Pose, Role, TiltSample, Vehicle, ros2,
+};
 
 /// Sender id of the multirotor's agent.
 pub const MULTIROTOR_NODE_ID: u32 = 1;
@@ -439,9 +442,7 @@ pub fn run_world(
     on_running: &mut dyn FnMut(),
 ) -> Result<WorldReport, DistributedError> {
     config.validate()?;
-    if config.gp.online {
-        return Err(DistributedError::Unsupported("online learning (gp.online)"));
-    }
+    let online = config.strategy.uses_gp() && config.gp.online;
     let d = &config.distributed;
     let net = &NetConfig {
         block_on_congestion: matches!(timing, Timing::Lockstep { .. }),
@@ -531,6 +532,19 @@ pub fn run_world(
                 commands.take(&mut link, Duration::ZERO);
             }
         }
+        // Online learning: the pad's own tilt measurement, after the agents' steps (the
+        // in-process order), for both agents' maps.
+        if online && schedule.samples_tilt(i) {
+            let (q, tilt_sq) = world.measure_tilt();
+            link.publish(
+                t,
+                Payload::TiltSample(TiltSample {
+                    position_m: q,
+                    t_wave_secs: world.t_wave_secs(t),
+                    tilt_sq_rad2: tilt_sq,
+                }),
+            )?;
+        }
         // Failsafes of the vehicles themselves.
         for w in &mut watch {
             w.update(&link, t, &mut events);
@@ -595,6 +609,41 @@ pub fn run_world(
     })
 }
 
+/// An agent's online map and the pad's samples not yet applied to it.
+struct OnlineLearner {
+    map: std::rc::Rc<GpMap>,
+    samples: VecDeque<(u64, TiltSample)>,
+    applied_through: Option<u64>,
+    newest_stamp: f64,
+}
+
+impl OnlineLearner {
+    /// Replays the simulator's learning of the steps before `step`: each step's sample
+    /// (if it arrived), then the reconditioning, in step order.
+    fn apply_before(&mut self, step: u64, schedule: &Schedule) {
+        let first = self.applied_through.map_or(0, |k| k + 1);
+        for k in first..step {
+            while let Some(&(s, sample)) = self.samples.front() {
+                if s > k {
+                    break;
+                }
+                self.samples.pop_front();
+                if s == k && schedule.samples_tilt(k) {
+                    self.map
+                        .observe(sample.position_m, sample.t_wave_secs, sample.tilt_sq_rad2);
+                }
+            }
+            if schedule.reconditions(k) {
+                // A rejected measurement only leaves the map as it was.
+                let _ = self.map.recondition();
+            }
+        }
+        if step > first {
+            self.applied_through = Some(step - 1);
+        }
+    }
+}
+
 /// What an agent node saw of a trial.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AgentReport {
@@ -657,15 +706,21 @@ pub fn run_agent(
     on_running: &mut dyn FnMut(),
 ) -> Result<AgentReport, DistributedError> {
     config.validate()?;
-    if config.gp.online {
-        return Err(DistributedError::Unsupported("online learning (gp.online)"));
-    }
     let d = &config.distributed;
     let Agents {
         multirotor,
         platform,
-        ..
+        gp_map,
     } = build_agents(config, map_choice)?;
+    // Online learning: this agent's copy of the map takes the pad's samples in step order.
+    let mut learner = gp_map
+        .filter(|_| config.gp.online)
+        .map(|map| OnlineLearner {
+            map,
+            samples: VecDeque::new(),
+            applied_through: None,
+            newest_stamp: f64::NEG_INFINITY,
+        });
     let mut me = match kind {
         AgentKind::Multirotor => Me::Multirotor(Box::new(multirotor)),
         AgentKind::Platform => Me::Platform(Box::new(platform)),
@@ -743,6 +798,13 @@ pub fn run_agent(
                         link_in.send(g.stamp_secs, g);
                     }
                 }
+                Payload::TiltSample(sample) if m.sender_id == WORLD_NODE_ID => {
+                    if let Some(l) = &mut learner {
+                        let step = (m.stamp_secs / schedule.dt_secs).round() as u64;
+                        l.samples.push_back((step, sample));
+                        l.newest_stamp = l.newest_stamp.max(m.stamp_secs);
+                    }
+                }
                 Payload::Clock(c) if m.sender_id == WORLD_NODE_ID => {
                     if lockstep {
                         clocks.push_back((c, link.wall()));
@@ -792,9 +854,16 @@ pub fn run_agent(
                 };
                 let goal_ok =
                     !peer_up || needed.is_none_or(|j| peer_goal_stamp >= schedule.time_secs(j));
+                // The pad's samples of the steps before this one (taken after their steps).
+                let samples_ok = learner.as_ref().is_none_or(|l| {
+                    c.step.checked_sub(1).is_none_or(|j| {
+                        l.newest_stamp >= schedule.time_secs(schedule.last_tilt_sample(j))
+                    })
+                });
+                let ready = pose_ok && goal_ok && samples_ok;
                 let timed_out = link.wall() - arrived > d.peer_timeout_secs;
-                if (pose_ok && goal_ok) || timed_out {
-                    if timed_out && !(pose_ok && goal_ok) {
+                if ready || timed_out {
+                    if !ready {
                         report.waits_timed_out += 1;
                     }
                     clocks.pop_front();
@@ -814,6 +883,9 @@ pub fn run_agent(
         if let (Some(t), Some((p, _))) = (step_at, pose) {
             last_t = t;
             report.steps += 1;
+            if let Some(l) = &mut learner {
+                l.apply_before((t / schedule.dt_secs).round() as u64, &schedule);
+            }
             link_in.receive(t, &mut inbox_buf);
             let peer_lost = !participating(link.status(peer_role));
             match &mut me {

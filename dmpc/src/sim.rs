@@ -591,6 +591,12 @@ impl Schedule {
         i.is_multiple_of(self.tilt_sample_period)
     }
 
+    /// The last step at or before `i` on which the platform measured its tilt.
+    #[must_use]
+    pub fn last_tilt_sample(&self, i: u64) -> u64 {
+        i - i % self.tilt_sample_period
+    }
+
     /// Whether the online GP is reconditioned on step `i`.
     #[must_use]
     pub fn reconditions(&self, i: u64) -> bool {

@@ -17,7 +17,7 @@
 //! | --- | --- | --- |
 //! | 0..2 | magic `b"DM"` | |
 //! | 2 | version = 1 | |
-//! | 3 | kind: 1 goal, 2 pose, 3 command, 4 pad state, 5 heartbeat, 6 clock | |
+//! | 3 | kind: 1 goal, 2 pose, 3 command, 4 pad state, 5 heartbeat, 6 clock, 7 tilt sample | |
 //! | 4..8 | sender id, u32 (configured per node) | |
 //! | 8..16 | sequence number, u64, +1 per message of this kind and sender | |
 //! | 16..24 | stamp, f64, the sender's clock | s |
@@ -32,6 +32,7 @@
 //! | pad state | 17 | α (pitch, rad), β (roll, rad), link ok u8 (0/1) |
 //! | heartbeat | 2 | role u8 (0 multirotor, 1 platform, 2 world), state u8 (0 starting, 1 running, 2 holding, 3 aborted, 4 finished) |
 //! | clock | 24 | step u64, time (s), step length (s) |
+//! | tilt sample | 32 | the pad's position x, y (m), wave clock (s), measured squared tilt φ² (rad², ≥ 0) |
 //!
 //! [`Message::decode`] rejects a wrong size, magic, version or kind, a non-finite number,
 //! an unknown enumeration byte, a flag other than 0 or 1, and a quaternion whose norm is
@@ -244,6 +245,18 @@ pub struct Clock {
     pub dt_secs: f64,
 }
 
+/// One measurement of the pad's own tilt for online learning (SPEC 6): where and when
+/// (on the wave clock) it was taken, and the squared tilt the GP learns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TiltSample {
+    /// The pad's position `[x, y]`, m.
+    pub position_m: [f64; 2],
+    /// Wave clock, s.
+    pub t_wave_secs: f64,
+    /// Measured `φ_tilt²`, rad².
+    pub tilt_sq_rad2: f64,
+}
+
 /// What a message carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Payload {
@@ -271,6 +284,8 @@ pub enum Payload {
     },
     /// A clock tick.
     Clock(Clock),
+    /// A tilt measurement for online learning.
+    TiltSample(TiltSample),
 }
 
 impl Payload {
@@ -284,14 +299,15 @@ impl Payload {
             Payload::PadState(_) => 4,
             Payload::Heartbeat { .. } => 5,
             Payload::Clock(_) => 6,
+            Payload::TiltSample(_) => 7,
         };
         (k, KIND_NAME[usize::from(k)])
     }
 }
 
 /// Payload size of each kind (index = kind byte).
-const PAYLOAD_LEN: [usize; 7] = [0, 26, 81, 33, 17, 2, 24];
-const KIND_NAME: [&str; 7] = [
+const PAYLOAD_LEN: [usize; 8] = [0, 26, 81, 33, 17, 2, 24, 32];
+const KIND_NAME: [&str; 8] = [
     "",
     "goal",
     "pose",
@@ -299,6 +315,7 @@ const KIND_NAME: [&str; 7] = [
     "pad state",
     "heartbeat",
     "clock",
+    "tilt sample",
 ];
 
 /// One message: who sent it, when, its sequence number, and what it carries.
@@ -426,6 +443,17 @@ impl Message {
                 out.extend_from_slice(&c.step.to_le_bytes());
                 put(out, &[c.t_secs, c.dt_secs]);
             }
+            Payload::TiltSample(t) => {
+                put(
+                    out,
+                    &[
+                        t.position_m[0],
+                        t.position_m[1],
+                        t.t_wave_secs,
+                        t.tilt_sq_rad2,
+                    ],
+                );
+            }
         }
     }
 
@@ -549,6 +577,20 @@ impl Message {
                 };
                 Payload::Heartbeat { role, state }
             }
+            7 => {
+                let [x, y, t_wave_secs, tilt_sq_rad2] = r.f64s("tilt_sample")?;
+                if tilt_sq_rad2 < 0.0 {
+                    return Err(WireError::Invalid {
+                        field: "tilt_sample.tilt_sq",
+                        value: tilt_sq_rad2,
+                    });
+                }
+                Payload::TiltSample(TiltSample {
+                    position_m: [x, y],
+                    t_wave_secs,
+                    tilt_sq_rad2,
+                })
+            }
             _ => {
                 let step = r.u64();
                 let [t_secs, dt_secs] = r.f64s("clock")?;
@@ -653,7 +695,8 @@ impl Reader<'_> {
 /// The key expression of each stream, under a configurable prefix (one per testbed or
 /// trial, e.g. `dmpc/lab1`): `{prefix}/v1/goal/{agent}`, `{prefix}/v1/pose/{vehicle}`,
 /// `{prefix}/v1/cmd/{vehicle}`, `{prefix}/v1/pad/state`, `{prefix}/v1/heartbeat/{role}`,
-/// `{prefix}/v1/clock`. The version in the key lets two encodings share a network.
+/// `{prefix}/v1/clock`, `{prefix}/v1/pad/tilt_sample`. The version in the key lets two
+/// encodings share a network.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Topic {
     /// An agent's goals.
@@ -668,6 +711,8 @@ pub enum Topic {
     Heartbeat(Role),
     /// The lockstep clock.
     Clock,
+    /// The pad's tilt measurements (online learning).
+    TiltSample,
 }
 
 impl Topic {
@@ -685,6 +730,7 @@ impl Topic {
             Topic::PadState => "pad/state".into(),
             Topic::Heartbeat(r) => format!("heartbeat/{}", r.name()),
             Topic::Clock => "clock".into(),
+            Topic::TiltSample => "pad/tilt_sample".into(),
         };
         format!("{prefix}/v{WIRE_VERSION}/{tail}")
     }
@@ -700,6 +746,7 @@ impl Topic {
             Payload::PadState(_) => Topic::PadState,
             Payload::Heartbeat { role, .. } => Topic::Heartbeat(role),
             Payload::Clock(_) => Topic::Clock,
+            Payload::TiltSample(_) => Topic::TiltSample,
         }
     }
 }
@@ -771,6 +818,14 @@ mod tests {
                     step: 240,
                     t_secs: 1.0,
                     dt_secs: 1.0 / 240.0,
+                }),
+            ),
+            m(
+                7,
+                Payload::TiltSample(TiltSample {
+                    position_m: [-1.5, 0.25],
+                    t_wave_secs: 3.5,
+                    tilt_sq_rad2: 0.0012,
                 }),
             ),
         ]
