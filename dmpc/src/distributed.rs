@@ -90,9 +90,6 @@ pub enum DistributedError {
     /// The trial could not be set up.
     #[error(transparent)]
     Sim(#[from] SimError),
-    /// A configuration the distributed system does not run.
-    #[error("{0} is not supported by the distributed system yet (run it in-process)")]
-    Unsupported(&'static str),
     /// A node was not heard at start.
     #[error(
         "no {missing} node heard within {secs} s (is it running, with the same prefix, \
