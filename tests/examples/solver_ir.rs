@@ -9,7 +9,9 @@
 //! ```
 //!
 //! Modes: `rti` (100 RTI steps), `warm` (100 converged warm solves), `cold` (5 cold solves),
-//! `qp` (20 cold QPs), `lin` (100 linearisations). Divide the collected `Ir` by the count.
+//! `qp` (20 cold QPs), `lin` (100 linearisations), `trial` (one default harsh-wave trial
+//! with the proposed strategy and the oracle map, as `benches/benches/trial.rs` runs it;
+//! the horizon argument is ignored). Divide the collected `Ir` by the count.
 //! `ROUNDS=k` repeats the calls k times and prints the median wall time per call (a quick
 //! A/B of two builds; criterion remains the measurement of record).
 
@@ -89,9 +91,36 @@ fn measured(s: &mut S, mode: &str, x: &[f64; 8]) -> (usize, usize) {
     }
 }
 
+/// The measured whole trial (callgrind collects only inside this function).
+#[inline(never)]
+fn measured_trial(config: &dmpc::TrialConfig) -> dmpc::TrialResult {
+    dmpc::run_trial(config, &dmpc::MapChoice::Oracle, &mut dmpc::sim::NoObserver).unwrap()
+}
+
+fn trial() {
+    let config = dmpc::TrialConfig {
+        strategy: dmpc::Strategy::Proposed,
+        ..dmpc::TrialConfig::default()
+    };
+    let r = measured_trial(&config);
+    println!(
+        "trial: {:?} after {:.2} s simulated, touchdown tilt {:.3} deg; multirotor {} solves, {:.2} IPM iterations per solve; platform {} solves, {:.2}",
+        r.outcome,
+        r.sim_duration_secs,
+        r.touchdown_tilt_deg,
+        r.multirotor_solves.count,
+        r.multirotor_solves.mean_qp_iterations,
+        r.platform_solves.count,
+        r.platform_solves.mean_qp_iterations
+    );
+}
+
 fn main() {
     let mut args = std::env::args().skip(1);
     let mode = args.next().unwrap_or_else(|| "rti".into());
+    if mode == "trial" {
+        return trial();
+    }
     let horizon: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(20);
     let states = approach(horizon, 100);
     let mut s = solver(horizon);
