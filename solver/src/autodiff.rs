@@ -121,18 +121,23 @@ fn finite(v: &[f64]) -> bool {
 }
 
 /// Evaluates the pieces of `stage` with scalar type `T` on `z`, calling `sink` for each
-/// output group: (0) dynamics, (1) residuals, (2) inequalities, and returns the general
-/// cost. The slices given to `sink` live in `buf`.
+/// output group: (0) dynamics (unless `with_dynamics` is false), (1) residuals, (2)
+/// inequalities, and returns the general cost. The slices given to `sink` live in `buf`.
 macro_rules! eval_stage {
-    ($self:ident, $stage:expr, $z:expr, $param:expr, $buf:expr, $sink:expr) => {{
+    ($self:ident, $stage:expr, $z:expr, $param:expr, $buf:expr, $sink:expr) => {
+        eval_stage!($self, $stage, $z, $param, $buf, $sink, true)
+    };
+    ($self:ident, $stage:expr, $z:expr, $param:expr, $buf:expr, $sink:expr, $with_dynamics:expr) => {{
         let d = $self.dims;
         let (x, rest) = $z.split_at(d.nx);
         let (u, p) = rest.split_at(d.nu);
         let m = &$self.model;
         match $stage {
             Stage::Path(k) => {
-                m.dynamics(k, x, u, p, $param, &mut $buf[..d.nx]);
-                $sink(0, &$buf[..d.nx]);
+                if $with_dynamics {
+                    m.dynamics(k, x, u, p, $param, &mut $buf[..d.nx]);
+                    $sink(0, &$buf[..d.nx]);
+                }
                 m.stage_residual(k, x, u, p, $param, &mut $buf[..d.nr]);
                 $sink(1, &$buf[..d.nr]);
                 m.path_constraints(k, x, u, p, $param, &mut $buf[..d.ng]);
@@ -218,6 +223,17 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
         out.jac_g.fill(0.0);
         let mut cost = 0.0;
 
+        // The dynamics by hand where the model has them.
+        let by_hand = match stage {
+            Stage::Path(k) => {
+                let d = self.dims;
+                let (x, rest) = z.split_at(d.nx);
+                let (u, p) = rest.split_at(d.nu);
+                self.model
+                    .dynamics_jacobian(k, x, u, p, param, &mut out.f, &mut out.jac_f)
+            }
+            _ => false,
+        };
         // First derivatives of dynamics, residuals and constraints in one pass.
         let mut z1 = [D1::<NZ>::from_re(0.0); NZ];
         for (i, zi) in z1.iter_mut().enumerate() {
@@ -233,45 +249,53 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
             &mut out.grad,
             &mut out.hess,
         );
-        let _ = eval_stage!(self, stage, z1, param, buf, |group: usize, v: &[D1<NZ>]| {
-            for (j, vj) in v.iter().enumerate() {
-                let row = vj.eps.0.as_ref();
-                match group {
-                    0 => {
-                        f[j] = vj.re;
-                        if let Some(e) = row {
-                            jac_f[j * nz..(j + 1) * nz].copy_from_slice(e.as_slice());
+        let _ = eval_stage!(
+            self,
+            stage,
+            z1,
+            param,
+            buf,
+            |group: usize, v: &[D1<NZ>]| {
+                for (j, vj) in v.iter().enumerate() {
+                    let row = vj.eps.0.as_ref();
+                    match group {
+                        0 => {
+                            f[j] = vj.re;
+                            if let Some(e) = row {
+                                jac_f[j * nz..(j + 1) * nz].copy_from_slice(e.as_slice());
+                            }
                         }
-                    }
-                    1 => {
-                        cost += 0.5 * vj.re * vj.re;
-                        if let Some(e) = row {
-                            // Residual rows are sparse (a weighted difference touches one
-                            // or two variables): skip the zero entries of J_r.
-                            for a in 0..nz {
-                                let ea = e[a];
-                                if ea == 0.0 {
-                                    continue;
-                                }
-                                grad[a] += vj.re * ea;
-                                if gn {
-                                    let h = &mut hess[a * nz..(a + 1) * nz];
-                                    for (hb, eb) in h.iter_mut().zip(e.iter()) {
-                                        *hb += ea * eb;
+                        1 => {
+                            cost += 0.5 * vj.re * vj.re;
+                            if let Some(e) = row {
+                                // Residual rows are sparse (a weighted difference touches one
+                                // or two variables): skip the zero entries of J_r.
+                                for a in 0..nz {
+                                    let ea = e[a];
+                                    if ea == 0.0 {
+                                        continue;
+                                    }
+                                    grad[a] += vj.re * ea;
+                                    if gn {
+                                        let h = &mut hess[a * nz..(a + 1) * nz];
+                                        for (hb, eb) in h.iter_mut().zip(e.iter()) {
+                                            *hb += ea * eb;
+                                        }
                                     }
                                 }
                             }
                         }
-                    }
-                    _ => {
-                        g[j] = vj.re;
-                        if let Some(e) = row {
-                            jac_g[j * nz..(j + 1) * nz].copy_from_slice(e.as_slice());
+                        _ => {
+                            g[j] = vj.re;
+                            if let Some(e) = row {
+                                jac_g[j * nz..(j + 1) * nz].copy_from_slice(e.as_slice());
+                            }
                         }
                     }
                 }
-            }
-        });
+            },
+            !by_hand
+        );
         self.buf1 = buf;
 
         // Second derivatives: the general cost always; in exact mode the whole Lagrangian.

@@ -77,6 +77,28 @@ pub trait OcpModel {
         x_next: &mut [T],
     );
 
+    /// Optionally, the dynamics' value and first derivatives by hand: writes
+    /// `x_next = f_k(x, u, p)` and `jac = ∂f_k/∂z`, `nx × nz` row-major over `z = (x, u, p)`
+    /// (the caller zeroes it first), and returns `true`. The default returns `false`, and
+    /// [`crate::AutoDiff`] differentiates [`Self::dynamics`] instead. Exact second
+    /// derivatives (exact-Hessian mode) always come from [`Self::dynamics`]. A model that
+    /// overrides this must agree with [`Self::dynamics`] (check it against dual numbers or
+    /// [`crate::fd`] in a test).
+    #[allow(clippy::too_many_arguments)]
+    fn dynamics_jacobian(
+        &self,
+        k: usize,
+        x: &[f64],
+        u: &[f64],
+        p: &[f64],
+        param: &[f64],
+        x_next: &mut [f64],
+        jac: &mut [f64],
+    ) -> bool {
+        let _ = (k, x, u, p, param, x_next, jac);
+        false
+    }
+
     /// Least-squares stage residual `r_k(x, u, p)` (length `nr`); the cost is `½‖r_k‖²`.
     fn stage_residual<T: Scalar>(
         &self,

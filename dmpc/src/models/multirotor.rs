@@ -92,6 +92,105 @@ impl Multirotor {
         rk4_step(x, dt_secs, |x, xd| self.xdot(x, u, xd), x_next);
     }
 
+    /// [`Self::step`] in `f64` with its exact Jacobian by hand: writes `x_next` (the same
+    /// operations as `step`, so the same value to the last bit) and `∂x_next/∂(x, u)` into
+    /// `jac`, row `j` at `jac[j * stride..]` (`NX` state columns, then `NU` input columns;
+    /// other columns are left untouched). The chain rule through the four RK4 stages
+    /// `k_i = f(X_i, u)` uses the sparsity of `∂f/∂x` (two to four entries per row) instead
+    /// of dual numbers in every direction.
+    pub fn step_jacobian(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        dt_secs: f64,
+        x_next: &mut [f64],
+        jac: &mut [f64],
+        stride: usize,
+    ) {
+        const W: usize = NX + NU;
+        let h = dt_secs;
+        let half = 0.5 * dt_secs;
+        let (thrust, d) = (u[2], self.drag);
+        let (inv_tr, inv_tp) = (1.0 / self.tau_roll_secs, 1.0 / self.tau_pitch_secs);
+        // dk = ∂f/∂x(X) · dX + ∂f/∂u (dX = ∂X/∂(x, u), rows of width W).
+        let deriv = |xs: &[f64; NX], dx: &[[f64; W]; NX], dk: &mut [[f64; W]; NX]| {
+            let (sp, cp) = xs[6].sin_cos();
+            let (st, ct) = xs[7].sin_cos();
+            let a36 = -thrust * sp * st;
+            let a37 = thrust * cp * ct;
+            let a46 = -thrust * cp;
+            let a56 = -thrust * sp * ct;
+            let a57 = -thrust * cp * st;
+            for c in 0..W {
+                dk[0][c] = dx[3][c];
+                dk[1][c] = dx[4][c];
+                dk[2][c] = dx[5][c];
+                dk[3][c] = a36 * dx[6][c] + a37 * dx[7][c] - d[0] * dx[3][c];
+                dk[4][c] = a46 * dx[6][c] - d[1] * dx[4][c];
+                dk[5][c] = a56 * dx[6][c] + a57 * dx[7][c] - d[2] * dx[5][c];
+                dk[6][c] = -dx[6][c] * inv_tr;
+                dk[7][c] = -dx[7][c] * inv_tp;
+            }
+            dk[3][NX + 2] += cp * st;
+            dk[4][NX + 2] -= sp;
+            dk[5][NX + 2] += cp * ct;
+            dk[6][NX] += self.gain_roll * inv_tr;
+            dk[7][NX + 1] += self.gain_pitch * inv_tp;
+        };
+        let mut xs = [0.0; NX];
+        xs.copy_from_slice(&x[..NX]);
+        // dX_1 = [I 0].
+        let mut dx = [[0.0; W]; NX];
+        for (i, row) in dx.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        let mut k = [0.0; NX];
+        let mut dk = [[0.0; W]; NX];
+        let mut acc = [0.0; NX];
+        let mut dacc = [[0.0; W]; NX];
+        // Stage weights and the step to the next stage point, as in `rk4_step`.
+        for stage in 0..4 {
+            self.xdot(&xs, u, &mut k);
+            deriv(&xs, &dx, &mut dk);
+            let next = if stage < 2 { half } else { h };
+            for i in 0..NX {
+                match stage {
+                    0 => {
+                        acc[i] = k[i];
+                        dacc[i] = dk[i];
+                    }
+                    1 | 2 => {
+                        acc[i] += k[i] * 2.0;
+                        for c in 0..W {
+                            dacc[i][c] += dk[i][c] * 2.0;
+                        }
+                    }
+                    _ => {
+                        acc[i] += k[i];
+                        for c in 0..W {
+                            dacc[i][c] += dk[i][c];
+                        }
+                    }
+                }
+                if stage < 3 {
+                    xs[i] = x[i] + next * k[i];
+                    for c in 0..W {
+                        dx[i][c] = next * dk[i][c];
+                    }
+                    dx[i][i] += 1.0;
+                }
+            }
+        }
+        for i in 0..NX {
+            x_next[i] = x[i] + h * acc[i] / 6.0;
+            let row = &mut jac[i * stride..i * stride + W];
+            for c in 0..W {
+                row[c] = h * dacc[i][c] / 6.0;
+            }
+            row[i] += 1.0;
+        }
+    }
+
     /// Lower and upper state bounds (positions unbounded).
     #[must_use]
     pub fn state_bounds(&self) -> ([f64; NX], [f64; NX]) {
@@ -114,6 +213,61 @@ impl Multirotor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn step_jacobian_matches_dual_numbers() {
+        use num_dual::DualSVec64;
+        type D = DualSVec64<{ NX + NU }>;
+        let m = Multirotor {
+            drag: [0.1, 0.2, 0.3],
+            ..Multirotor::default()
+        };
+        let points: [([f64; NX], [f64; NU]); 3] = [
+            (
+                [0.3, -0.2, 1.3, 0.5, -0.4, 0.2, 0.3, -0.25],
+                [0.2, -0.4, 11.0],
+            ),
+            ([0.0; NX], m.hover_input()),
+            (
+                [-1.0, 2.0, 0.5, -1.9, 1.7, -0.3, -0.5, 0.5],
+                [-0.5, 0.5, 2.0],
+            ),
+        ];
+        for (x, u) in points {
+            for dt in [0.02, 0.1] {
+                let stride = NX + NU + 3;
+                let mut jac = vec![f64::NAN; NX * stride];
+                let mut xn = [0.0; NX];
+                m.step_jacobian(&x, &u, dt, &mut xn, &mut jac, stride);
+                let mut xn_ref = [0.0; NX];
+                m.step(&x, &u, dt, &mut xn_ref);
+                assert_eq!(xn, xn_ref, "value");
+                let xd: Vec<D> = (0..NX).map(|i| D::from_re(x[i]).derivative(i)).collect();
+                let ud: Vec<D> = (0..NU)
+                    .map(|i| D::from_re(u[i]).derivative(NX + i))
+                    .collect();
+                let mut xnd = [D::from_re(0.0); NX];
+                m.step(&xd, &ud, dt, &mut xnd);
+                for i in 0..NX {
+                    assert_eq!(xnd[i].re, xn[i]);
+                    let e = xnd[i].eps.0.as_ref().unwrap();
+                    for c in 0..NX + NU {
+                        let (a, b) = (jac[i * stride + c], e[c]);
+                        assert!(
+                            (a - b).abs() <= 1e-13 * (1.0 + b.abs()),
+                            "∂x⁺[{i}]/∂z[{c}]: {a} vs {b}"
+                        );
+                    }
+                    // Columns past the state and input are not written.
+                    assert!(
+                        jac[i * stride + NX + NU..(i + 1) * stride]
+                            .iter()
+                            .all(|v| v.is_nan())
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn hover_is_an_equilibrium() {

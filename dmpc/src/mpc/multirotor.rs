@@ -181,6 +181,24 @@ impl OcpModel for MultirotorOcp {
         self.model.step(x, u, self.dt_secs, x_next);
     }
 
+    /// The RK4 step's Jacobian by hand ([`Multirotor::step_jacobian`]); the goal columns
+    /// stay zero.
+    #[allow(clippy::too_many_arguments)]
+    fn dynamics_jacobian(
+        &self,
+        _k: usize,
+        x: &[f64],
+        u: &[f64],
+        _p: &[f64],
+        _th: &[f64],
+        x_next: &mut [f64],
+        jac: &mut [f64],
+    ) -> bool {
+        self.model
+            .step_jacobian(x, u, self.dt_secs, x_next, jac, NZ);
+        true
+    }
+
     fn stage_residual<T: Scalar>(
         &self,
         k: usize,
