@@ -63,7 +63,8 @@ pub struct Settings {
     pub rti_qp_tol: f64,
     /// Maximum interior-point iterations per QP.
     pub qp_max_iter: usize,
-    /// Fraction to the boundary of the interior-point steps, in (0, 1).
+    /// Smallest fraction to the boundary of the interior-point steps, in (0, 1): the step
+    /// of an iteration with average complementarity `μ` uses `max(qp_step_fraction, 1 − μ)`.
     pub qp_step_fraction: f64,
     /// Static regularisation added to the primal diagonal of the KKT matrix.
     pub static_reg_primal: f64,

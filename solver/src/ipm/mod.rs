@@ -430,7 +430,10 @@ impl Ipm {
             self.newton_rhs(qp, true);
             self.solve_refined(qp, factor, settings, settings.refine_max_iter);
             self.recover_dz_ds(qp);
-            let alpha = self.step_length(tau);
+            // Fraction to the boundary τ_k = max(τ, 1 − μ) (IPOPT's rule): near the
+            // solution the step goes closer to the boundary, so the residuals fall by more
+            // than 1/(1 − τ) per iteration.
+            let alpha = self.step_length(tau.max(1.0 - mu));
             for (v, &dv) in self.v.iter_mut().zip(&self.dv) {
                 *v += alpha * dv;
             }
