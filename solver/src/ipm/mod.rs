@@ -153,6 +153,10 @@ pub struct Ipm {
     /// Condensed stage Hessians `H_s + C_sᵀΣC_s` (`h0` where the stage has no general
     /// inequalities).
     hc: Vec<Vec<f64>>,
+    /// The nonzeros `(a, b, h_ab)`, `a ≤ b`, of each `h0` between the stage's own
+    /// variables, when few enough for a sparse product (else empty and `h0_dense`).
+    h0_nz: Vec<Vec<(usize, usize, f64)>>,
+    h0_dense: Vec<bool>,
     /// Scratch of the block products (`2 nz`).
     scratch: Vec<f64>,
     /// Primal shift of the inertia correction of the current QP (it only grows within one).
@@ -197,6 +201,11 @@ impl Ipm {
             k_values: vec![0.0; pattern.nnz()],
             h0: vec![vec![0.0; nz * nz]; layout.zmaps.len()],
             hc: vec![vec![0.0; nz * nz]; layout.zmaps.len()],
+            // (Not `vec![…; n]`: its clones would not keep the capacity.)
+            h0_nz: (0..layout.zmaps.len())
+                .map(|_| Vec::with_capacity(nz * (nz + 1) / 2))
+                .collect(),
+            h0_dense: vec![true; layout.zmaps.len()],
             scratch: vec![0.0; 2 * nz],
             inertia_shift: 0.0,
             last_shift: 0.0,
@@ -304,6 +313,7 @@ impl Ipm {
     ) -> QpInfo {
         let m = qp.ineq.len();
         let n = qp.layout.n;
+        let nz = qp.layout.dims.nz();
         let tol = qp.tol;
         let q_norm = norm_inf_masked(qp.r0, &qp.layout.signs, 1);
         let c_norm = norm_inf_masked(qp.r0, &qp.layout.signs, -1).max(norm_inf(qp.b));
@@ -313,9 +323,23 @@ impl Ipm {
             info.iterations = iter + 1;
             // Residuals r = K0 v + r0 + [Cᵀz; 0],  r_i = C d + s − b, with
             // K0 = [H Eᵀ; E 0] the matrix without Σ and regularisation.
-            let h0 = &self.h0;
-            qp.layout.mul_blocks(
-                |s| &h0[s],
+            let (h0, h0_nz, h0_dense) = (&self.h0, &self.h0_nz, &self.h0_dense);
+            qp.layout.mul_blocks_with(
+                |s, zmap, vz, hz| {
+                    if h0_dense[s] {
+                        for &(a, _) in zmap {
+                            hz[a] = crate::kkt::dense::dot(&h0[s][a * nz..(a + 1) * nz], vz);
+                        }
+                    } else {
+                        hz.fill(0.0);
+                        for &(a, b, h) in &h0_nz[s] {
+                            hz[a] += h * vz[b];
+                            if a != b {
+                                hz[b] += h * vz[a];
+                            }
+                        }
+                    }
+                },
                 qp.evals,
                 &self.v,
                 &mut self.r,
@@ -555,6 +579,22 @@ impl Ipm {
             self.h0[s].copy_from_slice(&e.hess);
             crate::kkt::assembly::symmetrize(&mut self.h0[s], nz);
             self.hc[s].copy_from_slice(&self.h0[s]);
+            // The residual's product runs over the nonzeros when they are at most a
+            // quarter of the block (Gauss-Newton Hessians of weighted differences are
+            // nearly diagonal); entries outside the stage's own variables never count.
+            let zmap = &qp.layout.zmaps[s];
+            let list = &mut self.h0_nz[s];
+            list.clear();
+            let h = &self.h0[s];
+            for (i, &(a, _)) in zmap.iter().enumerate() {
+                for &(b, _) in &zmap[i..] {
+                    let v = h[a * nz + b];
+                    if v != 0.0 {
+                        list.push((a, b, v));
+                    }
+                }
+            }
+            self.h0_dense[s] = 4 * list.len() > zmap.len() * zmap.len();
         }
     }
 

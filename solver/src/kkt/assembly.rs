@@ -179,6 +179,32 @@ impl KktLayout {
         out: &mut [f64],
         scratch: &mut [f64],
     ) {
+        let nz = self.dims.nz();
+        self.mul_blocks_with(
+            |s, zmap, vz, hz| {
+                let h = hess(s);
+                for &(a, _) in zmap {
+                    hz[a] = super::dense::dot(&h[a * nz..(a + 1) * nz], vz);
+                }
+            },
+            evals,
+            v,
+            out,
+            scratch,
+        );
+    }
+
+    /// [`Self::mul_blocks`] with the Hessian product given as `hmul(s, zmap, vz, hz)`,
+    /// which must write `hz[a] = (H_s vz)[a]` for every `(a, _)` of `zmap` (`vz` is zero
+    /// outside `zmap`): e.g. a product over the stored nonzeros of a sparse `H_s`.
+    pub fn mul_blocks_with(
+        &self,
+        mut hmul: impl FnMut(usize, &[(usize, usize)], &[f64], &mut [f64]),
+        evals: &[StageEval],
+        v: &[f64],
+        out: &mut [f64],
+        scratch: &mut [f64],
+    ) {
         let (n_stages, nx) = (self.dims.horizon, self.dims.nx);
         let nz = self.dims.nz();
         let (vz, rest) = scratch.split_at_mut(nz);
@@ -189,10 +215,7 @@ impl KktLayout {
             for &(a, pa) in zmap {
                 vz[a] = v[pa];
             }
-            let h = hess(s);
-            for &(a, _) in zmap {
-                hz[a] = super::dense::dot(&h[a * nz..(a + 1) * nz], vz);
-            }
+            hmul(s, zmap, vz, hz);
             if s < n_stages {
                 // Dynamics rows λ_{k+1}: J vz − x_{k+1}; columns: Jᵀ y − y on x_{k+1}.
                 let jac = &evals[s].jac_f;

@@ -7,7 +7,7 @@
 
 pub mod assembly;
 pub mod banded;
-mod dense;
+pub(crate) mod dense;
 pub mod factor;
 pub mod isa;
 pub mod stagewise;
