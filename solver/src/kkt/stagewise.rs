@@ -762,29 +762,45 @@ impl StagewiseLdlt {
 #[inline(never)]
 fn forward_group(g: &Group, panel: &[Chunk], own: &mut [f64], p: &mut [f64]) {
     let rows = g.rows;
-    let row_c = g.m + g.next;
     for b in 0..g.quads {
-        let (j0, j1, own_end, lam_only) = g.reach(b);
         let quad = &panel[b * rows..(b + 1) * rows];
-        let mut v = [0.0; 4];
-        for j in j0..j1 {
-            let mut x = own[j];
-            for t in j0..j {
-                x -= quad[j][t - j0] * v[t - j0];
-            }
-            v[j - j0] = x;
-            own[j] = x;
+        let (j0, j1, _, _) = g.reach(b);
+        by_width!(j1 - j0, forward_quad(g, b, quad, own, p));
+    }
+}
+
+/// One quad of [`forward_group`], `B` pivots wide (its triangle unrolled).
+#[inline(always)]
+fn forward_quad<const B: usize>(
+    g: &Group,
+    b: usize,
+    quad: &[Chunk],
+    own: &mut [f64],
+    p: &mut [f64],
+) {
+    let rows = g.rows;
+    let row_c = g.m + g.next;
+    let (j0, j1, own_end, lam_only) = g.reach(b);
+    let tri = &quad[j0..j0 + B];
+    let x = &mut own[j0..j0 + B];
+    let mut v = [0.0; 4];
+    for j in 0..B {
+        let mut xj = x[j];
+        for t in 0..j {
+            xj -= tri[j][t] * v[t];
         }
-        let own_rows = j1..own_end.min(row_c);
-        for (y, l) in own[own_rows.clone()].iter_mut().zip(&quad[own_rows]) {
+        v[j] = xj;
+        x[j] = xj;
+    }
+    let own_rows = j1..own_end.min(row_c);
+    for (y, l) in own[own_rows.clone()].iter_mut().zip(&quad[own_rows]) {
+        row_barrier();
+        *y -= (l[0] * v[0] + l[1] * v[1]) + (l[2] * v[2] + l[3] * v[3]);
+    }
+    if lam_only || own_end > row_c {
+        for (y, l) in p.iter_mut().zip(&quad[row_c..rows]) {
             row_barrier();
             *y -= (l[0] * v[0] + l[1] * v[1]) + (l[2] * v[2] + l[3] * v[3]);
-        }
-        if lam_only || own_end > row_c {
-            for (y, l) in p.iter_mut().zip(&quad[row_c..rows]) {
-                row_barrier();
-                *y -= (l[0] * v[0] + l[1] * v[1]) + (l[2] * v[2] + l[3] * v[3]);
-            }
         }
     }
 }
@@ -793,33 +809,43 @@ fn forward_group(g: &Group, panel: &[Chunk], own: &mut [f64], p: &mut [f64]) {
 #[inline(never)]
 fn backward_group(g: &Group, panel: &[Chunk], own: &mut [f64], p: &[f64]) {
     let rows = g.rows;
-    let row_c = g.m + g.next;
     for b in (0..g.quads).rev() {
-        let (j0, j1, own_end, lam_only) = g.reach(b);
         let quad = &panel[b * rows..(b + 1) * rows];
-        let mut acc = [0.0; 4];
-        let own_rows = j1..own_end.min(row_c);
-        for (y, l) in own[own_rows.clone()].iter().zip(&quad[own_rows]) {
+        let (j0, j1, _, _) = g.reach(b);
+        by_width!(j1 - j0, backward_quad(g, b, quad, own, p));
+    }
+}
+
+/// One quad of [`backward_group`], `B` pivots wide (its triangle unrolled).
+#[inline(always)]
+fn backward_quad<const B: usize>(g: &Group, b: usize, quad: &[Chunk], own: &mut [f64], p: &[f64]) {
+    let rows = g.rows;
+    let row_c = g.m + g.next;
+    let (j0, j1, own_end, lam_only) = g.reach(b);
+    let mut acc = [0.0; 4];
+    let own_rows = j1..own_end.min(row_c);
+    for (y, l) in own[own_rows.clone()].iter().zip(&quad[own_rows]) {
+        row_barrier();
+        for r in 0..4 {
+            acc[r] += l[r] * y;
+        }
+    }
+    if lam_only || own_end > row_c {
+        for (y, l) in p.iter().zip(&quad[row_c..rows]) {
             row_barrier();
             for r in 0..4 {
                 acc[r] += l[r] * y;
             }
         }
-        if lam_only || own_end > row_c {
-            for (y, l) in p.iter().zip(&quad[row_c..rows]) {
-                row_barrier();
-                for r in 0..4 {
-                    acc[r] += l[r] * y;
-                }
-            }
+    }
+    let tri = &quad[j0..j0 + B];
+    let x = &mut own[j0..j0 + B];
+    for j in (0..B).rev() {
+        let mut xj = x[j] - acc[j];
+        for t in j + 1..B {
+            xj -= tri[t][j] * x[t];
         }
-        for j in (j0..j1).rev() {
-            let mut x = own[j] - acc[j - j0];
-            for t in j + 1..j1 {
-                x -= quad[t][j - j0] * own[t];
-            }
-            own[j] = x;
-        }
+        x[j] = xj;
     }
 }
 
