@@ -59,7 +59,8 @@ pub struct Settings {
     pub qp_tol: f64,
     /// Tolerance of the QP of a real-time iteration (relative residuals and
     /// complementarity, no absolute floor): one SQP step's QP needs no more accuracy than
-    /// its linearisation has, and the next call re-linearises anyway.
+    /// its linearisation has, and the next call re-linearises anyway (see
+    /// `docs/DECISIONS.md` for the default 1e-5).
     pub rti_qp_tol: f64,
     /// Maximum interior-point iterations per QP.
     pub qp_max_iter: usize,
@@ -107,7 +108,7 @@ impl Default for Settings {
             max_iter: 100,
             max_time: None,
             qp_tol: 1e-10,
-            rti_qp_tol: 1e-6,
+            rti_qp_tol: 1e-5,
             qp_max_iter: 50,
             qp_step_fraction: 0.995,
             static_reg_primal: 1e-9,

@@ -177,7 +177,7 @@ fn an_exported_rti_step_is_the_step_the_multirotor_took() {
     // from its primal initial guess is the agent's step in the trial, up to the QP's
     // accuracy: the two interior points start from different multipliers (the file holds
     // none, the agent warm-starts from its own) and stop at the relative tolerance
-    // `rti_qp_tol` = 1e-6, which leaves differences of order 1e-5 m (a wrong model or
+    // `rti_qp_tol` = 1e-5, which leaves differences of order 1e-5 m (a wrong model or
     // guess shows as millimetres or more).
     let cap = captured(SolveMode::Rti, 1.0);
     let inst = cap
