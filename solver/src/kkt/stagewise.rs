@@ -554,15 +554,17 @@ impl StagewiseLdlt {
             let row_c = g.m + g.next;
             if g.lam > 0 {
                 let jac = &evals[k - 1].jac_f;
+                // Quads of λ columns only: their λ and x rows zeroed as whole rows.
+                for b in 0..g.lam / 4 {
+                    let quad = &mut panel[b * rows..(b + 1) * rows];
+                    quad[4 * b..2 * g.lam].fill([0.0; 4]);
+                }
                 for j in 0..g.lam {
                     let (quad, lane) = (&mut panel[(j / 4) * rows..(j / 4 + 1) * rows], j % 4);
-                    let end = if 4 * (j / 4 + 1) <= g.lam {
-                        2 * g.lam
-                    } else {
-                        row_c
-                    };
-                    for row in &mut quad[j..end] {
-                        row[lane] = 0.0;
+                    if 4 * (j / 4 + 1) > g.lam {
+                        for row in &mut quad[j..row_c] {
+                            row[lane] = 0.0;
+                        }
                     }
                     quad[j][lane] = diag[g.start + j];
                     quad[g.lam + j][lane] = -1.0;
