@@ -241,7 +241,8 @@ mod tests {
                 m.step_jacobian(&x, &u, dt, &mut xn, &mut jac, stride);
                 let mut xn_ref = [0.0; NX];
                 m.step(&x, &u, dt, &mut xn_ref);
-                assert_eq!(xn, xn_ref, "value");
+                // Bit for bit.
+                assert_eq!(xn.map(f64::to_bits), xn_ref.map(f64::to_bits), "value");
                 let xd: Vec<D> = (0..NX).map(|i| D::from_re(x[i]).derivative(i)).collect();
                 let ud: Vec<D> = (0..NU)
                     .map(|i| D::from_re(u[i]).derivative(NX + i))
@@ -249,7 +250,7 @@ mod tests {
                 let mut xnd = [D::from_re(0.0); NX];
                 m.step(&xd, &ud, dt, &mut xnd);
                 for i in 0..NX {
-                    assert_eq!(xnd[i].re, xn[i]);
+                    assert_eq!(xnd[i].re.to_bits(), xn[i].to_bits());
                     let e = xnd[i].eps.0.as_ref().unwrap();
                     for c in 0..NX + NU {
                         let (a, b) = (jac[i * stride + c], e[c]);
