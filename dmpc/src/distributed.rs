@@ -4,12 +4,14 @@
 //!
 //! | node | publishes | reads |
 //! | --- | --- | --- |
-//! | world ([`run_world`]) | `pose/multirotor`, `pose/carrier` (at the sensing rate), `clock`, `heartbeat/world` | `cmd/*`, heartbeats |
-//! | multirotor ([`run_agent`]) | `goal/multirotor`, `cmd/multirotor`, `heartbeat/multirotor` | its pose, `goal/platform`, `clock`, heartbeats |
-//! | platform ([`run_agent`]) | `goal/platform`, `cmd/carrier`, `heartbeat/platform` | its pose, `goal/multirotor`, `clock`, heartbeats |
+//! | world ([`run_world`]) | `pose/multirotor`, `pose/carrier` (at the sensing rate), `clock`, `pad/tilt_sample` (online learning), `heartbeat/world` | `cmd/*`, heartbeats |
+//! | multirotor ([`run_agent`]) | `goal/multirotor`, `cmd/multirotor`, `heartbeat/multirotor` | its pose, `goal/platform`, `clock`, `pad/tilt_sample`, heartbeats |
+//! | platform ([`run_agent`]) | `goal/platform`, `cmd/carrier`, `heartbeat/platform` | its pose, `goal/multirotor`, `clock`, `pad/tilt_sample`, heartbeats |
 //!
 //! The agents exchange only goals, as in-process. The world is [`World`], the
-//! simulator's own; on hardware its place is taken by motion capture and the vehicles.
+//! simulator's own. (On the testbed a hardware node with motion capture and the vehicles
+//! would take its place; today the hardware runs both agents in one process,
+//! `dmpc-cli run --hw`.)
 //!
 //! ## Start
 //! Every node beats `starting` until it has heard both others; the agents then beat
@@ -39,14 +41,17 @@
 //! - Liveness is judged on each node's own clock ([`Liveness`]): a node silent for longer
 //!   than `peer_timeout_secs` is lost.
 //! - The multirotor never starts or continues a descent on stale goals (the landing
-//!   logic's `stale_after_secs`, SPEC 7.1). With the platform lost it holds at the holding
-//!   height; after `lost_peer_hold_secs` it lands in place or returns over its start, as
-//!   `distributed.lost_peer` says.
+//!   logic's `stale_after_secs`, SPEC 7.1); a lost platform's last goal is forgotten at
+//!   once ([`MultirotorAgent::forget_peer_goal`]). With the platform lost it holds at the
+//!   holding height; after `lost_peer_hold_secs` it lands in place or returns over its
+//!   start, as `distributed.lost_peer` says.
 //! - The platform stops its carrier while the multirotor is lost; the world stops the
 //!   carrier when the platform is lost (the robot's own command watchdog) and levels the
 //!   multirotor and holds its altitude when the multirotor is lost.
 //! - A restarted agent is told by its heartbeats ([`Heard::Rejoined`]); the other agent
-//!   then takes its goals whatever their numbers ([`MultirotorAgent::peer_restarted`]).
+//!   then takes its goals whatever their numbers ([`MultirotorAgent::forget_peer_goal`]).
+//! - With online learning the world publishes the pad's tilt samples and each agent's copy
+//!   of the map replays them, and the reconditioning, in step order.
 //! - Messages from ids other than the three nodes', and malformed ones, are dropped and
 //!   counted ([`Inbox`]).
 //!

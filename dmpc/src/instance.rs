@@ -292,11 +292,11 @@ pub struct MultirotorSpec {
     pub lambda_u: f64,
     /// The platform's last goal `g^s`, m (θ[0..2]).
     pub platform_goal: [f64; 2],
-    /// Coupling altitude z_c, m (θ[2]).
+    /// Coupling altitude z_c, m (`θ[2]`).
     pub coupling_altitude_m: f64,
-    /// `c_tilt = λ_u max(0, Σ_{k=1..N} μ([g^s, t_wave + δ k]))` (θ[3]; 0 unless landing).
+    /// `c_tilt = λ_u max(0, Σ_{k=1..N} μ([g^s, t_wave + δ k]))` (`θ[3]`; 0 unless landing).
     pub tilt_weight: f64,
-    /// Deck height z_d, m (θ[4]).
+    /// Deck height z_d, m (`θ[4]`).
     pub deck_height_m: f64,
 }
 
