@@ -493,18 +493,21 @@ pub fn run_world(
             }
         }
         let due = agents.map(|a| schedule.is_due(a, i));
+        let lockstep = matches!(timing, Timing::Lockstep { .. });
+        // Lockstep: the clock steps the agents due now; real time: it only lets them
+        // measure their offset, at the sensing rate.
+        if (lockstep && due.contains(&true)) || (!lockstep && schedule.senses(i)) {
+            link.publish(
+                t,
+                Payload::Clock(Clock {
+                    step: i,
+                    t_secs: t,
+                    dt_secs: dt,
+                }),
+            )?;
+        }
         match timing {
             Timing::Lockstep { .. } => {
-                if due.contains(&true) {
-                    link.publish(
-                        t,
-                        Payload::Clock(Clock {
-                            step: i,
-                            t_secs: t,
-                            dt_secs: dt,
-                        }),
-                    )?;
-                }
                 let wait_start = link.wall();
                 loop {
                     let pending = (0..2).any(|k| {
@@ -520,19 +523,7 @@ pub fn run_world(
                     commands.take(&mut link, Duration::from_micros(500));
                 }
             }
-            Timing::RealTime => {
-                if schedule.senses(i) {
-                    link.publish(
-                        t,
-                        Payload::Clock(Clock {
-                            step: i,
-                            t_secs: t,
-                            dt_secs: dt,
-                        }),
-                    )?;
-                }
-                commands.take(&mut link, Duration::ZERO);
-            }
+            Timing::RealTime => commands.take(&mut link, Duration::ZERO),
         }
         // Online learning: the pad's own tilt measurement, after the agents' steps (the
         // in-process order), for both agents' maps.
@@ -890,6 +881,11 @@ pub fn run_agent(
             }
             link_in.receive(t, &mut inbox_buf);
             let peer_lost = !participating(link.status(peer_role));
+            link.set_state(if peer_lost {
+                NodeState::Holding
+            } else {
+                NodeState::Running
+            });
             match &mut me {
                 Me::Multirotor(a) => {
                     for g in inbox_buf.drain(..) {
@@ -917,11 +913,6 @@ pub fn run_agent(
                         lost_since = None;
                         hold_point = None;
                     }
-                    link.set_state(if peer_lost {
-                        NodeState::Holding
-                    } else {
-                        NodeState::Running
-                    });
                     link.node
                         .publish_message(&Message::goal(MULTIROTOR_NODE_ID, &dec.message))?;
                     link.publish(
@@ -945,11 +936,6 @@ pub fn run_agent(
                     } else {
                         dec.input
                     };
-                    link.set_state(if peer_lost {
-                        NodeState::Holding
-                    } else {
-                        NodeState::Running
-                    });
                     link.node
                         .publish_message(&Message::goal(PLATFORM_NODE_ID, &dec.message))?;
                     let command = Command::Carrier {
