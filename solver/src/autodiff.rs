@@ -315,15 +315,36 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
                 self.general_cost(stage, &z2, param)
             }
         } else {
-            eval_stage!(self, stage, z2, param, buf, |group: usize, v: &[D2<NZ>]| {
-                for (j, vj) in v.iter().enumerate() {
-                    match group {
-                        0 => lag += *vj * lambda.get(j).copied().unwrap_or(0.0),
-                        1 => lag += *vj * *vj * 0.5,
-                        _ => lag += *vj * nu.get(j).copied().unwrap_or(0.0),
+            // λᵀ∇²f by hand where the model has it (with its Jacobian by hand: the value
+            // and first derivatives then need no dual pass over the dynamics either).
+            let hessian_by_hand = by_hand
+                && match stage {
+                    Stage::Path(k) => {
+                        let d = self.dims;
+                        let (x, rest) = z.split_at(d.nx);
+                        let (u, p) = rest.split_at(d.nu);
+                        self.model
+                            .dynamics_hessian(k, x, u, p, param, lambda, &mut out.hess)
                     }
-                }
-            })
+                    _ => false,
+                };
+            eval_stage!(
+                self,
+                stage,
+                z2,
+                param,
+                buf,
+                |group: usize, v: &[D2<NZ>]| {
+                    for (j, vj) in v.iter().enumerate() {
+                        match group {
+                            0 => lag += *vj * lambda.get(j).copied().unwrap_or(0.0),
+                            1 => lag += *vj * *vj * 0.5,
+                            _ => lag += *vj * nu.get(j).copied().unwrap_or(0.0),
+                        }
+                    }
+                },
+                !hessian_by_hand
+            )
         };
         self.buf2 = buf;
         cost += l.re;

@@ -81,9 +81,9 @@ pub trait OcpModel {
     /// `x_next = f_k(x, u, p)` and `jac = ∂f_k/∂z`, `nx × nz` row-major over `z = (x, u, p)`
     /// (the caller zeroes it first), and returns `true`. The default returns `false`, and
     /// [`crate::AutoDiff`] differentiates [`Self::dynamics`] instead. Exact second
-    /// derivatives (exact-Hessian mode) always come from [`Self::dynamics`]. A model that
-    /// overrides this must agree with [`Self::dynamics`] (check it against dual numbers or
-    /// [`crate::fd`] in a test).
+    /// derivatives (exact-Hessian mode) come from [`Self::dynamics_hessian`] where the
+    /// model has it, else from [`Self::dynamics`]. A model that overrides this must agree
+    /// with [`Self::dynamics`] (check it against dual numbers or [`crate::fd`] in a test).
     #[allow(clippy::too_many_arguments)]
     fn dynamics_jacobian(
         &self,
@@ -96,6 +96,27 @@ pub trait OcpModel {
         jac: &mut [f64],
     ) -> bool {
         let _ = (k, x, u, p, param, x_next, jac);
+        false
+    }
+
+    /// Optionally, the dynamics' second derivatives by hand: adds
+    /// `Σ_j λ_j ∇²_z f_{k,j}(z)` to `hess` (`nz × nz`, row-major, both triangles) and
+    /// returns `true`. Used in exact-Hessian mode only, and only together with
+    /// [`Self::dynamics_jacobian`]; the default returns `false`, and [`crate::AutoDiff`]
+    /// takes the second derivatives of [`Self::dynamics`] by dual numbers instead. A model
+    /// that overrides this must agree with [`Self::dynamics`] (check it in a test).
+    #[allow(clippy::too_many_arguments)]
+    fn dynamics_hessian(
+        &self,
+        k: usize,
+        x: &[f64],
+        u: &[f64],
+        p: &[f64],
+        param: &[f64],
+        lambda: &[f64],
+        hess: &mut [f64],
+    ) -> bool {
+        let _ = (k, x, u, p, param, lambda, hess);
         false
     }
 

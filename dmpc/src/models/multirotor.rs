@@ -95,9 +95,13 @@ impl Multirotor {
     /// [`Self::step`] in `f64` with its exact Jacobian by hand: writes `x_next` (the same
     /// operations as `step`, so the same value to the last bit) and `∂x_next/∂(x, u)` into
     /// `jac`, row `j` at `jac[j * stride..]` (`NX` state columns, then `NU` input columns;
-    /// other columns are left untouched). The chain rule through the four RK4 stages
-    /// `k_i = f(X_i, u)` uses the sparsity of `∂f/∂x` (two to four entries per row) instead
-    /// of dual numbers in every direction.
+    /// other columns are left untouched).
+    ///
+    /// The chain rule through the four RK4 stages `k_i = f(X_i, u)` keeps each row of
+    /// `∂X/∂(x, u)` in the only shape it can take: a coefficient on its own column, for a
+    /// position one on its velocity's column, and a dense part on the five columns
+    /// `(φ, θ, φ_c, θ_c, T)` that drive the attitude and the thrust ([`JacRow`]). That is
+    /// about half the arithmetic of dense rows of width `NX + NU`.
     pub fn step_jacobian(
         &self,
         x: &[f64],
@@ -107,13 +111,12 @@ impl Multirotor {
         jac: &mut [f64],
         stride: usize,
     ) {
-        const W: usize = NX + NU;
         let h = dt_secs;
         let half = 0.5 * dt_secs;
         let (thrust, d) = (u[2], self.drag);
         let (inv_tr, inv_tp) = (1.0 / self.tau_roll_secs, 1.0 / self.tau_pitch_secs);
-        // dk = ∂f/∂x(X) · dX + ∂f/∂u (dX = ∂X/∂(x, u), rows of width W).
-        let deriv = |xs: &[f64; NX], dx: &[[f64; W]; NX], dk: &mut [[f64; W]; NX]| {
+        // dk = ∂f/∂x(X) · dX + ∂f/∂u.
+        let deriv = |xs: &[f64; NX], dx: &[JacRow; NX], dk: &mut [JacRow; NX]| {
             let (sp, cp) = xs[6].sin_cos();
             let (st, ct) = xs[7].sin_cos();
             let a36 = -thrust * sp * st;
@@ -121,33 +124,55 @@ impl Multirotor {
             let a46 = -thrust * cp;
             let a56 = -thrust * sp * ct;
             let a57 = -thrust * cp * st;
-            for c in 0..W {
-                dk[0][c] = dx[3][c];
-                dk[1][c] = dx[4][c];
-                dk[2][c] = dx[5][c];
-                dk[3][c] = a36 * dx[6][c] + a37 * dx[7][c] - d[0] * dx[3][c];
-                dk[4][c] = a46 * dx[6][c] - d[1] * dx[4][c];
-                dk[5][c] = a56 * dx[6][c] + a57 * dx[7][c] - d[2] * dx[5][c];
-                dk[6][c] = -dx[6][c] * inv_tr;
-                dk[7][c] = -dx[7][c] * inv_tp;
+            for i in 0..3 {
+                // ṗ_i = v_i.
+                dk[i] = JacRow {
+                    own: 0.0,
+                    vel: dx[i + 3].own,
+                    att: dx[i + 3].att,
+                };
             }
-            dk[3][NX + 2] += cp * st;
-            dk[4][NX + 2] -= sp;
-            dk[5][NX + 2] += cp * ct;
-            dk[6][NX] += self.gain_roll * inv_tr;
-            dk[7][NX + 1] += self.gain_pitch * inv_tp;
+            let (b6, b7) = (&dx[6].att, &dx[7].att);
+            let mut r3 = [0.0; NA];
+            let mut r4 = [0.0; NA];
+            let mut r5 = [0.0; NA];
+            let mut r6 = [0.0; NA];
+            let mut r7 = [0.0; NA];
+            for c in 0..NA {
+                r3[c] = a36 * b6[c] + a37 * b7[c] - d[0] * dx[3].att[c];
+                r4[c] = a46 * b6[c] - d[1] * dx[4].att[c];
+                r5[c] = a56 * b6[c] + a57 * b7[c] - d[2] * dx[5].att[c];
+                r6[c] = -b6[c] * inv_tr;
+                r7[c] = -b7[c] * inv_tp;
+            }
+            r3[4] += cp * st;
+            r4[4] -= sp;
+            r5[4] += cp * ct;
+            r6[2] += self.gain_roll * inv_tr;
+            r7[3] += self.gain_pitch * inv_tp;
+            for (i, (att, drag)) in [(r3, d[0]), (r4, d[1]), (r5, d[2])].into_iter().enumerate() {
+                dk[i + 3] = JacRow {
+                    own: -drag * dx[i + 3].own,
+                    vel: 0.0,
+                    att,
+                };
+            }
+            dk[6] = JacRow::attitude(r6);
+            dk[7] = JacRow::attitude(r7);
         };
         let mut xs = [0.0; NX];
         xs.copy_from_slice(&x[..NX]);
         // dX_1 = [I 0].
-        let mut dx = [[0.0; W]; NX];
-        for (i, row) in dx.iter_mut().enumerate() {
-            row[i] = 1.0;
+        let mut dx = [JacRow::default(); NX];
+        for row in &mut dx[..6] {
+            row.own = 1.0;
         }
+        dx[6].att[0] = 1.0;
+        dx[7].att[1] = 1.0;
         let mut k = [0.0; NX];
-        let mut dk = [[0.0; W]; NX];
+        let mut dk = [JacRow::default(); NX];
         let mut acc = [0.0; NX];
-        let mut dacc = [[0.0; W]; NX];
+        let mut dacc = [JacRow::default(); NX];
         // Stage weights and the step to the next stage point, as in `rk4_step`.
         for stage in 0..4 {
             self.xdot(&xs, u, &mut k);
@@ -161,33 +186,40 @@ impl Multirotor {
                     }
                     1 | 2 => {
                         acc[i] += k[i] * 2.0;
-                        for c in 0..W {
-                            dacc[i][c] += dk[i][c] * 2.0;
-                        }
+                        dacc[i].add_scaled(2.0, &dk[i]);
                     }
                     _ => {
                         acc[i] += k[i];
-                        for c in 0..W {
-                            dacc[i][c] += dk[i][c];
-                        }
+                        dacc[i].add_scaled(1.0, &dk[i]);
                     }
                 }
                 if stage < 3 {
                     xs[i] = x[i] + next * k[i];
-                    for c in 0..W {
-                        dx[i][c] = next * dk[i][c];
+                    dx[i] = dk[i].scaled(next);
+                    if i < 6 {
+                        dx[i].own += 1.0;
+                    } else {
+                        dx[i].att[i - 6] += 1.0;
                     }
-                    dx[i][i] += 1.0;
                 }
             }
         }
         for i in 0..NX {
             x_next[i] = x[i] + h * acc[i] / 6.0;
-            let row = &mut jac[i * stride..i * stride + W];
-            for c in 0..W {
-                row[c] = h * dacc[i][c] / 6.0;
+            let row = &mut jac[i * stride..i * stride + NX + NU];
+            row[..6].fill(0.0);
+            let r = &dacc[i];
+            for (out, v) in row[6..].iter_mut().zip(r.att) {
+                *out = h * v / 6.0;
             }
-            row[i] += 1.0;
+            if i < 6 {
+                row[i] = h * r.own / 6.0 + 1.0;
+            } else {
+                row[i] += 1.0;
+            }
+            if i < 3 {
+                row[i + 3] = h * r.vel / 6.0;
+            }
         }
     }
 
@@ -207,6 +239,46 @@ impl Multirotor {
     pub fn input_bounds(&self) -> ([f64; NU], [f64; NU]) {
         let c = self.max_tilt_cmd_rad;
         ([-c, -c, self.thrust_range[0]], [c, c, self.thrust_range[1]])
+    }
+}
+
+/// Columns of `(x, u)` that drive the attitude and thrust: `(φ, θ, φ_c, θ_c, T)`, i.e.
+/// state columns 6, 7 and the three input columns.
+const NA: usize = 3 + NU - 1;
+
+/// One row of `∂X/∂(x, u)` inside [`Multirotor::step_jacobian`]: `own` on the row's
+/// own column (rows 0-5), `vel` on its velocity's column (position rows 0-2), and `att`
+/// on the [`NA`] attitude and input columns; every other entry is structurally zero.
+#[derive(Debug, Clone, Copy, Default)]
+struct JacRow {
+    own: f64,
+    vel: f64,
+    att: [f64; NA],
+}
+
+impl JacRow {
+    fn attitude(att: [f64; NA]) -> Self {
+        Self {
+            own: 0.0,
+            vel: 0.0,
+            att,
+        }
+    }
+
+    fn scaled(&self, a: f64) -> Self {
+        Self {
+            own: a * self.own,
+            vel: a * self.vel,
+            att: self.att.map(|v| a * v),
+        }
+    }
+
+    fn add_scaled(&mut self, a: f64, o: &Self) {
+        self.own += o.own * a;
+        self.vel += o.vel * a;
+        for (v, w) in self.att.iter_mut().zip(o.att) {
+            *v += w * a;
+        }
     }
 }
 

@@ -152,6 +152,42 @@ impl OcpModel for PlatformOcp {
         self.model.step(x, u, self.dt_secs, x_next);
     }
 
+    /// The RK4 step's Jacobian in closed form ([`Unicycle::step_jacobian`]); the goal
+    /// columns stay zero.
+    #[allow(clippy::too_many_arguments)]
+    fn dynamics_jacobian(
+        &self,
+        _k: usize,
+        x: &[f64],
+        u: &[f64],
+        _p: &[f64],
+        _th: &[f64],
+        x_next: &mut [f64],
+        jac: &mut [f64],
+    ) -> bool {
+        self.model
+            .step_jacobian(x, u, self.dt_secs, x_next, jac, NZ);
+        true
+    }
+
+    /// `λᵀ∇²f` in closed form ([`Unicycle::step_hessian`]); the goal rows and columns get
+    /// nothing (the dynamics do not depend on the goal).
+    #[allow(clippy::too_many_arguments)]
+    fn dynamics_hessian(
+        &self,
+        _k: usize,
+        x: &[f64],
+        u: &[f64],
+        _p: &[f64],
+        _th: &[f64],
+        lambda: &[f64],
+        hess: &mut [f64],
+    ) -> bool {
+        self.model
+            .step_hessian(x, u, self.dt_secs, lambda, hess, NZ);
+        true
+    }
+
     fn stage_residual<T: Scalar>(
         &self,
         k: usize,
