@@ -295,8 +295,8 @@ mod tests {
                         );
                     }
                     assert_eq!(
-                        hess[a * stride + NX + NU],
-                        0.25,
+                        hess[a * stride + NX + NU].to_bits(),
+                        0.25_f64.to_bits(),
                         "column past (x, u) untouched"
                     );
                 }
