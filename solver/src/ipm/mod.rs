@@ -313,7 +313,6 @@ impl Ipm {
     ) -> QpInfo {
         let m = qp.ineq.len();
         let n = qp.layout.n;
-        let nz = qp.layout.dims.nz();
         let tol = qp.tol;
         let q_norm = norm_inf_masked(qp.r0, &qp.layout.signs, 1);
         let c_norm = norm_inf_masked(qp.r0, &qp.layout.signs, -1).max(norm_inf(qp.b));
@@ -323,23 +322,11 @@ impl Ipm {
             info.iterations = iter + 1;
             // Residuals r = K0 v + r0 + [Cᵀz; 0],  r_i = C d + s − b, with
             // K0 = [H Eᵀ; E 0] the matrix without Σ and regularisation.
-            let (h0, h0_nz, h0_dense) = (&self.h0, &self.h0_nz, &self.h0_dense);
-            qp.layout.mul_blocks_with(
-                |s, zmap, vz, hz| {
-                    if h0_dense[s] {
-                        for &(a, _) in zmap {
-                            hz[a] = crate::kkt::dense::dot(&h0[s][a * nz..(a + 1) * nz], vz);
-                        }
-                    } else {
-                        hz.fill(0.0);
-                        for &(a, b, h) in &h0_nz[s] {
-                            hz[a] += h * vz[b];
-                            if a != b {
-                                hz[b] += h * vz[a];
-                            }
-                        }
-                    }
-                },
+            k0_product(
+                qp.layout,
+                &self.h0,
+                &self.h0_nz,
+                &self.h0_dense,
                 qp.evals,
                 &self.v,
                 &mut self.r,
@@ -840,4 +827,81 @@ fn shift_positive(v: &mut [f64]) {
             *x = x.max(1e-2);
         }
     }
+}
+
+/// `out = K0 v` with `K0 = [H Eᵀ; E 0]` (the QP's matrix without `Σ` and regularisation),
+/// each stage Hessian as a dense block or over its stored nonzeros (`h0_dense`).
+#[allow(clippy::too_many_arguments, unsafe_code)]
+fn k0_product(
+    layout: &KktLayout,
+    h0: &[Vec<f64>],
+    h0_nz: &[Vec<(usize, usize, f64)>],
+    h0_dense: &[bool],
+    evals: &[StageEval],
+    v: &[f64],
+    out: &mut [f64],
+    scratch: &mut [f64],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::kkt::isa::avx2_fma() {
+        // SAFETY: `avx2_fma()` detected AVX2 and FMA on this CPU.
+        unsafe { k0_product_v3(layout, h0, h0_nz, h0_dense, evals, v, out, scratch) };
+        return;
+    }
+    k0_product_body(layout, h0, h0_nz, h0_dense, evals, v, out, scratch);
+}
+
+/// [`k0_product_body`] compiled for AVX2 + FMA (the same operations four lanes wide, so
+/// the same result to the last bit: no multiply-add is fused).
+#[cfg(target_arch = "x86_64")]
+#[inline(never)]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn k0_product_v3(
+    layout: &KktLayout,
+    h0: &[Vec<f64>],
+    h0_nz: &[Vec<(usize, usize, f64)>],
+    h0_dense: &[bool],
+    evals: &[StageEval],
+    v: &[f64],
+    out: &mut [f64],
+    scratch: &mut [f64],
+) {
+    k0_product_body(layout, h0, h0_nz, h0_dense, evals, v, out, scratch);
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn k0_product_body(
+    layout: &KktLayout,
+    h0: &[Vec<f64>],
+    h0_nz: &[Vec<(usize, usize, f64)>],
+    h0_dense: &[bool],
+    evals: &[StageEval],
+    v: &[f64],
+    out: &mut [f64],
+    scratch: &mut [f64],
+) {
+    let nz = layout.dims.nz();
+    layout.mul_blocks_with(
+        |s, zmap, vz, hz| {
+            if h0_dense[s] {
+                for &(a, _) in zmap {
+                    hz[a] = crate::kkt::dense::dot(&h0[s][a * nz..(a + 1) * nz], vz);
+                }
+            } else {
+                hz.fill(0.0);
+                for &(a, b, h) in &h0_nz[s] {
+                    hz[a] += h * vz[b];
+                    if a != b {
+                        hz[b] += h * vz[a];
+                    }
+                }
+            }
+        },
+        evals,
+        v,
+        out,
+        scratch,
+    );
 }

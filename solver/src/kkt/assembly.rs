@@ -197,6 +197,7 @@ impl KktLayout {
     /// [`Self::mul_blocks`] with the Hessian product given as `hmul(s, zmap, vz, hz)`,
     /// which must write `hz[a] = (H_s vz)[a]` for every `(a, _)` of `zmap` (`vz` is zero
     /// outside `zmap`): e.g. a product over the stored nonzeros of a sparse `H_s`.
+    #[inline(always)]
     pub fn mul_blocks_with(
         &self,
         mut hmul: impl FnMut(usize, &[(usize, usize)], &[f64], &mut [f64]),

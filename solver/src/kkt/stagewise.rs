@@ -761,7 +761,7 @@ impl StagewiseLdlt {
 
 /// Forward substitution `L z = b` on one group: `own` are the right-hand side's rows of
 /// the group and the next stage's multipliers, `p` those of the global variables.
-#[inline(never)]
+#[inline(always)]
 fn forward_group(g: &Group, panel: &[Chunk], own: &mut [f64], p: &mut [f64]) {
     let rows = g.rows;
     for b in 0..g.quads {
@@ -808,7 +808,7 @@ fn forward_quad<const B: usize>(
 }
 
 /// Backward substitution `Lᵀ x = z` on one group (rows as in [`forward_group`]).
-#[inline(never)]
+#[inline(always)]
 fn backward_group(g: &Group, panel: &[Chunk], own: &mut [f64], p: &[f64]) {
     let rows = g.rows;
     for b in (0..g.quads).rev() {
@@ -874,39 +874,68 @@ impl KktFactor for StagewiseLdlt {
         self.eliminate(sign_hints)
     }
 
+    #[allow(unsafe_code)]
     fn solve(&mut self, rhs: &mut [f64]) {
-        let np = self.dims.np;
-        let pos_p = self.pos_p;
-        let (store, pp) = (&self.store, &self.pp);
-        let (head, p) = rhs.split_at_mut(pos_p);
-        // Forward: L z = b.
-        for g in &self.groups {
-            let panel = &store[g.off..g.off + g.quads * g.rows];
-            forward_group(g, panel, &mut head[g.start..g.start + g.m + g.next], p);
+        #[cfg(target_arch = "x86_64")]
+        if self.v3 {
+            // SAFETY: `v3` is `isa::avx2_fma()`, which detected AVX2 and FMA on this CPU.
+            unsafe { solve_v3(self, rhs) };
+            return;
         }
-        for a in 0..np {
-            let v = p[a];
-            for b in a + 1..np {
-                p[b] -= pp[a * np + b] * v;
-            }
+        solve_portable(self, rhs);
+    }
+}
+
+/// [`solve_body`] for the baseline instruction set.
+#[inline(never)]
+fn solve_portable(f: &StagewiseLdlt, rhs: &mut [f64]) {
+    solve_body(f, rhs);
+}
+
+/// [`solve_body`] compiled for AVX2 + FMA (the same operations, four lanes wide: the
+/// result is the same to the last bit, as no multiply-add is fused).
+#[cfg(target_arch = "x86_64")]
+#[inline(never)]
+#[target_feature(enable = "avx2,fma")]
+fn solve_v3(f: &StagewiseLdlt, rhs: &mut [f64]) {
+    solve_body(f, rhs);
+}
+
+/// `L D Lᵀ x = b` in place: forward over the groups, the dense `p` block, the diagonal,
+/// backward.
+#[inline(always)]
+fn solve_body(f: &StagewiseLdlt, rhs: &mut [f64]) {
+    let np = f.dims.np;
+    let pos_p = f.pos_p;
+    let (store, pp) = (&f.store, &f.pp);
+    let (head, p) = rhs.split_at_mut(pos_p);
+    // Forward: L z = b.
+    for g in &f.groups {
+        let panel = &store[g.off..g.off + g.quads * g.rows];
+        forward_group(g, panel, &mut head[g.start..g.start + g.m + g.next], p);
+    }
+    for a in 0..np {
+        let v = p[a];
+        for b in a + 1..np {
+            p[b] -= pp[a * np + b] * v;
         }
-        // Diagonal.
-        for (x, inv) in rhs.iter_mut().zip(&self.inv_d) {
-            *x *= inv;
+    }
+    // Diagonal.
+    for (x, inv) in rhs.iter_mut().zip(&f.inv_d) {
+        *x *= inv;
+    }
+    // Backward: Lᵀ x = z.
+    let (head, p) = rhs.split_at_mut(pos_p);
+    for a in (0..np).rev() {
+        let mut acc = 0.0;
+        for b in a + 1..np {
+            acc += pp[a * np + b] * p[b];
         }
-        // Backward: Lᵀ x = z.
-        let (head, p) = rhs.split_at_mut(pos_p);
-        for a in (0..np).rev() {
-            let mut acc = 0.0;
-            for b in a + 1..np {
-                acc += pp[a * np + b] * p[b];
-            }
-            p[a] -= acc;
-        }
-        for g in self.groups.iter().rev() {
-            let panel = &store[g.off..g.off + g.quads * g.rows];
-            backward_group(g, panel, &mut head[g.start..g.start + g.m + g.next], p);
-        }
+        p[a] -= acc;
+    }
+    for g in f.groups.iter().rev() {
+        let panel = &store[g.off..g.off + g.quads * g.rows];
+        backward_group(g, panel, &mut head[g.start..g.start + g.m + g.next], p);
     }
 }
 
