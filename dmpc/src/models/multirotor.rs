@@ -100,7 +100,7 @@ impl Multirotor {
     /// The chain rule through the four RK4 stages `k_i = f(X_i, u)` keeps each row of
     /// `∂X/∂(x, u)` in the only shape it can take: a coefficient on its own column, for a
     /// position one on its velocity's column, and a dense part on the five columns
-    /// `(φ, θ, φ_c, θ_c, T)` that drive the attitude and the thrust ([`JacRow`]). That is
+    /// `(φ, θ, φ_c, θ_c, T)` that drive the attitude and the thrust (`JacRow` below). That is
     /// about half the arithmetic of dense rows of width `NX + NU`.
     pub fn step_jacobian(
         &self,
