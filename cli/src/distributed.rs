@@ -116,6 +116,16 @@ pub struct TimingArgs {
 pub struct WorldArgs {
     /// TOML configuration (the same file for all three nodes).
     pub config: Option<PathBuf>,
+    /// The hardware world node: the configuration's `[hw]` table's devices (motion
+    /// capture in; Crazyflie, ground robot, pad out) with `run --hw`'s pre-flight,
+    /// watchdogs and abort path, driven by the two agent processes.
+    #[arg(long, conflicts_with = "ros2_poses")]
+    pub hw: bool,
+    /// With `--hw`: spawn the pad emulator behind a pseudo-terminal instead of opening
+    /// `hw.pad_port` (a dry run without the pad; with the simulated vehicles in lockstep
+    /// unless `--real-time`).
+    #[arg(long, requires = "hw")]
+    pub emulate_pad: bool,
     /// The trial's flags.
     #[command(flatten)]
     pub trial: TrialArgs,
@@ -235,6 +245,9 @@ mod imp {
     /// # Errors
     /// A bad configuration, a transport failure or agents not heard.
     pub fn world(args: &WorldArgs) -> Result<()> {
+        if args.hw {
+            return hw_world(args);
+        }
         let config = crate::run::config_of(args.config.as_deref(), &args.trial)?;
         let net = args.net.config(Role::World)?;
         let ros2 = Ros2Keys {
@@ -257,6 +270,68 @@ mod imp {
                 report.wall_secs,
                 report.waits_timed_out,
                 events(&report.events)
+            );
+        }
+        Ok(())
+    }
+
+    /// The hardware world node's report (`world --hw --report`).
+    #[derive(Debug, serde::Serialize, serde::Deserialize)]
+    pub struct HwWorldReport {
+        /// The hardware run's result (the agents' solves are in their own reports).
+        pub result: crate::hwrun::HwTrialResult,
+        /// What the node saw of the agents.
+        pub agents: crate::hwrun::remote::RemoteReport,
+    }
+
+    /// Runs `world --hw`.
+    ///
+    /// # Errors
+    /// A bad configuration, a schedule off the loop's periods, a failed pre-flight check,
+    /// agents not heard.
+    fn hw_world(args: &WorldArgs) -> Result<()> {
+        let config = crate::hwrun::hw_config_of(args.config.as_deref(), &args.trial)?;
+        let simulated = config.hw.simulated();
+        if !simulated && args.timing.real_time {
+            bail!("--real-time paces the simulated vehicles; real ones run on the real clock anyway");
+        }
+        // Lockstep only with the simulated vehicles on their own clock.
+        let timing = if simulated && !args.timing.real_time {
+            timing(args.timing)?
+        } else {
+            Timing::RealTime
+        };
+        if timing != Timing::RealTime && args.timing.speed > 0.0 {
+            bail!("--speed is not available with --hw (use --real-time to pace it)");
+        }
+        let net = args.net.config(Role::World)?;
+        let mut agents = crate::hwrun::remote::RemoteAgents::new(
+            &config,
+            &net,
+            timing,
+            Box::new(|| announce("world")),
+        )?;
+        let result = crate::hwrun::fly(&config, args.emulate_pad, args.timing.real_time, &mut agents)?;
+        let report = HwWorldReport {
+            result,
+            agents: agents.report(),
+        };
+        if let Some(path) = &args.report {
+            write_json(path, &report)?;
+        }
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&report.result)?);
+        } else {
+            print!("{}", crate::hwrun::table(&report.result));
+            let a = &report.agents;
+            println!(
+                "world --hw: {} carrier commands forwarded, {} commands dropped, {} periods \
+                 held for want of a command, {} lockstep waits timed out; events: {}",
+                a.carrier_commands,
+                a.commands_dropped,
+                a.held_periods,
+                a.waits_timed_out,
+                events(&a.events)
             );
         }
         Ok(())

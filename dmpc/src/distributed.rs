@@ -9,9 +9,11 @@
 //! | platform ([`run_agent`]) | `goal/platform`, `cmd/carrier`, `heartbeat/platform` | its pose, `goal/multirotor`, `clock`, `pad/tilt_sample`, heartbeats |
 //!
 //! The agents exchange only goals, as in-process. The world is [`World`], the
-//! simulator's own. (On the testbed a hardware node with motion capture and the vehicles
-//! would take its place; today the hardware runs both agents in one process,
-//! `dmpc-cli run --hw`.)
+//! simulator's own, or on the testbed the hardware node `dmpc-cli world --hw` (motion
+//! capture in; the Crazyflie, the ground robot and the pad out; the hardware loop's
+//! watchdogs and abort path), which uses the same world side of the link ([`WorldLink`])
+//! and publishes the measured poses, the clock and heartbeats as [`run_world`] does, so
+//! the same agent processes fly the real vehicles.
 //!
 //! ## Start
 //! Every node beats `starting` until it has heard both others; the agents then beat
@@ -397,17 +399,153 @@ pub struct WorldReport {
     pub wall_secs: f64,
 }
 
-/// The latest command of each vehicle and its stamp.
-struct Commands {
-    u_m: [f64; 3],
-    u_s: [f64; 2],
-    stamp: [f64; 2],
+/// The newest command of each vehicle that a world node received, and its stamp.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Commands {
+    /// The multirotor's `[φ_c, θ_c, T]` (rad, rad, m/s²).
+    pub u_m: [f64; 3],
+    /// The carrier's `(v, ω)` (m/s, rad/s).
+    pub u_s: [f64; 2],
+    /// The stamps (the agent's trial time, s) of `u_m` and `u_s`; −∞ before the first.
+    pub stamp: [f64; 2],
 }
 
-impl Commands {
-    /// Takes the commands that arrive within `timeout`.
-    fn take(&mut self, link: &mut Link, timeout: Duration) {
-        for (m, _) in link.poll(timeout) {
+/// The command ranges a world node accepts: a command with a non-finite value, or one
+/// beyond these limits by more than [`COMMAND_TOLERANCE`], is dropped and counted
+/// ([`WorldLink::commands_dropped`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandLimits {
+    /// Largest |φ_c|, |θ_c|, rad.
+    pub max_tilt_rad: f64,
+    /// Thrust range `[T_min, T_max]`, m/s².
+    pub thrust_mps2: [f64; 2],
+    /// Largest |v| of the carrier, m/s.
+    pub max_speed_mps: f64,
+    /// Largest |ω| of the carrier, rad/s.
+    pub max_turn_rate_rad_s: f64,
+}
+
+/// How far (absolute, in the command's unit) a command may exceed its limit and still
+/// be accepted: the MPC's solutions meet their bounds to the solver's tolerance only.
+pub const COMMAND_TOLERANCE: f64 = 1e-6;
+
+impl CommandLimits {
+    /// The models' input limits of `config` (SPEC 4.1, 4.2).
+    #[must_use]
+    pub fn of(config: &TrialConfig) -> Self {
+        let m = &config.multirotor.model;
+        let u = &config.platform.model;
+        Self {
+            max_tilt_rad: m.max_tilt_cmd_rad,
+            thrust_mps2: m.thrust_range,
+            max_speed_mps: u.max_speed,
+            max_turn_rate_rad_s: u.max_turn_rate,
+        }
+    }
+
+    fn within(v: f64, lo: f64, hi: f64) -> bool {
+        v.is_finite() && v >= lo - COMMAND_TOLERANCE && v <= hi + COMMAND_TOLERANCE
+    }
+
+    /// Whether the multirotor's `[φ_c, θ_c, T]` is inside the limits.
+    #[must_use]
+    pub fn accepts_multirotor(&self, u: [f64; 3]) -> bool {
+        let c = self.max_tilt_rad;
+        Self::within(u[0], -c, c)
+            && Self::within(u[1], -c, c)
+            && Self::within(u[2], self.thrust_mps2[0], self.thrust_mps2[1])
+    }
+
+    /// Whether the carrier's `(v, ω)` is inside the limits.
+    #[must_use]
+    pub fn accepts_carrier(&self, u: [f64; 2]) -> bool {
+        Self::within(u[0], -self.max_speed_mps, self.max_speed_mps)
+            && Self::within(u[1], -self.max_turn_rate_rad_s, self.max_turn_rate_rad_s)
+    }
+}
+
+/// A world node's side of the link (the simulated world's, [`run_world`], and a hardware
+/// node's, `dmpc-cli world --hw`): its zenoh session and heartbeat, the agents' liveness
+/// and their newest commands.
+pub struct WorldLink {
+    link: Link,
+    commands: Commands,
+    limits: Option<CommandLimits>,
+    dropped: u64,
+    watch: [Watch; 2],
+    events: Vec<PeerEvent>,
+    peer_timeout_secs: f64,
+    startup_timeout_secs: f64,
+}
+
+impl std::fmt::Debug for WorldLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WorldLink")
+            .field("commands", &self.commands)
+            .field("limits", &self.limits)
+            .field("dropped", &self.dropped)
+            .field("events", &self.events)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The two agents in the order of [`WorldLink`]'s arrays.
+const AGENT_ROLES: [Role; 2] = [Role::Multirotor, Role::Platform];
+
+impl WorldLink {
+    /// Opens the world's session (`net`'s id should be [`WORLD_NODE_ID`]); commands start
+    /// as `initial`. With `limits`, out-of-range commands are dropped and counted.
+    ///
+    /// # Errors
+    /// [`DistributedError::Net`] if the session cannot be opened.
+    pub fn open(
+        net: &NetConfig,
+        config: &TrialConfig,
+        timing: Timing,
+        initial: Commands,
+        limits: Option<CommandLimits>,
+    ) -> Result<Self, DistributedError> {
+        let net = &NetConfig {
+            block_on_congestion: matches!(timing, Timing::Lockstep { .. }),
+            ..net.clone()
+        };
+        Ok(Self {
+            link: Link::open(net, Role::World, config)?,
+            commands: initial,
+            limits,
+            dropped: 0,
+            watch: AGENT_ROLES.map(Watch::new),
+            events: Vec::new(),
+            peer_timeout_secs: config.distributed.peer_timeout_secs,
+            startup_timeout_secs: config.distributed.startup_timeout_secs,
+        })
+    }
+
+    /// Beats `starting` until both agents are heard running (within the configuration's
+    /// `distributed.startup_timeout_secs`), then `running`.
+    ///
+    /// # Errors
+    /// [`DistributedError::Startup`] naming the agent not heard, or a transport failure.
+    pub fn wait_for_agents(&mut self) -> Result<(), DistributedError> {
+        wait_for(
+            &mut self.link,
+            &AGENT_ROLES,
+            true,
+            self.startup_timeout_secs,
+        )?;
+        self.link.set_state(NodeState::Running);
+        Ok(())
+    }
+
+    /// Wall time since the session opened, s.
+    #[must_use]
+    pub fn wall(&self) -> f64 {
+        self.link.wall()
+    }
+
+    /// Takes the commands that arrive within `timeout`, keeping each vehicle's newest.
+    pub fn take(&mut self, timeout: Duration) {
+        for (m, _) in self.link.poll(timeout) {
             match m.payload {
                 Payload::Command(Command::Multirotor {
                     roll_rad,
@@ -415,18 +553,169 @@ impl Commands {
                     thrust_mps2,
                     ..
                 }) if m.sender_id == MULTIROTOR_NODE_ID => {
-                    self.u_m = [roll_rad, pitch_rad, thrust_mps2];
-                    self.stamp[0] = m.stamp_secs;
+                    let u = [roll_rad, pitch_rad, thrust_mps2];
+                    if self.limits.is_some_and(|l| !l.accepts_multirotor(u)) {
+                        self.dropped += 1;
+                        continue;
+                    }
+                    self.commands.u_m = u;
+                    self.commands.stamp[0] = m.stamp_secs;
                 }
                 Payload::Command(Command::Carrier { v_mps, omega_rad_s })
                     if m.sender_id == PLATFORM_NODE_ID =>
                 {
-                    self.u_s = [v_mps, omega_rad_s];
-                    self.stamp[1] = m.stamp_secs;
+                    let u = [v_mps, omega_rad_s];
+                    if self.limits.is_some_and(|l| !l.accepts_carrier(u)) {
+                        self.dropped += 1;
+                        continue;
+                    }
+                    self.commands.u_s = u;
+                    self.commands.stamp[1] = m.stamp_secs;
                 }
                 _ => {}
             }
         }
+    }
+
+    /// Lockstep: waits until each agent due (`due`, multirotor then platform) that is
+    /// participating has sent its command stamped `t_secs` or later, for at most
+    /// `distributed.peer_timeout_secs` of wall time. Returns whether the wait timed out.
+    pub fn wait_for_commands(&mut self, due: [bool; 2], t_secs: f64) -> bool {
+        let wait_start = self.link.wall();
+        loop {
+            let pending = (0..2).any(|k| {
+                due[k]
+                    && self.commands.stamp[k] < t_secs
+                    && participating(self.link.status(AGENT_ROLES[k]))
+            });
+            if !pending {
+                return false;
+            }
+            if self.link.wall() - wait_start > self.peer_timeout_secs {
+                return true;
+            }
+            self.take(Duration::from_micros(500));
+        }
+    }
+
+    /// The newest commands.
+    #[must_use]
+    pub fn commands(&self) -> &Commands {
+        &self.commands
+    }
+
+    /// The newest commands, to override (a stopped carrier's command is never resumed).
+    pub fn commands_mut(&mut self) -> &mut Commands {
+        &mut self.commands
+    }
+
+    /// How the world sees an agent now.
+    #[must_use]
+    pub fn status(&self, agent: AgentKind) -> PeerStatus {
+        self.link.status(role_of(agent))
+    }
+
+    /// Whether an agent is heard within the timeout and in its loop (running or holding).
+    #[must_use]
+    pub fn participating(&self, agent: AgentKind) -> bool {
+        participating(self.status(agent))
+    }
+
+    /// Logs the agents lost and back at trial time `t_secs` ([`WorldLink::events`]).
+    pub fn watch(&mut self, t_secs: f64) {
+        for w in &mut self.watch {
+            w.update(&self.link, t_secs, &mut self.events);
+        }
+    }
+
+    /// Publishes a pose stamped `t_secs` (trial time).
+    ///
+    /// # Errors
+    /// A transport failure.
+    pub fn publish_pose(&mut self, t_secs: f64, pose: Pose) -> Result<(), DistributedError> {
+        self.link.publish(t_secs, Payload::Pose(pose))
+    }
+
+    /// Publishes the clock of step `step` at trial time `t_secs`, step `dt_secs`.
+    ///
+    /// # Errors
+    /// A transport failure.
+    pub fn publish_clock(
+        &mut self,
+        step: u64,
+        t_secs: f64,
+        dt_secs: f64,
+    ) -> Result<(), DistributedError> {
+        self.link.publish(
+            t_secs,
+            Payload::Clock(Clock {
+                step,
+                t_secs,
+                dt_secs,
+            }),
+        )
+    }
+
+    /// Publishes `payload` stamped `t_secs`.
+    ///
+    /// # Errors
+    /// A transport failure.
+    pub fn publish(&mut self, t_secs: f64, payload: Payload) -> Result<(), DistributedError> {
+        self.link.publish(t_secs, payload)
+    }
+
+    /// Publishes raw bytes on `key` (the ROS 2 copies).
+    ///
+    /// # Errors
+    /// A transport failure.
+    pub fn put_bytes(&mut self, key: &str, bytes: Vec<u8>) -> Result<(), DistributedError> {
+        self.link.node.put_bytes(key, bytes)?;
+        Ok(())
+    }
+
+    /// Sets the state the heartbeats announce (told at once when it changes).
+    pub fn set_state(&mut self, state: NodeState) {
+        self.link.set_state(state);
+    }
+
+    /// A heartbeat stamped `t_secs`, if one is due.
+    ///
+    /// # Errors
+    /// A transport failure.
+    pub fn beat(&mut self, t_secs: f64) -> Result<(), DistributedError> {
+        self.link.beat(t_secs)
+    }
+
+    /// Beats `finished` a few times (over 0.1 s): the agents leave their loops.
+    ///
+    /// # Errors
+    /// A transport failure.
+    pub fn finish(&mut self, t_secs: f64) -> Result<(), DistributedError> {
+        self.link.set_state(NodeState::Finished);
+        for _ in 0..5 {
+            self.link.beat(t_secs)?;
+            std::thread::sleep(Duration::from_millis(20));
+            self.link.next_beat_secs = 0.0;
+        }
+        Ok(())
+    }
+
+    /// The agents lost and back.
+    #[must_use]
+    pub fn events(&self) -> &[PeerEvent] {
+        &self.events
+    }
+
+    /// Commands dropped for values out of range ([`CommandLimits`]).
+    #[must_use]
+    pub fn commands_dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// The inbox's counters (malformed messages, unknown senders).
+    #[must_use]
+    pub fn inbox_stats(&self) -> InboxStats {
+        self.link.inbox.stats()
     }
 }
 
@@ -445,35 +734,21 @@ pub fn run_world(
 ) -> Result<WorldReport, DistributedError> {
     config.validate()?;
     let online = config.strategy.uses_gp() && config.gp.online;
-    let d = &config.distributed;
-    let net = &NetConfig {
-        block_on_congestion: matches!(timing, Timing::Lockstep { .. }),
-        ..net.clone()
+    let model = config.multirotor.model.clone();
+    let initial = Commands {
+        u_m: model.hover_input(),
+        u_s: [0.0; 2],
+        stamp: [f64::NEG_INFINITY; 2],
     };
-    let mut link = Link::open(net, Role::World, config)?;
-    wait_for(
-        &mut link,
-        &[Role::Multirotor, Role::Platform],
-        true,
-        d.startup_timeout_secs,
-    )?;
-    link.set_state(NodeState::Running);
+    let mut link = WorldLink::open(net, config, timing, initial, None)?;
+    link.wait_for_agents()?;
     on_running();
 
     let seeds = TrialSeeds::of(config);
     let mut world = World::new(config, &seeds);
     let schedule = Schedule::of(config);
     let dt = schedule.dt_secs;
-    let model = config.multirotor.model.clone();
-    let roles = [Role::Multirotor, Role::Platform];
     let agents = [AgentKind::Multirotor, AgentKind::Platform];
-    let mut watch = roles.map(Watch::new);
-    let mut commands = Commands {
-        u_m: model.hover_input(),
-        u_s: [0.0; 2],
-        stamp: [f64::NEG_INFINITY; 2],
-    };
-    let mut events = Vec::new();
     let mut trace = Vec::new();
     let (mut waits_timed_out, mut carrier_stopped, mut multirotor_failsafe) = (0, 0, 0);
     let mut touchdown: Option<Touchdown> = None;
@@ -487,8 +762,7 @@ pub fn run_world(
                 link.publish(t, Payload::Pose(pose))?;
                 if let Some(ns) = &ros2.poses {
                     let cdr = ros2::PoseStamped::from_pose(&pose, t, "world").to_cdr();
-                    link.node
-                        .put_bytes(&format!("{ns}/{}/pose", pose.vehicle.name()), cdr)?;
+                    link.put_bytes(&format!("{ns}/{}/pose", pose.vehicle.name()), cdr)?;
                 }
             }
         }
@@ -497,33 +771,15 @@ pub fn run_world(
         // Lockstep: the clock steps the agents due now; real time: it only lets them
         // measure their offset, at the sensing rate.
         if (lockstep && due.contains(&true)) || (!lockstep && schedule.senses(i)) {
-            link.publish(
-                t,
-                Payload::Clock(Clock {
-                    step: i,
-                    t_secs: t,
-                    dt_secs: dt,
-                }),
-            )?;
+            link.publish_clock(i, t, dt)?;
         }
         match timing {
             Timing::Lockstep { .. } => {
-                let wait_start = link.wall();
-                loop {
-                    let pending = (0..2).any(|k| {
-                        due[k] && commands.stamp[k] < t && participating(link.status(roles[k]))
-                    });
-                    if !pending {
-                        break;
-                    }
-                    if link.wall() - wait_start > d.peer_timeout_secs {
-                        waits_timed_out += 1;
-                        break;
-                    }
-                    commands.take(&mut link, Duration::from_micros(500));
+                if link.wait_for_commands(due, t) {
+                    waits_timed_out += 1;
                 }
             }
-            Timing::RealTime => commands.take(&mut link, Duration::ZERO),
+            Timing::RealTime => link.take(Duration::ZERO),
         }
         // Online learning: the pad's own tilt measurement, after the agents' steps (the
         // in-process order), for both agents' maps.
@@ -539,21 +795,19 @@ pub fn run_world(
             )?;
         }
         // Failsafes of the vehicles themselves.
-        for w in &mut watch {
-            w.update(&link, t, &mut events);
-        }
-        let up = roles.map(|r| participating(link.status(r)));
+        link.watch(t);
+        let up = agents.map(|a| link.participating(a));
         if !up[1] {
             // The carrier's own command watchdog; a stale command is never resumed.
-            commands.u_s = [0.0; 2];
+            link.commands_mut().u_s = [0.0; 2];
             carrier_stopped += 1;
         }
-        let mut u_m_applied = commands.u_m;
+        let mut u_m_applied = link.commands().u_m;
         if !up[0] {
             u_m_applied = safe_altitude_input(&model, &world.x_m, world.x_m[2], 0.0);
             multirotor_failsafe += 1;
         }
-        let u_s_applied = commands.u_s;
+        let u_s_applied = link.commands().u_s;
         link.beat(t)?;
         if schedule.samples(i) {
             let s = world.sample(t, [f64::NAN; 3], [f64::NAN; 2], LandingPhase::Approach);
@@ -579,25 +833,20 @@ pub fn run_world(
             let until = wall0 + (t + dt) / speed;
             while link.wall() < until {
                 let left = Duration::from_secs_f64((until - link.wall()).max(0.0));
-                commands.take(&mut link, left.min(Duration::from_millis(2)));
+                link.take(left.min(Duration::from_millis(2)));
             }
         }
     }
     let wall_secs = link.wall() - wall0;
-    link.set_state(NodeState::Finished);
-    for _ in 0..5 {
-        link.beat(schedule.time_secs(end_step))?;
-        std::thread::sleep(Duration::from_millis(20));
-        link.next_beat_secs = 0.0;
-    }
+    link.finish(schedule.time_secs(end_step))?;
     Ok(WorldReport {
         result: world.result(touchdown.as_ref(), schedule.time_secs(end_step)),
         trace,
-        events,
+        events: link.events().to_vec(),
         waits_timed_out,
         carrier_stopped_steps: carrier_stopped,
         multirotor_failsafe_steps: multirotor_failsafe,
-        inbox: link.inbox.stats(),
+        inbox: link.inbox_stats(),
         wall_secs,
     })
 }

@@ -164,6 +164,12 @@ pub struct HwConfig {
     pub geofence: Geofence,
     /// Largest age of the newest pose of either body, s (host clock, from reception).
     pub max_pose_age_secs: f64,
+    /// Hardware world node (`dmpc-cli world --hw`) only: the longest the multirotor may go
+    /// without a fresh command from its remote agent, s (host clock, from reception),
+    /// before it is a fault. Until then a missing command is replaced by an altitude hold
+    /// (never a descent). (A silent platform agent is lost after
+    /// `distributed.peer_timeout_secs`; the robot's own watchdog stops it before.)
+    pub max_command_age_secs: f64,
     /// How long pre-flight waits for the first poses of both bodies, s.
     pub preflight_pose_wait_secs: f64,
     /// What the multirotor does on a fault.
@@ -204,6 +210,7 @@ impl Default for HwConfig {
             pose: PoseConfig::default(),
             geofence: Geofence::default(),
             max_pose_age_secs: 0.1,
+            max_command_age_secs: 0.1,
             preflight_pose_wait_secs: 1.0,
             abort_policy: AbortPolicy::Hold,
             abort_hold_secs: 1.0,
@@ -255,6 +262,7 @@ impl HwConfig {
             ("pad_timeout_secs", self.pad_timeout_secs),
             ("max_pad_silence_secs", self.max_pad_silence_secs),
             ("max_pose_age_secs", self.max_pose_age_secs),
+            ("max_command_age_secs", self.max_command_age_secs),
             ("preflight_pose_wait_secs", self.preflight_pose_wait_secs),
             ("land_speed_m_s", self.land_speed_m_s),
             ("takeoff_speed_m_s", self.takeoff_speed_m_s),
@@ -291,6 +299,17 @@ impl HwConfig {
             return Err(invalid(
                 "max_pose_age_secs",
                 "must be at least one control period",
+            ));
+        }
+        // At least a control period; at most what the Crazyflie's commander tolerates
+        // without setpoints (0.5 s) less a margin.
+        if !(self.control_period_secs..=0.4).contains(&self.max_command_age_secs) {
+            return Err(invalid(
+                "max_command_age_secs",
+                format!(
+                    "must be between one control period ({} s) and 0.4 s, got {}",
+                    self.control_period_secs, self.max_command_age_secs
+                ),
             ));
         }
         if self.max_link_errors == 0 {

@@ -4,6 +4,8 @@
 //! * [`config`]: the `[hw]` table of the configuration.
 //! * [`trial`]: the loop ([`run_hw_trial`]), its pre-flight checks and abort path.
 //! * [`world`]: the simulated vehicles behind the hardware traits, for dry runs and tests.
+//! * `remote` (feature `zenoh`): the loop's commands from remote agents over zenoh,
+//!   `dmpc-cli world --hw CONFIG` (the hardware world node).
 //!
 //! A dry run without any hardware: `pose.source = "sim"` (and the default
 //! `crazyflie = "sim"`, `ground = "sim"`) with `--emulate-pad` spawns the pad emulator
@@ -19,6 +21,8 @@
 //! and `dmpc-hw` depends on `dmpc` for types only.
 
 pub mod config;
+#[cfg(feature = "zenoh")]
+pub mod remote;
 pub mod trial;
 pub mod world;
 
@@ -35,11 +39,12 @@ use hw::{HwError, Pad, PadConfig, SerialTransport};
 
 pub use config::{AbortPolicy, HwConfig, HwTrialConfig};
 pub use trial::{
-    Clock, Fault, HwRunError, HwTrialResult, Rig, RunEnd, WallClock, preflight, run_hw_trial,
+    AgentsSummary, Clock, Commander, Fault, HwRunError, HwTrialResult, LocalAgents, Measured,
+    PeriodCommands, Rig, RunEnd, TrialPeriod, WallClock, preflight, run_hw_loop, run_hw_trial,
 };
 pub use world::{SharedWorld, SimClock, SimCrazyflie, SimGround, SimPoses, World};
 
-use crate::run::RunArgs;
+use crate::run::{RunArgs, TrialArgs};
 
 /// The Crazyflie limits of a trial: the model's tilt and thrust limits (SPEC 4.1), the
 /// default thrust map.
@@ -155,14 +160,23 @@ fn pose_source(hw: &HwConfig) -> Result<AnyPoseSource> {
 /// # Errors
 /// An unreadable or invalid file.
 pub fn config_of(args: &RunArgs) -> Result<HwTrialConfig> {
-    let Some(path) = args.config.as_deref() else {
-        bail!("run --hw needs a configuration file with a [hw] table");
+    hw_config_of(args.config.as_deref(), &args.trial)
+}
+
+/// Reads and validates the hardware configuration at `path`, then applies the trial's
+/// flags.
+///
+/// # Errors
+/// No file, an unreadable or invalid file.
+pub fn hw_config_of(path: Option<&std::path::Path>, trial: &TrialArgs) -> Result<HwTrialConfig> {
+    let Some(path) = path else {
+        bail!("--hw needs a configuration file with a [hw] table");
     };
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut config =
         HwTrialConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?;
-    crate::run::apply_args(&mut config.trial, &args.trial);
+    crate::run::apply_args(&mut config.trial, trial);
     config
         .validate()
         .with_context(|| format!("in {} (with the flags)", path.display()))?;
@@ -208,9 +222,34 @@ pub fn run_cli(args: &RunArgs) -> Result<()> {
         bail!("recordings (--rrd, --spawn, --connect) are not available with --hw yet");
     }
     let map = crate::run::map_of(&config.trial)?;
+    let mut agents = LocalAgents::new(&config, &map)?;
+    let result = fly(&config, args.emulate_pad, args.real_time, &mut agents)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&result)?);
+    } else {
+        print!("{}", table(&result));
+    }
+    Ok(())
+}
+
+/// Runs the hardware loop of `config` with its commands from `agents`: on the simulated
+/// rig (`pose.source = "sim"`; paced to the wall clock with `real_time`) or on the
+/// configured devices, the pad behind an emulator with `emulate_pad`.
+///
+/// # Errors
+/// A missing device or feature, a failed pre-flight check, agents not ready.
+pub fn fly(
+    config: &HwTrialConfig,
+    emulate_pad: bool,
+    real_time: bool,
+    agents: &mut dyn Commander,
+) -> Result<HwTrialResult> {
+    // The agents first: a simulated rig paced to the wall clock starts its clock with
+    // the rig.
+    agents.ready()?;
     let flag = ctrl_c_flag();
     let simulated = config.hw.simulated();
-    let emulator = if args.emulate_pad {
+    let emulator = if emulate_pad {
         let link = std::env::temp_dir().join(format!("dmpc-hw-pad-{}", std::process::id()));
         let clock = if simulated {
             EmulatorClock::Manual
@@ -229,28 +268,22 @@ pub fn run_cli(args: &RunArgs) -> Result<()> {
         |e| e.path().to_path_buf(),
     );
     let port = port.display().to_string();
-    let result = if simulated {
-        let (mut rig, _world) = sim_rig(&config, &port, emulator.as_ref())?;
-        if args.real_time {
+    Ok(if simulated {
+        let (mut rig, _world) = sim_rig(config, &port, emulator.as_ref())?;
+        if real_time {
             rig.clock.paced_from = Some(std::time::Instant::now());
         }
-        run_hw_trial(&config, &map, &mut rig, &flag)?
+        run_hw_loop(config, &mut rig, &flag, agents)?
     } else {
-        real_run(&config, &map, &port, &flag)?
-    };
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&result)?);
-    } else {
-        print!("{}", table(&result));
-    }
-    Ok(())
+        real_run(config, &port, &flag, agents)?
+    })
 }
 
 fn real_run(
     config: &HwTrialConfig,
-    map: &dmpc::MapChoice,
     port: &str,
     flag: &AtomicBool,
+    agents: &mut dyn Commander,
 ) -> Result<HwTrialResult> {
     let poses = pose_source(&config.hw)?;
     let pad = open_pad(port, &config.hw)?;
@@ -264,7 +297,7 @@ fn real_run(
         pad_port: port.to_owned(),
         clock: WallClock::default(),
     };
-    Ok(run_hw_trial(config, map, &mut rig, flag)?)
+    Ok(run_hw_loop(config, &mut rig, flag, agents)?)
 }
 
 #[cfg(feature = "crazyflie")]

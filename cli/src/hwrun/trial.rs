@@ -170,6 +170,10 @@ pub enum HwRunError {
     /// The agents could not be set up.
     #[error(transparent)]
     Setup(#[from] SimError),
+    /// The remote agents could not be reached (`world --hw`): the session failed, or an
+    /// agent was not heard at start.
+    #[error("remote agents: {0}")]
+    Agents(#[source] Box<dyn std::error::Error + Send + Sync + 'static>),
 }
 
 /// A fault that sent the run down the abort path.
@@ -240,6 +244,31 @@ pub enum Fault {
     MaxDuration {
         /// The limit, s.
         secs: f64,
+    },
+    /// A remote agent (`world --hw`) fell silent for longer than
+    /// `distributed.peer_timeout_secs`, or left its loop.
+    #[error("the {agent} agent is lost: silent for {silent_secs:.3} s")]
+    AgentLost {
+        /// Which agent (`multirotor` or `platform`).
+        agent: String,
+        /// Time since its last message (wall clock; infinite if never heard), s.
+        #[serde(with = "inf_as_null")]
+        silent_secs: f64,
+    },
+    /// The multirotor's remote agent sent no fresh command for longer than
+    /// `hw.max_command_age_secs`.
+    #[error("no fresh command from the {agent} agent for {age_secs:.3} s")]
+    StaleCommand {
+        /// Which agent.
+        agent: String,
+        /// Host time since its last fresh command arrived, s.
+        age_secs: f64,
+    },
+    /// The link to the remote agents failed (a publication was refused).
+    #[error("agent link: {reason}")]
+    AgentLink {
+        /// The transport's error.
+        reason: String,
     },
 }
 
@@ -613,13 +642,194 @@ impl Run<'_> {
     }
 }
 
+/// One body as the loop measures it (from the pose estimates).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measured {
+    /// Position, world, m.
+    pub position_m: [f64; 3],
+    /// World-from-body unit quaternion `[w, x, y, z]` of the newest pose.
+    pub orientation_wxyz: [f64; 4],
+    /// Filtered velocity, world, m/s.
+    pub velocity_mps: [f64; 3],
+}
+
+/// What the loop knows in one period of the trial phase.
+#[derive(Debug, Clone, Copy)]
+pub struct TrialPeriod<'a> {
+    /// Trial periods before this one (0 in the first).
+    pub k: u64,
+    /// Host time, s since the run started.
+    pub now: f64,
+    /// Trial time (since the agents started), s.
+    pub t: f64,
+    /// Wave time (`t` plus the trial's wave offset), s.
+    pub t_wave: f64,
+    /// The multirotor's measured state `[p, v, φ, θ]`.
+    pub x_m: &'a [f64; MR_NX],
+    /// The carrier's measured state `[p_x, p_y, ψ]`.
+    pub x_s: &'a [f64; 3],
+    /// Both bodies, multirotor then carrier.
+    pub bodies: [Measured; 2],
+}
+
+/// The vehicle commands of one trial period.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PeriodCommands {
+    /// The multirotor's `[φ_c, θ_c, T]` (sent every period).
+    pub u_m: [f64; 3],
+    /// The carrier's `(v, ω)`, in the periods it is sent.
+    pub u_s: Option<[f64; 2]>,
+    /// Whether the multirotor's landing logic is descending (known in-process only).
+    pub descent: bool,
+    /// A fault of the agents' side (repeated solver failures, a lost agent).
+    pub fault: Option<Fault>,
+}
+
+/// The agents' side of the summary.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AgentsSummary {
+    /// Descents abandoned by the landing logic.
+    pub descents_aborted: u64,
+    /// Multirotor solves.
+    pub multirotor_solves: SolveTimeSummary,
+    /// Platform solves.
+    pub platform_solves: SolveTimeSummary,
+    /// Multirotor → platform messages.
+    pub messages_to_platform: ChannelStats,
+    /// Platform → multirotor messages.
+    pub messages_to_multirotor: ChannelStats,
+}
+
+/// Where the trial phase's vehicle commands come from: the two agents in this process
+/// ([`LocalAgents`], `run --hw`) or remote agents over zenoh
+/// ([`super::remote::RemoteAgents`], `world --hw`). The loop ([`run_hw_loop`]) is the same.
+pub trait Commander {
+    /// After pre-flight, before arming: returns once the agents are ready (at once if
+    /// they already are: it may be called before the rig is set up, too).
+    ///
+    /// # Errors
+    /// [`HwRunError::Agents`] if they cannot be reached.
+    fn ready(&mut self) -> Result<(), HwRunError> {
+        Ok(())
+    }
+
+    /// Every period in every phase, after the loop's own watchdogs, at host time `now`
+    /// (`t`: trial time once the trial has started): the agents' housekeeping, and a fault
+    /// if an agent is lost.
+    fn watch(&mut self, _now: f64, _t: Option<f64>) -> Option<Fault> {
+        None
+    }
+
+    /// The commands of one period of the trial phase.
+    fn trial_period(&mut self, p: &TrialPeriod<'_>) -> PeriodCommands;
+
+    /// Called once when the abort path starts (no more trial periods follow).
+    fn aborting(&mut self) {}
+
+    /// After the loop (`t`: host time): the agents' side of the result.
+    fn finish(&mut self, now: f64) -> AgentsSummary;
+}
+
+/// The simulator's two agents in this process (`run --hw`), their goals through a
+/// [`SimChannel`] each way: the platform steps every `round(1 / (rate · period))`
+/// periods, first in its period, then the multirotor.
+#[derive(Debug)]
+pub struct LocalAgents {
+    multirotor: dmpc::agent::MultirotorAgent,
+    platform: dmpc::agent::PlatformAgent,
+    to_platform: SimChannel,
+    to_multirotor: SimChannel,
+    inbox: Vec<GoalMessage>,
+    pf_every: u64,
+    max_solver_failures: u32,
+    mr_failures: u32,
+    pf_failures: u32,
+}
+
+impl LocalAgents {
+    /// Builds both agents of the trial.
+    ///
+    /// # Errors
+    /// [`HwRunError::Setup`] if they cannot be built.
+    pub fn new(config: &HwTrialConfig, map: &MapChoice) -> Result<Self, HwRunError> {
+        let tc = &config.trial;
+        let Agents {
+            multirotor,
+            platform,
+            gp_map: _,
+        } = build_agents(tc, map)?;
+        let period = config.hw.control_period_secs;
+        Ok(Self {
+            multirotor,
+            platform,
+            to_platform: SimChannel::new(tc.channel.clone(), tc.seed ^ 0x5157),
+            to_multirotor: SimChannel::new(tc.channel.clone(), tc.seed ^ 0xA11C),
+            inbox: Vec::new(),
+            pf_every: ((1.0 / tc.platform.mpc.rate_hz) / period).round().max(1.0) as u64,
+            max_solver_failures: config.hw.max_solver_failures,
+            mr_failures: 0,
+            pf_failures: 0,
+        })
+    }
+}
+
+impl Commander for LocalAgents {
+    fn trial_period(&mut self, p: &TrialPeriod<'_>) -> PeriodCommands {
+        let t = p.t;
+        let mut u_s = None;
+        if p.k.is_multiple_of(self.pf_every) {
+            self.to_platform.receive(t, &mut self.inbox);
+            for msg in self.inbox.drain(..) {
+                self.platform.receive(&msg);
+            }
+            let d = self.platform.step(t, p.x_s);
+            self.to_multirotor.send(t, d.message);
+            self.pf_failures = count_failure(self.pf_failures, d.source);
+            u_s = Some(d.input);
+        }
+        self.to_multirotor.receive(t, &mut self.inbox);
+        for msg in self.inbox.drain(..) {
+            self.multirotor.receive(&msg);
+        }
+        let d = self.multirotor.step(t, p.t_wave, p.x_m);
+        self.to_platform.send(t, d.message);
+        self.mr_failures = count_failure(self.mr_failures, d.source);
+        let fault = [
+            ("multirotor", self.mr_failures),
+            ("platform", self.pf_failures),
+        ]
+        .into_iter()
+        .find(|&(_, n)| n >= self.max_solver_failures)
+        .map(|(agent, n)| Fault::SolverFailures {
+            agent: agent.into(),
+            periods: n,
+        });
+        PeriodCommands {
+            u_m: d.input,
+            u_s,
+            descent: d.phase == LandingPhase::Descent,
+            fault,
+        }
+    }
+
+    fn finish(&mut self, _now: f64) -> AgentsSummary {
+        AgentsSummary {
+            descents_aborted: self.multirotor.aborts(),
+            multirotor_solves: SolveTimeSummary::from_stats(self.multirotor.stats()),
+            platform_solves: SolveTimeSummary::from_stats(self.platform.stats()),
+            messages_to_platform: self.to_platform.stats(),
+            messages_to_multirotor: self.to_multirotor.stats(),
+        }
+    }
+}
+
 /// Runs pre-flight, then the trial with its watchdogs and abort path, and leaves the
-/// multirotor disarmed (or stopped), the pad level and the robot stopped.
+/// multirotor disarmed (or stopped), the pad level and the robot stopped: `run --hw`, both
+/// agents in this process ([`LocalAgents`] on [`run_hw_loop`]).
 ///
 /// # Errors
 /// [`HwRunError`] for a failed pre-flight check or set-up; once armed, every fault ends
 /// in the abort path and a result.
-#[allow(clippy::too_many_lines)]
 pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
     config: &HwTrialConfig,
     map: &MapChoice,
@@ -627,14 +837,35 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
     abort_flag: &AtomicBool,
 ) -> Result<HwTrialResult, HwRunError> {
     config.validate()?;
+    let mut agents = LocalAgents::new(config, map)?;
+    run_hw_loop(config, rig, abort_flag, &mut agents)
+}
+
+/// The hardware loop with its commands from `agents`: pre-flight, [`Commander::ready`],
+/// arming, take-off, the trial, the abort path (see the module's documentation).
+///
+/// # Errors
+/// [`HwRunError`] for a failed pre-flight check, set-up, or agents not ready; once armed,
+/// every fault ends in the abort path and a result.
+#[allow(clippy::too_many_lines)]
+pub fn run_hw_loop<
+    C: CrazyflieLink,
+    G: GroundLink,
+    P: PoseSource,
+    T: Transport,
+    K: Clock,
+    A: Commander + ?Sized,
+>(
+    config: &HwTrialConfig,
+    rig: &mut Rig<C, G, P, T, K>,
+    abort_flag: &AtomicBool,
+    agents: &mut A,
+) -> Result<HwTrialResult, HwRunError> {
+    config.validate()?;
     let hw = &config.hw;
     let tc = &config.trial;
-    let Agents {
-        mut multirotor,
-        mut platform,
-        gp_map: _,
-    } = build_agents(tc, map)?;
     let (pre, mut est) = checks(config, rig)?;
+    agents.ready()?;
 
     let mc = &tc.multirotor;
     let pc = &tc.platform;
@@ -642,16 +873,11 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
     let z_d = pc.deck_height_m;
     let z_hold = z_d + mc.holding_height_m + 0.02;
     let period = hw.control_period_secs;
-    let pf_every = ((1.0 / pc.mpc.rate_hz) / period).round().max(1.0) as u64;
     let wave = tc.wave.model;
     let wave_offset = wave_offset_secs(tc);
     let half_side = 0.5 * tc.pad.side_m;
     let bodies = [hw.pose.multirotor_body, hw.pose.platform_body];
     let tau = hw.pose.velocity_filter_secs;
-
-    let mut to_platform = SimChannel::new(tc.channel.clone(), tc.seed ^ 0x5157);
-    let mut to_multirotor = SimChannel::new(tc.channel.clone(), tc.seed ^ 0xA11C);
-    let mut inbox: Vec<GoalMessage> = Vec::new();
 
     let mut servo = ServoPad::new();
     let mut run = Run {
@@ -674,8 +900,6 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
     };
     let mut trial_start = f64::NAN;
     let mut landing_allowed = None;
-    let mut mr_failures = 0u32;
-    let mut pf_failures = 0u32;
     let mut k_trial = 0u64;
     let mut prev_surface: Option<f64> = None;
     let mut last_time = t_begin;
@@ -769,6 +993,10 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
                 now,
             );
         }
+        let t_trial = (phase == Phase::Trial).then(|| now - trial_start);
+        if let Some(fault) = agents.watch(now, t_trial) {
+            run.raise(fault, now);
+        }
 
         // The measured states.
         let m = &est[0];
@@ -808,6 +1036,7 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
             });
             run.pad_level_pending = true;
             stop_ground(rig, &mut run, now);
+            agents.aborting();
             // Hold the horizontal position of the fault (land in place); a position
             // outside the geofence is brought back to its edge first.
             let fence = &hw.geofence;
@@ -848,15 +1077,24 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
             Phase::Trial => {
                 let t = now - trial_start;
                 let t_wave = t + wave_offset;
-                if k_trial.is_multiple_of(pf_every) {
-                    to_platform.receive(t, &mut inbox);
-                    for msg in inbox.drain(..) {
-                        platform.receive(&msg);
-                    }
-                    let d = platform.step(t, &x_s);
-                    to_multirotor.send(t, d.message);
-                    pf_failures = count_failure(pf_failures, d.source);
-                    match rig.ground.command(secs(now), d.input[0], d.input[1]) {
+                let bodies = [0, 1].map(|i| Measured {
+                    position_m: est[i].position(),
+                    orientation_wxyz: est[i].last.map_or([1.0, 0.0, 0.0, 0.0], |s| {
+                        s.orientation_wxyz
+                    }),
+                    velocity_mps: est[i].velocity,
+                });
+                let c = agents.trial_period(&TrialPeriod {
+                    k: k_trial,
+                    now,
+                    t,
+                    t_wave,
+                    x_m: &x_m,
+                    x_s: &x_s,
+                    bodies,
+                });
+                if let Some([v, omega]) = c.u_s {
+                    match rig.ground.command(secs(now), v, omega) {
                         Ok(_) => {
                             run.sent.ground_commands += 1;
                             run.ground_errors = 0;
@@ -864,27 +1102,12 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
                         Err(e) => ground_error(&mut run, &e, now),
                     }
                 }
-                to_multirotor.receive(t, &mut inbox);
-                for msg in inbox.drain(..) {
-                    multirotor.receive(&msg);
-                }
-                let d = multirotor.step(t, t_wave, &x_m);
-                to_platform.send(t, d.message);
-                mr_failures = count_failure(mr_failures, d.source);
-                if d.phase == LandingPhase::Descent && landing_allowed.is_none() {
+                if c.descent && landing_allowed.is_none() {
                     landing_allowed = Some(t);
                 }
-                u_m = Some(d.input);
-                for (agent, n) in [("multirotor", mr_failures), ("platform", pf_failures)] {
-                    if n >= hw.max_solver_failures {
-                        run.raise(
-                            Fault::SolverFailures {
-                                agent: agent.into(),
-                                periods: n,
-                            },
-                            now,
-                        );
-                    }
+                u_m = Some(c.u_m);
+                if let Some(fault) = c.fault {
+                    run.raise(fault, now);
                 }
                 if t >= tc.time_limit_secs {
                     run.raise(
@@ -1019,6 +1242,7 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
     }
     stop_ground(rig, &mut run, rig.clock.now());
     rig.crazyflie.disarm();
+    let summary = agents.finish(rig.clock.now());
 
     let end = match (&run.abort, &run.touchdown) {
         (Some(a), _) if a.emergency_stop.is_some() => RunEnd::AbortedStopped,
@@ -1037,14 +1261,14 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
         touchdown: run.touchdown,
         abort: run.abort,
         landing_allowed_secs: landing_allowed,
-        descents_aborted: multirotor.aborts(),
+        descents_aborted: summary.descents_aborted,
         duration_secs: rig.clock.now() - t_begin,
         wave_offset_secs: wave_offset,
         sent: run.sent,
-        multirotor_solves: SolveTimeSummary::from_stats(multirotor.stats()),
-        platform_solves: SolveTimeSummary::from_stats(platform.stats()),
-        messages_to_platform: to_platform.stats(),
-        messages_to_multirotor: to_multirotor.stats(),
+        multirotor_solves: summary.multirotor_solves,
+        platform_solves: summary.platform_solves,
+        messages_to_platform: summary.messages_to_platform,
+        messages_to_multirotor: summary.messages_to_multirotor,
     })
 }
 

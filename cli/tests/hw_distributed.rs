@@ -1,0 +1,283 @@
+//! The hardware world node (`dmpc-cli world --hw`) with the two agent processes
+//! (`dmpc-cli agent multirotor|platform`) on loopback: the dry-run rig (simulated
+//! Crazyflie, ground robot and poses, the real pad driver against the pad emulator).
+//!
+//! - In lockstep, the three processes land as the in-process `run --hw` of the same
+//!   configuration does.
+//! - SIGKILL of an agent during the trial is a fault of the hardware loop naming the
+//!   agent: the abort path holds and lands the multirotor in place, the carrier stops,
+//!   the pad is levelled.
+
+#![cfg(feature = "zenoh")]
+#![allow(clippy::unwrap_used, clippy::float_cmp)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn exe() -> &'static str {
+    env!("CARGO_BIN_EXE_dmpc-cli")
+}
+
+fn dry_run_config() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/hw-dry-run.toml")
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// One node's process, with its stdout read line by line.
+struct Proc {
+    child: Child,
+    stdout: BufReader<ChildStdout>,
+}
+
+impl Proc {
+    fn spawn(args: &[String], stderr: &Path) -> Proc {
+        let mut child = Command::new(exe())
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(stderr).unwrap())
+            .spawn()
+            .unwrap();
+        let stdout = BufReader::new(child.stdout.take().unwrap());
+        Proc { child, stdout }
+    }
+
+    /// Blocks until the node says it is running.
+    fn wait_running(&mut self) {
+        let mut line = String::new();
+        loop {
+            line.clear();
+            assert!(
+                self.stdout.read_line(&mut line).unwrap() > 0,
+                "exited before running"
+            );
+            if line.contains(": running") {
+                return;
+            }
+        }
+    }
+
+    fn wait(mut self, within: Duration) {
+        let deadline = Instant::now() + within;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                assert!(status.success(), "{status}");
+                return;
+            }
+            if Instant::now() > deadline {
+                self.child.kill().ok();
+                panic!("did not finish within {within:?}");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// The hardware world node and both agents on loopback.
+struct System {
+    dir: PathBuf,
+    config: PathBuf,
+    prefix: String,
+    world_ep: String,
+    multirotor_ep: String,
+}
+
+impl System {
+    fn new(name: &str) -> System {
+        let dir = std::env::temp_dir().join(format!(
+            "dmpc-hw-distributed-test-{}-{name}",
+            std::process::id()
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        System {
+            config: dry_run_config(),
+            prefix: format!("dmpc-test/{}/hw-{name}", std::process::id()),
+            world_ep: format!("tcp/127.0.0.1:{}", free_port()),
+            multirotor_ep: format!("tcp/127.0.0.1:{}", free_port()),
+            dir,
+        }
+    }
+
+    fn args(&self, node: &[&str], report: &str, extra: &[&str]) -> Vec<String> {
+        let mut a: Vec<String> = node.iter().map(|s| s.to_string()).collect();
+        a.push(self.config.to_str().unwrap().into());
+        a.extend(["--prefix".into(), self.prefix.clone()]);
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a.extend([
+            "--report".into(),
+            self.dir.join(report).to_str().unwrap().into(),
+        ]);
+        a
+    }
+
+    /// Starts the three nodes (`timing`: extra flags of all three) and returns once the
+    /// world node runs.
+    fn start(&self, timing: &[&str]) -> [Proc; 3] {
+        let mut w = vec!["--hw", "--emulate-pad", "--listen", &self.world_ep];
+        w.extend(timing);
+        let mut m = vec!["--listen", &self.multirotor_ep, "--connect", &self.world_ep];
+        m.extend(timing);
+        let mut p = vec!["--connect", &self.world_ep, "--connect", &self.multirotor_ep];
+        p.extend(timing);
+        let mut nodes = [
+            Proc::spawn(
+                &self.args(&["world"], "world.json", &w),
+                &self.dir.join("world.stderr"),
+            ),
+            Proc::spawn(
+                &self.args(&["agent", "multirotor"], "multirotor.json", &m),
+                &self.dir.join("multirotor.stderr"),
+            ),
+            Proc::spawn(
+                &self.args(&["agent", "platform"], "platform.json", &p),
+                &self.dir.join("platform.stderr"),
+            ),
+        ];
+        for n in &mut nodes {
+            n.wait_running();
+        }
+        nodes
+    }
+
+    fn report(&self, name: &str) -> Value {
+        let text = std::fs::read_to_string(self.dir.join(name))
+            .unwrap_or_else(|e| panic!("{name}: {e}; world stderr: {}", self.stderr("world")));
+        serde_json::from_str(&text).unwrap()
+    }
+
+    fn stderr(&self, node: &str) -> String {
+        std::fs::read_to_string(self.dir.join(format!("{node}.stderr"))).unwrap_or_default()
+    }
+}
+
+impl Drop for System {
+    fn drop(&mut self) {
+        std::fs::remove_dir_all(&self.dir).ok();
+    }
+}
+
+fn in_process_dry_run() -> Value {
+    let out = Command::new(exe())
+        .args(["run", "--hw"])
+        .arg(dry_run_config())
+        .args(["--emulate-pad", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn the_hardware_node_and_two_agent_processes_land_as_the_in_process_dry_run() {
+    let local = in_process_dry_run();
+    assert_eq!(local["end"], "landed", "{local}");
+
+    let sys = System::new("landing");
+    let start = Instant::now();
+    let [world, multirotor, platform] = sys.start(&[]);
+    world.wait(Duration::from_secs(120));
+    multirotor.wait(Duration::from_secs(10));
+    platform.wait(Duration::from_secs(10));
+    let wall = start.elapsed().as_secs_f64();
+    let w = sys.report("world.json");
+    let m = sys.report("multirotor.json");
+    let r = &w["result"];
+    let a = &w["agents"];
+    eprintln!("remote: {r}\nagents: {a}\nwall {wall:.2} s\nlocal: {local}");
+
+    assert_eq!(r["end"], "landed", "{r}");
+    let (td, td_local) = (&r["touchdown"], &local["touchdown"]);
+    assert_eq!(td["outcome"], "success", "{td}");
+    assert_eq!(td["outcome"], td_local["outcome"]);
+    let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
+    // Close, not bit for bit: the agents step at the schedule's times i·dt, the in-process
+    // agents at the loop's accumulated host times (3.6999999999997 s for 3.7 s), and they
+    // see the orientation through the wire's normalised quaternion. Measured: descent
+    // from 2.82 s against 2.84 s, touchdown at 3.72 s against 3.70 s, tilt 1.5° against
+    // 0.5°, 0.344 m/s against 0.370 m/s.
+    let dt_td = (f(td, "trial_time_secs") - f(td_local, "trial_time_secs")).abs();
+    let dtilt = (f(td, "tilt_deg") - f(td_local, "tilt_deg")).abs();
+    let dspeed = (f(td, "speed_m_s") - f(td_local, "speed_m_s")).abs();
+    eprintln!(
+        "touchdown time differs by {dt_td:.3} s, tilt by {dtilt:.2} deg, speed by {dspeed:.3} m/s"
+    );
+    assert!(dt_td <= 0.041, "touchdown {td} vs {td_local}");
+    assert!(dtilt <= 2.0, "touchdown {td} vs {td_local}");
+    assert!(dspeed < 0.1, "touchdown {td} vs {td_local}");
+    let (p, p_local) = (&td["pad_m"], &td_local["pad_m"]);
+    for i in 0..2 {
+        let d = (p[i].as_f64().unwrap() - p_local[i].as_f64().unwrap()).abs();
+        assert!(d < 0.01, "touchdown point {p} vs {p_local}");
+    }
+    assert_eq!(r["trial_start_secs"], local["trial_start_secs"]);
+    // Nothing went missing, nothing was out of range, nothing was waited for in vain.
+    assert_eq!(a["waits_timed_out"], 0, "{a}");
+    assert_eq!(a["held_periods"], 0, "{a}");
+    assert_eq!(a["commands_dropped"], 0, "{a}");
+    assert_eq!(a["events"].as_array().unwrap().len(), 0, "{a}");
+    // Every platform period's command reached the ground robot (one per 0.1 s).
+    let trial = f(td, "trial_time_secs");
+    let forwarded = a["carrier_commands"].as_u64().unwrap();
+    assert_eq!(forwarded, (trial / 0.1).floor() as u64 + 1, "{a}");
+    // The multirotor's agent descended once and landing was allowed where in-process.
+    assert_eq!(m["aborts"], local["descents_aborted"]);
+    let allowed = f(&m, "landing_allowed_secs");
+    assert!(
+        (allowed - f(&local, "landing_allowed_secs")).abs() < 0.041,
+        "{allowed} vs {}",
+        local["landing_allowed_secs"]
+    );
+}
+
+#[test]
+fn killing_an_agent_during_the_trial_aborts_and_lands_in_place() {
+    // Real time: the dry run's trial lasts about 3.7 s (after a short take-off); the
+    // agent is killed 1 s into it, during the approach.
+    for (victim, fault) in [("platform", "agent-lost"), ("multirotor", "stale-command")] {
+        let sys = System::new(&format!("kill-{victim}"));
+        let [world, multirotor, platform] = sys.start(&["--real-time"]);
+        std::thread::sleep(Duration::from_millis(1000));
+        let (mut dead, alive) = match victim {
+            "platform" => (platform, multirotor),
+            _ => (multirotor, platform),
+        };
+        dead.child.kill().unwrap(); // SIGKILL: no goodbye
+        dead.child.wait().unwrap();
+        world.wait(Duration::from_secs(60));
+        alive.wait(Duration::from_secs(10));
+        let w = sys.report("world.json");
+        let r = &w["result"];
+        eprintln!("{victim}: {r}\n{}", w["agents"]);
+        assert_eq!(r["end"], "aborted-landed", "{victim}: {r}");
+        let abort = &r["abort"];
+        assert_eq!(abort["reason"]["kind"], fault, "{victim}: {abort}");
+        assert_eq!(abort["reason"]["agent"], victim, "{victim}: {abort}");
+        assert_eq!(abort["policy"], "hold");
+        assert_eq!(abort["pad_level"], true);
+        assert!(abort["emergency_stop"].is_null(), "{abort}");
+        assert!(r["touchdown"].is_null(), "{r}");
+        // Killed in the trial, noticed within the limits (heartbeats 0.5 s, commands
+        // 0.1 s, plus a period and the scheduling of a loaded machine).
+        let t_fault = abort["t_secs"].as_f64().unwrap() - r["trial_start_secs"].as_f64().unwrap();
+        assert!((0.9..2.5).contains(&t_fault), "{victim}: fault at trial time {t_fault} s");
+        // Held above where the fault happened, then landed there: not on the pad's edge
+        // of a descent.
+        let landed = abort["landed_at_m"].as_array().unwrap();
+        let z = landed[2].as_f64().unwrap();
+        assert!(z == 0.0 || (0.9..1.2).contains(&z), "{landed:?}");
+    }
+}
