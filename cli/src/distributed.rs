@@ -213,6 +213,18 @@ pub fn run_distributed(
     Err(missing_feature())
 }
 
+/// Runs `run --hw --distributed`.
+///
+/// # Errors
+/// A missing feature.
+#[cfg(not(feature = "zenoh"))]
+pub fn run_hw_distributed(
+    _config: &crate::hwrun::HwTrialConfig,
+    _args: &crate::run::RunArgs,
+) -> Result<()> {
+    Err(missing_feature())
+}
+
 #[cfg(feature = "zenoh")]
 mod imp {
     use super::*;
@@ -293,7 +305,9 @@ mod imp {
         let config = crate::hwrun::hw_config_of(args.config.as_deref(), &args.trial)?;
         let simulated = config.hw.simulated();
         if !simulated && args.timing.real_time {
-            bail!("--real-time paces the simulated vehicles; real ones run on the real clock anyway");
+            bail!(
+                "--real-time paces the simulated vehicles; real ones run on the real clock anyway"
+            );
         }
         // Lockstep only with the simulated vehicles on their own clock.
         let timing = if simulated && !args.timing.real_time {
@@ -311,7 +325,12 @@ mod imp {
             timing,
             Box::new(|| announce("world")),
         )?;
-        let result = crate::hwrun::fly(&config, args.emulate_pad, args.timing.real_time, &mut agents)?;
+        let result = crate::hwrun::fly(
+            &config,
+            args.emulate_pad,
+            args.timing.real_time,
+            &mut agents,
+        )?;
         let report = HwWorldReport {
             result,
             agents: agents.report(),
@@ -425,19 +444,8 @@ mod imp {
         }
     }
 
-    /// Runs `run --distributed`: the three nodes as processes of this executable on
-    /// loopback, then the trial's result as `run` reports it.
-    ///
-    /// # Errors
-    /// A bad configuration, or a node that failed (its stderr is shown).
-    pub fn run_distributed(
-        config_file: Option<&Path>,
-        trial: &TrialArgs,
-        timing_args: TimingArgs,
-        json: bool,
-    ) -> Result<()> {
-        let config = crate::run::config_of(config_file, trial)?;
-        timing(timing_args)?;
+    /// A fresh scratch directory for one run's configuration, reports and logs.
+    fn scratch_dir() -> Result<PathBuf> {
         let dir = std::env::temp_dir().join(format!(
             "dmpc-distributed-{}-{}",
             std::process::id(),
@@ -446,24 +454,32 @@ mod imp {
                 .map_or(0, |d| d.as_nanos())
         ));
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        let config_path = dir.join("trial.toml");
-        std::fs::write(&config_path, config.to_toml()?)?;
+        Ok(dir)
+    }
+
+    /// Starts the world (`world_args` after `world`) and the two agents as processes of
+    /// this executable on loopback, all on `config_path`, each node with its `flags`
+    /// (world, multirotor, platform); waits for all three (the first failure stops the
+    /// others) and returns their report files.
+    fn run_three(
+        dir: &Path,
+        config_path: &Path,
+        world_args: &[&str],
+        flags: [&[String]; 3],
+        within_secs: f64,
+    ) -> Result<[PathBuf; 3]> {
         let exe = std::env::current_exe().context("locating dmpc-cli")?;
         let prefix = format!("dmpc/run-{}", std::process::id());
         let (world_port, multirotor_port) = (free_port()?, free_port()?);
         let ep = |p: u16| format!("tcp/127.0.0.1:{p}");
-        let mut timing_flags = vec!["--speed".to_owned(), timing_args.speed.to_string()];
-        if timing_args.real_time {
-            timing_flags.push("--real-time".into());
-        }
-        let spawn = |name: &'static str, args: Vec<String>| -> Result<Node> {
+        let spawn = |name: &'static str, args: Vec<String>, flags: &[String]| -> Result<Node> {
             let report = dir.join(format!("{name}.json"));
             let stderr = std::fs::File::create(dir.join(format!("{name}.stderr")))?;
             let child = Command::new(&exe)
                 .args(&args)
-                .arg(&config_path)
+                .arg(config_path)
                 .args(["--prefix", &prefix])
-                .args(&timing_flags)
+                .args(flags)
                 .arg("--report")
                 .arg(&report)
                 .stdout(Stdio::null())
@@ -478,9 +494,10 @@ mod imp {
         };
         let s = |v: &[&str]| v.iter().map(|&x| x.to_owned()).collect::<Vec<_>>();
         let mut nodes = Nodes(Vec::new());
-        nodes
-            .0
-            .push(spawn("world", s(&["world", "--listen", &ep(world_port)]))?);
+        let mut world = s(&["world"]);
+        world.extend(s(world_args));
+        world.extend(s(&["--listen", &ep(world_port)]));
+        nodes.0.push(spawn("world", world, flags[0])?);
         nodes.0.push(spawn(
             "multirotor",
             s(&[
@@ -491,6 +508,7 @@ mod imp {
                 "--connect",
                 &ep(world_port),
             ]),
+            flags[1],
         )?);
         nodes.0.push(spawn(
             "platform",
@@ -502,14 +520,9 @@ mod imp {
                 "--connect",
                 &ep(multirotor_port),
             ]),
+            flags[2],
         )?);
-        // Wait for all three; the first failure stops the others.
-        let deadline = Instant::now()
-            + Duration::from_secs_f64(
-                config.time_limit_secs * if timing_args.real_time { 1.0 } else { 4.0 }
-                    + 2.0 * config.distributed.startup_timeout_secs
-                    + 60.0,
-            );
+        let deadline = Instant::now() + Duration::from_secs_f64(within_secs);
         let mut done = [false; 3];
         while !done.iter().all(|&d| d) {
             for (k, n) in nodes.0.iter_mut().enumerate() {
@@ -533,13 +546,43 @@ mod imp {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        let read = |n: &Node| -> Result<String> {
-            std::fs::read_to_string(&n.report)
-                .with_context(|| format!("reading the {} report", n.name))
-        };
-        let world: WorldReport = serde_json::from_str(&read(&nodes.0[0])?)?;
-        let multirotor: AgentReport = serde_json::from_str(&read(&nodes.0[1])?)?;
-        let platform: AgentReport = serde_json::from_str(&read(&nodes.0[2])?)?;
+        Ok([0, 1, 2].map(|k| nodes.0[k].report.clone()))
+    }
+
+    fn read_report<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading the report {}", path.display()))?;
+        Ok(serde_json::from_str(&text)?)
+    }
+
+    /// Runs `run --distributed`: the three nodes as processes of this executable on
+    /// loopback, then the trial's result as `run` reports it.
+    ///
+    /// # Errors
+    /// A bad configuration, or a node that failed (its stderr is shown).
+    pub fn run_distributed(
+        config_file: Option<&Path>,
+        trial: &TrialArgs,
+        timing_args: TimingArgs,
+        json: bool,
+    ) -> Result<()> {
+        let config = crate::run::config_of(config_file, trial)?;
+        timing(timing_args)?;
+        let dir = scratch_dir()?;
+        let config_path = dir.join("trial.toml");
+        std::fs::write(&config_path, config.to_toml()?)?;
+        let mut timing_flags = vec!["--speed".to_owned(), timing_args.speed.to_string()];
+        if timing_args.real_time {
+            timing_flags.push("--real-time".into());
+        }
+        let within = config.time_limit_secs * if timing_args.real_time { 1.0 } else { 4.0 }
+            + 2.0 * config.distributed.startup_timeout_secs
+            + 60.0;
+        let f = timing_flags.as_slice();
+        let reports = run_three(&dir, &config_path, &[], [f, f, f], within)?;
+        let world: WorldReport = read_report(&reports[0])?;
+        let multirotor: AgentReport = read_report(&reports[1])?;
+        let platform: AgentReport = read_report(&reports[2])?;
         let result = merge(&world, &multirotor, &platform);
         if json {
             println!("{}", serde_json::to_string_pretty(&result)?);
@@ -559,7 +602,87 @@ mod imp {
         let _ = std::fs::remove_dir_all(&dir);
         Ok(())
     }
+
+    /// The hardware run's result from the hardware node's and the agents' reports: the
+    /// node's, with the agents' solves, messages, descents and the time landing was
+    /// allowed.
+    #[must_use]
+    pub fn merge_hw(
+        world: &HwWorldReport,
+        multirotor: &AgentReport,
+        platform: &AgentReport,
+    ) -> crate::hwrun::HwTrialResult {
+        let allowed = multirotor.landing_allowed_secs;
+        crate::hwrun::HwTrialResult {
+            landing_allowed_secs: allowed.is_finite().then_some(allowed),
+            descents_aborted: multirotor.aborts,
+            multirotor_solves: multirotor.solves.clone(),
+            platform_solves: platform.solves.clone(),
+            messages_to_platform: platform.link,
+            messages_to_multirotor: multirotor.link,
+            ..world.result.clone()
+        }
+    }
+
+    /// Runs `run --hw --distributed`: the hardware world node (`world --hw`) and the two
+    /// agents as processes of this executable on loopback, then the result as `run --hw`
+    /// reports it.
+    ///
+    /// # Errors
+    /// A node that failed (its stderr is shown).
+    pub fn run_hw_distributed(
+        config: &crate::hwrun::HwTrialConfig,
+        args: &crate::run::RunArgs,
+    ) -> Result<()> {
+        if args.speed != 0.0 {
+            bail!("--speed is not available with --hw (use --real-time to pace it)");
+        }
+        let dir = scratch_dir()?;
+        let config_path = dir.join("trial.toml");
+        std::fs::write(&config_path, crate::hwrun::to_toml(config)?)?;
+        let real_time = args.real_time || !config.hw.simulated();
+        let agent_flags: Vec<String> = if real_time {
+            vec!["--real-time".into()]
+        } else {
+            Vec::new()
+        };
+        let world_flags: Vec<String> = if args.real_time {
+            vec!["--real-time".into()]
+        } else {
+            Vec::new()
+        };
+        let world_args: &[&str] = if args.emulate_pad {
+            &["--hw", "--emulate-pad"]
+        } else {
+            &["--hw"]
+        };
+        let within = config.hw.max_duration_secs * if real_time { 1.5 } else { 4.0 }
+            + 2.0 * config.trial.distributed.startup_timeout_secs
+            + 60.0;
+        let reports = run_three(
+            &dir,
+            &config_path,
+            world_args,
+            [&world_flags, &agent_flags, &agent_flags],
+            within,
+        )?;
+        let world: HwWorldReport = read_report(&reports[0])?;
+        let multirotor: AgentReport = read_report(&reports[1])?;
+        let platform: AgentReport = read_report(&reports[2])?;
+        let result = merge_hw(&world, &multirotor, &platform);
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&result)?);
+        } else {
+            print!("{}", crate::hwrun::table(&result));
+            println!(
+                "the hardware node and two agent processes on loopback ({})",
+                if real_time { "real time" } else { "lockstep" }
+            );
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        Ok(())
+    }
 }
 
 #[cfg(feature = "zenoh")]
-pub use imp::{agent, run_distributed, world};
+pub use imp::{HwWorldReport, agent, merge_hw, run_distributed, run_hw_distributed, world};

@@ -88,8 +88,9 @@ pub struct RunArgs {
     #[arg(long)]
     pub real_time: bool,
     /// Run the world and the two agents as three processes talking over zenoh on
-    /// loopback (`dmpc-cli world` and `dmpc-cli agent`; needs the `zenoh` feature).
-    #[arg(long, conflicts_with_all = ["hw", "rrd", "spawn", "connect"])]
+    /// loopback (`dmpc-cli world` and `dmpc-cli agent`; needs the `zenoh` feature). With
+    /// `--hw`: the hardware world node (`world --hw`) and the two agents.
+    #[arg(long, conflicts_with_all = ["rrd", "spawn", "connect"])]
     pub distributed: bool,
     /// With `--distributed` in lockstep: at most this many simulated seconds per wall
     /// second (0: as fast as the agents go).

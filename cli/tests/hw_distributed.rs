@@ -3,7 +3,7 @@
 //! Crazyflie, ground robot and poses, the real pad driver against the pad emulator).
 //!
 //! - In lockstep, the three processes land as the in-process `run --hw` of the same
-//!   configuration does.
+//!   configuration does (to ~1e-16 m), deterministically.
 //! - SIGKILL of an agent during the trial is a fault of the hardware loop naming the
 //!   agent: the abort path holds and lands the multirotor in place, the carrier stops,
 //!   the pad is levelled.
@@ -127,7 +127,12 @@ impl System {
         w.extend(timing);
         let mut m = vec!["--listen", &self.multirotor_ep, "--connect", &self.world_ep];
         m.extend(timing);
-        let mut p = vec!["--connect", &self.world_ep, "--connect", &self.multirotor_ep];
+        let mut p = vec![
+            "--connect",
+            &self.world_ep,
+            "--connect",
+            &self.multirotor_ep,
+        ];
         p.extend(timing);
         let mut nodes = [
             Proc::spawn(
@@ -204,40 +209,45 @@ fn the_hardware_node_and_two_agent_processes_land_as_the_in_process_dry_run() {
     assert_eq!(td["outcome"], "success", "{td}");
     assert_eq!(td["outcome"], td_local["outcome"]);
     let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
-    // Close, not bit for bit: the agents step at the schedule's times i·dt, the in-process
-    // agents at the loop's accumulated host times (3.6999999999997 s for 3.7 s), and they
-    // see the orientation through the wire's normalised quaternion. Measured: descent
-    // from 2.82 s against 2.84 s, touchdown at 3.72 s against 3.70 s, tilt 1.5° against
-    // 0.5°, 0.344 m/s against 0.370 m/s.
-    let dt_td = (f(td, "trial_time_secs") - f(td_local, "trial_time_secs")).abs();
-    let dtilt = (f(td, "tilt_deg") - f(td_local, "tilt_deg")).abs();
-    let dspeed = (f(td, "speed_m_s") - f(td_local, "speed_m_s")).abs();
-    eprintln!(
-        "touchdown time differs by {dt_td:.3} s, tilt by {dtilt:.2} deg, speed by {dspeed:.3} m/s"
-    );
-    assert!(dt_td <= 0.041, "touchdown {td} vs {td_local}");
-    assert!(dtilt <= 2.0, "touchdown {td} vs {td_local}");
-    assert!(dspeed < 0.1, "touchdown {td} vs {td_local}");
+    // The same trial to the last bit but for the touchdown point's lateral coordinate
+    // in the pad's frame (5.3e-6 m, equal to ~2e-16 m): the agents step at the schedule's
+    // times i·dt (3.7 s) where the in-process ones get the loop's accumulated host time
+    // (3.699999999999703 s), and see the orientations through the wire's normalised
+    // quaternions.
+    for k in [
+        "outcome",
+        "trial_time_secs",
+        "t_secs",
+        "tilt_deg",
+        "speed_m_s",
+        "world_m",
+    ] {
+        assert_eq!(td[k], td_local[k], "{k}: {td} vs {td_local}");
+    }
     let (p, p_local) = (&td["pad_m"], &td_local["pad_m"]);
     for i in 0..2 {
         let d = (p[i].as_f64().unwrap() - p_local[i].as_f64().unwrap()).abs();
-        assert!(d < 0.01, "touchdown point {p} vs {p_local}");
+        eprintln!("touchdown point (pad frame) differs by {d:e} m in axis {i}");
+        assert!(d < 1e-12, "touchdown point {p} vs {p_local}");
     }
+    assert_eq!(r["sent"], local["sent"]);
+    assert_eq!(r["duration_secs"], local["duration_secs"]);
     assert_eq!(r["trial_start_secs"], local["trial_start_secs"]);
     // Nothing went missing, nothing was out of range, nothing was waited for in vain.
     assert_eq!(a["waits_timed_out"], 0, "{a}");
     assert_eq!(a["held_periods"], 0, "{a}");
     assert_eq!(a["commands_dropped"], 0, "{a}");
     assert_eq!(a["events"].as_array().unwrap().len(), 0, "{a}");
-    // Every platform period's command reached the ground robot (one per 0.1 s).
+    // Every platform period's command reached the ground robot (one per 0.1 s from
+    // 0.02 s).
     let trial = f(td, "trial_time_secs");
     let forwarded = a["carrier_commands"].as_u64().unwrap();
-    assert_eq!(forwarded, (trial / 0.1).floor() as u64 + 1, "{a}");
+    assert_eq!(forwarded, ((trial - 0.02) / 0.1).floor() as u64 + 1, "{a}");
     // The multirotor's agent descended once and landing was allowed where in-process.
     assert_eq!(m["aborts"], local["descents_aborted"]);
     let allowed = f(&m, "landing_allowed_secs");
     assert!(
-        (allowed - f(&local, "landing_allowed_secs")).abs() < 0.041,
+        (allowed - f(&local, "landing_allowed_secs")).abs() < 1e-9,
         "{allowed} vs {}",
         local["landing_allowed_secs"]
     );
@@ -273,11 +283,89 @@ fn killing_an_agent_during_the_trial_aborts_and_lands_in_place() {
         // Killed in the trial, noticed within the limits (heartbeats 0.5 s, commands
         // 0.1 s, plus a period and the scheduling of a loaded machine).
         let t_fault = abort["t_secs"].as_f64().unwrap() - r["trial_start_secs"].as_f64().unwrap();
-        assert!((0.9..2.5).contains(&t_fault), "{victim}: fault at trial time {t_fault} s");
+        assert!(
+            (0.9..2.5).contains(&t_fault),
+            "{victim}: fault at trial time {t_fault} s"
+        );
         // Held above where the fault happened, then landed there: not on the pad's edge
         // of a descent.
         let landed = abort["landed_at_m"].as_array().unwrap();
         let z = landed[2].as_f64().unwrap();
         assert!(z == 0.0 || (0.9..1.2).contains(&z), "{landed:?}");
     }
+}
+
+/// The result without what depends on the wall clock or the process (solve times, the
+/// emulator's pseudo-terminal).
+fn without_wall_times(mut r: Value) -> Value {
+    for agent in ["multirotor_solves", "platform_solves"] {
+        let s = r[agent].as_object_mut().unwrap();
+        for k in ["median_us", "p95_us", "max_us"] {
+            s.remove(k);
+        }
+    }
+    r["preflight"].as_object_mut().unwrap().remove("pad_port");
+    // The multirotor's goal of the touchdown period may or may not reach the platform
+    // before the node's `finished` does (it is never used).
+    r["messages_to_platform"]
+        .as_object_mut()
+        .unwrap()
+        .remove("sent");
+    r
+}
+
+#[test]
+fn run_hw_distributed_is_deterministic_in_lockstep_and_reports_the_agents() {
+    let run = || {
+        let out = Command::new(exe())
+            .args(["run", "--hw"])
+            .arg(dry_run_config())
+            .args(["--emulate-pad", "--distributed", "--json"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<Value>(&out.stdout).unwrap()
+    };
+    let (a, b) = (run(), run());
+    assert_eq!(without_wall_times(a.clone()), without_wall_times(b));
+    assert_eq!(a["end"], "landed", "{a}");
+    assert_eq!(a["touchdown"]["outcome"], "success", "{a}");
+    // The agents' side, from their reports: every period solved, goals both ways.
+    let t = a["touchdown"]["trial_time_secs"].as_f64().unwrap();
+    let periods = (t / 0.02).round() as u64; // the first at 0.02 s
+    assert_eq!(a["multirotor_solves"]["count"], periods, "{a}");
+    assert_eq!(a["multirotor_solves"]["failures"], 0, "{a}");
+    assert!(a["platform_solves"]["count"].as_u64().unwrap() >= periods / 5);
+    assert!(a["landing_allowed_secs"].as_f64().unwrap() < t);
+    assert!(a["messages_to_platform"]["delivered"].as_u64().unwrap() > 150);
+    assert!(a["messages_to_multirotor"]["delivered"].as_u64().unwrap() > 30);
+}
+
+#[test]
+fn a_schedule_off_the_loops_periods_is_refused_naming_the_field() {
+    // The default platform offset (5 ms) never falls on a 20 ms control period.
+    let dir =
+        std::env::temp_dir().join(format!("dmpc-hw-distributed-offset-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(dry_run_config()).unwrap();
+    let text = text.replace(
+        "[platform.mpc]\nstart_offset_secs = 0.02",
+        "[platform.mpc]\nstart_offset_secs = 0.005",
+    );
+    let path = dir.join("offset.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = Command::new(exe())
+        .args(["run", "--hw"])
+        .arg(&path)
+        .args(["--emulate-pad", "--distributed"])
+        .output()
+        .unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("platform.mpc.start_offset_secs"), "{err}");
 }

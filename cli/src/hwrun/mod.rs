@@ -207,12 +207,7 @@ fn ctrl_c_flag() -> Arc<AtomicBool> {
 pub fn run_cli(args: &RunArgs) -> Result<()> {
     let config = config_of(args)?;
     if args.print_config {
-        #[derive(serde::Serialize)]
-        struct HwTable<'a> {
-            hw: &'a HwConfig,
-        }
-        print!("{}", config.trial.to_toml()?);
-        print!("\n{}", toml::to_string(&HwTable { hw: &config.hw })?);
+        print!("{}", to_toml(&config)?);
         return Ok(());
     }
     if args.real_time && !config.hw.simulated() {
@@ -220,6 +215,9 @@ pub fn run_cli(args: &RunArgs) -> Result<()> {
     }
     if args.rrd.is_some() || args.spawn || args.connect.is_some() {
         bail!("recordings (--rrd, --spawn, --connect) are not available with --hw yet");
+    }
+    if args.distributed {
+        return crate::distributed::run_hw_distributed(&config, args);
     }
     let map = crate::run::map_of(&config.trial)?;
     let mut agents = LocalAgents::new(&config, &map)?;
@@ -230,6 +228,22 @@ pub fn run_cli(args: &RunArgs) -> Result<()> {
         print!("{}", table(&result));
     }
     Ok(())
+}
+
+/// The whole configuration as TOML: the trial's tables, then `[hw]`.
+///
+/// # Errors
+/// A value TOML cannot hold.
+pub fn to_toml(config: &HwTrialConfig) -> Result<String> {
+    #[derive(serde::Serialize)]
+    struct HwTable<'a> {
+        hw: &'a HwConfig,
+    }
+    Ok(format!(
+        "{}\n{}",
+        config.trial.to_toml()?,
+        toml::to_string(&HwTable { hw: &config.hw })?
+    ))
 }
 
 /// Runs the hardware loop of `config` with its commands from `agents`: on the simulated

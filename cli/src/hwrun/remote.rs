@@ -7,9 +7,10 @@
 //! Each trial period `k` ([`RemoteAgents`] as the loop's [`Commander`]):
 //! 1. both bodies' measured poses (position, the newest orientation, the filtered
 //!    velocity) are published, stamped with the trial time;
-//! 2. the clock: the period is the agents' schedule step `i = k · round(period / dt)`
-//!    ([`Schedule`] of the trial, `dt = sim_dt_secs`), so the agents due at `i` step on
-//!    it. **Lockstep** (the simulated rig on its [`SimClock`](super::SimClock), without
+//! 2. the clock: trial period `k` (at trial time `(k + 1) · period`: the trial starts
+//!    in the period the take-off ends) is the agents' schedule step
+//!    `i = (k + 1) · round(period / dt)` ([`Schedule`] of the trial, `dt = sim_dt_secs`),
+//!    so the agents due at `i` step on it. **Lockstep** (the simulated rig on its [`SimClock`](super::SimClock), without
 //!    `--real-time`): the clock `(i, i dt)` is published on a period where an agent is
 //!    due and the loop waits for each due agent's command stamped `i dt` (at most
 //!    `distributed.peer_timeout_secs` of wall time), as [`dmpc::distributed::run_world`]
@@ -32,10 +33,11 @@
 //! safe action. Commands out of the models' ranges ([`CommandLimits`]) are dropped and
 //! counted. The pad's tilt is the loop's own (the wave at the carrier's position).
 //!
-//! The agents need a schedule on the loop's periods: `multirotor.mpc.rate_hz =
-//! 1 / hw.control_period_secs`, the platform's period a whole number of control periods,
-//! both `start_offset_secs = 0` (the loop steps both from its first trial period, as
-//! `run --hw` does); [`RemoteAgents::new`] names the field otherwise.
+//! The agents need a schedule on the loop's periods, stepping as `run --hw` steps them:
+//! `multirotor.mpc.rate_hz = 1 / hw.control_period_secs`, the platform's period a whole
+//! number of control periods, and both `start_offset_secs` one control period (the first
+//! trial period, where `run --hw` steps both, the platform first);
+//! [`RemoteAgents::new`] names the field otherwise.
 
 use std::time::Duration;
 
@@ -117,7 +119,9 @@ fn invalid(field: &str, reason: String) -> HwRunError {
     })
 }
 
-/// Checks that the agents' schedule falls on the loop's periods; returns the schedule
+/// Checks that the agents' schedule falls on the loop's trial periods as `run --hw` steps
+/// them (trial period `k` at trial time `(k + 1) · period`, the multirotor in every one,
+/// the platform in those with `k mod (its period / period) = 0`); returns the schedule
 /// steps per control period.
 fn steps_per_period(config: &HwTrialConfig, schedule: &Schedule) -> Result<u64, HwRunError> {
     let period = config.hw.control_period_secs;
@@ -129,36 +133,32 @@ fn steps_per_period(config: &HwTrialConfig, schedule: &Schedule) -> Result<u64, 
             format!("must be a whole number of sim_dt_secs ({dt} s) with world --hw"),
         ));
     }
-    let why = "with world --hw (the hardware loop steps both agents from its first trial \
-               period, as run --hw does)";
-    if !schedule.is_due(AgentKind::Multirotor, 0) {
+    let (mr, pf) = (AgentKind::Multirotor, AgentKind::Platform);
+    let first = "with world --hw: the hardware loop's first trial period is at trial time \
+                 one control period, where run --hw steps both agents, the platform first";
+    if !schedule.is_due(mr, n) || schedule.last_due(mr, n - 1).is_some() {
         return Err(invalid(
             "multirotor.mpc.start_offset_secs",
-            format!("must be 0 {why}"),
+            format!("must be one control period ({period} s) {first}"),
         ));
     }
-    if !schedule.is_due(AgentKind::Platform, 0) {
-        return Err(invalid(
-            "platform.mpc.start_offset_secs",
-            format!("must be 0 {why}"),
-        ));
-    }
-    if schedule.next_due(AgentKind::Multirotor, 1) != n {
+    if schedule.next_due(mr, n + 1) != 2 * n {
         return Err(invalid(
             "multirotor.mpc.rate_hz",
             format!(
                 "must be 1 / hw.control_period_secs = {} Hz with world --hw (the multirotor \
-                 is commanded every period)",
+                 is commanded every control period)",
                 1.0 / period
             ),
         ));
     }
-    if !schedule.next_due(AgentKind::Platform, 1).is_multiple_of(n) {
+    let pf_period = schedule.next_due(pf, n + 1) - n;
+    if !schedule.is_due(pf, n) || !pf_period.is_multiple_of(n) {
         return Err(invalid(
-            "platform.mpc.rate_hz",
+            "platform.mpc.start_offset_secs",
             format!(
-                "its period must be a whole number of control periods ({period} s) with \
-                 world --hw"
+                "must be one control period ({period} s) {first}, and the platform's MPC \
+                 period a whole number of control periods"
             ),
         ));
     }
@@ -301,9 +301,7 @@ impl Commander for RemoteAgents {
         {
             if !self.link.participating(agent) {
                 let silent_secs = match self.link.status(agent) {
-                    PeerStatus::Heard { age_secs, .. } | PeerStatus::Lost { age_secs } => {
-                        age_secs
-                    }
+                    PeerStatus::Heard { age_secs, .. } | PeerStatus::Lost { age_secs } => age_secs,
                     PeerStatus::Unknown => f64::INFINITY,
                 };
                 return Some(Fault::AgentLost {
@@ -321,7 +319,8 @@ impl Commander for RemoteAgents {
             self.fresh_at = [p.now; 2];
         }
         self.last_t = p.t;
-        let i = p.k * self.steps_per_period;
+        // Trial period k is at trial time (k + 1) · period.
+        let i = (p.k + 1) * self.steps_per_period;
         // Lockstep: the agents' own step times; real time: the loop's trial time (the
         // agents measure their clock offset from it).
         let ts = if self.lockstep {
@@ -360,7 +359,10 @@ impl Commander for RemoteAgents {
             c.u_s
         });
 
-        let mut fault = self.link_error.take().map(|reason| Fault::AgentLink { reason });
+        let mut fault = self
+            .link_error
+            .take()
+            .map(|reason| Fault::AgentLink { reason });
         let age = p.now - self.fresh_at[0];
         if fault.is_none() && age > self.max_command_age_secs {
             fault = Some(Fault::StaleCommand {

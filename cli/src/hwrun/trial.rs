@@ -1079,9 +1079,9 @@ pub fn run_hw_loop<
                 let t_wave = t + wave_offset;
                 let bodies = [0, 1].map(|i| Measured {
                     position_m: est[i].position(),
-                    orientation_wxyz: est[i].last.map_or([1.0, 0.0, 0.0, 0.0], |s| {
-                        s.orientation_wxyz
-                    }),
+                    orientation_wxyz: est[i]
+                        .last
+                        .map_or([1.0, 0.0, 0.0, 0.0], |s| s.orientation_wxyz),
                     velocity_mps: est[i].velocity,
                 });
                 let c = agents.trial_period(&TrialPeriod {
