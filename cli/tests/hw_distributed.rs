@@ -289,6 +289,11 @@ fn killing_an_agent_during_the_trial_aborts_and_lands_in_place() {
         );
         // Held above where the fault happened, then landed there: not on the pad's edge
         // of a descent.
+        if victim == "multirotor" {
+            // Between the last command and the fault it held its altitude (no descent).
+            let held = w["agents"]["held_periods"].as_u64().unwrap();
+            assert!((1..=15).contains(&held), "{held} periods held");
+        }
         let landed = abort["landed_at_m"].as_array().unwrap();
         let z = landed[2].as_f64().unwrap();
         assert!(z == 0.0 || (0.9..1.2).contains(&z), "{landed:?}");

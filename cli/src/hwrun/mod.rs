@@ -1,5 +1,7 @@
 //! `dmpc-cli run --hw CONFIG`: the simulator's agents on the testbed (SPEC 1), with
-//! pre-flight checks, a geofence, watchdogs and an abort path on any fault or Ctrl-C.
+//! pre-flight checks, a geofence, watchdogs and an abort path on any fault or Ctrl-C; and
+//! `dmpc-cli world --hw CONFIG`, the same loop as the distributed system's world node, its
+//! commands from the agent processes (`remote`, feature `zenoh`).
 //!
 //! * [`config`]: the `[hw]` table of the configuration.
 //! * [`trial`]: the loop ([`run_hw_trial`]), its pre-flight checks and abort path.

@@ -1,15 +1,19 @@
-//! The hardware trial loop: the simulator's two agents (dmpc's
+//! The hardware trial loop ([`run_hw_loop`]): the simulator's two agents (dmpc's
 //! [`MultirotorAgent`](dmpc::agent::MultirotorAgent) and
-//! [`PlatformAgent`](dmpc::agent::PlatformAgent), built by [`build_agents`], with their
-//! landing logic and goal messages through a [`SimChannel`]) with their I/O through the
-//! hardware traits.
+//! [`PlatformAgent`](dmpc::agent::PlatformAgent), with their landing logic and goal
+//! messages) with their I/O through the hardware traits. Where the trial phase's commands
+//! come from is a [`Commander`]: both agents in this process, built by [`build_agents`],
+//! their goals through a [`SimChannel`] ([`LocalAgents`], `run --hw`, [`run_hw_trial`]), or
+//! the agent processes over zenoh (`super::remote::RemoteAgents`, `world --hw`, feature
+//! `zenoh`). Everything else below is the loop's, the same for both.
 //!
 //! Each control period (`hw.control_period_secs`, the multirotor's MPC period) at host
 //! time `t`:
 //! 1. drain the [`PoseSource`]; each body's velocity is the first-order-filtered finite
 //!    difference of its positions (`v ← v + α (Δp/Δt − v)`, `α = Δt / (τ + Δt)`), its
 //!    roll and pitch (multirotor) or heading (carrier) come from the quaternion;
-//! 2. the watchdogs: Ctrl-C (the abort flag), pose age of either body, pad silence,
+//! 2. the watchdogs: Ctrl-C (the abort flag), pose age of either body, pad silence, the
+//!    commander's ([`Commander::watch`]: a remote agent lost),
 //!    geofence (multirotor in x, y, z; carrier in x, y), link errors, consecutive
 //!    solver failures, the trial's time limit (`time_limit_secs`, trial time) and the
 //!    run's (`hw.max_duration_secs`, take-off included);
@@ -701,8 +705,8 @@ pub struct AgentsSummary {
 }
 
 /// Where the trial phase's vehicle commands come from: the two agents in this process
-/// ([`LocalAgents`], `run --hw`) or remote agents over zenoh
-/// ([`super::remote::RemoteAgents`], `world --hw`). The loop ([`run_hw_loop`]) is the same.
+/// ([`LocalAgents`], `run --hw`) or remote agents over zenoh (`remote::RemoteAgents`,
+/// `world --hw`, feature `zenoh`). The loop ([`run_hw_loop`]) is the same.
 pub trait Commander {
     /// After pre-flight, before arming: returns once the agents are ready (at once if
     /// they already are: it may be called before the rig is set up, too).
@@ -993,7 +997,7 @@ pub fn run_hw_loop<
                 now,
             );
         }
-        let t_trial = (phase == Phase::Trial).then(|| now - trial_start);
+        let t_trial = (phase == Phase::Trial).then_some(now - trial_start);
         if let Some(fault) = agents.watch(now, t_trial) {
             run.raise(fault, now);
         }
