@@ -374,3 +374,40 @@ fn a_schedule_off_the_loops_periods_is_refused_naming_the_field() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("platform.mpc.start_offset_secs"), "{err}");
 }
+
+#[test]
+fn in_real_time_the_hardware_node_and_agents_land_close_to_the_in_process_dry_run() {
+    // Against the wall clock the agents step on their own clocks and the node uses the
+    // newest commands: close to, not bit for bit, the in-process run (measured: touchdown
+    // 3.66 s against 3.70 s, tilt 1.5° against 0.5°).
+    let local = in_process_dry_run();
+    let start = Instant::now();
+    let out = Command::new(exe())
+        .args(["run", "--hw"])
+        .arg(dry_run_config())
+        .args(["--emulate-pad", "--distributed", "--real-time", "--json"])
+        .output()
+        .unwrap();
+    let wall = start.elapsed().as_secs_f64();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["end"], "landed", "{r}");
+    let (td, td_local) = (&r["touchdown"], &local["touchdown"]);
+    assert_eq!(td["outcome"], "success", "{td}");
+    let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
+    let t = f(td, "trial_time_secs");
+    assert!(wall > t, "{wall} s wall for {t} s: not real time");
+    assert!(
+        (t - f(td_local, "trial_time_secs")).abs() < 0.15,
+        "{td} vs {td_local}"
+    );
+    assert!(
+        (f(td, "tilt_deg") - f(td_local, "tilt_deg")).abs() < 3.0,
+        "{td} vs {td_local}"
+    );
+    assert_eq!(r["multirotor_solves"]["failures"], 0, "{r}");
+}
