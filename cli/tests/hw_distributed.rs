@@ -123,8 +123,14 @@ impl System {
     /// Starts the three nodes (`timing`: extra flags of all three) and returns once the
     /// world node runs.
     fn start(&self, timing: &[&str]) -> [Proc; 3] {
+        self.start_with(timing, &[])
+    }
+
+    /// [`System::start`] with `world_extra` flags for the world node.
+    fn start_with(&self, timing: &[&str], world_extra: &[&str]) -> [Proc; 3] {
         let mut w = vec!["--hw", "--emulate-pad", "--listen", &self.world_ep];
         w.extend(timing);
+        w.extend(world_extra);
         let mut m = vec!["--listen", &self.multirotor_ep, "--connect", &self.world_ep];
         m.extend(timing);
         let mut p = vec![
@@ -410,4 +416,60 @@ fn in_real_time_the_hardware_node_and_agents_land_close_to_the_in_process_dry_ru
         "{td} vs {td_local}"
     );
     assert_eq!(r["multirotor_solves"]["failures"], 0, "{r}");
+}
+
+#[test]
+fn out_of_range_commands_are_dropped_and_counted() {
+    use dmpc::net::{NetConfig, Node};
+    use dmpc::wire::{Command as Cmd, Payload};
+
+    let local = in_process_dry_run();
+    let sys = System::new("ranges");
+    // Impostors with the agents' ids (the transport accepts the three nodes' ids only)
+    // sending commands beyond the models' limits: tilt 1 rad (limit 0.5), thrust 40 m/s²,
+    // carrier 5 m/s. The world connects to them.
+    let eps = [free_port(), free_port()].map(|p| format!("tcp/127.0.0.1:{p}"));
+    let tap = |id: u32, ep: &str| {
+        Node::open(&NetConfig {
+            prefix: sys.prefix.clone(),
+            node_id: id,
+            listen: vec![ep.to_owned()],
+            ..NetConfig::default()
+        })
+        .unwrap()
+    };
+    let (mut m_tap, mut p_tap) = (tap(1, &eps[0]), tap(2, &eps[1]));
+    let [mut world, multirotor, platform] =
+        sys.start_with(&[], &["--connect", &eps[0], "--connect", &eps[1]]);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while world.child.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "the world did not finish");
+        for u in [[1.0, 0.0, 9.81], [0.0, 0.0, 40.0]] {
+            let c = Cmd::Multirotor {
+                roll_rad: u[0],
+                pitch_rad: u[1],
+                yaw_rate_rad_s: 0.0,
+                thrust_mps2: u[2],
+            };
+            m_tap.publish(1e6, Payload::Command(c)).unwrap();
+        }
+        let c = Cmd::Carrier {
+            v_mps: 5.0,
+            omega_rad_s: 0.0,
+        };
+        p_tap.publish(1e6, Payload::Command(c)).unwrap();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    world.wait(Duration::from_secs(1));
+    multirotor.wait(Duration::from_secs(10));
+    platform.wait(Duration::from_secs(10));
+    let w = sys.report("world.json");
+    let a = &w["agents"];
+    eprintln!("agents: {a}");
+    assert!(a["commands_dropped"].as_u64().unwrap() >= 3, "{a}");
+    // None of them was applied: the landing is the in-process one.
+    let (td, td_local) = (&w["result"]["touchdown"], &local["touchdown"]);
+    for k in ["outcome", "trial_time_secs", "tilt_deg", "speed_m_s"] {
+        assert_eq!(td[k], td_local[k], "{k}: {td} vs {td_local}");
+    }
 }
