@@ -6,7 +6,10 @@
 //!   configuration does (to ~1e-16 m), deterministically.
 //! - SIGKILL of an agent during the trial is a fault of the hardware loop naming the
 //!   agent: the abort path holds and lands the multirotor in place, the carrier stops,
-//!   the pad is levelled.
+//!   the pad is levelled (in real time with three processes; in lockstep with the node
+//!   in the test's process, to read the simulated vehicles' logs).
+//! - Out-of-range commands are dropped and counted; a schedule off the loop's periods is
+//!   refused naming the field.
 
 #![cfg(feature = "zenoh")]
 #![allow(clippy::unwrap_used, clippy::float_cmp)]
@@ -472,4 +475,132 @@ fn out_of_range_commands_are_dropped_and_counted() {
     for k in ["outcome", "trial_time_secs", "tilt_deg", "speed_m_s"] {
         assert_eq!(td[k], td_local[k], "{k}: {td} vs {td_local}");
     }
+}
+
+/// The loop's clock with an action at a world time (killing an agent).
+struct KillAt {
+    inner: dmpc_cli::hwrun::SimClock,
+    at: f64,
+    victim: std::rc::Rc<std::cell::RefCell<Option<Child>>>,
+}
+
+impl dmpc_cli::hwrun::Clock for KillAt {
+    fn now(&self) -> f64 {
+        self.inner.now()
+    }
+    fn sleep_until(&mut self, t: f64) {
+        self.inner.sleep_until(t);
+        if self.inner.now() >= self.at
+            && let Some(mut child) = self.victim.borrow_mut().take()
+        {
+            child.kill().unwrap(); // SIGKILL
+            child.wait().unwrap();
+        }
+    }
+}
+
+#[test]
+fn in_lockstep_a_killed_platform_stops_the_carrier_and_the_multirotor_holds_then_lands() {
+    use dmpc::distributed::{Timing, net_config};
+    use dmpc::wire::Role;
+    use dmpc_cli::hwrun::remote::RemoteAgents;
+    use dmpc_cli::hwrun::{Fault, HwTrialConfig, Rig, RunEnd, run_hw_loop, sim_rig};
+    use hw::emulator::{EmulatorClock, PtyEmulator};
+    use std::sync::atomic::AtomicBool;
+
+    // The hardware node in this process (so the simulated world's logs can be read), the
+    // agents as processes; the platform killed at 1.0 s of world time.
+    let text = std::fs::read_to_string(dry_run_config()).unwrap();
+    let config = HwTrialConfig::from_toml(&text).unwrap();
+    let sys = System::new("lockstep-kill");
+    let link = sys.dir.join("pad");
+    let emu = PtyEmulator::spawn_with_clock(&link, EmulatorClock::Manual).unwrap();
+    let port = emu.path().display().to_string();
+    let (rig, world) = sim_rig(&config, &port, Some(&emu)).unwrap();
+    let m_args = sys.args(
+        &["agent", "multirotor"],
+        "multirotor.json",
+        &["--listen", &sys.multirotor_ep, "--connect", &sys.world_ep],
+    );
+    let p_args = sys.args(
+        &["agent", "platform"],
+        "platform.json",
+        &["--connect", &sys.world_ep, "--connect", &sys.multirotor_ep],
+    );
+    let multirotor = Proc::spawn(&m_args, &sys.dir.join("multirotor.stderr"));
+    let platform = Proc::spawn(&p_args, &sys.dir.join("platform.stderr"));
+    let victim = std::rc::Rc::new(std::cell::RefCell::new(Some(platform.child)));
+    let mut rig = Rig {
+        crazyflie: rig.crazyflie,
+        ground: rig.ground,
+        poses: rig.poses,
+        pad: rig.pad,
+        pad_port: rig.pad_port,
+        clock: KillAt {
+            inner: rig.clock,
+            at: 1.0,
+            victim: victim.clone(),
+        },
+    };
+    let net = net_config(
+        Role::World,
+        &sys.prefix,
+        vec![sys.world_ep.clone()],
+        Vec::new(),
+        false,
+    );
+    let mut agents = RemoteAgents::new(
+        &config,
+        &net,
+        Timing::Lockstep { speed: 0.0 },
+        Box::new(|| {}),
+    )
+    .unwrap();
+    let flag = AtomicBool::new(false);
+    let r = run_hw_loop(&config, &mut rig, &flag, &mut agents).unwrap();
+    multirotor.wait(Duration::from_secs(10));
+    eprintln!("{}", dmpc_cli::hwrun::table(&r));
+    eprintln!("{:?}", agents.report());
+
+    assert_eq!(r.end, RunEnd::AbortedLanded, "{r:?}");
+    let a = r.abort.as_ref().unwrap();
+    assert!(
+        matches!(&a.reason, Fault::AgentLost { agent, .. } if agent == "platform"),
+        "{a:?}"
+    );
+    // Noticed within a few periods of world time (each lockstep wait for the dead agent
+    // costs up to peer_timeout_secs of wall time, not of world time).
+    assert!((1.0..1.2).contains(&a.t_secs), "fault at {} s", a.t_secs);
+    assert!(a.pad_level && a.emergency_stop.is_none(), "{a:?}");
+    let w = world.borrow();
+    // The carrier: stopped at the fault, and only stops sent after it.
+    let after: Vec<_> = w
+        .log
+        .ground
+        .iter()
+        .filter(|(t, _)| *t >= a.t_secs)
+        .collect();
+    assert!(!after.is_empty());
+    assert!(after.iter().all(|(_, u)| *u == [0.0, 0.0]), "{after:?}");
+    let carrier = w.platform();
+    eprintln!("carrier ended at {carrier:?}");
+    // The multirotor: climbed back to the holding height (1.18 m) over where the fault
+    // happened and landed there, on the floor or the level pad.
+    assert_eq!(a.holding_altitude_m, Some(1.18));
+    let landed = a.landed_at_m.unwrap();
+    assert!(
+        landed[2] == 0.0 || (landed[2] - 1.0).abs() < 0.01,
+        "{landed:?}"
+    );
+    let (_, last) = w.log.setpoints.last().unwrap();
+    assert_eq!(last.thrust, 0, "thrust not cut");
+    drop(w);
+    let (last, target) = emu.with_emulator(|e| {
+        (
+            e.applied().last().map(|a| a.request),
+            e.model().target_cdeg(),
+        )
+    });
+    assert_eq!(last, Some(hw::protocol::Request::Neutral));
+    assert_eq!(target, [0, 0]);
 }
