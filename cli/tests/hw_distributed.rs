@@ -21,6 +21,17 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
+/// One system of processes at a time: the real-time runs are judged against the wall
+/// clock (a command older than 0.1 s is a fault), so they must not share the machine's
+/// two cores with another trial of this file.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn exe() -> &'static str {
     env!("CARGO_BIN_EXE_dmpc-cli")
 }
@@ -197,6 +208,7 @@ fn in_process_dry_run() -> Value {
 
 #[test]
 fn the_hardware_node_and_two_agent_processes_land_as_the_in_process_dry_run() {
+    let _one = serial();
     let local = in_process_dry_run();
     assert_eq!(local["end"], "landed", "{local}");
 
@@ -264,6 +276,7 @@ fn the_hardware_node_and_two_agent_processes_land_as_the_in_process_dry_run() {
 
 #[test]
 fn killing_an_agent_during_the_trial_aborts_and_lands_in_place() {
+    let _one = serial();
     // Real time: the dry run's trial lasts about 3.7 s (after a short take-off); the
     // agent is killed 1 s into it, during the approach.
     for (victim, fault) in [("platform", "agent-lost"), ("multirotor", "stale-command")] {
@@ -330,6 +343,7 @@ fn without_wall_times(mut r: Value) -> Value {
 
 #[test]
 fn run_hw_distributed_is_deterministic_in_lockstep_and_reports_the_agents() {
+    let _one = serial();
     let run = || {
         let out = Command::new(exe())
             .args(["run", "--hw"])
@@ -361,6 +375,7 @@ fn run_hw_distributed_is_deterministic_in_lockstep_and_reports_the_agents() {
 
 #[test]
 fn a_schedule_off_the_loops_periods_is_refused_naming_the_field() {
+    let _one = serial();
     // The default platform offset (5 ms) never falls on a 20 ms control period.
     let dir =
         std::env::temp_dir().join(format!("dmpc-hw-distributed-offset-{}", std::process::id()));
@@ -386,14 +401,25 @@ fn a_schedule_off_the_loops_periods_is_refused_naming_the_field() {
 
 #[test]
 fn in_real_time_the_hardware_node_and_agents_land_close_to_the_in_process_dry_run() {
+    let _one = serial();
     // Against the wall clock the agents step on their own clocks and the node uses the
     // newest commands: close to, not bit for bit, the in-process run (measured: touchdown
     // 3.66 s against 3.70 s, tilt 1.5° against 0.5°).
     let local = in_process_dry_run();
+    // The longest command age the node allows (0.4 s, default 0.1 s): this test is about
+    // where the landing ends, and on a loaded 2-core machine a command can arrive a few
+    // periods late (the kill test checks the default limit).
+    let config = std::env::temp_dir().join(format!("dmpc-hw-rt-{}.toml", std::process::id()));
+    let text = std::fs::read_to_string(dry_run_config()).unwrap();
+    std::fs::write(
+        &config,
+        text.replacen("[hw]\n", "[hw]\nmax_command_age_secs = 0.4\n", 1),
+    )
+    .unwrap();
     let start = Instant::now();
     let out = Command::new(exe())
         .args(["run", "--hw"])
-        .arg(dry_run_config())
+        .arg(&config)
         .args(["--emulate-pad", "--distributed", "--real-time", "--json"])
         .output()
         .unwrap();
@@ -423,6 +449,7 @@ fn in_real_time_the_hardware_node_and_agents_land_close_to_the_in_process_dry_ru
 
 #[test]
 fn out_of_range_commands_are_dropped_and_counted() {
+    let _one = serial();
     use dmpc::net::{NetConfig, Node};
     use dmpc::wire::{Command as Cmd, Payload};
 
@@ -501,6 +528,7 @@ impl dmpc_cli::hwrun::Clock for KillAt {
 
 #[test]
 fn in_lockstep_a_killed_platform_stops_the_carrier_and_the_multirotor_holds_then_lands() {
+    let _one = serial();
     use dmpc::distributed::{Timing, net_config};
     use dmpc::wire::Role;
     use dmpc_cli::hwrun::remote::RemoteAgents;
