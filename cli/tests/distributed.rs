@@ -12,16 +12,14 @@
 #![cfg(feature = "zenoh")]
 #![allow(clippy::unwrap_used, clippy::float_cmp)]
 
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdout, Command, Stdio};
+mod common;
+
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-fn exe() -> &'static str {
-    env!("CARGO_BIN_EXE_dmpc-cli")
-}
+use common::{Proc, System, free_port, json_of};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!(
@@ -30,24 +28,6 @@ fn scratch(name: &str) -> PathBuf {
     ));
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn json_of(args: &[&str]) -> Value {
-    let out = Command::new(exe()).args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "dmpc-cli {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
 }
 
 /// Every field of a trial's result except the wall-clock solve times.
@@ -121,88 +101,17 @@ fn three_processes_in_lockstep_land_exactly_as_the_in_process_trial() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// One node's process, with its stdout read line by line.
-struct Proc {
-    child: Child,
-    stdout: BufReader<ChildStdout>,
-}
-
-impl Proc {
-    fn spawn(args: &[String], stderr: &Path) -> Proc {
-        let mut child = Command::new(exe())
-            .args(args)
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(stderr).unwrap())
-            .spawn()
-            .unwrap();
-        let stdout = BufReader::new(child.stdout.take().unwrap());
-        Proc { child, stdout }
-    }
-
-    /// Blocks until the node says it is running.
-    fn wait_running(&mut self) {
-        let mut line = String::new();
-        loop {
-            line.clear();
-            assert!(
-                self.stdout.read_line(&mut line).unwrap() > 0,
-                "exited before running"
-            );
-            if line.contains(": running") {
-                return;
-            }
-        }
-    }
-
-    fn wait(mut self, within: Duration) {
-        let deadline = Instant::now() + within;
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                assert!(status.success(), "{status}");
-                return;
-            }
-            if Instant::now() > deadline {
-                self.child.kill().ok();
-                panic!("did not finish within {within:?}");
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-/// The three nodes of one system on loopback.
-struct System {
-    dir: PathBuf,
-    config: PathBuf,
-    prefix: String,
-    world_ep: String,
-    multirotor_ep: String,
-}
-
 impl System {
+    /// The three nodes of one system on loopback, with the trial configuration `toml`.
     fn new(name: &str, toml: &str) -> System {
         let dir = scratch(name);
         let config = dir.join("trial.toml");
         std::fs::write(&config, toml).unwrap();
-        System {
-            config,
-            prefix: format!("dmpc-test/{}/{name}", std::process::id()),
-            world_ep: format!("tcp/127.0.0.1:{}", free_port()),
-            multirotor_ep: format!("tcp/127.0.0.1:{}", free_port()),
+        System::at(
             dir,
-        }
-    }
-
-    fn args(&self, node: &[&str], report: &str, net: &[&str]) -> Vec<String> {
-        let mut a: Vec<String> = node.iter().map(|s| s.to_string()).collect();
-        a.push(self.config.to_str().unwrap().into());
-        a.extend(["--prefix".into(), self.prefix.clone()]);
-        a.extend(net.iter().map(|s| s.to_string()));
-        a.extend([
-            "--report".into(),
-            self.dir.join(report).to_str().unwrap().into(),
-        ]);
-        a
+            config,
+            format!("dmpc-test/{}/{name}", std::process::id()),
+        )
     }
 
     fn world(&self, speed: f64) -> Proc {
@@ -234,11 +143,6 @@ impl System {
         Proc::spawn(&a, &self.dir.join(format!("platform-{run}.stderr")))
     }
 
-    fn report(&self, name: &str) -> Value {
-        let text = std::fs::read_to_string(self.dir.join(name)).unwrap();
-        serde_json::from_str(&text).unwrap()
-    }
-
     /// Starts all three and returns once the trial runs.
     fn start(&self, speed: f64) -> (Proc, Proc, Proc) {
         let mut world = self.world(speed);
@@ -248,12 +152,6 @@ impl System {
         multirotor.wait_running();
         platform.wait_running();
         (world, multirotor, platform)
-    }
-}
-
-impl Drop for System {
-    fn drop(&mut self) {
-        std::fs::remove_dir_all(&self.dir).ok();
     }
 }
 

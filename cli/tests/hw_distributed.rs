@@ -14,12 +14,15 @@
 #![cfg(feature = "zenoh")]
 #![allow(clippy::unwrap_used, clippy::float_cmp)]
 
-use std::io::{BufRead, BufReader};
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+
+use common::{Proc, System, exe, free_port, json_of};
 
 /// One system of processes at a time: the real-time runs are judged against the wall
 /// clock (a command older than 0.1 s is a fault), so they must not share the machine's
@@ -32,106 +35,19 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-fn exe() -> &'static str {
-    env!("CARGO_BIN_EXE_dmpc-cli")
-}
-
 fn dry_run_config() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/hw-dry-run.toml")
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// One node's process, with its stdout read line by line.
-struct Proc {
-    child: Child,
-    stdout: BufReader<ChildStdout>,
-}
-
-impl Proc {
-    fn spawn(args: &[String], stderr: &Path) -> Proc {
-        let mut child = Command::new(exe())
-            .args(args)
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(stderr).unwrap())
-            .spawn()
-            .unwrap();
-        let stdout = BufReader::new(child.stdout.take().unwrap());
-        Proc { child, stdout }
-    }
-
-    /// Blocks until the node says it is running.
-    fn wait_running(&mut self) {
-        let mut line = String::new();
-        loop {
-            line.clear();
-            assert!(
-                self.stdout.read_line(&mut line).unwrap() > 0,
-                "exited before running"
-            );
-            if line.contains(": running") {
-                return;
-            }
-        }
-    }
-
-    fn wait(mut self, within: Duration) {
-        let deadline = Instant::now() + within;
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                assert!(status.success(), "{status}");
-                return;
-            }
-            if Instant::now() > deadline {
-                self.child.kill().ok();
-                panic!("did not finish within {within:?}");
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-/// The hardware world node and both agents on loopback.
-struct System {
-    dir: PathBuf,
-    config: PathBuf,
-    prefix: String,
-    world_ep: String,
-    multirotor_ep: String,
-}
-
 impl System {
+    /// The hardware world node and both agents on loopback, on the dry-run rig.
     fn new(name: &str) -> System {
         let dir = std::env::temp_dir().join(format!(
             "dmpc-hw-distributed-test-{}-{name}",
             std::process::id()
         ));
-        std::fs::create_dir_all(&dir).unwrap();
-        System {
-            config: dry_run_config(),
-            prefix: format!("dmpc-test/{}/hw-{name}", std::process::id()),
-            world_ep: format!("tcp/127.0.0.1:{}", free_port()),
-            multirotor_ep: format!("tcp/127.0.0.1:{}", free_port()),
-            dir,
-        }
-    }
-
-    fn args(&self, node: &[&str], report: &str, extra: &[&str]) -> Vec<String> {
-        let mut a: Vec<String> = node.iter().map(|s| s.to_string()).collect();
-        a.push(self.config.to_str().unwrap().into());
-        a.extend(["--prefix".into(), self.prefix.clone()]);
-        a.extend(extra.iter().map(|s| s.to_string()));
-        a.extend([
-            "--report".into(),
-            self.dir.join(report).to_str().unwrap().into(),
-        ]);
-        a
+        let prefix = format!("dmpc-test/{}/hw-{name}", std::process::id());
+        System::at(dir, dry_run_config(), prefix)
     }
 
     /// Starts the three nodes (`timing`: extra flags of all three) and returns once the
@@ -173,37 +89,17 @@ impl System {
         }
         nodes
     }
-
-    fn report(&self, name: &str) -> Value {
-        let text = std::fs::read_to_string(self.dir.join(name))
-            .unwrap_or_else(|e| panic!("{name}: {e}; world stderr: {}", self.stderr("world")));
-        serde_json::from_str(&text).unwrap()
-    }
-
-    fn stderr(&self, node: &str) -> String {
-        std::fs::read_to_string(self.dir.join(format!("{node}.stderr"))).unwrap_or_default()
-    }
-}
-
-impl Drop for System {
-    fn drop(&mut self) {
-        std::fs::remove_dir_all(&self.dir).ok();
-    }
 }
 
 fn in_process_dry_run() -> Value {
-    let out = Command::new(exe())
-        .args(["run", "--hw"])
-        .arg(dry_run_config())
-        .args(["--emulate-pad", "--json"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    let config = dry_run_config();
+    json_of(&[
+        "run",
+        "--hw",
+        config.to_str().unwrap(),
+        "--emulate-pad",
+        "--json",
+    ])
 }
 
 #[test]
@@ -344,19 +240,16 @@ fn without_wall_times(mut r: Value) -> Value {
 #[test]
 fn run_hw_distributed_is_deterministic_in_lockstep_and_reports_the_agents() {
     let _one = serial();
+    let config = dry_run_config();
     let run = || {
-        let out = Command::new(exe())
-            .args(["run", "--hw"])
-            .arg(dry_run_config())
-            .args(["--emulate-pad", "--distributed", "--json"])
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice::<Value>(&out.stdout).unwrap()
+        json_of(&[
+            "run",
+            "--hw",
+            config.to_str().unwrap(),
+            "--emulate-pad",
+            "--distributed",
+            "--json",
+        ])
     };
     let (a, b) = (run(), run());
     assert_eq!(without_wall_times(a.clone()), without_wall_times(b));
@@ -417,19 +310,16 @@ fn in_real_time_the_hardware_node_and_agents_land_close_to_the_in_process_dry_ru
     )
     .unwrap();
     let start = Instant::now();
-    let out = Command::new(exe())
-        .args(["run", "--hw"])
-        .arg(&config)
-        .args(["--emulate-pad", "--distributed", "--real-time", "--json"])
-        .output()
-        .unwrap();
+    let r = json_of(&[
+        "run",
+        "--hw",
+        config.to_str().unwrap(),
+        "--emulate-pad",
+        "--distributed",
+        "--real-time",
+        "--json",
+    ]);
     let wall = start.elapsed().as_secs_f64();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(r["end"], "landed", "{r}");
     let (td, td_local) = (&r["touchdown"], &local["touchdown"]);
     assert_eq!(td["outcome"], "success", "{td}");

@@ -322,11 +322,14 @@ impl Ipm {
             info.iterations = iter + 1;
             // Residuals r = K0 v + r0 + [Cᵀz; 0],  r_i = C d + s − b, with
             // K0 = [H Eᵀ; E 0] the matrix without Σ and regularisation.
+            let hessians = StageHessians {
+                dense: &self.h0,
+                nonzeros: &self.h0_nz,
+                is_dense: &self.h0_dense,
+            };
             k0_product(
                 qp.layout,
-                &self.h0,
-                &self.h0_nz,
-                &self.h0_dense,
+                &hessians,
                 qp.evals,
                 &self.v,
                 &mut self.r,
@@ -829,14 +832,40 @@ fn shift_positive(v: &mut [f64]) {
     }
 }
 
-/// `out = K0 v` with `K0 = [H Eᵀ; E 0]` (the QP's matrix without `Σ` and regularisation),
-/// each stage Hessian as a dense block or over its stored nonzeros (`h0_dense`).
-#[allow(clippy::too_many_arguments, unsafe_code)]
+/// The QP's stage Hessians as the residual product reads them: each dense (symmetrised)
+/// and, where few enough, as its nonzeros `(a, b, h_ab)`, `a ≤ b` ([`Ipm::load_hessians`]).
+struct StageHessians<'a> {
+    dense: &'a [Vec<f64>],
+    nonzeros: &'a [Vec<(usize, usize, f64)>],
+    is_dense: &'a [bool],
+}
+
+impl StageHessians<'_> {
+    /// `hz[a] = (H_s vz)[a]` for every `(a, _)` of `zmap` (`vz` zero outside it).
+    #[inline(always)]
+    fn product(&self, s: usize, zmap: &[(usize, usize)], vz: &[f64], hz: &mut [f64]) {
+        let nz = vz.len();
+        if self.is_dense[s] {
+            for &(a, _) in zmap {
+                hz[a] = crate::kkt::dense::dot(&self.dense[s][a * nz..(a + 1) * nz], vz);
+            }
+        } else {
+            hz.fill(0.0);
+            for &(a, b, h) in &self.nonzeros[s] {
+                hz[a] += h * vz[b];
+                if a != b {
+                    hz[b] += h * vz[a];
+                }
+            }
+        }
+    }
+}
+
+/// `out = K0 v` with `K0 = [H Eᵀ; E 0]` (the QP's matrix without `Σ` and regularisation).
+#[allow(unsafe_code)]
 fn k0_product(
     layout: &KktLayout,
-    h0: &[Vec<f64>],
-    h0_nz: &[Vec<(usize, usize, f64)>],
-    h0_dense: &[bool],
+    hessians: &StageHessians<'_>,
     evals: &[StageEval],
     v: &[f64],
     out: &mut [f64],
@@ -845,10 +874,10 @@ fn k0_product(
     #[cfg(target_arch = "x86_64")]
     if crate::kkt::isa::avx2_fma() {
         // SAFETY: `avx2_fma()` detected AVX2 and FMA on this CPU.
-        unsafe { k0_product_v3(layout, h0, h0_nz, h0_dense, evals, v, out, scratch) };
+        unsafe { k0_product_v3(layout, hessians, evals, v, out, scratch) };
         return;
     }
-    k0_product_body(layout, h0, h0_nz, h0_dense, evals, v, out, scratch);
+    k0_product_body(layout, hessians, evals, v, out, scratch);
 }
 
 /// [`k0_product_body`] compiled for AVX2 + FMA (the same operations four lanes wide, so
@@ -856,49 +885,28 @@ fn k0_product(
 #[cfg(target_arch = "x86_64")]
 #[inline(never)]
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
 fn k0_product_v3(
     layout: &KktLayout,
-    h0: &[Vec<f64>],
-    h0_nz: &[Vec<(usize, usize, f64)>],
-    h0_dense: &[bool],
+    hessians: &StageHessians<'_>,
     evals: &[StageEval],
     v: &[f64],
     out: &mut [f64],
     scratch: &mut [f64],
 ) {
-    k0_product_body(layout, h0, h0_nz, h0_dense, evals, v, out, scratch);
+    k0_product_body(layout, hessians, evals, v, out, scratch);
 }
 
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn k0_product_body(
     layout: &KktLayout,
-    h0: &[Vec<f64>],
-    h0_nz: &[Vec<(usize, usize, f64)>],
-    h0_dense: &[bool],
+    hessians: &StageHessians<'_>,
     evals: &[StageEval],
     v: &[f64],
     out: &mut [f64],
     scratch: &mut [f64],
 ) {
-    let nz = layout.dims.nz();
     layout.mul_blocks_with(
-        |s, zmap, vz, hz| {
-            if h0_dense[s] {
-                for &(a, _) in zmap {
-                    hz[a] = crate::kkt::dense::dot(&h0[s][a * nz..(a + 1) * nz], vz);
-                }
-            } else {
-                hz.fill(0.0);
-                for &(a, b, h) in &h0_nz[s] {
-                    hz[a] += h * vz[b];
-                    if a != b {
-                        hz[b] += h * vz[a];
-                    }
-                }
-            }
-        },
+        |s, zmap, vz, hz| hessians.product(s, zmap, vz, hz),
         evals,
         v,
         out,

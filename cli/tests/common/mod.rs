@@ -1,0 +1,143 @@
+//! What the multi-process tests share: the `dmpc-cli` binary and its JSON output, free
+//! loopback ports, a node's process read line by line, and the files and endpoints of one
+//! system of nodes (each test file adds how it starts them).
+
+#![allow(dead_code, clippy::unwrap_used)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+/// The `dmpc-cli` binary under test.
+pub fn exe() -> &'static str {
+    env!("CARGO_BIN_EXE_dmpc-cli")
+}
+
+/// Runs `dmpc-cli args`, asserts success and parses its standard output as JSON.
+pub fn json_of(args: &[&str]) -> Value {
+    let out = Command::new(exe()).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "dmpc-cli {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// A TCP port free on loopback right now.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// One node's process, with its stdout read line by line.
+pub struct Proc {
+    pub child: Child,
+    pub stdout: BufReader<ChildStdout>,
+}
+
+impl Proc {
+    pub fn spawn(args: &[String], stderr: &Path) -> Proc {
+        let mut child = Command::new(exe())
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(stderr).unwrap())
+            .spawn()
+            .unwrap();
+        let stdout = BufReader::new(child.stdout.take().unwrap());
+        Proc { child, stdout }
+    }
+
+    /// Blocks until the node says it is running.
+    pub fn wait_running(&mut self) {
+        let mut line = String::new();
+        loop {
+            line.clear();
+            assert!(
+                self.stdout.read_line(&mut line).unwrap() > 0,
+                "exited before running"
+            );
+            if line.contains(": running") {
+                return;
+            }
+        }
+    }
+
+    /// Waits for a successful exit, killing the process after `within`.
+    pub fn wait(mut self, within: Duration) {
+        let deadline = Instant::now() + within;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                assert!(status.success(), "{status}");
+                return;
+            }
+            if Instant::now() > deadline {
+                self.child.kill().ok();
+                panic!("did not finish within {within:?}");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// One system of nodes on loopback: its scratch directory (reports and each node's
+/// stderr; removed on drop), configuration, key prefix and the two listening endpoints.
+pub struct System {
+    pub dir: PathBuf,
+    pub config: PathBuf,
+    pub prefix: String,
+    pub world_ep: String,
+    pub multirotor_ep: String,
+}
+
+impl System {
+    /// A system in `dir` (created) with `config`, under the key prefix `prefix`.
+    pub fn at(dir: PathBuf, config: PathBuf, prefix: String) -> System {
+        std::fs::create_dir_all(&dir).unwrap();
+        System {
+            dir,
+            config,
+            prefix,
+            world_ep: format!("tcp/127.0.0.1:{}", free_port()),
+            multirotor_ep: format!("tcp/127.0.0.1:{}", free_port()),
+        }
+    }
+
+    /// The arguments of one node: `node`, the configuration, the prefix, `extra`, and a
+    /// report file `report` in the system's directory.
+    pub fn args(&self, node: &[&str], report: &str, extra: &[&str]) -> Vec<String> {
+        let mut a: Vec<String> = node.iter().map(|s| s.to_string()).collect();
+        a.push(self.config.to_str().unwrap().into());
+        a.extend(["--prefix".into(), self.prefix.clone()]);
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a.extend([
+            "--report".into(),
+            self.dir.join(report).to_str().unwrap().into(),
+        ]);
+        a
+    }
+
+    /// A node's report, parsed (the world's stderr in the panic if it is missing).
+    pub fn report(&self, name: &str) -> Value {
+        let text = std::fs::read_to_string(self.dir.join(name))
+            .unwrap_or_else(|e| panic!("{name}: {e}; world stderr: {}", self.stderr("world")));
+        serde_json::from_str(&text).unwrap()
+    }
+
+    /// What node `node` wrote to stderr so far.
+    pub fn stderr(&self, node: &str) -> String {
+        std::fs::read_to_string(self.dir.join(format!("{node}.stderr"))).unwrap_or_default()
+    }
+}
+
+impl Drop for System {
+    fn drop(&mut self) {
+        std::fs::remove_dir_all(&self.dir).ok();
+    }
+}
