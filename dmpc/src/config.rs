@@ -6,6 +6,9 @@
 
 use serde::{Deserialize, Serialize};
 
+mod ranges;
+pub use ranges::MAX_GP_WINDOW;
+
 use crate::models::{Multirotor, TiltingPad, Unicycle};
 use crate::mpc::{MultirotorWeights, PlatformWeights};
 use crate::strategy::Strategy;
@@ -709,7 +712,7 @@ impl TrialConfig {
         positive("distributed.startup_timeout_secs", d.startup_timeout_secs)?;
         nonnegative("distributed.lost_peer_hold_secs", d.lost_peer_hold_secs)?;
         positive("distributed.land_speed_m_s", d.land_speed_m_s)?;
-        Ok(())
+        ranges::check(self)
     }
 }
 
