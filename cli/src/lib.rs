@@ -31,6 +31,7 @@ pub mod pad;
 pub mod record;
 pub mod report;
 pub mod run;
+pub mod signal;
 pub mod train;
 
 /// Command-line arguments.

@@ -4,19 +4,27 @@
 //!
 //! * `ping`: protocol and firmware versions, round-trip time.
 //! * `set --pitch-deg P --roll-deg R`: one SET_TILT (the driver clamps to ±60° and rounds
-//!   to 0.5°; the pad reports what it applied).
+//!   to 0.5°; a value beyond ±60° is warned about on stderr with the value sent instead;
+//!   the pad reports what it applied, and an ACK beyond ±60° is an error).
 //! * `neutral`: go level.
 //! * `wave`: plays the SPEC 5 wave `θ(q, t) = A (qx + b) sin(π (T0 + t + qx))` (degrees,
 //!   [`WaveModel`]) as the pad's pitch at a fixed platform position, at `--rate-hz`, then
-//!   levels the pad. If the program dies mid-wave, the pad's watchdog levels it 500 ms
-//!   after the last command.
+//!   levels the pad.
+//!
+//! `set` and `wave` level the pad on SIGINT, SIGTERM or SIGHUP (NEUTRAL, waiting for its
+//! ACK within the request timeout and retries) before they exit non-zero; only if the
+//! program is killed outright does the pad's watchdog level it, 500 ms after the last
+//! command.
 
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, ensure};
 use clap::{Args, Subcommand, ValueEnum};
 use dmpc::tilt::WaveModel;
 use hw::emulator::PtyEmulator;
+use hw::pad_model::LIMIT_CDEG;
 use hw::{BOOT_TIMEOUT, Pad, PadConfig, SerialTransport};
 
 /// Arguments of `pad`.
@@ -115,15 +123,18 @@ fn connect(args: &PadArgs) -> Result<Session> {
     Ok(Session { pad, emulator })
 }
 
-/// Runs `dmpc-cli pad ...`.
-///
-/// # Errors
-/// Bad arguments, no pad on the port, or a request that failed after its retries.
-pub fn run(args: &PadArgs) -> Result<()> {
+impl PadCommand {
+    /// Whether the command moves the pad (and so must level it when interrupted).
+    fn moves_pad(&self) -> bool {
+        matches!(self, Self::Set { .. } | Self::Wave { .. })
+    }
+}
+
+fn validate(command: &PadCommand) -> Result<()> {
     if let PadCommand::Set {
         pitch_deg,
         roll_deg,
-    } = args.command
+    } = *command
     {
         ensure!(
             pitch_deg.is_finite() && roll_deg.is_finite(),
@@ -135,7 +146,7 @@ pub fn run(args: &PadArgs) -> Result<()> {
         rate_hz,
         qx,
         ..
-    } = args.command
+    } = *command
     {
         ensure!(
             duration.is_finite() && duration > 0.0,
@@ -147,7 +158,28 @@ pub fn run(args: &PadArgs) -> Result<()> {
         );
         ensure!(qx.is_finite(), "--qx must be a finite number");
     }
+    Ok(())
+}
+
+/// Runs `dmpc-cli pad ...`. The commands that move the pad (`set`, `wave`) install the
+/// SIGINT/SIGTERM handler ([`crate::signal`]) before connecting: on a signal they send
+/// NEUTRAL, wait for its ACK and then fail with "interrupted".
+///
+/// # Errors
+/// Bad arguments, no pad on the port, a request that failed after its retries, an ACK
+/// beyond the pad's range, or an interruption (after levelling).
+pub fn run(args: &PadArgs) -> Result<()> {
+    validate(&args.command)?;
+    let interrupt = if args.command.moves_pad() {
+        crate::signal::interrupt_flag()
+    } else {
+        Arc::new(AtomicBool::new(false))
+    };
     let mut s = connect(args)?;
+    ensure!(
+        !crate::signal::raised(&interrupt),
+        "interrupted by a signal while connecting; nothing was sent"
+    );
     match args.command {
         PadCommand::Ping { count } => {
             for _ in 0..count.max(1) {
@@ -165,16 +197,7 @@ pub fn run(args: &PadArgs) -> Result<()> {
         PadCommand::Set {
             pitch_deg,
             roll_deg,
-        } => {
-            let a = s
-                .pad
-                .set_tilt(pitch_deg.to_radians(), roll_deg.to_radians())?;
-            println!(
-                "applied pitch {:.2}°, roll {:.2}° (the pad holds it for 500 ms, then levels)",
-                f64::from(a.pitch_cdeg) / 100.0,
-                f64::from(a.roll_cdeg) / 100.0
-            );
-        }
+        } => set(&mut s, pitch_deg, roll_deg, &interrupt)?,
         PadCommand::Neutral => {
             s.pad.neutral()?;
             println!("levelling");
@@ -184,7 +207,7 @@ pub fn run(args: &PadArgs) -> Result<()> {
             qx,
             duration,
             rate_hz,
-        } => wave(&mut s, sea, qx, duration, rate_hz)?,
+        } => wave(&mut s, sea, qx, duration, rate_hz, &interrupt)?,
     }
     let st = s.pad.stats();
     if st.attempts > st.requests {
@@ -196,7 +219,69 @@ pub fn run(args: &PadArgs) -> Result<()> {
     Ok(())
 }
 
-fn wave(s: &mut Session, sea: Sea, qx: f64, duration: f64, rate_hz: f64) -> Result<()> {
+/// Warns on stderr when `value_deg` lies beyond the pad's ±60° range, naming the value the
+/// driver will send instead (its clamp: [`hw::pad_model::command_cdeg`]).
+fn warn_if_clamped(flag: &str, value_deg: f64) {
+    let limit_deg = f64::from(LIMIT_CDEG) / 100.0;
+    if value_deg.abs() > limit_deg {
+        eprintln!(
+            "warning: {flag} {value_deg}° is beyond the pad's ±{limit_deg}° range: clamped to {}°",
+            limit_deg.copysign(value_deg)
+        );
+    }
+}
+
+/// NEUTRAL after an interruption, then the error that ends the command.
+fn level_after_signal(s: &mut Session, what: &str) -> anyhow::Error {
+    match s.pad.neutral() {
+        Ok(_) => {
+            println!("interrupted: levelling");
+            anyhow::anyhow!("interrupted by a signal during {what}; the pad acknowledged NEUTRAL")
+        }
+        Err(e) => anyhow::anyhow!(
+            "interrupted by a signal during {what}, and NEUTRAL failed ({e}); the pad's 500 ms watchdog levels it"
+        ),
+    }
+}
+
+fn set(s: &mut Session, pitch_deg: f64, roll_deg: f64, interrupt: &AtomicBool) -> Result<()> {
+    warn_if_clamped("--pitch-deg", pitch_deg);
+    warn_if_clamped("--roll-deg", roll_deg);
+    let a = s
+        .pad
+        .set_tilt(pitch_deg.to_radians(), roll_deg.to_radians())?;
+    if crate::signal::raised(interrupt) {
+        return Err(level_after_signal(s, "pad set"));
+    }
+    println!(
+        "applied pitch {:.2}°, roll {:.2}° (the pad holds it for 500 ms, then levels)",
+        f64::from(a.pitch_cdeg) / 100.0,
+        f64::from(a.roll_cdeg) / 100.0
+    );
+    Ok(())
+}
+
+/// Sleeps until `until`, in slices of at most 10 ms; returns early (false) on a signal.
+fn sleep_until(until: Instant, interrupt: &AtomicBool) -> bool {
+    loop {
+        if crate::signal::raised(interrupt) {
+            return false;
+        }
+        let Some(left) = until.checked_duration_since(Instant::now()) else {
+            return true;
+        };
+        std::thread::sleep(left.min(Duration::from_millis(10)));
+    }
+}
+
+fn wave(
+    s: &mut Session,
+    sea: Sea,
+    qx: f64,
+    duration: f64,
+    rate_hz: f64,
+    interrupt: &AtomicBool,
+) -> Result<()> {
     let model = match sea {
         Sea::Calm => WaveModel::calm(),
         Sea::Harsh => WaveModel::harsh(),
@@ -219,7 +304,14 @@ fn wave(s: &mut Session, sea: Sea, qx: f64, duration: f64, rate_hz: f64) -> Resu
             break;
         }
         let theta_deg = model.pitch_deg(qx, t);
-        let a = s.pad.set_tilt(theta_deg.to_radians(), 0.0)?;
+        let a = match s.pad.set_tilt(theta_deg.to_radians(), 0.0) {
+            Ok(a) => a,
+            // Best effort: a pad that still answers is levelled before the error is told.
+            Err(e) => {
+                let _ = s.pad.neutral();
+                return Err(e).context("pad wave");
+            }
+        };
         sent += 1;
         let applied_deg = f64::from(a.pitch_cdeg) / 100.0;
         if theta_deg.abs() <= 60.0 {
@@ -239,9 +331,8 @@ fn wave(s: &mut Session, sea: Sea, qx: f64, duration: f64, rate_hz: f64) -> Resu
                 .unwrap_or_default();
             println!("{t:7.2} {theta_deg:12.2} {applied_deg:13.2}{at}");
         }
-        let next = start + period.mul_f64((sent) as f64);
-        if let Some(wait) = next.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
+        if !sleep_until(start + period.mul_f64(sent as f64), interrupt) {
+            return Err(level_after_signal(s, "pad wave"));
         }
     }
     s.pad.neutral()?;

@@ -104,6 +104,19 @@ pub enum HwError {
         /// Its value.
         value: f64,
     },
+    /// An ACK reporting an applied angle outside the pad's ±60° range: the pad (or what
+    /// answers on its port) is not the firmware this driver knows, so its report is not
+    /// taken as fact.
+    #[error(
+        "the pad acknowledged {axis} {cdeg} cdeg ({}°), outside its ±60° range: not a reply this driver trusts",
+        f64::from(*cdeg) / 100.0
+    )]
+    AckOutOfRange {
+        /// `pitch` or `roll`.
+        axis: &'static str,
+        /// The angle the ACK carried, centidegrees.
+        cdeg: i16,
+    },
     /// The pad speaks another protocol version.
     #[error("the pad speaks protocol version {got}, this driver speaks {expected}")]
     ProtocolVersion {

@@ -17,7 +17,7 @@
 use std::time::Duration;
 
 use crate::error::{HwError, ProtocolError};
-use crate::pad_model::{cdeg_to_rad, command_cdeg};
+use crate::pad_model::{LIMIT_CDEG, cdeg_to_rad, command_cdeg};
 use crate::protocol::{DecodeEvent, Decoder, NackCode, PROTOCOL_VERSION, Reply, Request};
 use crate::transport::{SerialTransport, Transport};
 
@@ -214,7 +214,8 @@ impl<T: Transport> Pad<T> {
     ///
     /// # Errors
     /// [`HwError::NonFinite`] for NaN or ±∞ (nothing is sent); the link errors of
-    /// [`ping`](Self::ping); [`HwError::Nack`] if the pad rejects the command.
+    /// [`ping`](Self::ping); [`HwError::Nack`] if the pad rejects the command;
+    /// [`HwError::AckOutOfRange`] if its ACK reports an angle beyond ±60°.
     pub fn set_tilt(&mut self, pitch_rad: f64, roll_rad: f64) -> Result<AppliedTilt, HwError> {
         let pitch_cdeg = command_cdeg(pitch_rad, "pitch")?;
         let roll_cdeg = command_cdeg(roll_rad, "roll")?;
@@ -255,10 +256,17 @@ impl<T: Transport> Pad<T> {
                 pitch_cdeg,
                 roll_cdeg,
                 ..
-            } => Ok(AppliedTilt {
-                pitch_cdeg,
-                roll_cdeg,
-            }),
+            } => {
+                for (axis, cdeg) in [("pitch", pitch_cdeg), ("roll", roll_cdeg)] {
+                    if !(-LIMIT_CDEG..=LIMIT_CDEG).contains(&cdeg) {
+                        return Err(HwError::AckOutOfRange { axis, cdeg });
+                    }
+                }
+                Ok(AppliedTilt {
+                    pitch_cdeg,
+                    roll_cdeg,
+                })
+            }
             other => Err(unexpected(&other)),
         }
     }

@@ -52,6 +52,71 @@ fn ping_set_tilt_neutral_in_memory() {
     assert_eq!(emu.applied()[1].request, Request::Neutral);
 }
 
+/// A device on the pad's port that ACKs every request with the given angles (a foreign or
+/// faulty firmware; the real one never reports beyond ±60°).
+struct LyingPad {
+    ack_cdeg: [i16; 2],
+    inbox: Vec<u8>,
+}
+
+impl Transport for LyingPad {
+    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
+        for f in sent_frames(bytes) {
+            let reply = Reply::Ack {
+                acked_seq: f.seq(),
+                pitch_cdeg: self.ack_cdeg[0],
+                roll_cdeg: self.ack_cdeg[1],
+            };
+            self.inbox
+                .extend_from_slice(reply.to_frame(f.seq()).encode().as_slice());
+        }
+        Ok(())
+    }
+
+    fn read(&mut self, buf: &mut [u8], _timeout: Duration) -> io::Result<usize> {
+        let n = buf.len().min(self.inbox.len());
+        buf[..n].copy_from_slice(&self.inbox[..n]);
+        self.inbox.drain(..n);
+        Ok(n)
+    }
+
+    fn reconnect(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
+fn an_ack_beyond_60_degrees_is_a_typed_error_naming_the_value() {
+    for (ack, axis, cdeg) in [
+        ([7500, 0], "pitch", 7500),
+        ([0, -6050], "roll", -6050),
+        ([i16::MIN, 0], "pitch", i16::MIN),
+    ] {
+        let lying = LyingPad {
+            ack_cdeg: ack,
+            inbox: Vec::new(),
+        };
+        let mut pad = Pad::new(lying, PadConfig::default()).unwrap();
+        for result in [pad.set_tilt(deg(10.0), 0.0), pad.neutral()] {
+            let e = result.unwrap_err();
+            assert!(
+                matches!(e, HwError::AckOutOfRange { axis: a, cdeg: c } if a == axis && c == cdeg),
+                "ACK {ack:?}: {e:?}"
+            );
+            let text = e.to_string();
+            assert!(text.contains(&format!("{}°", f64::from(cdeg) / 100.0)), "{text}");
+        }
+    }
+    // The edge of the range is a valid report.
+    let lying = LyingPad {
+        ack_cdeg: [6000, -6000],
+        inbox: Vec::new(),
+    };
+    let mut pad = Pad::new(lying, PadConfig::default()).unwrap();
+    let a = pad.set_tilt(deg(70.0), deg(-70.0)).unwrap();
+    assert_eq!((a.pitch_cdeg, a.roll_cdeg), (6000, -6000));
+}
+
 #[test]
 fn wait_ready_pings_through_a_booting_pad() {
     let mut pad = pad();

@@ -29,7 +29,6 @@ pub mod trial;
 pub mod world;
 
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result, bail};
@@ -185,23 +184,6 @@ pub fn hw_config_of(path: Option<&std::path::Path>, trial: &TrialArgs) -> Result
     Ok(config)
 }
 
-/// Installs the SIGINT handler that raises `flag` (once per process; later calls reuse
-/// the first flag's handler and fail, which is ignored).
-fn ctrl_c_flag() -> Arc<AtomicBool> {
-    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
-    FLAG.get_or_init(|| {
-        let flag = Arc::new(AtomicBool::new(false));
-        let f = Arc::clone(&flag);
-        if let Err(e) = ctrlc::set_handler(move || {
-            f.store(true, std::sync::atomic::Ordering::SeqCst);
-        }) {
-            eprintln!("warning: no Ctrl-C handler ({e}); abort with the geofence or a timeout");
-        }
-        flag
-    })
-    .clone()
-}
-
 /// Runs `run --hw`.
 ///
 /// # Errors
@@ -263,7 +245,7 @@ pub fn fly(
     // The agents first: a simulated rig paced to the wall clock starts its clock with
     // the rig.
     agents.ready()?;
-    let flag = ctrl_c_flag();
+    let flag = crate::signal::interrupt_flag();
     let simulated = config.hw.simulated();
     let emulator = if emulate_pad {
         let link = std::env::temp_dir().join(format!("dmpc-hw-pad-{}", std::process::id()));
