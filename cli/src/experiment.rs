@@ -76,6 +76,32 @@ fn load(path: &Path) -> Option<TrialRecord> {
     serde_json::from_str(&text).ok()
 }
 
+/// Most trials per strategy, start and condition (`--trials`): 10 000 trials of one cell
+/// alone take hours, and every trial key is allocated up front.
+pub const MAX_TRIALS: usize = 10_000;
+/// Most worker threads (`--jobs`): trials are CPU-bound, so threads beyond the cores only
+/// add contention and memory.
+pub const MAX_JOBS: usize = 256;
+
+/// Bounds `--trials` and `--jobs` before anything is allocated or started.
+fn check_counts(args: &ExperimentArgs) -> Result<()> {
+    if !(1..=MAX_TRIALS).contains(&args.trials) {
+        bail!(
+            "--trials {}: must be in 1..={MAX_TRIALS} (trials per strategy, start and condition)",
+            args.trials
+        );
+    }
+    if let Some(jobs) = args.jobs
+        && !(1..=MAX_JOBS).contains(&jobs)
+    {
+        let cores = std::thread::available_parallelism().map_or(1, usize::from);
+        bail!(
+            "--jobs {jobs}: must be in 1..={MAX_JOBS} worker threads (this machine has {cores} cores; leave it out to use them all)"
+        );
+    }
+    Ok(())
+}
+
 /// Runs `experiment`.
 ///
 /// # Errors
@@ -83,9 +109,7 @@ fn load(path: &Path) -> Option<TrialRecord> {
 /// start (a failed landing is a result, not an error).
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let exps = experiments(&args.which)?;
-    if args.trials == 0 {
-        bail!("--trials must be at least 1");
-    }
+    check_counts(args)?;
     if args.starts == Some(0) {
         bail!("--starts must be at least 1");
     }

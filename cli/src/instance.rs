@@ -43,16 +43,16 @@ pub struct ExportArgs {
     pub agent: AgentArg,
     /// Trial time(s) of the solve to capture, s: the first solve of the agent at or after
     /// each (repeatable). Without `--at` and `--every`, the first solve (t = 0).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub at: Vec<f64>,
     /// Capture a solve every this many seconds (from `--from` to `--until`).
     #[arg(long)]
     pub every: Option<f64>,
-    /// Start of `--every`, s.
-    #[arg(long, default_value_t = 0.0)]
-    pub from: f64,
-    /// End of `--every`, s (default: the trial's time limit).
-    #[arg(long)]
+    /// Start of `--every`, s (default 0).
+    #[arg(long, allow_hyphen_values = true)]
+    pub from: Option<f64>,
+    /// End of `--every`, s (default: the trial's time limit; at most that).
+    #[arg(long, allow_hyphen_values = true)]
     pub until: Option<f64>,
     /// The trial's flags (as `run`).
     #[command(flatten)]
@@ -95,29 +95,76 @@ impl TrialObserver for Capture {
     }
 }
 
+/// Most instances one `export-ocp` captures (files it writes).
+pub const MAX_EXPORT_INSTANCES: usize = 10_000;
+
+/// The requested capture times, sorted, checked before anything runs or is allocated:
+/// every time finite, in `[0, time_limit_secs]` (no solve happens after the trial's time
+/// limit), a non-empty `--every` window, at most [`MAX_EXPORT_INSTANCES`] in all.
+///
+/// # Errors
+/// The first bad flag, named with its value.
+pub fn capture_times(args: &ExportArgs, time_limit_secs: f64) -> Result<Vec<f64>> {
+    let flags = args.at.iter().map(|&t| ("--at", t));
+    let window = [("--from", args.from), ("--until", args.until)];
+    for (flag, t) in flags.chain(window.into_iter().filter_map(|(f, t)| Some((f, t?)))) {
+        ensure!(
+            t.is_finite() && t >= 0.0,
+            "{flag} {t}: must be a time ≥ 0 s"
+        );
+        ensure!(
+            t <= time_limit_secs,
+            "{flag} {t}: after the trial's time limit of {time_limit_secs} s (time_limit_secs): no solve is captured there"
+        );
+    }
+    let mut times: Vec<f64> = args.at.clone();
+    let Some(every) = args.every else {
+        ensure!(
+            args.from.is_none() && args.until.is_none(),
+            "--from and --until bound the window of --every; give --every too (or --at)"
+        );
+        if times.is_empty() {
+            times.push(0.0);
+        }
+        ensure!(
+            times.len() <= MAX_EXPORT_INSTANCES,
+            "{} --at times: at most {MAX_EXPORT_INSTANCES}",
+            times.len()
+        );
+        times.sort_by(f64::total_cmp);
+        return Ok(times);
+    };
+    ensure!(
+        every.is_finite() && every > 0.0,
+        "--every {every}: must be a positive number of seconds"
+    );
+    let (from, until) = (
+        args.from.unwrap_or(0.0),
+        args.until.unwrap_or(time_limit_secs),
+    );
+    ensure!(
+        from <= until,
+        "--from {from} --until {until}: the window is empty (from after until)"
+    );
+    // Times from + k·every ≤ until (+1e-9 for the rounding of the sum).
+    let count = ((until - from + 1e-9) / every).floor() + 1.0;
+    let total = count + times.len() as f64;
+    ensure!(
+        total <= MAX_EXPORT_INSTANCES as f64,
+        "--every {every} from {from} s to {until} s: {count:.0} instances, at most {MAX_EXPORT_INSTANCES} (take a longer --every or a shorter window)"
+    );
+    times.extend((0..count as usize).map(|k| from + k as f64 * every));
+    times.sort_by(f64::total_cmp);
+    Ok(times)
+}
+
 /// Runs the trial of `args` and returns the captured instances.
 ///
 /// # Errors
 /// A bad configuration or arguments.
 pub fn capture(args: &ExportArgs) -> Result<Vec<OcpInstance>> {
     let config = config_of(args.config.as_deref(), &args.trial)?;
-    let mut times: Vec<f64> = args.at.clone();
-    if let Some(every) = args.every {
-        ensure!(every > 0.0 && every.is_finite(), "--every must be positive");
-        let until = args.until.unwrap_or(config.time_limit_secs);
-        let mut t = args.from;
-        while t <= until + 1e-9 {
-            times.push(t);
-            t += every;
-        }
-    }
-    if times.is_empty() {
-        times.push(0.0);
-    }
-    for t in &times {
-        ensure!(t.is_finite() && *t >= 0.0, "--at {t}: must be a time ≥ 0");
-    }
-    times.sort_by(f64::total_cmp);
+    let times = capture_times(args, config.time_limit_secs)?;
     let map = map_of(&config)?;
     let mut cap = Capture {
         agent: args.agent.into(),
@@ -318,8 +365,33 @@ pub fn solve(args: &SolveArgs) -> Result<()> {
     r.file = args.file.display().to_string();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
-        return Ok(());
+    } else {
+        print_report(&r);
     }
+    check_status(&r, mode_of(args.mode))
+}
+
+/// A solve that did not end as its mode should is an error (after the report): converged
+/// mode needs `Converged`; a real-time iteration may also stop at its iteration limit.
+fn check_status(r: &SolveReport, mode: SolveMode) -> Result<()> {
+    let ok = r.status == "Converged" || (mode == SolveMode::Rti && r.status == "MaxIterations");
+    ensure!(
+        ok,
+        "the {} solve of {} ended in {} (KKT residual {:.3e}{})",
+        r.mode,
+        r.file,
+        r.status,
+        r.kkt_residual,
+        if r.kkt_residual.is_nan() {
+            ": the returned point could not be evaluated"
+        } else {
+            ""
+        }
+    );
+    Ok(())
+}
+
+fn print_report(r: &SolveReport) {
     let fmt = |v: &[f64]| {
         v.iter()
             .map(|x| format!("{x:.6}"))
@@ -353,7 +425,6 @@ pub fn solve(args: &SolveArgs) -> Result<()> {
     println!("u_0                [{}]", fmt(&r.inputs[0]));
     println!("x_1                [{}]", fmt(&r.states[1]));
     println!("x_N                [{}]", fmt(&r.states[n]));
-    Ok(())
 }
 
 /// Arguments of `peer`.

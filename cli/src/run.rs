@@ -171,7 +171,7 @@ pub fn map_of(config: &TrialConfig) -> Result<MapChoice> {
         ..dmpc::learn::SamplingPlan::default()
     };
     let data = dmpc::learn::sample_wave(&config.wave.model, &plan)?;
-    let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 4, config.gp.train_seed)?;
+    let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 4, config.gp.train_seed, &mut |_| {})?;
     Ok(MapChoice::Gp(Box::new(fit.gp)))
 }
 

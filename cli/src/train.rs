@@ -36,14 +36,23 @@ pub struct TrainArgs {
     /// Optimiser restarts.
     #[arg(long, default_value_t = 8)]
     pub restarts: usize,
+    /// Fit a seeded random subset of this many CSV rows (the `--seed` stream): an exact GP
+    /// takes at most `gp::MAX_EXACT_POINTS` points.
+    #[arg(long)]
+    pub subsample: Option<usize>,
 }
 
-/// Reads `qx,qy,t_wave,tilt_deg` rows into GP data `[qx, qy, t_w] → tilt²` (rad²).
+/// Reads `qx,qy,t_wave,tilt_deg` rows into GP data `[qx, qy, t_w] → tilt²` (rad²),
+/// passing the number of data rows to `check_rows` before parsing any.
 ///
 /// # Errors
-/// A missing file, a wrong header, or a row that is not four finite numbers (naming the
-/// line).
-pub fn read_samples(path: &Path, period_secs: f64) -> Result<Dataset> {
+/// A missing file, a wrong header, `check_rows`' error, or a row that is not four finite
+/// numbers (naming the line).
+pub fn read_samples(
+    path: &Path,
+    period_secs: f64,
+    check_rows: impl FnOnce(usize) -> Result<()>,
+) -> Result<Dataset> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text
@@ -59,7 +68,9 @@ pub fn read_samples(path: &Path, period_secs: f64) -> Result<Dataset> {
         "{}: header must be `qx,qy,t_wave,tilt_deg`, got `{header}`",
         path.display()
     );
-    let (mut inputs, mut targets) = (Vec::new(), Vec::new());
+    let rows = lines.clone().count();
+    check_rows(rows)?;
+    let (mut inputs, mut targets) = (Vec::with_capacity(3 * rows), Vec::with_capacity(rows));
     for (i, line) in lines {
         let v: Vec<f64> = line
             .split(',')
@@ -92,10 +103,48 @@ fn describe(gp: &GaussianProcess) -> String {
         .join("\n")
 }
 
+/// The exact GP's size check with what to do instead, in `train-gp`'s terms, and the
+/// time a fit of `n` points would take at the measured speed (docs/DECISIONS.md).
+fn check_fit_size(what: &str, n: usize, starts: usize) -> Result<()> {
+    gp::check_exact_size(what, n).map_err(|e| {
+        // ~100 likelihood evaluations per start, at the ~4.6 GFLOP/s measured for them.
+        let secs = gp::fit_flops_per_evaluation(n) * 100.0 * starts as f64 / 4.6e9;
+        anyhow::anyhow!(
+            "{e}\n(a fit of {n} points with {starts} starts would take about {} on one core; use --subsample N with N ≤ {} on recorded data, or fewer --points)",
+            human_secs(secs),
+            gp::MAX_EXACT_POINTS
+        )
+    })
+}
+
+fn human_secs(secs: f64) -> String {
+    match secs {
+        s if s < 120.0 => format!("{s:.0} s"),
+        s if s < 7200.0 => format!("{:.0} min", s / 60.0),
+        s if s < 86400.0 * 3.0 => format!("{:.0} h", s / 3600.0),
+        s => format!("{:.0} days", s / 86400.0),
+    }
+}
+
+/// A progress bar on stderr over the fit's starts (hidden when stderr is not a terminal).
+fn fit_bar(n: usize, starts: usize) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(starts as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} start {pos}/{len}, {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.println(format!(
+        "fitting an exact GP to {n} samples: {starts} starts, O(n³) per likelihood evaluation"
+    ));
+    bar
+}
+
 /// Runs `train-gp`.
 ///
 /// # Errors
-/// Bad data or a failed fit or write.
+/// Bad data or sizes, a failed fit or write.
 pub fn run(args: &TrainArgs) -> Result<()> {
     let wave = match args.wave {
         WaveArg::Calm => WaveModel::calm(),
@@ -113,12 +162,45 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         args.noise_deg.is_finite() && args.noise_deg >= 0.0,
         "--noise-deg must be a non-negative number"
     );
-    let data = match &args.csv {
-        Some(path) => read_samples(path, period)?,
-        None => sample_wave(&wave, &plan)?,
+    ensure!(
+        args.restarts <= gp::MAX_RESTARTS,
+        "--restarts {}: at most {}",
+        args.restarts,
+        gp::MAX_RESTARTS
+    );
+    let starts = args.restarts + 1;
+    let data = match (&args.csv, args.subsample) {
+        (Some(path), None) => read_samples(path, period, |rows| {
+            check_fit_size(&format!("{} (rows)", path.display()), rows, starts)
+        })?,
+        (Some(path), Some(k)) => {
+            ensure!(k >= 2, "--subsample must keep at least 2 rows");
+            check_fit_size("--subsample", k, starts)?;
+            read_samples(path, period, |_| Ok(()))?.subsample(k, args.seed)?
+        }
+        (None, Some(_)) => {
+            bail!("--subsample picks rows of --csv data; for synthetic data give --points")
+        }
+        (None, None) => {
+            check_fit_size("--points", args.points, starts)?;
+            sample_wave(&wave, &plan)?
+        }
     };
     let n = data.len();
-    let fit = fit_tilt_gp(data, period, args.restarts, args.seed).context("fitting the GP")?;
+    let bar = fit_bar(n, starts);
+    let (t0, mut evaluations) = (std::time::Instant::now(), 0usize);
+    let fit = fit_tilt_gp(data, period, args.restarts, args.seed, &mut |p| {
+        evaluations += 1;
+        bar.set_position(p.start as u64);
+        bar.set_message(format!("{} evaluations", p.evaluations));
+    })
+    .context("fitting the GP")?;
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "fit: {evaluations} likelihood evaluations in {secs:.2} s ({:.1} ms each)",
+        1e3 * secs / evaluations.max(1) as f64
+    );
     let gp = &fit.gp;
     println!("fitted a GP to {n} samples ({} restarts)", args.restarts);
     println!("hyperparameters:\n{}", describe(gp));

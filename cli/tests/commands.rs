@@ -382,3 +382,145 @@ fn export_ocp_then_solve_prints_and_writes_the_solution() {
     assert!(!ok);
     assert!(err.contains("platform.goal_lb[0]"), "{err}");
 }
+
+fn strs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
+
+/// Issue 16, item 6: sizes that used to exhaust memory, hang or write a t = 0 instance
+/// silently are errors before anything is allocated or run.
+#[test]
+fn sizes_that_would_hang_or_exhaust_memory_are_errors_up_front() {
+    let out = temp("sizes");
+    let o = out.to_str().unwrap();
+    let model = temp("sizes-model.json");
+    let m = model.to_str().unwrap();
+    let fails = |args: &[&str], needles: &[&str]| {
+        let t0 = std::time::Instant::now();
+        let (ok, stdout, err) = cli(args);
+        assert!(!ok, "{args:?} succeeded: {stdout}");
+        for n in needles {
+            assert!(err.contains(n), "{args:?}: `{n}` not in: {err}");
+        }
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert!(
+            t0.elapsed().as_secs_f64() < 20.0,
+            "{args:?} took {:?}",
+            t0.elapsed()
+        );
+    };
+    // train-gp: 10⁶ synthetic points need an 8 TB covariance matrix.
+    fails(
+        &["train-gp", "--out", m, "--points", "1000000"],
+        &["--points", "1000000 points", "8.0 TB", "2000"],
+    );
+    // A CSV of 2001 rows: refused, with what to do instead; --subsample fits a subset.
+    let csv = temp("sizes-rows.csv");
+    let mut text = String::from("qx,qy,t_wave,tilt_deg\n");
+    for i in 0..2001 {
+        let (qx, t) = ((i % 37) as f64 / 36.0 - 0.5, (i % 101) as f64 * 0.0199);
+        let wave = 8.0 * (qx + 3.5) * (std::f64::consts::PI * (5.0 + t + qx)).sin();
+        text.push_str(&format!(
+            "{qx},{},{t},{wave}\n",
+            (i % 13) as f64 / 12.0 - 0.5
+        ));
+    }
+    std::fs::write(&csv, text).unwrap();
+    let c = csv.to_str().unwrap();
+    fails(
+        &["train-gp", "--out", m, "--csv", c],
+        &["2001 points", "32.0 MB", "--subsample"],
+    );
+    fails(
+        &["train-gp", "--out", m, "--csv", c, "--subsample", "2500"],
+        &["--subsample", "2500 points"],
+    );
+    let (ok, stdout, err) = cli(&[
+        "train-gp",
+        "--out",
+        m,
+        "--csv",
+        c,
+        "--subsample",
+        "60",
+        "--restarts",
+        "1",
+    ]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("fitted a GP to 60 samples"), "{stdout}");
+    let saved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    assert_eq!(saved["targets"].as_array().unwrap().len(), 60);
+    // export-ocp: windows that are empty, not numbers, negative, too fine or too long.
+    let export = |extra: &[&'static str]| -> Vec<String> {
+        ["export-ocp", "-o", o]
+            .iter()
+            .chain(extra)
+            .map(|s| (*s).to_owned())
+            .collect()
+    };
+    fails(
+        &strs(&export(&["--every", "1e-9"])),
+        &["--every 0.000000001", "instances"],
+    );
+    fails(
+        &strs(&export(&["--every", "1", "--until", "1e9"])),
+        &["--until 1000000000", "time limit"],
+    );
+    fails(
+        &strs(&export(&["--every", "1", "--from", "5", "--until", "2"])),
+        &["empty"],
+    );
+    fails(
+        &strs(&export(&["--every", "1", "--from", "nan"])),
+        &["--from NaN"],
+    );
+    fails(
+        &strs(&export(&["--every", "1", "--until", "-3"])),
+        &["--until -3"],
+    );
+    fails(&strs(&export(&["--from", "1"])), &["--every"]);
+    fails(&strs(&export(&["--at", "-1"])), &["--at -1"]);
+    // experiment: counts that abort on allocation or start thousands of threads.
+    fails(
+        &["experiment", "exp1", "--out", o, "--trials", "4000000000"],
+        &["--trials 4000000000", "1..=10000"],
+    );
+    fails(
+        &["experiment", "exp1", "--out", o, "--jobs", "10000"],
+        &["--jobs 10000", "1..=256"],
+    );
+}
+
+/// Issue 16, item 6: a solve that ends in `NumericalFailure` exits non-zero and does not
+/// report a KKT residual of 0.
+#[test]
+fn a_failed_solve_exits_non_zero_with_the_residual_it_had() {
+    let file = temp("failing-instance.json");
+    let f = file.to_str().unwrap();
+    let (ok, _, err) = cli(&["export-ocp", "--agent", "multirotor", "-o", f]);
+    assert!(ok, "{err}");
+    let mut inst: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    // A finite initial guess whose cost overflows: (1e200)² is +∞, so the first
+    // linearisation fails.
+    inst["initial_guess"]["states"][5][0] = 1e200.into();
+    std::fs::write(&file, inst.to_string()).unwrap();
+    for json in [false, true] {
+        let args: &[&str] = if json {
+            &["solve", f, "--json"]
+        } else {
+            &["solve", f]
+        };
+        let (ok, out, err) = cli(args);
+        assert!(!ok, "a failed solve exited 0: {out}");
+        assert!(err.contains("NumericalFailure"), "{err}");
+        assert!(err.contains("KKT residual NaN"), "{err}");
+        assert!(!out.contains("KKT residual       0.000e0"), "{out}");
+        if json {
+            let r: serde_json::Value = serde_json::from_str(&out).unwrap();
+            assert_eq!(r["status"], "NumericalFailure");
+            assert!(r["kkt_residual"].is_null(), "{r}"); // NaN has no JSON spelling
+        }
+    }
+}

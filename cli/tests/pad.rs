@@ -15,11 +15,7 @@ fn link_path(name: &str) -> std::path::PathBuf {
 
 /// The emulator's last accepted request and its target, centidegrees.
 fn last_applied(emu: &PtyEmulator) -> Option<(Duration, Request, [i16; 2])> {
-    emu.with_emulator(|e| {
-        e.applied()
-            .last()
-            .map(|a| (a.at, a.request, a.target_cdeg))
-    })
+    emu.with_emulator(|e| e.applied().last().map(|a| (a.at, a.request, a.target_cdeg)))
 }
 
 fn wave_then_signal(signal: &str) {
@@ -82,7 +78,11 @@ fn wave_then_signal(signal: &str) {
     // The pad reaches level at 135°/s: at most 28° → ≤ 0.21 s (11 frames).
     std::thread::sleep(Duration::from_millis(400));
     let position = emu.with_emulator(|e| e.model().position_cdeg());
-    assert_eq!(position, [0, 0], "the pad is still tilted after SIG{signal}");
+    assert_eq!(
+        position,
+        [0, 0],
+        "the pad is still tilted after SIG{signal}"
+    );
 }
 
 #[test]
@@ -114,7 +114,10 @@ fn set_beyond_60_degrees_warns_with_the_requested_and_applied_value() {
         "{stderr}"
     );
     assert!(!stderr.contains("--roll-deg"), "{stderr}");
-    assert!(stdout.contains("applied pitch 60.00°, roll -3.00°"), "{stdout}");
+    assert!(
+        stdout.contains("applied pitch 60.00°, roll -3.00°"),
+        "{stdout}"
+    );
     let (_, _, target) = last_applied(&emu).unwrap();
     assert_eq!(target, [6000, -300]);
 }

@@ -35,6 +35,36 @@ fn invalid(field: &str, reason: impl Into<String>) -> ConfigError {
     }
 }
 
+/// Horizons N an MPC accepts, in a configuration (`*.mpc.horizon`) and in an OCP
+/// instance file (`horizon`, SPEC 10): one range for both readers.
+pub const HORIZON_RANGE: std::ops::RangeInclusive<usize> = 2..=500;
+/// Phases N_w per wave period of the platform's map term (`platform.n_w`), in both
+/// readers.
+pub const N_W_RANGE: std::ops::RangeInclusive<usize> = 1..=1000;
+
+/// Checks a count against its range ([`HORIZON_RANGE`], [`N_W_RANGE`]); the error is the
+/// reason, naming the range and the value, for the reader to attach its field name to.
+///
+/// ```
+/// use dmpc::config::{N_W_RANGE, check_count};
+/// assert!(check_count(10, &N_W_RANGE).is_ok());
+/// assert_eq!(check_count(100_000_000, &N_W_RANGE).unwrap_err(), "must be in 1..=1000, got 100000000");
+/// ```
+///
+/// # Errors
+/// The reason, when `value` is outside `range`.
+pub fn check_count(value: usize, range: &std::ops::RangeInclusive<usize>) -> Result<(), String> {
+    if range.contains(&value) {
+        Ok(())
+    } else {
+        Err(format!(
+            "must be in {}..={}, got {value}",
+            range.start(),
+            range.end()
+        ))
+    }
+}
+
 /// How an agent's MPC is solved each period.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -119,9 +149,8 @@ pub struct MpcConfig<D: MpcDefaults> {
 
 impl<D: MpcDefaults> MpcConfig<D> {
     fn validate(&self, path: &str) -> Result<(), ConfigError> {
-        if self.horizon < 2 || self.horizon > 500 {
-            return Err(invalid(&format!("{path}.horizon"), "must be in 2..=500"));
-        }
+        check_count(self.horizon, &HORIZON_RANGE)
+            .map_err(|reason| invalid(&format!("{path}.horizon"), reason))?;
         positive(&format!("{path}.dt_secs"), self.dt_secs)?;
         positive(&format!("{path}.rate_hz"), self.rate_hz)?;
         positive(&format!("{path}.tol"), self.tol)?;
@@ -615,9 +644,7 @@ impl TrialConfig {
             ));
         }
         positive("platform.epsilon_p_m", p.epsilon_p_m)?;
-        if p.n_w == 0 || p.n_w > 1000 {
-            return Err(invalid("platform.n_w", "must be in 1..=1000"));
-        }
+        check_count(p.n_w, &N_W_RANGE).map_err(|reason| invalid("platform.n_w", reason))?;
         if let Some(l) = p.lambda_w {
             nonnegative("platform.lambda_w", l)?;
         }
@@ -694,6 +721,12 @@ impl TrialConfig {
         }
         if g.window < 2 {
             return Err(invalid("gp.window", "must be at least 2"));
+        }
+        for (field, n) in [
+            ("gp.window", g.window),
+            ("gp.initial_samples", g.initial_samples),
+        ] {
+            gp::check_exact_size(field, n).map_err(|e| invalid(field, e.to_string()))?;
         }
         positive("gp.sample_period_secs", g.sample_period_secs)?;
         positive("gp.recondition_period_secs", g.recondition_period_secs)?;

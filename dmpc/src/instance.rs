@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 use solver::{AutoDiff, Bounds, HessianMode, OcpModel, Settings, Solution, Solver, WarmStart};
 
 use crate::channel::AgentKind;
-use crate::config::SolveMode;
+use crate::config::{HORIZON_RANGE, N_W_RANGE, SolveMode, check_count};
 use crate::models::{Multirotor, Unicycle};
 use crate::mpc::multirotor::{self, MultirotorOcp, MultirotorWeights, Param};
 use crate::mpc::platform::{self, PlatformOcp, PlatformWeights};
@@ -606,9 +606,7 @@ impl OcpInstance {
         }
         finite1("t0_secs", self.t0_secs)?;
         finite1("t_wave_secs", self.t_wave_secs)?;
-        if !(1..=500).contains(&self.horizon) {
-            return Err(invalid("horizon", "must be in 1..=500"));
-        }
+        check_count(self.horizon, &HORIZON_RANGE).map_err(|reason| invalid("horizon", reason))?;
         positive("dt_secs", self.dt_secs)?;
         match self.agent {
             AgentKind::Multirotor => {
@@ -660,9 +658,7 @@ impl OcpInstance {
                 nonnegative("platform.weights.w", &p.weights.w)?;
                 nonnegative("platform.lambda_w", &[p.lambda_w])?;
                 nonnegative("platform.lambda_v", &[p.lambda_v])?;
-                if p.n_w == 0 {
-                    return Err(invalid("platform.n_w", "must be at least 1"));
-                }
+                check_count(p.n_w, &N_W_RANGE).map_err(|reason| invalid("platform.n_w", reason))?;
                 ordered(
                     "platform.goal_lb",
                     &p.goal_lb,

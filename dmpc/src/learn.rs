@@ -66,15 +66,18 @@ pub fn sample_wave(wave: &WaveModel, plan: &SamplingPlan) -> Result<Dataset, GpE
     Dataset::from_flat(3, design, targets)
 }
 
-/// Fits the tilt GP of SPEC 6 to `data` (time input wrapped with `period_secs`).
+/// Fits the tilt GP of SPEC 6 to `data` (time input wrapped with `period_secs`),
+/// reporting each likelihood evaluation to `progress` ([`gp::fit_with_progress`]).
 ///
 /// # Errors
-/// Any error of the fit (e.g. non-finite data).
+/// Any error of the fit (e.g. non-finite data, more than [`gp::MAX_EXACT_POINTS`]
+/// points).
 pub fn fit_tilt_gp(
     data: Dataset,
     period_secs: f64,
     restarts: usize,
     seed: u64,
+    progress: &mut dyn FnMut(gp::FitProgress),
 ) -> Result<FitOutcome, GpError> {
     let y = data.targets();
     let mean = y.iter().sum::<f64>() / y.len().max(1) as f64;
@@ -100,7 +103,7 @@ pub fn fit_tilt_gp(
         ]),
         ..FitSettings::default()
     };
-    gp::fit(builder, &settings)
+    gp::fit_with_progress(builder, &settings, progress)
 }
 
 /// Root-mean-square error of the GP's mean against the wave on `n` fresh LHS points
@@ -149,7 +152,7 @@ mod tests {
                 "{y} vs {truth}"
             );
         }
-        let fit = fit_tilt_gp(data, 2.0, 3, 1).unwrap();
+        let fit = fit_tilt_gp(data, 2.0, 3, 1, &mut |_| {}).unwrap();
         let rmse = held_out_rmse(&fit.gp, &wave, &plan, 200, 99).unwrap();
         // f_w ranges over [0, 0.27] rad² in the box, with standard deviation ≈ 0.085.
         assert!(rmse < 0.06, "held-out rmse {rmse}");

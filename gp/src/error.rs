@@ -39,6 +39,21 @@ pub enum GpError {
         /// Why it is invalid.
         reason: String,
     },
+    /// More points than the exact GP handles ([`MAX_EXACT_POINTS`]): refused before
+    /// anything of size n² is allocated.
+    #[error(
+        "`{field}`: {n} points exceed the exact GP's limit of {max}: its covariance matrix alone needs n² doubles ({}), and every likelihood evaluation of a fit O(n³) ≈ {:.1e} flops, times ~100 evaluations per restart; subsample to at most {max} points (a sparse GP is not implemented)",
+        human_bytes(gram_bytes(*n)),
+        fit_flops_per_evaluation(*n)
+    )]
+    TooManyPoints {
+        /// The data set, window or capacity.
+        field: String,
+        /// Points asked for.
+        n: usize,
+        /// [`MAX_EXACT_POINTS`].
+        max: usize,
+    },
     /// The training set is empty.
     #[error("the training set is empty")]
     EmptyData,
@@ -61,6 +76,62 @@ pub enum GpError {
     /// Reading or writing a model file failed.
     #[error("model file I/O: {0}")]
     Io(#[from] std::io::Error),
+}
+
+/// The largest training set, online window or reserved capacity of the exact GP. Its
+/// covariance matrix takes `8 n²` bytes (32 MB at this limit; a fit holds it and `K⁻¹`),
+/// and a fit costs O(n³) per likelihood evaluation: measured (test profile, opt-level 2,
+/// one core) at about 0.6 s per evaluation at n = 2000, i.e. the default `train-gp` fit
+/// of 9 starts takes several minutes there (see docs/DECISIONS.md, issue 16).
+pub const MAX_EXACT_POINTS: usize = 2000;
+
+/// Bytes of the `n × n` covariance matrix of doubles, `8 n²` (saturating).
+#[must_use]
+pub fn gram_bytes(n: usize) -> u128 {
+    8 * (n as u128) * (n as u128)
+}
+
+/// Flops of one likelihood-and-gradient evaluation of a fit: Cholesky `n³/3` and the
+/// inverse `K⁻¹` for the gradient's trace, `n³` (the O(n²) terms left out).
+#[must_use]
+pub fn fit_flops_per_evaluation(n: usize) -> f64 {
+    let n = n as f64;
+    n * n * n * (1.0 / 3.0 + 1.0)
+}
+
+/// `bytes` in B, kB, MB, GB or TB (powers of 1000).
+fn human_bytes(bytes: u128) -> String {
+    let units = ["B", "kB", "MB", "GB", "TB", "PB"];
+    let mut v = bytes as f64;
+    let mut u = 0;
+    while v >= 1000.0 && u + 1 < units.len() {
+        v /= 1000.0;
+        u += 1;
+    }
+    format!("{v:.1} {}", units[u])
+}
+
+/// Checks that an exact GP of `n` points is within [`MAX_EXACT_POINTS`].
+///
+/// ```
+/// use dmpc_gp::{GpError, check_exact_size};
+/// assert!(check_exact_size("data", 2000).is_ok());
+/// let e = check_exact_size("data", 100_000).unwrap_err();
+/// assert!(matches!(e, GpError::TooManyPoints { n: 100_000, max: 2000, .. }));
+/// assert!(e.to_string().contains("80.0 GB"));
+/// ```
+///
+/// # Errors
+/// [`GpError::TooManyPoints`] naming `field`.
+pub fn check_exact_size(field: &str, n: usize) -> Result<()> {
+    if n > MAX_EXACT_POINTS {
+        return Err(GpError::TooManyPoints {
+            field: field.to_owned(),
+            n,
+            max: MAX_EXACT_POINTS,
+        });
+    }
+    Ok(())
 }
 
 /// Shorthand for `Result<T, GpError>`.

@@ -24,6 +24,9 @@ pub enum HyperBound {
     Fixed,
 }
 
+/// The most restarts [`fit`] accepts (each is a whole L-BFGS run of O(n³) evaluations).
+pub const MAX_RESTARTS: usize = 1000;
+
 /// Settings of [`fit`].
 ///
 /// ```
@@ -91,6 +94,18 @@ pub struct FitOutcome {
     pub restarts: Vec<RestartReport>,
 }
 
+/// Where a running fit is, as [`fit_with_progress`] reports it after every likelihood
+/// evaluation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FitProgress {
+    /// The start being optimised (0: the initial hyperparameters).
+    pub start: usize,
+    /// Starts in all (`restarts + 1`).
+    pub starts: usize,
+    /// Likelihood evaluations so far in this start (each O(n³)).
+    pub evaluations: usize,
+}
+
 /// Fits the hyperparameters of `builder`'s kernel and noise variance by maximum
 /// marginal likelihood, starting from the builder's values, and conditions the GP.
 ///
@@ -104,9 +119,45 @@ pub struct FitOutcome {
 /// ```
 ///
 /// # Errors
-/// Validation errors of the builder and the settings (naming the field), and
-/// [`GpError::FitFailed`] if no start gives a finite likelihood.
+/// [`GpError::TooManyPoints`] beyond [`MAX_EXACT_POINTS`](crate::MAX_EXACT_POINTS)
+/// (before anything of size n² is allocated), validation errors of the builder and the
+/// settings (naming the field), and [`GpError::FitFailed`] if no start gives a finite
+/// likelihood.
 pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
+    fit_with_progress(builder, settings, &mut |_| {})
+}
+
+/// [`fit`], calling `progress` after every likelihood evaluation (for a progress bar: a
+/// fit of n points costs O(n³) per evaluation).
+///
+/// ```
+/// use dmpc_gp::{Dataset, FitSettings, GaussianProcess, Kernel};
+/// let x: Vec<Vec<f64>> = (0..10).map(|i| vec![i as f64 / 9.0]).collect();
+/// let y: Vec<f64> = x.iter().map(|x| x[0] * x[0]).collect();
+/// let builder = GaussianProcess::builder(Kernel::se_ard(1.0, &[1.0]), Dataset::new(&x, &y).unwrap());
+/// let mut last = None;
+/// let settings = FitSettings { restarts: 2, ..FitSettings::default() };
+/// dmpc_gp::fit_with_progress(builder, &settings, &mut |p| last = Some(p)).unwrap();
+/// assert_eq!(last.map(|p| (p.start, p.starts)), Some((2, 3)));
+/// ```
+///
+/// # Errors
+/// As [`fit`].
+pub fn fit_with_progress(
+    builder: GpBuilder,
+    settings: &FitSettings,
+    progress: &mut dyn FnMut(FitProgress),
+) -> Result<FitOutcome> {
+    crate::error::check_exact_size("data", builder.data.len())?;
+    if settings.restarts > MAX_RESTARTS {
+        return Err(GpError::Invalid {
+            field: "fit.restarts".into(),
+            reason: format!(
+                "{} restarts; at most {MAX_RESTARTS} (each runs a whole optimisation)",
+                settings.restarts
+            ),
+        });
+    }
     settings.optimizer.validate()?;
     let d = builder.data.input_dim();
     builder.kernel.validate(d, "kernel")?;
@@ -170,7 +221,17 @@ pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
         th
     };
     let mut grad_full = vec![0.0; np];
+    let starts_total = settings.restarts.saturating_add(1);
+    let current = std::cell::Cell::new(FitProgress {
+        start: 0,
+        starts: starts_total,
+        evaluations: 0,
+    });
     let mut objective = |z: &[f64], g: &mut [f64]| -> f64 {
+        let mut p = current.get();
+        p.evaluations += 1;
+        current.set(p);
+        progress(p);
         let th = full_theta(z);
         let nat: Vec<f64> = th.iter().map(|t| t.exp()).collect();
         if kernel.set_hyperparameters(&nat[..np - 1]).is_err() {
@@ -217,7 +278,12 @@ pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
 
     let mut reports = Vec::with_capacity(starts.len());
     let mut best: Option<(f64, Vec<f64>)> = None;
-    for z0 in &starts {
+    for (k, z0) in starts.iter().enumerate() {
+        current.set(FitProgress {
+            start: k,
+            starts: starts_total,
+            evaluations: 0,
+        });
         match settings.optimizer.minimize(&mut objective, z0, &lo, &hi) {
             Ok(r) => {
                 let lml = -r.f;

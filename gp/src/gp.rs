@@ -5,7 +5,7 @@ use faer::Mat;
 use faer::linalg::solvers::DenseSolveCore;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{GpError, Result, check_finite, check_positive};
+use crate::error::{GpError, Result, check_exact_size, check_finite, check_positive};
 use crate::kernel::{Kernel, Node};
 use crate::linalg::{Cholesky, JitterSettings};
 
@@ -89,6 +89,53 @@ impl Dataset {
     #[must_use]
     pub fn len(&self) -> usize {
         self.targets.len()
+    }
+
+    /// `n` of the points drawn uniformly without replacement (a partial Fisher-Yates
+    /// shuffle on a ChaCha8 stream seeded with `seed`), kept in their original order; all
+    /// of them if `n ≥ len()`.
+    ///
+    /// ```
+    /// let data = dmpc_gp::Dataset::from_flat(1, (0..10).map(f64::from).collect(),
+    ///     (0..10).map(f64::from).collect()).unwrap();
+    /// let sub = data.subsample(4, 7).unwrap();
+    /// assert_eq!(sub.len(), 4);
+    /// assert_eq!(sub.inputs(), sub.targets()); // rows stay whole
+    /// assert_eq!(sub, data.subsample(4, 7).unwrap()); // seeded
+    /// ```
+    ///
+    /// # Errors
+    /// [`GpError::Invalid`] for `n == 0`.
+    pub fn subsample(&self, n: usize, seed: u64) -> Result<Self> {
+        use rand::{RngExt, SeedableRng};
+        if n == 0 {
+            return Err(GpError::Invalid {
+                field: "subsample".into(),
+                reason: "must keep at least 1 point".into(),
+            });
+        }
+        let len = self.len();
+        if n >= len {
+            return Ok(self.clone());
+        }
+        let mut rng = rand::rngs::ChaCha8Rng::seed_from_u64(seed);
+        let mut idx: Vec<usize> = (0..len).collect();
+        for i in 0..n {
+            let j = rng.random_range(i..len);
+            idx.swap(i, j);
+        }
+        let mut keep = idx[..n].to_vec();
+        keep.sort_unstable();
+        let d = self.input_dim;
+        let mut inputs = Vec::with_capacity(n * d);
+        for &i in &keep {
+            inputs.extend_from_slice(self.input(i));
+        }
+        Ok(Self {
+            input_dim: d,
+            inputs,
+            targets: keep.iter().map(|&i| self.targets[i]).collect(),
+        })
     }
 
     /// Always false (a data set has at least one point).
@@ -273,8 +320,10 @@ impl GpBuilder {
     /// Validates everything and conditions the GP on the data.
     ///
     /// # Errors
-    /// Kernel validation errors (naming `kernel....`), `noise_variance`, `input_period`
-    /// and `jitter` errors, and [`GpError::NotPositiveDefinite`].
+    /// [`GpError::TooManyPoints`] for more data or capacity than
+    /// [`MAX_EXACT_POINTS`](crate::MAX_EXACT_POINTS); kernel validation errors (naming
+    /// `kernel....`), `noise_variance`, `input_period` and `jitter` errors, and
+    /// [`GpError::NotPositiveDefinite`].
     pub fn build(self) -> Result<GaussianProcess> {
         GaussianProcess::condition(self)
     }
@@ -303,6 +352,8 @@ impl GaussianProcess {
     }
 
     fn condition(b: GpBuilder) -> Result<Self> {
+        check_exact_size("data", b.data.len())?;
+        check_exact_size("capacity", b.capacity)?;
         let d = b.data.input_dim;
         let node = b.kernel.compile(d)?;
         check_positive("noise_variance", b.noise_variance)?;

@@ -36,8 +36,13 @@ mod online;
 mod optim;
 mod predict;
 
-pub use error::{GpError, Result};
-pub use fit::{FitOutcome, FitSettings, HyperBound, RestartReport, fit};
+pub use error::{
+    GpError, MAX_EXACT_POINTS, Result, check_exact_size, fit_flops_per_evaluation, gram_bytes,
+};
+pub use fit::{
+    FitOutcome, FitProgress, FitSettings, HyperBound, MAX_RESTARTS, RestartReport, fit,
+    fit_with_progress,
+};
 pub use gp::{
     Dataset, GaussianProcess, GpBuilder, InputPeriod, PriorMean, log_marginal_likelihood_at,
 };

@@ -37,7 +37,8 @@ impl OnlineGp {
     /// ```
     ///
     /// # Errors
-    /// [`GpError::Invalid`] if `window == 0`.
+    /// [`GpError::Invalid`] if `window == 0`, [`GpError::TooManyPoints`] beyond
+    /// [`MAX_EXACT_POINTS`](crate::MAX_EXACT_POINTS).
     pub fn new(mut gp: GaussianProcess, window: usize) -> Result<Self> {
         if window == 0 {
             return Err(GpError::Invalid {
@@ -45,6 +46,7 @@ impl OnlineGp {
                 reason: "must be at least 1".into(),
             });
         }
+        crate::error::check_exact_size("window", window)?;
         let d = gp.input_dim;
         while gp.len() > window {
             gp.chol.remove_first();

@@ -104,7 +104,10 @@ fn an_ack_beyond_60_degrees_is_a_typed_error_naming_the_value() {
                 "ACK {ack:?}: {e:?}"
             );
             let text = e.to_string();
-            assert!(text.contains(&format!("{}°", f64::from(cdeg) / 100.0)), "{text}");
+            assert!(
+                text.contains(&format!("{}°", f64::from(cdeg) / 100.0)),
+                "{text}"
+            );
         }
     }
     // The edge of the range is a valid report.

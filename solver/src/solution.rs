@@ -19,7 +19,9 @@ pub struct Solution {
     pub lambda: Vec<f64>,
     /// Objective value.
     pub objective: f64,
-    /// Scaled KKT residual (max of the three below, stationarity scaled by the multipliers).
+    /// Scaled KKT residual (max of the three below, stationarity scaled by the multipliers)
+    /// at the last point evaluated; NaN (like the three below) when the functions could not
+    /// be evaluated at the returned point ([`Status::NumericalFailure`](crate::Status)).
     pub kkt_residual: f64,
     /// Stationarity `‖∇L‖∞`.
     pub stationarity: f64,

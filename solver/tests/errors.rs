@@ -318,6 +318,9 @@ fn non_finite_model_values_end_in_numerical_failure() {
     let sol = s.solve(&[0.0], &[]).unwrap();
     assert_eq!(sol.status, Status::NumericalFailure);
     assert_eq!(sol.x.len(), 4);
+    // The point was never evaluated: no residual to report, and never a false 0.
+    assert!(sol.kkt_residual.is_nan(), "{}", sol.kkt_residual);
+    assert!(sol.stationarity.is_nan() && sol.primal_residual.is_nan());
 }
 
 #[test]

@@ -342,3 +342,49 @@ fn bad_instance_files_get_errors_naming_the_field() {
     v["dt_secs"] = 0.0.into();
     assert!(error_of(&v).contains("`dt_secs`"));
 }
+
+#[test]
+fn instance_files_take_the_configurations_limits() {
+    // Issue 16: `platform.n_w = 1e8` was accepted from a file although a configuration
+    // refuses it; both readers now share `dmpc::config::check_count`.
+    let cap = captured(SolveMode::Rti, 0.2);
+    let platform = cap
+        .instances
+        .iter()
+        .find(|i| i.agent == AgentKind::Platform)
+        .unwrap()
+        .to_json()
+        .unwrap();
+    let good: serde_json::Value = serde_json::from_str(&platform).unwrap();
+    let config_error = |toml: &str| TrialConfig::from_toml(toml).unwrap_err().to_string();
+    for n_w in [0u64, 1001, 100_000_000] {
+        let mut v = good.clone();
+        v["platform"]["n_w"] = n_w.into();
+        let e = error_of(&v);
+        let reason = format!("must be in 1..=1000, got {n_w}");
+        assert!(e.contains("platform.n_w") && e.contains(&reason), "{e}");
+        let c = config_error(&format!("[platform]\nn_w = {n_w}\n"));
+        assert!(c.contains("platform.n_w") && c.contains(&reason), "{c}");
+    }
+    for n_w in [1u64, 1000] {
+        let mut v = good.clone();
+        v["platform"]["n_w"] = n_w.into();
+        assert!(
+            OcpInstance::from_json(&v.to_string()).is_ok(),
+            "n_w = {n_w}"
+        );
+    }
+    // The horizon: 2..=500 in both (a file used to accept 1).
+    for horizon in [1u64, 501] {
+        let mut v = good.clone();
+        v["horizon"] = horizon.into();
+        let e = error_of(&v);
+        let reason = format!("must be in 2..=500, got {horizon}");
+        assert!(e.contains("`horizon`") && e.contains(&reason), "{e}");
+        let c = config_error(&format!("[platform.mpc]\nhorizon = {horizon}\n"));
+        assert!(
+            c.contains("platform.mpc.horizon") && c.contains(&reason),
+            "{c}"
+        );
+    }
+}

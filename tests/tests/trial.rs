@@ -236,7 +236,7 @@ fn model_json() -> String {
             ..Default::default()
         };
         let data = dmpc::learn::sample_wave(&dmpc::tilt::WaveModel::harsh(), &plan).unwrap();
-        let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 0, 1).unwrap();
+        let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 0, 1, &mut |_| {}).unwrap();
         gp::ModelFile::from_gp(&fit.gp).to_json().unwrap()
     })
     .clone()

@@ -86,6 +86,20 @@ struct Residuals {
     scaled: f64,
 }
 
+impl Residuals {
+    /// The residuals of a point whose functions could not be evaluated: NaN, so a failed
+    /// solve never reports a residual of 0.
+    fn not_evaluated() -> Self {
+        Self {
+            stationarity_scale: f64::NAN,
+            stationarity: f64::NAN,
+            primal: f64::NAN,
+            complementarity: f64::NAN,
+            scaled: f64::NAN,
+        }
+    }
+}
+
 impl<F: OcpFunctions> Solver<F> {
     /// Validates settings and bounds, lays out the KKT system and performs its symbolic
     /// analysis.
@@ -515,6 +529,8 @@ impl<F: OcpFunctions> Solver<F> {
             }
             let t_eval = Instant::now();
             if let Err(_e) = self.linearize(param) {
+                // The returned point could not be evaluated: its residuals are unknown.
+                res = Residuals::not_evaluated();
                 status = Status::NumericalFailure;
                 break;
             }
