@@ -107,8 +107,9 @@ fn describe(gp: &GaussianProcess) -> String {
 /// time a fit of `n` points would take at the measured speed (docs/DECISIONS.md).
 fn check_fit_size(what: &str, n: usize, starts: usize) -> Result<()> {
     gp::check_exact_size(what, n).map_err(|e| {
-        // ~100 likelihood evaluations per start, at the ~4.6 GFLOP/s measured for them.
-        let secs = gp::fit_flops_per_evaluation(n) * 100.0 * starts as f64 / 4.6e9;
+        // ~60 likelihood evaluations per start at ~1.2 GFLOP/s: n = 2000 measured 66
+        // evaluations of 8.7 s each on a loaded 2-core machine (gp::MAX_EXACT_POINTS).
+        let secs = gp::fit_flops_per_evaluation(n) * 60.0 * starts as f64 / 1.2e9;
         anyhow::anyhow!(
             "{e}\n(a fit of {n} points with {starts} starts would take about {} on one core; use --subsample N with N ≤ {} on recorded data, or fewer --points)",
             human_secs(secs),

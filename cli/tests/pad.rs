@@ -58,10 +58,6 @@ fn wave_then_signal(signal: &str) {
         }
         std::thread::sleep(Duration::from_millis(5));
     };
-    let mut stderr = String::new();
-    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
-    assert!(!status.success(), "an interrupted wave must fail: {status}");
-    assert!(stderr.contains("interrupted"), "{stderr}");
     let (at, request, target) = last_applied(&emu).unwrap();
     assert_eq!(
         request,
@@ -69,6 +65,10 @@ fn wave_then_signal(signal: &str) {
         "SIG{signal}: the last frame was not NEUTRAL (tilted {tilted:?} cdeg)"
     );
     assert_eq!(target, [0, 0]);
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+    assert!(!status.success(), "an interrupted wave must fail: {status}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
     // NEUTRAL came from the program, not from the watchdog (500 ms after the last SET).
     let after = at.saturating_sub(signalled_at);
     assert!(

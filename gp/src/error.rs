@@ -42,7 +42,7 @@ pub enum GpError {
     /// More points than the exact GP handles ([`MAX_EXACT_POINTS`]): refused before
     /// anything of size n² is allocated.
     #[error(
-        "`{field}`: {n} points exceed the exact GP's limit of {max}: its covariance matrix alone needs n² doubles ({}), and every likelihood evaluation of a fit O(n³) ≈ {:.1e} flops, times ~100 evaluations per restart; subsample to at most {max} points (a sparse GP is not implemented)",
+        "`{field}`: {n} points exceed the exact GP's limit of {max}: its covariance matrix alone needs n² doubles ({}), and every likelihood evaluation of a fit O(n³) ≈ {:.1e} flops, 30-70 evaluations per start; subsample to at most {max} points (a sparse GP is not implemented)",
         human_bytes(gram_bytes(*n)),
         fit_flops_per_evaluation(*n)
     )]
@@ -79,10 +79,12 @@ pub enum GpError {
 }
 
 /// The largest training set, online window or reserved capacity of the exact GP. Its
-/// covariance matrix takes `8 n²` bytes (32 MB at this limit; a fit holds it and `K⁻¹`),
-/// and a fit costs O(n³) per likelihood evaluation: measured (test profile, opt-level 2,
-/// one core) at about 0.6 s per evaluation at n = 2000, i.e. the default `train-gp` fit
-/// of 9 starts takes several minutes there (see docs/DECISIONS.md, issue 16).
+/// covariance matrix takes `8 n²` bytes (32 MB at this limit), and a fit costs O(n³) per
+/// likelihood evaluation. Measured with `train-gp --restarts 0` (test profile, opt-level 2,
+/// one thread, on a 2-core machine under a load of ~11): 29.6 ms per evaluation at n = 250,
+/// 152 ms at 500, 518 ms at 1000, 8.7 s at 2000 (66 evaluations, 574 s, 320 MB peak); the
+/// default fit (9 starts) is minutes at 1000 and over an hour at 2000 there, so beyond
+/// 2000 points subsample (docs/DECISIONS.md, issue 16).
 pub const MAX_EXACT_POINTS: usize = 2000;
 
 /// Bytes of the `n × n` covariance matrix of doubles, `8 n²` (saturating).

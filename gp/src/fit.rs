@@ -148,23 +148,8 @@ pub fn fit_with_progress(
     settings: &FitSettings,
     progress: &mut dyn FnMut(FitProgress),
 ) -> Result<FitOutcome> {
-    crate::error::check_exact_size("data", builder.data.len())?;
-    if settings.restarts > MAX_RESTARTS {
-        return Err(GpError::Invalid {
-            field: "fit.restarts".into(),
-            reason: format!(
-                "{} restarts; at most {MAX_RESTARTS} (each runs a whole optimisation)",
-                settings.restarts
-            ),
-        });
-    }
-    settings.optimizer.validate()?;
+    validate_fit(&builder, settings)?;
     let d = builder.data.input_dim();
-    builder.kernel.validate(d, "kernel")?;
-    crate::error::check_positive("noise_variance", builder.noise_variance)?;
-    validate_period(builder.input_period, d)?;
-    builder.jitter.validate()?;
-
     let mut kernel = builder.kernel.clone();
     let mut initial: Vec<f64> = kernel.hyperparameters();
     initial.push(builder.noise_variance);
@@ -174,36 +159,7 @@ pub fn fit_with_progress(
         v
     };
     let np = initial.len();
-    let bounds: Vec<HyperBound> = match &settings.bounds {
-        Some(b) => {
-            if b.len() != np {
-                return Err(GpError::Dimension {
-                    field: "fit.bounds".into(),
-                    expected: np,
-                    got: b.len(),
-                });
-            }
-            b.clone()
-        }
-        None => vec![settings.default_bound; np],
-    };
-    // Free parameters and their log bounds.
-    let mut free = Vec::new();
-    let mut lo = Vec::new();
-    let mut hi = Vec::new();
-    for (i, b) in bounds.iter().enumerate() {
-        if let HyperBound::Range { lower, upper } = *b {
-            if !(lower > 0.0 && lower.is_finite() && upper.is_finite() && lower <= upper) {
-                return Err(GpError::Invalid {
-                    field: format!("fit.bounds[{i}] ({})", names[i]),
-                    reason: format!("need 0 < lower <= upper < inf, got ({lower}, {upper})"),
-                });
-            }
-            free.push(i);
-            lo.push(lower.ln());
-            hi.push(upper.ln());
-        }
-    }
+    let (free, lo, hi) = free_log_bounds(settings, &names)?;
     let mut inputs = builder.data.inputs().to_vec();
     if let Some(p) = builder.input_period {
         for row in inputs.chunks_exact_mut(d) {
@@ -260,21 +216,12 @@ pub fn fit_with_progress(
         }
     };
 
-    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
-    let mut starts: Vec<Vec<f64>> = Vec::with_capacity(settings.restarts + 1);
-    starts.push(
-        free.iter()
-            .enumerate()
-            .map(|(k, &i)| log_init[i].clamp(lo[k], hi[k]))
-            .collect(),
-    );
-    for _ in 0..settings.restarts {
-        starts.push(
-            (0..free.len())
-                .map(|k| lo[k] + (hi[k] - lo[k]) * rng.random::<f64>())
-                .collect(),
-        );
-    }
+    let first: Vec<f64> = free
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| log_init[i].clamp(lo[k], hi[k]))
+        .collect();
+    let starts = start_points(first, settings, &lo, &hi);
 
     let mut reports = Vec::with_capacity(starts.len());
     let mut best: Option<(f64, Vec<f64>)> = None;
@@ -323,4 +270,159 @@ pub fn fit_with_progress(
         gp,
         restarts: reports,
     })
+}
+
+/// The size, count and validity checks of [`fit_with_progress`], before anything is
+/// allocated.
+fn validate_fit(builder: &GpBuilder, settings: &FitSettings) -> Result<()> {
+    crate::error::check_exact_size("data", builder.data.len())?;
+    if settings.restarts > MAX_RESTARTS {
+        return Err(GpError::Invalid {
+            field: "fit.restarts".into(),
+            reason: format!(
+                "{} restarts; at most {MAX_RESTARTS} (each runs a whole optimisation)",
+                settings.restarts
+            ),
+        });
+    }
+    settings.optimizer.validate()?;
+    let d = builder.data.input_dim();
+    builder.kernel.validate(d, "kernel")?;
+    crate::error::check_positive("noise_variance", builder.noise_variance)?;
+    validate_period(builder.input_period, d)?;
+    builder.jitter.validate()
+}
+
+/// The free hyperparameters (indices into `names`) and their log bounds.
+fn free_log_bounds(
+    settings: &FitSettings,
+    names: &[String],
+) -> Result<(Vec<usize>, Vec<f64>, Vec<f64>)> {
+    let np = names.len();
+    let bounds: Vec<HyperBound> = match &settings.bounds {
+        Some(b) => {
+            if b.len() != np {
+                return Err(GpError::Dimension {
+                    field: "fit.bounds".into(),
+                    expected: np,
+                    got: b.len(),
+                });
+            }
+            b.clone()
+        }
+        None => vec![settings.default_bound; np],
+    };
+    let (mut free, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, b) in bounds.iter().enumerate() {
+        if let HyperBound::Range { lower, upper } = *b {
+            if !(lower > 0.0 && lower.is_finite() && upper.is_finite() && lower <= upper) {
+                return Err(GpError::Invalid {
+                    field: format!("fit.bounds[{i}] ({})", names[i]),
+                    reason: format!("need 0 < lower <= upper < inf, got ({lower}, {upper})"),
+                });
+            }
+            free.push(i);
+            lo.push(lower.ln());
+            hi.push(upper.ln());
+        }
+    }
+    Ok((free, lo, hi))
+}
+
+/// `first`, then `settings.restarts` starts drawn log-uniformly in `[lo, hi]` (seeded).
+fn start_points(first: Vec<f64>, settings: &FitSettings, lo: &[f64], hi: &[f64]) -> Vec<Vec<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    let mut starts: Vec<Vec<f64>> = Vec::with_capacity(settings.restarts + 1);
+    starts.push(first);
+    for _ in 0..settings.restarts {
+        starts.push(
+            (0..lo.len())
+                .map(|k| lo[k] + (hi[k] - lo[k]) * rng.random::<f64>())
+                .collect(),
+        );
+    }
+    starts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Dataset, Kernel, MAX_EXACT_POINTS, OnlineGp};
+
+    fn data(n: usize) -> Dataset {
+        let x: Vec<f64> = (0..n).map(|i| i as f64 / n as f64).collect();
+        let y: Vec<f64> = x.iter().map(|x| (6.0 * x).sin()).collect();
+        Dataset::from_flat(1, x, y).unwrap()
+    }
+
+    #[test]
+    fn more_points_than_the_exact_limit_are_refused_before_any_n_squared_allocation() {
+        let too_many = MAX_EXACT_POINTS + 1;
+        let builder = || GaussianProcess::builder(Kernel::se_ard(1.0, &[0.3]), data(too_many));
+        let is_too_many = |e: GpError, field: &str| {
+            assert!(
+                matches!(&e, GpError::TooManyPoints { field: f, n, max }
+                    if f == field && *n == too_many && *max == MAX_EXACT_POINTS),
+                "{e:?}"
+            );
+            // 8 · 2001² bytes = 32.03 MB.
+            assert!(e.to_string().contains("32.0 MB"), "{e}");
+        };
+        is_too_many(builder().build().unwrap_err(), "data");
+        is_too_many(fit(builder(), &FitSettings::default()).unwrap_err(), "data");
+        let small = GaussianProcess::builder(Kernel::se_ard(1.0, &[0.3]), data(10));
+        is_too_many(
+            small.clone().capacity(too_many).build().unwrap_err(),
+            "capacity",
+        );
+        let gp = small.build().unwrap();
+        is_too_many(OnlineGp::new(gp, too_many).unwrap_err(), "window");
+        let e = fit(
+            GaussianProcess::builder(Kernel::se_ard(1.0, &[0.3]), data(10)),
+            &FitSettings {
+                restarts: usize::MAX,
+                ..FitSettings::default()
+            },
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("fit.restarts"), "{e}");
+    }
+
+    #[test]
+    fn a_subsample_keeps_whole_distinct_rows_and_a_fit_reports_progress() {
+        let full = data(MAX_EXACT_POINTS + 500);
+        let sub = full.subsample(40, 3).unwrap();
+        assert_eq!(sub.len(), 40);
+        let mut seen: Vec<f64> = sub.inputs().to_vec();
+        for (x, y) in sub.inputs().iter().zip(sub.targets()) {
+            assert!(((6.0 * x).sin() - y).abs() < 1e-15, "row split: {x} {y}");
+        }
+        seen.dedup();
+        assert_eq!(seen.len(), 40, "a row drawn twice");
+        assert!(seen.windows(2).all(|w| w[0] < w[1]), "original order kept");
+        assert_ne!(
+            sub,
+            full.subsample(40, 4).unwrap(),
+            "the seed picks the rows"
+        );
+        let mut reports = Vec::new();
+        let settings = FitSettings {
+            restarts: 1,
+            ..FitSettings::default()
+        };
+        let builder = GaussianProcess::builder(Kernel::se_ard(1.0, &[0.3]), sub);
+        let out = fit_with_progress(builder, &settings, &mut |p| reports.push(p)).unwrap();
+        assert!(out.log_marginal_likelihood.is_finite());
+        assert!(reports.iter().all(|p| p.starts == 2 && p.start < 2));
+        assert_eq!(reports.last().map(|p| p.start), Some(1));
+        // Evaluations count up within a start and restart at 1 in the next.
+        assert_eq!(reports[0].evaluations, 1);
+        for w in reports.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            assert!(
+                b.evaluations == a.evaluations + 1
+                    || (b.start == a.start + 1 && b.evaluations == 1)
+            );
+        }
+    }
 }
