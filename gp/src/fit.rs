@@ -24,6 +24,9 @@ pub enum HyperBound {
     Fixed,
 }
 
+/// The most restarts [`fit`] accepts (each is a whole L-BFGS run of O(n³) evaluations).
+pub const MAX_RESTARTS: usize = 1000;
+
 /// Settings of [`fit`].
 ///
 /// ```
@@ -91,6 +94,18 @@ pub struct FitOutcome {
     pub restarts: Vec<RestartReport>,
 }
 
+/// Where a running fit is, as [`fit_with_progress`] reports it after every likelihood
+/// evaluation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FitProgress {
+    /// The start being optimised (0: the initial hyperparameters).
+    pub start: usize,
+    /// Starts in all (`restarts + 1`).
+    pub starts: usize,
+    /// Likelihood evaluations so far in this start (each O(n³)).
+    pub evaluations: usize,
+}
+
 /// Fits the hyperparameters of `builder`'s kernel and noise variance by maximum
 /// marginal likelihood, starting from the builder's values, and conditions the GP.
 ///
@@ -104,16 +119,37 @@ pub struct FitOutcome {
 /// ```
 ///
 /// # Errors
-/// Validation errors of the builder and the settings (naming the field), and
-/// [`GpError::FitFailed`] if no start gives a finite likelihood.
+/// [`GpError::TooManyPoints`] beyond [`MAX_EXACT_POINTS`](crate::MAX_EXACT_POINTS)
+/// (before anything of size n² is allocated), validation errors of the builder and the
+/// settings (naming the field), and [`GpError::FitFailed`] if no start gives a finite
+/// likelihood.
 pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
-    settings.optimizer.validate()?;
-    let d = builder.data.input_dim();
-    builder.kernel.validate(d, "kernel")?;
-    crate::error::check_positive("noise_variance", builder.noise_variance)?;
-    validate_period(builder.input_period, d)?;
-    builder.jitter.validate()?;
+    fit_with_progress(builder, settings, &mut |_| {})
+}
 
+/// [`fit`], calling `progress` after every likelihood evaluation (for a progress bar: a
+/// fit of n points costs O(n³) per evaluation).
+///
+/// ```
+/// use dmpc_gp::{Dataset, FitSettings, GaussianProcess, Kernel};
+/// let x: Vec<Vec<f64>> = (0..10).map(|i| vec![i as f64 / 9.0]).collect();
+/// let y: Vec<f64> = x.iter().map(|x| x[0] * x[0]).collect();
+/// let builder = GaussianProcess::builder(Kernel::se_ard(1.0, &[1.0]), Dataset::new(&x, &y).unwrap());
+/// let mut last = None;
+/// let settings = FitSettings { restarts: 2, ..FitSettings::default() };
+/// dmpc_gp::fit_with_progress(builder, &settings, &mut |p| last = Some(p)).unwrap();
+/// assert_eq!(last.map(|p| (p.start, p.starts)), Some((2, 3)));
+/// ```
+///
+/// # Errors
+/// As [`fit`].
+pub fn fit_with_progress(
+    builder: GpBuilder,
+    settings: &FitSettings,
+    progress: &mut dyn FnMut(FitProgress),
+) -> Result<FitOutcome> {
+    validate_fit(&builder, settings)?;
+    let d = builder.data.input_dim();
     let mut kernel = builder.kernel.clone();
     let mut initial: Vec<f64> = kernel.hyperparameters();
     initial.push(builder.noise_variance);
@@ -123,36 +159,7 @@ pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
         v
     };
     let np = initial.len();
-    let bounds: Vec<HyperBound> = match &settings.bounds {
-        Some(b) => {
-            if b.len() != np {
-                return Err(GpError::Dimension {
-                    field: "fit.bounds".into(),
-                    expected: np,
-                    got: b.len(),
-                });
-            }
-            b.clone()
-        }
-        None => vec![settings.default_bound; np],
-    };
-    // Free parameters and their log bounds.
-    let mut free = Vec::new();
-    let mut lo = Vec::new();
-    let mut hi = Vec::new();
-    for (i, b) in bounds.iter().enumerate() {
-        if let HyperBound::Range { lower, upper } = *b {
-            if !(lower > 0.0 && lower.is_finite() && upper.is_finite() && lower <= upper) {
-                return Err(GpError::Invalid {
-                    field: format!("fit.bounds[{i}] ({})", names[i]),
-                    reason: format!("need 0 < lower <= upper < inf, got ({lower}, {upper})"),
-                });
-            }
-            free.push(i);
-            lo.push(lower.ln());
-            hi.push(upper.ln());
-        }
-    }
+    let (free, lo, hi) = free_log_bounds(settings, &names)?;
     let mut inputs = builder.data.inputs().to_vec();
     if let Some(p) = builder.input_period {
         for row in inputs.chunks_exact_mut(d) {
@@ -170,7 +177,17 @@ pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
         th
     };
     let mut grad_full = vec![0.0; np];
+    let starts_total = settings.restarts.saturating_add(1);
+    let current = std::cell::Cell::new(FitProgress {
+        start: 0,
+        starts: starts_total,
+        evaluations: 0,
+    });
     let mut objective = |z: &[f64], g: &mut [f64]| -> f64 {
+        let mut p = current.get();
+        p.evaluations += 1;
+        current.set(p);
+        progress(p);
         let th = full_theta(z);
         let nat: Vec<f64> = th.iter().map(|t| t.exp()).collect();
         if kernel.set_hyperparameters(&nat[..np - 1]).is_err() {
@@ -199,25 +216,21 @@ pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
         }
     };
 
-    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
-    let mut starts: Vec<Vec<f64>> = Vec::with_capacity(settings.restarts + 1);
-    starts.push(
-        free.iter()
-            .enumerate()
-            .map(|(k, &i)| log_init[i].clamp(lo[k], hi[k]))
-            .collect(),
-    );
-    for _ in 0..settings.restarts {
-        starts.push(
-            (0..free.len())
-                .map(|k| lo[k] + (hi[k] - lo[k]) * rng.random::<f64>())
-                .collect(),
-        );
-    }
+    let first: Vec<f64> = free
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| log_init[i].clamp(lo[k], hi[k]))
+        .collect();
+    let starts = start_points(first, settings, &lo, &hi);
 
     let mut reports = Vec::with_capacity(starts.len());
     let mut best: Option<(f64, Vec<f64>)> = None;
-    for z0 in &starts {
+    for (k, z0) in starts.iter().enumerate() {
+        current.set(FitProgress {
+            start: k,
+            starts: starts_total,
+            evaluations: 0,
+        });
         match settings.optimizer.minimize(&mut objective, z0, &lo, &hi) {
             Ok(r) => {
                 let lml = -r.f;
@@ -257,4 +270,159 @@ pub fn fit(builder: GpBuilder, settings: &FitSettings) -> Result<FitOutcome> {
         gp,
         restarts: reports,
     })
+}
+
+/// The size, count and validity checks of [`fit_with_progress`], before anything is
+/// allocated.
+fn validate_fit(builder: &GpBuilder, settings: &FitSettings) -> Result<()> {
+    crate::error::check_exact_size("data", builder.data.len())?;
+    if settings.restarts > MAX_RESTARTS {
+        return Err(GpError::Invalid {
+            field: "fit.restarts".into(),
+            reason: format!(
+                "{} restarts; at most {MAX_RESTARTS} (each runs a whole optimisation)",
+                settings.restarts
+            ),
+        });
+    }
+    settings.optimizer.validate()?;
+    let d = builder.data.input_dim();
+    builder.kernel.validate(d, "kernel")?;
+    crate::error::check_positive("noise_variance", builder.noise_variance)?;
+    validate_period(builder.input_period, d)?;
+    builder.jitter.validate()
+}
+
+/// The free hyperparameters (indices into `names`) and their log bounds.
+fn free_log_bounds(
+    settings: &FitSettings,
+    names: &[String],
+) -> Result<(Vec<usize>, Vec<f64>, Vec<f64>)> {
+    let np = names.len();
+    let bounds: Vec<HyperBound> = match &settings.bounds {
+        Some(b) => {
+            if b.len() != np {
+                return Err(GpError::Dimension {
+                    field: "fit.bounds".into(),
+                    expected: np,
+                    got: b.len(),
+                });
+            }
+            b.clone()
+        }
+        None => vec![settings.default_bound; np],
+    };
+    let (mut free, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, b) in bounds.iter().enumerate() {
+        if let HyperBound::Range { lower, upper } = *b {
+            if !(lower > 0.0 && lower.is_finite() && upper.is_finite() && lower <= upper) {
+                return Err(GpError::Invalid {
+                    field: format!("fit.bounds[{i}] ({})", names[i]),
+                    reason: format!("need 0 < lower <= upper < inf, got ({lower}, {upper})"),
+                });
+            }
+            free.push(i);
+            lo.push(lower.ln());
+            hi.push(upper.ln());
+        }
+    }
+    Ok((free, lo, hi))
+}
+
+/// `first`, then `settings.restarts` starts drawn log-uniformly in `[lo, hi]` (seeded).
+fn start_points(first: Vec<f64>, settings: &FitSettings, lo: &[f64], hi: &[f64]) -> Vec<Vec<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    let mut starts: Vec<Vec<f64>> = Vec::with_capacity(settings.restarts + 1);
+    starts.push(first);
+    for _ in 0..settings.restarts {
+        starts.push(
+            (0..lo.len())
+                .map(|k| lo[k] + (hi[k] - lo[k]) * rng.random::<f64>())
+                .collect(),
+        );
+    }
+    starts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Dataset, Kernel, MAX_EXACT_POINTS, OnlineGp};
+
+    fn data(n: usize) -> Dataset {
+        let x: Vec<f64> = (0..n).map(|i| i as f64 / n as f64).collect();
+        let y: Vec<f64> = x.iter().map(|x| (6.0 * x).sin()).collect();
+        Dataset::from_flat(1, x, y).unwrap()
+    }
+
+    #[test]
+    fn more_points_than_the_exact_limit_are_refused_before_any_n_squared_allocation() {
+        let too_many = MAX_EXACT_POINTS + 1;
+        let builder = || GaussianProcess::builder(Kernel::se_ard(1.0, &[0.3]), data(too_many));
+        let is_too_many = |e: GpError, field: &str| {
+            assert!(
+                matches!(&e, GpError::TooManyPoints { field: f, n, max }
+                    if f == field && *n == too_many && *max == MAX_EXACT_POINTS),
+                "{e:?}"
+            );
+            // 8 · 2001² bytes = 32.03 MB.
+            assert!(e.to_string().contains("32.0 MB"), "{e}");
+        };
+        is_too_many(builder().build().unwrap_err(), "data");
+        is_too_many(fit(builder(), &FitSettings::default()).unwrap_err(), "data");
+        let small = GaussianProcess::builder(Kernel::se_ard(1.0, &[0.3]), data(10));
+        is_too_many(
+            small.clone().capacity(too_many).build().unwrap_err(),
+            "capacity",
+        );
+        let gp = small.build().unwrap();
+        is_too_many(OnlineGp::new(gp, too_many).unwrap_err(), "window");
+        let e = fit(
+            GaussianProcess::builder(Kernel::se_ard(1.0, &[0.3]), data(10)),
+            &FitSettings {
+                restarts: usize::MAX,
+                ..FitSettings::default()
+            },
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("fit.restarts"), "{e}");
+    }
+
+    #[test]
+    fn a_subsample_keeps_whole_distinct_rows_and_a_fit_reports_progress() {
+        let full = data(MAX_EXACT_POINTS + 500);
+        let sub = full.subsample(40, 3).unwrap();
+        assert_eq!(sub.len(), 40);
+        let mut seen: Vec<f64> = sub.inputs().to_vec();
+        for (x, y) in sub.inputs().iter().zip(sub.targets()) {
+            assert!(((6.0 * x).sin() - y).abs() < 1e-15, "row split: {x} {y}");
+        }
+        seen.dedup();
+        assert_eq!(seen.len(), 40, "a row drawn twice");
+        assert!(seen.windows(2).all(|w| w[0] < w[1]), "original order kept");
+        assert_ne!(
+            sub,
+            full.subsample(40, 4).unwrap(),
+            "the seed picks the rows"
+        );
+        let mut reports = Vec::new();
+        let settings = FitSettings {
+            restarts: 1,
+            ..FitSettings::default()
+        };
+        let builder = GaussianProcess::builder(Kernel::se_ard(1.0, &[0.3]), sub);
+        let out = fit_with_progress(builder, &settings, &mut |p| reports.push(p)).unwrap();
+        assert!(out.log_marginal_likelihood.is_finite());
+        assert!(reports.iter().all(|p| p.starts == 2 && p.start < 2));
+        assert_eq!(reports.last().map(|p| p.start), Some(1));
+        // Evaluations count up within a start and restart at 1 in the next.
+        assert_eq!(reports[0].evaluations, 1);
+        for w in reports.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            assert!(
+                b.evaluations == a.evaluations + 1
+                    || (b.start == a.start + 1 && b.evaluations == 1)
+            );
+        }
+    }
 }

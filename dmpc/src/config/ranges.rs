@@ -13,10 +13,6 @@ use std::f64::consts::FRAC_PI_2;
 
 use super::{ConfigError, MpcConfig, MpcDefaults, TrialConfig, invalid};
 
-/// The largest number of samples the online GP may hold: an exact GP factorises an
-/// `n × n` Gram matrix (`8 n²` bytes, `n³/3` flops) at every re-conditioning.
-pub const MAX_GP_WINDOW: usize = 2000;
-
 /// Whether the range's lower end is part of it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Lower {
@@ -101,23 +97,6 @@ pub(super) fn check(config: &TrialConfig) -> Result<(), ConfigError> {
                 format!("must be at most {MAX_SQP_ITERATIONS}, got {max_iter}"),
             ));
         }
-    }
-    let g = &config.gp;
-    if g.window > MAX_GP_WINDOW {
-        return Err(invalid(
-            "gp.window",
-            format!(
-                "must be at most {MAX_GP_WINDOW} samples (an exact GP re-factorises an n × n \
-                 matrix at every re-conditioning), got {}",
-                g.window
-            ),
-        ));
-    }
-    if g.initial_samples > MAX_GP_WINDOW {
-        return Err(invalid(
-            "gp.initial_samples",
-            format!("must be at most {MAX_GP_WINDOW}, got {}", g.initial_samples),
-        ));
     }
     Ok(())
 }
@@ -520,7 +499,6 @@ mod tests {
                 "platform.weights.q[0]",
                 "1000000000000]",
             ),
-            ("[gp]\nwindow = 100000000\n", "gp.window", "at most 2000"),
         ] {
             let e = error_of(toml);
             assert!(
