@@ -3,13 +3,16 @@
 //! progress bar; per trial a JSON record, per experiment a CSV of every trial and a
 //! summary (JSON and a Markdown table); REPORT.md covers every experiment found in DIR.
 
+mod store;
+
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use dmpc::experiment::{
-    CSV_HEADER, CellSummary, Experiment, TrialKey, TrialRecord, csv_row, summarise, trial_keys,
+    CSV_HEADER, CellSummary, Experiment, RecordError, TrialKey, TrialRecord, csv_row, summarise,
+    trial_keys,
 };
 use dmpc::sim::NoObserver;
 use dmpc::{MapChoice, TrialConfig, run_trial};
@@ -41,6 +44,10 @@ pub struct ExperimentArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Rerun here even if DIR holds the results of another configuration or program
+    /// version (those records are then not counted, and overwritten as trials rerun).
+    #[arg(long)]
+    pub force_rerun: bool,
 }
 
 fn experiments(which: &str) -> Result<Vec<Experiment>> {
@@ -53,27 +60,36 @@ fn experiments(which: &str) -> Result<Vec<Experiment>> {
         .map_err(|e| anyhow::anyhow!("{e} (or `all`)"))
 }
 
-/// Every record in `DIR/trials`, in a stable order (by file name); unreadable files are
-/// skipped (a half-written record never has the final name).
-fn load_all(out: &Path) -> Vec<TrialRecord> {
-    let Ok(dir) = std::fs::read_dir(out.join("trials")) else {
-        return Vec::new();
+/// Prints why records were not counted: the first few, then how many more.
+fn warn_refused(refused: &mut Vec<RecordError>) {
+    const SHOWN: usize = 5;
+    for e in refused.iter().take(SHOWN) {
+        eprintln!("warning: {e}; not counted (its trial reruns if this run has it)");
+    }
+    if refused.len() > SHOWN {
+        eprintln!(
+            "warning: {} more records not counted for the same reasons",
+            refused.len() - SHOWN
+        );
+    }
+    refused.clear();
+}
+
+/// The counted records of the experiments in DIR other than `exps` (this run reads its
+/// own by key; a file belongs to an experiment by its name).
+fn earlier_records(store: &store::Store, exps: &[Experiment]) -> Vec<TrialRecord> {
+    let ours = |stem: &str| {
+        exps.iter()
+            .any(|e| stem.starts_with(&format!("{}-", e.name())))
     };
-    let mut paths: Vec<PathBuf> = dir
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+    let mut refused = Vec::new();
+    let earlier = store
+        .load_all(|stem| !ours(stem), &mut refused)
+        .into_iter()
+        .filter(|r| !exps.contains(&r.key.experiment))
         .collect();
-    paths.sort();
-    paths.iter().filter_map(|p| load(p)).collect()
-}
-
-fn record_path(out: &Path, key: &TrialKey) -> PathBuf {
-    out.join("trials").join(format!("{}.json", key.id()))
-}
-
-fn load(path: &Path) -> Option<TrialRecord> {
-    let text = std::fs::read_to_string(path).ok()?;
-    serde_json::from_str(&text).ok()
+    warn_refused(&mut refused);
+    earlier
 }
 
 /// Runs `experiment`.
@@ -96,18 +112,15 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         .with_context(|| format!("in {}", p.display()))?,
         None => TrialConfig::default(),
     };
-    std::fs::create_dir_all(args.out.join("trials"))
-        .with_context(|| format!("creating {}", args.out.display()))?;
+    let store = store::Store::open(&args.out, &base, args.force_rerun)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.jobs.unwrap_or(0))
         .build()
         .context("starting the worker threads")?;
 
     // The report covers every experiment with records in DIR, not only this run's.
-    let earlier: Vec<TrialRecord> = load_all(&args.out)
-        .into_iter()
-        .filter(|r| !exps.contains(&r.key.experiment))
-        .collect();
+    let earlier = earlier_records(&store, &exps);
+    let mut refused = Vec::new();
     // The GP of Experiment 3: trained once on the harsh wave's Exp-3 data set.
     let gp_map = if exps.contains(&Experiment::Exp3)
         || earlier.iter().any(|r| r.key.experiment == Experiment::Exp3)
@@ -128,8 +141,9 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let todo: Vec<TrialKey> = keys
         .iter()
         .copied()
-        .filter(|k| load(&record_path(&args.out, k)).is_none())
+        .filter(|k| store.load(k, &mut refused).is_none())
         .collect();
+    warn_refused(&mut refused);
     let bar = if args.quiet {
         ProgressBar::hidden()
     } else {
@@ -160,16 +174,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             };
             let outcome = run_trial(&config, &map, &mut NoObserver)
                 .map_err(anyhow::Error::from)
-                .and_then(|result| {
-                    let record = TrialRecord { key: *key, result };
-                    let text = serde_json::to_string_pretty(&record)?;
-                    // Write then rename, so an interrupted run never leaves half a record.
-                    let path = record_path(&args.out, key);
-                    let tmp = path.with_extension("json.tmp");
-                    std::fs::write(&tmp, text)?;
-                    std::fs::rename(&tmp, &path)?;
-                    Ok(())
-                });
+                .and_then(|result| store.save(*key, result));
             if let Err(e) = outcome
                 && let Ok(mut errs) = errors.lock()
             {
@@ -191,8 +196,9 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
 
     let mut records: Vec<TrialRecord> = keys
         .iter()
-        .filter_map(|k| load(&record_path(&args.out, k)))
+        .filter_map(|k| store.load(k, &mut refused))
         .collect();
+    warn_refused(&mut refused);
     for &e in &exps {
         write_experiment(&args.out, e, &records)?;
     }
@@ -230,7 +236,7 @@ fn write_experiment(out: &Path, e: Experiment, records: &[TrialRecord]) -> Resul
     }
     let name = e.name();
     std::fs::write(out.join(format!("{name}-trials.csv")), csv)?;
-    let cells = summarise(e, records);
+    let cells = cells_that_ran(e, records);
     std::fs::write(
         out.join(format!("{name}-summary.json")),
         serde_json::to_string_pretty(&cells)?,
@@ -239,6 +245,15 @@ fn write_experiment(out: &Path, e: Experiment, records: &[TrialRecord]) -> Resul
     std::fs::write(out.join(format!("{name}-summary.md")), &table)?;
     println!("{table}");
     Ok(())
+}
+
+/// The cells of [`summarise`] that hold at least one trial: with `--starts N` the starts
+/// beyond N never ran, and their cells (all NaN) are left out of tables and reports.
+#[must_use]
+pub fn cells_that_ran(e: Experiment, records: &[TrialRecord]) -> Vec<CellSummary> {
+    let mut cells = summarise(e, records);
+    cells.retain(|c| c.trials > 0);
+    cells
 }
 
 /// The summary of one experiment as a Markdown table.

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{Result, anyhow};
-use dmpc::experiment::{CellSummary, Experiment, TrialKey, TrialRecord, summarise};
+use dmpc::experiment::{CellSummary, Experiment, TrialKey, TrialRecord};
 use dmpc::sim::{Sample, Trace};
 use dmpc::{MapChoice, Strategy, TrialConfig, run_trial};
 use plotters::coord::Shift;
@@ -908,7 +908,7 @@ pub fn write_report(
         wall_secs
     );
     for &e in exps {
-        let cells = summarise(e, records);
+        let cells = crate::experiment::cells_that_ran(e, records);
         let _ = writeln!(md, "## {}\n", e.name());
         md.push_str(&crate::experiment::summary_table(e, &cells));
         if e.is_sweep() {

@@ -46,6 +46,8 @@ pub struct TrainArgs {
 pub fn read_samples(path: &Path, period_secs: f64) -> Result<Dataset> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    // A spreadsheet's UTF-8 byte-order mark is not part of the header.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
     let mut lines = text
         .lines()
         .enumerate()
@@ -56,8 +58,9 @@ pub fn read_samples(path: &Path, period_secs: f64) -> Result<Dataset> {
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
     ensure!(
         cols == ["qx", "qy", "t_wave", "tilt_deg"],
-        "{}: header must be `qx,qy,t_wave,tilt_deg`, got `{header}`",
-        path.display()
+        "{}: header must be `qx,qy,t_wave,tilt_deg`, got `{}`",
+        path.display(),
+        header.escape_debug()
     );
     let (mut inputs, mut targets) = (Vec::new(), Vec::new());
     for (i, line) in lines {
@@ -137,4 +140,31 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         .with_context(|| format!("writing {}", args.out.display()))?;
     println!("model written to {}", args.out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_byte_order_mark_before_the_header_is_not_part_of_it() {
+        let dir = std::env::temp_dir().join(format!("dmpc-train-bom-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("samples.csv");
+        // As a spreadsheet saves "CSV UTF-8": EF BB BF, then the header.
+        std::fs::write(&path, "\u{feff}qx,qy,t_wave,tilt_deg\n0.1,-0.2,2.5,2\n0.3,0.4,0.5,4\n")
+            .unwrap();
+        let data = read_samples(&path, 2.0).unwrap();
+        assert_eq!(data.len(), 2);
+        // t_wave on the 2 s wave clock: 2.5 → 0.5; targets are tilt² in rad².
+        assert_eq!(data.inputs(), &[0.1, -0.2, 0.5, 0.3, 0.4, 0.5]);
+        let rad = |d: f64| d.to_radians().powi(2);
+        assert!((data.targets()[0] - rad(2.0)).abs() < 1e-15);
+        assert!((data.targets()[1] - rad(4.0)).abs() < 1e-15);
+        // A header that still does not match shows its invisible characters.
+        std::fs::write(&path, "qx,qy,t_wave,tilt_deg\u{200b}\n0.1,-0.2,2.5,2\n").unwrap();
+        let e = format!("{:#}", read_samples(&path, 2.0).unwrap_err());
+        assert!(e.contains(r"got `qx,qy,t_wave,tilt_deg\u{200b}`"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

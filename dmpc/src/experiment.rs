@@ -13,6 +13,12 @@
 
 use serde::{Deserialize, Serialize};
 
+mod provenance;
+
+pub use provenance::{
+    ConfigDifference, Fingerprint, PROGRAM_VERSION, RecordError, check_record, config_differences,
+};
+
 use crate::config::TrialConfig;
 use crate::sim::{TrialResult, quantile};
 use crate::strategy::Strategy;
@@ -309,13 +315,20 @@ pub fn trial_keys(experiment: Experiment, trials: usize) -> Vec<TrialKey> {
     keys
 }
 
-/// A stored trial: its key and result.
+/// A stored trial: its key, result and provenance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialRecord {
     /// Which trial.
     pub key: TrialKey,
     /// Its result.
     pub result: TrialResult,
+    /// The fingerprint of the base configuration and program version it ran
+    /// ([`Fingerprint::of_config`]); `None` in records written before fingerprints.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fingerprint: Option<Fingerprint>,
+    /// The program version that ran it ([`PROGRAM_VERSION`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub version: Option<String>,
 }
 
 /// Statistics of one strategy at one start (or over all starts with `start = None`).
@@ -543,7 +556,7 @@ mod tests {
     use super::*;
     use crate::sim::{Outcome, SolveTimeSummary};
 
-    fn record(
+    pub(crate) fn record(
         strategy: Strategy,
         start: usize,
         trial: usize,
@@ -559,6 +572,8 @@ mod tests {
         };
         TrialRecord {
             key,
+            fingerprint: None,
+            version: None,
             result: TrialResult {
                 strategy: strategy.name().into(),
                 seed: 0,

@@ -30,10 +30,10 @@ pub enum SimError {
     #[error("strategy `{0}` needs a GP map (a model file, or one trained with train-gp)")]
     MissingGp(&'static str),
     /// The GP map could not be built.
-    #[error("GP map: {0}")]
+    #[error("GP map")]
     Gp(#[from] gp::GpError),
     /// An agent's solver could not be set up.
-    #[error("{agent} MPC set-up: {source}")]
+    #[error("{agent} MPC set-up")]
     Solver {
         /// Which agent.
         agent: &'static str,

@@ -56,10 +56,10 @@ pub enum GpError {
     #[error("hyperparameter fit failed: {0}")]
     FitFailed(String),
     /// A model file is not valid JSON or not of the expected schema.
-    #[error("model file: {0}")]
+    #[error("model file: not valid JSON or not a model")]
     Json(#[from] serde_json::Error),
     /// Reading or writing a model file failed.
-    #[error("model file I/O: {0}")]
+    #[error("model file I/O")]
     Io(#[from] std::io::Error),
 }
 

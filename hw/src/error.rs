@@ -6,6 +6,21 @@ use std::time::Duration;
 use crate::pad_model::NonFiniteAngle;
 use crate::protocol::NackCode;
 
+/// An error and its sources, `outer: inner: …` (what `anyhow`'s `{:#}` prints), for the
+/// places that keep an error as text (faults, reports). Messages do not repeat their
+/// source, so this is where the OS's words (`… (os error 2)`) appear, once.
+#[must_use]
+pub fn display_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = e.to_string();
+    let mut next = e.source();
+    while let Some(x) = next {
+        text.push_str(": ");
+        text.push_str(&x.to_string());
+        next = x.source();
+    }
+    text
+}
+
 /// A malformed frame or message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum ProtocolError {
@@ -54,10 +69,10 @@ pub enum ProtocolError {
 #[derive(Debug, thiserror::Error)]
 pub enum HwError {
     /// An I/O error on an open link.
-    #[error("I/O error on the pad link: {0}")]
+    #[error("I/O error on the pad link")]
     Io(#[from] io::Error),
     /// The serial port could not be opened (missing device, permissions, busy).
-    #[error("cannot open serial port {path}: {source}")]
+    #[error("cannot open serial port {path}")]
     Open {
         /// Device path.
         path: String,
@@ -74,7 +89,7 @@ pub enum HwError {
         timeout: Duration,
     },
     /// The link went down and could not be re-established within the attempts.
-    #[error("pad link down after {attempts} attempts: {source}")]
+    #[error("pad link down after {attempts} attempts")]
     Disconnected {
         /// Attempts made.
         attempts: u32,
@@ -143,5 +158,28 @@ impl From<NonFiniteAngle> for HwError {
             name: e.name,
             value: e.value,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_chain_names_each_cause_once() {
+        let os = || io::Error::from_raw_os_error(2);
+        assert_eq!(
+            display_chain(&HwError::Io(os())),
+            "I/O error on the pad link: No such file or directory (os error 2)"
+        );
+        let e = HwError::Disconnected {
+            attempts: 3,
+            source: os(),
+        };
+        assert_eq!(
+            display_chain(&e),
+            "pad link down after 3 attempts: No such file or directory (os error 2)"
+        );
+        assert_eq!(display_chain(&HwError::Link("gone".into())), "link error: gone");
     }
 }

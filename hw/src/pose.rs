@@ -269,12 +269,17 @@ impl ReplayPoseSource {
     /// # Errors
     /// [`PoseError::Log`] naming the line; samples out of time order are an error.
     pub fn from_csv(text: &str, pacing: Pacing) -> Result<Self, HwError> {
+        // A spreadsheet's UTF-8 byte-order mark is not part of the header.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text.lines().enumerate();
         let header = lines.next().map(|(_, l)| l.replace(' ', ""));
         if header.as_deref() != Some("t,body,x,y,z,qw,qx,qy,qz") {
             return Err(PoseError::Log {
                 line: 1,
-                reason: "header must be t,body,x,y,z,qw,qx,qy,qz".into(),
+                reason: format!(
+                    "header must be t,body,x,y,z,qw,qx,qy,qz, got `{}`",
+                    header.unwrap_or_default().escape_debug()
+                ),
             }
             .into());
         }
@@ -427,6 +432,15 @@ mod tests {
         let backwards = "t,body,x,y,z,qw,qx,qy,qz\n1,0,0,0,0,1,0,0,0\n0.5,0,0,0,0,1,0,0,0\n";
         assert!(ReplayPoseSource::from_csv(backwards, Pacing::AsFastAsPolled).is_err());
         assert!(ReplayPoseSource::from_csv("x,y\n", Pacing::AsFastAsPolled).is_err());
+
+        // A spreadsheet's byte-order mark before the header is not part of it; anything
+        // else invisible is shown escaped, so the message does not look like a match.
+        let bom = "\u{feff}t,body,x,y,z,qw,qx,qy,qz\n0.0,1,0.5,0.5,1.0,1,0,0,0\n";
+        let r = ReplayPoseSource::from_csv(bom, Pacing::AsFastAsPolled).unwrap();
+        assert_eq!(r.remaining(), 1);
+        let zwsp = "t\u{200b},body,x,y,z,qw,qx,qy,qz\n";
+        let err = ReplayPoseSource::from_csv(zwsp, Pacing::AsFastAsPolled).unwrap_err();
+        assert!(err.to_string().contains(r"got `t\u{200b},body"), "{err}");
 
         // Real-time pacing: the second sample 30 ms after the first.
         let mut r =

@@ -55,6 +55,7 @@ use dmpc::sim::{
     Agents, MapChoice, Outcome, SimError, SolveTimeSummary, build_agents, classify_touchdown,
     wave_offset_secs,
 };
+use hw::error::display_chain;
 use hw::crazyflie::{Crazyflie, CrazyflieLink};
 use hw::ground::{GroundLink, GroundRobot};
 use hw::pose::{PoseSample, PoseSource};
@@ -122,7 +123,7 @@ pub enum HwRunError {
     #[error(transparent)]
     Config(#[from] dmpc::config::ConfigError),
     /// The pad's serial port could not be opened or the pad did not answer.
-    #[error("pre-flight: pad on {port}: {source}")]
+    #[error("pre-flight: pad on {port}")]
     PadLink {
         /// The port.
         port: String,
@@ -163,20 +164,20 @@ pub enum HwRunError {
         range: [f64; 2],
     },
     /// The pose source failed.
-    #[error("pre-flight: pose source: {0}")]
+    #[error("pre-flight: pose source")]
     PoseSource(#[source] HwError),
     /// The Crazyflie link is down, or the vehicle not ready.
     #[error("pre-flight: Crazyflie: {0}")]
     Crazyflie(String),
     /// The ground robot's link does not respond.
-    #[error("pre-flight: ground robot: {0}")]
+    #[error("pre-flight: ground robot")]
     Ground(#[source] HwError),
     /// The agents could not be set up.
     #[error(transparent)]
     Setup(#[from] SimError),
     /// The remote agents could not be reached (`world --hw`): the session failed, or an
     /// agent was not heard at start.
-    #[error("remote agents: {0}")]
+    #[error("remote agents")]
     Agents(#[source] Box<dyn std::error::Error + Send + Sync + 'static>),
 }
 
@@ -597,7 +598,7 @@ fn checks<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock
     let battery = rig
         .crazyflie
         .battery_volts()
-        .map_err(|e| HwRunError::Crazyflie(format!("link down: {e}")))?;
+        .map_err(|e| HwRunError::Crazyflie(format!("link down: {}", display_chain(&e))))?;
     if let Some(v) = battery
         && v < hw.min_battery_volts
     {
@@ -910,7 +911,7 @@ pub fn run_hw_loop<
 
     rig.crazyflie
         .arm()
-        .map_err(|e| HwRunError::Crazyflie(format!("arming: {e}")))?;
+        .map_err(|e| HwRunError::Crazyflie(format!("arming: {}", display_chain(&e))))?;
     run.sent.setpoints += 1;
 
     let mut next = t_begin;
@@ -921,7 +922,7 @@ pub fn run_hw_loop<
         if let Err(e) = drain(&mut rig.poses, bodies, &mut est, now, tau) {
             run.raise(
                 Fault::StalePose {
-                    body: format!("pose source ({e})"),
+                    body: format!("pose source ({})", display_chain(&e)),
                     age_secs: f64::INFINITY,
                 },
                 now,
@@ -1196,12 +1197,12 @@ pub fn run_hw_loop<
                     run.cf_errors += 1;
                     if run.cf_errors >= hw.max_link_errors {
                         if run.abort.is_some() {
-                            emergency(rig, &mut run, &format!("Crazyflie link down: {e}"), now);
+                            emergency(rig, &mut run, &format!("Crazyflie link down: {}", display_chain(&e)), now);
                             break;
                         }
                         run.raise(
                             Fault::CrazyflieLink {
-                                reason: e.to_string(),
+                                reason: display_chain(&e),
                             },
                             now,
                         );
@@ -1218,7 +1219,7 @@ pub fn run_hw_loop<
                 }
                 Err(e) => run.raise(
                     Fault::PadLink {
-                        reason: e.to_string(),
+                        reason: display_chain(&e),
                     },
                     now,
                 ),
@@ -1289,7 +1290,7 @@ fn ground_error(run: &mut Run<'_>, e: &HwError, now: f64) {
     if run.ground_errors >= run.config.hw.max_link_errors {
         run.raise(
             Fault::GroundLink {
-                reason: e.to_string(),
+                reason: display_chain(e),
             },
             now,
         );
@@ -1366,7 +1367,7 @@ fn emergency<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Cl
     let delivered = rig.crazyflie.emergency_stop();
     let why = match delivered {
         Ok(()) => why.to_owned(),
-        Err(e) => format!("{why} (STOP not delivered: {e})"),
+        Err(e) => format!("{why} (STOP not delivered: {})", display_chain(&e)),
     };
     if run.abort.is_none() {
         let (reason, t) = run.fault.clone().unwrap_or((Fault::UserAbort, now));
