@@ -49,6 +49,37 @@ pub enum AbortReason {
     LandingNotPossible,
     /// The solver failed during the descent.
     SolverFailure,
+    /// The map has too few of its own measurements near the landing point at the
+    /// horizon's wave phases (`multirotor.gate.min_samples`).
+    MapUncertain,
+}
+
+/// The gate's view of the map over one horizon ([`MultirotorAgent::gate_prediction`]).
+#[derive(Debug, Clone, Copy)]
+struct GatePrediction {
+    /// `φ_open`, rad (0 without a map).
+    phi_open_rad: f64,
+    /// The gate can close at the landing location.
+    can_close: bool,
+    /// `ū`, the horizon's mean upper confidence bound of `f_w`, rad².
+    mean_ucb: f64,
+    /// `λ_u`, 1/rad².
+    lambda_u: f64,
+    /// The map has the evidence to land (always, for a map whose evidence is not counted).
+    evidence: bool,
+}
+
+impl Default for GatePrediction {
+    /// No map: no gate.
+    fn default() -> Self {
+        Self {
+            phi_open_rad: 0.0,
+            can_close: false,
+            mean_ucb: 0.0,
+            lambda_u: 0.0,
+            evidence: true,
+        }
+    }
 }
 
 /// How an agent's command of one period was obtained.
@@ -381,6 +412,57 @@ impl MultirotorAgent {
         (phi.max(PHI_OPEN_FLOOR_DEG.to_radians()), rms)
     }
 
+    /// The gate's view of the map at the landing location `q*` over the horizon (SPEC 7.1,
+    /// 7.2; docs/DECISIONS.md, "Landing gate under map uncertainty"). On a map that learns
+    /// online (one that counts its own measurements, [`TiltMap::samples_near`]) each stage
+    /// takes the upper confidence bound of the squared tilt, `u_k = μ_k + κ σ_k` (rad²,
+    /// `σ_k` the latent standard deviation); on any other map `u_k = μ_k`. Their mean
+    /// `ū = max(0, (1/N) Σ_k u_k)` times the gate: it is open when `√ū ≤ φ_open`, and the
+    /// tilt term's weight is `c_tilt = λ_u N ū`. The online map also needs the evidence to
+    /// land: at least `n_min` measurements within `r` of `q*` at the horizon's wave phases
+    /// `[t + δ_m, t + N δ_m]`.
+    fn gate_prediction(&self, map: &dyn TiltMap, q: [f64; 2], t_wave_secs: f64) -> GatePrediction {
+        let cfg = &self.config;
+        let gate = &cfg.gate;
+        let (n, dt) = (cfg.mpc.horizon, cfg.mpc.dt_secs);
+        let (phi_open_rad, period_rms) = self.phi_open(map, q);
+        let window = [t_wave_secs + dt, t_wave_secs + dt * n as f64];
+        let counted = map.samples_near(q, gate.sample_radius_m, window);
+        let kappa = if counted.is_some() {
+            gate.ucb_kappa
+        } else {
+            0.0
+        };
+        let sum_ucb: f64 = (1..=n)
+            .map(|k| {
+                let t = t_wave_secs + dt * k as f64;
+                let sd = if kappa > 0.0 {
+                    map.variance(q, t).value.max(0.0).sqrt()
+                } else {
+                    0.0
+                };
+                map.eval(q, t).value + kappa * sd
+            })
+            .sum();
+        // A failed query (non-finite) is no evidence: no latch, and a descent aborts.
+        let evidence = sum_ucb.is_finite() && counted.is_none_or(|count| count >= gate.min_samples);
+        GatePrediction {
+            phi_open_rad,
+            // The deck's rms tilt over a whole period at q* is above φ_open: the gate can
+            // close (it is not a still deck, or a node line).
+            can_close: period_rms > phi_open_rad,
+            mean_ucb: if sum_ucb.is_finite() {
+                (sum_ucb / n as f64).max(0.0)
+            } else {
+                0.0
+            },
+            lambda_u: cfg.lambda_u.unwrap_or_else(|| {
+                strategy::lambda_u_star(cfg.weights.w[2], cfg.holding_height_m, n, phi_open_rad)
+            }),
+            evidence,
+        }
+    }
+
     /// One period at trial time `now_secs` with the wave clock `t_wave_secs` and the
     /// measured state.
     pub fn step(
@@ -398,26 +480,14 @@ impl MultirotorAgent {
 
         // The map's prediction at the landing location over the horizon.
         let n = cfg.mpc.horizon;
-        let (mut phi_open, mut mean_f, mut lambda_u) = (0.0, 0.0, 0.0);
-        // Whether the gate can close at all: the deck's rms tilt over a whole period at the
-        // landing location is above φ_open (it is not on a still deck, or near a node line).
-        let mut gate_can_close = false;
-        if let Some(map) = &self.map {
-            let (phi, period_rms) = self.phi_open(map.as_ref(), platform_goal);
-            phi_open = phi;
-            gate_can_close = period_rms > phi;
-            mean_f = (1..=n)
-                .map(|k| {
-                    let t = t_wave_secs + cfg.mpc.dt_secs * k as f64;
-                    map.eval(platform_goal, t).value
-                })
-                .sum::<f64>()
-                / n as f64;
-            lambda_u = cfg.lambda_u.unwrap_or_else(|| {
-                strategy::lambda_u_star(cfg.weights.w[2], cfg.holding_height_m, n, phi_open)
+        let gate = self
+            .map
+            .as_ref()
+            .map_or_else(GatePrediction::default, |map| {
+                self.gate_prediction(map.as_ref(), platform_goal, t_wave_secs)
             });
-        }
-        let predicted_rms = mean_f.max(0.0).sqrt();
+        let (phi_open, mean_f, lambda_u) = (gate.phi_open_rad, gate.mean_ucb, gate.lambda_u);
+        let predicted_rms = mean_f.sqrt();
 
         // SPEC 7.1: abort, or latch.
         let mut abort = None;
@@ -427,6 +497,8 @@ impl MultirotorAgent {
                     abort = Some(AbortReason::StaleGoal);
                 } else if fresh.is_some_and(|m| !m.landing_possible) {
                     abort = Some(AbortReason::LandingNotPossible);
+                } else if !gate.evidence {
+                    abort = Some(AbortReason::MapUncertain);
                 }
             }
             LandingPhase::Approach => {
@@ -440,7 +512,8 @@ impl MultirotorAgent {
                 let gate_closed = self.map.is_none() || predicted_rms > phi_open;
                 if fresh.is_some_and(|m| m.landing_possible)
                     && dist <= cfg.epsilon_q_m
-                    && (gate_closed || !gate_can_close)
+                    && gate.evidence
+                    && (gate_closed || !gate.can_close)
                 {
                     self.phase = LandingPhase::Descent;
                 }
@@ -460,7 +533,7 @@ impl MultirotorAgent {
                 z_d + cfg.holding_height_m + 0.02
             },
             tilt_weight: if descending {
-                lambda_u * mean_f.max(0.0) * n as f64
+                lambda_u * mean_f * n as f64
             } else {
                 0.0
             },
@@ -1017,6 +1090,75 @@ mod tests {
         let d = a.step(0.02, 0.3, &HOVER);
         assert!(d.predicted_rms_tilt_rad.to_degrees() > 20.0);
         assert_eq!(d.phase, LandingPhase::Descent);
+    }
+
+    /// An online GP map of the harsh wave over `[qx, qy, t_w]` conditioned on 5 LHS
+    /// points of the Experiment 3 box (fixed hyperparameters).
+    fn sparse_online_map() -> Rc<crate::tilt::GpMap> {
+        use gp::{Dataset, GaussianProcess, InputPeriod, Kernel, PriorMean};
+        let wave = WaveModel::harsh();
+        let x = gp::latin_hypercube(5, &[-0.5, -0.5, 0.0], &[0.5, 0.5, 2.0], 7).unwrap();
+        let inputs: Vec<Vec<f64>> = x.chunks_exact(3).map(<[f64]>::to_vec).collect();
+        let targets: Vec<f64> = inputs
+            .iter()
+            .map(|a| wave.eval([a[0], a[1]], a[2]).value)
+            .collect();
+        let data = Dataset::new(&inputs, &targets).unwrap();
+        let gp = GaussianProcess::builder(Kernel::se_ard(0.01, &[0.4, 1.0, 0.25]), data)
+            .noise_variance(1e-6)
+            .prior_mean(PriorMean::DataMean)
+            .input_period(Some(InputPeriod {
+                dim: 2,
+                period: 2.0,
+            }))
+            .build()
+            .unwrap();
+        Rc::new(crate::tilt::GpMap::online(gp, 100).unwrap())
+    }
+
+    #[test]
+    fn on_an_online_map_the_gate_waits_for_measurements_near_the_landing_point() {
+        let map = sparse_online_map();
+        let window = [0.33, 0.67];
+        assert!(map.samples_near([0.0, 0.0], 0.1, window).unwrap() < 5);
+        let shared: Rc<dyn TiltMap> = map.clone();
+        let cfg = MultirotorConfig::default();
+        let mut a = MultirotorAgent::new(&cfg, Strategy::GpMean, 1.0, 1.5, Some(shared)).unwrap();
+        // At the crest (t_w = 0.3, see the_gate_latches_only_while_closed) the oracle's gate
+        // is closed and the agent latches; the sparse map has no evidence there: no latch.
+        a.receive(&platform_msg(1, 0.0, true));
+        let d = a.step(0.0, 0.3, &HOVER);
+        assert_eq!(d.phase, LandingPhase::Approach);
+        // Without data at q* the bound is far above the mean: the prior's σ_η = 0.1 rad².
+        let mean_rms = (1..=20)
+            .map(|k| {
+                map.eval([0.0, 0.0], 0.3 + 0.02 * f64::from(k))
+                    .value
+                    .max(0.0)
+            })
+            .sum::<f64>()
+            / 20.0;
+        assert!(d.predicted_rms_tilt_rad > mean_rms.sqrt() + 0.05, "{d:?}");
+        // The platform measures its tilt at q* every 0.05 s for one period.
+        let wave = WaveModel::harsh();
+        for i in 0..40 {
+            let t = 0.05 * f64::from(i);
+            map.observe([0.0, 0.0], t, wave.eval([0.0, 0.0], t).value);
+        }
+        map.recondition().unwrap();
+        assert_eq!(map.samples_near([0.0, 0.0], 0.1, window), Some(7));
+        a.receive(&platform_msg(2, 0.02, true));
+        let d = a.step(0.02, 0.3, &HOVER);
+        assert_eq!(d.phase, LandingPhase::Descent, "{d:?}");
+        // The landing point moves 0.4 m, where the map has no measurements: abort.
+        let mut moved = platform_msg(3, 0.03, true);
+        moved.goal[0] = 0.4;
+        a.receive(&moved);
+        let d = a.step(0.04, 0.32, &HOVER);
+        assert_eq!(
+            (d.phase, d.abort),
+            (LandingPhase::Approach, Some(AbortReason::MapUncertain))
+        );
     }
 
     #[test]

@@ -162,6 +162,35 @@ pub struct MultirotorConfig {
     pub stale_after_secs: f64,
     /// Weight of the soft speed limit `|v_i| ≤ max_speed`, per (m/s)².
     pub speed_penalty: f64,
+    /// The landing gate under map uncertainty.
+    pub gate: GateConfig,
+}
+
+/// The landing gate under map uncertainty (docs/DECISIONS.md, "Landing gate under map
+/// uncertainty"), for a map that learns online (the online GP): the gate and the tilt
+/// term use the upper confidence bound `μ + κ σ` of the squared tilt (σ the map's latent
+/// standard deviation), and landing is allowed only once the map holds at least
+/// `min_samples` of its own measurements within `sample_radius_m` of the landing point at
+/// the horizon's wave phases. A fixed map (the oracle, an offline GP) is not affected.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GateConfig {
+    /// `κ`, standard deviations of `f_w` added to its mean (dimensionless).
+    pub ucb_kappa: f64,
+    /// `n_min`, the measurements needed near the landing point and phase.
+    pub min_samples: usize,
+    /// `r`, the radius around the landing point within which a measurement counts, m.
+    pub sample_radius_m: f64,
+}
+
+impl Default for GateConfig {
+    fn default() -> Self {
+        Self {
+            ucb_kappa: 2.0,
+            min_samples: 5,
+            sample_radius_m: 0.1,
+        }
+    }
 }
 
 impl Default for MultirotorConfig {
@@ -180,6 +209,7 @@ impl Default for MultirotorConfig {
             lambda_u: None,
             stale_after_secs: 0.5,
             speed_penalty: 1e3,
+            gate: GateConfig::default(),
         }
     }
 }
@@ -572,6 +602,8 @@ impl TrialConfig {
         }
         positive("multirotor.stale_after_secs", m.stale_after_secs)?;
         nonnegative("multirotor.speed_penalty", m.speed_penalty)?;
+        nonnegative("multirotor.gate.ucb_kappa", m.gate.ucb_kappa)?;
+        positive("multirotor.gate.sample_radius_m", m.gate.sample_radius_m)?;
 
         let p = &self.platform;
         p.mpc.validate("platform.mpc")?;

@@ -83,6 +83,17 @@ pub trait TiltMap: std::fmt::Debug {
         None
     }
 
+    /// How many of the map's own measurements lie within `radius_m` of `q` at a wave
+    /// phase inside `t_wave_window = [t_from, t_to]` (s, compared modulo the period);
+    /// `None` (the default) for a map that does not learn during the trial: one known
+    /// exactly (the oracle) or fixed before it (an offline GP, whose design covers the data
+    /// box and was validated when it was trained). The landing gate bounds and counts only
+    /// what a learning map knows (`multirotor.gate`).
+    fn samples_near(&self, q: [f64; 2], radius_m: f64, t_wave_window: [f64; 2]) -> Option<usize> {
+        let _ = (q, radius_m, t_wave_window);
+        None
+    }
+
     /// The variance's mean over one period, as [`TiltMap::period_mean`].
     fn period_mean_variance(&self, q: [f64; 2], n: usize) -> MapValue {
         period_average(|t| self.variance(q, t), self.period_secs(), n)

@@ -179,6 +179,72 @@ fn a_lossy_link_is_survived_and_counted() {
     assert!(r.outcome != Outcome::MissedPad, "{r:?}");
 }
 
+/// The Experiment 3 GP exactly as `dmpc-cli run --strategy gp-*` trains it without a
+/// model file (50 LHS points of the harsh wave, `gp.train_seed`, 4 restarts).
+fn exp3_gp() -> MapChoice {
+    let plan = dmpc::learn::SamplingPlan {
+        seed: TrialConfig::default().gp.train_seed,
+        ..Default::default()
+    };
+    let data = dmpc::learn::sample_wave(&dmpc::tilt::WaveModel::harsh(), &plan).unwrap();
+    let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 4, plan.seed).unwrap();
+    MapChoice::Gp(Box::new(fit.gp))
+}
+
+/// Of the 60 online trials below, at least this many must land (measured: see the test).
+const MIN_ONLINE_LANDED: usize = 45;
+
+#[test]
+fn with_the_online_gp_no_touchdown_is_steeper_than_the_friction_limit() {
+    // Issue 16, item 1: on ca09842 the online map let the multirotor land on a guess
+    // (gp-mean from (0.5, 0.5), seed 0: 29.5° at 1.48 s, landing allowed at 0.86 s with 5
+    // samples in the map; 12 of these 60 trials touched down at 17.9-31.0°). The gate now
+    // uses the map's upper confidence bound and waits for samples near the landing point
+    // and phase. Experiment 3's three starts × seeds 0-9, both GP strategies.
+    let map = exp3_gp();
+    let limit_deg = TrialConfig::default()
+        .touchdown
+        .friction
+        .atan()
+        .to_degrees();
+    let mut landed = Vec::new();
+    let mut steep = Vec::new();
+    for strategy in [Strategy::GpMean, Strategy::GpMeanVar] {
+        for start in [[0.5, 0.5], [0.5, -0.5], [-0.5, 0.0]] {
+            for seed in 0..10 {
+                let mut c = TrialConfig {
+                    strategy,
+                    seed,
+                    ..TrialConfig::default()
+                };
+                c.platform.start[..2].copy_from_slice(&start);
+                c.gp.online = true;
+                let r = run_trial(&c, &map, &mut NoObserver).unwrap();
+                let id = format!("{strategy} {start:?} seed {seed}");
+                match r.outcome {
+                    Outcome::TimedOut => {}
+                    _ if r.touchdown_tilt_deg > limit_deg || r.outcome == Outcome::TooSteep => {
+                        steep.push(format!("{id}: {:.1}°", r.touchdown_tilt_deg));
+                    }
+                    _ => landed.push(r.touchdown_tilt_deg),
+                }
+            }
+        }
+    }
+    assert!(
+        steep.is_empty(),
+        "touchdowns above {limit_deg:.1}°: {steep:?}"
+    );
+    // Waiting for evidence, not giving up: most trials still land, and flat.
+    assert!(
+        landed.len() >= MIN_ONLINE_LANDED,
+        "{} of 60 landed",
+        landed.len()
+    );
+    let m = median(landed);
+    assert!(m < 5.0, "median touchdown tilt {m:.2}°");
+}
+
 fn default_toml() -> String {
     TrialConfig::default().to_toml().unwrap()
 }
@@ -252,6 +318,19 @@ fn hand_picked_bad_files_get_errors_naming_the_cause() {
         ("[wave.model]\namplitude = 8.0\n", "amplitude"),
         ("[platform.mpc]\nmode = \"fast\"\n", "fast"),
         ("[gp]\nwindow = 1\n", "gp.window"),
+        (
+            "[multirotor.gate]\nucb_kappa = nan\n",
+            "multirotor.gate.ucb_kappa",
+        ),
+        (
+            "[multirotor.gate]\nucb_kappa = -1.0\n",
+            "multirotor.gate.ucb_kappa",
+        ),
+        (
+            "[multirotor.gate]\nsample_radius_m = 0.0\n",
+            "multirotor.gate.sample_radius_m",
+        ),
+        ("[multirotor.gate]\nmin_samples = -1\n", "min_samples"),
     ] {
         let e = TrialConfig::from_toml(text).unwrap_err().to_string();
         assert!(e.contains(needle), "{text}: {e}");

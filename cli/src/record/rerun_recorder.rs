@@ -552,6 +552,9 @@ impl TrialObserver for RerunRecorder {
                     "the platform no longer reports landing possible"
                 }
                 AbortReason::SolverFailure => "the solver failed during the descent",
+                AbortReason::MapUncertain => {
+                    "the map has too few measurements near the landing point and phase"
+                }
             };
             self.event(
                 TextLogLevel::WARN,

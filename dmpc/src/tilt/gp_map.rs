@@ -202,6 +202,28 @@ impl TiltMap for GpMap {
         self.period_secs
     }
 
+    /// Counted in online mode only (the window's points, including the prior's first
+    /// ones it started from): a training input `a_i = [qx, qy, t_w]` counts when
+    /// `|q_i − q| ≤ r` and `(t_w,i − t_from) mod T_w ≤ t_to − t_from`.
+    fn samples_near(&self, q: [f64; 2], radius_m: f64, t_wave_window: [f64; 2]) -> Option<usize> {
+        let inner = self.inner.borrow();
+        let Model::Online(online) = &inner.model else {
+            return None;
+        };
+        let [from, to] = t_wave_window;
+        let span = to - from;
+        let count = online
+            .gp()
+            .inputs()
+            .chunks_exact(3)
+            .filter(|a| {
+                (a[0] - q[0]).hypot(a[1] - q[1]) <= radius_m
+                    && (a[2] - from).rem_euclid(self.period_secs) <= span
+            })
+            .count();
+        Some(count)
+    }
+
     fn spec(&self) -> Option<crate::instance::MapSpec> {
         let inner = self.inner.borrow();
         let gp = inner.model.gp();
