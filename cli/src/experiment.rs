@@ -20,7 +20,8 @@ use rayon::prelude::*;
 #[derive(Debug, clap::Args)]
 pub struct ExperimentArgs {
     /// `exp1`, `exp2`, `exp3`, `all` (the paper's three), or a sweep beyond the paper:
-    /// `comms` (goal-message drops 0-50 %, latency 0-300 ms; cooperative vs proposed) or
+    /// `comms` (goal-message drops 0-50 %, latency 0-1 s, outages 0.5-3 s; cooperative vs
+    /// proposed) or
     /// `waves` (wave amplitude A from 0 to 12 °/m; the four strategies of Exp 2).
     pub which: String,
     /// Output directory (finished trials found there are not rerun).

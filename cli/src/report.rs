@@ -447,6 +447,8 @@ fn axis_slug(axis: &str) -> &'static str {
         "drop"
     } else if axis.contains("latency") {
         "latency"
+    } else if axis.contains("outage") {
+        "outage"
     } else {
         "amplitude"
     }
@@ -546,7 +548,7 @@ fn sweep_findings(e: Experiment, cells: &[CellSummary]) -> Vec<String> {
 fn sweep_says(e: Experiment) -> &'static str {
     match e {
         Experiment::Comms => {
-            "not in the paper. Each agent plans on the last goal it received from the other, so a lossy or slow link leaves it planning on stale goals. Harsh waves, cooperative against proposed; goal messages are dropped with probability 0-50 % (latency at the base's), then delayed by 0-300 ms (no drops). Seeds are paired across conditions."
+            "not in the paper. Each agent plans on the last goal it received from the other, so a lossy or slow link leaves it planning on stale goals. Harsh waves, cooperative against proposed; goal messages are dropped with probability 0-50 % (latency at the base's), then delayed by 0-1 s (no drops), then lost both ways in one outage of 0.5-3 s from 2 s trial time. An agent judges the other's goal by its delay on arrival (at most 1.5 s) and the silence since (at most 0.5 s), and gives up after 5 aborted descents (outcome gave-up). Seeds are paired across conditions."
         }
         Experiment::Waves => {
             "not in the paper. The four strategies of Experiment 2 as the wave amplitude A grows from a still deck (0) past calm (2.3) and harsh (8) to 12 °/m. Seeds are paired across conditions."

@@ -253,7 +253,7 @@ pub fn rows(r: &TrialResult) -> Vec<(String, String)> {
         ("seed".into(), r.seed.to_string()),
         (
             "outcome".into(),
-            format!("{:?} ({})", r.outcome, r.outcome.reason()),
+            format!("{:?} ({})", r.outcome, r.reason()),
         ),
         (
             "touchdown tilt".into(),
@@ -286,6 +286,10 @@ pub fn rows(r: &TrialResult) -> Vec<(String, String)> {
             format!("{:.3} s", r.landing_allowed_secs),
         ),
         ("descents aborted".into(), r.aborts.to_string()),
+        (
+            "periods on a stale goal".into(),
+            r.stale_goal_periods.to_string(),
+        ),
         (
             "platform linear KE (mean)".into(),
             format!("{:.4} J", r.mean_linear_energy_j),

@@ -13,6 +13,7 @@ use solver::{AutoDiff, HessianMode, Settings, SolveError, Solver, Status};
 
 use crate::channel::{AgentKind, GoalInbox, GoalMessage};
 use crate::config::{MultirotorConfig, PlatformConfig, SolveMode};
+use crate::freshness::{FreshnessLimits, PeerGoal};
 use crate::instance::{self, OcpInstance};
 use crate::models::multirotor::{NU as MR_NU, NX as MR_NX};
 use crate::models::unicycle::{NU as UC_NU, NX as UC_NX};
@@ -43,12 +44,71 @@ pub enum LandingPhase {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum AbortReason {
-    /// The platform's goal is older than the staleness limit.
+    /// The platform's goal is stale: nothing newer for the silence limit, or it arrived
+    /// older than the delay limit ([`crate::freshness`]).
     StaleGoal,
     /// The platform no longer reports "landing possible".
     LandingNotPossible,
     /// The solver failed during the descent.
     SolverFailure,
+}
+
+impl AbortReason {
+    /// The kebab-case name (as in the JSON).
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            AbortReason::StaleGoal => "stale-goal",
+            AbortReason::LandingNotPossible => "landing-not-possible",
+            AbortReason::SolverFailure => "solver-failure",
+        }
+    }
+}
+
+/// The multirotor stopped trying to land: `multirotor.max_aborted_descents` descents were
+/// aborted. It then holds at the holding height; the simulator ends the trial as
+/// [`crate::Outcome::GaveUp`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GiveUp {
+    /// Trial time of the last abort, s.
+    pub t_secs: f64,
+    /// Descents aborted.
+    pub aborted_descents: u64,
+    /// Why the last one was aborted.
+    pub last_abort: AbortReason,
+}
+
+impl std::fmt::Display for GiveUp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "gave-up: {} aborted descents (last: {}) at {:.3} s",
+            self.aborted_descents,
+            self.last_abort.name(),
+            self.t_secs
+        )
+    }
+}
+
+/// The aborted descents and their bound: the `bound`-th abort gives up.
+#[derive(Debug, Clone)]
+struct AbortCount {
+    aborts: u64,
+    bound: u64,
+    gave_up: Option<GiveUp>,
+}
+
+impl AbortCount {
+    fn record(&mut self, reason: AbortReason, now_secs: f64) {
+        self.aborts += 1;
+        if self.aborts >= self.bound && self.gave_up.is_none() {
+            self.gave_up = Some(GiveUp {
+                t_secs: now_secs,
+                aborted_descents: self.aborts,
+                last_abort: reason,
+            });
+        }
+    }
 }
 
 /// How an agent's command of one period was obtained.
@@ -160,12 +220,14 @@ pub struct MultirotorAgent {
     state_ub: [f64; MR_NX],
     map: Option<Rc<dyn TiltMap>>,
     inbox: GoalInbox,
+    peer: PeerGoal,
     phase: LandingPhase,
     goal: [f64; 3],
     seq: u64,
     plan: Plan,
     stats: SolveStats,
-    aborts: u64,
+    aborts: AbortCount,
+    stale_periods: u64,
     /// Whether the solver holds a usable previous solution (its warm start).
     warm: bool,
     capture: bool,
@@ -222,12 +284,18 @@ impl MultirotorAgent {
                 None
             },
             inbox: GoalInbox::new(AgentKind::Platform, a, deck_height_m),
+            peer: PeerGoal::default(),
             phase: LandingPhase::Approach,
             goal,
             seq: 0,
             plan: Plan::default(),
             stats: SolveStats::default(),
-            aborts: 0,
+            aborts: AbortCount {
+                aborts: 0,
+                bound: config.max_aborted_descents,
+                gave_up: None,
+            },
+            stale_periods: 0,
             warm: false,
             capture: false,
             captured: None,
@@ -267,7 +335,19 @@ impl MultirotorAgent {
     /// Descents abandoned.
     #[must_use]
     pub fn aborts(&self) -> u64 {
-        self.aborts
+        self.aborts.aborts
+    }
+
+    /// Periods in which the platform's goal was not fresh.
+    #[must_use]
+    pub fn stale_periods(&self) -> u64 {
+        self.stale_periods
+    }
+
+    /// Whether, when and why the multirotor gave up landing.
+    #[must_use]
+    pub fn gave_up(&self) -> Option<GiveUp> {
+        self.aborts.gave_up
     }
 
     /// Current phase.
@@ -389,12 +469,9 @@ impl MultirotorAgent {
         t_wave_secs: f64,
         measured: &[f64; MR_NX],
     ) -> MultirotorDecision {
+        let (fresh, platform_goal) = self.peer_goal(now_secs);
         let cfg = &self.config;
         let z_d = self.deck_height_m;
-        let fresh = self.inbox.fresh(now_secs, cfg.stale_after_secs).copied();
-        let platform_goal = fresh
-            .or_else(|| self.inbox.latest().copied())
-            .map_or([self.goal[0], self.goal[1]], |m| [m.goal[0], m.goal[1]]);
 
         // The map's prediction at the landing location over the horizon.
         let n = cfg.mpc.horizon;
@@ -441,14 +518,15 @@ impl MultirotorAgent {
                 if fresh.is_some_and(|m| m.landing_possible)
                     && dist <= cfg.epsilon_q_m
                     && (gate_closed || !gate_can_close)
+                    && self.aborts.gave_up.is_none()
                 {
                     self.phase = LandingPhase::Descent;
                 }
             }
         }
-        if abort.is_some() {
+        if let Some(reason) = abort {
             self.phase = LandingPhase::Approach;
-            self.aborts += 1;
+            self.aborts.record(reason, now_secs);
         }
 
         let descending = self.phase == LandingPhase::Descent;
@@ -535,7 +613,7 @@ impl MultirotorAgent {
                 self.warm = false;
                 if self.phase == LandingPhase::Descent {
                     self.phase = LandingPhase::Approach;
-                    self.aborts += 1;
+                    self.aborts.record(AbortReason::SolverFailure, now_secs);
                     abort = Some(AbortReason::SolverFailure);
                 }
                 if let Some(u) = self.plan.input_at(now_secs, self.config.mpc.dt_secs, MR_NU) {
@@ -566,6 +644,21 @@ impl MultirotorAgent {
             phi_open_rad: phi_open,
             predicted_rms_tilt_rad: predicted_rms,
         }
+    }
+
+    /// The platform's goal message if fresh, and its goal `[x, y]` (the newest one
+    /// received, stale or not; the own goal before any), after noting the inbox's newest
+    /// message ([`crate::freshness`]). Counts stale periods.
+    fn peer_goal(&mut self, now_secs: f64) -> (Option<GoalMessage>, [f64; 2]) {
+        let cfg = &self.config;
+        let limits = cfg.freshness_limits();
+        self.peer.observe(self.inbox.latest(), now_secs);
+        let fresh = self.peer.fresh(now_secs, &limits).copied();
+        if fresh.is_none() {
+            self.stale_periods += 1;
+        }
+        let goal = self.peer.goal_xy().unwrap_or([self.goal[0], self.goal[1]]);
+        (fresh, goal)
     }
 
     /// The safe action: level the attitude, damp the horizontal velocity, and hold the
@@ -634,7 +727,9 @@ pub struct PlatformDecision {
 #[derive(Debug)]
 pub struct PlatformAgent {
     config: PlatformConfig,
-    stale_after_secs: f64,
+    limits: FreshnessLimits,
+    peer: PeerGoal,
+    possible: bool,
     solver: Solver<AutoDiff<PlatformOcp, { platform::NZ }>>,
     state_lb: [f64; UC_NX],
     state_ub: [f64; UC_NX],
@@ -654,14 +749,15 @@ pub struct PlatformAgent {
 impl PlatformAgent {
     /// Builds the agent; the map weights are the configured ones or the λ* (SPEC 7.2)
     /// for `strategy` derived from `weights_map` (default: `map`), and with `data_box` the
-    /// goal is kept inside it.
+    /// goal is kept inside it. The multirotor's goals are judged fresh by `limits`
+    /// ([`crate::freshness`]).
     ///
     /// # Errors
     /// A solver set-up error.
     pub fn new(
         config: &PlatformConfig,
         strategy: Strategy,
-        stale_after_secs: f64,
+        limits: FreshnessLimits,
         map: Option<Rc<dyn TiltMap>>,
         weights_map: Option<Rc<dyn TiltMap>>,
         data_box: Option<([f64; 2], [f64; 2])>,
@@ -727,7 +823,9 @@ impl PlatformAgent {
         ];
         Ok(Self {
             config: config.clone(),
-            stale_after_secs,
+            limits,
+            peer: PeerGoal::default(),
+            possible: false,
             solver,
             state_lb,
             state_ub,
@@ -818,6 +916,21 @@ impl PlatformAgent {
         }
     }
 
+    /// "Landing possible" (SPEC 7.1) with hysteresis: set when the multirotor's goal is
+    /// fresh and `|q − g^s| ≤ ε_p`, then held while it stays fresh and `|q − g^s| ≤
+    /// ε_p,hold` (`platform.epsilon_p_hold_m ≥ ε_p`), so a platform settling at its
+    /// goal does not withdraw the flag for a few centimetres (over a slow link the
+    /// multirotor only learns of it a latency later, and aborts its descent).
+    fn landing_possible(&mut self, fresh: bool, dist_m: f64) -> bool {
+        let margin = if self.possible {
+            self.config.epsilon_p_hold_m
+        } else {
+            self.config.epsilon_p_m
+        };
+        self.possible = fresh && dist_m <= margin;
+        self.possible
+    }
+
     /// The map weights in use `(λ_w, λ_v)`.
     #[must_use]
     pub fn lambdas(&self) -> (f64, f64) {
@@ -856,11 +969,9 @@ impl PlatformAgent {
 
     /// One period at `now_secs` with the measured state `[px, py, ψ]`.
     pub fn step(&mut self, now_secs: f64, measured: &[f64; UC_NX]) -> PlatformDecision {
-        let fresh = self.inbox.fresh(now_secs, self.stale_after_secs).copied();
-        let target = self
-            .inbox
-            .latest()
-            .map_or(self.goal, |m| [m.goal[0], m.goal[1]]);
+        self.peer.observe(self.inbox.latest(), now_secs);
+        let fresh = self.peer.fresh(now_secs, &self.limits).copied();
+        let target = self.peer.goal_xy().unwrap_or(self.goal);
         let mut x0 = *measured;
         clamp_into(&mut x0, &self.state_lb, &self.state_ub);
         if let Some(t_wave) = self.capture.take()
@@ -933,7 +1044,7 @@ impl PlatformAgent {
                 seq: self.seq,
                 stamp_secs: now_secs,
                 goal: [self.goal[0], self.goal[1], self.config.deck_height_m],
-                landing_possible: fresh.is_some() && dist <= self.config.epsilon_p_m,
+                landing_possible: self.landing_possible(fresh.is_some(), dist),
             },
             source,
             predicted_positions,
@@ -968,9 +1079,10 @@ mod tests {
         let mut a = agent(Strategy::Cooperative);
         // No message: approach.
         assert_eq!(a.step(0.0, 0.0, &HOVER).phase, LandingPhase::Approach);
-        // The flag, but 0.6 s old: stale.
-        a.receive(&platform_msg(1, 0.0, true));
+        // The flag, but 1.6 s old on arrival (> max_goal_delay_secs, 1.5 s): stale.
+        a.receive(&platform_msg(1, -1.0, true));
         assert_eq!(a.step(0.6, 0.6, &HOVER).phase, LandingPhase::Approach);
+        assert_eq!(a.stale_periods(), 2);
         // Fresh, but the vehicle is 0.2 m from its goal.
         a.receive(&platform_msg(2, 0.6, true));
         let mut far = HOVER;
@@ -984,7 +1096,7 @@ mod tests {
         // It latches although the vehicle is now far from its goal.
         let d = a.step(0.66, 0.66, &far);
         assert_eq!(d.phase, LandingPhase::Descent);
-        // No new message for more than 0.5 s: abort on a stale goal.
+        // No new message for more than 0.5 s (silent since 0.62 s): abort on a stale goal.
         let d = a.step(1.2, 1.2, &HOVER);
         assert_eq!(
             (d.phase, d.abort),
@@ -1001,6 +1113,63 @@ mod tests {
         assert_eq!(a.aborts(), 2);
         // The goal message carries an increasing sequence number and the time.
         assert_eq!((d.message.seq, d.message.stamp_secs), (8, 1.24));
+    }
+
+    #[test]
+    fn a_steady_latency_keeps_the_descent_and_the_fifth_abort_gives_up() {
+        let mut a = agent(Strategy::Cooperative);
+        // The platform's 10 Hz goals behind a steady 0.45 s link, read at 50 Hz: their age
+        // at use runs through 0.45-0.55 s, yet the descent holds (the SPEC's single 0.5 s
+        // limit aborted it in every 0.1 s).
+        let (mut seq, mut next_stamp_ms) = (0, 600_u64);
+        let mut latched = false;
+        for i in 0..100_u64 {
+            let t_ms = 1000 + 20 * i;
+            while next_stamp_ms + 450 <= t_ms {
+                seq += 1;
+                a.receive(&platform_msg(seq, next_stamp_ms as f64 * 1e-3, true));
+                next_stamp_ms += 100;
+            }
+            let mut near = HOVER;
+            near[..3].copy_from_slice(&a.goal());
+            let t = t_ms as f64 * 1e-3;
+            let d = a.step(t, t, if latched { &HOVER } else { &near });
+            assert_eq!(d.abort, None, "at {t} s");
+            latched |= d.phase == LandingPhase::Descent;
+        }
+        // Stale only before the first goal (1.0-1.04 s; it arrives at 1.05 s).
+        assert!(latched && a.aborts() == 0 && a.stale_periods() == 3);
+        // Five aborted descents (the flag withdrawn each time): the fifth gives up, and no
+        // descent follows, however good the flag.
+        let mut t = 3.0;
+        for k in 1..=6_u64 {
+            seq += 1;
+            a.receive(&platform_msg(seq, t, true));
+            let mut near = HOVER;
+            near[..3].copy_from_slice(&a.goal());
+            let d = a.step(t + 0.01, t + 0.01, &near);
+            seq += 1;
+            a.receive(&platform_msg(seq, t + 0.02, false));
+            a.step(t + 0.03, t + 0.03, &HOVER);
+            let expected = if k <= 5 {
+                LandingPhase::Descent
+            } else {
+                LandingPhase::Approach
+            };
+            assert_eq!(d.phase, expected, "descent {k}");
+            t += 0.1;
+        }
+        assert_eq!(a.aborts(), 5);
+        let g = a.gave_up().unwrap();
+        assert_eq!(
+            (g.aborted_descents, g.last_abort),
+            (5, AbortReason::LandingNotPossible)
+        );
+        assert!((g.t_secs - 3.43).abs() < 1e-9, "{g:?}");
+        assert_eq!(
+            g.to_string(),
+            "gave-up: 5 aborted descents (last: landing-not-possible) at 3.430 s"
+        );
     }
 
     #[test]

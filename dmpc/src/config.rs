@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::freshness::FreshnessLimits;
 use crate::models::{Multirotor, TiltingPad, Unicycle};
 use crate::mpc::{MultirotorWeights, PlatformWeights};
 use crate::strategy::Strategy;
@@ -158,8 +159,15 @@ pub struct MultirotorConfig {
     pub phi_open_deg: Option<f64>,
     /// `λ_u` (overrides the derived λ_u* when set), 1/rad².
     pub lambda_u: Option<f64>,
-    /// Goals older than this are stale, s.
+    /// The silence limit: the other agent's goal is stale once nothing newer has arrived
+    /// for this long, s (SPEC 7.1's 0.5 s; see [`crate::freshness`]).
     pub stale_after_secs: f64,
+    /// The delay limit: a goal that was older than this when it arrived is stale, s (both
+    /// agents; a steady latency below it is tolerated, see [`crate::freshness`]).
+    pub max_goal_delay_secs: f64,
+    /// After this many aborted descents the multirotor gives up: it holds at the holding
+    /// height and the trial ends as `gave-up` (bounds the abort livelock of issue 16).
+    pub max_aborted_descents: u64,
     /// Weight of the soft speed limit `|v_i| ≤ max_speed`, per (m/s)².
     pub speed_penalty: f64,
 }
@@ -179,7 +187,21 @@ impl Default for MultirotorConfig {
             phi_open_deg: None,
             lambda_u: None,
             stale_after_secs: 0.5,
+            max_goal_delay_secs: 1.5,
+            max_aborted_descents: 5,
             speed_penalty: 1e3,
+        }
+    }
+}
+
+impl MultirotorConfig {
+    /// The limits of a fresh goal both agents apply (`stale_after_secs`,
+    /// `max_goal_delay_secs`).
+    #[must_use]
+    pub fn freshness_limits(&self) -> FreshnessLimits {
+        FreshnessLimits {
+            silence_secs: self.stale_after_secs,
+            max_delay_secs: self.max_goal_delay_secs,
         }
     }
 }
@@ -200,6 +222,9 @@ pub struct PlatformConfig {
     pub deck_height_m: f64,
     /// "Landing possible" when `|q − g^s| ≤ ε_p`, m.
     pub epsilon_p_m: f64,
+    /// Once "landing possible", it is held while `|q − g^s| ≤` this, m (at least
+    /// `epsilon_p_m`; equal to it, no hysteresis).
+    pub epsilon_p_hold_m: f64,
     /// Phases per period in the map cost, `N_w`.
     pub n_w: usize,
     /// `λ_w` (overrides the derived λ_w* when set), 1/rad².
@@ -219,6 +244,7 @@ impl Default for PlatformConfig {
             start: [1.0, 1.0, 0.0],
             deck_height_m: 1.0,
             epsilon_p_m: 0.05,
+            epsilon_p_hold_m: 0.1,
             n_w: 10,
             lambda_w: None,
             lambda_v: None,
@@ -571,6 +597,13 @@ impl TrialConfig {
             nonnegative("multirotor.lambda_u", l)?;
         }
         positive("multirotor.stale_after_secs", m.stale_after_secs)?;
+        positive("multirotor.max_goal_delay_secs", m.max_goal_delay_secs)?;
+        if m.max_aborted_descents == 0 {
+            return Err(invalid(
+                "multirotor.max_aborted_descents",
+                "must be at least 1",
+            ));
+        }
         nonnegative("multirotor.speed_penalty", m.speed_penalty)?;
 
         let p = &self.platform;
@@ -615,6 +648,13 @@ impl TrialConfig {
             ));
         }
         positive("platform.epsilon_p_m", p.epsilon_p_m)?;
+        finite("platform.epsilon_p_hold_m", p.epsilon_p_hold_m)?;
+        if p.epsilon_p_hold_m < p.epsilon_p_m {
+            return Err(invalid(
+                "platform.epsilon_p_hold_m",
+                format!("must be at least platform.epsilon_p_m ({})", p.epsilon_p_m),
+            ));
+        }
         if p.n_w == 0 || p.n_w > 1000 {
             return Err(invalid("platform.n_w", "must be in 1..=1000"));
         }
@@ -773,6 +813,14 @@ mod tests {
                 "thrust_range",
             ),
             ("[sensing]\nrate_hz = 0.0\n", "sensing.rate_hz"),
+            (
+                "[multirotor]\nmax_goal_delay_secs = -1.0\n",
+                "multirotor.max_goal_delay_secs",
+            ),
+            (
+                "[multirotor]\nmax_aborted_descents = 0\n",
+                "multirotor.max_aborted_descents",
+            ),
             (
                 "[pad]\nservo_frames = true\nmax_rate_rad_s = 3.0\n",
                 "pad.max_rate_rad_s",

@@ -73,8 +73,8 @@ use crate::liveness::{Heard, Liveness, PeerStatus};
 use crate::models::multirotor::NX as MR_NX;
 use crate::net::{Inbox, InboxStats, NetConfig, NetError, Node};
 use crate::sim::{
-    Agents, MapChoice, Schedule, SimError, SolveTimeSummary, Touchdown, TrialResult, TrialSeeds,
-    World, build_agents, carrier_state_of, multirotor_state_of,
+    Agents, MapChoice, Outcome, Schedule, SimError, SolveTimeSummary, Touchdown, TrialResult,
+    TrialSeeds, World, build_agents, carrier_state_of, multirotor_state_of,
 };
 use crate::tilt::GpMap;
 use crate::wire::{
@@ -895,6 +895,12 @@ pub struct AgentReport {
     pub solves: SolveTimeSummary,
     /// Descents abandoned (multirotor).
     pub aborts: u64,
+    /// Why the multirotor gave up landing (it then held until the world ended the trial).
+    #[serde(default)]
+    pub gave_up: Option<crate::agent::GiveUp>,
+    /// Periods in which the peer's goal was stale (multirotor).
+    #[serde(default)]
+    pub stale_goal_periods: u64,
     /// Trial time landing was first allowed, s (multirotor; NaN if never).
     #[serde(with = "crate::serde_nan::f64_nan")]
     pub landing_allowed_secs: f64,
@@ -997,6 +1003,8 @@ pub fn run_agent(
         agent: kind,
         solves: SolveTimeSummary::default(),
         aborts: 0,
+        gave_up: None,
+        stale_goal_periods: 0,
         landing_allowed_secs: f64::NAN,
         descents_started_secs: Vec::new(),
         lambdas: [f64::NAN; 2],
@@ -1207,6 +1215,7 @@ pub fn run_agent(
         Me::Multirotor(a) => {
             report.solves = SolveTimeSummary::from_stats(a.stats());
             report.aborts = a.aborts();
+            (report.gave_up, report.stale_goal_periods) = (a.gave_up(), a.stale_periods());
             report.rejected = a.inbox().rejected_out_of_order + a.inbox().rejected_outside;
         }
         Me::Platform(a) => {
@@ -1262,7 +1271,13 @@ fn lost_peer_input(
 /// agents' solves, messages, aborts, the time landing was allowed and λ.
 #[must_use]
 pub fn merge(world: &WorldReport, multirotor: &AgentReport, platform: &AgentReport) -> TrialResult {
+    let gave_up = multirotor
+        .gave_up
+        .filter(|_| world.result.outcome == Outcome::TimedOut);
     TrialResult {
+        outcome: gave_up.map_or(world.result.outcome, |_| Outcome::GaveUp),
+        gave_up,
+        stale_goal_periods: multirotor.stale_goal_periods,
         landing_allowed_secs: multirotor.landing_allowed_secs,
         aborts: multirotor.aborts,
         multirotor_solves: multirotor.solves.clone(),

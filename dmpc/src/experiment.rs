@@ -29,7 +29,8 @@ pub enum Experiment {
     /// Harsh waves on a GP learned from 50 LHS points, three strategies, three starts.
     Exp3,
     /// Beyond the paper: harsh waves, cooperative and proposed, goal messages dropped with
-    /// probability 0 to 50 % and delayed by 0 to 300 ms (one quantity varied at a time).
+    /// probability 0 to 50 %, delayed by 0 to 1 s, or lost in an outage of 0.5 to 3 s from
+    /// [`OUTAGE_START_SECS`] (one quantity varied at a time).
     Comms,
     /// Beyond the paper: the four strategies of Experiment 2 as the wave amplitude A runs
     /// from 0 (a still deck) to 12 °/m (harsher than Experiment 2).
@@ -49,7 +50,15 @@ pub enum Condition {
     LatencySecs(f64),
     /// `wave.model.amplitude_deg`, deg/m.
     WaveAmplitudeDeg(f64),
+    /// One outage of the goal link (both ways) of this many seconds, from
+    /// [`OUTAGE_START_SECS`] (`channel.outages = [[t_0, t_0 + d]]`).
+    OutageSecs(f64),
 }
+
+/// When the outages of the comms sweep start, trial s: before the descent of most
+/// trials (landing is first allowed at 2.5-4 s from Experiment 2's starts), so an outage
+/// of 1 s or more covers the approach's end and the descent.
+pub const OUTAGE_START_SECS: f64 = 2.0;
 
 impl Condition {
     /// The configuration under this condition.
@@ -59,6 +68,9 @@ impl Condition {
             Condition::DropProbability(p) => c.channel.drop_probability = p,
             Condition::LatencySecs(l) => c.channel.latency_secs = l,
             Condition::WaveAmplitudeDeg(a) => c.wave.model.amplitude_deg = a,
+            Condition::OutageSecs(d) => {
+                c.channel.outages = vec![[OUTAGE_START_SECS, OUTAGE_START_SECS + d]];
+            }
         }
     }
 
@@ -70,6 +82,7 @@ impl Condition {
             Condition::DropProbability(_) => Some("goal-message drop probability (%)"),
             Condition::LatencySecs(_) => Some("goal-message latency (ms)"),
             Condition::WaveAmplitudeDeg(_) => Some("wave amplitude A (deg/m)"),
+            Condition::OutageSecs(_) => Some("goal-link outage from 2 s (s)"),
         }
     }
 
@@ -80,7 +93,7 @@ impl Condition {
             Condition::Nominal => f64::NAN,
             Condition::DropProbability(p) => 100.0 * p,
             Condition::LatencySecs(l) => 1000.0 * l,
-            Condition::WaveAmplitudeDeg(a) => a,
+            Condition::WaveAmplitudeDeg(a) | Condition::OutageSecs(a) => a,
         }
     }
 
@@ -94,13 +107,16 @@ impl Condition {
             Condition::DropProbability(_) => format!("drop {v} %"),
             Condition::LatencySecs(_) => format!("latency {v} ms"),
             Condition::WaveAmplitudeDeg(_) => format!("A = {v} °/m"),
+            Condition::OutageSecs(_) => format!("outage {v} s"),
         }
     }
 }
 
 const NOMINAL: [Condition; 1] = [Condition::Nominal];
 
-const COMMS: [Condition; 12] = [
+// Appended conditions keep the indices of the earlier ones (a trial's key names its
+// condition by index, so old records resume).
+const COMMS: [Condition; 20] = [
     Condition::DropProbability(0.0),
     Condition::DropProbability(0.1),
     Condition::DropProbability(0.2),
@@ -113,6 +129,14 @@ const COMMS: [Condition; 12] = [
     Condition::LatencySecs(0.15),
     Condition::LatencySecs(0.2),
     Condition::LatencySecs(0.3),
+    Condition::LatencySecs(0.4),
+    Condition::LatencySecs(0.5),
+    Condition::LatencySecs(0.7),
+    Condition::LatencySecs(1.0),
+    Condition::OutageSecs(0.5),
+    Condition::OutageSecs(1.0),
+    Condition::OutageSecs(2.0),
+    Condition::OutageSecs(3.0),
 ];
 
 const WAVES: [Condition; 8] = [
@@ -578,6 +602,8 @@ mod tests {
                 touchdown_speed_m_s: 0.3,
                 landing_allowed_secs: 2.0,
                 aborts: 0,
+                gave_up: None,
+                stale_goal_periods: 0,
                 mean_linear_energy_j: tilt,
                 mean_rotational_energy_j: 2.0 * tilt,
                 platform_distance_m: 1.0,
@@ -662,7 +688,7 @@ mod tests {
     fn sweeps_vary_one_quantity_with_paired_seeds() {
         let base = TrialConfig::default();
         let keys = trial_keys(Experiment::Comms, 2);
-        assert_eq!(keys.len(), 2 * 12 * 6 * 2);
+        assert_eq!(keys.len(), 2 * 20 * 6 * 2);
         assert_eq!(trial_keys(Experiment::Waves, 1).len(), 4 * 8 * 6);
         let ids: std::collections::HashSet<String> = keys.iter().map(TrialKey::id).collect();
         assert_eq!(ids.len(), keys.len(), "ids are unique");
@@ -686,6 +712,13 @@ mod tests {
         assert_eq!(at(9).id(), "comms-proposed-p9-s2-t1");
         assert_eq!(at(3).condition().label(), "drop 30 %");
         assert_eq!(at(9).condition().label(), "latency 150 ms");
+        // The appended conditions: latency up to 1 s, outages from 2 s.
+        assert_eq!(at(15).config(&base).channel.latency_secs, 1.0);
+        let c18 = at(18).config(&base);
+        assert_eq!(c18.channel.outages, vec![[2.0, 4.0]]);
+        assert_eq!(c18.channel.latency_secs, base.channel.latency_secs);
+        assert_eq!(at(18).condition().label(), "outage 2 s");
+        assert_eq!(c18.seed, c9.seed);
         let w = TrialKey {
             experiment: Experiment::Waves,
             point: 2,
@@ -727,7 +760,7 @@ mod tests {
             }
         }
         let cells = summarise(Experiment::Comms, &rs);
-        assert_eq!(cells.len(), 2 * 12, "one cell per strategy and condition");
+        assert_eq!(cells.len(), 2 * 20, "one cell per strategy and condition");
         assert!(cells.iter().all(|c| c.start.is_none()));
         let get = |s, p| {
             cells

@@ -22,6 +22,7 @@ pub mod config;
 #[cfg(feature = "zenoh")]
 pub mod distributed;
 pub mod experiment;
+pub mod freshness;
 pub mod instance;
 pub mod landing;
 pub mod learn;

@@ -10,7 +10,7 @@ use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{
-    AbortReason, CommandSource, LandingPhase, MultirotorAgent, PlatformAgent, SolveStats,
+    AbortReason, CommandSource, GiveUp, LandingPhase, MultirotorAgent, PlatformAgent, SolveStats,
 };
 use crate::channel::{AgentKind, Channel, ChannelStats, GoalMessage, SimChannel, standard_normal};
 use crate::config::TrialConfig;
@@ -56,6 +56,9 @@ pub enum Outcome {
     TooSteep,
     /// No touchdown by the time limit.
     TimedOut,
+    /// The multirotor gave up after `multirotor.max_aborted_descents` aborted descents
+    /// (the trial ends there; [`TrialResult::gave_up`] says why).
+    GaveUp,
 }
 
 impl Outcome {
@@ -74,6 +77,7 @@ impl Outcome {
             Outcome::TooFast => "touchdown faster than the limit",
             Outcome::TooSteep => "pad tilted beyond the friction limit",
             Outcome::TimedOut => "no touchdown before the time limit",
+            Outcome::GaveUp => "gave up after the bound on aborted descents",
         }
     }
 }
@@ -198,6 +202,13 @@ pub struct TrialResult {
     pub landing_allowed_secs: f64,
     /// Descents abandoned.
     pub aborts: u64,
+    /// Why the multirotor gave up (outcome `gave-up`), else `null`.
+    #[serde(default)]
+    pub gave_up: Option<GiveUp>,
+    /// Multirotor periods in which the platform's goal was stale (silent or delayed
+    /// beyond the limits of [`crate::freshness`]): why a time-out never landed.
+    #[serde(default)]
+    pub stale_goal_periods: u64,
     /// Average linear kinetic energy of the platform `½ m v²` until the end, J.
     #[serde(with = "crate::serde_nan::f64_nan")]
     pub mean_linear_energy_j: f64,
@@ -222,6 +233,24 @@ pub struct TrialResult {
     pub platform_lambdas: [f64; 2],
     /// Simulated duration, s.
     pub sim_duration_secs: f64,
+}
+
+impl TrialResult {
+    /// The outcome's reason: [`GiveUp`]'s (`gave-up: 5 aborted descents (last:
+    /// stale-goal) at 9.120 s`), or [`Outcome::reason`] with the stale periods of a
+    /// time-out.
+    #[must_use]
+    pub fn reason(&self) -> String {
+        match (self.outcome, self.gave_up) {
+            (Outcome::GaveUp, Some(g)) => g.to_string(),
+            (Outcome::TimedOut, _) if self.stale_goal_periods > 0 => format!(
+                "{}; the platform's goal was stale in {} multirotor periods",
+                self.outcome.reason(),
+                self.stale_goal_periods
+            ),
+            (o, _) => o.reason().to_owned(),
+        }
+    }
 }
 
 /// A snapshot of the world, for recordings and time-series plots.
@@ -416,7 +445,7 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
     let platform = PlatformAgent::new(
         pc,
         strategy,
-        mc.stale_after_secs,
+        mc.freshness_limits(),
         Some(Rc::clone(&map)),
         weights_map,
         data_box,
@@ -489,23 +518,104 @@ impl TrialSeeds {
     }
 }
 
+/// A periodic activity of rate `r` on the simulator's fixed step `dt`, from step `i_0`:
+/// its `k`-th run (k = 0, 1, ...) is due at `t_k = i_0 dt + k / r` and runs on the first
+/// step at or after it, `i_k = i_0 + ⌈k / (r dt)⌉`. Scheduled by accumulated time, so the
+/// long-run rate is exactly `r` whether or not `1/r` is a whole number of steps (240 Hz on
+/// a 1 ms step runs 4 or 5 steps apart, 240 times a second; a period rounded to 4 steps
+/// gave 250 Hz). A rate above `1/dt` runs every step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Periodic {
+    offset: u64,
+    /// Runs per step, `r dt` (at most 1).
+    per_step: f64,
+    rate_hz: f64,
+    dt_secs: f64,
+}
+
+/// Slack on `j r dt` against rounding (`25 · 0.24` is `6 − 1e-15`): far below the smallest
+/// fractional part of a run count that is not whole.
+const RUN_COUNT_SLACK: f64 = 1e-9;
+
+impl Periodic {
+    /// Rate `rate_hz` on the step `dt_secs`, first run on step `offset`.
+    #[must_use]
+    pub fn new(rate_hz: f64, dt_secs: f64, offset: u64) -> Self {
+        Self {
+            offset,
+            per_step: (rate_hz * dt_secs).min(1.0),
+            rate_hz: rate_hz.min(1.0 / dt_secs),
+            dt_secs,
+        }
+    }
+
+    /// Runs on the steps `i_0..=i_0 + j`: `⌊j r dt⌋ + 1`.
+    fn runs_through(&self, j: u64) -> u64 {
+        (j as f64 * self.per_step + RUN_COUNT_SLACK).floor() as u64 + 1
+    }
+
+    /// The step of the `k`-th run, `i_0 + ⌈k / (r dt)⌉` (the first `j` with
+    /// `runs_through(j) > k`, so it agrees with [`Self::is_due`] bit for bit).
+    #[must_use]
+    pub fn step_of(&self, k: u64) -> u64 {
+        let mut j = ((k as f64 - RUN_COUNT_SLACK) / self.per_step)
+            .ceil()
+            .max(0.0) as u64;
+        while j > 0 && self.runs_through(j - 1) > k {
+            j -= 1;
+        }
+        while self.runs_through(j) <= k {
+            j += 1;
+        }
+        self.offset + j
+    }
+
+    /// The due time of the `k`-th run, `t_k = i_0 dt + k / r`, s.
+    #[must_use]
+    pub fn time_of(&self, k: u64) -> f64 {
+        self.offset as f64 * self.dt_secs + k as f64 / self.rate_hz
+    }
+
+    /// Whether the activity runs on step `i`.
+    #[must_use]
+    pub fn is_due(&self, i: u64) -> bool {
+        i == self.offset
+            || (i > self.offset
+                && self.runs_through(i - self.offset) > self.runs_through(i - self.offset - 1))
+    }
+
+    /// The last step at or before `i` on which it ran (`None` before its first).
+    #[must_use]
+    pub fn last_due(&self, i: u64) -> Option<u64> {
+        (i >= self.offset).then(|| self.step_of(self.runs_through(i - self.offset) - 1))
+    }
+
+    /// The first step at or after `i` on which it runs.
+    #[must_use]
+    pub fn next_due(&self, i: u64) -> u64 {
+        if i <= self.offset {
+            self.offset
+        } else {
+            self.step_of(self.runs_through(i - self.offset - 1))
+        }
+    }
+}
+
 /// Which step of the simulator's fixed step `dt` each periodic activity runs on: step
-/// `i` is at trial time `i dt`; an MPC of rate `r` with start offset `t_0` runs on the
-/// steps `i ≥ t_0/dt` with `(i − t_0/dt) mod round(1/(r dt)) = 0`.
+/// `i` is at trial time `i dt`; each activity is a [`Periodic`] (an MPC of rate `r` with
+/// start offset `t_0` from step `round(t_0/dt)`, the others from step 0).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Schedule {
     /// The simulator's step, s.
     pub dt_secs: f64,
     /// Steps until the time limit.
     pub steps: u64,
-    mr_period: u64,
-    pf_period: u64,
-    mr_offset: u64,
-    pf_offset: u64,
-    sense_period: u64,
-    sample_period: u64,
-    tilt_sample_period: u64,
-    recondition_period: u64,
+    multirotor: Periodic,
+    platform: Periodic,
+    sense: Periodic,
+    sample: Periodic,
+    tilt_sample: Periodic,
+    recondition: Periodic,
 }
 
 impl Schedule {
@@ -513,19 +623,18 @@ impl Schedule {
     #[must_use]
     pub fn of(config: &TrialConfig) -> Self {
         let dt = config.sim_dt_secs;
-        let period = |rate_hz: f64| ((1.0 / rate_hz) / dt).round().max(1.0) as u64;
         let (mc, pc) = (&config.multirotor, &config.platform);
+        let from_zero = |rate_hz: f64| Periodic::new(rate_hz, dt, 0);
+        let offset = |secs: f64| (secs / dt).round() as u64;
         Self {
             dt_secs: dt,
             steps: (config.time_limit_secs / dt).ceil() as u64,
-            mr_period: period(mc.mpc.rate_hz),
-            pf_period: period(pc.mpc.rate_hz),
-            mr_offset: (mc.mpc.start_offset_secs / dt).round() as u64,
-            pf_offset: (pc.mpc.start_offset_secs / dt).round() as u64,
-            sense_period: period(config.sensing.rate_hz),
-            sample_period: period(SAMPLE_RATE_HZ),
-            tilt_sample_period: period(1.0 / config.gp.sample_period_secs),
-            recondition_period: period(1.0 / config.gp.recondition_period_secs),
+            multirotor: Periodic::new(mc.mpc.rate_hz, dt, offset(mc.mpc.start_offset_secs)),
+            platform: Periodic::new(pc.mpc.rate_hz, dt, offset(pc.mpc.start_offset_secs)),
+            sense: from_zero(config.sensing.rate_hz),
+            sample: from_zero(SAMPLE_RATE_HZ),
+            tilt_sample: from_zero(1.0 / config.gp.sample_period_secs),
+            recondition: from_zero(1.0 / config.gp.recondition_period_secs),
         }
     }
 
@@ -535,72 +644,71 @@ impl Schedule {
         i as f64 * self.dt_secs
     }
 
-    fn offset_period(&self, agent: AgentKind) -> (u64, u64) {
+    fn of_agent(&self, agent: AgentKind) -> &Periodic {
         match agent {
-            AgentKind::Multirotor => (self.mr_offset, self.mr_period),
-            AgentKind::Platform => (self.pf_offset, self.pf_period),
+            AgentKind::Multirotor => &self.multirotor,
+            AgentKind::Platform => &self.platform,
         }
     }
 
     /// Whether `agent`'s MPC runs on step `i`.
     #[must_use]
     pub fn is_due(&self, agent: AgentKind, i: u64) -> bool {
-        let (offset, period) = self.offset_period(agent);
-        i >= offset && (i - offset).is_multiple_of(period)
+        self.of_agent(agent).is_due(i)
     }
 
     /// The last step at or before `i` on which `agent`'s MPC ran (`None` before its first).
     #[must_use]
     pub fn last_due(&self, agent: AgentKind, i: u64) -> Option<u64> {
-        let (offset, period) = self.offset_period(agent);
-        (i >= offset).then(|| i - (i - offset) % period)
+        self.of_agent(agent).last_due(i)
     }
 
     /// The first step at or after `i` on which `agent`'s MPC runs.
     #[must_use]
     pub fn next_due(&self, agent: AgentKind, i: u64) -> u64 {
-        let (offset, period) = self.offset_period(agent);
-        if i <= offset {
-            offset
-        } else {
-            offset + (i - offset).div_ceil(period) * period
-        }
+        self.of_agent(agent).next_due(i)
+    }
+
+    /// The pose feedback's schedule (SPEC 8: 240 Hz).
+    #[must_use]
+    pub fn sensing(&self) -> &Periodic {
+        &self.sense
     }
 
     /// Whether the poses are measured on step `i`.
     #[must_use]
     pub fn senses(&self, i: u64) -> bool {
-        i.is_multiple_of(self.sense_period)
+        self.sense.is_due(i)
     }
 
     /// The last step at or before `i` on which the poses were measured.
     #[must_use]
     pub fn last_sense(&self, i: u64) -> u64 {
-        i - i % self.sense_period
+        self.sense.last_due(i).unwrap_or(0)
     }
 
     /// Whether the observer gets a [`Sample`] on step `i`.
     #[must_use]
     pub fn samples(&self, i: u64) -> bool {
-        i.is_multiple_of(self.sample_period)
+        self.sample.is_due(i)
     }
 
     /// Whether the platform measures its own tilt on step `i` (online learning).
     #[must_use]
     pub fn samples_tilt(&self, i: u64) -> bool {
-        i.is_multiple_of(self.tilt_sample_period)
+        self.tilt_sample.is_due(i)
     }
 
     /// The last step at or before `i` on which the platform measured its tilt.
     #[must_use]
     pub fn last_tilt_sample(&self, i: u64) -> u64 {
-        i - i % self.tilt_sample_period
+        self.tilt_sample.last_due(i).unwrap_or(0)
     }
 
     /// Whether the online GP is reconditioned on step `i`.
     #[must_use]
     pub fn reconditions(&self, i: u64) -> bool {
-        i > 0 && i.is_multiple_of(self.recondition_period)
+        i > 0 && self.recondition.is_due(i)
     }
 }
 
@@ -844,6 +952,8 @@ impl World {
             touchdown_speed_m_s: touchdown.map_or(f64::NAN, |t| t.speed_m_s),
             landing_allowed_secs: f64::NAN,
             aborts: 0,
+            gave_up: None,
+            stale_goal_periods: 0,
             mean_linear_energy_j: self.linear_energy / t_end_secs.max(dt),
             mean_rotational_energy_j: self.rotational_energy / t_end_secs.max(dt),
             platform_distance_m: self.distance,
@@ -985,6 +1095,10 @@ pub fn run_trial(
                 .last()
                 .map_or(f64::NAN, |s| s * 1e6);
             observer.multirotor_solve(t, &d.predicted_positions, us, d.source);
+            if multirotor.gave_up().is_some() {
+                end_step = i;
+                break;
+            }
         }
 
         // Online learning: the platform measures its own tilt.
@@ -1025,7 +1139,16 @@ pub fn run_trial(
     ));
 
     let (lambda_w, lambda_v) = platform.lambdas();
+    let world_part = world.result(touchdown.as_ref(), t_end);
+    let gave_up = multirotor.gave_up().filter(|_| touchdown.is_none());
     Ok(TrialResult {
+        outcome: if gave_up.is_some() {
+            Outcome::GaveUp
+        } else {
+            world_part.outcome
+        },
+        gave_up,
+        stale_goal_periods: multirotor.stale_periods(),
         landing_allowed_secs: landing_allowed,
         aborts: multirotor.aborts(),
         multirotor_solves: SolveTimeSummary::from_stats(multirotor.stats()),
@@ -1037,7 +1160,7 @@ pub fn run_trial(
             + platform.inbox().rejected_out_of_order
             + platform.inbox().rejected_outside,
         platform_lambdas: [lambda_w, lambda_v],
-        ..world.result(touchdown.as_ref(), t_end)
+        ..world_part
     })
 }
 
@@ -1073,5 +1196,43 @@ mod tests {
                 (0..=i).rev().find(|&j| s.senses(j)).unwrap()
             );
         }
+    }
+
+    #[test]
+    fn poses_come_at_exactly_240_hz_by_accumulated_time() {
+        // 240 Hz on a 1 ms step: 4 or 5 steps apart, 2400 samples in 10 s (a period
+        // rounded to 4 steps gave 2500), the k-th on step ⌈k / 0.24⌉.
+        let s = Schedule::of(&TrialConfig::default());
+        let steps: Vec<u64> = (0..100_000).filter(|&i| s.senses(i)).collect();
+        assert_eq!(steps.len(), 24_000);
+        assert_eq!(&steps[..7], &[0, 5, 9, 13, 17, 21, 25]);
+        for (k, &i) in steps.iter().enumerate() {
+            assert_eq!(i, (k as u64 * 25).div_ceil(6), "sample {k}");
+            assert_eq!(s.sensing().step_of(k as u64), i);
+            assert!(s.sensing().time_of(k as u64) <= s.time_secs(i) + 1e-12);
+        }
+        for i in 0..2000 {
+            assert_eq!(
+                s.last_sense(i),
+                (0..=i).rev().find(|&j| s.senses(j)).unwrap(),
+                "step {i}"
+            );
+            assert_eq!(
+                s.sensing().next_due(i),
+                (i..).find(|&j| s.senses(j)).unwrap()
+            );
+        }
+        // Rates that divide the step keep their whole periods (the MPCs: 20 and 100 steps).
+        let mr: Vec<u64> = (0..1000)
+            .filter(|&i| s.is_due(AgentKind::Multirotor, i))
+            .collect();
+        assert_eq!(mr, (0..50).map(|k| 20 * k).collect::<Vec<_>>());
+        let pf: Vec<u64> = (0..1000)
+            .filter(|&i| s.is_due(AgentKind::Platform, i))
+            .collect();
+        assert_eq!(pf, (0..10).map(|k| 5 + 100 * k).collect::<Vec<_>>());
+        // Faster than the step: every step.
+        let fast = Periodic::new(5000.0, 1e-3, 3);
+        assert!((3..50).all(|i| fast.is_due(i)) && !fast.is_due(2));
     }
 }

@@ -30,6 +30,7 @@ use std::time::Duration;
 use dmpc::TrialConfig;
 use dmpc::models::multirotor::NX as MR_NX;
 use dmpc::models::{PadPlane, TiltingPad};
+use dmpc::sim::Periodic;
 use hw::HwError;
 use hw::crazyflie::{CrazyflieLink, RpytSetpoint, ThrustMap};
 use hw::emulator::EmulatorHandle;
@@ -93,7 +94,9 @@ pub struct World {
     u_s: [f64; 2],
     pad_attitude: [f64; 2],
     poses: VecDeque<PoseSample>,
-    next_pose_t: f64,
+    /// The pose feedback's schedule (the simulator's, [`Periodic`]) and its next sample.
+    pose_clock: Periodic,
+    next_pose: u64,
     resting: bool,
     contact: Option<Contact>,
     last_setpoint_t: Option<f64>,
@@ -130,7 +133,8 @@ impl World {
             u_s: [0.0; 2],
             pad_attitude: [0.0; 2],
             poses: VecDeque::new(),
-            next_pose_t: 0.0,
+            pose_clock: Periodic::new(config.sensing.rate_hz, config.sim_dt_secs, 0),
+            next_pose: 0,
             resting: false,
             contact: None,
             last_setpoint_t: None,
@@ -203,9 +207,11 @@ impl World {
     }
 
     fn emit_poses(&mut self) {
-        let sense_dt = 1.0 / self.config.sensing.rate_hz;
-        while self.next_pose_t <= self.t + 1e-12 {
-            let t = self.next_pose_t;
+        loop {
+            let t = self.pose_clock.time_of(self.next_pose);
+            if t > self.t + 1e-12 {
+                break;
+            }
             let stopped = self
                 .faults
                 .multirotor_poses_stop_at
@@ -224,7 +230,7 @@ impl World {
                 position_m: [self.x_s[0], self.x_s[1], 0.0],
                 orientation_wxyz: quaternion_from_rpy(0.0, 0.0, self.x_s[2]),
             });
-            self.next_pose_t += sense_dt;
+            self.next_pose += 1;
         }
         // A consumer that stops reading must not grow the queue without bound.
         while self.poses.len() > 4096 {

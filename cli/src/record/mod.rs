@@ -141,7 +141,7 @@ pub fn result_markdown(result: &TrialResult) -> String {
     let mut out = format!(
         "# Trial result\n\n**{}** — {}\n\n| metric | value |\n| --- | --- |\n",
         if result.success { "success" } else { "failure" },
-        result.outcome.reason()
+        result.reason()
     );
     for (k, v) in crate::run::rows(result) {
         out.push_str(&format!(

@@ -492,7 +492,7 @@ impl RerunRecorder {
             format!(
                 "{:?}: {} (tilt {:.2}°, {:.3} m/s)",
                 result.outcome,
-                result.outcome.reason(),
+                result.reason(),
                 result.touchdown_tilt_deg,
                 result.touchdown_speed_m_s
             ),

@@ -1,0 +1,158 @@
+//! How old the other agent's goal is, and whether to act on it (issue 16, item 2).
+//!
+//! A goal message is stamped by its sender (`stamp_secs`). Its age at use,
+//! `a = t_now − t_stamp`, is the sum of two parts that mean different things:
+//!
+//! - the **delay** `d = t_seen − t_stamp`, its age when this agent first saw it (the link's
+//!   latency plus the receiver's polling), which a slow but steady link keeps constant;
+//! - the **silence** `s = t_now − t_seen`, how long nothing newer has come, which grows
+//!   only when the link or the sender stops.
+//!
+//! The SPEC's single limit on `a` (0.5 s) mixes them: at a steady 0.42 s latency the age
+//! of the platform's goal runs through 0.42-0.54 s with every 0.1 s message, so the goal
+//! turned stale for 20 ms of every 100 and every descent was aborted (a livelock of
+//! 150-180 aborts). A goal is **fresh** here when `s ≤ s_max` (the silence limit,
+//! `multirotor.stale_after_secs`) and `d ≤ d_max` (`multirotor.max_goal_delay_secs`), so a
+//! constant latency up to `d_max` is tolerated and an outage is still caught after `s_max`.
+//! [`PeerGoal`] keeps the newest goal and when it was first seen.
+
+use crate::channel::GoalMessage;
+
+/// The limits of a fresh goal (see the module's doc).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FreshnessLimits {
+    /// The silence limit `s_max`: nothing newer for longer than this is stale, s.
+    pub silence_secs: f64,
+    /// The delay limit `d_max`: a goal that was older than this when it arrived is stale, s.
+    pub max_delay_secs: f64,
+}
+
+/// The other agent's goal as this agent saw it arrive.
+#[derive(Debug, Clone, Default)]
+pub struct PeerGoal {
+    newest: Option<GoalMessage>,
+    first_seen_secs: f64,
+}
+
+impl PeerGoal {
+    /// Notes the inbox's newest goal `latest` at `now_secs`: a goal not seen before becomes
+    /// the newest, first seen now; no goal (the inbox was reset) forgets it.
+    pub fn observe(&mut self, latest: Option<&GoalMessage>, now_secs: f64) {
+        match latest {
+            None => *self = Self::default(),
+            Some(m) if self.newest.as_ref() != Some(m) => {
+                self.newest = Some(*m);
+                self.first_seen_secs = now_secs;
+            }
+            Some(_) => {}
+        }
+    }
+
+    /// The newest goal seen.
+    #[must_use]
+    pub fn newest(&self) -> Option<&GoalMessage> {
+        self.newest.as_ref()
+    }
+
+    /// The newest goal's delay `d = t_seen − t_stamp`, s (0 for a stamp in the future).
+    #[must_use]
+    pub fn delay_secs(&self) -> Option<f64> {
+        self.newest
+            .map(|m| (self.first_seen_secs - m.stamp_secs).max(0.0))
+    }
+
+    /// The silence `s = t_now − t_seen`, s.
+    #[must_use]
+    pub fn silence_secs(&self, now_secs: f64) -> Option<f64> {
+        self.newest
+            .map(|_| (now_secs - self.first_seen_secs).max(0.0))
+    }
+
+    /// The newest goal if it is fresh at `now_secs`: `s ≤ s_max` and `d ≤ d_max`.
+    #[must_use]
+    pub fn fresh(&self, now_secs: f64, limits: &FreshnessLimits) -> Option<&GoalMessage> {
+        let (d, s) = (self.delay_secs()?, self.silence_secs(now_secs)?);
+        (s <= limits.silence_secs && d <= limits.max_delay_secs)
+            .then_some(())
+            .and(self.newest.as_ref())
+    }
+
+    /// The newest goal's `[x, y]`, held as it is until the next (`None` before any).
+    ///
+    /// Not extrapolated: moving each other's goals on by their velocities from the last
+    /// two messages on both agents destabilised the delayed consensus (at 0.42 s latency
+    /// landing was never allowed and 6 of 10 trials crashed into the deck; docs/DECISIONS.md).
+    #[must_use]
+    pub fn goal_xy(&self) -> Option<[f64; 2]> {
+        self.newest.map(|n| [n.goal[0], n.goal[1]])
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::float_cmp)] // exact values by construction
+mod tests {
+    use super::*;
+    use crate::channel::AgentKind;
+
+    const LIMITS: FreshnessLimits = FreshnessLimits {
+        silence_secs: 0.5,
+        max_delay_secs: 1.5,
+    };
+
+    fn msg(seq: u64, stamp_secs: f64, x: f64) -> GoalMessage {
+        GoalMessage {
+            sender: AgentKind::Platform,
+            seq,
+            stamp_secs,
+            goal: [x, 0.2, 1.0],
+            landing_possible: true,
+        }
+    }
+
+    #[test]
+    fn a_steady_latency_stays_fresh_and_a_silence_goes_stale() {
+        // A 10 Hz sender behind a 0.42 s link, seen at 50 Hz: the age at use runs through
+        // 0.42-0.54 s (the SPEC's single 0.5 s limit would call 20 % of the periods stale),
+        // the delay stays 0.42 s and the silence under 0.12 s.
+        let mut peer = PeerGoal::default();
+        let mut fresh = 0;
+        for i in 0..500_u64 {
+            let now_ms = 1000 + 20 * i;
+            let now = now_ms as f64 * 1e-3;
+            let newest_sent = (now_ms - 420) / 100;
+            let m = msg(newest_sent, 0.1 * newest_sent as f64, 0.0);
+            peer.observe(Some(&m), now);
+            // (The first goal was sent before the receiver started looking.)
+            if newest_sent > 5 {
+                let d = peer.delay_secs().unwrap();
+                assert!((0.42 - 1e-9..0.44 + 1e-9).contains(&d), "delay {d}");
+            }
+            fresh += usize::from(peer.fresh(now, &LIMITS).is_some());
+        }
+        assert_eq!(fresh, 500);
+        // Then nothing for 0.5 s: fresh up to the limit, stale just after it.
+        let seen = peer.first_seen_secs;
+        assert!(peer.fresh(seen + 0.5, &LIMITS).is_some());
+        assert!(peer.fresh(seen + 0.501, &LIMITS).is_none());
+        assert_eq!(peer.silence_secs(seen + 0.75), Some(0.75));
+    }
+
+    #[test]
+    fn a_goal_delayed_beyond_the_limit_is_stale_and_a_reset_forgets() {
+        let mut peer = PeerGoal::default();
+        assert!(peer.fresh(0.0, &LIMITS).is_none());
+        peer.observe(Some(&msg(1, 0.0, 0.0)), 1.6);
+        assert_eq!(peer.delay_secs(), Some(1.6));
+        assert!(
+            peer.fresh(1.6, &LIMITS).is_none(),
+            "1.6 s on arrival > 1.5 s"
+        );
+        // A stamp from the future has no delay, and goes silent like any other.
+        peer.observe(Some(&msg(2, 9.0, 0.0)), 2.0);
+        assert_eq!(peer.delay_secs(), Some(0.0));
+        assert!(peer.fresh(2.4, &LIMITS).is_some());
+        assert!(peer.fresh(2.6, &LIMITS).is_none());
+        peer.observe(None, 2.7);
+        assert!(peer.newest().is_none() && peer.delay_secs().is_none());
+    }
+}
