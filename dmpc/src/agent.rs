@@ -92,6 +92,7 @@ impl AbortReason {
             AbortReason::StaleGoal => "stale-goal",
             AbortReason::LandingNotPossible => "landing-not-possible",
             AbortReason::SolverFailure => "solver-failure",
+            AbortReason::MapUncertain => "map-uncertain",
         }
     }
 }
