@@ -187,7 +187,7 @@ fn exp3_gp() -> MapChoice {
         ..Default::default()
     };
     let data = dmpc::learn::sample_wave(&dmpc::tilt::WaveModel::harsh(), &plan).unwrap();
-    let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 4, plan.seed).unwrap();
+    let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 4, plan.seed, &mut |_| {}).unwrap();
     MapChoice::Gp(Box::new(fit.gp))
 }
 
