@@ -237,7 +237,7 @@ mod tests {
         // As a spreadsheet saves "CSV UTF-8": EF BB BF, then the header.
         std::fs::write(&path, "\u{feff}qx,qy,t_wave,tilt_deg\n0.1,-0.2,2.5,2\n0.3,0.4,0.5,4\n")
             .unwrap();
-        let data = read_samples(&path, 2.0).unwrap();
+        let data = read_samples(&path, 2.0, |_| Ok(())).unwrap();
         assert_eq!(data.len(), 2);
         // t_wave on the 2 s wave clock: 2.5 → 0.5; targets are tilt² in rad².
         assert_eq!(data.inputs(), &[0.1, -0.2, 0.5, 0.3, 0.4, 0.5]);
@@ -246,7 +246,7 @@ mod tests {
         assert!((data.targets()[1] - rad(4.0)).abs() < 1e-15);
         // A header that still does not match shows its invisible characters.
         std::fs::write(&path, "qx,qy,t_wave,tilt_deg\u{200b}\n0.1,-0.2,2.5,2\n").unwrap();
-        let e = format!("{:#}", read_samples(&path, 2.0).unwrap_err());
+        let e = format!("{:#}", read_samples(&path, 2.0, |_| Ok(())).unwrap_err());
         assert!(e.contains(r"got `qx,qy,t_wave,tilt_deg\u{200b}`"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
