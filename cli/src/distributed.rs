@@ -23,7 +23,7 @@ pub enum AgentArg {
 /// Where a node listens and whom it connects to.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct NetArgs {
-    /// Key prefix shared by the three nodes of one system (keys are `{prefix}/v1/...`).
+    /// Key prefix shared by the three nodes of one system (keys are `{prefix}/v2/...`).
     #[arg(long, default_value = "dmpc")]
     pub prefix: String,
     /// zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447` (repeatable).
@@ -55,22 +55,32 @@ pub struct NetArgs {
     /// The `user:password` lines this node accepts from the others.
     #[arg(long, requires = "auth_user")]
     pub auth_dictionary: Option<PathBuf>,
+    /// Listen on an endpoint other than loopback (or scout by multicast) without TLS or
+    /// authentication: anyone who can reach it can then read and forge every message.
+    /// Refused without this flag.
+    #[arg(long)]
+    pub insecure: bool,
 }
 
 #[cfg(feature = "zenoh")]
 impl NetArgs {
-    /// The network configuration of `role`'s node.
+    /// The network configuration of `role`'s node, checked before any session opens:
+    /// the prefix is a key name ([`dmpc::wire::key_name`]; a ROS-style leading `/` is
+    /// dropped) and the node is not exposed off loopback without TLS, authentication or
+    /// `--insecure` ([`dmpc::net::check_exposure`]).
     ///
     /// # Errors
-    /// An unreadable password file.
+    /// An invalid prefix, an exposed endpoint, an unreadable password file.
     pub fn config(&self, role: dmpc::wire::Role) -> Result<dmpc::net::NetConfig> {
+        let prefix = dmpc::wire::key_name("--prefix", &self.prefix)?;
         let mut net = dmpc::distributed::net_config(
             role,
-            &self.prefix,
+            &prefix,
             self.listen.clone(),
             self.connect.clone(),
             self.multicast,
         );
+        net.insecure = self.insecure;
         if let (Some(ca), Some(cert), Some(key)) =
             (&self.tls_root_ca, &self.tls_cert, &self.tls_key)
         {
@@ -94,6 +104,7 @@ impl NetArgs {
                 dictionary_file: dict.clone(),
             });
         }
+        dmpc::net::check_exposure(&net)?;
         Ok(net)
     }
 }
@@ -208,6 +219,7 @@ pub fn run_distributed(
     _config: Option<&Path>,
     _trial: &TrialArgs,
     _timing: TimingArgs,
+    _attach: &[String],
     _json: bool,
 ) -> Result<()> {
     Err(missing_feature())
@@ -263,11 +275,16 @@ mod imp {
         let config = crate::run::config_of(args.config.as_deref(), &args.trial)?;
         let net = args.net.config(Role::World)?;
         let ros2 = Ros2Keys {
-            poses: args.ros2_poses.clone(),
+            poses: args
+                .ros2_poses
+                .as_deref()
+                .map(|ns| dmpc::wire::key_name("--ros2-poses", ns))
+                .transpose()?,
             cmd_vel: None,
         };
+        let json = args.json;
         let report = run_world(&config, &net, timing(args.timing)?, &ros2, &mut || {
-            announce("world")
+            announce("world", json)
         })?;
         if let Some(path) = &args.report {
             write_json(path, &report)?;
@@ -319,11 +336,12 @@ mod imp {
             bail!("--speed is not available with --hw (use --real-time to pace it)");
         }
         let net = args.net.config(Role::World)?;
+        let json = args.json;
         let mut agents = crate::hwrun::remote::RemoteAgents::new(
             &config,
             &net,
             timing,
-            Box::new(|| announce("world")),
+            Box::new(move || announce("world", json)),
         )?;
         let result = crate::hwrun::fly(
             &config,
@@ -356,12 +374,19 @@ mod imp {
         Ok(())
     }
 
-    /// One line on stdout when the node enters its loop (scripts and tests wait for it).
-    fn announce(name: &str) {
+    /// One line when the node enters its loop (scripts and tests wait for it): on
+    /// stdout, or on stderr when stdout is for JSON only (`json`).
+    fn announce(name: &str, json: bool) {
         use std::io::Write;
-        let mut out = std::io::stdout().lock();
-        let _ = writeln!(out, "{name}: running");
-        let _ = out.flush();
+        let line = format!("{name}: running");
+        if json {
+            let mut err = std::io::stderr().lock();
+            let _ = writeln!(err, "{line}");
+        } else {
+            let mut out = std::io::stdout().lock();
+            let _ = writeln!(out, "{line}");
+            let _ = out.flush();
+        }
     }
 
     fn events(e: &[dmpc::distributed::PeerEvent]) -> String {
@@ -391,7 +416,11 @@ mod imp {
         }
         let ros2 = Ros2Keys {
             poses: None,
-            cmd_vel: args.ros2_cmd_vel.clone(),
+            cmd_vel: args
+                .ros2_cmd_vel
+                .as_deref()
+                .map(|key| dmpc::wire::key_name("--ros2-cmd-vel", key))
+                .transpose()?,
         };
         let report = run_agent(
             kind,
@@ -400,20 +429,22 @@ mod imp {
             &net,
             timing(args.timing)?,
             &ros2,
-            &mut || announce(role.name()),
+            &mut || announce(role.name(), false),
         )?;
         if let Some(path) = &args.report {
             write_json(path, &report)?;
         }
         println!(
             "{}: {} periods, solve median {:.0} µs; {} goals in, {} dropped by the link model, \
-             {} rejected; {} malformed and {} from unknown senders dropped; events: {}",
+             {} rejected; {} refused by sequence number, {} malformed and {} from unknown \
+             senders dropped; events: {}",
             role.name(),
             report.steps,
             report.solves.median_us,
             report.link.sent,
             report.link.dropped,
             report.rejected,
+            report.inbox.rejected_seq,
             report.inbox.malformed,
             report.inbox.unknown_sender,
             events(&report.events)
@@ -430,6 +461,7 @@ mod imp {
         name: &'static str,
         child: Child,
         report: PathBuf,
+        tee: Option<std::thread::JoinHandle<()>>,
     }
 
     /// Kills the children still running when dropped (an error on the way).
@@ -475,7 +507,7 @@ mod imp {
         let spawn = |name: &'static str, args: Vec<String>, flags: &[String]| -> Result<Node> {
             let report = dir.join(format!("{name}.json"));
             let stderr = std::fs::File::create(dir.join(format!("{name}.stderr")))?;
-            let child = Command::new(&exe)
+            let mut child = Command::new(&exe)
                 .args(&args)
                 .arg(config_path)
                 .args(["--prefix", &prefix])
@@ -483,13 +515,18 @@ mod imp {
                 .arg("--report")
                 .arg(&report)
                 .stdout(Stdio::null())
-                .stderr(stderr)
+                .stderr(Stdio::piped())
                 .spawn()
                 .with_context(|| format!("starting the {name} process"))?;
+            let tee = child
+                .stderr
+                .take()
+                .map(|pipe| tee_stderr(name, pipe, stderr));
             Ok(Node {
                 name,
                 child,
                 report,
+                tee,
             })
         };
         let s = |v: &[&str]| v.iter().map(|&x| x.to_owned()).collect::<Vec<_>>();
@@ -531,6 +568,9 @@ mod imp {
                 }
                 if let Some(status) = n.child.try_wait()? {
                     done[k] = true;
+                    if let Some(tee) = n.tee.take() {
+                        let _ = tee.join();
+                    }
                     if !status.success() {
                         let err = std::fs::read_to_string(dir.join(format!("{}.stderr", n.name)))
                             .unwrap_or_default();
@@ -549,6 +589,24 @@ mod imp {
         Ok([0, 1, 2].map(|k| nodes.0[k].report.clone()))
     }
 
+    /// Copies a node's stderr, as it comes, line by line to this process's stderr (each
+    /// line after `[name] `: its warnings show when they happen) and to `file` (for the
+    /// error message if it fails).
+    fn tee_stderr(
+        name: &'static str,
+        pipe: std::process::ChildStderr,
+        mut file: std::fs::File,
+    ) -> std::thread::JoinHandle<()> {
+        use std::io::{BufRead, Write};
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(pipe).lines() {
+                let Ok(line) = line else { break };
+                let _ = writeln!(file, "{line}");
+                eprintln!("[{name}] {line}");
+            }
+        })
+    }
+
     fn read_report<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading the report {}", path.display()))?;
@@ -564,6 +622,7 @@ mod imp {
         config_file: Option<&Path>,
         trial: &TrialArgs,
         timing_args: TimingArgs,
+        attach: &[String],
         json: bool,
     ) -> Result<()> {
         let config = crate::run::config_of(config_file, trial)?;
@@ -571,14 +630,17 @@ mod imp {
         let dir = scratch_dir()?;
         let config_path = dir.join("trial.toml");
         std::fs::write(&config_path, config.to_toml()?)?;
-        let mut timing_flags = vec!["--speed".to_owned(), timing_args.speed.to_string()];
+        let mut node_flags = vec!["--speed".to_owned(), timing_args.speed.to_string()];
         if timing_args.real_time {
-            timing_flags.push("--real-time".into());
+            node_flags.push("--real-time".into());
+        }
+        for ep in attach {
+            node_flags.extend(["--connect".to_owned(), ep.clone()]);
         }
         let within = config.time_limit_secs * if timing_args.real_time { 1.0 } else { 4.0 }
             + 2.0 * config.distributed.startup_timeout_secs
             + 60.0;
-        let f = timing_flags.as_slice();
+        let f = node_flags.as_slice();
         let reports = run_three(&dir, &config_path, &[], [f, f, f], within)?;
         let world: WorldReport = read_report(&reports[0])?;
         let multirotor: AgentReport = read_report(&reports[1])?;

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    init_logging();
     let cli = dmpc_cli::Cli::parse();
     match dmpc_cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -13,4 +14,19 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Warnings (dropped messages, faults, aborts) go to stderr as they happen; `RUST_LOG`
+/// chooses others (e.g. `RUST_LOG=dmpc=debug`). zenoh's own warnings are kept back to
+/// errors unless `RUST_LOG` asks for them.
+fn init_logging() {
+    use std::io::IsTerminal;
+    use tracing_subscriber::EnvFilter;
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn,zenoh=error"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .try_init();
 }

@@ -96,6 +96,10 @@ pub struct RunArgs {
     /// second (0: as fast as the agents go).
     #[arg(long, default_value_t = 0.0, requires = "distributed")]
     pub speed: f64,
+    /// With `--distributed`: also connect all three nodes to this zenoh endpoint (a
+    /// monitor, a bridge, a test's injector), e.g. `tcp/127.0.0.1:7450` (repeatable).
+    #[arg(long, value_name = "ENDPOINT", requires = "distributed")]
+    pub attach: Vec<String>,
 }
 
 /// The configuration of a trial: the file (or the defaults), then the flags.
@@ -191,6 +195,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 real_time: args.real_time,
                 speed: args.speed,
             },
+            &args.attach,
             args.json,
         );
     }

@@ -8,6 +8,12 @@
 //!   never descend; restarting it resumes the landing.
 //! - With the platform gone for good, the multirotor lands in place or returns, as
 //!   configured.
+//! - Issue 16: a forged goal (the platform's id and session, sequence number 2^63), a
+//!   replay, garbage and strangers injected by an independent node during `run
+//!   --distributed` are refused, counted in its JSON and logged when they happen, and the
+//!   landing is the in-process one; a restarted platform costs the world no stall; the
+//!   nodes refuse to listen off loopback without TLS, authentication or `--insecure`, and
+//!   refuse invalid key names before any session starts; `world --json` prints only JSON.
 
 #![cfg(feature = "zenoh")]
 #![allow(clippy::unwrap_used, clippy::float_cmp)]
@@ -192,6 +198,24 @@ fn killing_the_platform_during_the_approach_holds_the_multirotor_and_a_restart_r
         "killed at t = {t_lost} s, not in the approach"
     );
     assert!(t_back > t_lost + 1.0, "lost {t_lost} s, back {t_back} s");
+    // The world stalled (a lockstep wait ended at the 0.5 s timeout) only when the
+    // platform died, never for its rejoin (issue 16: it stalled three times at the
+    // rejoin), and the multirotor never took the waiting world for a lost one.
+    let stalls: Vec<f64> = w["waits_timed_out_secs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(
+        stalls.len() <= 1 && stalls.iter().all(|&t| t <= t_lost + 0.1),
+        "stalls at {stalls:?} (platform lost at {t_lost} s, back at {t_back} s)"
+    );
+    assert!(
+        events(&m, "world", "lost").is_empty(),
+        "spurious world lost: {:?}",
+        m["events"]
+    );
     // The multirotor saw it too, and held: no descent while the platform was away, never
     // below the holding altitude z_d + h_d = 1.16 m less 5 cm (it holds at 1.18 m).
     assert_eq!(events(&m, "platform", "lost").len(), 1, "{:?}", m["events"]);
@@ -285,6 +309,7 @@ fn poses_and_carrier_commands_also_go_out_as_ros2_messages() {
         ..NetConfig::default()
     })
     .unwrap();
+    // ROS names: the flags take them absolute (a leading `/`), the keys are without it.
     let ns = format!("{}/ros", sys.prefix);
     let cmd_vel = format!("{ns}/husky/cmd_vel");
     let mut ros_cmd = tap.subscribe_bytes(&cmd_vel).unwrap();
@@ -296,7 +321,7 @@ fn poses_and_carrier_commands_also_go_out_as_ros2_messages() {
         "--connect".into(),
         tap_ep.clone(),
         "--ros2-poses".into(),
-        ns.clone(),
+        format!("/{ns}"),
     ]);
     let mut m = sys.args(
         &["agent", "multirotor"],
@@ -313,7 +338,7 @@ fn poses_and_carrier_commands_also_go_out_as_ros2_messages() {
         "--connect".into(),
         tap_ep,
         "--ros2-cmd-vel".into(),
-        cmd_vel.clone(),
+        format!("/{cmd_vel}"),
     ]);
     let mut nodes = [
         Proc::spawn(&w, &sys.dir.join("world.stderr")),
@@ -416,4 +441,313 @@ fn in_real_time_the_three_processes_land_as_in_process_within_a_period() {
         (t(&real_time, "touchdown_tilt_deg") - t(&in_process, "touchdown_tilt_deg")).abs() < 1.0
     );
     assert_eq!(real_time["messages_to_platform"]["dropped"], 0);
+}
+
+/// A platform goal encoded by hand from the layout in `dmpc::wire`'s documentation, not by
+/// its encoder: the injector is independent of the code under test. It speaks the
+/// version it heard (version 1 had no session in its header), so it can be pointed at
+/// an older build (`DMPC_CLI_EXE`).
+fn goal_bytes(version: u8, sender_id: u32, session: u64, seq: u64, goal_m: [f64; 3]) -> Vec<u8> {
+    let mut b = vec![b'D', b'M', version, 1];
+    b.extend(sender_id.to_le_bytes());
+    if version >= 2 {
+        b.extend(session.to_le_bytes());
+    }
+    b.extend(seq.to_le_bytes());
+    b.extend(0.0f64.to_le_bytes());
+    b.extend([1, 1]); // the platform's goal, landing possible
+    for v in goal_m {
+        b.extend(v.to_le_bytes());
+    }
+    b
+}
+
+/// What the injector sniffed of a running system: its prefix and wire version, the
+/// platform's session, and the last platform goal (bytes) seen.
+struct Sniffed {
+    prefix: String,
+    version: u8,
+    platform_session: u64,
+    platform_goal: Vec<u8>,
+}
+
+/// Reads the system's traffic until both agents beat `running` and three platform goals
+/// have gone by (header fields at the documented offsets).
+fn sniff(tap: &mut dmpc::net::RawInbox, within: Duration) -> Sniffed {
+    let deadline = Instant::now() + within;
+    let (mut running, mut goals) = ([false; 2], 0);
+    let mut seen: Option<Sniffed> = None;
+    let mut buf = Vec::new();
+    while !(running.iter().all(|&r| r) && goals >= 3) {
+        assert!(Instant::now() < deadline, "the system was not heard");
+        buf.clear();
+        tap.drain(&mut buf);
+        for (key, bytes) in &buf {
+            let version = bytes[2];
+            let header = if version >= 2 { 32 } else { 24 };
+            let session = u64::from_le_bytes(bytes[8..16].try_into().unwrap());
+            let v = format!("/v{version}/");
+            for (k, agent) in ["multirotor", "platform"].iter().enumerate() {
+                if key.ends_with(&format!("{v}heartbeat/{agent}")) && bytes[header + 1] == 1 {
+                    running[k] = true;
+                }
+            }
+            if let Some(prefix) = key.strip_suffix(&format!("{v}goal/platform")) {
+                goals += 1;
+                seen = Some(Sniffed {
+                    prefix: prefix.to_owned(),
+                    version,
+                    platform_session: session,
+                    platform_goal: bytes.clone(),
+                });
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    seen.unwrap()
+}
+
+#[test]
+fn a_forged_goal_replays_garbage_and_strangers_are_refused_counted_and_logged() {
+    use dmpc::net::{NetConfig, Node};
+
+    // The injector: a node on the network, as anyone could be without TLS.
+    let tap_ep = format!("tcp/127.0.0.1:{}", free_port());
+    let mut tap = Node::open(&NetConfig {
+        prefix: "dmpc".into(),
+        node_id: 77,
+        listen: vec![tap_ep.clone()],
+        ..NetConfig::default()
+    })
+    .unwrap();
+    let mut traffic = tap.subscribe_bytes("dmpc/**").unwrap();
+    let in_process = json_of(&["run", "--json"]);
+    let run = std::process::Command::new(common::exe())
+        .args(["run", "--distributed", "--json", "--speed", "1", "--attach"])
+        .arg(&tap_ep)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let s = sniff(&mut traffic, Duration::from_secs(60));
+    let key = format!("{}/v{}/goal/platform", s.prefix, s.version);
+    // Issue 16's forgery: the platform's id and its running session, number 2^63, a goal
+    // inside the arena; then a replay of a real platform goal.
+    let forged = goal_bytes(s.version, 2, s.platform_session, 1 << 63, [-1.0, -1.0, 0.0]);
+    tap.put_bytes(&key, forged).unwrap();
+    tap.put_bytes(&key, s.platform_goal.clone()).unwrap();
+    const N: u64 = 40;
+    for seq in 1..=N {
+        tap.put_bytes(&key, vec![0xAA; 30]).unwrap();
+        let stranger = goal_bytes(s.version, 99, 5, seq, [0.0; 3]);
+        tap.put_bytes(&key, stranger).unwrap();
+    }
+    let out = run.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap();
+    // The landing is the in-process one (lockstep): the forgery moved nothing.
+    for k in ["outcome", "touchdown_time_secs", "touchdown_tilt_deg"] {
+        assert_eq!(r[k], in_process[k], "{k}: {r}");
+    }
+    // Both agents received every injected message: each garbage payload and stranger is
+    // counted twice; the forgery and the replay once (by the multirotor: the platform
+    // ignores messages under its own id).
+    assert_eq!(r["messages_malformed"], 2 * N, "{r}");
+    assert_eq!(r["messages_unknown_sender"], 2 * N, "{r}");
+    let rejected_in_process = in_process["messages_rejected"].as_u64().unwrap();
+    assert_eq!(r["messages_rejected"], rejected_in_process + 2, "{r}");
+    // Logged when they happened, at most one line per second per cause: the first at
+    // once, the rest counted when the node ends.
+    let lines = |node: &str, needle: &str| {
+        err.lines()
+            .filter(|l| l.starts_with(&format!("[{node}]")) && l.contains(needle))
+            .count()
+    };
+    assert_eq!(
+        lines(
+            "multirotor",
+            "sequence number 9223372036854775808 is more than 64 above"
+        ),
+        1,
+        "{err}"
+    );
+    assert_eq!(
+        lines("multirotor", "1 more dropped messages (sequence)"),
+        1,
+        "{err}"
+    );
+    for node in ["multirotor", "platform"] {
+        assert_eq!(lines(node, "dropped a message: on"), 1, "{node}: {err}");
+        assert_eq!(
+            lines(node, "39 more dropped messages (malformed)"),
+            1,
+            "{err}"
+        );
+        assert_eq!(lines(node, "dropped a message: sender id 99"), 1, "{err}");
+        assert_eq!(
+            lines(node, "39 more dropped messages (unknown sender)"),
+            1,
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn a_forged_platform_goal_numbered_2_pow_63_does_not_stop_the_landing() {
+    use dmpc::net::{NetConfig, Node};
+
+    // Issue 16 as reported: world and agents as their own processes, an injector on the
+    // network sending one goal under the platform's id (and, with sessions, its running
+    // session) numbered 2^63.
+    let sys = System::new("forged", "");
+    let tap_ep = format!("tcp/127.0.0.1:{}", free_port());
+    let mut tap = Node::open(&NetConfig {
+        prefix: "dmpc".into(),
+        node_id: 77,
+        listen: vec![tap_ep.clone()],
+        ..NetConfig::default()
+    })
+    .unwrap();
+    let mut traffic = tap.subscribe_bytes(&format!("{}/**", sys.prefix)).unwrap();
+    let node = |name: &str, args: &[&str], report: &str| {
+        let mut a = sys.args(args, report, &["--connect", &tap_ep]);
+        if name == "world" {
+            a.extend(["--listen".into(), sys.world_ep.clone()]);
+            a.extend(["--speed".into(), "1".into()]);
+        } else if name == "multirotor" {
+            a.extend(["--listen".into(), sys.multirotor_ep.clone()]);
+            a.extend(["--connect".into(), sys.world_ep.clone()]);
+        } else {
+            a.extend(["--connect".into(), sys.world_ep.clone()]);
+            a.extend(["--connect".into(), sys.multirotor_ep.clone()]);
+        }
+        Proc::spawn(&a, &sys.dir.join(format!("{name}.stderr")))
+    };
+    let world = node("world", &["world"], "world.json");
+    let multirotor = node("multirotor", &["agent", "multirotor"], "multirotor.json");
+    let platform = node("platform", &["agent", "platform"], "platform.json");
+    let s = sniff(&mut traffic, Duration::from_secs(60));
+    let key = format!("{}/v{}/goal/platform", s.prefix, s.version);
+    let forged = goal_bytes(s.version, 2, s.platform_session, 1 << 63, [-1.0, -1.0, 0.0]);
+    tap.put_bytes(&key, forged).unwrap();
+    world.wait(Duration::from_secs(60));
+    multirotor.wait(Duration::from_secs(10));
+    platform.wait(Duration::from_secs(10));
+    let in_process = json_of(&["run", "--json"]);
+    let r = &sys.report("world.json")["result"];
+    for k in ["outcome", "touchdown_time_secs", "touchdown_tilt_deg"] {
+        assert_eq!(r[k], in_process[k], "{k}: {r}");
+    }
+    // Counted (by the multirotor's transport, not its goal inbox) and logged at once.
+    let m = sys.report("multirotor.json");
+    assert_eq!(m["inbox"]["rejected_seq"], 1, "{m}");
+    assert_eq!(m["rejected"], in_process["messages_rejected"], "{m}");
+    let log = sys.stderr("multirotor");
+    assert!(
+        log.contains("WARN")
+            && log.contains("sequence number 9223372036854775808 is more than 64 above"),
+        "{log}"
+    );
+}
+
+#[test]
+fn listening_off_loopback_needs_tls_authentication_or_insecure() {
+    let port = free_port();
+    let sys = System::new("insecure", "");
+    for extra in [
+        vec!["--listen".to_owned(), format!("tcp/0.0.0.0:{port}")],
+        vec!["--listen".to_owned(), format!("tcp/[::]:{port}")],
+        vec!["--multicast".to_owned()],
+    ] {
+        let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
+        let start = Instant::now();
+        let out = std::process::Command::new(common::exe())
+            .args(sys.args(&["world"], "world.json", &extra))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{extra:?} was not refused");
+        assert!(
+            err.contains("without TLS or authentication") && err.contains("--insecure"),
+            "{extra:?}: {err}"
+        );
+        assert!(
+            err.contains(extra.last().unwrap()) || extra[0] == "--multicast",
+            "{err}"
+        );
+        // Refused before anything started (no waiting for the agents).
+        assert!(start.elapsed() < Duration::from_secs(5));
+        assert!(!String::from_utf8_lossy(&out.stdout).contains("running"));
+    }
+    // With `--insecure` the world starts and waits for its agents.
+    let a = sys.args(
+        &["world"],
+        "world.json",
+        &["--listen", &format!("tcp/0.0.0.0:{port}"), "--insecure"],
+    );
+    let mut world = Proc::spawn(&a, &sys.dir.join("world.stderr"));
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(
+        world.child.try_wait().unwrap().is_none(),
+        "{}",
+        sys.stderr("world")
+    );
+    world.child.kill().unwrap();
+    world.child.wait().unwrap();
+    // Loopback stays open: the other tests listen on 127.0.0.1 without the flag.
+}
+
+#[test]
+fn invalid_key_names_are_refused_before_any_session_starts() {
+    let sys = System::new("keys", "");
+    for (flags, needle) in [
+        (
+            vec!["world", "--ros2-poses", "lab/*"],
+            "--ros2-poses `lab/*`",
+        ),
+        (vec!["world", "--ros2-poses", "/"], "--ros2-poses `/`"),
+        (vec!["world", "--prefix", "a//b"], "--prefix `a//b`"),
+        (vec!["world", "--prefix", "lab 1"], "--prefix `lab 1`"),
+        (
+            vec!["agent", "platform", "--ros2-cmd-vel", "husky/cmd_vel?x"],
+            "--ros2-cmd-vel `husky/cmd_vel?x`",
+        ),
+    ] {
+        let mut args = flags.clone();
+        let config = sys.config.to_str().unwrap();
+        args.insert(if flags[0] == "agent" { 2 } else { 1 }, config);
+        let start = Instant::now();
+        let out = std::process::Command::new(common::exe())
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?}");
+        assert!(
+            err.contains(needle) && err.contains("is not a valid key name"),
+            "{args:?}: {err}"
+        );
+        assert!(start.elapsed() < Duration::from_secs(5), "{args:?}");
+    }
+}
+
+#[test]
+fn world_json_prints_only_json_on_stdout() {
+    let sys = System::new("world-json", "");
+    let mut a = sys.args(&["world"], "world.json", &["--listen", &sys.world_ep]);
+    a.push("--json".into());
+    let mut world = Proc::spawn(&a, &sys.dir.join("world.stderr"));
+    let mut multirotor = sys.multirotor();
+    let mut platform = sys.platform(1);
+    multirotor.wait_running();
+    platform.wait_running();
+    multirotor.wait(Duration::from_secs(60));
+    platform.wait(Duration::from_secs(10));
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(&mut world.stdout, &mut stdout).unwrap();
+    assert!(world.child.wait().unwrap().success());
+    let r: Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(r["outcome"], "success", "{r}");
+    assert!(sys.stderr("world").contains("world: running"));
 }

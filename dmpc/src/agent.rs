@@ -11,7 +11,7 @@ use std::rc::Rc;
 use serde::{Deserialize, Serialize};
 use solver::{AutoDiff, HessianMode, Settings, SolveError, Solver, Status};
 
-use crate::channel::{AgentKind, GoalInbox, GoalMessage};
+use crate::channel::{AgentKind, GoalInbox, GoalMessage, Rejection};
 use crate::config::{MultirotorConfig, PlatformConfig, SolveMode};
 use crate::instance::{self, OcpInstance};
 use crate::models::multirotor::{NU as MR_NU, NX as MR_NX};
@@ -242,8 +242,11 @@ impl MultirotorAgent {
     }
 
     /// Offers a received message to the inbox (rejected ones are counted there).
-    pub fn receive(&mut self, msg: &GoalMessage) {
-        let _ = self.inbox.offer(msg);
+    ///
+    /// # Errors
+    /// Why the inbox rejected it ([`Rejection`]).
+    pub fn receive(&mut self, msg: &GoalMessage) -> Result<(), Rejection> {
+        self.inbox.offer(msg)
     }
 
     /// The inbox (counters of rejected messages).
@@ -831,9 +834,12 @@ impl PlatformAgent {
         self.inbox.reset();
     }
 
-    /// Offers a received message to the inbox.
-    pub fn receive(&mut self, msg: &GoalMessage) {
-        let _ = self.inbox.offer(msg);
+    /// Offers a received message to the inbox (rejected ones are counted there).
+    ///
+    /// # Errors
+    /// Why the inbox rejected it ([`Rejection`]).
+    pub fn receive(&mut self, msg: &GoalMessage) -> Result<(), Rejection> {
+        self.inbox.offer(msg)
     }
 
     /// The inbox (counters of rejected messages).
@@ -969,10 +975,10 @@ mod tests {
         // No message: approach.
         assert_eq!(a.step(0.0, 0.0, &HOVER).phase, LandingPhase::Approach);
         // The flag, but 0.6 s old: stale.
-        a.receive(&platform_msg(1, 0.0, true));
+        a.receive(&platform_msg(1, 0.0, true)).unwrap();
         assert_eq!(a.step(0.6, 0.6, &HOVER).phase, LandingPhase::Approach);
         // Fresh, but the vehicle is 0.2 m from its goal.
-        a.receive(&platform_msg(2, 0.6, true));
+        a.receive(&platform_msg(2, 0.6, true)).unwrap();
         let mut far = HOVER;
         far[0] = 0.2;
         assert_eq!(a.step(0.62, 0.62, &far).phase, LandingPhase::Approach);
@@ -992,10 +998,10 @@ mod tests {
         );
         assert_eq!(a.aborts(), 1);
         // Allowed again, then the platform withdraws the flag.
-        a.receive(&platform_msg(3, 1.2, true));
+        a.receive(&platform_msg(3, 1.2, true)).unwrap();
         near[..3].copy_from_slice(&a.goal());
         assert_eq!(a.step(1.22, 1.22, &near).phase, LandingPhase::Descent);
-        a.receive(&platform_msg(4, 1.23, false));
+        a.receive(&platform_msg(4, 1.23, false)).unwrap();
         let d = a.step(1.24, 1.24, &HOVER);
         assert_eq!(d.abort, Some(AbortReason::LandingNotPossible));
         assert_eq!(a.aborts(), 2);
@@ -1009,7 +1015,7 @@ mod tests {
         // 15.2°. The horizon (0.02..0.4 s) around the zero crossing at t = 1 has an rms of
         // 9.8° (open: no latch); around the crest at t = 0.5 it is 26° (closed: latch).
         let mut a = agent(Strategy::UavTilt);
-        a.receive(&platform_msg(1, 0.0, true));
+        a.receive(&platform_msg(1, 0.0, true)).unwrap();
         let d = a.step(0.0, 0.8, &HOVER);
         assert!((d.phi_open_rad.to_degrees() - 0.77 * 28.0 / 2f64.sqrt()).abs() < 0.05);
         assert!(d.predicted_rms_tilt_rad.to_degrees() < 11.0);

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::ChannelConfig;
 
 /// Which agent sent a message.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum AgentKind {
     /// The multirotor.

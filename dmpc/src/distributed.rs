@@ -50,12 +50,18 @@
 //! - The platform stops its carrier while the multirotor is lost; the world stops the
 //!   carrier when the platform is lost (the robot's own command watchdog) and levels the
 //!   multirotor and holds its altitude when the multirotor is lost.
-//! - A restarted agent is told by its heartbeats ([`Heard::Rejoined`]); the other agent
-//!   then takes its goals whatever their numbers ([`MultirotorAgent::forget_peer_goal`]).
+//! - A restarted agent is told by the new session in its messages ([`Heard::Rejoined`]);
+//!   the transport judges each session's numbers on its own ([`crate::seq`]) and goals
+//!   are renumbered on arrival for the landing logic's inbox, so the restarted agent's
+//!   goals are taken at once and a forged number cannot shut out the real ones. Until the
+//!   restarted agent is in its loop it is not waited for, and its first step does not
+//!   wait for goals sent before it listened; the world beats while it waits for commands,
+//!   so a wait is never taken for a silence.
 //! - With online learning the world publishes the pad's tilt samples and each agent's copy
 //!   of the map replays them, and the reconditioning, in step order.
-//! - Messages from ids other than the three nodes', and malformed ones, are dropped and
-//!   counted ([`Inbox`]).
+//! - Messages from ids other than the three nodes', malformed ones, and numbers their
+//!   stream refuses are dropped, counted and logged ([`Inbox`]); so are goals the landing
+//!   logic's inbox rejects (outside the arena).
 //!
 //! The whole module is behind the `zenoh` feature.
 
@@ -189,6 +195,7 @@ pub fn net_config(
         block_on_congestion: false,
         tls: None,
         auth: None,
+        insecure: false,
     }
 }
 
@@ -389,6 +396,10 @@ pub struct WorldReport {
     pub events: Vec<PeerEvent>,
     /// Lockstep waits for a command that ended at the timeout.
     pub waits_timed_out: u64,
+    /// The trial times of those waits, s (each stalled the world for
+    /// `peer_timeout_secs` of wall time).
+    #[serde(default)]
+    pub waits_timed_out_secs: Vec<f64>,
     /// Steps the carrier was stopped because the platform was lost.
     pub carrier_stopped_steps: u64,
     /// Steps the multirotor was held level because its agent was lost.
@@ -594,6 +605,10 @@ impl WorldLink {
             if self.link.wall() - wait_start > self.peer_timeout_secs {
                 return true;
             }
+            // Keep beating: a wait is not a silence (the agents would count the world
+            // lost after `peer_timeout_secs` of it).
+            // (A transport failure shows at the next publication.)
+            let _ = self.link.beat(t_secs);
             self.take(Duration::from_micros(500));
         }
     }
@@ -750,7 +765,8 @@ pub fn run_world(
     let dt = schedule.dt_secs;
     let agents = [AgentKind::Multirotor, AgentKind::Platform];
     let mut trace = Vec::new();
-    let (mut waits_timed_out, mut carrier_stopped, mut multirotor_failsafe) = (0, 0, 0);
+    let (mut carrier_stopped, mut multirotor_failsafe) = (0, 0);
+    let mut waits_timed_out_secs = Vec::new();
     let mut touchdown: Option<Touchdown> = None;
     let mut end_step = schedule.steps;
     let wall0 = link.wall();
@@ -776,7 +792,7 @@ pub fn run_world(
         match timing {
             Timing::Lockstep { .. } => {
                 if link.wait_for_commands(due, t) {
-                    waits_timed_out += 1;
+                    waits_timed_out_secs.push(t);
                 }
             }
             Timing::RealTime => link.take(Duration::ZERO),
@@ -843,7 +859,8 @@ pub fn run_world(
         result: world.result(touchdown.as_ref(), schedule.time_secs(end_step)),
         trace,
         events: link.events().to_vec(),
-        waits_timed_out,
+        waits_timed_out: waits_timed_out_secs.len() as u64,
+        waits_timed_out_secs,
         carrier_stopped_steps: carrier_stopped,
         multirotor_failsafe_steps: multirotor_failsafe,
         inbox: link.inbox_stats(),
@@ -1021,11 +1038,21 @@ pub fn run_agent(
     let mut world_watch = Watch::new(Role::World);
     let mut inbox_buf: Vec<GoalMessage> = Vec::new();
     let mut finished = false;
+    // Goals taken from the wire, numbered in arrival order for the landing logic's inbox.
+    let mut goals_taken = 0_u64;
+    // Lockstep: the first clock step heard (goals of earlier steps were sent before this
+    // agent listened, so they are not waited for: a restarted agent's first step).
+    let mut first_clock_step: Option<u64> = None;
+    // The peer restarted and has not been heard in its loop since: not waited for.
+    let mut peer_restarting = false;
+    let mut goal_log = crate::net::RejectionLog::default();
 
     while !finished {
         for (m, heard) in link.poll(Duration::from_micros(500)) {
+            // A restart needs no reset of the goal inbox: goals are renumbered on arrival
+            // (below), and the wire's numbers are judged per session by the transport.
             if heard == Heard::Rejoined && m.sender_id == peer_id {
-                forget_peer_goal(&mut me);
+                peer_restarting = true;
             }
             match m.payload {
                 Payload::Pose(p) if p.vehicle == my_vehicle && m.sender_id == WORLD_NODE_ID => {
@@ -1037,6 +1064,8 @@ pub fn run_agent(
                         if !lockstep {
                             g.stamp_secs = link.wall() - clock_offset;
                         }
+                        goals_taken += 1;
+                        g.seq = goals_taken;
                         link_in.send(g.stamp_secs, g);
                     }
                 }
@@ -1049,6 +1078,7 @@ pub fn run_agent(
                 }
                 Payload::Clock(c) if m.sender_id == WORLD_NODE_ID => {
                     if lockstep {
+                        first_clock_step.get_or_insert(c.step);
                         clocks.push_back((c, link.wall()));
                     } else {
                         clock_offset = clock_offset.min(link.wall() - c.t_secs);
@@ -1057,7 +1087,7 @@ pub fn run_agent(
                 Payload::Heartbeat {
                     role: Role::World,
                     state: NodeState::Finished,
-                } => finished = true,
+                } if m.sender_id == WORLD_NODE_ID => finished = true,
                 _ => {}
             }
         }
@@ -1066,6 +1096,7 @@ pub fn run_agent(
         }
         let peer_was_up = peer_watch.up;
         let peer_up = peer_watch.update(&link, last_t, &mut report.events);
+        peer_restarting &= !participating(link.status(peer_role));
         if peer_was_up && !peer_up {
             // Lost: nothing it said is acted on any more (no descent on stale goals).
             forget_peer_goal(&mut me);
@@ -1094,8 +1125,12 @@ pub fn run_agent(
                         .checked_sub(1)
                         .and_then(|j| schedule.last_due(AgentKind::Multirotor, j)),
                 };
-                let goal_ok =
-                    !peer_up || needed.is_none_or(|j| peer_goal_stamp >= schedule.time_secs(j));
+                let goal_ok = !peer_up
+                    || peer_restarting
+                    || needed.is_none_or(|j| {
+                        first_clock_step.is_some_and(|f| j < f)
+                            || peer_goal_stamp >= schedule.time_secs(j)
+                    });
                 // The pad's samples of the steps before this one (taken after their steps).
                 let samples_ok = learner.as_ref().is_none_or(|l| {
                     c.step.checked_sub(1).is_none_or(|j| {
@@ -1138,7 +1173,9 @@ pub fn run_agent(
             match &mut me {
                 Me::Multirotor(a) => {
                     for g in inbox_buf.drain(..) {
-                        a.receive(&g);
+                        if let Err(why) = a.receive(&g) {
+                            goal_log.note("goal", || format!("platform goal {g:?}: {why:?}"));
+                        }
                     }
                     let x = multirotor_state_of(&p);
                     let before = a.phase();
@@ -1162,8 +1199,7 @@ pub fn run_agent(
                         lost_since = None;
                         hold_point = None;
                     }
-                    link.node
-                        .publish_message(&Message::goal(MULTIROTOR_NODE_ID, &dec.message))?;
+                    link.node.publish_goal(&dec.message)?;
                     link.publish(
                         t,
                         Payload::Command(Command::Multirotor {
@@ -1176,7 +1212,9 @@ pub fn run_agent(
                 }
                 Me::Platform(a) => {
                     for g in inbox_buf.drain(..) {
-                        a.receive(&g);
+                        if let Err(why) = a.receive(&g) {
+                            goal_log.note("goal", || format!("multirotor goal {g:?}: {why:?}"));
+                        }
                     }
                     let dec = a.step(t, &carrier_state_of(&p));
                     let input = if peer_lost {
@@ -1185,8 +1223,7 @@ pub fn run_agent(
                     } else {
                         dec.input
                     };
-                    link.node
-                        .publish_message(&Message::goal(PLATFORM_NODE_ID, &dec.message))?;
+                    link.node.publish_goal(&dec.message)?;
                     let command = Command::Carrier {
                         v_mps: input[0],
                         omega_rad_s: input[1],
@@ -1259,7 +1296,11 @@ fn lost_peer_input(
 }
 
 /// The trial's result from the three nodes' reports: the world's metrics with the
-/// agents' solves, messages, aborts, the time landing was allowed and λ.
+/// agents' solves, messages, aborts, the time landing was allowed and λ. The message
+/// counters are the agents': `messages_rejected` their goal inboxes' rejections (stale,
+/// out of order, outside the arena) and their transports' sequence rejections
+/// (duplicates, replays, beyond the window), `messages_malformed` and
+/// `messages_unknown_sender` what their transports dropped as such.
 #[must_use]
 pub fn merge(world: &WorldReport, multirotor: &AgentReport, platform: &AgentReport) -> TrialResult {
     TrialResult {
@@ -1269,7 +1310,12 @@ pub fn merge(world: &WorldReport, multirotor: &AgentReport, platform: &AgentRepo
         platform_solves: platform.solves.clone(),
         messages_to_platform: platform.link,
         messages_to_multirotor: multirotor.link,
-        messages_rejected: multirotor.rejected + platform.rejected,
+        messages_rejected: multirotor.rejected
+            + platform.rejected
+            + multirotor.inbox.rejected_seq
+            + platform.inbox.rejected_seq,
+        messages_malformed: multirotor.inbox.malformed + platform.inbox.malformed,
+        messages_unknown_sender: multirotor.inbox.unknown_sender + platform.inbox.unknown_sender,
         platform_lambdas: platform.lambdas,
         ..world.result.clone()
     }

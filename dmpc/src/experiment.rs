@@ -590,6 +590,8 @@ mod tests {
                 messages_to_platform: Default::default(),
                 messages_to_multirotor: Default::default(),
                 messages_rejected: 0,
+                messages_malformed: 0,
+                messages_unknown_sender: 0,
                 platform_lambdas: [0.0, 0.0],
                 sim_duration_secs: 3.0,
             },

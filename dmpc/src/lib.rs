@@ -30,6 +30,7 @@ pub mod models;
 pub mod mpc;
 #[cfg(feature = "zenoh")]
 pub mod net;
+pub mod seq;
 mod serde_nan;
 pub mod sim;
 pub mod strategy;

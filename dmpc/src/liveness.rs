@@ -3,29 +3,23 @@
 //! Machines' clocks are not assumed equal: a message's stamp is never compared with the
 //! local clock. A peer is *heard* when any of its messages arrives, at the local arrival
 //! time, and *lost* when nothing has arrived for longer than the timeout. Heartbeats
-//! ([`Payload::Heartbeat`]) carry the peer's role and state and their own sequence
-//! numbers, which tell a restarted peer (its numbers start again at 1) from a late
-//! duplicate: a heartbeat numbered at or below the last one is old, unless the peer had
-//! been lost, the number fell by more than [`RESTART_SEQ_GAP`], or the heartbeat says
-//! `Starting` after others that did not (a node is only starting right after it starts),
-//! in which case the peer has *rejoined*.
+//! ([`Payload::Heartbeat`]) carry the peer's role and state. A peer has *rejoined* when
+//! it is heard again after being lost, or when its messages carry another session
+//! (the random number drawn once per run of a node, in every message's header: issue 16)
+//! than before: it restarted. Late, duplicated and replayed messages never reach this
+//! far: the transport's inbox refuses numbers its stream has passed ([`crate::seq`]).
 
 use std::collections::HashMap;
 
 use crate::wire::{Message, NodeState, Payload, Role};
 
-/// A heartbeat number this far below the last one is a restart, not a late message.
-pub const RESTART_SEQ_GAP: u64 = 1000;
-
 /// What one arrival says about its sender.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Heard {
-    /// A new or newer message from a known or first-seen peer.
+    /// A message from a known or first-seen peer, in its session.
     Fresh,
-    /// The peer restarted (or came back after being lost) and starts a new sequence.
+    /// The peer restarted (a new session) or came back after being lost.
     Rejoined,
-    /// A heartbeat at or below the last number: late or duplicated, ignored.
-    Old,
 }
 
 /// A peer as last heard.
@@ -35,8 +29,8 @@ pub struct Peer {
     pub role: Option<Role>,
     /// Local arrival time of its last message, s.
     pub last_heard_secs: f64,
-    /// Its last heartbeat number.
-    pub last_heartbeat_seq: u64,
+    /// The session of its last message.
+    pub session: u64,
     /// Its state from its last heartbeat.
     pub state: Option<NodeState>,
     /// Times it rejoined.
@@ -99,39 +93,24 @@ impl Liveness {
         let peer = self.peers.entry(msg.sender_id).or_insert(Peer {
             role: None,
             last_heard_secs: f64::NEG_INFINITY,
-            last_heartbeat_seq: 0,
+            session: msg.session,
             state: None,
             rejoins: 0,
         });
-        let was_lost = now_secs - peer.last_heard_secs > timeout;
         let first = peer.last_heard_secs == f64::NEG_INFINITY;
-        let verdict = match msg.payload {
-            Payload::Heartbeat { role, state } => {
-                let verdict = if msg.seq > peer.last_heartbeat_seq {
-                    Heard::Fresh
-                } else if (was_lost && !first)
-                    || peer.last_heartbeat_seq - msg.seq > RESTART_SEQ_GAP
-                    || (state == NodeState::Starting && peer.state != Some(NodeState::Starting))
-                {
-                    peer.rejoins += 1;
-                    Heard::Rejoined
-                } else {
-                    return Heard::Old;
-                };
-                peer.role = Some(role);
-                peer.state = Some(state);
-                peer.last_heartbeat_seq = msg.seq;
-                verdict
-            }
-            _ if was_lost && !first => {
-                // Back after a silence: its heartbeats may number from 1 again.
-                peer.rejoins += 1;
-                peer.last_heartbeat_seq = 0;
-                Heard::Rejoined
-            }
-            _ => Heard::Fresh,
+        let was_lost = now_secs - peer.last_heard_secs > timeout;
+        let verdict = if !first && (was_lost || msg.session != peer.session) {
+            peer.rejoins += 1;
+            Heard::Rejoined
+        } else {
+            Heard::Fresh
         };
+        peer.session = msg.session;
         peer.last_heard_secs = now_secs;
+        if let Payload::Heartbeat { role, state } = msg.payload {
+            peer.role = Some(role);
+            peer.state = Some(state);
+        }
         verdict
     }
 
@@ -172,10 +151,11 @@ mod tests {
     use super::*;
     use crate::channel::AgentKind;
 
-    fn beat(id: u32, seq: u64, stamp: f64, state: NodeState) -> Message {
+    fn beat(id: u32, session: u64, stamp: f64, state: NodeState) -> Message {
         Message {
             sender_id: id,
-            seq,
+            session,
+            seq: 1,
             stamp_secs: stamp,
             payload: Payload::Heartbeat {
                 role: Role::Platform,
@@ -183,7 +163,6 @@ mod tests {
             },
         }
     }
-
     #[test]
     fn ages_come_from_the_local_clock_only() {
         let mut l = Liveness::new(0.5);
@@ -209,6 +188,7 @@ mod tests {
         // Any message refreshes; a holding peer is heard but not running.
         let goal = Message {
             sender_id: 2,
+            session: 1,
             seq: 7,
             stamp_secs: 0.0,
             payload: Payload::Goal {
@@ -219,79 +199,47 @@ mod tests {
         };
         assert_eq!(l.heard(10.4, &goal), Heard::Fresh);
         assert!(l.status(Role::Platform, 10.8).is_running());
-        l.heard(10.9, &beat(2, 2, 0.0, NodeState::Holding));
+        l.heard(10.9, &beat(2, 1, 0.0, NodeState::Holding));
         assert!(!l.status(Role::Platform, 11.0).is_running());
     }
 
     #[test]
-    fn late_heartbeats_are_old_and_a_restart_rejoins() {
+    fn a_new_session_or_a_silence_is_a_rejoin() {
         let mut l = Liveness::new(0.5);
-        for seq in 1..=5 {
+        for k in 1..=5 {
             assert_eq!(
-                l.heard(0.1 * seq as f64, &beat(2, seq, 0.0, NodeState::Running)),
+                l.heard(0.1 * f64::from(k), &beat(2, 7, 0.0, NodeState::Running)),
                 Heard::Fresh
             );
         }
-        // A duplicate and a late one while the peer is alive: old, ignored.
-        assert_eq!(
-            l.heard(0.55, &beat(2, 5, 0.0, NodeState::Aborted)),
-            Heard::Old
-        );
-        assert_eq!(
-            l.heard(0.56, &beat(2, 3, 0.0, NodeState::Aborted)),
-            Heard::Old
-        );
-        assert_eq!(l.peer(2).unwrap().state, Some(NodeState::Running));
-        // Killed at 0.56 s, restarted at 2 s: its numbers start again at 1.
+        // Killed at 0.5 s, restarted at 2 s: silent for longer than the timeout, and a
+        // new session.
         assert!(matches!(
             l.status(Role::Platform, 1.5),
             PeerStatus::Lost { .. }
         ));
         assert_eq!(
-            l.heard(2.0, &beat(2, 1, 0.0, NodeState::Starting)),
+            l.heard(2.0, &beat(2, 8, 0.0, NodeState::Starting)),
             Heard::Rejoined
         );
         assert_eq!(
-            l.heard(2.1, &beat(2, 2, 0.0, NodeState::Running)),
+            l.heard(2.1, &beat(2, 8, 0.0, NodeState::Running)),
             Heard::Fresh
         );
         assert_eq!(l.peer(2).unwrap().rejoins, 1);
         assert!(l.status(Role::Platform, 2.2).is_running());
-        // A restart faster than the timeout: told apart by the jump back in numbers.
-        for seq in 3..=2000 {
-            l.heard(
-                2.1 + 1e-4 * seq as f64,
-                &beat(2, seq, 0.0, NodeState::Running),
-            );
-        }
+        // A restart faster than the timeout: told by the session alone, whatever state
+        // or number its first heartbeat has.
         assert_eq!(
-            l.heard(2.4, &beat(2, 1, 0.0, NodeState::Starting)),
+            l.heard(2.3, &beat(2, 9, 0.0, NodeState::Running)),
             Heard::Rejoined
         );
-        assert_eq!(l.peer(2).unwrap().rejoins, 2);
-        // A restart faster than the timeout and before 1000 beats: its first heartbeat
-        // says `Starting` after `Running` ones.
-        for seq in 2..=30 {
-            l.heard(
-                2.4 + 1e-3 * seq as f64,
-                &beat(2, seq, 0.0, NodeState::Running),
-            );
-        }
+        assert_eq!(l.peer(2).unwrap().session, 9);
+        // Back after a silence in the same session (a partition): rejoined too.
         assert_eq!(
-            l.heard(2.5, &beat(2, 1, 0.0, NodeState::Starting)),
+            l.heard(3.0, &beat(2, 9, 0.0, NodeState::Running)),
             Heard::Rejoined
         );
-        // A late duplicate of that `Starting` beat cannot be told from another restart
-        // (zenoh's reliable links neither duplicate nor reorder); the cost of taking it
-        // for one is a reset goal inbox.
-        assert_eq!(
-            l.heard(2.51, &beat(2, 2, 0.0, NodeState::Running)),
-            Heard::Fresh
-        );
-        assert_eq!(
-            l.heard(2.52, &beat(2, 1, 0.0, NodeState::Starting)),
-            Heard::Rejoined
-        );
-        assert_eq!(l.peer(2).unwrap().rejoins, 4);
+        assert_eq!(l.peer(2).unwrap().rejoins, 3);
     }
 }

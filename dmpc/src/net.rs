@@ -3,15 +3,23 @@
 //!
 //! A [`Node`] is one zenoh session in peer mode with the endpoints it listens on and
 //! connects to (`tcp/127.0.0.1:7447`, …), multicast scouting off unless asked for. It
-//! publishes messages under `{prefix}/v1/…` ([`crate::wire::Topic`]), numbering them per
+//! publishes messages under `{prefix}/v2/…` ([`crate::wire::Topic`]), numbering them per
 //! topic, and opens [`Inbox`]es that decode what arrives, drop and count what is
 //! malformed or from a sender id it was not told to accept. [`ZenohChannel`] is an agent's
 //! goal link: it publishes the agent's own goals and receives the other agent's.
+//!
+//! Every [`Inbox`] also judges each stream's sequence numbers ([`crate::seq`]: a window
+//! per sender session, so one forged number cannot lock a receiver out) and logs each
+//! message it drops when it drops it, at most one line per second per cause
+//! ([`tracing::warn!`], with the count of lines suppressed). A node refuses to listen on an
+//! endpoint other than loopback, or to scout by multicast, without TLS or authentication
+//! unless its configuration says `insecure` ([`NetError::Insecure`]).
 //!
 //! The whole module is behind the `zenoh` feature of `dmpc`.
 
 use std::collections::HashMap;
 use std::collections::hash_map::Entry;
+use std::time::{Duration, Instant};
 
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -20,6 +28,7 @@ use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
 use crate::channel::{AgentKind, Channel, ChannelStats, GoalMessage};
+use crate::seq::SeqWindow;
 use crate::wire::{Message, Payload, Topic};
 
 /// A transport failure.
@@ -36,6 +45,20 @@ pub enum NetError {
     /// zenoh failed to open the session, declare an entity or send.
     #[error("zenoh: {0}")]
     Zenoh(String),
+    /// The key prefix is not a valid key name ([`crate::wire::key_name`]).
+    #[error(transparent)]
+    Key(#[from] crate::wire::KeyNameError),
+    /// Exposed to the network without TLS or authentication, and not told `insecure`.
+    #[error(
+        "refusing {what} without TLS or authentication: anyone who can reach it can read \
+         and forge every message. Use `tls/` endpoints with mutual TLS, or user-password \
+         authentication, or accept the risk explicitly (`insecure`, the CLI's `--insecure`); \
+         loopback endpoints need none of these"
+    )]
+    Insecure {
+        /// What was refused (the endpoint, or multicast scouting).
+        what: String,
+    },
 }
 
 fn zerr(e: impl std::fmt::Display) -> NetError {
@@ -65,6 +88,9 @@ pub struct NetConfig {
     pub tls: Option<TlsConfig>,
     /// User-password authentication of every session (when set).
     pub auth: Option<AuthConfig>,
+    /// Listen on endpoints other than loopback, or scout by multicast, without TLS or
+    /// authentication (refused otherwise: [`NetError::Insecure`]).
+    pub insecure: bool,
 }
 
 /// Mutual TLS: this node's certificate and key, and the certificate authority its peers'
@@ -106,6 +132,112 @@ impl Default for NetConfig {
             block_on_congestion: false,
             tls: None,
             auth: None,
+            insecure: false,
+        }
+    }
+}
+
+/// Whether a zenoh endpoint (`proto/address[?metadata][#config]`) is reachable from
+/// this machine only: a Unix socket, or a TCP/UDP/TLS/QUIC address whose host is
+/// `localhost` or a loopback IP (`127.0.0.0/8`, `::1`).
+#[must_use]
+pub fn is_loopback(endpoint: &str) -> bool {
+    let Some((proto, rest)) = endpoint.split_once('/') else {
+        return false;
+    };
+    if proto.starts_with("unixsock") {
+        return true;
+    }
+    let address = rest.split(['?', '#']).next().unwrap_or("");
+    let host = address.rsplit_once(':').map_or(address, |(h, _port)| h);
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+/// Refuses a listening endpoint off loopback, or multicast scouting, that neither TLS
+/// (a `tls/` or `quic/` endpoint with [`NetConfig::tls`] set) nor authentication
+/// ([`NetConfig::auth`]) protects, unless [`NetConfig::insecure`].
+///
+/// # Errors
+/// [`NetError::Insecure`] naming the endpoint (or multicast scouting).
+pub fn check_exposure(config: &NetConfig) -> Result<(), NetError> {
+    if config.insecure || config.auth.is_some() {
+        return Ok(());
+    }
+    for ep in &config.listen {
+        let encrypted = config.tls.is_some() && (ep.starts_with("tls/") || ep.starts_with("quic/"));
+        if !encrypted && !is_loopback(ep) {
+            return Err(NetError::Insecure {
+                what: format!("to listen on `{ep}`"),
+            });
+        }
+    }
+    if config.multicast_scouting && config.tls.is_none() {
+        return Err(NetError::Insecure {
+            what: "multicast scouting".into(),
+        });
+    }
+    Ok(())
+}
+
+/// A session number for one run of a node: random (the standard library's per-process
+/// random hash keys, mixed with the time and process id), so that two runs of one node
+/// never share one.
+fn new_session() -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    h.write_u128(nanos);
+    h.write_u32(std::process::id());
+    h.finish()
+}
+
+/// At most one log line per second per cause of a dropped message.
+const LOG_INTERVAL: Duration = Duration::from_secs(1);
+
+/// Logs dropped messages when they are dropped, rate-limited: the first of each cause at
+/// once, then at most one line per [`LOG_INTERVAL`] with the count suppressed since.
+#[derive(Debug, Default)]
+pub(crate) struct RejectionLog {
+    causes: HashMap<&'static str, (Option<Instant>, u64)>,
+}
+
+impl RejectionLog {
+    /// Notes one dropped message of `cause`; `detail` is formatted only if logged.
+    pub(crate) fn note(&mut self, cause: &'static str, detail: impl FnOnce() -> String) {
+        let now = Instant::now();
+        let (last, suppressed) = self.causes.entry(cause).or_insert((None, 0));
+        if last.is_none_or(|t| now.duration_since(t) >= LOG_INTERVAL) {
+            tracing::warn!(
+                cause,
+                suppressed = *suppressed,
+                "dropped a message: {}",
+                detail()
+            );
+            *last = Some(now);
+            *suppressed = 0;
+        } else {
+            *suppressed += 1;
+        }
+    }
+}
+
+impl Drop for RejectionLog {
+    /// The drops not logged one by one since each cause's last line.
+    fn drop(&mut self) {
+        for (cause, (_, suppressed)) in &self.causes {
+            if *suppressed > 0 {
+                tracing::warn!(
+                    cause,
+                    suppressed,
+                    "{suppressed} more dropped messages ({cause}) were not logged one by one"
+                );
+            }
         }
     }
 }
@@ -113,6 +245,7 @@ impl Default for NetConfig {
 /// One zenoh session of the system.
 pub struct Node {
     session: Session,
+    run_session: u64,
     config: NetConfig,
     publishers: HashMap<String, Publisher<'static>>,
     seq: HashMap<String, u64>,
@@ -130,9 +263,15 @@ impl Node {
     /// Opens a peer session with `config`'s endpoints.
     ///
     /// # Errors
+    /// [`NetError::Insecure`] for an exposed endpoint ([`check_exposure`]),
     /// [`NetError::Config`] for an endpoint zenoh refuses, [`NetError::Zenoh`] when the
     /// session cannot open (for example a listening port in use).
     pub fn open(config: &NetConfig) -> Result<Self, NetError> {
+        check_exposure(config)?;
+        let config = &NetConfig {
+            prefix: crate::wire::key_name("prefix", &config.prefix)?,
+            ..config.clone()
+        };
         let mut z = zenoh::Config::default();
         let set = |z: &mut zenoh::Config, key: &'static str, value: String| {
             z.insert_json5(key, &value).map_err(|e| NetError::Config {
@@ -199,6 +338,7 @@ impl Node {
         let session = zenoh::open(z).wait().map_err(zerr)?;
         Ok(Node {
             session,
+            run_session: new_session(),
             config: config.clone(),
             publishers: HashMap::new(),
             seq: HashMap::new(),
@@ -216,6 +356,7 @@ impl Node {
         *seq += 1;
         let msg = Message {
             sender_id: self.config.node_id,
+            session: self.run_session,
             seq: *seq,
             stamp_secs,
             payload,
@@ -224,7 +365,25 @@ impl Node {
         Ok(msg)
     }
 
-    /// Publishes `msg` as it is (its own sender id and sequence number) on its topic.
+    /// Publishes an agent's goal `g` with this node's id and session and the goal's own
+    /// sequence number. Returns the message sent.
+    ///
+    /// # Errors
+    /// As [`Node::publish`].
+    pub fn publish_goal(&mut self, g: &GoalMessage) -> Result<Message, NetError> {
+        let msg = Message::goal(self.config.node_id, self.run_session, g);
+        self.publish_message(&msg)?;
+        Ok(msg)
+    }
+
+    /// This run's session number (in the header of every message it publishes).
+    #[must_use]
+    pub fn session(&self) -> u64 {
+        self.run_session
+    }
+
+    /// Publishes `msg` as it is (its own sender id, session and sequence number) on its
+    /// topic.
     ///
     /// # Errors
     /// As [`Node::publish`].
@@ -301,15 +460,10 @@ impl Node {
             .declare_subscriber(topic.key(&self.config.prefix))
             .wait()
             .map_err(zerr)?;
-        Ok(Inbox {
-            sub,
-            accept_from: self.config.accept_from.clone(),
-            own_id: None,
-            stats: InboxStats::default(),
-        })
+        Ok(Inbox::new(sub, &self.config, None))
     }
 
-    /// Subscribes to every topic of this system (`{prefix}/v1/**`), in one inbox that
+    /// Subscribes to every topic of this system (`{prefix}/v2/**`), in one inbox that
     /// keeps the arrival order across topics; this node's own messages are left out.
     ///
     /// # Errors
@@ -317,12 +471,7 @@ impl Node {
     pub fn subscribe_all(&self) -> Result<Inbox, NetError> {
         let key = format!("{}/v{}/**", self.config.prefix, crate::wire::WIRE_VERSION);
         let sub = self.session.declare_subscriber(key).wait().map_err(zerr)?;
-        Ok(Inbox {
-            sub,
-            accept_from: self.config.accept_from.clone(),
-            own_id: Some(self.config.node_id),
-            stats: InboxStats::default(),
-        })
+        Ok(Inbox::new(sub, &self.config, Some(self.config.node_id)))
     }
 
     /// The configuration.
@@ -360,18 +509,26 @@ impl RawInbox {
 pub struct InboxStats {
     /// Messages decoded and accepted.
     pub accepted: u64,
-    /// Payloads that did not decode ([`Message::decode`] failed).
+    /// Payloads that did not decode ([`Message::decode`] failed), or arrived on another
+    /// topic's key.
     pub malformed: u64,
     /// Messages from a sender id not in `accept_from`.
     pub unknown_sender: u64,
+    /// Messages whose sequence number its stream refused ([`crate::seq`]: duplicates,
+    /// replays, beyond the window).
+    #[serde(default)]
+    pub rejected_seq: u64,
 }
 
 /// Messages arriving on one topic.
 pub struct Inbox {
     sub: Subscriber<FifoChannelHandler<Sample>>,
+    prefix: String,
     accept_from: Vec<u32>,
     own_id: Option<u32>,
     stats: InboxStats,
+    windows: HashMap<(u32, Topic), SeqWindow>,
+    log: RejectionLog,
 }
 
 impl std::fmt::Debug for Inbox {
@@ -384,6 +541,22 @@ impl std::fmt::Debug for Inbox {
 }
 
 impl Inbox {
+    fn new(
+        sub: Subscriber<FifoChannelHandler<Sample>>,
+        config: &NetConfig,
+        own_id: Option<u32>,
+    ) -> Self {
+        Inbox {
+            sub,
+            prefix: config.prefix.clone(),
+            accept_from: config.accept_from.clone(),
+            own_id,
+            stats: InboxStats::default(),
+            windows: HashMap::new(),
+            log: RejectionLog::default(),
+        }
+    }
+
     /// Moves every message that has arrived into `out` (in arrival order), dropping and
     /// counting malformed ones and those from unknown senders. Never blocks.
     pub fn drain(&mut self, out: &mut Vec<Message>) {
@@ -406,15 +579,47 @@ impl Inbox {
     }
 
     fn take(&mut self, sample: &Sample, out: &mut Vec<Message>) {
-        match Message::decode(&sample.payload().to_bytes()) {
-            Err(_) => self.stats.malformed += 1,
-            Ok(m) if Some(m.sender_id) == self.own_id => {}
-            Ok(m) if !self.accept_from.is_empty() && !self.accept_from.contains(&m.sender_id) => {
-                self.stats.unknown_sender += 1;
+        let key = sample.key_expr().as_str();
+        let m = match Message::decode(&sample.payload().to_bytes()) {
+            Err(e) => {
+                self.stats.malformed += 1;
+                self.log.note("malformed", || format!("on {key}: {e}"));
+                return;
             }
-            Ok(m) => {
+            Ok(m) => m,
+        };
+        let topic = Topic::of(&m.payload);
+        if Some(m.sender_id) == self.own_id {
+            return;
+        }
+        if topic.key(&self.prefix) != key {
+            self.stats.malformed += 1;
+            self.log.note("malformed", || {
+                format!("a {} message on {key}", m.payload.kind().1)
+            });
+            return;
+        }
+        if !self.accept_from.is_empty() && !self.accept_from.contains(&m.sender_id) {
+            self.stats.unknown_sender += 1;
+            self.log.note("unknown sender", || {
+                format!("sender id {} on {key}", m.sender_id)
+            });
+            return;
+        }
+        let window = self.windows.entry((m.sender_id, topic)).or_default();
+        match window.offer(m.session, m.seq) {
+            Ok(_) => {
                 self.stats.accepted += 1;
                 out.push(m);
+            }
+            Err(e) => {
+                self.stats.rejected_seq += 1;
+                self.log.note("sequence", || {
+                    format!(
+                        "sender {} session {:016x} on {key}: {e}",
+                        m.sender_id, m.session
+                    )
+                });
             }
         }
     }
@@ -471,8 +676,7 @@ impl ZenohChannel {
 impl Channel for ZenohChannel {
     fn send(&mut self, _now_secs: f64, msg: GoalMessage) {
         self.stats.sent += 1;
-        let wire = Message::goal(self.node.config.node_id, &msg);
-        if self.node.publish_message(&wire).is_err() {
+        if self.node.publish_goal(&msg).is_err() {
             self.stats.dropped += 1;
         }
     }

@@ -215,8 +215,15 @@ pub struct TrialResult {
     pub messages_to_platform: ChannelStats,
     /// Platform → multirotor messages.
     pub messages_to_multirotor: ChannelStats,
-    /// Messages the inboxes rejected (stale/out of order/outside the arena).
+    /// Messages the inboxes rejected (stale/out of order/outside the arena; distributed,
+    /// also the numbers the transports refused: duplicates, replays, beyond the window).
     pub messages_rejected: u64,
+    /// Distributed: the agents' received payloads that did not decode (0 in-process).
+    #[serde(default)]
+    pub messages_malformed: u64,
+    /// Distributed: the agents' received messages from unknown sender ids (0 in-process).
+    #[serde(default)]
+    pub messages_unknown_sender: u64,
     /// `(λ_w, λ_v)` the platform used.
     #[serde(with = "crate::serde_nan::array_nan")]
     pub platform_lambdas: [f64; 2],
@@ -852,6 +859,8 @@ impl World {
             messages_to_platform: ChannelStats::default(),
             messages_to_multirotor: ChannelStats::default(),
             messages_rejected: 0,
+            messages_malformed: 0,
+            messages_unknown_sender: 0,
             platform_lambdas: [f64::NAN; 2],
             sim_duration_secs: t_end_secs,
         }
@@ -930,7 +939,7 @@ pub fn run_trial(
         if schedule.is_due(AgentKind::Platform, i) {
             to_platform.receive(t, &mut inbox_buf);
             for m in inbox_buf.drain(..) {
-                platform.receive(&m);
+                let _ = platform.receive(&m);
             }
             if observer.wants_instance(AgentKind::Platform, t) {
                 platform.capture_next_solve(t_wave);
@@ -959,7 +968,7 @@ pub fn run_trial(
         if schedule.is_due(AgentKind::Multirotor, i) {
             to_multirotor.receive(t, &mut inbox_buf);
             for m in inbox_buf.drain(..) {
-                multirotor.receive(&m);
+                let _ = multirotor.receive(&m);
             }
             if observer.wants_instance(AgentKind::Multirotor, t) {
                 multirotor.capture_next_solve();
@@ -1036,6 +1045,8 @@ pub fn run_trial(
             + multirotor.inbox().rejected_outside
             + platform.inbox().rejected_out_of_order
             + platform.inbox().rejected_outside,
+        messages_malformed: 0,
+        messages_unknown_sender: 0,
         platform_lambdas: [lambda_w, lambda_v],
         ..world.result(touchdown.as_ref(), t_end)
     })

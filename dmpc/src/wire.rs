@@ -9,20 +9,26 @@
 //! `Twist` in CDR), so a ROS 2 system bridged through zenoh can feed poses and drive the
 //! carrier.
 //!
-//! ## Encoding (version 1)
+//! ## Encoding (version 2)
 //!
-//! Little endian, fixed length per kind: a 24-byte header, then the payload.
+//! Little endian, fixed length per kind: a 32-byte header, then the payload.
 //!
 //! | bytes | field | |
 //! | --- | --- | --- |
 //! | 0..2 | magic `b"DM"` | |
-//! | 2 | version = 1 | |
+//! | 2 | version = 2 | |
 //! | 3 | kind: 1 goal, 2 pose, 3 command, 4 pad state, 5 heartbeat, 6 clock, 7 tilt sample | |
 //! | 4..8 | sender id, u32 (configured per node) | |
-//! | 8..16 | sequence number, u64, +1 per message of this kind and sender | |
-//! | 16..24 | stamp, f64, the sender's clock | s |
+//! | 8..16 | session, u64: a random number drawn once per run of the sending node | |
+//! | 16..24 | sequence number, u64, +1 per message of this kind and sender in one session | |
+//! | 24..32 | stamp, f64, the sender's clock | s |
 //!
-//! Payloads (offsets from byte 24; f64 unless stated):
+//! Version 2 added the session (issue 16): a receiver tells a restarted sender (a new
+//! session, whose numbers start again) from a late or forged number in the running one
+//! ([`crate::seq`]), instead of guessing from the numbers alone. Version 1 messages are
+//! refused ([`WireError::Version`]); their keys (`…/v1/…`) are not even subscribed.
+//!
+//! Payloads (offsets from byte 32; f64 unless stated):
 //!
 //! | kind | bytes | fields |
 //! | --- | --- | --- |
@@ -45,11 +51,11 @@ pub mod ros2;
 use crate::channel::{AgentKind, GoalMessage};
 
 /// Version of the encoding written by [`Message::encode`].
-pub const WIRE_VERSION: u8 = 1;
+pub const WIRE_VERSION: u8 = 2;
 /// First two bytes of every message.
 pub const MAGIC: [u8; 2] = *b"DM";
 /// Size of the header.
-pub const HEADER_LEN: usize = 24;
+pub const HEADER_LEN: usize = 32;
 
 /// A message that could not be decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -323,7 +329,9 @@ const KIND_NAME: [&str; 8] = [
 pub struct Message {
     /// The sender's configured id (receivers drop ids they do not know).
     pub sender_id: u32,
-    /// Sequence number, +1 per message of this kind from this sender.
+    /// The sender's session: drawn at random once per run of the sending node.
+    pub session: u64,
+    /// Sequence number, +1 per message of this kind from this sender in this session.
     pub seq: u64,
     /// The sender's clock, s.
     pub stamp_secs: f64,
@@ -332,11 +340,12 @@ pub struct Message {
 }
 
 impl Message {
-    /// The message of a goal.
+    /// The message of a goal from `sender_id` in `session`.
     #[must_use]
-    pub fn goal(sender_id: u32, g: &GoalMessage) -> Self {
+    pub fn goal(sender_id: u32, session: u64, g: &GoalMessage) -> Self {
         Message {
             sender_id,
+            session,
             seq: g.seq,
             stamp_secs: g.stamp_secs,
             payload: Payload::Goal {
@@ -378,13 +387,14 @@ impl Message {
         false
     }
 
-    /// Appends the version-1 encoding to `out`.
+    /// Appends the version-2 encoding to `out`.
     pub fn encode(&self, out: &mut Vec<u8>) {
         out.reserve(self.len());
         out.extend_from_slice(&MAGIC);
         out.push(WIRE_VERSION);
         out.push(self.payload.kind().0);
         out.extend_from_slice(&self.sender_id.to_le_bytes());
+        out.extend_from_slice(&self.session.to_le_bytes());
         out.extend_from_slice(&self.seq.to_le_bytes());
         put(out, &[self.stamp_secs]);
         match self.payload {
@@ -457,7 +467,7 @@ impl Message {
         }
     }
 
-    /// The version-1 encoding.
+    /// The version-2 encoding.
     #[must_use]
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut v = Vec::with_capacity(self.len());
@@ -499,6 +509,7 @@ impl Message {
         }
         let mut r = Reader { bytes, at: 4 };
         let sender_id = r.u32();
+        let session = r.u64();
         let seq = r.u64();
         let stamp_secs = r.f64("stamp")?;
         let payload = match kind {
@@ -609,6 +620,7 @@ impl Message {
         };
         Ok(Message {
             sender_id,
+            session,
             seq,
             stamp_secs,
             payload,
@@ -692,12 +704,60 @@ impl Reader<'_> {
     }
 }
 
+/// A name given for a key expression (a `--prefix`, a ROS 2 namespace or topic) that
+/// cannot be one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{what} `{given}` is not a valid key name: {reason}")]
+pub struct KeyNameError {
+    /// Which name (the flag or field).
+    pub what: &'static str,
+    /// What was given.
+    pub given: String,
+    /// Why it is refused.
+    pub reason: String,
+}
+
+/// The zenoh key of a name given for a prefix, namespace or topic (`what` names the flag
+/// in the error): one leading `/` is a ROS absolute name and is stripped (ROS 2 topic
+/// `/lab/cmd_vel` is the key `lab/cmd_vel`, as `zenoh-bridge-ros2dds` maps it); the rest
+/// must be non-empty `/`-separated segments without the wildcard and reserved characters
+/// `*`, `$`, `#`, `?` and without whitespace or control characters, so it names exactly
+/// one key (no pattern) and the keys built under it are valid.
+///
+/// # Errors
+/// A [`KeyNameError`] naming the flag and the first rule broken.
+pub fn key_name(what: &'static str, given: &str) -> Result<String, KeyNameError> {
+    let fail = |reason: String| KeyNameError {
+        what,
+        given: given.to_owned(),
+        reason,
+    };
+    let name = given.strip_prefix('/').unwrap_or(given);
+    if name.is_empty() {
+        return Err(fail("it is empty".into()));
+    }
+    if name.split('/').any(str::is_empty) {
+        return Err(fail(
+            "it has an empty segment (`//`, or a `/` at the end)".into(),
+        ));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| matches!(c, '*' | '$' | '#' | '?') || c.is_whitespace() || c.is_control())
+    {
+        return Err(fail(format!(
+            "{c:?} is not allowed (wildcards `*`, `$`, reserved `#`, `?`, whitespace)"
+        )));
+    }
+    Ok(name.to_owned())
+}
+
 /// The key expression of each stream, under a configurable prefix (one per testbed or
-/// trial, e.g. `dmpc/lab1`): `{prefix}/v1/goal/{agent}`, `{prefix}/v1/pose/{vehicle}`,
-/// `{prefix}/v1/cmd/{vehicle}`, `{prefix}/v1/pad/state`, `{prefix}/v1/heartbeat/{role}`,
-/// `{prefix}/v1/clock`, `{prefix}/v1/pad/tilt_sample`. The version in the key lets two
+/// trial, e.g. `dmpc/lab1`): `{prefix}/v2/goal/{agent}`, `{prefix}/v2/pose/{vehicle}`,
+/// `{prefix}/v2/cmd/{vehicle}`, `{prefix}/v2/pad/state`, `{prefix}/v2/heartbeat/{role}`,
+/// `{prefix}/v2/clock`, `{prefix}/v2/pad/tilt_sample`. The version in the key lets two
 /// encodings share a network.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Topic {
     /// An agent's goals.
     Goal(AgentKind),
@@ -759,6 +819,7 @@ mod tests {
     fn examples() -> Vec<Message> {
         let m = |seq, payload| Message {
             sender_id: 7,
+            session: 0x1122_3344_5566_7788,
             seq,
             stamp_secs: 12.5,
             payload,
@@ -855,8 +916,9 @@ mod tests {
             goal: [1.0, -2.0, 0.5],
             landing_possible: false,
         };
-        let b = Message::goal(0xA0B0_C0D0, &g).to_bytes();
-        let mut expected = vec![b'D', b'M', 1, 1, 0xD0, 0xC0, 0xB0, 0xA0];
+        let b = Message::goal(0xA0B0_C0D0, 0x0807_0605_0403_0201, &g).to_bytes();
+        let mut expected = vec![b'D', b'M', 2, 1, 0xD0, 0xC0, 0xB0, 0xA0];
+        expected.extend_from_slice(&[1, 2, 3, 4, 5, 6, 7, 8]);
         expected.extend_from_slice(&[0x02, 0x01, 0, 0, 0, 0, 0, 0]);
         expected.extend_from_slice(&1.5f64.to_le_bytes());
         expected.extend_from_slice(&[0, 0]);
@@ -871,27 +933,28 @@ mod tests {
     fn bad_messages_are_rejected_naming_the_cause() {
         let good = examples()[1].to_bytes();
         let cases: Vec<(Vec<u8>, &str)> = vec![
-            (good[..10].to_vec(), "any message has 24 bytes, got 10"),
+            (good[..10].to_vec(), "any message has 32 bytes, got 10"),
             (
                 good[..good.len() - 1].to_vec(),
-                "a pose message has 105 bytes, got 104",
+                "a pose message has 113 bytes, got 112",
             ),
             ([b"XX", &good[2..]].concat(), "bad magic"),
+            // Version 1 (no session) is refused, not misread.
             (
-                [&good[..2], &[2], &good[3..]].concat(),
-                "encoding version 2",
+                [&good[..2], &[1], &good[3..]].concat(),
+                "encoding version 1, this build reads version 2",
             ),
             (
                 [&good[..3], &[9], &good[4..]].concat(),
                 "unknown message kind 9",
             ),
-            ([&good[..24], &[5], &good[25..]].concat(), "pose.vehicle: 5"),
+            ([&good[..32], &[5], &good[33..]].concat(), "pose.vehicle: 5"),
             (
-                [&good[..25], &f64::NAN.to_le_bytes(), &good[33..]].concat(),
+                [&good[..33], &f64::NAN.to_le_bytes(), &good[41..]].concat(),
                 "pose.position: NaN",
             ),
             (
-                [&good[..49], &2.0f64.to_le_bytes(), &good[57..]].concat(),
+                [&good[..57], &2.0f64.to_le_bytes(), &good[65..]].concat(),
                 "pose.orientation (norm)",
             ),
         ];
@@ -900,11 +963,11 @@ mod tests {
             assert!(e.contains(needle), "{e} should contain {needle}");
         }
         let goal = examples()[0].to_bytes();
-        let bad_flag = [&goal[..25], &[2], &goal[26..]].concat();
+        let bad_flag = [&goal[..33], &[2], &goal[34..]].concat();
         let e = Message::decode(&bad_flag).unwrap_err().to_string();
         assert!(e.contains("goal.landing_possible: 2"), "{e}");
         let clock = examples()[6].to_bytes();
-        let bad_dt = [&clock[..40], &(-1.0f64).to_le_bytes()].concat();
+        let bad_dt = [&clock[..48], &(-1.0f64).to_le_bytes()].concat();
         let e = Message::decode(&bad_dt).unwrap_err().to_string();
         assert!(e.contains("clock.dt: -1"), "{e}");
     }
@@ -926,17 +989,42 @@ mod tests {
     fn keys_name_the_stream_under_the_prefix() {
         assert_eq!(
             Topic::Goal(AgentKind::Platform).key("dmpc/lab"),
-            "dmpc/lab/v1/goal/platform"
+            "dmpc/lab/v2/goal/platform"
         );
         assert_eq!(
             Topic::of(&examples()[3].payload).key("x"),
-            "x/v1/cmd/carrier"
+            "x/v2/cmd/carrier"
         );
         assert_eq!(
             Topic::of(&examples()[5].payload).key("x"),
-            "x/v1/heartbeat/world"
+            "x/v2/heartbeat/world"
         );
-        assert_eq!(Topic::Clock.key("x"), "x/v1/clock");
+        assert_eq!(Topic::Clock.key("x"), "x/v2/clock");
+    }
+
+    #[test]
+    fn key_names_strip_a_ros_leading_slash_and_refuse_patterns() {
+        assert_eq!(key_name("--prefix", "dmpc/lab1").unwrap(), "dmpc/lab1");
+        assert_eq!(key_name("--ros2-poses", "/lab").unwrap(), "lab");
+        assert_eq!(key_name("--ros2-poses", "/a/b_c-1").unwrap(), "a/b_c-1");
+        for (bad, needle) in [
+            ("", "empty"),
+            ("/", "empty"),
+            ("//lab", "empty segment"),
+            ("lab//x", "empty segment"),
+            ("lab/", "empty segment"),
+            ("lab/*", "'*'"),
+            ("lab/**", "'*'"),
+            ("$lab", "'$'"),
+            ("lab#1", "'#'"),
+            ("lab?x", "'?'"),
+            ("my lab", "' '"),
+            ("lab\t", "'\\t'"),
+        ] {
+            let e = key_name("--prefix", bad).unwrap_err().to_string();
+            assert!(e.starts_with(&format!("--prefix `{bad}`")), "{e}");
+            assert!(e.contains(needle), "{bad:?}: {e} should contain {needle}");
+        }
     }
 
     proptest::proptest! {
@@ -946,7 +1034,7 @@ mod tests {
         }
 
         #[test]
-        fn flipped_bits_never_panic(i in 0usize..105, bit in 0u8..8) {
+        fn flipped_bits_never_panic(i in 0usize..113, bit in 0u8..8) {
             let mut b = examples()[1].to_bytes();
             b[i] ^= 1 << bit;
             let _ = Message::decode(&b);

@@ -784,7 +784,7 @@ impl Commander for LocalAgents {
         if p.k.is_multiple_of(self.pf_every) {
             self.to_platform.receive(t, &mut self.inbox);
             for msg in self.inbox.drain(..) {
-                self.platform.receive(&msg);
+                let _ = self.platform.receive(&msg);
             }
             let d = self.platform.step(t, p.x_s);
             self.to_multirotor.send(t, d.message);
@@ -793,7 +793,7 @@ impl Commander for LocalAgents {
         }
         self.to_multirotor.receive(t, &mut self.inbox);
         for msg in self.inbox.drain(..) {
-            self.multirotor.receive(&msg);
+            let _ = self.multirotor.receive(&msg);
         }
         let d = self.multirotor.step(t, p.t_wave, p.x_m);
         self.to_platform.send(t, d.message);

@@ -11,9 +11,13 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-/// The `dmpc-cli` binary under test.
+/// The `dmpc-cli` binary under test: this build's, or the one `DMPC_CLI_EXE` names (to
+/// run these tests against another build, e.g. to see a new test fail on an old one).
 pub fn exe() -> &'static str {
-    env!("CARGO_BIN_EXE_dmpc-cli")
+    static EXE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    EXE.get_or_init(|| {
+        std::env::var("DMPC_CLI_EXE").unwrap_or_else(|_| env!("CARGO_BIN_EXE_dmpc-cli").into())
+    })
 }
 
 /// Runs `dmpc-cli args`, asserts success and parses its standard output as JSON.
