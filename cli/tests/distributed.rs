@@ -201,6 +201,11 @@ fn killing_the_platform_during_the_approach_holds_the_multirotor_and_a_restart_r
     // The world stalled (a lockstep wait ended at the 0.5 s timeout) only when the
     // platform died, never for its rejoin (issue 16: it stalled three times at the
     // rejoin), and the multirotor never took the waiting world for a lost one.
+    assert!(
+        w["waits_timed_out"].as_u64().unwrap() <= 1,
+        "{} stalls (platform lost at {t_lost} s, back at {t_back} s)",
+        w["waits_timed_out"]
+    );
     let stalls: Vec<f64> = w["waits_timed_out_secs"]
         .as_array()
         .unwrap()
@@ -208,7 +213,7 @@ fn killing_the_platform_during_the_approach_holds_the_multirotor_and_a_restart_r
         .map(|v| v.as_f64().unwrap())
         .collect();
     assert!(
-        stalls.len() <= 1 && stalls.iter().all(|&t| t <= t_lost + 0.1),
+        stalls.iter().all(|&t| t <= t_lost + 0.1),
         "stalls at {stalls:?} (platform lost at {t_lost} s, back at {t_back} s)"
     );
     assert!(

@@ -1040,9 +1040,12 @@ pub fn run_agent(
     let mut finished = false;
     // Goals taken from the wire, numbered in arrival order for the landing logic's inbox.
     let mut goals_taken = 0_u64;
-    // Lockstep: the first clock step heard (goals of earlier steps were sent before this
-    // agent listened, so they are not waited for: a restarted agent's first step).
-    let mut first_clock_step: Option<u64> = None;
+    // Lockstep: the peer's goals of steps before this one are not waited for: the first
+    // clock step heard (earlier goals were sent before this agent listened: a restarted
+    // agent's first step), then the step after the newest clock heard when a restarted
+    // peer is back in its loop (it did not run the steps it missed).
+    let mut wait_goals_from: Option<u64> = None;
+    let mut newest_clock_step = 0_u64;
     // The peer restarted and has not been heard in its loop since: not waited for.
     let mut peer_restarting = false;
     let mut goal_log = crate::net::RejectionLog::default();
@@ -1078,7 +1081,8 @@ pub fn run_agent(
                 }
                 Payload::Clock(c) if m.sender_id == WORLD_NODE_ID => {
                     if lockstep {
-                        first_clock_step.get_or_insert(c.step);
+                        wait_goals_from.get_or_insert(c.step);
+                        newest_clock_step = newest_clock_step.max(c.step);
                         clocks.push_back((c, link.wall()));
                     } else {
                         clock_offset = clock_offset.min(link.wall() - c.t_secs);
@@ -1096,7 +1100,10 @@ pub fn run_agent(
         }
         let peer_was_up = peer_watch.up;
         let peer_up = peer_watch.update(&link, last_t, &mut report.events);
-        peer_restarting &= !participating(link.status(peer_role));
+        if peer_restarting && participating(link.status(peer_role)) {
+            peer_restarting = false;
+            wait_goals_from = Some(newest_clock_step + 1);
+        }
         if peer_was_up && !peer_up {
             // Lost: nothing it said is acted on any more (no descent on stale goals).
             forget_peer_goal(&mut me);
@@ -1128,7 +1135,7 @@ pub fn run_agent(
                 let goal_ok = !peer_up
                     || peer_restarting
                     || needed.is_none_or(|j| {
-                        first_clock_step.is_some_and(|f| j < f)
+                        wait_goals_from.is_some_and(|f| j < f)
                             || peer_goal_stamp >= schedule.time_secs(j)
                     });
                 // The pad's samples of the steps before this one (taken after their steps).
