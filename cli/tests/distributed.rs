@@ -477,14 +477,16 @@ struct Sniffed {
 }
 
 /// Reads the system's traffic until both agents beat `running` and three platform goals
-/// have gone by (header fields at the documented offsets).
-fn sniff(tap: &mut dmpc::net::RawInbox, within: Duration) -> Sniffed {
+/// have gone by (header fields at the documented offsets); `None` if not within `within`.
+fn sniff(tap: &mut dmpc::net::RawInbox, within: Duration) -> Option<Sniffed> {
     let deadline = Instant::now() + within;
     let (mut running, mut goals) = ([false; 2], 0);
     let mut seen: Option<Sniffed> = None;
     let mut buf = Vec::new();
     while !(running.iter().all(|&r| r) && goals >= 3) {
-        assert!(Instant::now() < deadline, "the system was not heard");
+        if Instant::now() > deadline {
+            return None;
+        }
         buf.clear();
         tap.drain(&mut buf);
         for (key, bytes) in &buf {
@@ -509,7 +511,7 @@ fn sniff(tap: &mut dmpc::net::RawInbox, within: Duration) -> Sniffed {
         }
         std::thread::sleep(Duration::from_millis(1));
     }
-    seen.unwrap()
+    seen
 }
 
 #[test]
@@ -522,19 +524,29 @@ fn a_forged_goal_replays_garbage_and_strangers_are_refused_counted_and_logged() 
         prefix: "dmpc".into(),
         node_id: 77,
         listen: vec![tap_ep.clone()],
+        // Every injected message must go out (a burst is otherwise dropped when the
+        // queue is full, as real-time nodes prefer).
+        block_on_congestion: true,
         ..NetConfig::default()
     })
     .unwrap();
     let mut traffic = tap.subscribe_bytes("dmpc/**").unwrap();
     let in_process = json_of(&["run", "--json"]);
-    let run = std::process::Command::new(common::exe())
+    let mut run = std::process::Command::new(common::exe())
         .args(["run", "--distributed", "--json", "--speed", "1", "--attach"])
         .arg(&tap_ep)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let s = sniff(&mut traffic, Duration::from_secs(60));
+    let Some(s) = sniff(&mut traffic, Duration::from_secs(60)) else {
+        run.kill().ok();
+        let out = run.wait_with_output().unwrap();
+        panic!(
+            "the system was not heard: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
     let key = format!("{}/v{}/goal/platform", s.prefix, s.version);
     // Issue 16's forgery: the platform's id and its running session, number 2^63, a goal
     // inside the arena; then a replay of a real platform goal.
@@ -611,6 +623,9 @@ fn a_forged_platform_goal_numbered_2_pow_63_does_not_stop_the_landing() {
         prefix: "dmpc".into(),
         node_id: 77,
         listen: vec![tap_ep.clone()],
+        // Every injected message must go out (a burst is otherwise dropped when the
+        // queue is full, as real-time nodes prefer).
+        block_on_congestion: true,
         ..NetConfig::default()
     })
     .unwrap();
@@ -632,7 +647,8 @@ fn a_forged_platform_goal_numbered_2_pow_63_does_not_stop_the_landing() {
     let world = node("world", &["world"], "world.json");
     let multirotor = node("multirotor", &["agent", "multirotor"], "multirotor.json");
     let platform = node("platform", &["agent", "platform"], "platform.json");
-    let s = sniff(&mut traffic, Duration::from_secs(60));
+    let s = sniff(&mut traffic, Duration::from_secs(60))
+        .unwrap_or_else(|| panic!("not heard: {}", sys.stderr("world")));
     let key = format!("{}/v{}/goal/platform", s.prefix, s.version);
     let forged = goal_bytes(s.version, 2, s.platform_session, 1 << 63, [-1.0, -1.0, 0.0]);
     tap.put_bytes(&key, forged).unwrap();

@@ -1046,16 +1046,20 @@ pub fn run_agent(
     // peer is back in its loop (it did not run the steps it missed).
     let mut wait_goals_from: Option<u64> = None;
     let mut newest_clock_step = 0_u64;
-    // The peer restarted and has not been heard in its loop since: not waited for.
+    // The peer restarted (its session changed) and has not been heard in its loop
+    // since: not waited for.
     let mut peer_restarting = false;
+    let mut peer_session: Option<u64> = None;
     let mut goal_log = crate::net::RejectionLog::default();
 
     while !finished {
-        for (m, heard) in link.poll(Duration::from_micros(500)) {
-            // A restart needs no reset of the goal inbox: goals are renumbered on arrival
+        for (m, _) in link.poll(Duration::from_micros(500)) {
+            // A restart (a new session; not a peer back after a silence, which ran all
+            // along) needs no reset of the goal inbox: goals are renumbered on arrival
             // (below), and the wire's numbers are judged per session by the transport.
-            if heard == Heard::Rejoined && m.sender_id == peer_id {
-                peer_restarting = true;
+            if m.sender_id == peer_id {
+                peer_restarting |= peer_session.is_some_and(|s| s != m.session);
+                peer_session = Some(m.session);
             }
             match m.payload {
                 Payload::Pose(p) if p.vehicle == my_vehicle && m.sender_id == WORLD_NODE_ID => {
