@@ -547,6 +547,8 @@ fn a_forged_goal_replays_garbage_and_strangers_are_refused_counted_and_logged() 
             String::from_utf8_lossy(&out.stderr)
         );
     };
+    // The nodes' subscriptions reach the tap a moment after their publications do.
+    std::thread::sleep(Duration::from_millis(300));
     let key = format!("{}/v{}/goal/platform", s.prefix, s.version);
     // Issue 16's forgery: the platform's id and its running session, number 2^63, a goal
     // inside the arena; then a replay of a real platform goal.
@@ -649,6 +651,7 @@ fn a_forged_platform_goal_numbered_2_pow_63_does_not_stop_the_landing() {
     let platform = node("platform", &["agent", "platform"], "platform.json");
     let s = sniff(&mut traffic, Duration::from_secs(60))
         .unwrap_or_else(|| panic!("not heard: {}", sys.stderr("world")));
+    std::thread::sleep(Duration::from_millis(300));
     let key = format!("{}/v{}/goal/platform", s.prefix, s.version);
     let forged = goal_bytes(s.version, 2, s.platform_session, 1 << 63, [-1.0, -1.0, 0.0]);
     tap.put_bytes(&key, forged).unwrap();
