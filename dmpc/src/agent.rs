@@ -11,7 +11,7 @@ use std::rc::Rc;
 use serde::{Deserialize, Serialize};
 use solver::{AutoDiff, HessianMode, Settings, SolveError, Solver, Status};
 
-use crate::channel::{AgentKind, GoalInbox, GoalMessage};
+use crate::channel::{AgentKind, GoalInbox, GoalMessage, Rejection};
 use crate::config::{MultirotorConfig, PlatformConfig, SolveMode};
 use crate::freshness::{FreshnessLimits, PeerGoal};
 use crate::instance::{self, OcpInstance};
@@ -342,8 +342,11 @@ impl MultirotorAgent {
     }
 
     /// Offers a received message to the inbox (rejected ones are counted there).
-    pub fn receive(&mut self, msg: &GoalMessage) {
-        let _ = self.inbox.offer(msg);
+    ///
+    /// # Errors
+    /// Why the inbox rejected it ([`Rejection`]).
+    pub fn receive(&mut self, msg: &GoalMessage) -> Result<(), Rejection> {
+        self.inbox.offer(msg)
     }
 
     /// The inbox (counters of rejected messages).
@@ -1018,9 +1021,12 @@ impl PlatformAgent {
         self.inbox.reset();
     }
 
-    /// Offers a received message to the inbox.
-    pub fn receive(&mut self, msg: &GoalMessage) {
-        let _ = self.inbox.offer(msg);
+    /// Offers a received message to the inbox (rejected ones are counted there).
+    ///
+    /// # Errors
+    /// Why the inbox rejected it ([`Rejection`]).
+    pub fn receive(&mut self, msg: &GoalMessage) -> Result<(), Rejection> {
+        self.inbox.offer(msg)
     }
 
     /// The inbox (counters of rejected messages).
@@ -1154,11 +1160,11 @@ mod tests {
         // No message: approach.
         assert_eq!(a.step(0.0, 0.0, &HOVER).phase, LandingPhase::Approach);
         // The flag, but 1.6 s old on arrival (> max_goal_delay_secs, 1.5 s): stale.
-        a.receive(&platform_msg(1, -1.0, true));
+        a.receive(&platform_msg(1, -1.0, true)).unwrap();
         assert_eq!(a.step(0.6, 0.6, &HOVER).phase, LandingPhase::Approach);
         assert_eq!(a.stale_periods(), 2);
         // Fresh, but the vehicle is 0.2 m from its goal.
-        a.receive(&platform_msg(2, 0.6, true));
+        a.receive(&platform_msg(2, 0.6, true)).unwrap();
         let mut far = HOVER;
         far[0] = 0.2;
         assert_eq!(a.step(0.62, 0.62, &far).phase, LandingPhase::Approach);
@@ -1178,10 +1184,10 @@ mod tests {
         );
         assert_eq!(a.aborts(), 1);
         // Allowed again, then the platform withdraws the flag.
-        a.receive(&platform_msg(3, 1.2, true));
+        a.receive(&platform_msg(3, 1.2, true)).unwrap();
         near[..3].copy_from_slice(&a.goal());
         assert_eq!(a.step(1.22, 1.22, &near).phase, LandingPhase::Descent);
-        a.receive(&platform_msg(4, 1.23, false));
+        a.receive(&platform_msg(4, 1.23, false)).unwrap();
         let d = a.step(1.24, 1.24, &HOVER);
         assert_eq!(d.abort, Some(AbortReason::LandingNotPossible));
         assert_eq!(a.aborts(), 2);
@@ -1201,7 +1207,7 @@ mod tests {
             let t_ms = 1000 + 20 * i;
             while next_stamp_ms + 450 <= t_ms {
                 seq += 1;
-                a.receive(&platform_msg(seq, next_stamp_ms as f64 * 1e-3, true));
+                a.receive(&platform_msg(seq, next_stamp_ms as f64 * 1e-3, true)).unwrap();
                 next_stamp_ms += 100;
             }
             let mut near = HOVER;
@@ -1218,12 +1224,12 @@ mod tests {
         let mut t = 3.0;
         for k in 1..=6_u64 {
             seq += 1;
-            a.receive(&platform_msg(seq, t, true));
+            a.receive(&platform_msg(seq, t, true)).unwrap();
             let mut near = HOVER;
             near[..3].copy_from_slice(&a.goal());
             let d = a.step(t + 0.01, t + 0.01, &near);
             seq += 1;
-            a.receive(&platform_msg(seq, t + 0.02, false));
+            a.receive(&platform_msg(seq, t + 0.02, false)).unwrap();
             a.step(t + 0.03, t + 0.03, &HOVER);
             let expected = if k <= 5 {
                 LandingPhase::Descent
@@ -1252,7 +1258,7 @@ mod tests {
         // 15.2°. The horizon (0.02..0.4 s) around the zero crossing at t = 1 has an rms of
         // 9.8° (open: no latch); around the crest at t = 0.5 it is 26° (closed: latch).
         let mut a = agent(Strategy::UavTilt);
-        a.receive(&platform_msg(1, 0.0, true));
+        a.receive(&platform_msg(1, 0.0, true)).unwrap();
         let d = a.step(0.0, 0.8, &HOVER);
         assert!((d.phi_open_rad.to_degrees() - 0.77 * 28.0 / 2f64.sqrt()).abs() < 0.05);
         assert!(d.predicted_rms_tilt_rad.to_degrees() < 11.0);
@@ -1296,7 +1302,7 @@ mod tests {
         let mut a = MultirotorAgent::new(&cfg, Strategy::GpMean, 1.0, 1.5, Some(shared)).unwrap();
         // At the crest (t_w = 0.3, see the_gate_latches_only_while_closed) the oracle's gate
         // is closed and the agent latches; the sparse map has no evidence there: no latch.
-        a.receive(&platform_msg(1, 0.0, true));
+        a.receive(&platform_msg(1, 0.0, true)).unwrap();
         let d = a.step(0.0, 0.3, &HOVER);
         assert_eq!(d.phase, LandingPhase::Approach);
         // Without data at q* the bound is far above the mean: the prior's σ_η = 0.1 rad².
@@ -1317,13 +1323,13 @@ mod tests {
         }
         map.recondition().unwrap();
         assert_eq!(map.samples_near([0.0, 0.0], 0.1, window), Some(7));
-        a.receive(&platform_msg(2, 0.02, true));
+        a.receive(&platform_msg(2, 0.02, true)).unwrap();
         let d = a.step(0.02, 0.3, &HOVER);
         assert_eq!(d.phase, LandingPhase::Descent, "{d:?}");
         // The landing point moves 0.4 m, where the map has no measurements: abort.
         let mut moved = platform_msg(3, 0.03, true);
         moved.goal[0] = 0.4;
-        a.receive(&moved);
+        a.receive(&moved).unwrap();
         let d = a.step(0.04, 0.32, &HOVER);
         assert_eq!(
             (d.phase, d.abort),
