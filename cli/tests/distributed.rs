@@ -48,7 +48,9 @@ fn three_processes_in_lockstep_land_exactly_as_the_in_process_trial() {
         ("nominal", String::new()),
         (
             "lossy",
-            "[channel]\nlatency_secs = 0.3\njitter_secs = 0.02\ndrop_probability = 0.5\n".into(),
+            "[channel]\nlatency_secs = 0.3\njitter_secs = 0.02\ndrop_probability = 0.5\n\
+             outages = [[3.2, 4.2]]\n"
+                .into(),
         ),
         (
             "cooperative",
@@ -77,8 +79,10 @@ fn three_processes_in_lockstep_land_exactly_as_the_in_process_trial() {
     let (nominal, lossy) = (&results[0], &results[1]);
     assert_eq!(nominal["outcome"], "success");
     // The injected link faults act as the channel model says: about half the goals lost
-    // each way, descents abandoned on stale goals, and a later landing than over the
-    // nominal link (7.1 s against 4.1 s).
+    // each way, descents abandoned on stale goals in the 1 s outage (silent for more than
+    // 0.5 s), and a later landing than over the nominal link (7.1 s against 4.1 s). (The
+    // 0.3 s, 50 % link alone no longer aborts: issue 16, a goal's delay and its silence
+    // are judged apart, dmpc::freshness.)
     for way in ["messages_to_platform", "messages_to_multirotor"] {
         let sent = lossy[way]["sent"].as_f64().unwrap();
         let dropped = lossy[way]["dropped"].as_f64().unwrap();
