@@ -136,9 +136,10 @@ fn fit_bar(n: usize, starts: usize) -> indicatif::ProgressBar {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    bar.println(format!(
+    // Printed even when the bar is hidden (stderr not a terminal), so a long fit is seen.
+    eprintln!(
         "fitting an exact GP to {n} samples: {starts} starts, O(n³) per likelihood evaluation"
-    ));
+    );
     bar
 }
 

@@ -448,6 +448,11 @@ fn sizes_that_would_hang_or_exhaust_memory_are_errors_up_front() {
     ]);
     assert!(ok, "{err}");
     assert!(stdout.contains("fitted a GP to 60 samples"), "{stdout}");
+    assert!(
+        err.contains("fitting an exact GP to 60 samples: 2 starts"),
+        "{err}"
+    );
+    assert!(stdout.contains("likelihood evaluations in"), "{stdout}");
     let saved: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
     assert_eq!(saved["targets"].as_array().unwrap().len(), 60);
