@@ -15,7 +15,11 @@ fn stderr_of(args: &[&str]) -> String {
 }
 
 fn once(text: &str, needle: &str) {
-    assert_eq!(text.matches(needle).count(), 1, "`{needle}` once in: {text}");
+    assert_eq!(
+        text.matches(needle).count(),
+        1,
+        "`{needle}` once in: {text}"
+    );
 }
 
 #[test]
@@ -26,12 +30,14 @@ fn a_missing_file_prints_the_os_error_once() {
         &["run", "--strategy", "gp-mean", "--gp", m][..],
         &["train-gp", "--csv", m, "--out", m],
         &["experiment", "exp2", "--out", m, "--config", m],
-        &["pad", "--port", m, "ping"],
     ] {
         let err = stderr_of(args);
         assert!(err.contains("no-such-file"), "{err}");
         once(&err, "os error 2");
     }
+    // The serial port's error has no OS code, but its words appear once as well.
+    let err = stderr_of(&["pad", "--port", m, "ping"]);
+    once(&err, "No such file or directory");
 }
 
 /// `{:#}` of an error: its message and its sources', as the CLI prints them.
@@ -55,7 +61,9 @@ fn every_error_with_a_source_leaves_it_to_the_chain() {
             port: "/dev/ttyACM0".into(),
             source: io,
         }),
-        chain(dmpc_cli::hwrun::HwRunError::PoseSource(hw::HwError::Io(os()))),
+        chain(dmpc_cli::hwrun::HwRunError::PoseSource(hw::HwError::Io(
+            os(),
+        ))),
         chain(dmpc_cli::hwrun::HwRunError::Ground(hw::HwError::Io(os()))),
         chain(dmpc_cli::hwrun::HwRunError::Agents(Box::new(os()))),
     ];

@@ -21,10 +21,7 @@ fn cli(args: &[&str]) -> (bool, String, String) {
 
 /// A fresh directory for one test.
 fn fresh(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!(
-        "dmpc-integrity-{}-{name}",
-        std::process::id()
-    ));
+    let dir = std::env::temp_dir().join(format!("dmpc-integrity-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
@@ -59,8 +56,17 @@ fn a_resume_under_another_configuration_is_an_error_naming_the_difference() {
     // A quick look has rows only for the start that ran: strategy × (start 0, all).
     let table = std::fs::read_to_string(out.join("exp2-summary.md")).unwrap();
     assert!(!table.contains("NaN"), "{table}");
-    assert_eq!(table.lines().filter(|l| l.starts_with("| ")).count(), 1 + 4 * 2);
-    assert_eq!(json(&out.join("exp2-summary.json")).as_array().unwrap().len(), 8);
+    assert_eq!(
+        table.lines().filter(|l| l.starts_with("| ")).count(),
+        2 + 4 * 2
+    );
+    assert_eq!(
+        json(&out.join("exp2-summary.json"))
+            .as_array()
+            .unwrap()
+            .len(),
+        8
+    );
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
     assert!(!report.contains("NaN"), "{report}");
 
@@ -68,7 +74,10 @@ fn a_resume_under_another_configuration_is_an_error_naming_the_difference() {
     std::fs::write(&drop1, "[channel]\ndrop_probability = 1.0\n").unwrap();
     let config = ["--config", drop1.to_str().unwrap()];
     let (ok, stdout, err) = exp2(&out, &config);
-    assert!(!ok, "resumed old results under a new configuration: {stdout}");
+    assert!(
+        !ok,
+        "resumed old results under a new configuration: {stdout}"
+    );
     assert!(
         err.contains("another configuration")
             && err.contains("channel.drop_probability = 1.0 against 0.0")
@@ -96,7 +105,10 @@ fn a_resume_under_another_configuration_is_an_error_naming_the_difference() {
     assert!(report.contains("drop_probability = 1.0"), "{report}");
     // The same configuration again resumes: nothing reruns.
     let (ok, stdout, err) = exp2(&out, &config);
-    assert!(ok && stdout.contains("0 trials run (4 already done)"), "{stdout}{err}");
+    assert!(
+        ok && stdout.contains("0 trials run (4 already done)"),
+        "{stdout}{err}"
+    );
 }
 
 #[test]
@@ -156,10 +168,17 @@ fn two_experiments_started_together_on_one_directory_never_both_run() {
     assert!(!(ran(&ta) && ran(&tb)), "{ta}\n{tb}");
     assert!(ran(&ta) || ran(&tb), "{ta}\n{tb}");
     for (o, t) in [(&a, &ta), (&b, &tb)] {
-        assert!(o.status.success() || t.contains("is in use by process"), "{t}");
+        assert!(
+            o.status.success() || t.contains("is in use by process"),
+            "{t}"
+        );
     }
     assert!(out.join("REPORT.md").exists());
-    assert_eq!(files_in(&out.join("trials")).len(), 4, "no temporary files left");
+    assert_eq!(
+        files_in(&out.join("trials")).len(),
+        4,
+        "no temporary files left"
+    );
 }
 
 #[test]

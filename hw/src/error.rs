@@ -180,6 +180,9 @@ mod tests {
             display_chain(&e),
             "pad link down after 3 attempts: No such file or directory (os error 2)"
         );
-        assert_eq!(display_chain(&HwError::Link("gone".into())), "link error: gone");
+        assert_eq!(
+            display_chain(&HwError::Link("gone".into())),
+            "link error: gone"
+        );
     }
 }

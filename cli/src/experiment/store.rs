@@ -94,7 +94,9 @@ pub struct Store {
 fn write_atomically(path: &Path, text: &str) -> Result<()> {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let name = path.file_name().map_or_else(Default::default, |s| s.to_string_lossy());
+    let name = path
+        .file_name()
+        .map_or_else(Default::default, |s| s.to_string_lossy());
     let tmp = path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()));
     std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))

@@ -55,8 +55,8 @@ use dmpc::sim::{
     Agents, MapChoice, Outcome, SimError, SolveTimeSummary, build_agents, classify_touchdown,
     wave_offset_secs,
 };
-use hw::error::display_chain;
 use hw::crazyflie::{Crazyflie, CrazyflieLink};
+use hw::error::display_chain;
 use hw::ground::{GroundLink, GroundRobot};
 use hw::pose::{PoseSample, PoseSource};
 use hw::{HwError, Pad, Transport};
@@ -1197,7 +1197,12 @@ pub fn run_hw_loop<
                     run.cf_errors += 1;
                     if run.cf_errors >= hw.max_link_errors {
                         if run.abort.is_some() {
-                            emergency(rig, &mut run, &format!("Crazyflie link down: {}", display_chain(&e)), now);
+                            emergency(
+                                rig,
+                                &mut run,
+                                &format!("Crazyflie link down: {}", display_chain(&e)),
+                                now,
+                            );
                             break;
                         }
                         run.raise(

@@ -185,7 +185,13 @@ pub struct ConfigDifference {
 impl fmt::Display for ConfigDifference {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let v = |x: &Option<String>| x.clone().unwrap_or_else(|| "absent".into());
-        write!(f, "{} = {} against {}", self.key, v(&self.ours), v(&self.theirs))
+        write!(
+            f,
+            "{} = {} against {}",
+            self.key,
+            v(&self.ours),
+            v(&self.theirs)
+        )
     }
 }
 
@@ -264,7 +270,10 @@ mod tests {
             Fingerprint::of_parts(&[b"a", b"bc"])
         );
         let text = serde_json::to_string(&f).unwrap();
-        assert!(text.starts_with("\"fnv1a64:") && text.len() == 2 + 8 + 16, "{text}");
+        assert!(
+            text.starts_with("\"fnv1a64:") && text.len() == 2 + 8 + 16,
+            "{text}"
+        );
         assert_eq!(serde_json::from_str::<Fingerprint>(&text).unwrap(), f);
         assert!(serde_json::from_str::<Fingerprint>("\"fnv1a64:12\"").is_err());
         assert!(serde_json::from_str::<Fingerprint>("\"sha1:0123456789abcdef\"").is_err());
@@ -279,7 +288,10 @@ mod tests {
         let d = config_differences(&other.to_toml().unwrap(), &base.to_toml().unwrap()).unwrap();
         let keys: Vec<&str> = d.iter().map(|x| x.key.as_str()).collect();
         assert_eq!(keys, ["channel.drop_probability", "platform.start"]);
-        assert_eq!(d[0].to_string(), "channel.drop_probability = 1.0 against 0.0");
+        assert_eq!(
+            d[0].to_string(),
+            "channel.drop_probability = 1.0 against 0.0"
+        );
         let d = config_differences("a = 1\n[b]\nc = 2\n", "a = 1\n").unwrap();
         assert_eq!(d[0].to_string(), "b.c = 2 against absent");
         assert!(config_differences("a = ", "").is_err());
@@ -329,7 +341,10 @@ mod tests {
                 "strategy",
             ),
         ] {
-            let r = TrialRecord { key: bad, ..r.clone() };
+            let r = TrialRecord {
+                key: bad,
+                ..r.clone()
+            };
             let e = check_record(&r, &bad.id(), f).unwrap_err();
             assert!(
                 matches!(&e, RecordError::KeyOutOfRange { field: x, .. } if *x == field),
