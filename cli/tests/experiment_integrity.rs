@@ -106,7 +106,7 @@ fn a_resume_under_another_configuration_is_an_error_naming_the_difference() {
     // The same configuration again resumes: nothing reruns.
     let (ok, stdout, err) = exp2(&out, &config);
     assert!(
-        ok && stdout.contains("0 trials run (4 already done)"),
+        ok && stdout.contains("0 trials run") && stdout.contains("(4 already done)"),
         "{stdout}{err}"
     );
 }
@@ -162,16 +162,14 @@ fn two_experiments_started_together_on_one_directory_never_both_run() {
         String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr)
     };
     let (ta, tb) = (text(&a), text(&b));
-    // Either one ran and the other was refused while it held the directory, or they ran
+    // Either one ran and the other was refused while it held the directory (named by pid,
+    // or as "another process" if it had not yet written its pid), or they ran
     // one after the other (the second resumed): never both ran every trial.
     let ran = |t: &str| t.contains("4 trials run");
     assert!(!(ran(&ta) && ran(&tb)), "{ta}\n{tb}");
     assert!(ran(&ta) || ran(&tb), "{ta}\n{tb}");
     for (o, t) in [(&a, &ta), (&b, &tb)] {
-        assert!(
-            o.status.success() || t.contains("is in use by process"),
-            "{t}"
-        );
+        assert!(o.status.success() || t.contains(" is in use by "), "{t}");
     }
     assert!(out.join("REPORT.md").exists());
     assert_eq!(
