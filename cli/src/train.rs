@@ -236,18 +236,12 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("samples.csv");
         // As a spreadsheet saves "CSV UTF-8": EF BB BF, then the header.
-<<<<<<< HEAD
-        std::fs::write(&path, "\u{feff}qx,qy,t_wave,tilt_deg\n0.1,-0.2,2.5,2\n0.3,0.4,0.5,4\n")
-            .unwrap();
-        let data = read_samples(&path, 2.0, |_| Ok(())).unwrap();
-=======
         std::fs::write(
             &path,
             "\u{feff}qx,qy,t_wave,tilt_deg\n0.1,-0.2,2.5,2\n0.3,0.4,0.5,4\n",
         )
         .unwrap();
-        let data = read_samples(&path, 2.0).unwrap();
->>>>>>> experiment-integrity
+        let data = read_samples(&path, 2.0, |_| Ok(())).unwrap();
         assert_eq!(data.len(), 2);
         // t_wave on the 2 s wave clock: 2.5 → 0.5; targets are tilt² in rad².
         assert_eq!(data.inputs(), &[0.1, -0.2, 0.5, 0.3, 0.4, 0.5]);

@@ -1207,7 +1207,8 @@ mod tests {
             let t_ms = 1000 + 20 * i;
             while next_stamp_ms + 450 <= t_ms {
                 seq += 1;
-                a.receive(&platform_msg(seq, next_stamp_ms as f64 * 1e-3, true)).unwrap();
+                a.receive(&platform_msg(seq, next_stamp_ms as f64 * 1e-3, true))
+                    .unwrap();
                 next_stamp_ms += 100;
             }
             let mut near = HOVER;
