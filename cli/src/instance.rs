@@ -283,6 +283,9 @@ pub struct SolveReport {
     pub inputs: Vec<Vec<f64>>,
 }
 
+/// The most solves `solve --repeat` times.
+pub const MAX_REPEATS: usize = 100_000;
+
 /// Solves `inst` `repeat` times from its initial guess.
 ///
 /// # Errors
@@ -295,6 +298,11 @@ pub fn solve_instance(
     repeat: usize,
 ) -> Result<SolveReport> {
     ensure!(tol > 0.0 && tol.is_finite(), "--tol must be positive");
+    ensure!(
+        (1..=MAX_REPEATS).contains(&repeat),
+        "--repeat {repeat}: must be in 1..={MAX_REPEATS} (the median of that many solves is \
+         already steady; a longer timing is the criterion benchmarks' job)"
+    );
     let mut settings = InstanceSolver::default_settings(inst);
     settings.tol = tol;
     if let Some(h) = hessian {
@@ -305,7 +313,7 @@ pub fn solve_instance(
     }
     let mut s = InstanceSolver::new(inst, settings)?;
     let mut times = Vec::new();
-    for _ in 0..repeat.max(1) {
+    for _ in 0..repeat {
         let sol = s.solve(mode)?;
         times.push(sol.solve_time.as_secs_f64());
     }

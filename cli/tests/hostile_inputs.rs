@@ -353,7 +353,7 @@ fn bad_arguments_and_files_are_refused_naming_the_cause() {
         // solve: files and repeats.
         (&["solve", "missing.json"], &["missing.json"]),
         (&["solve", "empty.json"], &["format"]),
-        (&["solve", "garbage.json"], &["garbage.json"]),
+        (&["solve", "garbage.json"], &["instance"]),
         // pad: devices and limits.
         (
             &["pad", "--port", "/dev/no-such-pad", "ping"],
@@ -425,6 +425,14 @@ fn every_numeric_field_of_an_instance_file_is_checked_or_solved_never_a_panic() 
             &dir,
         );
         assert_eq!(out.code, Some(0), "{}", out.stderr);
+        for repeat in ["0", "1000000000"] {
+            let out = run(&["solve", file.to_str().unwrap(), "--repeat", repeat], &dir);
+            assert!(
+                refusal_problem(&out, &["--repeat"]).is_none(),
+                "--repeat {repeat}: {}",
+                out.stderr
+            );
+        }
         let base: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
         let mut leaves = Vec::new();

@@ -87,15 +87,33 @@ pub(super) fn check(config: &TrialConfig) -> Result<(), ConfigError> {
     for bound in bounds(config) {
         bound.check()?;
     }
-    for (path, max_iter) in [
-        ("multirotor.mpc.max_iter", config.multirotor.mpc.max_iter),
-        ("platform.mpc.max_iter", config.platform.mpc.max_iter),
+    let m = &config.multirotor;
+    for (path, count, max) in [
+        (
+            "multirotor.mpc.max_iter",
+            m.mpc.max_iter as u64,
+            MAX_SQP_ITERATIONS,
+        ),
+        (
+            "platform.mpc.max_iter",
+            config.platform.mpc.max_iter as u64,
+            MAX_SQP_ITERATIONS,
+        ),
+        // More aborted descents than this is the livelock the limit exists to stop.
+        (
+            "multirotor.max_aborted_descents",
+            m.max_aborted_descents,
+            1000,
+        ),
+        // Measurements near the landing point: the online GP holds at most its window.
+        (
+            "multirotor.gate.min_samples",
+            m.gate.min_samples as u64,
+            gp::MAX_EXACT_POINTS as u64,
+        ),
     ] {
-        if max_iter > MAX_SQP_ITERATIONS {
-            return Err(invalid(
-                path,
-                format!("must be at most {MAX_SQP_ITERATIONS}, got {max_iter}"),
-            ));
+        if count > max {
+            return Err(invalid(path, format!("must be at most {max}, got {count}")));
         }
     }
     Ok(())
@@ -243,6 +261,13 @@ fn bounds(c: &TrialConfig) -> Vec<Bound<'static>> {
             "m",
         ),
         open("platform.epsilon_p_m", p.epsilon_p_m, 0.0, 1.0, "m"),
+        open(
+            "platform.epsilon_p_hold_m",
+            p.epsilon_p_hold_m,
+            0.0,
+            1.0,
+            "m",
+        ),
     ]);
     if let Some(l) = p.lambda_w {
         v.push(b("platform.lambda_w", l, 0.0, MAX_WEIGHT, ""));
@@ -411,7 +436,7 @@ fn bounds(c: &TrialConfig) -> Vec<Bound<'static>> {
 }
 
 /// The most SQP iterations a converged solve may take per period.
-const MAX_SQP_ITERATIONS: usize = 10_000;
+const MAX_SQP_ITERATIONS: u64 = 10_000;
 
 fn mpc_bounds<D: MpcDefaults>(
     v: &mut Vec<Bound<'static>>,
