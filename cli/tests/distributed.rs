@@ -551,6 +551,9 @@ fn a_forged_goal_replays_garbage_and_strangers_are_refused_counted_and_logged() 
             String::from_utf8_lossy(&out.stderr)
         );
     };
+    // The tap stops listening once it has what it forges from: a full subscriber queue
+    // would block its session, and through it the run's nodes.
+    drop(traffic);
     // The nodes' subscriptions reach the tap a moment after their publications do.
     std::thread::sleep(Duration::from_millis(300));
     let key = format!("{}/v{}/goal/platform", s.prefix, s.version);
@@ -655,6 +658,7 @@ fn a_forged_platform_goal_numbered_2_pow_63_does_not_stop_the_landing() {
     let platform = node("platform", &["agent", "platform"], "platform.json");
     let s = sniff(&mut traffic, Duration::from_secs(60))
         .unwrap_or_else(|| panic!("not heard: {}", sys.stderr("world")));
+    drop(traffic);
     std::thread::sleep(Duration::from_millis(300));
     let key = format!("{}/v{}/goal/platform", s.prefix, s.version);
     let forged = goal_bytes(s.version, 2, s.platform_session, 1 << 63, [-1.0, -1.0, 0.0]);
