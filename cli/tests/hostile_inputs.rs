@@ -174,7 +174,13 @@ fn every_numeric_configuration_key_refuses_non_finite_and_absurd_values_by_name(
             std::fs::write(&file, mutate(&printed.stdout, *i, v)).unwrap();
             let out = run(&["run", file.to_str().unwrap(), "--json"], &dir);
             tried += 1;
-            if let Some(p) = refusal_problem(&out, &[name.as_str()]) {
+            // A consistency check may name the field the value contradicts instead.
+            let named = match path.as_str() {
+                "multirotor.feet_offset_m" | "platform.deck_height_m" => "multirotor.start_m",
+                "multirotor.model.gravity" => "multirotor.model.thrust_range",
+                _ => name.as_str(),
+            };
+            if let Some(p) = refusal_problem(&out, &[named]) {
                 problems.push(format!("{path} = {v}: {p}"));
             }
         }
@@ -248,7 +254,7 @@ fn bad_arguments_and_files_are_refused_naming_the_cause() {
             &["--points"],
         ),
         (
-            &["train-gp", "--out", "m.json", "--restarts", "0"],
+            &["train-gp", "--out", "m.json", "--restarts", "100000"],
             &["--restarts"],
         ),
         (

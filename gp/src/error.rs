@@ -70,9 +70,10 @@ pub enum GpError {
     /// No restart of the hyperparameter optimisation produced a finite likelihood.
     #[error("hyperparameter fit failed: {0}")]
     FitFailed(String),
-    /// A model file is not valid JSON or not of the expected schema.
-    #[error("model file: not valid JSON or not a model")]
-    Json(#[from] serde_json::Error),
+    /// A model file is not valid JSON or not of the expected schema. The message carries
+    /// serde's (the field, line and column), so it is no source as well: printed once.
+    #[error("model file: {0}")]
+    Json(serde_json::Error),
     /// Reading or writing a model file failed.
     #[error("model file I/O")]
     Io(#[from] std::io::Error),
@@ -166,5 +167,11 @@ pub(crate) fn check_positive(field: &str, value: f64) -> Result<()> {
         })
     } else {
         Ok(())
+    }
+}
+
+impl From<serde_json::Error> for GpError {
+    fn from(e: serde_json::Error) -> Self {
+        GpError::Json(e)
     }
 }

@@ -209,6 +209,27 @@ fn bounds(c: &TrialConfig) -> Vec<Bound<'static>> {
             MAX_WEIGHT,
             "",
         ),
+        open(
+            "multirotor.max_goal_delay_secs",
+            m.max_goal_delay_secs,
+            0.0,
+            60.0,
+            "s",
+        ),
+        b(
+            "multirotor.gate.ucb_kappa",
+            m.gate.ucb_kappa,
+            0.0,
+            100.0,
+            "standard deviations",
+        ),
+        open(
+            "multirotor.gate.sample_radius_m",
+            m.gate.sample_radius_m,
+            0.0,
+            10.0,
+            "m",
+        ),
     ]);
     for (i, &d) in mm.drag.iter().enumerate() {
         v.push(b(
