@@ -175,12 +175,14 @@ fn every_numeric_configuration_key_refuses_non_finite_and_absurd_values_by_name(
             let out = run(&["run", file.to_str().unwrap(), "--json"], &dir);
             tried += 1;
             // A consistency check may name the field the value contradicts instead.
-            let named = match path.as_str() {
+            let contradicted = match path.as_str() {
                 "multirotor.feet_offset_m" | "platform.deck_height_m" => "multirotor.start_m",
                 "multirotor.model.gravity" => "multirotor.model.thrust_range",
                 _ => name.as_str(),
             };
-            if let Some(p) = refusal_problem(&out, &[named]) {
+            let problem = refusal_problem(&out, &[name.as_str()])
+                .and_then(|p| refusal_problem(&out, &[contradicted]).map(|_| p));
+            if let Some(p) = problem {
                 problems.push(format!("{path} = {v}: {p}"));
             }
         }
