@@ -518,22 +518,25 @@ fn sniff(tap: &mut dmpc::net::RawInbox, within: Duration) -> Option<Sniffed> {
     seen
 }
 
-#[test]
-fn a_forged_goal_replays_garbage_and_strangers_are_refused_counted_and_logged() {
-    use dmpc::net::{NetConfig, Node};
-
-    // The injector: a node on the network, as anyone could be without TLS.
-    let tap_ep = format!("tcp/127.0.0.1:{}", free_port());
-    let mut tap = Node::open(&NetConfig {
+/// The injector: a node listening on `endpoint`, as anyone on the network could be
+/// without TLS. Every injected message must go out (a burst is otherwise dropped when the
+/// queue is full, as real-time nodes prefer).
+fn injector(endpoint: &str) -> dmpc::net::Node {
+    dmpc::net::Node::open(&dmpc::net::NetConfig {
         prefix: "dmpc".into(),
         node_id: 77,
-        listen: vec![tap_ep.clone()],
-        // Every injected message must go out (a burst is otherwise dropped when the
-        // queue is full, as real-time nodes prefer).
+        listen: vec![endpoint.to_owned()],
         block_on_congestion: true,
-        ..NetConfig::default()
+        ..dmpc::net::NetConfig::default()
     })
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn a_forged_goal_replays_garbage_and_strangers_are_refused_counted_and_logged() {
+    // The injector: a node on the network, as anyone could be without TLS.
+    let tap_ep = format!("tcp/127.0.0.1:{}", free_port());
+    let mut tap = injector(&tap_ep);
     let mut traffic = tap.subscribe_bytes("dmpc/**").unwrap();
     let in_process = json_of(&["run", "--json"]);
     let mut run = std::process::Command::new(common::exe())
@@ -621,23 +624,12 @@ fn a_forged_goal_replays_garbage_and_strangers_are_refused_counted_and_logged() 
 
 #[test]
 fn a_forged_platform_goal_numbered_2_pow_63_does_not_stop_the_landing() {
-    use dmpc::net::{NetConfig, Node};
-
     // Issue 16 as reported: world and agents as their own processes, an injector on the
     // network sending one goal under the platform's id (and, with sessions, its running
     // session) numbered 2^63.
     let sys = System::new("forged", "");
     let tap_ep = format!("tcp/127.0.0.1:{}", free_port());
-    let mut tap = Node::open(&NetConfig {
-        prefix: "dmpc".into(),
-        node_id: 77,
-        listen: vec![tap_ep.clone()],
-        // Every injected message must go out (a burst is otherwise dropped when the
-        // queue is full, as real-time nodes prefer).
-        block_on_congestion: true,
-        ..NetConfig::default()
-    })
-    .unwrap();
+    let mut tap = injector(&tap_ep);
     let mut traffic = tap.subscribe_bytes(&format!("{}/**", sys.prefix)).unwrap();
     let node = |name: &str, args: &[&str], report: &str| {
         let mut a = sys.args(args, report, &["--connect", &tap_ep]);
