@@ -228,6 +228,7 @@ fn killing_the_platform_during_the_approach_holds_the_multirotor_and_a_restart_r
     // The multirotor saw it too, and held: no descent while the platform was away, never
     // below the holding altitude z_d + h_d = 1.16 m less 5 cm (it holds at 1.18 m).
     assert_eq!(events(&m, "platform", "lost").len(), 1, "{:?}", m["events"]);
+    assert_eq!(m["peer_restarts"], 1, "{m}");
     let descents: Vec<f64> = m["descents_started_secs"]
         .as_array()
         .unwrap()

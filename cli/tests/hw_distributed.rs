@@ -361,6 +361,16 @@ fn out_of_range_commands_are_dropped_and_counted() {
     let (mut m_tap, mut p_tap) = (tap(1, &eps[0]), tap(2, &eps[1]));
     let [mut world, multirotor, platform] =
         sys.start_with(&[], &["--connect", &eps[0], "--connect", &eps[1]]);
+    // A third impostor under the platform's id, connected to the multirotor's agent
+    // itself: its carrier commands reach that agent, which must not take them for its
+    // peer restarting (it would stop waiting for the platform's goals in lockstep).
+    let mut direct_tap = Node::open(&NetConfig {
+        prefix: sys.prefix.clone(),
+        node_id: 2,
+        connect: vec![sys.multirotor_ep.clone()],
+        ..NetConfig::default()
+    })
+    .unwrap();
     let deadline = Instant::now() + Duration::from_secs(60);
     while world.child.try_wait().unwrap().is_none() {
         assert!(Instant::now() < deadline, "the world did not finish");
@@ -378,6 +388,7 @@ fn out_of_range_commands_are_dropped_and_counted() {
             omega_rad_s: 0.0,
         };
         p_tap.publish(1e6, Payload::Command(c)).unwrap();
+        direct_tap.publish(1e6, Payload::Command(c)).unwrap();
         std::thread::sleep(Duration::from_millis(2));
     }
     world.wait(Duration::from_secs(1));
@@ -387,6 +398,11 @@ fn out_of_range_commands_are_dropped_and_counted() {
     let a = &w["agents"];
     eprintln!("agents: {a}");
     assert!(a["commands_dropped"].as_u64().unwrap() >= 3, "{a}");
+    // Neither agent took a command under its peer's id for a restart of the peer.
+    for agent in ["multirotor.json", "platform.json"] {
+        let r = sys.report(agent);
+        assert_eq!(r["peer_restarts"], 0, "{agent}: {r}");
+    }
     // None of them was applied: the landing is the in-process one.
     let (td, td_local) = (&w["result"]["touchdown"], &local["touchdown"]);
     for k in ["outcome", "trial_time_secs", "tilt_deg", "speed_m_s"] {

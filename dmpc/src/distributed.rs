@@ -941,6 +941,10 @@ pub struct AgentReport {
     pub peer_lost_steps: u64,
     /// Lockstep waits for a pose or a goal that ended at the timeout.
     pub waits_timed_out: u64,
+    /// Times the peer's loop was heard under a new session (it restarted), from its
+    /// heartbeats and goals only.
+    #[serde(default)]
+    pub peer_restarts: u64,
 }
 
 enum Me {
@@ -1031,6 +1035,7 @@ pub fn run_agent(
         events: Vec::new(),
         steps: 0,
         peer_lost_steps: 0,
+        peer_restarts: 0,
         waits_timed_out: 0,
     };
     let mut pose: Option<(Pose, f64)> = None;
@@ -1065,8 +1070,20 @@ pub fn run_agent(
             // A restart (a new session; not a peer back after a silence, which ran all
             // along) needs no reset of the goal inbox: goals are renumbered on arrival
             // (below), and the wire's numbers are judged per session by the transport.
-            if m.sender_id == peer_id {
-                peer_restarting |= peer_session.is_some_and(|s| s != m.session);
+            // Only what the peer's loop itself sends (its heartbeats and goals) tells its
+            // session: a message this agent ignores (a command under the peer's id, seen
+            // through the world's links) changes nothing, or it would stop the lockstep
+            // waits for the peer's goals.
+            let from_peer_loop = match m.payload {
+                Payload::Heartbeat { role, .. } => role == peer_role,
+                Payload::Goal { agent, .. } => agent == peer,
+                _ => false,
+            };
+            if m.sender_id == peer_id && from_peer_loop {
+                if peer_session.is_some_and(|s| s != m.session) {
+                    peer_restarting = true;
+                    report.peer_restarts += 1;
+                }
                 peer_session = Some(m.session);
             }
             match m.payload {
