@@ -22,8 +22,9 @@
 //!
 //! What this does not do: without authentication anyone who can reach the network can
 //! read the sessions and numbers and send a message that is taken (a *plausible*
-//! forgery); see the README's reliability section. Sequence numbers only keep order,
-//! drop duplicates and replays, and tell a restart from a late message.
+//! forgery); see docs/distributed.md, "What a peer on the network can and cannot do".
+//! Sequence numbers only keep order, drop duplicates and replays, and tell a restart from
+//! a late message.
 
 /// The largest step `s − l` taken from a known session, and the largest first number of
 /// a new session: 64 messages (1.3 s of goals at 50 Hz), well above any gap of a reliable
