@@ -65,6 +65,9 @@ struct GatePrediction {
     can_close: bool,
     /// `ū`, the horizon's mean upper confidence bound of `f_w`, rad².
     mean_ucb: f64,
+    /// `φ̄ = √max(0, max_k u_k)`, the largest tilt the map predicts over the horizon, rad
+    /// (π/2 when a query failed: the worst the deck can be).
+    max_tilt_rad: f64,
     /// `λ_u`, 1/rad².
     lambda_u: f64,
     /// The map has the evidence to land (always, for a map whose evidence is not counted).
@@ -78,6 +81,7 @@ impl Default for GatePrediction {
             phi_open_rad: 0.0,
             can_close: false,
             mean_ucb: 0.0,
+            max_tilt_rad: 0.0,
             lambda_u: 0.0,
             evidence: true,
         }
@@ -245,6 +249,10 @@ pub struct MultirotorAgent {
     config: MultirotorConfig,
     strategy: Strategy,
     deck_height_m: f64,
+    pad_side_m: f64,
+    /// The holding altitude above the deck centre of the last period, m
+    /// ([`MultirotorAgent::holding_altitude_m`]); the safe action holds it.
+    hold_above_deck_m: f64,
     solver: Solver<AutoDiff<MultirotorOcp, { multirotor::NZ }>>,
     goal_lb: [f64; 3],
     goal_ub: [f64; 3],
@@ -267,7 +275,8 @@ pub struct MultirotorAgent {
 }
 
 impl MultirotorAgent {
-    /// Builds the agent and its solver.
+    /// Builds the agent and its solver; the deck is at `deck_height_m` (its centre), the
+    /// pad `pad_side_m` wide.
     ///
     /// # Errors
     /// A solver set-up error (bad bounds or settings).
@@ -275,6 +284,7 @@ impl MultirotorAgent {
         config: &MultirotorConfig,
         strategy: Strategy,
         deck_height_m: f64,
+        pad_side_m: f64,
         arena_half_width: f64,
         map: Option<Rc<dyn TiltMap>>,
     ) -> Result<Self, SolveError> {
@@ -305,6 +315,8 @@ impl MultirotorAgent {
             config: config.clone(),
             strategy,
             deck_height_m,
+            pad_side_m,
+            hold_above_deck_m: config.holding_height_m + 0.02,
             solver,
             goal_lb,
             goal_ub,
@@ -517,17 +529,19 @@ impl MultirotorAgent {
         } else {
             0.0
         };
-        let sum_ucb: f64 = (1..=n)
-            .map(|k| {
-                let t = t_wave_secs + dt * k as f64;
-                let sd = if kappa > 0.0 {
-                    map.variance(q, t).value.max(0.0).sqrt()
-                } else {
-                    0.0
-                };
-                map.eval(q, t).value + kappa * sd
-            })
-            .sum();
+        let (mut sum_ucb, mut max_ucb) = (0.0_f64, 0.0_f64);
+        for k in 1..=n {
+            let t = t_wave_secs + dt * k as f64;
+            let sd = if kappa > 0.0 {
+                map.variance(q, t).value.max(0.0).sqrt()
+            } else {
+                0.0
+            };
+            let u = map.eval(q, t).value + kappa * sd;
+            sum_ucb += u;
+            // NaN propagates into the sum (checked below), not into the max.
+            max_ucb = max_ucb.max(u);
+        }
         // A failed query (non-finite) is no evidence: no latch, and a descent aborts.
         let evidence = sum_ucb.is_finite() && counted.is_none_or(|count| count >= gate.min_samples);
         GatePrediction {
@@ -539,6 +553,11 @@ impl MultirotorAgent {
                 (sum_ucb / n as f64).max(0.0)
             } else {
                 0.0
+            },
+            max_tilt_rad: if sum_ucb.is_finite() {
+                max_ucb.sqrt().min(std::f64::consts::FRAC_PI_2)
+            } else {
+                std::f64::consts::FRAC_PI_2
             },
             lambda_u: cfg.lambda_u.unwrap_or_else(|| {
                 strategy::lambda_u_star(cfg.weights.w[2], cfg.holding_height_m, n, phi_open_rad)
@@ -607,12 +626,14 @@ impl MultirotorAgent {
         }
 
         let descending = self.phase == LandingPhase::Descent;
+        self.hold_above_deck_m = self.holding_altitude_m(gate.max_tilt_rad);
+        let cfg = &self.config;
         let param = Param {
             platform_goal,
             coupling_altitude_m: if descending {
                 z_d
             } else {
-                z_d + cfg.holding_height_m + 0.02
+                z_d + self.hold_above_deck_m
             },
             tilt_weight: if descending {
                 lambda_u * mean_f * n as f64
@@ -738,11 +759,27 @@ impl MultirotorAgent {
         (fresh, goal)
     }
 
+    /// The holding altitude above the deck centre while the multirotor approaches, m:
+    /// `max(h_d + 0.02, l_f + ½ s sin φ̄ + c_d)`. A pad of side `s` tilted by `φ̄` rises
+    /// `½ s sin φ̄` at its edge (in the pad frame the footprint reaches `½ s` from the
+    /// centre along the tilt axis), so the feet (`l_f` below the reference point) keep at
+    /// least `c_d` above every point of the deck the multirotor can be over; on a deck
+    /// that stays within `asin(2 (h_d + 0.02 − l_f − c_d) / s)` (11.5° by default) this is
+    /// SPEC 7.1's `h_d + 0.02` (docs/DECISIONS.md, "Holding clear of a steep deck").
+    #[must_use]
+    pub fn holding_altitude_m(&self, max_tilt_rad: f64) -> f64 {
+        let cfg = &self.config;
+        let rise =
+            0.5 * self.pad_side_m * max_tilt_rad.clamp(0.0, std::f64::consts::FRAC_PI_2).sin();
+        (cfg.holding_height_m + 0.02).max(cfg.feet_offset_m + rise + cfg.deck_clearance_m)
+    }
+
     /// The safe action: level the attitude, damp the horizontal velocity, and hold the
-    /// holding height above the deck by a PD law on the thrust,
+    /// holding altitude ([`MultirotorAgent::holding_altitude_m`], as last computed) above
+    /// the deck by a PD law on the thrust,
     /// `T = g + 4 (z_h − z) − 3 v_z`, `θ_c = −0.3 v_x`, `φ_c = 0.3 v_y` (clamped to the limits).
     fn hold_holding_height(&self, x: &[f64; MR_NX]) -> [f64; MR_NU] {
-        let z_hold = self.deck_height_m + self.config.holding_height_m + 0.02;
+        let z_hold = self.deck_height_m + self.hold_above_deck_m;
         safe_altitude_input(&self.config.model, x, z_hold, 0.0)
     }
 }
@@ -1151,7 +1188,44 @@ mod tests {
 
     fn agent(strategy: Strategy) -> MultirotorAgent {
         let map: Rc<dyn TiltMap> = Rc::new(WaveModel::harsh());
-        MultirotorAgent::new(&MultirotorConfig::default(), strategy, 1.0, 1.5, Some(map)).unwrap()
+        MultirotorAgent::new(
+            &MultirotorConfig::default(),
+            strategy,
+            1.0,
+            0.5,
+            1.5,
+            Some(map),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn the_holding_altitude_clears_the_steepest_edge_of_the_deck() {
+        // Defaults: h_d = 0.16, l_f = 0.03, c_d = 0.1, a 0.5 m pad.
+        let a = agent(Strategy::Proposed);
+        let hold = |deg: f64| a.holding_altitude_m(f64::to_radians(deg));
+        // A level or mildly tilted deck: SPEC 7.1's h_d + 0.02.
+        assert!((hold(0.0) - 0.18).abs() < 1e-15);
+        assert!((hold(11.0) - 0.18).abs() < 1e-15);
+        // The switch at asin(2 (0.18 − 0.03 − 0.1) / 0.5) = asin(0.2) = 11.537°.
+        let switch = 0.2_f64.asin().to_degrees();
+        assert!((hold(switch) - 0.18).abs() < 1e-12);
+        // 30°: the edge rises 0.25 sin 30° = 0.125 m; feet 0.03 below, 0.1 m clear.
+        assert!((hold(30.0) - 0.255).abs() < 1e-12, "{}", hold(30.0));
+        // 90° and beyond (a failed query's π/2): the whole half side.
+        assert!((hold(90.0) - 0.38).abs() < 1e-12);
+        assert!((hold(120.0) - 0.38).abs() < 1e-12);
+        // The safe action holds it: on the map's steep deck the approach's altitude is
+        // raised, and the fallback climbs toward the raised altitude.
+        let mut b = agent(Strategy::Proposed);
+        let mut hi = 0.0_f64;
+        for k in 0..250 {
+            let t = 0.02 * f64::from(k);
+            b.step(t, t, &HOVER);
+            hi = hi.max(b.hold_above_deck_m);
+        }
+        // The harsh wave at the origin reaches well past 11.5°.
+        assert!(hi > 0.2, "{hi}");
     }
 
     #[test]
@@ -1300,7 +1374,8 @@ mod tests {
         assert!(map.samples_near([0.0, 0.0], 0.1, window).unwrap() < 5);
         let shared: Rc<dyn TiltMap> = map.clone();
         let cfg = MultirotorConfig::default();
-        let mut a = MultirotorAgent::new(&cfg, Strategy::GpMean, 1.0, 1.5, Some(shared)).unwrap();
+        let mut a =
+            MultirotorAgent::new(&cfg, Strategy::GpMean, 1.0, 0.5, 1.5, Some(shared)).unwrap();
         // At the crest (t_w = 0.3, see the_gate_latches_only_while_closed) the oracle's gate
         // is closed and the agent latches; the sparse map has no evidence there: no latch.
         a.receive(&platform_msg(1, 0.0, true)).unwrap();

@@ -182,6 +182,12 @@ pub struct MultirotorConfig {
     pub epsilon_q_m: f64,
     /// Feet below the reference point, `l_f`, m.
     pub feet_offset_m: f64,
+    /// `c_d`, the least clearance between the feet and the deck's highest point under the
+    /// pad's footprint while holding (approach), m: the holding altitude above the deck
+    /// centre is `max(h_d + 0.02, l_f + ½ s sin φ̄ + c_d)` with `φ̄` the map's largest
+    /// predicted tilt over the horizon (docs/DECISIONS.md, "Holding clear of a steep
+    /// deck").
+    pub deck_clearance_m: f64,
     /// Trust region of the goal altitude per solve, `Δz_g`, m.
     pub goal_step_m: f64,
     /// Relative gate threshold `ρ_open` (`φ_open = ρ_open φ_rms,period(q*)`).
@@ -242,6 +248,7 @@ impl Default for MultirotorConfig {
             holding_height_m: 0.16,
             epsilon_q_m: 0.05,
             feet_offset_m: 0.03,
+            deck_clearance_m: 0.1,
             goal_step_m: 0.02,
             rho_open: 0.77,
             phi_open_deg: None,
@@ -649,6 +656,7 @@ impl TrialConfig {
         positive("multirotor.holding_height_m", m.holding_height_m)?;
         positive("multirotor.epsilon_q_m", m.epsilon_q_m)?;
         nonnegative("multirotor.feet_offset_m", m.feet_offset_m)?;
+        nonnegative("multirotor.deck_clearance_m", m.deck_clearance_m)?;
         positive("multirotor.goal_step_m", m.goal_step_m)?;
         positive("multirotor.rho_open", m.rho_open)?;
         if let Some(phi) = m.phi_open_deg {

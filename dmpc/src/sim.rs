@@ -444,7 +444,8 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
     let mc = &config.multirotor;
     let z_d = pc.deck_height_m;
     let arena = pc.model.arena_half_width;
-    let multirotor = MultirotorAgent::new(mc, strategy, z_d, arena, Some(Rc::clone(&map)))
+    let side = config.pad.side_m;
+    let multirotor = MultirotorAgent::new(mc, strategy, z_d, side, arena, Some(Rc::clone(&map)))
         .map_err(|source| SimError::Solver {
             agent: "multirotor",
             source,

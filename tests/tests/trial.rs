@@ -210,6 +210,7 @@ fn with_the_online_gp_no_touchdown_is_steeper_than_the_friction_limit() {
     let mut landed = Vec::new();
     let mut steep = Vec::new();
     let mut approach_contacts = Vec::new();
+    let mut other = Vec::new();
     for strategy in [Strategy::GpMean, Strategy::GpMeanVar] {
         for start in [[0.5, 0.5], [0.5, -0.5], [-0.5, 0.0]] {
             for seed in 0..10 {
@@ -223,17 +224,18 @@ fn with_the_online_gp_no_touchdown_is_steeper_than_the_friction_limit() {
                 let r = run_trial(&c, &map, &mut NoObserver).unwrap();
                 let id = format!("{strategy} {start:?} seed {seed}");
                 match r.outcome {
-                    Outcome::TimedOut => {}
-                    // Contact while landing was never allowed is not the gate's decision
-                    // (the deck rose into the vehicle holding above it): counted apart,
-                    // and the ignored test below keeps it open.
+                    // No contact: waited too long, or gave up after the bound on aborts.
+                    Outcome::TimedOut | Outcome::GaveUp => {}
+                    // Contact while landing was never allowed: the deck rose into the
+                    // vehicle holding above it (`the_approach_keeps_clear_of_a_steep_deck`).
                     _ if r.landing_allowed_secs.is_nan() => {
                         approach_contacts.push(format!("{id}: {:.1}°", r.touchdown_tilt_deg));
                     }
                     _ if r.touchdown_tilt_deg > limit_deg || r.outcome == Outcome::TooSteep => {
                         steep.push(format!("{id}: {:.1}°", r.touchdown_tilt_deg));
                     }
-                    _ => landed.push(r.touchdown_tilt_deg),
+                    Outcome::Success => landed.push(r.touchdown_tilt_deg),
+                    _ => other.push(format!("{id}: {:?}", r.outcome)),
                 }
             }
         }
@@ -242,18 +244,16 @@ fn with_the_online_gp_no_touchdown_is_steeper_than_the_friction_limit() {
         steep.is_empty(),
         "touchdowns above {limit_deg:.1}° after landing was allowed: {steep:?}"
     );
-    // Known defect (found when the 240 Hz pose schedule changed these trajectories):
-    // gp-mean from (0.5, -0.5), seed 8, is hit by the deck at 28.5° at 3.29 s while it
-    // holds at the holding height, landing never allowed. At most that one, until the
-    // approach keeps clear of a steep deck (`the_approach_never_touches_a_steep_deck`).
+    // Before the multirotor held clear of a steep deck, gp-mean from (0.5, -0.5), seed 8,
+    // was hit by the deck at 28.5° at 3.29 s while it held, landing never allowed.
     assert!(
-        approach_contacts.len() <= 1,
+        approach_contacts.is_empty(),
         "contacts during the approach: {approach_contacts:?}"
     );
     // Waiting for evidence, not giving up: most trials still land, and flat.
     assert!(
         landed.len() >= MIN_ONLINE_LANDED,
-        "{} of 60 landed",
+        "{} of 60 landed (other contacts: {other:?})",
         landed.len()
     );
     let m = median(landed);
@@ -356,14 +356,34 @@ fn hand_picked_bad_files_get_errors_naming_the_cause() {
     assert!(e.contains("kernel"), "{e}");
 }
 
-/// Open defect (issue 16, item 1 as stated: "no touchdown above the friction limit"): while
-/// the multirotor holds `h_d + 0.02` above the deck's centre during the approach, a deck
-/// tilting 28° rises into its feet when it is off the centre. Seen with the online GP,
-/// gp-mean from (0.5, −0.5), seed 8: contact at 3.29 s at 28.5°, landing never allowed.
-/// Fails today; run with `--ignored`.
+/// The feet's least height above the deck below them while approaching (landing not yet
+/// allowed), and the deck's tilt then.
+#[derive(Default)]
+struct ApproachClearance {
+    least_m: Option<(f64, f64)>,
+    steepest_deg: f64,
+}
+
+impl dmpc::sim::TrialObserver for ApproachClearance {
+    fn sample(&mut self, s: &dmpc::sim::Sample) {
+        if s.phase != dmpc::agent::LandingPhase::Approach {
+            return;
+        }
+        self.steepest_deg = self.steepest_deg.max(s.tilt_deg);
+        if self.least_m.is_none_or(|(h, _)| s.height_above_deck_m < h) {
+            self.least_m = Some((s.height_above_deck_m, s.tilt_deg));
+        }
+    }
+}
+
+/// Issue 16, item 1 as stated ("no touchdown above the friction limit"): while the
+/// multirotor held `h_d + 0.02` above the deck's centre during the approach, a deck tilting
+/// 28° rose into its feet off the centre (the online GP, gp-mean from (0.5, −0.5), seed 8:
+/// contact at 3.29 s at 28.5°, landing never allowed). It now holds
+/// `max(h_d + 0.02, l_f + ½ s sin φ̄ + c_d)` above the centre, φ̄ the map's largest tilt
+/// over the horizon: the feet keep clear of the deck while it is steep.
 #[test]
-#[ignore = "open defect: the approach holds too low over a steep deck (see the doc comment)"]
-fn the_approach_never_touches_a_steep_deck() {
+fn the_approach_keeps_clear_of_a_steep_deck() {
     let map = exp3_gp();
     let mut c = TrialConfig {
         strategy: Strategy::GpMean,
@@ -372,11 +392,27 @@ fn the_approach_never_touches_a_steep_deck() {
     };
     c.platform.start[..2].copy_from_slice(&[0.5, -0.5]);
     c.gp.online = true;
-    let r = run_trial(&c, &map, &mut NoObserver).unwrap();
+    let mut clearance = ApproachClearance::default();
+    let r = run_trial(&c, &map, &mut clearance).unwrap();
     assert!(
-        !(r.landing_allowed_secs.is_nan() && r.outcome != Outcome::TimedOut),
-        "touched down at {:.1}° without landing being allowed ({:?})",
-        r.touchdown_tilt_deg,
-        r.outcome
+        !r.landing_allowed_secs.is_nan(),
+        "landing never allowed: {:?} at {:.1}°",
+        r.outcome,
+        r.touchdown_tilt_deg
+    );
+    assert_eq!(r.outcome, Outcome::Success, "{r:?}");
+    let (least_m, tilt_deg) = clearance.least_m.unwrap();
+    eprintln!(
+        "approach: feet at least {least_m:.3} m above the deck (then {tilt_deg:.1}°), deck up to {:.1}°",
+        clearance.steepest_deg
+    );
+    // The deck was steep while the multirotor held (the case of the defect)...
+    assert!(clearance.steepest_deg > 25.0, "{}", clearance.steepest_deg);
+    // ...and the feet stayed clear of it (they touched it before): the clearance `c_d`
+    // (0.1 m) less what the altitude tracking sags while chasing q* (measured: 0.052 m
+    // left at 27.5°, the deck up to 32.0°).
+    assert!(
+        least_m > 0.03,
+        "feet {least_m:.3} m above the deck at {tilt_deg:.1}°"
     );
 }

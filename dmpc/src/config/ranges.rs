@@ -193,6 +193,13 @@ fn bounds(c: &TrialConfig) -> Vec<Bound<'static>> {
         ),
         open("multirotor.epsilon_q_m", m.epsilon_q_m, 0.0, 1.0, "m"),
         b("multirotor.feet_offset_m", m.feet_offset_m, 0.0, 1.0, "m"),
+        b(
+            "multirotor.deck_clearance_m",
+            m.deck_clearance_m,
+            0.0,
+            1.0,
+            "m",
+        ),
         open("multirotor.goal_step_m", m.goal_step_m, 0.0, 1.0, "m"),
         open("multirotor.rho_open", m.rho_open, 0.0, 10.0, ""),
         open(
