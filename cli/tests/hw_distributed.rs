@@ -354,6 +354,9 @@ fn out_of_range_commands_are_dropped_and_counted() {
             prefix: sys.prefix.clone(),
             node_id: id,
             listen: vec![ep.to_owned()],
+            // Every command goes out (a full queue otherwise drops them, as real-time
+            // nodes prefer): on a loaded machine none reached the world.
+            block_on_congestion: true,
             ..NetConfig::default()
         })
         .unwrap()
@@ -368,6 +371,7 @@ fn out_of_range_commands_are_dropped_and_counted() {
         prefix: sys.prefix.clone(),
         node_id: 2,
         connect: vec![sys.multirotor_ep.clone()],
+        block_on_congestion: true,
         ..NetConfig::default()
     })
     .unwrap();

@@ -566,6 +566,56 @@ impl MultirotorAgent {
         }
     }
 
+    /// SPEC 7.1's landing phase, one period: a descent aborts on a stale goal, the
+    /// platform's "not possible" or lost evidence (the reason is returned and counted);
+    /// an approach latches into the descent on a fresh "possible" within `ε_q` of the
+    /// goal, with the map's evidence, while the gate is closed (or can never close), unless
+    /// the multirotor gave up.
+    fn abort_or_latch(
+        &mut self,
+        fresh: Option<&GoalMessage>,
+        gate: &GatePrediction,
+        measured: &[f64; MR_NX],
+        now_secs: f64,
+    ) -> Option<AbortReason> {
+        let cfg = &self.config;
+        let mut abort = None;
+        match self.phase {
+            LandingPhase::Descent => {
+                if fresh.is_none() {
+                    abort = Some(AbortReason::StaleGoal);
+                } else if fresh.is_some_and(|m| !m.landing_possible) {
+                    abort = Some(AbortReason::LandingNotPossible);
+                } else if !gate.evidence {
+                    abort = Some(AbortReason::MapUncertain);
+                }
+            }
+            LandingPhase::Approach => {
+                let p = &measured[..3];
+                let dist = ((p[0] - self.goal[0]).powi(2)
+                    + (p[1] - self.goal[1]).powi(2)
+                    + (p[2] - self.goal[2]).powi(2))
+                .sqrt();
+                // Latch only while the gate is closed (SPEC 7.1), unless it never closes:
+                // then there is no window to wait for.
+                let gate_closed = self.map.is_none() || gate.mean_ucb.sqrt() > gate.phi_open_rad;
+                if fresh.is_some_and(|m| m.landing_possible)
+                    && dist <= cfg.epsilon_q_m
+                    && gate.evidence
+                    && (gate_closed || !gate.can_close)
+                    && self.aborts.gave_up.is_none()
+                {
+                    self.phase = LandingPhase::Descent;
+                }
+            }
+        }
+        if let Some(reason) = abort {
+            self.phase = LandingPhase::Approach;
+            self.aborts.record(reason, now_secs);
+        }
+        abort
+    }
+
     /// One period at trial time `now_secs` with the wave clock `t_wave_secs` and the
     /// measured state.
     pub fn step(
@@ -590,40 +640,7 @@ impl MultirotorAgent {
         let predicted_rms = mean_f.sqrt();
 
         // SPEC 7.1: abort, or latch.
-        let mut abort = None;
-        match self.phase {
-            LandingPhase::Descent => {
-                if fresh.is_none() {
-                    abort = Some(AbortReason::StaleGoal);
-                } else if fresh.is_some_and(|m| !m.landing_possible) {
-                    abort = Some(AbortReason::LandingNotPossible);
-                } else if !gate.evidence {
-                    abort = Some(AbortReason::MapUncertain);
-                }
-            }
-            LandingPhase::Approach => {
-                let p = &measured[..3];
-                let dist = ((p[0] - self.goal[0]).powi(2)
-                    + (p[1] - self.goal[1]).powi(2)
-                    + (p[2] - self.goal[2]).powi(2))
-                .sqrt();
-                // Latch only while the gate is closed (SPEC 7.1), unless it never closes:
-                // then there is no window to wait for.
-                let gate_closed = self.map.is_none() || predicted_rms > phi_open;
-                if fresh.is_some_and(|m| m.landing_possible)
-                    && dist <= cfg.epsilon_q_m
-                    && gate.evidence
-                    && (gate_closed || !gate.can_close)
-                    && self.aborts.gave_up.is_none()
-                {
-                    self.phase = LandingPhase::Descent;
-                }
-            }
-        }
-        if let Some(reason) = abort {
-            self.phase = LandingPhase::Approach;
-            self.aborts.record(reason, now_secs);
-        }
+        let mut abort = self.abort_or_latch(fresh.as_ref(), &gate, measured, now_secs);
 
         let descending = self.phase == LandingPhase::Descent;
         self.hold_above_deck_m = self.holding_altitude_m(gate.max_tilt_rad);

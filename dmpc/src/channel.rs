@@ -12,7 +12,31 @@ use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::config::ChannelConfig;
+/// The goal-message link between the agents (the `[channel]` table of a trial
+/// configuration).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ChannelConfig {
+    /// Mean one-way latency, s.
+    pub latency_secs: f64,
+    /// Latency jitter (standard deviation, truncated at zero latency), s.
+    pub jitter_secs: f64,
+    /// Probability that a message is lost.
+    pub drop_probability: f64,
+    /// Windows `[start, end)` (trial time, s) in which every message is lost.
+    pub outages: Vec<[f64; 2]>,
+}
+
+impl Default for ChannelConfig {
+    fn default() -> Self {
+        Self {
+            latency_secs: 0.005,
+            jitter_secs: 0.001,
+            drop_probability: 0.0,
+            outages: Vec::new(),
+        }
+    }
+}
 
 /// Which agent sent a message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 mod ranges;
 
+pub use crate::channel::ChannelConfig;
 use crate::freshness::FreshnessLimits;
 use crate::models::{Multirotor, TiltingPad, Unicycle};
 use crate::mpc::{MultirotorWeights, PlatformWeights};
@@ -372,31 +373,6 @@ impl Default for SensingConfig {
     }
 }
 
-/// The goal-message link between the agents.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ChannelConfig {
-    /// Mean one-way latency, s.
-    pub latency_secs: f64,
-    /// Latency jitter (standard deviation, truncated at zero latency), s.
-    pub jitter_secs: f64,
-    /// Probability that a message is lost.
-    pub drop_probability: f64,
-    /// Windows `[start, end)` (trial time, s) in which every message is lost.
-    pub outages: Vec<[f64; 2]>,
-}
-
-impl Default for ChannelConfig {
-    fn default() -> Self {
-        Self {
-            latency_secs: 0.005,
-            jitter_secs: 0.001,
-            drop_probability: 0.0,
-            outages: Vec::new(),
-        }
-    }
-}
-
 /// What the multirotor does once the platform's agent is lost (`dmpc-cli agent`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -609,6 +585,20 @@ impl TrialConfig {
     /// # Errors
     /// [`ConfigError::Invalid`] naming the first bad field.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        self.validate_steps()?;
+        validate_multirotor(&self.multirotor)?;
+        validate_platform_vehicle(&self.platform)?;
+        validate_starts(&self.multirotor, &self.platform)?;
+        validate_platform_goals(&self.platform)?;
+        validate_pad(&self.pad)?;
+        self.validate_wave_and_sensing()?;
+        validate_channel(&self.channel)?;
+        self.validate_touchdown_gp_distributed()?;
+        ranges::check(self)
+    }
+
+    /// The simulator's step and time limit.
+    fn validate_steps(&self) -> Result<(), ConfigError> {
         positive("time_limit_secs", self.time_limit_secs)?;
         positive("sim_dt_secs", self.sim_dt_secs)?;
         if self.sim_dt_secs > 0.01 {
@@ -617,155 +607,11 @@ impl TrialConfig {
         if self.time_limit_secs / self.sim_dt_secs > 1e8 {
             return Err(invalid("time_limit_secs", "more than 1e8 simulator steps"));
         }
-        let m = &self.multirotor;
-        m.mpc.validate("multirotor.mpc")?;
-        let mm = &m.model;
-        positive("multirotor.model.gravity", mm.gravity)?;
-        positive("multirotor.model.tau_roll_secs", mm.tau_roll_secs)?;
-        positive("multirotor.model.tau_pitch_secs", mm.tau_pitch_secs)?;
-        positive("multirotor.model.gain_roll", mm.gain_roll)?;
-        positive("multirotor.model.gain_pitch", mm.gain_pitch)?;
-        all_nonnegative("multirotor.model.drag", &mm.drag)?;
-        positive("multirotor.model.max_tilt_cmd_rad", mm.max_tilt_cmd_rad)?;
-        positive("multirotor.model.max_tilt_rad", mm.max_tilt_rad)?;
-        positive("multirotor.model.max_speed", mm.max_speed)?;
-        let [t_lo, t_hi] = mm.thrust_range;
-        finite("multirotor.model.thrust_range[0]", t_lo)?;
-        finite("multirotor.model.thrust_range[1]", t_hi)?;
-        if !(t_lo < mm.gravity && mm.gravity < t_hi) {
-            return Err(invalid(
-                "multirotor.model.thrust_range",
-                format!(
-                    "[{t_lo}, {t_hi}] must contain hover thrust g = {}",
-                    mm.gravity
-                ),
-            ));
-        }
-        all_nonnegative("multirotor.weights.q", &m.weights.q)?;
-        all_nonnegative("multirotor.weights.r", &m.weights.r)?;
-        all_nonnegative("multirotor.weights.w", &m.weights.w)?;
-        if m.weights.r.contains(&0.0) {
-            return Err(invalid(
-                "multirotor.weights.r",
-                "input weights must be positive",
-            ));
-        }
-        for (i, &x) in m.start_m.iter().enumerate() {
-            finite(&format!("multirotor.start_m[{i}]"), x)?;
-        }
-        positive("multirotor.holding_height_m", m.holding_height_m)?;
-        positive("multirotor.epsilon_q_m", m.epsilon_q_m)?;
-        nonnegative("multirotor.feet_offset_m", m.feet_offset_m)?;
-        nonnegative("multirotor.deck_clearance_m", m.deck_clearance_m)?;
-        positive("multirotor.goal_step_m", m.goal_step_m)?;
-        positive("multirotor.rho_open", m.rho_open)?;
-        if let Some(phi) = m.phi_open_deg {
-            positive("multirotor.phi_open_deg", phi)?;
-        }
-        if let Some(l) = m.lambda_u {
-            nonnegative("multirotor.lambda_u", l)?;
-        }
-        positive("multirotor.stale_after_secs", m.stale_after_secs)?;
-        positive("multirotor.max_goal_delay_secs", m.max_goal_delay_secs)?;
-        if m.max_aborted_descents == 0 {
-            return Err(invalid(
-                "multirotor.max_aborted_descents",
-                "must be at least 1",
-            ));
-        }
-        nonnegative("multirotor.speed_penalty", m.speed_penalty)?;
-        nonnegative("multirotor.gate.ucb_kappa", m.gate.ucb_kappa)?;
-        positive("multirotor.gate.sample_radius_m", m.gate.sample_radius_m)?;
+        Ok(())
+    }
 
-        let p = &self.platform;
-        p.mpc.validate("platform.mpc")?;
-        positive("platform.model.max_speed", p.model.max_speed)?;
-        positive("platform.model.max_turn_rate", p.model.max_turn_rate)?;
-        positive("platform.model.arena_half_width", p.model.arena_half_width)?;
-        positive("platform.model.mass_kg", p.model.mass_kg)?;
-        all_nonnegative("platform.weights.q", &p.weights.q)?;
-        all_nonnegative("platform.weights.r", &p.weights.r)?;
-        all_nonnegative("platform.weights.w", &p.weights.w)?;
-        if p.weights.r.contains(&0.0) {
-            return Err(invalid(
-                "platform.weights.r",
-                "input weights must be positive",
-            ));
-        }
-        let a = p.model.arena_half_width;
-        for (i, &x) in p.start.iter().enumerate() {
-            finite(&format!("platform.start[{i}]"), x)?;
-        }
-        if p.start[0].abs() > a || p.start[1].abs() > a {
-            return Err(invalid(
-                "platform.start",
-                format!(
-                    "({}, {}) is outside the arena |x|, |y| ≤ {a}",
-                    p.start[0], p.start[1]
-                ),
-            ));
-        }
-        if m.start_m[0].abs() > a || m.start_m[1].abs() > a {
-            return Err(invalid(
-                "multirotor.start_m",
-                format!("outside the arena ±{a}"),
-            ));
-        }
-        finite("platform.deck_height_m", p.deck_height_m)?;
-        if m.start_m[2] - m.feet_offset_m <= p.deck_height_m {
-            return Err(invalid(
-                "multirotor.start_m",
-                "the multirotor must start above the deck",
-            ));
-        }
-        positive("platform.epsilon_p_m", p.epsilon_p_m)?;
-        finite("platform.epsilon_p_hold_m", p.epsilon_p_hold_m)?;
-        if p.epsilon_p_hold_m < p.epsilon_p_m {
-            return Err(invalid(
-                "platform.epsilon_p_hold_m",
-                format!("must be at least platform.epsilon_p_m ({})", p.epsilon_p_m),
-            ));
-        }
-        check_count(p.n_w, &N_W_RANGE).map_err(|reason| invalid("platform.n_w", reason))?;
-        if let Some(l) = p.lambda_w {
-            nonnegative("platform.lambda_w", l)?;
-        }
-        if let Some(l) = p.lambda_v {
-            nonnegative("platform.lambda_v", l)?;
-        }
-
-        positive("pad.range_rad", self.pad.range_rad)?;
-        positive("pad.resolution_rad", self.pad.resolution_rad)?;
-        positive("pad.max_rate_rad_s", self.pad.max_rate_rad_s)?;
-        positive("pad.side_m", self.pad.side_m)?;
-        positive("pad.inertia_kg_m2", self.pad.inertia_kg_m2)?;
-        if self.pad.servo_frames {
-            let firmware = TiltingPad::default();
-            let fields = [
-                ("pad.range_rad", self.pad.range_rad, firmware.range_rad),
-                (
-                    "pad.resolution_rad",
-                    self.pad.resolution_rad,
-                    firmware.resolution_rad,
-                ),
-                (
-                    "pad.max_rate_rad_s",
-                    self.pad.max_rate_rad_s,
-                    firmware.max_rate_rad_s,
-                ),
-            ];
-            for (field, value, fixed) in fields {
-                if (value - fixed).abs() > 1e-12 {
-                    return Err(invalid(
-                        field,
-                        format!(
-                            "is fixed by the firmware ({fixed}) when pad.servo_frames is set, got {value}"
-                        ),
-                    ));
-                }
-            }
-        }
-
+    /// The wave and the sensors.
+    fn validate_wave_and_sensing(&self) -> Result<(), ConfigError> {
         finite("wave.model.amplitude_deg", self.wave.model.amplitude_deg)?;
         finite("wave.model.offset_m", self.wave.model.offset_m)?;
         finite("wave.model.phase_secs", self.wave.model.phase_secs)?;
@@ -777,24 +623,11 @@ impl TrialConfig {
         nonnegative("sensing.velocity_noise_m_s", s.velocity_noise_m_s)?;
         nonnegative("sensing.attitude_noise_rad", s.attitude_noise_rad)?;
         nonnegative("sensing.tilt_noise_deg", s.tilt_noise_deg)?;
+        Ok(())
+    }
 
-        let c = &self.channel;
-        nonnegative("channel.latency_secs", c.latency_secs)?;
-        nonnegative("channel.jitter_secs", c.jitter_secs)?;
-        finite("channel.drop_probability", c.drop_probability)?;
-        if !(0.0..=1.0).contains(&c.drop_probability) {
-            return Err(invalid("channel.drop_probability", "must be in [0, 1]"));
-        }
-        for (i, w) in c.outages.iter().enumerate() {
-            finite(&format!("channel.outages[{i}][0]"), w[0])?;
-            finite(&format!("channel.outages[{i}][1]"), w[1])?;
-            if w[1] < w[0] {
-                return Err(invalid(
-                    &format!("channel.outages[{i}]"),
-                    "the end is before the start",
-                ));
-            }
-        }
+    /// The touchdown classification, the GP and the distributed system.
+    fn validate_touchdown_gp_distributed(&self) -> Result<(), ConfigError> {
         positive("touchdown.max_speed_m_s", self.touchdown.max_speed_m_s)?;
         positive("touchdown.friction", self.touchdown.friction)?;
         let g = &self.gp;
@@ -824,8 +657,198 @@ impl TrialConfig {
         positive("distributed.startup_timeout_secs", d.startup_timeout_secs)?;
         nonnegative("distributed.lost_peer_hold_secs", d.lost_peer_hold_secs)?;
         positive("distributed.land_speed_m_s", d.land_speed_m_s)?;
-        ranges::check(self)
+        Ok(())
     }
+}
+
+/// The multirotor agent's numbers (`[multirotor]`).
+fn validate_multirotor(m: &MultirotorConfig) -> Result<(), ConfigError> {
+    m.mpc.validate("multirotor.mpc")?;
+    let mm = &m.model;
+    positive("multirotor.model.gravity", mm.gravity)?;
+    positive("multirotor.model.tau_roll_secs", mm.tau_roll_secs)?;
+    positive("multirotor.model.tau_pitch_secs", mm.tau_pitch_secs)?;
+    positive("multirotor.model.gain_roll", mm.gain_roll)?;
+    positive("multirotor.model.gain_pitch", mm.gain_pitch)?;
+    all_nonnegative("multirotor.model.drag", &mm.drag)?;
+    positive("multirotor.model.max_tilt_cmd_rad", mm.max_tilt_cmd_rad)?;
+    positive("multirotor.model.max_tilt_rad", mm.max_tilt_rad)?;
+    positive("multirotor.model.max_speed", mm.max_speed)?;
+    let [t_lo, t_hi] = mm.thrust_range;
+    finite("multirotor.model.thrust_range[0]", t_lo)?;
+    finite("multirotor.model.thrust_range[1]", t_hi)?;
+    if !(t_lo < mm.gravity && mm.gravity < t_hi) {
+        return Err(invalid(
+            "multirotor.model.thrust_range",
+            format!(
+                "[{t_lo}, {t_hi}] must contain hover thrust g = {}",
+                mm.gravity
+            ),
+        ));
+    }
+    all_nonnegative("multirotor.weights.q", &m.weights.q)?;
+    all_nonnegative("multirotor.weights.r", &m.weights.r)?;
+    all_nonnegative("multirotor.weights.w", &m.weights.w)?;
+    if m.weights.r.contains(&0.0) {
+        return Err(invalid(
+            "multirotor.weights.r",
+            "input weights must be positive",
+        ));
+    }
+    for (i, &x) in m.start_m.iter().enumerate() {
+        finite(&format!("multirotor.start_m[{i}]"), x)?;
+    }
+    positive("multirotor.holding_height_m", m.holding_height_m)?;
+    positive("multirotor.epsilon_q_m", m.epsilon_q_m)?;
+    nonnegative("multirotor.feet_offset_m", m.feet_offset_m)?;
+    nonnegative("multirotor.deck_clearance_m", m.deck_clearance_m)?;
+    positive("multirotor.goal_step_m", m.goal_step_m)?;
+    positive("multirotor.rho_open", m.rho_open)?;
+    if let Some(phi) = m.phi_open_deg {
+        positive("multirotor.phi_open_deg", phi)?;
+    }
+    if let Some(l) = m.lambda_u {
+        nonnegative("multirotor.lambda_u", l)?;
+    }
+    positive("multirotor.stale_after_secs", m.stale_after_secs)?;
+    positive("multirotor.max_goal_delay_secs", m.max_goal_delay_secs)?;
+    if m.max_aborted_descents == 0 {
+        return Err(invalid(
+            "multirotor.max_aborted_descents",
+            "must be at least 1",
+        ));
+    }
+    nonnegative("multirotor.speed_penalty", m.speed_penalty)?;
+    nonnegative("multirotor.gate.ucb_kappa", m.gate.ucb_kappa)?;
+    positive("multirotor.gate.sample_radius_m", m.gate.sample_radius_m)?;
+    Ok(())
+}
+
+/// The platform's loop, model and weights (`[platform]`, before its start).
+fn validate_platform_vehicle(p: &PlatformConfig) -> Result<(), ConfigError> {
+    p.mpc.validate("platform.mpc")?;
+    positive("platform.model.max_speed", p.model.max_speed)?;
+    positive("platform.model.max_turn_rate", p.model.max_turn_rate)?;
+    positive("platform.model.arena_half_width", p.model.arena_half_width)?;
+    positive("platform.model.mass_kg", p.model.mass_kg)?;
+    all_nonnegative("platform.weights.q", &p.weights.q)?;
+    all_nonnegative("platform.weights.r", &p.weights.r)?;
+    all_nonnegative("platform.weights.w", &p.weights.w)?;
+    if p.weights.r.contains(&0.0) {
+        return Err(invalid(
+            "platform.weights.r",
+            "input weights must be positive",
+        ));
+    }
+    Ok(())
+}
+
+/// Both start positions: finite, inside the arena, the multirotor above the deck.
+fn validate_starts(m: &MultirotorConfig, p: &PlatformConfig) -> Result<(), ConfigError> {
+    let a = p.model.arena_half_width;
+    for (i, &x) in p.start.iter().enumerate() {
+        finite(&format!("platform.start[{i}]"), x)?;
+    }
+    if p.start[0].abs() > a || p.start[1].abs() > a {
+        return Err(invalid(
+            "platform.start",
+            format!(
+                "({}, {}) is outside the arena |x|, |y| ≤ {a}",
+                p.start[0], p.start[1]
+            ),
+        ));
+    }
+    if m.start_m[0].abs() > a || m.start_m[1].abs() > a {
+        return Err(invalid(
+            "multirotor.start_m",
+            format!("outside the arena ±{a}"),
+        ));
+    }
+    finite("platform.deck_height_m", p.deck_height_m)?;
+    if m.start_m[2] - m.feet_offset_m <= p.deck_height_m {
+        return Err(invalid(
+            "multirotor.start_m",
+            "the multirotor must start above the deck",
+        ));
+    }
+    Ok(())
+}
+
+/// The platform's goal tolerances, phases and tilt weights.
+fn validate_platform_goals(p: &PlatformConfig) -> Result<(), ConfigError> {
+    positive("platform.epsilon_p_m", p.epsilon_p_m)?;
+    finite("platform.epsilon_p_hold_m", p.epsilon_p_hold_m)?;
+    if p.epsilon_p_hold_m < p.epsilon_p_m {
+        return Err(invalid(
+            "platform.epsilon_p_hold_m",
+            format!("must be at least platform.epsilon_p_m ({})", p.epsilon_p_m),
+        ));
+    }
+    check_count(p.n_w, &N_W_RANGE).map_err(|reason| invalid("platform.n_w", reason))?;
+    if let Some(l) = p.lambda_w {
+        nonnegative("platform.lambda_w", l)?;
+    }
+    if let Some(l) = p.lambda_v {
+        nonnegative("platform.lambda_v", l)?;
+    }
+    Ok(())
+}
+
+/// The tilting pad (`[pad]`), fixed by the firmware when `servo_frames` is set.
+fn validate_pad(pad: &TiltingPad) -> Result<(), ConfigError> {
+    positive("pad.range_rad", pad.range_rad)?;
+    positive("pad.resolution_rad", pad.resolution_rad)?;
+    positive("pad.max_rate_rad_s", pad.max_rate_rad_s)?;
+    positive("pad.side_m", pad.side_m)?;
+    positive("pad.inertia_kg_m2", pad.inertia_kg_m2)?;
+    if pad.servo_frames {
+        let firmware = TiltingPad::default();
+        let fields = [
+            ("pad.range_rad", pad.range_rad, firmware.range_rad),
+            (
+                "pad.resolution_rad",
+                pad.resolution_rad,
+                firmware.resolution_rad,
+            ),
+            (
+                "pad.max_rate_rad_s",
+                pad.max_rate_rad_s,
+                firmware.max_rate_rad_s,
+            ),
+        ];
+        for (field, value, fixed) in fields {
+            if (value - fixed).abs() > 1e-12 {
+                return Err(invalid(
+                    field,
+                    format!(
+                        "is fixed by the firmware ({fixed}) when pad.servo_frames is set, got {value}"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The goal link (`[channel]`).
+fn validate_channel(c: &ChannelConfig) -> Result<(), ConfigError> {
+    nonnegative("channel.latency_secs", c.latency_secs)?;
+    nonnegative("channel.jitter_secs", c.jitter_secs)?;
+    finite("channel.drop_probability", c.drop_probability)?;
+    if !(0.0..=1.0).contains(&c.drop_probability) {
+        return Err(invalid("channel.drop_probability", "must be in [0, 1]"));
+    }
+    for (i, w) in c.outages.iter().enumerate() {
+        finite(&format!("channel.outages[{i}][0]"), w[0])?;
+        finite(&format!("channel.outages[{i}][1]"), w[1])?;
+        if w[1] < w[0] {
+            return Err(invalid(
+                &format!("channel.outages[{i}]"),
+                "the end is before the start",
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

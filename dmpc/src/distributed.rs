@@ -877,6 +877,16 @@ struct OnlineLearner {
 }
 
 impl OnlineLearner {
+    /// A learner on `map`, no sample taken yet.
+    fn new(map: std::rc::Rc<GpMap>) -> Self {
+        Self {
+            map,
+            samples: VecDeque::new(),
+            applied_through: None,
+            newest_stamp: f64::NEG_INFINITY,
+        }
+    }
+
     /// Replays the simulator's learning of the steps before `step`: each step's sample
     /// (if it arrived), then the reconditioning, in step order.
     fn apply_before(&mut self, step: u64, schedule: &Schedule) {
@@ -982,25 +992,12 @@ pub fn run_agent(
         gp_map,
     } = build_agents(config, map_choice)?;
     // Online learning: this agent's copy of the map takes the pad's samples in step order.
-    let mut learner = gp_map
-        .filter(|_| config.gp.online)
-        .map(|map| OnlineLearner {
-            map,
-            samples: VecDeque::new(),
-            applied_through: None,
-            newest_stamp: f64::NEG_INFINITY,
-        });
+    let mut learner = gp_map.filter(|_| config.gp.online).map(OnlineLearner::new);
     let mut me = match kind {
         AgentKind::Multirotor => Me::Multirotor(Box::new(multirotor)),
         AgentKind::Platform => Me::Platform(Box::new(platform)),
     };
-    let peer = other(kind);
-    let peer_role = role_of(peer);
-    let peer_id = node_id(peer_role);
-    let my_vehicle = match kind {
-        AgentKind::Multirotor => Vehicle::Multirotor,
-        AgentKind::Platform => Vehicle::Carrier,
-    };
+    let peer_role = role_of(other(kind));
     let seeds = TrialSeeds::of(config);
     let mut link_in: SimChannel = seeds.channel_to(config, kind);
     let schedule = Schedule::of(config);
@@ -1020,52 +1017,218 @@ pub fn run_agent(
     link.set_state(NodeState::Running);
     on_running();
 
-    let mut report = AgentReport {
-        agent: kind,
-        solves: SolveTimeSummary::default(),
-        aborts: 0,
-        gave_up: None,
-        stale_goal_periods: 0,
-        landing_allowed_secs: f64::NAN,
-        descents_started_secs: Vec::new(),
-        lambdas: [f64::NAN; 2],
-        link: ChannelStats::default(),
-        rejected: 0,
-        inbox: InboxStats::default(),
-        events: Vec::new(),
-        steps: 0,
-        peer_lost_steps: 0,
-        peer_restarts: 0,
-        waits_timed_out: 0,
-    };
-    let mut pose: Option<(Pose, f64)> = None;
-    let mut peer_goal_stamp = f64::NEG_INFINITY;
-    let mut clocks: VecDeque<(Clock, f64)> = VecDeque::new();
-    // Real time: the world's clock is `local wall − offset`.
-    let mut clock_offset = f64::INFINITY;
-    let mut next_due = 0_u64;
+    let mut report = AgentReport::new(kind);
+    let mut heard = LoopState::new(kind, lockstep);
     let mut last_t = 0.0;
-    let mut lost_since: Option<f64> = None;
-    let mut hold_point: Option<[f64; 3]> = None;
+    let mut lost = LostPeer::default();
     let mut peer_watch = Watch::new(peer_role);
     let mut world_watch = Watch::new(Role::World);
     let mut inbox_buf: Vec<GoalMessage> = Vec::new();
-    let mut finished = false;
-    // Goals taken from the wire, numbered in arrival order for the landing logic's inbox.
-    let mut goals_taken = 0_u64;
-    // Lockstep: the peer's goals of steps before this one are not waited for: the first
-    // clock step heard (earlier goals were sent before this agent listened: a restarted
-    // agent's first step), then the step after the newest clock heard when a restarted
-    // peer is back in its loop (it did not run the steps it missed).
-    let mut wait_goals_from: Option<u64> = None;
-    let mut newest_clock_step = 0_u64;
-    // The peer restarted (its session changed) and has not been heard in its loop
-    // since: not waited for.
-    let mut peer_restarting = false;
-    let mut peer_session: Option<u64> = None;
     let mut goal_log = crate::net::RejectionLog::default();
 
-    while !finished {
+    loop {
+        heard.take(
+            &mut link,
+            &mut link_in,
+            learner.as_mut(),
+            &schedule,
+            &mut report,
+        );
+        if heard.finished {
+            break;
+        }
+        let peer_was_up = peer_watch.up;
+        let peer_up = peer_watch.update(&link, last_t, &mut report.events);
+        if heard.peer_restarting && participating(link.status(peer_role)) {
+            heard.peer_restarting = false;
+            heard.wait_goals_from = Some(heard.newest_clock_step + 1);
+        }
+        if peer_was_up && !peer_up {
+            // Lost: nothing it said is acted on any more (no descent on stale goals).
+            forget_peer_goal(&mut me);
+        }
+        if !world_watch.update(&link, last_t, &mut report.events)
+            && let PeerStatus::Lost { age_secs } = link.status(Role::World)
+            && age_secs > d.startup_timeout_secs
+        {
+            return Err(DistributedError::WorldLost { secs: age_secs });
+        }
+
+        // Which step to take now, if any.
+        let step_at = if lockstep {
+            heard.lockstep_step(
+                &schedule,
+                &link,
+                peer_up,
+                learner.as_ref(),
+                d.peer_timeout_secs,
+                &mut report,
+            )
+        } else {
+            heard.real_time_step(&schedule, &link)
+        };
+
+        if let (Some(t), Some((p, _))) = (step_at, heard.pose) {
+            last_t = t;
+            report.steps += 1;
+            if let Some(l) = &mut learner {
+                l.apply_before((t / schedule.dt_secs).round() as u64, &schedule);
+            }
+            link_in.receive(t, &mut inbox_buf);
+            let peer_lost = !participating(link.status(peer_role));
+            link.set_state(if peer_lost {
+                NodeState::Holding
+            } else {
+                NodeState::Running
+            });
+            let period = Period {
+                t_secs: t,
+                pose: &p,
+                peer_lost,
+            };
+            match &mut me {
+                Me::Multirotor(a) => {
+                    for g in inbox_buf.drain(..) {
+                        if let Err(why) = a.receive(&g) {
+                            goal_log.note("goal", || format!("platform goal {g:?}: {why:?}"));
+                        }
+                    }
+                    let wave_offset_secs = seeds.wave_offset_secs;
+                    multirotor_period(
+                        a,
+                        config,
+                        wave_offset_secs,
+                        &period,
+                        &mut lost,
+                        &mut link,
+                        &mut report,
+                    )?;
+                }
+                Me::Platform(a) => {
+                    for g in inbox_buf.drain(..) {
+                        if let Err(why) = a.receive(&g) {
+                            goal_log.note("goal", || format!("multirotor goal {g:?}: {why:?}"));
+                        }
+                    }
+                    platform_period(a, &period, &mut link, ros2, &mut report)?;
+                }
+            }
+        }
+        link.beat(last_t)?;
+    }
+
+    report.finish(&me, &link_in, &link);
+    Ok(report)
+}
+
+impl AgentReport {
+    /// An empty report of `agent` (NaN where nothing happened yet).
+    fn new(agent: AgentKind) -> Self {
+        Self {
+            agent,
+            solves: SolveTimeSummary::default(),
+            aborts: 0,
+            gave_up: None,
+            stale_goal_periods: 0,
+            landing_allowed_secs: f64::NAN,
+            descents_started_secs: Vec::new(),
+            lambdas: [f64::NAN; 2],
+            link: ChannelStats::default(),
+            rejected: 0,
+            inbox: InboxStats::default(),
+            events: Vec::new(),
+            steps: 0,
+            peer_lost_steps: 0,
+            peer_restarts: 0,
+            waits_timed_out: 0,
+        }
+    }
+
+    /// The agent's own counters, once its loop ended.
+    fn finish(&mut self, me: &Me, link_in: &SimChannel, link: &Link) {
+        match me {
+            Me::Multirotor(a) => {
+                self.solves = SolveTimeSummary::from_stats(a.stats());
+                self.aborts = a.aborts();
+                (self.gave_up, self.stale_goal_periods) = (a.gave_up(), a.stale_periods());
+                self.rejected = a.inbox().rejected_out_of_order + a.inbox().rejected_outside;
+            }
+            Me::Platform(a) => {
+                self.solves = SolveTimeSummary::from_stats(a.stats());
+                let (w, v) = a.lambdas();
+                self.lambdas = [w, v];
+                self.rejected = a.inbox().rejected_out_of_order + a.inbox().rejected_outside;
+            }
+        }
+        self.link = link_in.stats();
+        self.inbox = link.inbox.stats();
+    }
+}
+
+/// What an agent's loop has heard from the wire: its vehicle's newest pose, the peer's
+/// goals and session, the world's clock (lockstep: the clock steps still to take; real
+/// time: the offset of the world's clock) and whether the world finished.
+struct LoopState {
+    kind: AgentKind,
+    lockstep: bool,
+    pose: Option<(Pose, f64)>,
+    peer_goal_stamp: f64,
+    clocks: VecDeque<(Clock, f64)>,
+    /// Real time: the world's clock is `local wall − offset`.
+    clock_offset: f64,
+    next_due: u64,
+    /// Goals taken from the wire, numbered in arrival order for the landing logic's inbox.
+    goals_taken: u64,
+    /// Lockstep: the peer's goals of steps before this one are not waited for: the first
+    /// clock step heard (earlier goals were sent before this agent listened: a restarted
+    /// agent's first step), then the step after the newest clock heard when a restarted
+    /// peer is back in its loop (it did not run the steps it missed).
+    wait_goals_from: Option<u64>,
+    newest_clock_step: u64,
+    /// The peer restarted (its session changed) and has not been heard in its loop
+    /// since: not waited for.
+    peer_restarting: bool,
+    peer_session: Option<u64>,
+    finished: bool,
+}
+
+impl LoopState {
+    fn new(kind: AgentKind, lockstep: bool) -> Self {
+        Self {
+            kind,
+            lockstep,
+            pose: None,
+            peer_goal_stamp: f64::NEG_INFINITY,
+            clocks: VecDeque::new(),
+            clock_offset: f64::INFINITY,
+            next_due: 0,
+            goals_taken: 0,
+            wait_goals_from: None,
+            newest_clock_step: 0,
+            peer_restarting: false,
+            peer_session: None,
+            finished: false,
+        }
+    }
+
+    /// Takes the messages that arrive within 0.5 ms: poses, the peer's goals (into
+    /// `link_in`, the modelled link), the pad's tilt samples (into `learner`), the clock,
+    /// and the world's "finished".
+    fn take(
+        &mut self,
+        link: &mut Link,
+        link_in: &mut SimChannel,
+        mut learner: Option<&mut OnlineLearner>,
+        schedule: &Schedule,
+        report: &mut AgentReport,
+    ) {
+        let peer = other(self.kind);
+        let peer_role = role_of(peer);
+        let peer_id = node_id(peer_role);
+        let my_vehicle = match self.kind {
+            AgentKind::Multirotor => Vehicle::Multirotor,
+            AgentKind::Platform => Vehicle::Carrier,
+        };
         for (m, _) in link.poll(Duration::from_micros(500)) {
             // A restart (a new session; not a peer back after a silence, which ran all
             // along) needs no reset of the goal inbox: goals are renumbered on arrival
@@ -1080,219 +1243,208 @@ pub fn run_agent(
                 _ => false,
             };
             if m.sender_id == peer_id && from_peer_loop {
-                if peer_session.is_some_and(|s| s != m.session) {
-                    peer_restarting = true;
+                if self.peer_session.is_some_and(|s| s != m.session) {
+                    self.peer_restarting = true;
                     report.peer_restarts += 1;
                 }
-                peer_session = Some(m.session);
+                self.peer_session = Some(m.session);
             }
             match m.payload {
                 Payload::Pose(p) if p.vehicle == my_vehicle && m.sender_id == WORLD_NODE_ID => {
-                    pose = Some((p, m.stamp_secs));
+                    self.pose = Some((p, m.stamp_secs));
                 }
                 Payload::Goal { agent, .. } if agent == peer && m.sender_id == peer_id => {
                     if let Some(mut g) = m.to_goal() {
-                        peer_goal_stamp = peer_goal_stamp.max(m.stamp_secs);
-                        if !lockstep {
-                            g.stamp_secs = link.wall() - clock_offset;
+                        self.peer_goal_stamp = self.peer_goal_stamp.max(m.stamp_secs);
+                        if !self.lockstep {
+                            g.stamp_secs = link.wall() - self.clock_offset;
                         }
-                        goals_taken += 1;
-                        g.seq = goals_taken;
+                        self.goals_taken += 1;
+                        g.seq = self.goals_taken;
                         link_in.send(g.stamp_secs, g);
                     }
                 }
                 Payload::TiltSample(sample) if m.sender_id == WORLD_NODE_ID => {
-                    if let Some(l) = &mut learner {
+                    if let Some(l) = learner.as_deref_mut() {
                         let step = (m.stamp_secs / schedule.dt_secs).round() as u64;
                         l.samples.push_back((step, sample));
                         l.newest_stamp = l.newest_stamp.max(m.stamp_secs);
                     }
                 }
                 Payload::Clock(c) if m.sender_id == WORLD_NODE_ID => {
-                    if lockstep {
-                        wait_goals_from.get_or_insert(c.step);
-                        newest_clock_step = newest_clock_step.max(c.step);
-                        clocks.push_back((c, link.wall()));
+                    if self.lockstep {
+                        self.wait_goals_from.get_or_insert(c.step);
+                        self.newest_clock_step = self.newest_clock_step.max(c.step);
+                        self.clocks.push_back((c, link.wall()));
                     } else {
-                        clock_offset = clock_offset.min(link.wall() - c.t_secs);
+                        self.clock_offset = self.clock_offset.min(link.wall() - c.t_secs);
                     }
                 }
                 Payload::Heartbeat {
                     role: Role::World,
                     state: NodeState::Finished,
-                } if m.sender_id == WORLD_NODE_ID => finished = true,
+                } if m.sender_id == WORLD_NODE_ID => self.finished = true,
                 _ => {}
             }
         }
-        if finished {
-            break;
-        }
-        let peer_was_up = peer_watch.up;
-        let peer_up = peer_watch.update(&link, last_t, &mut report.events);
-        if peer_restarting && participating(link.status(peer_role)) {
-            peer_restarting = false;
-            wait_goals_from = Some(newest_clock_step + 1);
-        }
-        if peer_was_up && !peer_up {
-            // Lost: nothing it said is acted on any more (no descent on stale goals).
-            forget_peer_goal(&mut me);
-        }
-        if !world_watch.update(&link, last_t, &mut report.events)
-            && let PeerStatus::Lost { age_secs } = link.status(Role::World)
-            && age_secs > d.startup_timeout_secs
-        {
-            return Err(DistributedError::WorldLost { secs: age_secs });
-        }
+    }
 
-        // Which step to take now, if any.
-        let mut step_at: Option<f64> = None;
-        if lockstep {
-            while let Some(&(c, arrived)) = clocks.front() {
-                if !schedule.is_due(kind, c.step) {
-                    clocks.pop_front();
-                    continue;
-                }
-                let pose_stamp = schedule.time_secs(schedule.last_sense(c.step));
-                let pose_ok = pose.is_some_and(|(_, s)| s >= pose_stamp);
-                let needed = match kind {
-                    AgentKind::Multirotor => schedule.last_due(AgentKind::Platform, c.step),
-                    AgentKind::Platform => c
-                        .step
-                        .checked_sub(1)
-                        .and_then(|j| schedule.last_due(AgentKind::Multirotor, j)),
-                };
-                let goal_ok = !peer_up
-                    || peer_restarting
-                    || needed.is_none_or(|j| {
-                        wait_goals_from.is_some_and(|f| j < f)
-                            || peer_goal_stamp >= schedule.time_secs(j)
-                    });
-                // The pad's samples of the steps before this one (taken after their steps).
-                let samples_ok = learner.as_ref().is_none_or(|l| {
-                    c.step.checked_sub(1).is_none_or(|j| {
-                        l.newest_stamp >= schedule.time_secs(schedule.last_tilt_sample(j))
-                    })
+    /// Lockstep: the trial time of the next clock step due to this agent once it is ready
+    /// (its pose of that step, the peer's goal it needs unless the peer is down or
+    /// restarting, and the pad's samples of the steps before), or once
+    /// `peer_timeout_secs` of wall time passed since the clock arrived (counted).
+    fn lockstep_step(
+        &mut self,
+        schedule: &Schedule,
+        link: &Link,
+        peer_up: bool,
+        learner: Option<&OnlineLearner>,
+        peer_timeout_secs: f64,
+        report: &mut AgentReport,
+    ) -> Option<f64> {
+        let kind = self.kind;
+        while let Some(&(c, arrived)) = self.clocks.front() {
+            if !schedule.is_due(kind, c.step) {
+                self.clocks.pop_front();
+                continue;
+            }
+            let pose_stamp = schedule.time_secs(schedule.last_sense(c.step));
+            let pose_ok = self.pose.is_some_and(|(_, s)| s >= pose_stamp);
+            let needed = match kind {
+                AgentKind::Multirotor => schedule.last_due(AgentKind::Platform, c.step),
+                AgentKind::Platform => c
+                    .step
+                    .checked_sub(1)
+                    .and_then(|j| schedule.last_due(AgentKind::Multirotor, j)),
+            };
+            let goal_ok = !peer_up
+                || self.peer_restarting
+                || needed.is_none_or(|j| {
+                    self.wait_goals_from.is_some_and(|f| j < f)
+                        || self.peer_goal_stamp >= schedule.time_secs(j)
                 });
-                let ready = pose_ok && goal_ok && samples_ok;
-                let timed_out = link.wall() - arrived > d.peer_timeout_secs;
-                if ready || timed_out {
-                    if !ready {
-                        report.waits_timed_out += 1;
-                    }
-                    clocks.pop_front();
-                    step_at = Some(c.t_secs);
-                }
-                break;
-            }
-        } else if clock_offset.is_finite() {
-            let now = link.wall() - clock_offset;
-            let i_now = (now / schedule.dt_secs).floor().max(0.0) as u64;
-            if next_due <= i_now {
-                step_at = Some(now);
-                next_due = schedule.next_due(kind, i_now + 1);
-            }
-        }
-
-        if let (Some(t), Some((p, _))) = (step_at, pose) {
-            last_t = t;
-            report.steps += 1;
-            if let Some(l) = &mut learner {
-                l.apply_before((t / schedule.dt_secs).round() as u64, &schedule);
-            }
-            link_in.receive(t, &mut inbox_buf);
-            let peer_lost = !participating(link.status(peer_role));
-            link.set_state(if peer_lost {
-                NodeState::Holding
-            } else {
-                NodeState::Running
+            // The pad's samples of the steps before this one (taken after their steps).
+            let samples_ok = learner.is_none_or(|l| {
+                c.step.checked_sub(1).is_none_or(|j| {
+                    l.newest_stamp >= schedule.time_secs(schedule.last_tilt_sample(j))
+                })
             });
-            match &mut me {
-                Me::Multirotor(a) => {
-                    for g in inbox_buf.drain(..) {
-                        if let Err(why) = a.receive(&g) {
-                            goal_log.note("goal", || format!("platform goal {g:?}: {why:?}"));
-                        }
-                    }
-                    let x = multirotor_state_of(&p);
-                    let before = a.phase();
-                    let dec = a.step(t, t + seeds.wave_offset_secs, &x);
-                    if dec.phase == LandingPhase::Descent && before == LandingPhase::Approach {
-                        report.descents_started_secs.push(t);
-                        if report.landing_allowed_secs.is_nan() {
-                            report.landing_allowed_secs = t;
-                        }
-                    }
-                    let mut input = dec.input;
-                    if peer_lost {
-                        let since = *lost_since.get_or_insert(t);
-                        let point = *hold_point.get_or_insert([x[0], x[1], x[2]]);
-                        if d.lost_peer != LostPeerPolicy::Hold && t - since >= d.lost_peer_hold_secs
-                        {
-                            input = lost_peer_input(config, &x, point, t - since);
-                            report.peer_lost_steps += 1;
-                        }
-                    } else {
-                        lost_since = None;
-                        hold_point = None;
-                    }
-                    link.node.publish_goal(&dec.message)?;
-                    link.publish(
-                        t,
-                        Payload::Command(Command::Multirotor {
-                            roll_rad: input[0],
-                            pitch_rad: input[1],
-                            yaw_rate_rad_s: 0.0,
-                            thrust_mps2: input[2],
-                        }),
-                    )?;
+            let ready = pose_ok && goal_ok && samples_ok;
+            let timed_out = link.wall() - arrived > peer_timeout_secs;
+            if ready || timed_out {
+                if !ready {
+                    report.waits_timed_out += 1;
                 }
-                Me::Platform(a) => {
-                    for g in inbox_buf.drain(..) {
-                        if let Err(why) = a.receive(&g) {
-                            goal_log.note("goal", || format!("multirotor goal {g:?}: {why:?}"));
-                        }
-                    }
-                    let dec = a.step(t, &carrier_state_of(&p));
-                    let input = if peer_lost {
-                        report.peer_lost_steps += 1;
-                        [0.0; 2]
-                    } else {
-                        dec.input
-                    };
-                    link.node.publish_goal(&dec.message)?;
-                    let command = Command::Carrier {
-                        v_mps: input[0],
-                        omega_rad_s: input[1],
-                    };
-                    link.publish(t, Payload::Command(command))?;
-                    if let (Some(key), Some(twist)) =
-                        (&ros2.cmd_vel, ros2::Twist::from_command(&command))
-                    {
-                        link.node.put_bytes(key, twist.to_cdr())?;
-                    }
-                }
+                self.clocks.pop_front();
+                return Some(c.t_secs);
             }
+            return None;
         }
-        link.beat(last_t)?;
+        None
     }
 
-    match &me {
-        Me::Multirotor(a) => {
-            report.solves = SolveTimeSummary::from_stats(a.stats());
-            report.aborts = a.aborts();
-            (report.gave_up, report.stale_goal_periods) = (a.gave_up(), a.stale_periods());
-            report.rejected = a.inbox().rejected_out_of_order + a.inbox().rejected_outside;
+    /// Real time: the world's time now if a period of this agent is due by it (once the
+    /// clock's offset is known).
+    fn real_time_step(&mut self, schedule: &Schedule, link: &Link) -> Option<f64> {
+        if !self.clock_offset.is_finite() {
+            return None;
         }
-        Me::Platform(a) => {
-            report.solves = SolveTimeSummary::from_stats(a.stats());
-            let (w, v) = a.lambdas();
-            report.lambdas = [w, v];
-            report.rejected = a.inbox().rejected_out_of_order + a.inbox().rejected_outside;
+        let now = link.wall() - self.clock_offset;
+        let i_now = (now / schedule.dt_secs).floor().max(0.0) as u64;
+        if self.next_due <= i_now {
+            self.next_due = schedule.next_due(self.kind, i_now + 1);
+            return Some(now);
+        }
+        None
+    }
+}
+
+/// One period of an agent's loop: its trial time, its vehicle's pose, and whether the
+/// peer is lost.
+struct Period<'a> {
+    t_secs: f64,
+    pose: &'a Pose,
+    peer_lost: bool,
+}
+
+/// Since when the peer has been lost, and where the multirotor was then.
+#[derive(Default)]
+struct LostPeer {
+    since: Option<f64>,
+    point: Option<[f64; 3]>,
+}
+
+/// The multirotor's period: its solve, the lost-peer policy, its goal and its command.
+fn multirotor_period(
+    a: &mut MultirotorAgent,
+    config: &TrialConfig,
+    wave_offset_secs: f64,
+    period: &Period<'_>,
+    lost: &mut LostPeer,
+    link: &mut Link,
+    report: &mut AgentReport,
+) -> Result<(), DistributedError> {
+    let d = &config.distributed;
+    let t = period.t_secs;
+    let x = multirotor_state_of(period.pose);
+    let before = a.phase();
+    let dec = a.step(t, t + wave_offset_secs, &x);
+    if dec.phase == LandingPhase::Descent && before == LandingPhase::Approach {
+        report.descents_started_secs.push(t);
+        if report.landing_allowed_secs.is_nan() {
+            report.landing_allowed_secs = t;
         }
     }
-    report.link = link_in.stats();
-    report.inbox = link.inbox.stats();
-    Ok(report)
+    let mut input = dec.input;
+    if period.peer_lost {
+        let since = *lost.since.get_or_insert(t);
+        let point = *lost.point.get_or_insert([x[0], x[1], x[2]]);
+        if d.lost_peer != LostPeerPolicy::Hold && t - since >= d.lost_peer_hold_secs {
+            input = lost_peer_input(config, &x, point, t - since);
+            report.peer_lost_steps += 1;
+        }
+    } else {
+        *lost = LostPeer::default();
+    }
+    link.node.publish_goal(&dec.message)?;
+    link.publish(
+        t,
+        Payload::Command(Command::Multirotor {
+            roll_rad: input[0],
+            pitch_rad: input[1],
+            yaw_rate_rad_s: 0.0,
+            thrust_mps2: input[2],
+        }),
+    )
+}
+
+/// The platform's period: its solve (stopped while the peer is lost), its goal and its
+/// command (with its ROS 2 copy).
+fn platform_period(
+    a: &mut PlatformAgent,
+    period: &Period<'_>,
+    link: &mut Link,
+    ros2: &Ros2Keys,
+    report: &mut AgentReport,
+) -> Result<(), DistributedError> {
+    let t = period.t_secs;
+    let dec = a.step(t, &carrier_state_of(period.pose));
+    let input = if period.peer_lost {
+        report.peer_lost_steps += 1;
+        [0.0; 2]
+    } else {
+        dec.input
+    };
+    link.node.publish_goal(&dec.message)?;
+    let command = Command::Carrier {
+        v_mps: input[0],
+        omega_rad_s: input[1],
+    };
+    link.publish(t, Payload::Command(command))?;
+    if let (Some(key), Some(twist)) = (&ros2.cmd_vel, ros2::Twist::from_command(&command)) {
+        link.node.put_bytes(key, twist.to_cdr())?;
+    }
+    Ok(())
 }
 
 /// The multirotor's command under the lost-peer policy once it has held for

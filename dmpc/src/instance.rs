@@ -31,6 +31,7 @@ use crate::config::{HORIZON_RANGE, N_W_RANGE, SolveMode, check_count};
 use crate::models::{Multirotor, Unicycle};
 use crate::mpc::multirotor::{self, MultirotorOcp, MultirotorWeights, Param};
 use crate::mpc::platform::{self, PlatformOcp, PlatformWeights};
+pub use crate::tilt::MapSpec;
 use crate::tilt::{GpMap, TiltMap, WaveModel};
 
 /// The value of [`OcpInstance::format`].
@@ -346,34 +347,6 @@ pub struct PlatformSpec {
     pub goal_ub: [f64; 2],
     /// The multirotor's last goal `g^m_xy`, m (θ).
     pub multirotor_goal: [f64; 2],
-}
-
-/// The tilt map of an instance (SPEC 5, 6).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
-pub enum MapSpec {
-    /// The prescribed wave `θ = A (qx + b) sin(π (T0 + t + qx))` deg, `f_w = (πθ/180)²`.
-    Oracle {
-        /// A, deg/m.
-        amplitude_deg: f64,
-        /// b, m.
-        offset_m: f64,
-        /// T0, s.
-        phase_secs: f64,
-        /// T_w, s (2 for this wave).
-        period_secs: f64,
-    },
-    /// A GP over `[qx, qy, t_w]`: its model file (SPEC 6) and the jitter its Cholesky
-    /// factorisation needed (0 if none).
-    Gp {
-        /// The GP model file.
-        model: gp::ModelFile,
-        /// Absolute jitter on the diagonal of `K` (informational: rebuilding finds it
-        /// again).
-        jitter: f64,
-        /// T_w, s, the period the phases of the platform's map term span.
-        period_secs: f64,
-    },
 }
 
 impl MapSpec {

@@ -10,7 +10,8 @@ use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{
-    AbortReason, CommandSource, GiveUp, LandingPhase, MultirotorAgent, PlatformAgent, SolveStats,
+    AbortReason, CommandSource, GiveUp, LandingPhase, MultirotorAgent, PlatformAgent,
+    PlatformDecision, SolveStats,
 };
 use crate::channel::{AgentKind, Channel, ChannelStats, GoalMessage, SimChannel, standard_normal};
 use crate::config::TrialConfig;
@@ -1013,7 +1014,6 @@ pub fn run_trial(
     observer: &mut dyn TrialObserver,
 ) -> Result<TrialResult, SimError> {
     config.validate()?;
-    let strategy = config.strategy;
     let seeds = TrialSeeds::of(config);
     let mut world = World::new(config, &seeds);
     let mut to_platform = seeds.channel_to(config, AgentKind::Platform);
@@ -1052,27 +1052,16 @@ pub fn run_trial(
             for m in inbox_buf.drain(..) {
                 let _ = platform.receive(&m);
             }
-            if observer.wants_instance(AgentKind::Platform, t) {
-                platform.capture_next_solve(t_wave);
-            }
-            let d = platform.step(t, &meas_s);
-            if let Some(mut inst) = platform.take_captured() {
-                inst.source = Some(InstanceSource {
-                    strategy: Some(strategy.name().into()),
-                    seed: Some(config.seed),
-                    phase: Some(phase_name(multirotor.phase()).into()),
-                    note: None,
-                });
-                observer.instance(inst);
-            }
+            let d = platform_period(
+                config,
+                &mut platform,
+                multirotor.phase(),
+                [t, t_wave],
+                &meas_s,
+                observer,
+            );
             u_s = d.input;
             to_multirotor.send(t, d.message);
-            let us = platform
-                .stats()
-                .times_secs
-                .last()
-                .map_or(f64::NAN, |s| s * 1e6);
-            observer.platform_solve(t, &d.predicted_positions, us, d.source);
         }
 
         // Multirotor period.
@@ -1115,14 +1104,7 @@ pub fn run_trial(
         if let Some(m) = &gp_map
             && config.gp.online
         {
-            if schedule.samples_tilt(i) {
-                let (q, tilt_sq) = world.measure_tilt();
-                m.observe(q, t_wave, tilt_sq);
-            }
-            if schedule.reconditions(i) {
-                // A rejected measurement only leaves the map as it was.
-                let _ = m.recondition();
-            }
+            learn_online(m, &schedule, i, &mut world, t_wave);
         }
 
         if schedule.samples(i) {
@@ -1174,6 +1156,51 @@ pub fn run_trial(
         platform_lambdas: [lambda_w, lambda_v],
         ..world_part
     })
+}
+
+/// One platform period of [`run_trial`] at `[t, t_wave]` (trial and wave clocks, s): the
+/// solve on the measured carrier state, the instance capture and the observer's report.
+fn platform_period(
+    config: &TrialConfig,
+    platform: &mut PlatformAgent,
+    multirotor_phase: LandingPhase,
+    [t, t_wave]: [f64; 2],
+    meas_s: &[f64; 3],
+    observer: &mut dyn TrialObserver,
+) -> PlatformDecision {
+    if observer.wants_instance(AgentKind::Platform, t) {
+        platform.capture_next_solve(t_wave);
+    }
+    let d = platform.step(t, meas_s);
+    if let Some(mut inst) = platform.take_captured() {
+        inst.source = Some(InstanceSource {
+            strategy: Some(config.strategy.name().into()),
+            seed: Some(config.seed),
+            phase: Some(phase_name(multirotor_phase).into()),
+            note: None,
+        });
+        observer.instance(inst);
+    }
+    let us = platform
+        .stats()
+        .times_secs
+        .last()
+        .map_or(f64::NAN, |s| s * 1e6);
+    observer.platform_solve(t, &d.predicted_positions, us, d.source);
+    d
+}
+
+/// Online learning on step `i` of [`run_trial`]: the platform measures its own tilt when
+/// the schedule says so, and the map is reconditioned on its period.
+fn learn_online(map: &GpMap, schedule: &Schedule, i: u64, world: &mut World, t_wave: f64) {
+    if schedule.samples_tilt(i) {
+        let (q, tilt_sq) = world.measure_tilt();
+        map.observe(q, t_wave, tilt_sq);
+    }
+    if schedule.reconditions(i) {
+        // A rejected measurement only leaves the map as it was.
+        let _ = map.recondition();
+    }
 }
 
 fn phase_name(phase: LandingPhase) -> &'static str {

@@ -9,7 +9,9 @@ use std::f64::consts::PI;
 use solver::Scalar;
 
 pub mod gp_map;
+pub mod spec;
 pub use gp_map::GpMap;
+pub use spec::MapSpec;
 
 /// Value, gradient and Hessian in `q` of a map at one `(q, t)`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -79,7 +81,7 @@ pub trait TiltMap: std::fmt::Debug {
 
     /// The map as an instance file writes it (SPEC 10); `None` for a map that cannot be
     /// written (the default).
-    fn spec(&self) -> Option<crate::instance::MapSpec> {
+    fn spec(&self) -> Option<MapSpec> {
         None
     }
 
@@ -194,8 +196,8 @@ impl TiltMap for WaveModel {
         2.0
     }
 
-    fn spec(&self) -> Option<crate::instance::MapSpec> {
-        Some(crate::instance::MapSpec::Oracle {
+    fn spec(&self) -> Option<MapSpec> {
+        Some(MapSpec::Oracle {
             amplitude_deg: self.amplitude_deg,
             offset_m: self.offset_m,
             phase_secs: self.phase_secs,

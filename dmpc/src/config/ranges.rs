@@ -11,7 +11,9 @@
 
 use std::f64::consts::FRAC_PI_2;
 
-use super::{ConfigError, MpcConfig, MpcDefaults, TrialConfig, invalid};
+use super::{
+    ConfigError, MpcConfig, MpcDefaults, MultirotorConfig, PlatformConfig, TrialConfig, invalid,
+};
 
 /// Whether the range's lower end is part of it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -134,7 +136,15 @@ fn bounds(c: &TrialConfig) -> Vec<Bound<'static>> {
         t_end,
     );
     mpc_bounds(&mut v, "platform.mpc", &c.platform.mpc, sim_rate_hz, t_end);
-    let m = &c.multirotor;
+    multirotor_bounds(&mut v, &c.multirotor);
+    platform_bounds(&mut v, &c.platform);
+    pad_wave_sensing_bounds(&mut v, c);
+    link_bounds(&mut v, c);
+    v
+}
+
+/// The multirotor's model, loop numbers and weights.
+fn multirotor_bounds(v: &mut Vec<Bound<'static>>, m: &MultirotorConfig) {
     let mm = &m.model;
     v.extend([
         open("multirotor.model.gravity", mm.gravity, 0.0, 50.0, "m/s²"),
@@ -253,11 +263,13 @@ fn bounds(c: &TrialConfig) -> Vec<Bound<'static>> {
     if let Some(l) = m.lambda_u {
         v.push(b("multirotor.lambda_u", l, 0.0, MAX_WEIGHT, ""));
     }
-    weights(&mut v, "multirotor.weights.q", &m.weights.q);
-    weights(&mut v, "multirotor.weights.r", &m.weights.r);
-    weights(&mut v, "multirotor.weights.w", &m.weights.w);
+    weights(v, "multirotor.weights.q", &m.weights.q);
+    weights(v, "multirotor.weights.r", &m.weights.r);
+    weights(v, "multirotor.weights.w", &m.weights.w);
+}
 
-    let p = &c.platform;
+/// The platform's model, goals and weights.
+fn platform_bounds(v: &mut Vec<Bound<'static>>, p: &PlatformConfig) {
     v.extend([
         open(
             "platform.model.max_speed",
@@ -303,10 +315,14 @@ fn bounds(c: &TrialConfig) -> Vec<Bound<'static>> {
     if let Some(l) = p.lambda_v {
         v.push(b("platform.lambda_v", l, 0.0, MAX_WEIGHT, ""));
     }
-    weights(&mut v, "platform.weights.q", &p.weights.q);
-    weights(&mut v, "platform.weights.r", &p.weights.r);
-    weights(&mut v, "platform.weights.w", &p.weights.w);
+    weights(v, "platform.weights.q", &p.weights.q);
+    weights(v, "platform.weights.r", &p.weights.r);
+    weights(v, "platform.weights.w", &p.weights.w);
+}
 
+/// The pad, the wave and the sensors.
+fn pad_wave_sensing_bounds(v: &mut Vec<Bound<'static>>, c: &TrialConfig) {
+    let sim_rate_hz = 1.0 / c.sim_dt_secs;
     let pad = &c.pad;
     v.extend([
         open("pad.range_rad", pad.range_rad, 0.0, FRAC_PI_2, "rad"),
@@ -388,7 +404,10 @@ fn bounds(c: &TrialConfig) -> Vec<Bound<'static>> {
         ),
         b("sensing.tilt_noise_deg", s.tilt_noise_deg, 0.0, 90.0, "°"),
     ]);
+}
 
+/// The goal link, the touchdown classification, the GP and the distributed system.
+fn link_bounds(v: &mut Vec<Bound<'static>>, c: &TrialConfig) {
     let ch = &c.channel;
     v.extend([
         b("channel.latency_secs", ch.latency_secs, 0.0, 60.0, "s"),
@@ -460,7 +479,6 @@ fn bounds(c: &TrialConfig) -> Vec<Bound<'static>> {
             "m/s",
         ),
     ]);
-    v
 }
 
 /// The most SQP iterations a converged solve may take per period.

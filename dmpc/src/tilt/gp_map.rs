@@ -224,10 +224,10 @@ impl TiltMap for GpMap {
         Some(count)
     }
 
-    fn spec(&self) -> Option<crate::instance::MapSpec> {
+    fn spec(&self) -> Option<super::MapSpec> {
         let inner = self.inner.borrow();
         let gp = inner.model.gp();
-        Some(crate::instance::MapSpec::Gp {
+        Some(super::MapSpec::Gp {
             model: gp::ModelFile::from_gp(gp),
             jitter: gp.jitter(),
             period_secs: self.period_secs,
