@@ -10,7 +10,7 @@
 //! without), and `D` is at hand for the inertia.
 
 use super::assembly::KktPattern;
-use super::factor::{FactorError, FactorInfo, KktFactor};
+use super::traits::{FactorError, FactorInfo, KktFactor, regularise_pivot};
 
 /// Banded-plus-border LDLᵀ.
 #[derive(Debug, Clone)]
@@ -72,7 +72,7 @@ impl BandedLdlt {
     }
 
     fn regularise(&self, d: f64, sign: i8, hints: bool, info: &mut FactorInfo) -> f64 {
-        super::factor::regularise_pivot(d, sign, hints, self.delta, self.eps, info)
+        regularise_pivot(d, sign, hints, self.delta, self.eps, info)
     }
 }
 

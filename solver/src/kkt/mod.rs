@@ -11,8 +11,10 @@ pub(crate) mod dense;
 pub mod factor;
 pub mod isa;
 pub mod stagewise;
+pub mod traits;
 
 pub use assembly::{KktLayout, KktParts, KktPattern};
 pub use banded::BandedLdlt;
-pub use factor::{FactorError, FactorInfo, FaerLdlt, KktBackend, KktFactor};
+pub use factor::{FaerLdlt, KktBackend};
 pub use stagewise::StagewiseLdlt;
+pub use traits::{FactorError, FactorInfo, KktFactor};

@@ -27,7 +27,7 @@
 //! without), so `D` gives the same inertia.
 
 use super::assembly::{KktParts, KktPattern};
-use super::factor::{FactorError, FactorInfo, KktFactor, regularise_pivot};
+use super::traits::{FactorError, FactorInfo, KktFactor, regularise_pivot};
 use crate::problem::OcpDims;
 
 /// Four columns of one row.
