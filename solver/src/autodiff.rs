@@ -212,19 +212,92 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
         hessian: HessianRequest<'_>,
         out: &mut StageEval,
     ) -> Result<(), EvalError> {
-        let err = |what| EvalError {
-            stage: stage.index(self.dims.horizon),
-            what,
-        };
-        let nz = NZ;
         out.grad.fill(0.0);
         out.hess.fill(0.0);
         out.jac_f.fill(0.0);
         out.jac_g.fill(0.0);
-        let mut cost = 0.0;
 
         // The dynamics by hand where the model has them.
-        let by_hand = match stage {
+        let by_hand = self.dynamics_jacobian_by_hand(stage, z, param, out);
+        // First derivatives of dynamics, residuals and constraints in one pass.
+        let z1 = seed1::<NZ>(z);
+        let gn = hessian.mode == HessianMode::GaussNewton;
+        let mut cost = self.first_order_pass(stage, &z1, param, gn, by_hand, out);
+
+        // Second derivatives: the general cost always; in exact mode the whole Lagrangian.
+        let (l, lag) = self.second_order_pass(stage, z, &z1, param, hessian, by_hand, out);
+        cost += l.re;
+        add_second_order(l, lag, out);
+        out.cost = cost;
+        check_derivatives(stage.index(self.dims.horizon), out)
+    }
+}
+
+/// `z` seeded for first derivatives: entry `i` is `z_i + ε_i`, one direction per variable.
+fn seed1<const NZ: usize>(z: &[f64]) -> [D1<NZ>; NZ] {
+    let mut z1 = [D1::<NZ>::from_re(0.0); NZ];
+    for (i, zi) in z1.iter_mut().enumerate() {
+        *zi = D1::<NZ>::from_re(z[i]).derivative(i);
+    }
+    z1
+}
+
+/// `z` seeded for second derivatives: entry `i` is `z_i + ε_i` with a second-order part.
+fn seed2<const NZ: usize>(z: &[f64]) -> [D2<NZ>; NZ] {
+    let mut z2 = [D2::<NZ>::from_re(0.0); NZ];
+    for (i, zi) in z2.iter_mut().enumerate() {
+        *zi = D2::<NZ>::from_re(z[i]).derivative(i);
+    }
+    z2
+}
+
+/// Adds the second-order pass to `out`: `∇l` (the general cost's gradient) to the
+/// gradient, and `∇²(lag + l)` (the Lagrangian's Hessian) to the Hessian.
+fn add_second_order<const NZ: usize>(l: D2<NZ>, mut lag: D2<NZ>, out: &mut StageEval) {
+    let nz = NZ;
+    if let Some(v1) = l.v1.0.as_ref() {
+        for a in 0..nz {
+            out.grad[a] += v1[a];
+        }
+    }
+    lag += l;
+    if let Some(v2) = lag.v2.0.as_ref() {
+        for a in 0..nz {
+            for b in 0..nz {
+                out.hess[a * nz + b] += v2[(a, b)];
+            }
+        }
+    }
+}
+
+/// Every value and derivative of `out` finite, or the [`EvalError`] naming the first
+/// group (dynamics, cost, constraints) that is not, at stage index `stage`.
+fn check_derivatives(stage: usize, out: &StageEval) -> Result<(), EvalError> {
+    let err = |what| EvalError { stage, what };
+    if !finite(&out.f) || !finite(&out.jac_f) {
+        return Err(err("dynamics value or Jacobian"));
+    }
+    if !out.cost.is_finite() || !finite(&out.grad) || !finite(&out.hess) {
+        return Err(err("cost value, gradient or Hessian"));
+    }
+    if !finite(&out.g) || !finite(&out.jac_g) {
+        return Err(err("constraint value or Jacobian"));
+    }
+    Ok(())
+}
+
+impl<M: OcpModel, const NZ: usize> AutoDiff<M, NZ> {
+    /// The dynamics value `f` and Jacobian `∂f/∂z` by hand
+    /// ([`OcpModel::dynamics_jacobian`]) into `out`, for a path stage whose model has them;
+    /// `false` (and nothing written) otherwise.
+    fn dynamics_jacobian_by_hand(
+        &self,
+        stage: Stage,
+        z: &[f64],
+        param: &[f64],
+        out: &mut StageEval,
+    ) -> bool {
+        match stage {
             Stage::Path(k) => {
                 let d = self.dims;
                 let (x, rest) = z.split_at(d.nx);
@@ -233,14 +306,25 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
                     .dynamics_jacobian(k, x, u, p, param, &mut out.f, &mut out.jac_f)
             }
             _ => false,
-        };
-        // First derivatives of dynamics, residuals and constraints in one pass.
-        let mut z1 = [D1::<NZ>::from_re(0.0); NZ];
-        for (i, zi) in z1.iter_mut().enumerate() {
-            *zi = D1::<NZ>::from_re(z[i]).derivative(i);
         }
+    }
+
+    /// The first-order pass on `z1` (seeded by [`seed1`]): the dynamics `f, ∂f/∂z`
+    /// (unless `by_hand`), the constraints `g, ∂g/∂z`, and from the residuals `r` the
+    /// gradient `J_rᵀ r` and, in Gauss-Newton mode (`gn`), the Hessian `J_rᵀ J_r`, all into
+    /// `out`. Returns the least-squares cost `½‖r‖²`.
+    fn first_order_pass(
+        &mut self,
+        stage: Stage,
+        z1: &[D1<NZ>; NZ],
+        param: &[f64],
+        gn: bool,
+        by_hand: bool,
+        out: &mut StageEval,
+    ) -> f64 {
+        let nz = NZ;
+        let mut cost = 0.0;
         let mut buf = std::mem::take(&mut self.buf1);
-        let gn = hessian.mode == HessianMode::GaussNewton;
         let (f, jac_f, g, jac_g, grad, hess) = (
             &mut out.f,
             &mut out.jac_f,
@@ -297,19 +381,32 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
             !by_hand
         );
         self.buf1 = buf;
+        cost
+    }
 
-        // Second derivatives: the general cost always; in exact mode the whole Lagrangian.
-        let mut z2 = [D2::<NZ>::from_re(0.0); NZ];
-        for (i, zi) in z2.iter_mut().enumerate() {
-            *zi = D2::<NZ>::from_re(z[i]).derivative(i);
-        }
+    /// The second-order pass. Returns `(l, lag)`: `l` the general cost with its first and
+    /// second derivatives; `lag` zero in Gauss-Newton mode, and otherwise the rest of the
+    /// Lagrangian `λᵀf + ½‖r‖² + νᵀg` (the dynamics term by hand into `out.hess` where the
+    /// model has [`OcpModel::dynamics_hessian`] and `by_hand`, the Jacobian by hand too).
+    #[allow(clippy::too_many_arguments)]
+    fn second_order_pass(
+        &mut self,
+        stage: Stage,
+        z: &[f64],
+        z1: &[D1<NZ>; NZ],
+        param: &[f64],
+        hessian: HessianRequest<'_>,
+        by_hand: bool,
+        out: &mut StageEval,
+    ) -> (D2<NZ>, D2<NZ>) {
+        let z2 = seed2::<NZ>(z);
         let mut buf = std::mem::take(&mut self.buf2);
         let mut lag = D2::<NZ>::from_re(0.0);
         let (lambda, nu) = (hessian.lambda, hessian.nu);
-        let l = if gn {
+        let l = if hessian.mode == HessianMode::GaussNewton {
             // A general cost that touches no variable (the default zero) has a structurally
             // zero derivative part: skip its second-order pass.
-            if self.general_cost(stage, &z1, param).eps.0.is_none() {
+            if self.general_cost(stage, z1, param).eps.0.is_none() {
                 D2::<NZ>::from_re(self.general_cost(stage, z, param))
             } else {
                 self.general_cost(stage, &z2, param)
@@ -347,31 +444,7 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
             )
         };
         self.buf2 = buf;
-        cost += l.re;
-        if let Some(v1) = l.v1.0.as_ref() {
-            for a in 0..nz {
-                out.grad[a] += v1[a];
-            }
-        }
-        lag += l;
-        if let Some(v2) = lag.v2.0.as_ref() {
-            for a in 0..nz {
-                for b in 0..nz {
-                    out.hess[a * nz + b] += v2[(a, b)];
-                }
-            }
-        }
-        out.cost = cost;
-        if !finite(&out.f) || !finite(&out.jac_f) {
-            return Err(err("dynamics value or Jacobian"));
-        }
-        if !out.cost.is_finite() || !finite(&out.grad) || !finite(&out.hess) {
-            return Err(err("cost value, gradient or Hessian"));
-        }
-        if !finite(&out.g) || !finite(&out.jac_g) {
-            return Err(err("constraint value or Jacobian"));
-        }
-        Ok(())
+        (l, lag)
     }
 }
 
