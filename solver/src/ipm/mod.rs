@@ -312,153 +312,30 @@ impl Ipm {
         mut info: QpInfo,
     ) -> QpInfo {
         let m = qp.ineq.len();
-        let n = qp.layout.n;
-        let tol = qp.tol;
         let q_norm = norm_inf_masked(qp.r0, &qp.layout.signs, 1);
         let c_norm = norm_inf_masked(qp.r0, &qp.layout.signs, -1).max(norm_inf(qp.b));
-        let tau = settings.qp_step_fraction;
         let mut last_res_p = f64::INFINITY;
         for iter in 0..settings.qp_max_iter {
             info.iterations = iter + 1;
-            // Residuals r = K0 v + r0 + [Cᵀz; 0],  r_i = C d + s − b, with
-            // K0 = [H Eᵀ; E 0] the matrix without Σ and regularisation.
-            let hessians = StageHessians {
-                dense: &self.h0,
-                nonzeros: &self.h0_nz,
-                is_dense: &self.h0_dense,
-            };
-            k0_product(
-                qp.layout,
-                &hessians,
-                qp.evals,
-                &self.v,
-                &mut self.r,
-                &mut self.scratch,
-            );
-            // The inertia correction is part of the QP's Hessian.
-            let shift = self.inertia_shift;
-            for (((r, &r0), &v), &pm) in self.r.iter_mut().zip(qp.r0).zip(&self.v).zip(&self.primal)
-            {
-                *r += r0 + shift * pm * v;
-            }
-            mul_ct(qp, &self.z, &mut self.r);
-            let (mut res_d, mut res_eq) = (0.0_f64, 0.0_f64);
-            for (&r, &pm) in self.r.iter().zip(&self.primal) {
-                res_d = res_d.max(r.abs() * pm);
-                res_eq = res_eq.max(r.abs() * (1.0 - pm));
-            }
-            mul_c(qp, &self.v, &mut self.r_i);
-            let (mut sz, mut res_in) = (0.0, 0.0_f64);
-            for (((ri, &s), &z), &b) in self.r_i.iter_mut().zip(&self.s).zip(&self.z).zip(qp.b) {
-                *ri += s - b;
-                sz += s * z;
-                res_in = res_in.max(ri.abs());
-            }
-            let mu = if m > 0 { sz / m as f64 } else { 0.0 };
-            info.mu = mu;
-            let res_p = res_eq.max(res_in);
-            last_res_p = res_p;
-            let [tol_d, tol_p, tol_mu] = qp.abs_tol;
-            if res_d
-                <= (tol * (1.0 + q_norm))
-                    .min(tol_d)
-                    .max(1e-14 * (1.0 + q_norm))
-                && res_p
-                    <= (tol * (1.0 + c_norm))
-                        .min(tol_p)
-                        .max(1e-14 * (1.0 + c_norm))
-                && mu <= tol
-                && self.s.iter().zip(&self.z).all(|(s, z)| s * z <= tol_mu)
-            {
-                info.status = QpStatus::Solved;
-                return info;
-            }
-            // Complementarity gone to zero while the constraints stay violated: the
-            // interior point has converged to a least-violation point, not a solution.
-            let stalled_infeasible = mu < 1e-3 * tol && res_p > 1e3 * tol * (1.0 + c_norm);
-            if m > 0 && (stalled_infeasible || self.primal_infeasible(qp)) {
-                info.status = QpStatus::Infeasible;
-                return info;
-            }
-            if let Some(d) = qp.deadline
-                && Instant::now() >= d
-            {
-                info.status = QpStatus::MaxTime;
+            let res = self.residuals(qp);
+            info.mu = res.mu;
+            last_res_p = res.res_p;
+            if let Some(status) = self.termination(qp, &res, q_norm, c_norm) {
+                info.status = status;
                 return info;
             }
 
             // Factorise K with Σ = Z/S.
-            for ((sig, inv), (&s, &z)) in self
-                .sigma
-                .iter_mut()
-                .zip(&mut self.inv_s)
-                .zip(self.s.iter().zip(&self.z))
-            {
-                *inv = 1.0 / s;
-                *sig = z * *inv;
-            }
+            self.update_scaling();
             if let Err(status) = self.factorize(qp, factor, settings, check_inertia, &mut info) {
                 info.status = status;
                 return info;
             }
             let t = Instant::now();
             if m == 0 {
-                // Equality-constrained: one Newton step solves the QP.
-                self.newton_rhs(qp, false);
-                self.solve_refined(qp, factor, settings, settings.refine_max_iter.max(2));
-                for i in 0..n {
-                    self.v[i] += self.dv[i];
-                }
-                info.time_solve += t.elapsed();
-                continue;
-            }
-            // Predictor (affine scaling): r_sz = −s∘z.
-            for ((r, &s), &z) in self.r_sz.iter_mut().zip(&self.s).zip(&self.z) {
-                *r = -s * z;
-            }
-            self.newton_rhs(qp, true);
-            self.solve_refined(qp, factor, settings, 0);
-            self.recover_dz_ds(qp);
-            let alpha_aff = self.step_length(1.0);
-            let mut mu_aff = 0.0;
-            for ((&s, &ds), (&z, &dz)) in
-                self.s.iter().zip(&self.ds).zip(self.z.iter().zip(&self.dz))
-            {
-                mu_aff += (s + alpha_aff * ds) * (z + alpha_aff * dz);
-            }
-            mu_aff /= m as f64;
-            let sigma_c = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
-            std::mem::swap(&mut self.dv, &mut self.dv_aff);
-            std::mem::swap(&mut self.dz, &mut self.dz_aff);
-            std::mem::swap(&mut self.ds, &mut self.ds_aff);
-            // Corrector: r_sz = −s∘z − Δs_aff∘Δz_aff + σμ.
-            let target = sigma_c * mu;
-            for ((r, (&s, &z)), (&ds, &dz)) in self
-                .r_sz
-                .iter_mut()
-                .zip(self.s.iter().zip(&self.z))
-                .zip(self.ds_aff.iter().zip(&self.dz_aff))
-            {
-                *r = -s * z - ds * dz + target;
-            }
-            self.newton_rhs(qp, true);
-            self.solve_refined(qp, factor, settings, settings.refine_max_iter);
-            self.recover_dz_ds(qp);
-            // Fraction to the boundary τ_k = max(τ, 1 − μ) (IPOPT's rule): near the
-            // solution the step goes closer to the boundary, so the residuals fall by more
-            // than 1/(1 − τ) per iteration.
-            let alpha = self.step_length(tau.max(1.0 - mu));
-            for (v, &dv) in self.v.iter_mut().zip(&self.dv) {
-                *v += alpha * dv;
-            }
-            for ((s, z), (&ds, &dz)) in self
-                .s
-                .iter_mut()
-                .zip(&mut self.z)
-                .zip(self.ds.iter().zip(&self.dz))
-            {
-                *s += alpha * ds;
-                *z += alpha * dz;
+                self.equality_newton_step(qp, factor, settings);
+            } else {
+                self.predictor_corrector_step(qp, factor, settings, res.mu);
             }
             info.time_solve += t.elapsed();
         }
@@ -468,6 +345,183 @@ impl Ipm {
             QpStatus::MaxIterations
         };
         info
+    }
+
+    /// The residuals of the current iterate, left in `r` and `r_i`:
+    /// `r = K0 v + r0 + [Cᵀz; 0]` (with the inertia shift on the primal block) and
+    /// `r_i = C d + s − b`, with `K0 = [H Eᵀ; E 0]` the matrix without `Σ` and
+    /// regularisation; their norms and `μ = sᵀz / m`.
+    fn residuals(&mut self, qp: &QpData<'_>) -> Residuals {
+        let m = qp.ineq.len();
+        let hessians = StageHessians {
+            dense: &self.h0,
+            nonzeros: &self.h0_nz,
+            is_dense: &self.h0_dense,
+        };
+        k0_product(
+            qp.layout,
+            &hessians,
+            qp.evals,
+            &self.v,
+            &mut self.r,
+            &mut self.scratch,
+        );
+        // The inertia correction is part of the QP's Hessian.
+        let shift = self.inertia_shift;
+        for (((r, &r0), &v), &pm) in self.r.iter_mut().zip(qp.r0).zip(&self.v).zip(&self.primal) {
+            *r += r0 + shift * pm * v;
+        }
+        mul_ct(qp, &self.z, &mut self.r);
+        let (mut res_d, mut res_eq) = (0.0_f64, 0.0_f64);
+        for (&r, &pm) in self.r.iter().zip(&self.primal) {
+            res_d = res_d.max(r.abs() * pm);
+            res_eq = res_eq.max(r.abs() * (1.0 - pm));
+        }
+        mul_c(qp, &self.v, &mut self.r_i);
+        let (mut sz, mut res_in) = (0.0, 0.0_f64);
+        for (((ri, &s), &z), &b) in self.r_i.iter_mut().zip(&self.s).zip(&self.z).zip(qp.b) {
+            *ri += s - b;
+            sz += s * z;
+            res_in = res_in.max(ri.abs());
+        }
+        let mu = if m > 0 { sz / m as f64 } else { 0.0 };
+        Residuals {
+            res_d,
+            res_p: res_eq.max(res_in),
+            mu,
+        }
+    }
+
+    /// Whether the iterations stop at residuals `res`: [`QpStatus::Solved`] when the dual
+    /// and primal residuals are below their (relative, capped, floored) tolerances and
+    /// every `s_i z_i` is small; [`QpStatus::Infeasible`] when complementarity has gone
+    /// to zero with the constraints still violated or a certificate of primal
+    /// infeasibility is found; [`QpStatus::MaxTime`] past the deadline.
+    fn termination(
+        &mut self,
+        qp: &QpData<'_>,
+        res: &Residuals,
+        q_norm: f64,
+        c_norm: f64,
+    ) -> Option<QpStatus> {
+        let m = qp.ineq.len();
+        let tol = qp.tol;
+        let Residuals { res_d, res_p, mu } = *res;
+        let [tol_d, tol_p, tol_mu] = qp.abs_tol;
+        if res_d
+            <= (tol * (1.0 + q_norm))
+                .min(tol_d)
+                .max(1e-14 * (1.0 + q_norm))
+            && res_p
+                <= (tol * (1.0 + c_norm))
+                    .min(tol_p)
+                    .max(1e-14 * (1.0 + c_norm))
+            && mu <= tol
+            && self.s.iter().zip(&self.z).all(|(s, z)| s * z <= tol_mu)
+        {
+            return Some(QpStatus::Solved);
+        }
+        // Complementarity gone to zero while the constraints stay violated: the
+        // interior point has converged to a least-violation point, not a solution.
+        let stalled_infeasible = mu < 1e-3 * tol && res_p > 1e3 * tol * (1.0 + c_norm);
+        if m > 0 && (stalled_infeasible || self.primal_infeasible(qp)) {
+            return Some(QpStatus::Infeasible);
+        }
+        if let Some(d) = qp.deadline
+            && Instant::now() >= d
+        {
+            return Some(QpStatus::MaxTime);
+        }
+        None
+    }
+
+    /// The scaling `Σ = Z/S` (and `S⁻¹`) of the current iterate.
+    fn update_scaling(&mut self) {
+        for ((sig, inv), (&s, &z)) in self
+            .sigma
+            .iter_mut()
+            .zip(&mut self.inv_s)
+            .zip(self.s.iter().zip(&self.z))
+        {
+            *inv = 1.0 / s;
+            *sig = z * *inv;
+        }
+    }
+
+    /// Equality-constrained QP: one Newton step `v ← v + Δv` solves it.
+    fn equality_newton_step(
+        &mut self,
+        qp: &QpData<'_>,
+        factor: &mut impl KktFactor,
+        settings: &Settings,
+    ) {
+        let n = qp.layout.n;
+        self.newton_rhs(qp, false);
+        self.solve_refined(qp, factor, settings, settings.refine_max_iter.max(2));
+        for i in 0..n {
+            self.v[i] += self.dv[i];
+        }
+    }
+
+    /// One Mehrotra step at complementarity `mu`: the predictor (affine scaling,
+    /// `r_sz = −s∘z`) gives `α_aff` and `μ_aff`, hence the centring `σ = (μ_aff/μ)³`; the
+    /// corrector solves with `r_sz = −s∘z − Δs_aff∘Δz_aff + σμ`; the iterate moves by the
+    /// corrector step scaled to the fraction to the boundary `max(τ, 1 − μ)`.
+    fn predictor_corrector_step(
+        &mut self,
+        qp: &QpData<'_>,
+        factor: &mut impl KktFactor,
+        settings: &Settings,
+        mu: f64,
+    ) {
+        let m = qp.ineq.len();
+        let tau = settings.qp_step_fraction;
+        // Predictor (affine scaling): r_sz = −s∘z.
+        for ((r, &s), &z) in self.r_sz.iter_mut().zip(&self.s).zip(&self.z) {
+            *r = -s * z;
+        }
+        self.newton_rhs(qp, true);
+        self.solve_refined(qp, factor, settings, 0);
+        self.recover_dz_ds(qp);
+        let alpha_aff = self.step_length(1.0);
+        let mut mu_aff = 0.0;
+        for ((&s, &ds), (&z, &dz)) in self.s.iter().zip(&self.ds).zip(self.z.iter().zip(&self.dz)) {
+            mu_aff += (s + alpha_aff * ds) * (z + alpha_aff * dz);
+        }
+        mu_aff /= m as f64;
+        let sigma_c = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
+        std::mem::swap(&mut self.dv, &mut self.dv_aff);
+        std::mem::swap(&mut self.dz, &mut self.dz_aff);
+        std::mem::swap(&mut self.ds, &mut self.ds_aff);
+        // Corrector: r_sz = −s∘z − Δs_aff∘Δz_aff + σμ.
+        let target = sigma_c * mu;
+        for ((r, (&s, &z)), (&ds, &dz)) in self
+            .r_sz
+            .iter_mut()
+            .zip(self.s.iter().zip(&self.z))
+            .zip(self.ds_aff.iter().zip(&self.dz_aff))
+        {
+            *r = -s * z - ds * dz + target;
+        }
+        self.newton_rhs(qp, true);
+        self.solve_refined(qp, factor, settings, settings.refine_max_iter);
+        self.recover_dz_ds(qp);
+        // Fraction to the boundary τ_k = max(τ, 1 − μ) (IPOPT's rule): near the
+        // solution the step goes closer to the boundary, so the residuals fall by more
+        // than 1/(1 − τ) per iteration.
+        let alpha = self.step_length(tau.max(1.0 - mu));
+        for (v, &dv) in self.v.iter_mut().zip(&self.dv) {
+            *v += alpha * dv;
+        }
+        for ((s, z), (&ds, &dz)) in self
+            .s
+            .iter_mut()
+            .zip(&mut self.z)
+            .zip(self.ds.iter().zip(&self.dz))
+        {
+            *s += alpha * ds;
+            *z += alpha * dz;
+        }
     }
 
     /// Assembles `K` with the current `Σ` and factorises it. With `check_inertia` (exact
@@ -830,6 +884,17 @@ fn shift_positive(v: &mut [f64]) {
             *x = x.max(1e-2);
         }
     }
+}
+
+/// The residual norms of one iterate ([`Ipm::residuals`]).
+#[derive(Debug, Clone, Copy)]
+struct Residuals {
+    /// Dual residual: `‖r‖∞` over the primal rows.
+    res_d: f64,
+    /// Primal residual: the larger of `‖r‖∞` over the dual (equality) rows and `‖r_i‖∞`.
+    res_p: f64,
+    /// Complementarity `μ = sᵀz / m` (zero without inequalities).
+    mu: f64,
 }
 
 /// The QP's stage Hessians as the residual product reads them: each dense (symmetrised)
