@@ -13,7 +13,7 @@
 
 use crate::error::{GpError, Result, check_finite};
 use crate::gp::GaussianProcess;
-use crate::kernel::{Node, radial_coefficients};
+use crate::kernel::{Node, Radial, radial_coefficients};
 
 /// Reusable buffers for queries of one GP with derivatives in fixed input dimensions.
 #[derive(Clone, Debug)]
@@ -366,7 +366,6 @@ impl GaussianProcess {
         } = ws;
         let kd = &mut kd[..n * s];
         let w = &mut w[..n * (1 + m)];
-        let mut mu = self.mean_value;
         mean_gradient.fill(0.0);
         mean_hessian.fill(0.0);
         let (scale, inner) = self.fast.split_scale();
@@ -375,116 +374,28 @@ impl GaussianProcess {
                 kind,
                 inv_ls2,
                 active,
-            } if m > 0 => Some((*kind, inv_ls2.as_slice(), active.as_slice())),
+            } if m > 0 => Some(RadialLeaf {
+                kind: *kind,
+                inv_ls2: inv_ls2.as_slice(),
+                active: active.as_slice(),
+            }),
             _ => None,
         };
-        // Radial fast path: per point store [cφ, cψ, u] (stride 2 + m ≤ s) so that
-        // ∂²k* = cψ u uᵀ − cφ diag(1/ℓ²) need not be formed point by point.
-        let st = 2 + m;
-        if let Some((kind, inv_ls2, active)) = radial {
-            let mut sum_phi = 0.0;
-            for (i, (x, &al)) in self
-                .inputs
-                .chunks_exact(self.input_dim)
-                .zip(&self.alpha)
-                .enumerate()
-            {
-                let mut r2 = 0.0;
-                for &j in active {
-                    let d = query[j] - x[j];
-                    r2 += d * d * inv_ls2[j];
-                }
-                let (k, phi, psi) = radial_coefficients(kind, r2);
-                let (k, phi, psi) = (scale * k, scale * phi, scale * psi);
-                let rec = &mut kd[i * st..(i + 1) * st];
-                rec[0] = phi;
-                rec[1] = psi;
-                mu += al * k;
-                sum_phi += al * phi;
-                w[i] = k;
-                for (p, &j) in dims.iter().enumerate() {
-                    let u = (query[j] - x[j]) * inv_ls2[j];
-                    rec[2 + p] = u;
-                    w[(p + 1) * n + i] = -phi * u;
-                    mean_gradient[p] -= al * phi * u;
-                }
-                let u = &rec[2..];
-                for p in 0..m {
-                    let c = al * psi * u[p];
-                    for q in p..m {
-                        mean_hessian[p * m + q] += c * u[q];
-                    }
-                }
-            }
-            for (p, &jp) in dims.iter().enumerate() {
-                mean_hessian[p * m + p] -= sum_phi * inv_ls2[jp];
-                for q in 0..p {
-                    mean_hessian[p * m + q] = mean_hessian[q * m + p];
-                }
-            }
+        let mu = if let Some(leaf) = radial {
+            self.posterior_mean_radial(leaf, scale, dims, query, kd, w, mean_gradient, mean_hessian)
         } else {
-            for (i, &al) in self.alpha.iter().enumerate() {
-                let ki = &mut kd[i * s..(i + 1) * s];
-                self.fast
-                    .input_derivatives(query, self.x(i), dims, ki, scratch);
-                mu += al * ki[0];
-                for (g, &k) in mean_gradient.iter_mut().zip(&ki[1..1 + m]) {
-                    *g += al * k;
-                }
-                for (h, &k) in mean_hessian.iter_mut().zip(&ki[1 + m..]) {
-                    *h += al * k;
-                }
-                // right-hand sides: k* and ∂_p k*
-                for r in 0..=m {
-                    w[r * n + i] = ki[r];
-                }
-            }
-        }
+            self.posterior_mean_general(dims, query, kd, scratch, w, mean_gradient, mean_hessian)
+        };
         self.chol.solve_lower_multi(w, 1 + m);
         let kaa = self.fast.value(query, query);
         let (w0, wp) = w.split_at_mut(n);
-        let var = kaa - w0.iter().map(|x| x * x).sum::<f64>();
-        for (p, g) in variance_gradient.iter_mut().enumerate() {
-            let wpp = &wp[p * n..(p + 1) * n];
-            *g = -2.0 * wpp.iter().zip(w0.iter()).map(|(a, b)| a * b).sum::<f64>();
-        }
-        for p in 0..m {
-            for q in p..m {
-                let a = &wp[p * n..(p + 1) * n];
-                let b = &wp[q * n..(q + 1) * n];
-                let h = a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-                variance_hessian[p * m + q] = h;
-                variance_hessian[q * m + p] = h;
-            }
-        }
+        let var = variance_first_order(kaa, w0, wp, m, variance_gradient, variance_hessian);
         // v = K⁻¹ k* = L⁻ᵀ w, then add vᵀ ∂²k*.
         self.chol.solve_upper(w0);
-        if let Some((_, inv_ls2, _)) = radial {
-            let mut sum_vphi = 0.0;
-            for (i, &vi) in w0.iter().enumerate() {
-                let rec = &kd[i * st..(i + 1) * st];
-                sum_vphi += vi * rec[0];
-                let u = &rec[2..];
-                for p in 0..m {
-                    let c = vi * rec[1] * u[p];
-                    for q in p..m {
-                        variance_hessian[p * m + q] += c * u[q];
-                    }
-                }
-            }
-            for (p, &jp) in dims.iter().enumerate() {
-                variance_hessian[p * m + p] -= sum_vphi * inv_ls2[jp];
-                for q in 0..p {
-                    variance_hessian[p * m + q] = variance_hessian[q * m + p];
-                }
-            }
+        if let Some(leaf) = radial {
+            add_curvature_radial(leaf.inv_ls2, dims, kd, w0, variance_hessian);
         } else {
-            for (i, &vi) in w0.iter().enumerate() {
-                let hi = &kd[i * s + 1 + m..(i + 1) * s];
-                for (h, &k) in variance_hessian.iter_mut().zip(hi) {
-                    *h += vi * k;
-                }
-            }
+            add_curvature_general(m, kd, w0, variance_hessian);
         }
         for h in variance_hessian.iter_mut() {
             *h *= -2.0;
@@ -503,6 +414,115 @@ impl GaussianProcess {
         })
     }
 
+    /// The posterior mean's radial fast path, for `k = c κ(r²)` with
+    /// `r² = Σ_j (a_j − x_j)²/ℓ_j²` (`c = scale`): with `u = (a − x)/ℓ²` and
+    /// `(k, φ, ψ)` from [`radial_coefficients`], `∂k* = −cφ u` and
+    /// `∂²k* = cψ u uᵀ − cφ diag(1/ℓ²)`. Accumulates `∂μ = αᵀ∂k*` and `∂²μ = αᵀ∂²k*`
+    /// (the diagonal term once, from `Σ α cφ`) into `mean_gradient`, `mean_hessian`;
+    /// stores per point `[cφ, cψ, u]` (stride `2 + m ≤ s`) in `kd` so that `∂²k*` need not
+    /// be formed point by point, and the right-hand sides `[k*, ∂_p k*]` in `w`.
+    /// Returns `μ = m + αᵀk*`.
+    #[allow(clippy::too_many_arguments)]
+    fn posterior_mean_radial(
+        &self,
+        leaf: RadialLeaf<'_>,
+        scale: f64,
+        dims: &[usize],
+        query: &[f64],
+        kd: &mut [f64],
+        w: &mut [f64],
+        mean_gradient: &mut [f64],
+        mean_hessian: &mut [f64],
+    ) -> f64 {
+        let RadialLeaf {
+            kind,
+            inv_ls2,
+            active,
+        } = leaf;
+        let n = self.len();
+        let m = dims.len();
+        let st = 2 + m;
+        let mut mu = self.mean_value;
+        let mut sum_phi = 0.0;
+        for (i, (x, &al)) in self
+            .inputs
+            .chunks_exact(self.input_dim)
+            .zip(&self.alpha)
+            .enumerate()
+        {
+            let mut r2 = 0.0;
+            for &j in active {
+                let d = query[j] - x[j];
+                r2 += d * d * inv_ls2[j];
+            }
+            let (k, phi, psi) = radial_coefficients(kind, r2);
+            let (k, phi, psi) = (scale * k, scale * phi, scale * psi);
+            let rec = &mut kd[i * st..(i + 1) * st];
+            rec[0] = phi;
+            rec[1] = psi;
+            mu += al * k;
+            sum_phi += al * phi;
+            w[i] = k;
+            for (p, &j) in dims.iter().enumerate() {
+                let u = (query[j] - x[j]) * inv_ls2[j];
+                rec[2 + p] = u;
+                w[(p + 1) * n + i] = -phi * u;
+                mean_gradient[p] -= al * phi * u;
+            }
+            let u = &rec[2..];
+            for p in 0..m {
+                let c = al * psi * u[p];
+                for q in p..m {
+                    mean_hessian[p * m + q] += c * u[q];
+                }
+            }
+        }
+        for (p, &jp) in dims.iter().enumerate() {
+            mean_hessian[p * m + p] -= sum_phi * inv_ls2[jp];
+            for q in 0..p {
+                mean_hessian[p * m + q] = mean_hessian[q * m + p];
+            }
+        }
+        mu
+    }
+
+    /// The posterior mean for any kernel: per point `[k*, ∂k*, ∂²k*]` into `kd` (stride
+    /// `s = 1 + m + m²`), `∂μ = αᵀ∂k*` and `∂²μ = αᵀ∂²k*` into `mean_gradient`,
+    /// `mean_hessian`, and the right-hand sides `[k*, ∂_p k*]` into `w`. Returns
+    /// `μ = m + αᵀk*`.
+    #[allow(clippy::too_many_arguments)]
+    fn posterior_mean_general(
+        &self,
+        dims: &[usize],
+        query: &[f64],
+        kd: &mut [f64],
+        scratch: &mut [f64],
+        w: &mut [f64],
+        mean_gradient: &mut [f64],
+        mean_hessian: &mut [f64],
+    ) -> f64 {
+        let n = self.len();
+        let m = dims.len();
+        let s = 1 + m + m * m;
+        let mut mu = self.mean_value;
+        for (i, &al) in self.alpha.iter().enumerate() {
+            let ki = &mut kd[i * s..(i + 1) * s];
+            self.fast
+                .input_derivatives(query, self.x(i), dims, ki, scratch);
+            mu += al * ki[0];
+            for (g, &k) in mean_gradient.iter_mut().zip(&ki[1..1 + m]) {
+                *g += al * k;
+            }
+            for (h, &k) in mean_hessian.iter_mut().zip(&ki[1 + m..]) {
+                *h += al * k;
+            }
+            // right-hand sides: k* and ∂_p k*
+            for r in 0..=m {
+                w[r * n + i] = ki[r];
+            }
+        }
+        mu
+    }
     /// Posterior means (and, if `variances` is given, latent variances) at the rows of
     /// `points` (row-major, `n_q × input_dim`).
     ///
@@ -584,6 +604,88 @@ impl GaussianProcess {
         let nq = points.len() / self.input_dim;
         check_batch_len("means", n_out, nq)?;
         Ok(nq)
+    }
+}
+
+/// A radial leaf of the kernel (under its scale), as the fast paths read it.
+#[derive(Clone, Copy, Debug)]
+struct RadialLeaf<'a> {
+    kind: Radial,
+    /// `1/ℓ_j²` for every input dimension.
+    inv_ls2: &'a [f64],
+    /// The active dimensions.
+    active: &'a [usize],
+}
+
+/// From `w = L⁻¹ k*` (`w0`) and `W_p = L⁻¹ ∂_p k*` (`wp`, `m` blocks of `n`): the
+/// gradient `∂_p σ² = −2 W_pᵀ w` and the first part `W_pᵀ W_q` of the Hessian (before
+/// the factor −2). Returns `σ² = k(a, a) − wᵀw` (`kaa = k(a, a)`).
+fn variance_first_order(
+    kaa: f64,
+    w0: &[f64],
+    wp: &[f64],
+    m: usize,
+    variance_gradient: &mut [f64],
+    variance_hessian: &mut [f64],
+) -> f64 {
+    let n = w0.len();
+    let var = kaa - w0.iter().map(|x| x * x).sum::<f64>();
+    for (p, g) in variance_gradient.iter_mut().enumerate() {
+        let wpp = &wp[p * n..(p + 1) * n];
+        *g = -2.0 * wpp.iter().zip(w0.iter()).map(|(a, b)| a * b).sum::<f64>();
+    }
+    for p in 0..m {
+        for q in p..m {
+            let a = &wp[p * n..(p + 1) * n];
+            let b = &wp[q * n..(q + 1) * n];
+            let h = a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+            variance_hessian[p * m + q] = h;
+            variance_hessian[q * m + p] = h;
+        }
+    }
+    var
+}
+
+/// Adds `vᵀ ∂²k*` (`v = K⁻¹ k*`) to `variance_hessian` on the radial fast path, from the
+/// per-point `[cφ, cψ, u]` in `kd`: `Σ_i v_i cψ_i u_i u_iᵀ − (Σ_i v_i cφ_i) diag(1/ℓ²)`.
+fn add_curvature_radial(
+    inv_ls2: &[f64],
+    dims: &[usize],
+    kd: &[f64],
+    v: &[f64],
+    variance_hessian: &mut [f64],
+) {
+    let m = dims.len();
+    let st = 2 + m;
+    let mut sum_vphi = 0.0;
+    for (i, &vi) in v.iter().enumerate() {
+        let rec = &kd[i * st..(i + 1) * st];
+        sum_vphi += vi * rec[0];
+        let u = &rec[2..];
+        for p in 0..m {
+            let c = vi * rec[1] * u[p];
+            for q in p..m {
+                variance_hessian[p * m + q] += c * u[q];
+            }
+        }
+    }
+    for (p, &jp) in dims.iter().enumerate() {
+        variance_hessian[p * m + p] -= sum_vphi * inv_ls2[jp];
+        for q in 0..p {
+            variance_hessian[p * m + q] = variance_hessian[q * m + p];
+        }
+    }
+}
+
+/// Adds `vᵀ ∂²k*` (`v = K⁻¹ k*`) to `variance_hessian` from the per-point `∂²k*` stored
+/// in `kd` (stride `1 + m + m²`).
+fn add_curvature_general(m: usize, kd: &[f64], v: &[f64], variance_hessian: &mut [f64]) {
+    let s = 1 + m + m * m;
+    for (i, &vi) in v.iter().enumerate() {
+        let hi = &kd[i * s + 1 + m..(i + 1) * s];
+        for (h, &k) in variance_hessian.iter_mut().zip(hi) {
+            *h += vi * k;
+        }
     }
 }
 
