@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use crate::pad_model::NonFiniteAngle;
 use crate::protocol::NackCode;
+pub use crate::protocol::ProtocolError;
 
 /// An error and its sources, `outer: inner: …` (what `anyhow`'s `{:#}` prints), for the
 /// places that keep an error as text (faults, reports). Messages do not repeat their
@@ -21,47 +22,40 @@ pub fn display_chain(e: &(dyn std::error::Error + 'static)) -> String {
     text
 }
 
-/// A malformed frame or message.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-pub enum ProtocolError {
-    /// The frame does not start with `0xAA 0x55`.
-    #[error("frame does not start with the preamble 0xAA 0x55")]
-    Preamble,
-    /// Fewer bytes than the header announces (or than a header).
-    #[error("frame of {len} bytes does not match its header")]
-    Truncated {
-        /// Bytes available.
+/// A malformed pose.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PoseError {
+    /// Wrong datagram size.
+    #[error("pose datagram of {len} bytes, expected 72")]
+    Length {
+        /// Bytes received.
         len: usize,
     },
-    /// The payload exceeds [`MAX_PAYLOAD`](crate::protocol::MAX_PAYLOAD).
-    #[error("payload of {len} bytes exceeds the protocol's maximum of 8")]
-    PayloadTooLong {
-        /// Announced or given length.
-        len: usize,
+    /// Wrong magic.
+    #[error("pose datagram does not start with \"DMPC\"")]
+    Magic,
+    /// Unknown version.
+    #[error("pose datagram version {version}, expected 1")]
+    Version {
+        /// Version byte.
+        version: u8,
     },
-    /// CRC mismatch.
-    #[error("checksum mismatch: computed {expected:#06x}, frame carries {got:#06x}")]
-    Checksum {
-        /// CRC computed over the received bytes.
-        expected: u16,
-        /// CRC the frame carries.
-        got: u16,
+    /// A NaN or infinite field.
+    #[error("pose contains a non-finite number")]
+    NonFinite,
+    /// Not a unit quaternion.
+    #[error("orientation quaternion has norm {norm}, expected 1")]
+    Quaternion {
+        /// Its norm.
+        norm: f64,
     },
-    /// A type byte that is not a reply (on the host) or a request (on the pad).
-    #[error("unexpected message type {kind:#04x}")]
-    UnexpectedType {
-        /// The type byte.
-        kind: u8,
-    },
-    /// A payload whose length does not fit its type.
-    #[error("message type {kind:#04x} needs a {expected}-byte payload, got {got}")]
-    PayloadLength {
-        /// The type byte.
-        kind: u8,
-        /// Length the type requires.
-        expected: usize,
-        /// Length received.
-        got: usize,
+    /// A bad line in a replay log.
+    #[error("pose log line {line}: {reason}")]
+    Log {
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        reason: String,
     },
 }
 
@@ -145,7 +139,7 @@ pub enum HwError {
     Protocol(#[from] ProtocolError),
     /// A malformed motion-capture sample.
     #[error(transparent)]
-    Pose(#[from] crate::pose::PoseError),
+    Pose(#[from] PoseError),
     /// A vehicle command while the vehicle is not armed.
     #[error("the vehicle is not armed (call arm first)")]
     NotArmed,

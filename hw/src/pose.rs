@@ -24,6 +24,7 @@ use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::{Duration, Instant};
 
 use crate::error::HwError;
+pub use crate::error::PoseError;
 
 /// Size of a version-1 datagram.
 pub const DATAGRAM_LEN: usize = 72;
@@ -140,43 +141,6 @@ impl PoseSample {
 /// pitch θ, yaw ψ (rad), the inverse of [`PoseSample::roll_pitch_yaw_rad`] (one definition,
 /// in `dmpc::wire`).
 pub use dmpc::wire::quaternion_from_rpy;
-
-/// A malformed pose.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PoseError {
-    /// Wrong datagram size.
-    #[error("pose datagram of {len} bytes, expected 72")]
-    Length {
-        /// Bytes received.
-        len: usize,
-    },
-    /// Wrong magic.
-    #[error("pose datagram does not start with \"DMPC\"")]
-    Magic,
-    /// Unknown version.
-    #[error("pose datagram version {version}, expected 1")]
-    Version {
-        /// Version byte.
-        version: u8,
-    },
-    /// A NaN or infinite field.
-    #[error("pose contains a non-finite number")]
-    NonFinite,
-    /// Not a unit quaternion.
-    #[error("orientation quaternion has norm {norm}, expected 1")]
-    Quaternion {
-        /// Its norm.
-        norm: f64,
-    },
-    /// A bad line in a replay log.
-    #[error("pose log line {line}: {reason}")]
-    Log {
-        /// 1-based line number.
-        line: usize,
-        /// What is wrong.
-        reason: String,
-    },
-}
 
 /// A stream of poses.
 pub trait PoseSource {

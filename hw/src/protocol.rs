@@ -24,7 +24,50 @@
 use std::fmt;
 
 use crate::crc::crc16_ccitt_false;
-use crate::error::ProtocolError;
+
+/// A malformed frame or message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ProtocolError {
+    /// The frame does not start with `0xAA 0x55`.
+    #[error("frame does not start with the preamble 0xAA 0x55")]
+    Preamble,
+    /// Fewer bytes than the header announces (or than a header).
+    #[error("frame of {len} bytes does not match its header")]
+    Truncated {
+        /// Bytes available.
+        len: usize,
+    },
+    /// The payload exceeds [`MAX_PAYLOAD`].
+    #[error("payload of {len} bytes exceeds the protocol's maximum of 8")]
+    PayloadTooLong {
+        /// Announced or given length.
+        len: usize,
+    },
+    /// CRC mismatch.
+    #[error("checksum mismatch: computed {expected:#06x}, frame carries {got:#06x}")]
+    Checksum {
+        /// CRC computed over the received bytes.
+        expected: u16,
+        /// CRC the frame carries.
+        got: u16,
+    },
+    /// A type byte that is not a reply (on the host) or a request (on the pad).
+    #[error("unexpected message type {kind:#04x}")]
+    UnexpectedType {
+        /// The type byte.
+        kind: u8,
+    },
+    /// A payload whose length does not fit its type.
+    #[error("message type {kind:#04x} needs a {expected}-byte payload, got {got}")]
+    PayloadLength {
+        /// The type byte.
+        kind: u8,
+        /// Length the type requires.
+        expected: usize,
+        /// Length received.
+        got: usize,
+    },
+}
 
 /// The two bytes every frame starts with.
 pub const PREAMBLE: [u8; 2] = [0xAA, 0x55];
