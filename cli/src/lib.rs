@@ -32,6 +32,7 @@ pub mod record;
 pub mod report;
 pub mod run;
 pub mod signal;
+pub mod summary;
 pub mod train;
 
 /// Command-line arguments.

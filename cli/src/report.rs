@@ -910,9 +910,9 @@ pub fn write_report(
         wall_secs
     );
     for &e in exps {
-        let cells = crate::experiment::cells_that_ran(e, records);
+        let cells = crate::summary::cells_that_ran(e, records);
         let _ = writeln!(md, "## {}\n", e.name());
-        md.push_str(&crate::experiment::summary_table(e, &cells));
+        md.push_str(&crate::summary::summary_table(e, &cells));
         if e.is_sweep() {
             let _ = writeln!(md, "\n**The paper:** {}\n", paper_says(e));
             md.push_str("**What the sweep shows:**\n\n");

@@ -1,0 +1,89 @@
+//! The summary of an experiment's trials: the cells that ran and their Markdown table
+//! (written per experiment by `experiment` and in REPORT.md by [`crate::report`]).
+
+use dmpc::experiment::{CellSummary, Experiment, TrialRecord, summarise};
+
+/// The cells of [`summarise`] that hold at least one trial: with `--starts N` the starts
+/// beyond N never ran, and their cells (all NaN) are left out of tables and reports.
+#[must_use]
+pub fn cells_that_ran(e: Experiment, records: &[TrialRecord]) -> Vec<CellSummary> {
+    let mut cells = summarise(e, records);
+    cells.retain(|c| c.trials > 0);
+    cells
+}
+
+/// The summary of one experiment as a Markdown table.
+#[must_use]
+pub fn summary_table(e: Experiment, cells: &[CellSummary]) -> String {
+    if e.is_sweep() {
+        return sweep_table(e, cells);
+    }
+    let mut s = format!(
+        "### {} ({} waves, A = {}°/m)\n\n| strategy | start | success | tilt median [IQR] | vs cooperative | linear KE | rotational KE | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        e.name(),
+        if e == Experiment::Exp1 {
+            "calm"
+        } else {
+            "harsh"
+        },
+        e.wave().amplitude_deg
+    );
+    for c in cells {
+        let start = c.start.map_or("all".to_string(), |i| {
+            let p = e.starts()[i];
+            format!("({}, {})", p[0], p[1])
+        });
+        s.push_str(&format!(
+            "| {} | {start} | {}/{} | {:.1}° [{:.1}, {:.1}] | {} | {:.2} J | {:.4} J | {:.0} / {:.0} µs |\n",
+            c.strategy,
+            c.successes,
+            c.trials,
+            c.tilt_median_deg,
+            c.tilt_q1_deg,
+            c.tilt_q3_deg,
+            reduction(c),
+            c.mean_linear_energy_j,
+            c.mean_rotational_energy_j,
+            c.multirotor_solve_median_us,
+            c.platform_solve_median_us
+        ));
+    }
+    s
+}
+
+fn reduction(c: &CellSummary) -> String {
+    if c.tilt_reduction_vs_cooperative.is_finite() && c.strategy != dmpc::Strategy::Cooperative {
+        format!("{:+.0} %", -100.0 * c.tilt_reduction_vs_cooperative)
+    } else {
+        "—".into()
+    }
+}
+
+/// A sweep's summary: one row per strategy and condition, over every start.
+fn sweep_table(e: Experiment, cells: &[CellSummary]) -> String {
+    let mut s = format!(
+        "### {} (harsh waves unless A varies; every start pooled)\n\n| strategy | condition | success | tilt median [IQR] | vs cooperative | touchdown time | messages lost | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        e.name()
+    );
+    for c in cells {
+        let condition = e
+            .conditions()
+            .get(c.point)
+            .map_or_else(|| "?".into(), |x| x.label());
+        s.push_str(&format!(
+            "| {} | {condition} | {}/{} | {:.1}° [{:.1}, {:.1}] | {} | {:.2} s | {:.0} % | {:.0} / {:.0} µs |\n",
+            c.strategy,
+            c.successes,
+            c.trials,
+            c.tilt_median_deg,
+            c.tilt_q1_deg,
+            c.tilt_q3_deg,
+            reduction(c),
+            c.touchdown_time_median_secs,
+            100.0 * c.messages_dropped_fraction,
+            c.multirotor_solve_median_us,
+            c.platform_solve_median_us
+        ));
+    }
+    s
+}
