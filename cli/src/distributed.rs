@@ -9,7 +9,7 @@ use anyhow::Result;
 use anyhow::{Context, bail};
 use clap::ValueEnum;
 
-use crate::run::TrialArgs;
+use crate::trial_args::TrialArgs;
 
 /// Which agent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -232,7 +232,7 @@ pub fn run_distributed(
 #[cfg(not(feature = "zenoh"))]
 pub fn run_hw_distributed(
     _config: &crate::hwrun::HwTrialConfig,
-    _args: &crate::run::RunArgs,
+    _args: &crate::trial_args::RunArgs,
 ) -> Result<()> {
     Err(missing_feature())
 }
@@ -272,7 +272,7 @@ mod imp {
         if args.hw {
             return hw_world(args);
         }
-        let config = crate::run::config_of(args.config.as_deref(), &args.trial)?;
+        let config = crate::trial_args::config_of(args.config.as_deref(), &args.trial)?;
         let net = args.net.config(Role::World)?;
         let ros2 = Ros2Keys {
             poses: args
@@ -292,7 +292,7 @@ mod imp {
         if args.json {
             println!("{}", serde_json::to_string_pretty(&report.result)?);
         } else {
-            print!("{}", crate::run::table(&report.result));
+            print!("{}", crate::trial_args::table(&report.result));
             println!(
                 "world: {:.2} s simulated in {:.2} s wall; {} lockstep waits timed out; events: {}",
                 report.result.sim_duration_secs,
@@ -404,8 +404,8 @@ mod imp {
     /// # Errors
     /// A bad configuration, a transport failure, peers not heard, or a lost world.
     pub fn agent(args: &AgentArgs) -> Result<()> {
-        let config = crate::run::config_of(args.config.as_deref(), &args.trial)?;
-        let map = crate::run::map_of(&config)?;
+        let config = crate::trial_args::config_of(args.config.as_deref(), &args.trial)?;
+        let map = crate::trial_args::map_of(&config)?;
         let (kind, role) = match args.agent {
             AgentArg::Multirotor => (AgentKind::Multirotor, Role::Multirotor),
             AgentArg::Platform => (AgentKind::Platform, Role::Platform),
@@ -625,7 +625,7 @@ mod imp {
         attach: &[String],
         json: bool,
     ) -> Result<()> {
-        let config = crate::run::config_of(config_file, trial)?;
+        let config = crate::trial_args::config_of(config_file, trial)?;
         timing(timing_args)?;
         let dir = scratch_dir()?;
         let config_path = dir.join("trial.toml");
@@ -649,7 +649,7 @@ mod imp {
         if json {
             println!("{}", serde_json::to_string_pretty(&result)?);
         } else {
-            print!("{}", crate::run::table(&result));
+            print!("{}", crate::trial_args::table(&result));
             println!(
                 "three processes on loopback ({}): {:.2} s simulated in {:.2} s wall",
                 if timing_args.real_time {
@@ -694,7 +694,7 @@ mod imp {
     /// A node that failed (its stderr is shown).
     pub fn run_hw_distributed(
         config: &crate::hwrun::HwTrialConfig,
-        args: &crate::run::RunArgs,
+        args: &crate::trial_args::RunArgs,
     ) -> Result<()> {
         if args.speed != 0.0 {
             bail!("--speed is not available with --hw (use --real-time to pace it)");

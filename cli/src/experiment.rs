@@ -154,7 +154,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         let mut c = base.clone();
         c.wave.model = Experiment::Exp3.wave();
         c.strategy = dmpc::Strategy::GpMean;
-        Some(crate::run::map_of(&c)?)
+        Some(crate::trial_args::map_of(&c)?)
     } else {
         None
     };

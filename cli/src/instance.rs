@@ -12,7 +12,7 @@ use dmpc::run_trial;
 use dmpc::sim::TrialObserver;
 use serde::{Deserialize, Serialize};
 
-use crate::run::{ModeArg, TrialArgs, config_of, map_of};
+use crate::trial_args::{ModeArg, TrialArgs, config_of, map_of};
 
 /// Agent on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

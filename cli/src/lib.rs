@@ -34,6 +34,7 @@ pub mod run;
 pub mod signal;
 pub mod summary;
 pub mod train;
+pub mod trial_args;
 
 /// Command-line arguments.
 #[derive(Debug, Parser)]

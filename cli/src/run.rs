@@ -1,183 +1,12 @@
 //! `dmpc-cli run`: one simulated landing trial from a TOML configuration plus flags.
 
-use std::path::{Path, PathBuf};
-
-use anyhow::{Context, Result};
-use clap::ValueEnum;
-use dmpc::config::SolveMode;
+use anyhow::Result;
+use dmpc::run_trial;
 use dmpc::sim::{NoObserver, TrialObserver};
-use dmpc::tilt::WaveModel;
-use dmpc::{MapChoice, Strategy, TrialConfig, TrialResult, run_trial};
 
-/// Wave presets (SPEC 5).
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum WaveArg {
-    /// A = 2.3 (Experiment 1).
-    Calm,
-    /// A = 8 (Experiments 2 and 3).
-    Harsh,
-}
-
-/// Solve mode on the command line.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum ModeArg {
-    /// One SQP iteration per period.
-    Rti,
-    /// SQP to convergence.
-    Converged,
-}
-
-/// The flags that set up a trial on top of its configuration file (`run`, `export-ocp`).
-#[derive(Debug, Clone, Default, clap::Args)]
-pub struct TrialArgs {
-    /// Strategy: cooperative, uav-tilt, usv-tilt, proposed, gp-mean, gp-mean-var.
-    #[arg(long)]
-    pub strategy: Option<Strategy>,
-    /// Wave preset.
-    #[arg(long, value_enum)]
-    pub wave: Option<WaveArg>,
-    /// Platform start x y, m.
-    #[arg(long, num_args = 2, value_names = ["X", "Y"], allow_negative_numbers = true)]
-    pub platform_start: Option<Vec<f64>>,
-    /// Seed of the trial.
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// GP model file (JSON) for the GP strategies, or `online` to learn the map online
-    /// starting from the built-in Experiment 3 data set.
-    #[arg(long)]
-    pub gp: Option<String>,
-    /// Both agents' solve mode.
-    #[arg(long, value_enum)]
-    pub mode: Option<ModeArg>,
-}
-
-/// Arguments of `run`.
-#[derive(Debug, clap::Args)]
-pub struct RunArgs {
-    /// TOML configuration (every key optional; SPEC defaults when absent).
-    pub config: Option<PathBuf>,
-    /// The trial's flags.
-    #[command(flatten)]
-    pub trial: TrialArgs,
-    /// Print the full configuration (TOML) and exit.
-    #[arg(long)]
-    pub print_config: bool,
-    /// Print the result as JSON.
-    #[arg(long)]
-    pub json: bool,
-    /// Save a rerun recording to this file (needs the `rerun` feature).
-    #[arg(long)]
-    pub rrd: Option<PathBuf>,
-    /// Spawn a rerun viewer and stream to it (needs the `rerun` feature).
-    #[arg(long)]
-    pub spawn: bool,
-    /// Stream to a rerun viewer at this address (needs the `rerun` feature).
-    #[arg(long)]
-    pub connect: Option<String>,
-    /// Run the trial on the hardware of the configuration's `[hw]` table (pre-flight
-    /// checks, geofence, watchdogs, abort path on any fault or Ctrl-C).
-    #[arg(long)]
-    pub hw: bool,
-    /// With `--hw`: spawn the pad emulator behind a pseudo-terminal instead of opening
-    /// `hw.pad_port` (a dry run without the pad).
-    #[arg(long, requires = "hw")]
-    pub emulate_pad: bool,
-    /// With `--hw` and simulated vehicles: pace the simulation to the wall clock (to watch
-    /// it, or try Ctrl-C) instead of running it as fast as it goes. With `--distributed`:
-    /// the world follows the wall clock and the agents their own (default: lockstep).
-    #[arg(long)]
-    pub real_time: bool,
-    /// Run the world and the two agents as three processes talking over zenoh on
-    /// loopback (`dmpc-cli world` and `dmpc-cli agent`; needs the `zenoh` feature). With
-    /// `--hw`: the hardware world node (`world --hw`) and the two agents.
-    #[arg(long, conflicts_with_all = ["rrd", "spawn", "connect"])]
-    pub distributed: bool,
-    /// With `--distributed` in lockstep: at most this many simulated seconds per wall
-    /// second (0: as fast as the agents go).
-    #[arg(long, default_value_t = 0.0, requires = "distributed")]
-    pub speed: f64,
-    /// With `--distributed`: also connect all three nodes to this zenoh endpoint (a
-    /// monitor, a bridge, a test's injector), e.g. `tcp/127.0.0.1:7450` (repeatable).
-    #[arg(long, value_name = "ENDPOINT", requires = "distributed")]
-    pub attach: Vec<String>,
-}
-
-/// The configuration of a trial: the file (or the defaults), then the flags.
-///
-/// # Errors
-/// An unreadable or invalid file, or a flag that makes the configuration invalid.
-pub fn config_of(file: Option<&Path>, args: &TrialArgs) -> Result<TrialConfig> {
-    let mut config = match file {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            // A hardware configuration's `[hw]` table is checked and then ignored here.
-            crate::hwrun::config::split_toml(&text)
-                .with_context(|| format!("in {}", path.display()))?
-                .0
-        }
-        None => TrialConfig::default(),
-    };
-    apply_args(&mut config, args);
-    config.validate()?;
-    Ok(config)
-}
-
-/// Applies the trial's flags to a configuration (not validated).
-pub fn apply_args(config: &mut TrialConfig, args: &TrialArgs) {
-    if let Some(s) = args.strategy {
-        config.strategy = s;
-    }
-    if let Some(w) = args.wave {
-        config.wave.model = match w {
-            WaveArg::Calm => WaveModel::calm(),
-            WaveArg::Harsh => WaveModel::harsh(),
-        };
-    }
-    if let Some(p) = &args.platform_start {
-        config.platform.start[0] = p[0];
-        config.platform.start[1] = p[1];
-    }
-    if let Some(seed) = args.seed {
-        config.seed = seed;
-    }
-    if let Some(m) = args.mode {
-        let mode = match m {
-            ModeArg::Rti => SolveMode::Rti,
-            ModeArg::Converged => SolveMode::Converged,
-        };
-        config.multirotor.mpc.mode = mode;
-        config.platform.mpc.mode = mode;
-    }
-    match args.gp.as_deref() {
-        Some("online") => config.gp.online = true,
-        Some(path) => config.gp.model = Some(PathBuf::from(path)),
-        None => {}
-    }
-}
-
-/// The map a trial of `config` uses: the oracle, or the GP of the model file, or the GP
-/// trained on the built-in Experiment 3 data set.
-///
-/// # Errors
-/// An unreadable or invalid model file, or a failed fit.
-pub fn map_of(config: &TrialConfig) -> Result<MapChoice> {
-    if !config.strategy.uses_gp() {
-        return Ok(MapChoice::Oracle);
-    }
-    if let Some(path) = &config.gp.model {
-        let gp = gp::GaussianProcess::load_json(path)
-            .with_context(|| format!("loading the GP model {}", path.display()))?;
-        return Ok(MapChoice::Gp(Box::new(gp)));
-    }
-    let plan = dmpc::learn::SamplingPlan {
-        seed: config.gp.train_seed,
-        ..dmpc::learn::SamplingPlan::default()
-    };
-    let data = dmpc::learn::sample_wave(&config.wave.model, &plan)?;
-    let fit = dmpc::learn::fit_tilt_gp(data, 2.0, 4, config.gp.train_seed, &mut |_| {})?;
-    Ok(MapChoice::Gp(Box::new(fit.gp)))
-}
+pub use crate::trial_args::{
+    ModeArg, RunArgs, TrialArgs, WaveArg, apply_args, config_of, map_of, rows, table,
+};
 
 /// Runs `run`.
 ///
@@ -185,7 +14,7 @@ pub fn map_of(config: &TrialConfig) -> Result<MapChoice> {
 /// A bad configuration, a missing feature, or a trial that could not start.
 pub fn run(args: &RunArgs) -> Result<()> {
     if args.hw {
-        return crate::hwrun::run_cli(args);
+        return run_hw(args);
     }
     if args.distributed && !args.print_config {
         return crate::distributed::run_distributed(
@@ -233,113 +62,17 @@ pub fn run(args: &RunArgs) -> Result<()> {
     Ok(())
 }
 
-/// The result as a two-column table.
-#[must_use]
-pub fn table(r: &TrialResult) -> String {
-    let rows = rows(r);
-    let w = rows
-        .iter()
-        .map(|(k, _)| k.chars().count())
-        .max()
-        .unwrap_or(0);
-    let mut out = String::new();
-    for (k, v) in rows {
-        out.push_str(&format!("{k:<w$}  {v}\n"));
+/// Runs `run --hw`: in this process, or with `--distributed` as the hardware world node
+/// and two agent processes.
+///
+/// # Errors
+/// A bad configuration, a failed pre-flight check, a missing device or feature.
+fn run_hw(args: &RunArgs) -> Result<()> {
+    let Some(config) = crate::hwrun::cli_config(args)? else {
+        return Ok(());
+    };
+    if args.distributed {
+        return crate::distributed::run_hw_distributed(&config, args);
     }
-    out
-}
-
-/// The result as `(name, value)` rows, formatted for people (the table and the recording's
-/// result document).
-#[must_use]
-pub fn rows(r: &TrialResult) -> Vec<(String, String)> {
-    let mut rows: Vec<(String, String)> = vec![
-        ("strategy".into(), r.strategy.clone()),
-        ("seed".into(), r.seed.to_string()),
-        (
-            "outcome".into(),
-            format!("{:?} ({})", r.outcome, r.reason()),
-        ),
-        (
-            "touchdown tilt".into(),
-            format!("{:.2}°", r.touchdown_tilt_deg),
-        ),
-        (
-            "touchdown time".into(),
-            format!("{:.3} s", r.touchdown_time_secs),
-        ),
-        (
-            "touchdown point (world)".into(),
-            format!(
-                "({:.3}, {:.3}, {:.3}) m",
-                r.touchdown_world_m[0], r.touchdown_world_m[1], r.touchdown_world_m[2]
-            ),
-        ),
-        (
-            "touchdown point (pad)".into(),
-            format!(
-                "({:.3}, {:.3}) m",
-                r.touchdown_pad_m[0], r.touchdown_pad_m[1]
-            ),
-        ),
-        (
-            "touchdown speed rel. pad".into(),
-            format!("{:.3} m/s", r.touchdown_speed_m_s),
-        ),
-        (
-            "landing allowed at".into(),
-            format!("{:.3} s", r.landing_allowed_secs),
-        ),
-        ("descents aborted".into(), r.aborts.to_string()),
-        (
-            "periods on a stale goal".into(),
-            r.stale_goal_periods.to_string(),
-        ),
-        (
-            "platform linear KE (mean)".into(),
-            format!("{:.4} J", r.mean_linear_energy_j),
-        ),
-        (
-            "pad rotational KE (mean)".into(),
-            format!("{:.5} J", r.mean_rotational_energy_j),
-        ),
-        (
-            "platform distance".into(),
-            format!("{:.3} m", r.platform_distance_m),
-        ),
-        (
-            "(λ_w, λ_v)".into(),
-            format!(
-                "({:.4e}, {:.4e})",
-                r.platform_lambdas[0], r.platform_lambdas[1]
-            ),
-        ),
-        (
-            "wave clock offset".into(),
-            format!("{:.3} s", r.wave_offset_secs),
-        ),
-    ];
-    for (name, s) in [
-        ("multirotor", &r.multirotor_solves),
-        ("platform", &r.platform_solves),
-    ] {
-        rows.push((
-            format!("{name} solves"),
-            format!(
-                "{} (median {:.0} µs, p95 {:.0} µs, max {:.0} µs; {:.1} QP it/solve; {} failed)",
-                s.count, s.median_us, s.p95_us, s.max_us, s.mean_qp_iterations, s.failures
-            ),
-        ));
-    }
-    for (name, c) in [
-        ("messages to platform", &r.messages_to_platform),
-        ("messages to multirotor", &r.messages_to_multirotor),
-    ] {
-        rows.push((
-            name.into(),
-            format!("{} sent, {} dropped", c.sent, c.dropped),
-        ));
-    }
-    rows.push(("messages rejected".into(), r.messages_rejected.to_string()));
-    rows
+    crate::hwrun::run_local(&config, args)
 }

@@ -8,7 +8,7 @@ use dmpc::learn::{SamplingPlan, fit_tilt_gp, held_out_rmse, sample_wave};
 use dmpc::tilt::{TiltMap, WaveModel};
 use gp::{Dataset, GaussianProcess};
 
-use crate::run::WaveArg;
+use crate::trial_args::WaveArg;
 
 /// Arguments of `train-gp`.
 #[derive(Debug, clap::Args)]

@@ -45,7 +45,7 @@ pub use trial::{
 };
 pub use world::{SharedWorld, SimClock, SimCrazyflie, SimGround, SimPoses, World};
 
-use crate::run::{RunArgs, TrialArgs};
+use crate::trial_args::{RunArgs, TrialArgs};
 
 /// The Crazyflie limits of a trial: the model's tilt and thrust limits (SPEC 4.1), the
 /// default thrust map.
@@ -177,22 +177,23 @@ pub fn hw_config_of(path: Option<&std::path::Path>, trial: &TrialArgs) -> Result
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut config =
         HwTrialConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?;
-    crate::run::apply_args(&mut config.trial, trial);
+    crate::trial_args::apply_args(&mut config.trial, trial);
     config
         .validate()
         .with_context(|| format!("in {} (with the flags)", path.display()))?;
     Ok(config)
 }
 
-/// Runs `run --hw`.
+/// The configuration of `run --hw`, its flags checked; `None` once printed
+/// (`--print-config`).
 ///
 /// # Errors
-/// A bad configuration, a failed pre-flight check, a missing device or feature.
-pub fn run_cli(args: &RunArgs) -> Result<()> {
+/// A bad configuration, or a flag not available with `--hw`.
+pub fn cli_config(args: &RunArgs) -> Result<Option<HwTrialConfig>> {
     let config = config_of(args)?;
     if args.print_config {
         print!("{}", to_toml(&config)?);
-        return Ok(());
+        return Ok(None);
     }
     if args.real_time && !config.hw.simulated() {
         bail!("--real-time paces the simulated vehicles; real ones run on the real clock anyway");
@@ -200,12 +201,17 @@ pub fn run_cli(args: &RunArgs) -> Result<()> {
     if args.rrd.is_some() || args.spawn || args.connect.is_some() {
         bail!("recordings (--rrd, --spawn, --connect) are not available with --hw yet");
     }
-    if args.distributed {
-        return crate::distributed::run_hw_distributed(&config, args);
-    }
-    let map = crate::run::map_of(&config.trial)?;
-    let mut agents = LocalAgents::new(&config, &map)?;
-    let result = fly(&config, args.emulate_pad, args.real_time, &mut agents)?;
+    Ok(Some(config))
+}
+
+/// Runs `run --hw` in this process (not `--distributed`): the agents beside the loop.
+///
+/// # Errors
+/// A failed pre-flight check, a missing device or feature.
+pub fn run_local(config: &HwTrialConfig, args: &RunArgs) -> Result<()> {
+    let map = crate::trial_args::map_of(&config.trial)?;
+    let mut agents = LocalAgents::new(config, &map)?;
+    let result = fly(config, args.emulate_pad, args.real_time, &mut agents)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result)?);
     } else {

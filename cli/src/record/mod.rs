@@ -143,7 +143,7 @@ pub fn result_markdown(result: &TrialResult) -> String {
         if result.success { "success" } else { "failure" },
         result.reason()
     );
-    for (k, v) in crate::run::rows(result) {
+    for (k, v) in crate::trial_args::rows(result) {
         out.push_str(&format!(
             "| {} | {} |\n",
             k.replace('|', "\\|"),
