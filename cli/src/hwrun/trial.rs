@@ -849,10 +849,14 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
 /// The hardware loop with its commands from `agents`: pre-flight, [`Commander::ready`],
 /// arming, take-off, the trial, the abort path (see the module's documentation).
 ///
+/// The phases are a state machine (`Phase`): each period (`period`) runs the watchdogs,
+/// enters the abort path on a new fault (`enter_abort`), then the current phase's function
+/// (`takeoff`, `trial_period` with its touchdown check `touched_down`, `abort_hold`,
+/// `abort_land`), which returns the commands to send and the next phase.
+///
 /// # Errors
 /// [`HwRunError`] for a failed pre-flight check, set-up, or agents not ready; once armed,
 /// every fault ends in the abort path and a result.
-#[allow(clippy::too_many_lines)]
 pub fn run_hw_loop<
     C: CrazyflieLink,
     G: GroundLink,
@@ -867,386 +871,684 @@ pub fn run_hw_loop<
     agents: &mut A,
 ) -> Result<HwTrialResult, HwRunError> {
     config.validate()?;
-    let hw = &config.hw;
-    let tc = &config.trial;
-    let (pre, mut est) = checks(config, rig)?;
+    // Pre-flight.
+    let (pre, est) = checks(config, rig)?;
     agents.ready()?;
 
-    let mc = &tc.multirotor;
-    let pc = &tc.platform;
-    let model = &mc.model;
-    let z_d = pc.deck_height_m;
-    let z_hold = z_d + mc.holding_height_m + 0.02;
-    let period = hw.control_period_secs;
-    let wave = tc.wave.model;
-    let wave_offset = wave_offset_secs(tc);
-    let half_side = 0.5 * tc.pad.side_m;
-    let bodies = [hw.pose.multirotor_body, hw.pose.platform_body];
-    let tau = hw.pose.velocity_filter_secs;
-
-    let mut servo = ServoPad::new();
-    let mut run = Run {
-        config,
-        fault: None,
-        abort: None,
-        touchdown: None,
-        pad_level_pending: false,
-        neutral_failures: 0,
-        last_neutral_try: f64::NEG_INFINITY,
-        last_pad_ack: rig.clock.now(),
-        cf_errors: 0,
-        ground_errors: 0,
-        sent: Sent::default(),
-    };
-    let start_z = mc.start_m[2];
-    let t_begin = rig.clock.now();
-    let mut phase = Phase::Takeoff {
-        z_ref: f64::NAN, // set from the first pose
-    };
-    let mut trial_start = f64::NAN;
-    let mut landing_allowed = None;
-    let mut k_trial = 0u64;
-    let mut prev_surface: Option<f64> = None;
-    let mut last_time = t_begin;
-
+    let mut lp = Loop::new(config, rig, est);
     rig.crazyflie
         .arm()
         .map_err(|e| HwRunError::Crazyflie(format!("arming: {}", display_chain(&e))))?;
-    run.sent.setpoints += 1;
+    lp.run.sent.setpoints += 1;
 
-    let mut next = t_begin;
-    while phase != Phase::Done {
-        let now = rig.clock.now();
-        let dt_host = (now - last_time).max(0.0);
-        last_time = now;
-        if let Err(e) = drain(&mut rig.poses, bodies, &mut est, now, tau) {
-            run.raise(
-                Fault::StalePose {
-                    body: format!("pose source ({})", display_chain(&e)),
-                    age_secs: f64::INFINITY,
-                },
-                now,
-            );
-        }
-        // The host's pad model advances on the host clock.
-        servo.advance_secs(dt_host);
-
-        let aborting = matches!(phase, Phase::AbortHold { .. } | Phase::AbortLand { .. });
-        // Watchdogs.
-        if abort_flag.swap(false, Ordering::SeqCst) {
-            if aborting {
-                emergency(rig, &mut run, "a second Ctrl-C during the abort", now);
-                break;
-            }
-            run.raise(Fault::UserAbort, now);
-        }
-        for (i, e) in est.iter().enumerate() {
-            let age = e.age(now);
-            if age > hw.max_pose_age_secs {
-                if aborting && i == 0 {
-                    emergency(rig, &mut run, "multirotor poses lost during the abort", now);
-                    phase = Phase::Done;
-                }
-                run.raise(
-                    Fault::StalePose {
-                        body: BODY_NAMES[i].into(),
-                        age_secs: age,
-                    },
-                    now,
-                );
-            }
-        }
-        if phase == Phase::Done {
+    let period_secs = config.hw.control_period_secs;
+    let mut next = lp.t_begin;
+    loop {
+        if period(&mut lp, rig, abort_flag, agents) == Flow::Stop {
             break;
         }
-        if !aborting {
-            for (i, e) in est.iter().enumerate() {
-                if let Some((axis, value, range)) = hw.geofence.violation(e.position(), i == 0) {
-                    run.raise(
-                        Fault::Geofence {
-                            body: BODY_NAMES[i].into(),
-                            axis: axis.into(),
-                            value,
-                            range,
-                        },
-                        now,
-                    );
-                }
-            }
-            if now - t_begin >= hw.max_duration_secs {
-                run.raise(
-                    Fault::MaxDuration {
-                        secs: hw.max_duration_secs,
-                    },
-                    now,
-                );
-            }
-        } else if let Some((_, t_fault)) = run.fault
-            && now - t_fault > hw.abort_timeout_secs
-        {
-            emergency(rig, &mut run, "the abort did not land in time", now);
-            break;
-        }
-        if now - run.last_pad_ack > hw.max_pad_silence_secs && !run.pad_level_pending {
-            run.raise(
-                Fault::PadLink {
-                    reason: format!(
-                        "no acknowledgement for {:.3} s (hw.max_pad_silence_secs)",
-                        now - run.last_pad_ack
-                    ),
-                },
-                now,
-            );
-        }
-        let t_trial = (phase == Phase::Trial).then_some(now - trial_start);
-        if let Some(fault) = agents.watch(now, t_trial) {
-            run.raise(fault, now);
-        }
-
-        // The measured states.
-        let m = &est[0];
-        let mut x_m = [0.0; MR_NX];
-        x_m[..3].copy_from_slice(&m.position());
-        x_m[3..6].copy_from_slice(&m.velocity);
-        x_m[6] = m.rpy[0];
-        x_m[7] = m.rpy[1];
-        let yaw_m = m.rpy[2];
-        let s = &est[1];
-        let sp = s.position();
-        let x_s = [sp[0], sp[1], s.rpy[2]];
-        let plane = PadPlane {
-            centre: [x_s[0], x_s[1], z_d],
-            heading_rad: x_s[2],
-            attitude: servo.position_rad(),
-        };
-        let feet = [x_m[0], x_m[1], x_m[2] - mc.feet_offset_m];
-        let surface = plane.height_at(feet[0], feet[1]);
-        let local = plane.to_pad_frame([feet[0], feet[1], surface]);
-        let inside = local[0].abs() <= half_side && local[1].abs() <= half_side;
-        let surface_rate = prev_surface.map_or(0.0, |p| (surface - p) / dt_host.max(1e-6));
-        prev_surface = Some(surface);
-
-        // Enter the abort path on a new fault.
-        if let Some((fault, t_fault)) = run.fault.clone()
-            && run.abort.is_none()
-        {
-            run.abort = Some(AbortReport {
-                reason: fault,
-                t_secs: t_fault,
-                policy: hw.abort_policy,
-                holding_altitude_m: (hw.abort_policy == AbortPolicy::Hold).then_some(z_hold),
-                landed_at_m: None,
-                emergency_stop: None,
-                pad_level: false,
-            });
-            run.pad_level_pending = true;
-            stop_ground(rig, &mut run, now);
-            agents.aborting();
-            // Hold the horizontal position of the fault (land in place); a position
-            // outside the geofence is brought back to its edge first.
-            let fence = &hw.geofence;
-            let xy = [
-                x_m[0].clamp(fence.x[0], fence.x[1]),
-                x_m[1].clamp(fence.y[0], fence.y[1]),
-            ];
-            phase = match hw.abort_policy {
-                AbortPolicy::Hold => Phase::AbortHold { settled: None, xy },
-                AbortPolicy::Land => Phase::AbortLand { z_ref: x_m[2], xy },
-            };
-        }
-
-        // The phase's commands.
-        let mut u_m = None;
-        let mut pad_cmd = None; // Some(angles) = SET_TILT; None = NEUTRAL if pending
-        match phase {
-            Phase::Takeoff { z_ref } => {
-                // A reference that climbs at takeoff_speed_m_s and brakes at 1 m/s² into
-                // the start altitude: v_ref = min(v_max, sqrt(2 · 1 · (z_start − z_ref))).
-                let z_ref = if z_ref.is_nan() { x_m[2] } else { z_ref };
-                let braking = (2.0 * (start_z - z_ref).max(0.0)).sqrt();
-                let vz = hw.takeoff_speed_m_s.min(braking);
-                let az = if braking < hw.takeoff_speed_m_s && vz > 0.0 {
-                    -1.0
-                } else {
-                    0.0
-                };
-                let z_ref = (z_ref + vz * period).min(start_z);
-                u_m = Some(safe_hold_input(model, &x_m, None, [z_ref, vz, az]));
-                run.pad_level_pending = true;
-                phase = Phase::Takeoff { z_ref };
-                if (x_m[2] - start_z).abs() < 0.05 && x_m[5].abs() < 0.1 {
-                    phase = Phase::Trial;
-                    trial_start = now;
-                }
-            }
-            Phase::Trial => {
-                let t = now - trial_start;
-                let t_wave = t + wave_offset;
-                let bodies = [0, 1].map(|i| Measured {
-                    position_m: est[i].position(),
-                    orientation_wxyz: est[i]
-                        .last
-                        .map_or([1.0, 0.0, 0.0, 0.0], |s| s.orientation_wxyz),
-                    velocity_mps: est[i].velocity,
-                });
-                let c = agents.trial_period(&TrialPeriod {
-                    k: k_trial,
-                    now,
-                    t,
-                    t_wave,
-                    x_m: &x_m,
-                    x_s: &x_s,
-                    bodies,
-                });
-                if let Some([v, omega]) = c.u_s {
-                    match rig.ground.command(secs(now), v, omega) {
-                        Ok(_) => {
-                            run.sent.ground_commands += 1;
-                            run.ground_errors = 0;
-                        }
-                        Err(e) => ground_error(&mut run, &e, now),
-                    }
-                }
-                if c.descent && landing_allowed.is_none() {
-                    landing_allowed = Some(t);
-                }
-                u_m = Some(c.u_m);
-                if let Some(fault) = c.fault {
-                    run.raise(fault, now);
-                }
-                if t >= tc.time_limit_secs {
-                    run.raise(
-                        Fault::TimeLimit {
-                            secs: tc.time_limit_secs,
-                        },
-                        now,
-                    );
-                }
-                pad_cmd = Some([wave.pitch_deg(x_s[0], t_wave + period).to_radians(), 0.0]);
-                run.pad_level_pending = false;
-                k_trial += 1;
-
-                // Touchdown, or a miss.
-                let height = feet[2] - surface;
-                if inside && height <= hw.touchdown_height_m {
-                    let speed = surface_rate - x_m[5];
-                    let tilt = TiltingPad::tilt_rad(servo.position_rad());
-                    run.touchdown = Some(Touchdown {
-                        outcome: classify_touchdown(&tc.touchdown, speed, tilt),
-                        t_secs: now,
-                        trial_time_secs: t,
-                        tilt_deg: tilt.to_degrees(),
-                        world_m: [feet[0], feet[1], surface],
-                        pad_m: [local[0], local[1]],
-                        speed_m_s: speed,
-                    });
-                    cut_thrust(rig, &mut run);
-                    run.pad_level_pending = true;
-                    stop_ground(rig, &mut run, now);
-                    level_pad(rig, &mut run, now);
-                    phase = Phase::Done;
-                    u_m = None;
-                    pad_cmd = None;
-                } else if !inside && feet[2] <= z_d {
-                    run.raise(Fault::MissedPad, now);
-                }
-            }
-            Phase::AbortHold { settled, xy } => {
-                u_m = Some(safe_hold_input(model, &x_m, Some(xy), [z_hold, 0.0, 0.0]));
-                let in_band = (x_m[2] - z_hold).abs() < 0.05 && x_m[5].abs() < 0.1;
-                let settled = if in_band { settled.or(Some(now)) } else { None };
-                phase = match settled {
-                    Some(t0) if now - t0 >= hw.abort_hold_secs => {
-                        Phase::AbortLand { z_ref: x_m[2], xy }
-                    }
-                    _ => Phase::AbortHold { settled, xy },
-                };
-            }
-            Phase::AbortLand { z_ref, xy } => {
-                // Whatever is below: the (level) pad inside its footprint, else the floor.
-                let below = if inside { surface } else { 0.0 };
-                let z_ref =
-                    (z_ref - hw.land_speed_m_s * period).max(below + mc.feet_offset_m - 0.05);
-                u_m = Some(safe_hold_input(
-                    model,
-                    &x_m,
-                    Some(xy),
-                    [z_ref, -hw.land_speed_m_s, 0.0],
-                ));
-                phase = Phase::AbortLand { z_ref, xy };
-                if feet[2] - below <= hw.touchdown_height_m {
-                    cut_thrust(rig, &mut run);
-                    if let Some(a) = run.abort.as_mut() {
-                        a.landed_at_m = Some([feet[0], feet[1], below]);
-                    }
-                    u_m = None;
-                    phase = Phase::Done;
-                }
-            }
-            Phase::Done => {}
-        }
-
-        // Send.
-        if let Some(u) = u_m {
-            match rig.crazyflie.send(u[0], u[1], -2.0 * yaw_m, u[2]) {
-                Ok(_) => {
-                    run.sent.setpoints += 1;
-                    run.cf_errors = 0;
-                }
-                Err(e) => {
-                    run.cf_errors += 1;
-                    if run.cf_errors >= hw.max_link_errors {
-                        if run.abort.is_some() {
-                            emergency(
-                                rig,
-                                &mut run,
-                                &format!("Crazyflie link down: {}", display_chain(&e)),
-                                now,
-                            );
-                            break;
-                        }
-                        run.raise(
-                            Fault::CrazyflieLink {
-                                reason: display_chain(&e),
-                            },
-                            now,
-                        );
-                    }
-                }
-            }
-        }
-        if let Some([pitch, roll]) = pad_cmd.filter(|_| run.fault.is_none()) {
-            match rig.pad.set_tilt(pitch, roll) {
-                Ok(applied) => {
-                    run.sent.pad_commands += 1;
-                    run.last_pad_ack = rig.clock.now();
-                    servo.command_cdeg(applied.pitch_cdeg, applied.roll_cdeg);
-                }
-                Err(e) => run.raise(
-                    Fault::PadLink {
-                        reason: display_chain(&e),
-                    },
-                    now,
-                ),
-            }
-        } else if run.pad_level_pending && phase != Phase::Done {
-            level_pad(rig, &mut run, now);
-        }
-        if let Err(e) = rig.ground.tick(secs(now)) {
-            ground_error(&mut run, &e, now);
-        }
-        if phase == Phase::Done {
-            break;
-        }
-        next += period;
+        next += period_secs;
         if next < rig.clock.now() {
-            run.sent.overruns += 1;
+            lp.run.sent.overruns += 1;
             next = rig.clock.now(); // overrun: do not try to catch up
         }
         rig.clock.sleep_until(next);
     }
+    Ok(finish(lp, rig, pre, agents))
+}
 
-    // Leave everything safe.
+/// Whether the loop goes on after a step of a period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Flow {
+    /// On to the next step (or period).
+    Go,
+    /// Leave the loop now (an emergency stop, or the phase is [`Phase::Done`]).
+    Stop,
+}
+
+/// The loop's state across periods: its bookkeeping ([`Run`]), the pose estimates, the
+/// host's pad model, the phase and the trial's clock.
+struct Loop<'a> {
+    run: Run<'a>,
+    est: [BodyEstimate; 2],
+    servo: ServoPad,
+    phase: Phase,
+    /// Host time of arming (the run's start).
+    t_begin: f64,
+    /// Host time the trial phase started (NaN before).
+    trial_start: f64,
+    /// Trial time the landing logic first descended.
+    landing_allowed: Option<f64>,
+    /// Trial periods so far.
+    k_trial: u64,
+    /// The pad surface's height below the feet in the previous period.
+    prev_surface: Option<f64>,
+    /// Host time of the previous period.
+    last_time: f64,
+    /// The abort path's holding altitude, `z_d + h_d + 0.02`.
+    z_hold: f64,
+    /// The trial's wave clock offset, s.
+    wave_offset: f64,
+}
+
+impl<'a> Loop<'a> {
+    fn new<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+        config: &'a HwTrialConfig,
+        rig: &Rig<C, G, P, T, K>,
+        est: [BodyEstimate; 2],
+    ) -> Self {
+        let tc = &config.trial;
+        let servo = ServoPad::new();
+        let run = Run {
+            config,
+            fault: None,
+            abort: None,
+            touchdown: None,
+            pad_level_pending: false,
+            neutral_failures: 0,
+            last_neutral_try: f64::NEG_INFINITY,
+            last_pad_ack: rig.clock.now(),
+            cf_errors: 0,
+            ground_errors: 0,
+            sent: Sent::default(),
+        };
+        let t_begin = rig.clock.now();
+        Self {
+            run,
+            est,
+            servo,
+            phase: Phase::Takeoff {
+                z_ref: f64::NAN, // set from the first pose
+            },
+            t_begin,
+            trial_start: f64::NAN,
+            landing_allowed: None,
+            k_trial: 0,
+            prev_surface: None,
+            last_time: t_begin,
+            z_hold: tc.platform.deck_height_m + tc.multirotor.holding_height_m + 0.02,
+            wave_offset: wave_offset_secs(tc),
+        }
+    }
+}
+
+/// What the loop measures in one period (from the pose estimates and the pad model).
+#[derive(Debug, Clone, Copy)]
+struct Sensed {
+    /// The multirotor's state `[p, v, φ, θ]`.
+    x_m: [f64; MR_NX],
+    /// The multirotor's yaw, rad.
+    yaw_m: f64,
+    /// The carrier's `[p_x, p_y, ψ]`.
+    x_s: [f64; 3],
+    /// The multirotor's feet, world.
+    feet: [f64; 3],
+    /// The pad surface's height below the feet.
+    surface: f64,
+    /// The point below the feet in the pad's frame.
+    local: [f64; 3],
+    /// Whether the feet are over the pad's footprint.
+    inside: bool,
+    /// The surface's vertical speed below the feet.
+    surface_rate: f64,
+}
+
+/// What a phase's period sends, and the phase that follows.
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    /// The multirotor's `[φ_c, θ_c, T]`, if a setpoint is sent.
+    u_m: Option<[f64; 3]>,
+    /// `Some(angles)`: SET_TILT; `None`: NEUTRAL if a levelling is pending.
+    pad_cmd: Option<[f64; 2]>,
+    /// The next period's phase.
+    next: Phase,
+}
+
+impl Step {
+    /// Nothing to send; `next` follows.
+    fn silent(next: Phase) -> Self {
+        Self {
+            u_m: None,
+            pad_cmd: None,
+            next,
+        }
+    }
+}
+
+/// One control period: poses, watchdogs, the abort transition, the phase, send.
+fn period<
+    C: CrazyflieLink,
+    G: GroundLink,
+    P: PoseSource,
+    T: Transport,
+    K: Clock,
+    A: Commander + ?Sized,
+>(
+    lp: &mut Loop<'_>,
+    rig: &mut Rig<C, G, P, T, K>,
+    abort_flag: &AtomicBool,
+    agents: &mut A,
+) -> Flow {
+    let config = lp.run.config;
+    let pose = &config.hw.pose;
+    let now = rig.clock.now();
+    let dt_host = (now - lp.last_time).max(0.0);
+    lp.last_time = now;
+    let bodies = [pose.multirotor_body, pose.platform_body];
+    if let Err(e) = drain(
+        &mut rig.poses,
+        bodies,
+        &mut lp.est,
+        now,
+        pose.velocity_filter_secs,
+    ) {
+        lp.run.raise(
+            Fault::StalePose {
+                body: format!("pose source ({})", display_chain(&e)),
+                age_secs: f64::INFINITY,
+            },
+            now,
+        );
+    }
+    // The host's pad model advances on the host clock.
+    lp.servo.advance_secs(dt_host);
+
+    if watchdogs(lp, rig, abort_flag, agents, now) == Flow::Stop {
+        return Flow::Stop;
+    }
+    let s = sense(lp, dt_host);
+    enter_abort(lp, rig, agents, &s, now);
+
+    // The phase's commands, and the transition.
+    let phase = lp.phase;
+    let step = match phase {
+        Phase::Takeoff { z_ref } => takeoff(lp, &s, z_ref, now),
+        Phase::Trial => trial_period(lp, rig, agents, &s, now),
+        Phase::AbortHold { settled, xy } => abort_hold(lp, &s, settled, xy, now),
+        Phase::AbortLand { z_ref, xy } => abort_land(lp, rig, &s, z_ref, xy),
+        Phase::Done => Step::silent(Phase::Done),
+    };
+    lp.phase = step.next;
+    send(lp, rig, &step, s.yaw_m, now)
+}
+
+/// The watchdogs: Ctrl-C, pose age, geofence, the run's duration, the abort's timeout,
+/// pad silence, the commander's. [`Flow::Stop`] after an emergency stop.
+fn watchdogs<
+    C: CrazyflieLink,
+    G: GroundLink,
+    P: PoseSource,
+    T: Transport,
+    K: Clock,
+    A: Commander + ?Sized,
+>(
+    lp: &mut Loop<'_>,
+    rig: &mut Rig<C, G, P, T, K>,
+    abort_flag: &AtomicBool,
+    agents: &mut A,
+    now: f64,
+) -> Flow {
+    let config = lp.run.config;
+    let hw = &config.hw;
+    let aborting = matches!(lp.phase, Phase::AbortHold { .. } | Phase::AbortLand { .. });
+    if abort_flag.swap(false, Ordering::SeqCst) {
+        if aborting {
+            emergency(rig, &mut lp.run, "a second Ctrl-C during the abort", now);
+            return Flow::Stop;
+        }
+        lp.run.raise(Fault::UserAbort, now);
+    }
+    for (i, e) in lp.est.iter().enumerate() {
+        let age = e.age(now);
+        if age > hw.max_pose_age_secs {
+            if aborting && i == 0 {
+                emergency(
+                    rig,
+                    &mut lp.run,
+                    "multirotor poses lost during the abort",
+                    now,
+                );
+                lp.phase = Phase::Done;
+            }
+            lp.run.raise(
+                Fault::StalePose {
+                    body: BODY_NAMES[i].into(),
+                    age_secs: age,
+                },
+                now,
+            );
+        }
+    }
+    if lp.phase == Phase::Done {
+        return Flow::Stop;
+    }
+    if !aborting {
+        for (i, e) in lp.est.iter().enumerate() {
+            if let Some((axis, value, range)) = hw.geofence.violation(e.position(), i == 0) {
+                lp.run.raise(
+                    Fault::Geofence {
+                        body: BODY_NAMES[i].into(),
+                        axis: axis.into(),
+                        value,
+                        range,
+                    },
+                    now,
+                );
+            }
+        }
+        if now - lp.t_begin >= hw.max_duration_secs {
+            lp.run.raise(
+                Fault::MaxDuration {
+                    secs: hw.max_duration_secs,
+                },
+                now,
+            );
+        }
+    } else if let Some((_, t_fault)) = lp.run.fault
+        && now - t_fault > hw.abort_timeout_secs
+    {
+        emergency(rig, &mut lp.run, "the abort did not land in time", now);
+        return Flow::Stop;
+    }
+    if now - lp.run.last_pad_ack > hw.max_pad_silence_secs && !lp.run.pad_level_pending {
+        lp.run.raise(
+            Fault::PadLink {
+                reason: format!(
+                    "no acknowledgement for {:.3} s (hw.max_pad_silence_secs)",
+                    now - lp.run.last_pad_ack
+                ),
+            },
+            now,
+        );
+    }
+    let t_trial = (lp.phase == Phase::Trial).then_some(now - lp.trial_start);
+    if let Some(fault) = agents.watch(now, t_trial) {
+        lp.run.raise(fault, now);
+    }
+    Flow::Go
+}
+
+/// The measured states, and the pad's surface below the feet.
+fn sense(lp: &mut Loop<'_>, dt_host: f64) -> Sensed {
+    let config = lp.run.config;
+    let tc = &config.trial;
+    let m = &lp.est[0];
+    let mut x_m = [0.0; MR_NX];
+    x_m[..3].copy_from_slice(&m.position());
+    x_m[3..6].copy_from_slice(&m.velocity);
+    x_m[6] = m.rpy[0];
+    x_m[7] = m.rpy[1];
+    let yaw_m = m.rpy[2];
+    let s = &lp.est[1];
+    let sp = s.position();
+    let x_s = [sp[0], sp[1], s.rpy[2]];
+    let plane = PadPlane {
+        centre: [x_s[0], x_s[1], tc.platform.deck_height_m],
+        heading_rad: x_s[2],
+        attitude: lp.servo.position_rad(),
+    };
+    let feet = [x_m[0], x_m[1], x_m[2] - tc.multirotor.feet_offset_m];
+    let surface = plane.height_at(feet[0], feet[1]);
+    let local = plane.to_pad_frame([feet[0], feet[1], surface]);
+    let half_side = 0.5 * tc.pad.side_m;
+    let inside = local[0].abs() <= half_side && local[1].abs() <= half_side;
+    let surface_rate = lp
+        .prev_surface
+        .map_or(0.0, |p| (surface - p) / dt_host.max(1e-6));
+    lp.prev_surface = Some(surface);
+    Sensed {
+        x_m,
+        yaw_m,
+        x_s,
+        feet,
+        surface,
+        local,
+        inside,
+        surface_rate,
+    }
+}
+
+/// The transition into the abort path on a new fault: the pad to level, the robot
+/// stopped, the agents told, the multirotor to hold (or land) at the fault's x-y.
+fn enter_abort<
+    C: CrazyflieLink,
+    G: GroundLink,
+    P: PoseSource,
+    T: Transport,
+    K: Clock,
+    A: Commander + ?Sized,
+>(
+    lp: &mut Loop<'_>,
+    rig: &mut Rig<C, G, P, T, K>,
+    agents: &mut A,
+    s: &Sensed,
+    now: f64,
+) {
+    let config = lp.run.config;
+    let hw = &config.hw;
+    let Some((fault, t_fault)) = lp.run.fault.clone() else {
+        return;
+    };
+    if lp.run.abort.is_some() {
+        return;
+    }
+    lp.run.abort = Some(AbortReport {
+        reason: fault,
+        t_secs: t_fault,
+        policy: hw.abort_policy,
+        holding_altitude_m: (hw.abort_policy == AbortPolicy::Hold).then_some(lp.z_hold),
+        landed_at_m: None,
+        emergency_stop: None,
+        pad_level: false,
+    });
+    lp.run.pad_level_pending = true;
+    stop_ground(rig, &mut lp.run, now);
+    agents.aborting();
+    // Hold the horizontal position of the fault (land in place); a position outside the
+    // geofence is brought back to its edge first.
+    let fence = &hw.geofence;
+    let xy = [
+        s.x_m[0].clamp(fence.x[0], fence.x[1]),
+        s.x_m[1].clamp(fence.y[0], fence.y[1]),
+    ];
+    lp.phase = match hw.abort_policy {
+        AbortPolicy::Hold => Phase::AbortHold { settled: None, xy },
+        AbortPolicy::Land => Phase::AbortLand {
+            z_ref: s.x_m[2],
+            xy,
+        },
+    };
+}
+
+/// Take-off: the safe action's altitude law on a reference that climbs at
+/// `takeoff_speed_m_s` and brakes at 1 m/s² into the start altitude
+/// (`v_ref = min(v_max, sqrt(2 · 1 · (z_start − z_ref)))`); the trial starts once the
+/// multirotor is there (within 5 cm, |v_z| < 0.1 m/s).
+fn takeoff(lp: &mut Loop<'_>, s: &Sensed, z_ref: f64, now: f64) -> Step {
+    let config = lp.run.config;
+    let hw = &config.hw;
+    let mc = &config.trial.multirotor;
+    let start_z = mc.start_m[2];
+    let x_m = &s.x_m;
+    let z_ref = if z_ref.is_nan() { x_m[2] } else { z_ref };
+    let braking = (2.0 * (start_z - z_ref).max(0.0)).sqrt();
+    let vz = hw.takeoff_speed_m_s.min(braking);
+    let az = if braking < hw.takeoff_speed_m_s && vz > 0.0 {
+        -1.0
+    } else {
+        0.0
+    };
+    let z_ref = (z_ref + vz * hw.control_period_secs).min(start_z);
+    let u_m = Some(safe_hold_input(&mc.model, x_m, None, [z_ref, vz, az]));
+    lp.run.pad_level_pending = true;
+    let mut next = Phase::Takeoff { z_ref };
+    if (x_m[2] - start_z).abs() < 0.05 && x_m[5].abs() < 0.1 {
+        next = Phase::Trial;
+        lp.trial_start = now;
+    }
+    Step {
+        u_m,
+        pad_cmd: None,
+        next,
+    }
+}
+
+/// A period of the trial (the approach and the descent, the agents' commands): the
+/// carrier's command, the pad's wave, the trial's time limit, then touchdown or a miss.
+fn trial_period<
+    C: CrazyflieLink,
+    G: GroundLink,
+    P: PoseSource,
+    T: Transport,
+    K: Clock,
+    A: Commander + ?Sized,
+>(
+    lp: &mut Loop<'_>,
+    rig: &mut Rig<C, G, P, T, K>,
+    agents: &mut A,
+    s: &Sensed,
+    now: f64,
+) -> Step {
+    let config = lp.run.config;
+    let tc = &config.trial;
+    let period = config.hw.control_period_secs;
+    let t = now - lp.trial_start;
+    let t_wave = t + lp.wave_offset;
+    let est = &lp.est;
+    let bodies = [0, 1].map(|i| Measured {
+        position_m: est[i].position(),
+        orientation_wxyz: est[i]
+            .last
+            .map_or([1.0, 0.0, 0.0, 0.0], |s| s.orientation_wxyz),
+        velocity_mps: est[i].velocity,
+    });
+    let c = agents.trial_period(&TrialPeriod {
+        k: lp.k_trial,
+        now,
+        t,
+        t_wave,
+        x_m: &s.x_m,
+        x_s: &s.x_s,
+        bodies,
+    });
+    if let Some([v, omega]) = c.u_s {
+        match rig.ground.command(secs(now), v, omega) {
+            Ok(_) => {
+                lp.run.sent.ground_commands += 1;
+                lp.run.ground_errors = 0;
+            }
+            Err(e) => ground_error(&mut lp.run, &e, now),
+        }
+    }
+    if c.descent && lp.landing_allowed.is_none() {
+        lp.landing_allowed = Some(t);
+    }
+    if let Some(fault) = c.fault {
+        lp.run.raise(fault, now);
+    }
+    if t >= tc.time_limit_secs {
+        lp.run.raise(
+            Fault::TimeLimit {
+                secs: tc.time_limit_secs,
+            },
+            now,
+        );
+    }
+    let pad_cmd = Some([
+        tc.wave
+            .model
+            .pitch_deg(s.x_s[0], t_wave + period)
+            .to_radians(),
+        0.0,
+    ]);
+    lp.run.pad_level_pending = false;
+    lp.k_trial += 1;
+    if touched_down(lp, rig, s, t, now) {
+        return Step::silent(Phase::Done);
+    }
+    Step {
+        u_m: Some(c.u_m),
+        pad_cmd,
+        next: Phase::Trial,
+    }
+}
+
+/// Touchdown: the feet within `touchdown_height_m` of the pad's surface inside its
+/// footprint; the thrust cut, the pad levelled, the robot stopped, the touchdown
+/// classified. A miss (the feet at deck height outside the footprint) is a fault.
+fn touched_down<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    lp: &mut Loop<'_>,
+    rig: &mut Rig<C, G, P, T, K>,
+    s: &Sensed,
+    t: f64,
+    now: f64,
+) -> bool {
+    let config = lp.run.config;
+    let tc = &config.trial;
+    let height = s.feet[2] - s.surface;
+    if s.inside && height <= config.hw.touchdown_height_m {
+        let speed = s.surface_rate - s.x_m[5];
+        let tilt = TiltingPad::tilt_rad(lp.servo.position_rad());
+        lp.run.touchdown = Some(Touchdown {
+            outcome: classify_touchdown(&tc.touchdown, speed, tilt),
+            t_secs: now,
+            trial_time_secs: t,
+            tilt_deg: tilt.to_degrees(),
+            world_m: [s.feet[0], s.feet[1], s.surface],
+            pad_m: [s.local[0], s.local[1]],
+            speed_m_s: speed,
+        });
+        cut_thrust(rig, &mut lp.run);
+        lp.run.pad_level_pending = true;
+        stop_ground(rig, &mut lp.run, now);
+        level_pad(rig, &mut lp.run, now);
+        return true;
+    }
+    if !s.inside && s.feet[2] <= tc.platform.deck_height_m {
+        lp.run.raise(Fault::MissedPad, now);
+    }
+    false
+}
+
+/// The abort path's hold (`hold` policy): at the holding altitude above `xy`; once
+/// settled there for `abort_hold_secs`, land in place.
+fn abort_hold(lp: &mut Loop<'_>, s: &Sensed, settled: Option<f64>, xy: [f64; 2], now: f64) -> Step {
+    let config = lp.run.config;
+    let model = &config.trial.multirotor.model;
+    let x_m = &s.x_m;
+    let u_m = Some(safe_hold_input(model, x_m, Some(xy), [lp.z_hold, 0.0, 0.0]));
+    let in_band = (x_m[2] - lp.z_hold).abs() < 0.05 && x_m[5].abs() < 0.1;
+    let settled = if in_band { settled.or(Some(now)) } else { None };
+    let next = match settled {
+        Some(t0) if now - t0 >= config.hw.abort_hold_secs => Phase::AbortLand { z_ref: x_m[2], xy },
+        _ => Phase::AbortHold { settled, xy },
+    };
+    Step {
+        u_m,
+        pad_cmd: None,
+        next,
+    }
+}
+
+/// The abort path's landing in place at `land_speed_m_s` on whatever is below: the
+/// (level) pad inside its footprint, else the floor; the thrust cut on arrival.
+fn abort_land<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    lp: &mut Loop<'_>,
+    rig: &mut Rig<C, G, P, T, K>,
+    s: &Sensed,
+    z_ref: f64,
+    xy: [f64; 2],
+) -> Step {
+    let config = lp.run.config;
+    let hw = &config.hw;
+    let mc = &config.trial.multirotor;
+    let below = if s.inside { s.surface } else { 0.0 };
+    let z_ref =
+        (z_ref - hw.land_speed_m_s * hw.control_period_secs).max(below + mc.feet_offset_m - 0.05);
+    let u_m = safe_hold_input(
+        &mc.model,
+        &s.x_m,
+        Some(xy),
+        [z_ref, -hw.land_speed_m_s, 0.0],
+    );
+    if s.feet[2] - below <= hw.touchdown_height_m {
+        cut_thrust(rig, &mut lp.run);
+        if let Some(a) = lp.run.abort.as_mut() {
+            a.landed_at_m = Some([s.feet[0], s.feet[1], below]);
+        }
+        return Step::silent(Phase::Done);
+    }
+    Step {
+        u_m: Some(u_m),
+        pad_cmd: None,
+        next: Phase::AbortLand { z_ref, xy },
+    }
+}
+
+/// Sends the period's commands: the setpoint, the pad's (SET_TILT, or NEUTRAL while a
+/// levelling is pending), the ground robot's watchdog tick. [`Flow::Stop`] after an
+/// emergency stop or once the phase is [`Phase::Done`].
+fn send<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    lp: &mut Loop<'_>,
+    rig: &mut Rig<C, G, P, T, K>,
+    step: &Step,
+    yaw_m: f64,
+    now: f64,
+) -> Flow {
+    let config = lp.run.config;
+    let hw = &config.hw;
+    if let Some(u) = step.u_m {
+        match rig.crazyflie.send(u[0], u[1], -2.0 * yaw_m, u[2]) {
+            Ok(_) => {
+                lp.run.sent.setpoints += 1;
+                lp.run.cf_errors = 0;
+            }
+            Err(e) => {
+                lp.run.cf_errors += 1;
+                if lp.run.cf_errors >= hw.max_link_errors {
+                    if lp.run.abort.is_some() {
+                        emergency(
+                            rig,
+                            &mut lp.run,
+                            &format!("Crazyflie link down: {}", display_chain(&e)),
+                            now,
+                        );
+                        return Flow::Stop;
+                    }
+                    lp.run.raise(
+                        Fault::CrazyflieLink {
+                            reason: display_chain(&e),
+                        },
+                        now,
+                    );
+                }
+            }
+        }
+    }
+    if let Some([pitch, roll]) = step.pad_cmd.filter(|_| lp.run.fault.is_none()) {
+        match rig.pad.set_tilt(pitch, roll) {
+            Ok(applied) => {
+                lp.run.sent.pad_commands += 1;
+                lp.run.last_pad_ack = rig.clock.now();
+                lp.servo.command_cdeg(applied.pitch_cdeg, applied.roll_cdeg);
+            }
+            Err(e) => lp.run.raise(
+                Fault::PadLink {
+                    reason: display_chain(&e),
+                },
+                now,
+            ),
+        }
+    } else if lp.run.pad_level_pending && lp.phase != Phase::Done {
+        level_pad(rig, &mut lp.run, now);
+    }
+    if let Err(e) = rig.ground.tick(secs(now)) {
+        ground_error(&mut lp.run, &e, now);
+    }
+    if lp.phase == Phase::Done {
+        return Flow::Stop;
+    }
+    Flow::Go
+}
+
+/// After the loop: everything left safe (the pad level, the robot stopped, the
+/// multirotor disarmed), the agents' summary, the result.
+fn finish<
+    C: CrazyflieLink,
+    G: GroundLink,
+    P: PoseSource,
+    T: Transport,
+    K: Clock,
+    A: Commander + ?Sized,
+>(
+    lp: Loop<'_>,
+    rig: &mut Rig<C, G, P, T, K>,
+    pre: Preflight,
+    agents: &mut A,
+) -> HwTrialResult {
+    let mut run = lp.run;
+    let config = run.config;
+    let tc = &config.trial;
     if run.pad_level_pending {
         level_pad(rig, &mut run, rig.clock.now());
     }
@@ -1262,24 +1564,24 @@ pub fn run_hw_loop<
     let stats = rig.pad.stats();
     run.sent.pad_timeouts = stats.timeouts;
     run.sent.pad_reconnects = stats.reconnects;
-    Ok(HwTrialResult {
+    HwTrialResult {
         strategy: tc.strategy.name().into(),
         seed: tc.seed,
         end,
         preflight: pre,
-        trial_start_secs: trial_start - t_begin,
+        trial_start_secs: lp.trial_start - lp.t_begin,
         touchdown: run.touchdown,
         abort: run.abort,
-        landing_allowed_secs: landing_allowed,
+        landing_allowed_secs: lp.landing_allowed,
         descents_aborted: summary.descents_aborted,
-        duration_secs: rig.clock.now() - t_begin,
-        wave_offset_secs: wave_offset,
+        duration_secs: rig.clock.now() - lp.t_begin,
+        wave_offset_secs: lp.wave_offset,
         sent: run.sent,
         multirotor_solves: summary.multirotor_solves,
         platform_solves: summary.platform_solves,
         messages_to_platform: summary.messages_to_platform,
         messages_to_multirotor: summary.messages_to_multirotor,
-    })
+    }
 }
 
 fn count_failure(n: u32, source: CommandSource) -> u32 {
