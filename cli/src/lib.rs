@@ -32,7 +32,9 @@ pub mod record;
 pub mod report;
 pub mod run;
 pub mod signal;
+pub mod summary;
 pub mod train;
+pub mod trial_args;
 
 /// Command-line arguments.
 #[derive(Debug, Parser)]
