@@ -340,11 +340,38 @@ fn in_real_time_the_hardware_node_and_agents_land_close_to_the_in_process_dry_ru
 #[test]
 fn out_of_range_commands_are_dropped_and_counted() {
     let _one = serial();
+    let local = in_process_dry_run();
+    // The world's links to the impostors sometimes carry nothing before a lockstep trial
+    // (about 1 s of wall time) is over (seen in 3 of ~10 full-suite runs, the count 0):
+    // up to three systems, each judged only once the world heard the impostors.
+    for attempt in 0..3 {
+        let (w, reports) = out_of_range_attempt(attempt);
+        let a = &w["agents"];
+        eprintln!("attempt {attempt}: agents: {a}");
+        if a["commands_dropped"].as_u64().unwrap() < 3 {
+            continue;
+        }
+        // Neither agent took a command under its peer's id for a restart of the peer.
+        for r in &reports {
+            assert_eq!(r["peer_restarts"], 0, "{r}");
+        }
+        // None of them was applied: the landing is the in-process one.
+        let (td, td_local) = (&w["result"]["touchdown"], &local["touchdown"]);
+        for k in ["outcome", "trial_time_secs", "tilt_deg", "speed_m_s"] {
+            assert_eq!(td[k], td_local[k], "{k}: {td} vs {td_local}");
+        }
+        return;
+    }
+    panic!("in three systems the world never heard the impostors");
+}
+
+/// One system with impostors flooding out-of-range commands: the world's report and the
+/// two agents' reports.
+fn out_of_range_attempt(attempt: u32) -> (Value, [Value; 2]) {
     use dmpc::net::{NetConfig, Node};
     use dmpc::wire::{Command as Cmd, Payload};
 
-    let local = in_process_dry_run();
-    let sys = System::new("ranges");
+    let sys = System::new(&format!("ranges-{attempt}"));
     // Impostors with the agents' ids (the transport accepts the three nodes' ids only)
     // sending commands beyond the models' limits: tilt 1 rad (limit 0.5), thrust 40 m/s²,
     // carrier 5 m/s. The world connects to them.
@@ -355,7 +382,7 @@ fn out_of_range_commands_are_dropped_and_counted() {
             node_id: id,
             listen: vec![ep.to_owned()],
             // Every command goes out (a full queue otherwise drops them, as real-time
-            // nodes prefer): on a loaded machine none reached the world.
+            // nodes prefer).
             block_on_congestion: true,
             ..NetConfig::default()
         })
@@ -398,20 +425,10 @@ fn out_of_range_commands_are_dropped_and_counted() {
     world.wait(Duration::from_secs(1));
     multirotor.wait(Duration::from_secs(10));
     platform.wait(Duration::from_secs(10));
-    let w = sys.report("world.json");
-    let a = &w["agents"];
-    eprintln!("agents: {a}");
-    assert!(a["commands_dropped"].as_u64().unwrap() >= 3, "{a}");
-    // Neither agent took a command under its peer's id for a restart of the peer.
-    for agent in ["multirotor.json", "platform.json"] {
-        let r = sys.report(agent);
-        assert_eq!(r["peer_restarts"], 0, "{agent}: {r}");
-    }
-    // None of them was applied: the landing is the in-process one.
-    let (td, td_local) = (&w["result"]["touchdown"], &local["touchdown"]);
-    for k in ["outcome", "trial_time_secs", "tilt_deg", "speed_m_s"] {
-        assert_eq!(td[k], td_local[k], "{k}: {td} vs {td_local}");
-    }
+    (
+        sys.report("world.json"),
+        [sys.report("multirotor.json"), sys.report("platform.json")],
+    )
 }
 
 /// The loop's clock with an action at a world time (killing an agent).
