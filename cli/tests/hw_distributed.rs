@@ -17,7 +17,7 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
@@ -435,7 +435,7 @@ fn out_of_range_attempt(attempt: u32) -> (Value, [Value; 2]) {
 struct KillAt {
     inner: dmpc_cli::hwrun::SimClock,
     at: f64,
-    victim: std::rc::Rc<std::cell::RefCell<Option<Child>>>,
+    victim: std::rc::Rc<std::cell::RefCell<Option<Proc>>>,
 }
 
 impl dmpc_cli::hwrun::Clock for KillAt {
@@ -445,10 +445,10 @@ impl dmpc_cli::hwrun::Clock for KillAt {
     fn sleep_until(&mut self, t: f64) {
         self.inner.sleep_until(t);
         if self.inner.now() >= self.at
-            && let Some(mut child) = self.victim.borrow_mut().take()
+            && let Some(mut victim) = self.victim.borrow_mut().take()
         {
-            child.kill().unwrap(); // SIGKILL
-            child.wait().unwrap();
+            victim.child.kill().unwrap(); // SIGKILL
+            victim.child.wait().unwrap();
         }
     }
 }
@@ -484,7 +484,7 @@ fn in_lockstep_a_killed_platform_stops_the_carrier_and_the_multirotor_holds_then
     );
     let multirotor = Proc::spawn(&m_args, &sys.dir.join("multirotor.stderr"));
     let platform = Proc::spawn(&p_args, &sys.dir.join("platform.stderr"));
-    let victim = std::rc::Rc::new(std::cell::RefCell::new(Some(platform.child)));
+    let victim = std::rc::Rc::new(std::cell::RefCell::new(Some(platform)));
     let mut rig = Rig {
         crazyflie: rig.crazyflie,
         ground: rig.ground,

@@ -46,6 +46,18 @@ pub struct Proc {
     pub stdout: BufReader<ChildStdout>,
 }
 
+/// A node left running by a failed test would hold its ports and CPU for the rest of the
+/// suite (seen: orphaned worlds from a panicked test slowed the real-time tests after
+/// them): a `Proc` dropped before its process ended kills it.
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
 impl Proc {
     pub fn spawn(args: &[String], stderr: &Path) -> Proc {
         let mut child = Command::new(exe())
