@@ -296,8 +296,9 @@ fn a_schedule_off_the_loops_periods_is_refused_naming_the_field() {
 fn in_real_time_the_hardware_node_and_agents_land_close_to_the_in_process_dry_run() {
     let _one = serial();
     // Against the wall clock the agents step on their own clocks and the node uses the
-    // newest commands: close to, not bit for bit, the in-process run (measured: touchdown
-    // 3.66 s against 3.70 s, tilt 1.5° against 0.5°).
+    // newest commands: close to, not bit for bit, the in-process run (measured in 20 runs:
+    // touchdown 3.68 s against 3.70 s, tilt 0.5° as in-process, 0.372-0.379 m/s against
+    // 0.371 m/s; before each period waited for its own pose, 0.30-0.55 m/s).
     let local = in_process_dry_run();
     // The longest command age the node allows (0.4 s, default 0.1 s): this test is about
     // where the landing ends, and on a loaded 2-core machine a command can arrive a few
@@ -332,6 +333,10 @@ fn in_real_time_the_hardware_node_and_agents_land_close_to_the_in_process_dry_ru
     );
     assert!(
         (f(td, "tilt_deg") - f(td_local, "tilt_deg")).abs() < 3.0,
+        "{td} vs {td_local}"
+    );
+    assert!(
+        (f(td, "speed_m_s") - f(td_local, "speed_m_s")).abs() < 0.05,
         "{td} vs {td_local}"
     );
     assert_eq!(r["multirotor_solves"]["failures"], 0, "{r}");

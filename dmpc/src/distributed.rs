@@ -87,6 +87,10 @@ use crate::wire::{
     Clock, Command, Message, NodeState, Payload, Pose, Role, TiltSample, Vehicle, ros2,
 };
 
+/// Real time: the longest an agent waits for the pose of a period due, as a fraction of
+/// its period (a quarter: 5 ms of the multirotor's 20 ms).
+pub const POSE_WAIT_FRACTION: f64 = 0.25;
+
 /// Sender id of the multirotor's agent.
 pub const MULTIROTOR_NODE_ID: u32 = 1;
 /// Sender id of the platform's agent.
@@ -951,6 +955,10 @@ pub struct AgentReport {
     pub peer_lost_steps: u64,
     /// Lockstep waits for a pose or a goal that ended at the timeout.
     pub waits_timed_out: u64,
+    /// Real time: periods that stepped on an older pose, the pose of the period not
+    /// arrived within [`POSE_WAIT_FRACTION`] of the period.
+    #[serde(default)]
+    pub pose_waits_timed_out: u64,
     /// Times the peer's loop was heard under a new session (it restarted), from its
     /// heartbeats and goals only.
     #[serde(default)]
@@ -1065,7 +1073,7 @@ pub fn run_agent(
                 &mut report,
             )
         } else {
-            heard.real_time_step(&schedule, &link)
+            heard.real_time_step(&schedule, &link, &mut report)
         };
 
         if let (Some(t), Some((p, _))) = (step_at, heard.pose) {
@@ -1141,6 +1149,7 @@ impl AgentReport {
             peer_lost_steps: 0,
             peer_restarts: 0,
             waits_timed_out: 0,
+            pose_waits_timed_out: 0,
         }
     }
 
@@ -1177,6 +1186,9 @@ struct LoopState {
     /// Real time: the world's clock is `local wall − offset`.
     clock_offset: f64,
     next_due: u64,
+    /// Real time: the step of the period due and the wall time it was found due, while
+    /// its pose is awaited.
+    real_time_due: Option<(u64, f64)>,
     /// Goals taken from the wire, numbered in arrival order for the landing logic's inbox.
     goals_taken: u64,
     /// Lockstep: the peer's goals of steps before this one are not waited for: the first
@@ -1202,6 +1214,7 @@ impl LoopState {
             clocks: VecDeque::new(),
             clock_offset: f64::INFINITY,
             next_due: 0,
+            real_time_due: None,
             goals_taken: 0,
             wait_goals_from: None,
             newest_clock_step: 0,
@@ -1343,19 +1356,44 @@ impl LoopState {
         None
     }
 
-    /// Real time: the world's time now if a period of this agent is due by it (once the
-    /// clock's offset is known).
-    fn real_time_step(&mut self, schedule: &Schedule, link: &Link) -> Option<f64> {
+    /// Real time: the world's time now once a period of this agent is due by it (once the
+    /// clock's offset is known) and the pose of that period is here: the pose measured on
+    /// the last sensing step at or before the period's step, as in lockstep. The world
+    /// sends it at that step, so it arrives a moment after the period is due, and an
+    /// agent that stepped at once would often plan from the pose one sensing period older
+    /// (seen on the hardware dry run, whose poses come at the multirotor's period: every
+    /// other descent step planned from a state 20 ms old, and touchdowns reached
+    /// 0.55 m/s against 0.37 m/s in lockstep). It waits for that pose at most
+    /// [`POSE_WAIT_FRACTION`] of its period, then steps on the newest pose it has
+    /// (counted in `pose_waits_timed_out`).
+    fn real_time_step(
+        &mut self,
+        schedule: &Schedule,
+        link: &Link,
+        report: &mut AgentReport,
+    ) -> Option<f64> {
         if !self.clock_offset.is_finite() {
             return None;
         }
-        let now = link.wall() - self.clock_offset;
+        let wall = link.wall();
+        let now = wall - self.clock_offset;
         let i_now = (now / schedule.dt_secs).floor().max(0.0) as u64;
-        if self.next_due <= i_now {
-            self.next_due = schedule.next_due(self.kind, i_now + 1);
-            return Some(now);
+        if self.next_due > i_now {
+            return None;
         }
-        None
+        let (i_due, due_wall) = *self.real_time_due.get_or_insert((i_now, wall));
+        let sensed_secs = schedule.time_secs(schedule.last_sense(i_due));
+        let pose_ok = self.pose.is_some_and(|(_, s)| s >= sensed_secs);
+        let waited_out = wall - due_wall > POSE_WAIT_FRACTION * schedule.period_secs(self.kind);
+        if !(pose_ok || waited_out) {
+            return None;
+        }
+        if !pose_ok {
+            report.pose_waits_timed_out += 1;
+        }
+        self.real_time_due = None;
+        self.next_due = schedule.next_due(self.kind, i_now + 1);
+        Some(now)
     }
 }
 

@@ -579,6 +579,12 @@ impl Periodic {
         self.offset + j
     }
 
+    /// The period `1 / r`, s.
+    #[must_use]
+    pub fn period_secs(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+
     /// The due time of the `k`-th run, `t_k = i_0 dt + k / r`, s.
     #[must_use]
     pub fn time_of(&self, k: u64) -> f64 {
@@ -676,6 +682,12 @@ impl Schedule {
     #[must_use]
     pub fn next_due(&self, agent: AgentKind, i: u64) -> u64 {
         self.of_agent(agent).next_due(i)
+    }
+
+    /// `agent`'s MPC period, s.
+    #[must_use]
+    pub fn period_secs(&self, agent: AgentKind) -> f64 {
+        self.of_agent(agent).period_secs()
     }
 
     /// The pose feedback's schedule (SPEC 8: 240 Hz).
