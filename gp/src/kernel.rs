@@ -778,7 +778,8 @@ impl Node {
                 for (gp, &j) in g.iter_mut().zip(dims) {
                     *gp = (a[j] - b[j]) * inv_ls2[j];
                 }
-                for (p, (hrow, &jp)) in h.chunks_exact_mut(m).zip(dims).enumerate() {
+                // (`chunks_exact_mut` needs a nonzero length: no dimensions, no Hessian.)
+                for (p, (hrow, &jp)) in h.chunks_exact_mut(m.max(1)).zip(dims).enumerate() {
                     let up = psi * g[p];
                     for (hv, &uq) in hrow.iter_mut().zip(g.iter()) {
                         *hv = up * uq;

@@ -262,6 +262,37 @@ fn bad_queries_are_errors_not_panics() {
 }
 
 #[test]
+fn with_no_derivative_dimensions_the_posterior_is_the_mean_and_variance() {
+    // workspace(&[]) asks for μ and σ² alone (it panicked in the radial kernels' Hessian
+    // loop, chunks of length 0): every kernel, against mean_and_variance.
+    for (name, kernel) in kernels() {
+        let gp = GaussianProcess::builder(kernel, data(12))
+            .noise_variance(1e-3)
+            .build()
+            .unwrap();
+        let q = [0.3, -0.2, 0.45];
+        let mut none = gp.workspace(&[]).unwrap();
+        let p = gp.posterior_derivatives(&q, &mut none).unwrap();
+        assert!(
+            p.mean.gradient.is_empty() && p.mean.hessian.is_empty(),
+            "{name}"
+        );
+        assert!(
+            p.variance.gradient.is_empty() && p.variance.hessian.is_empty(),
+            "{name}"
+        );
+        let (mean, variance) = (p.mean.value, p.variance.value);
+        let (mu, var) = gp.mean_and_variance(&q, &mut none).unwrap();
+        assert!((mean - mu).abs() < 1e-12, "{name}: {mean} vs {mu}");
+        assert!(
+            (variance - var).abs() < 1e-12,
+            "{name}: {variance} vs {var}"
+        );
+        assert!(variance > 0.0, "{name}");
+    }
+}
+
+#[test]
 fn a_workspace_can_be_shared_between_gps() {
     // A workspace made for a shallow kernel, used with a deeper one and more points.
     let small = GaussianProcess::builder(Kernel::se_ard(1.0, &[1.0, 1.0, 1.0]), data(5))
