@@ -809,10 +809,29 @@ fn checks(e: Experiment, cells: &[CellSummary]) -> Vec<(bool, String)> {
                     100.0 * c
                 ),
             ));
+            // The paper: gp-mean-var "can land at a higher tilt" than gp-mean. Reproduced
+            // when its median is higher at one start at least (a median tilt that is not a
+            // number, no landing there, counts as not higher).
             let vt = get(cells, Strategy::GpMeanVar, None).map_or(f64::NAN, |x| x.tilt_median_deg);
+            let medians: Vec<(f64, f64)> = (0..n_starts)
+                .filter_map(|i| {
+                    let var = get(cells, Strategy::GpMeanVar, Some(i))?.tilt_median_deg;
+                    let mean = get(cells, Strategy::GpMean, Some(i))?.tilt_median_deg;
+                    Some((var, mean))
+                })
+                .collect();
+            let higher = medians.iter().filter(|(var, mean)| var > mean).count();
+            let per_start: Vec<String> = medians
+                .iter()
+                .map(|(var, mean)| format!("{var:.1}° vs {mean:.1}°"))
+                .collect();
             v.push((
-                true,
-                format!("gp-mean-var's median tilt {vt:.1}° against gp-mean's {gt:.1}° (the paper: it can be higher)"),
+                higher > 0,
+                format!(
+                    "gp-mean-var lands at a higher median tilt than gp-mean at {higher} of {} starts ({}; over all starts {vt:.1}° vs {gt:.1}°)",
+                    medians.len(),
+                    per_start.join(", ")
+                ),
             ));
         }
         // Sweeps have findings, not the paper's claims (see `sweep_findings`).
@@ -950,4 +969,83 @@ pub fn write_report(
     md.push_str("```\n");
     std::fs::write(dir.join("REPORT.md"), md)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A cell with the numbers the checks read (the rest NaN).
+    fn cell(strategy: Strategy, start: Option<usize>, rate: f64, tilt_deg: f64) -> CellSummary {
+        CellSummary {
+            strategy,
+            point: 0,
+            start,
+            trials: 10,
+            successes: (10.0 * rate) as usize,
+            success_rate: rate,
+            tilt_median_deg: tilt_deg,
+            tilt_q1_deg: f64::NAN,
+            tilt_q3_deg: f64::NAN,
+            tilt_reduction_vs_cooperative: f64::NAN,
+            touchdown_time_median_secs: f64::NAN,
+            messages_dropped_fraction: f64::NAN,
+            mean_linear_energy_j: f64::NAN,
+            mean_rotational_energy_j: f64::NAN,
+            multirotor_solve_median_us: f64::NAN,
+            multirotor_solve_p95_us: f64::NAN,
+            platform_solve_median_us: f64::NAN,
+            platform_solve_p95_us: f64::NAN,
+        }
+    }
+
+    /// Experiment 3's cells: cooperative at 10°, 50 %; gp-mean at `mean_deg` per start and
+    /// 90 %; gp-mean-var at `var_deg` per start.
+    fn exp3(mean_deg: [f64; 3], var_deg: [f64; 3]) -> Vec<CellSummary> {
+        let mut cells = Vec::new();
+        for (s, tilts, rate) in [
+            (Strategy::Cooperative, [10.0; 3], 0.5),
+            (Strategy::GpMean, mean_deg, 0.9),
+            (Strategy::GpMeanVar, var_deg, 0.9),
+        ] {
+            for (i, &t) in tilts.iter().enumerate() {
+                cells.push(cell(s, Some(i), rate, t));
+            }
+            let mut all = tilts.to_vec();
+            all.sort_by(f64::total_cmp);
+            cells.push(cell(s, None, rate, all[1]));
+        }
+        cells
+    }
+
+    fn gp_mean_var_mark(cells: &[CellSummary]) -> (bool, String) {
+        checks(Experiment::Exp3, cells)
+            .into_iter()
+            .find(|(_, text)| text.starts_with("gp-mean-var"))
+            .unwrap()
+    }
+
+    #[test]
+    fn gp_mean_var_higher_tilt_is_ticked_only_when_the_numbers_say_so() {
+        // Lower at every start (the case a constant ✓ had ticked): ✗, with the numbers.
+        let (ok, text) = gp_mean_var_mark(&exp3([4.6, 4.0, 5.0], [3.0, 2.5, 3.5]));
+        assert!(!ok, "{text}");
+        assert!(text.contains("at 0 of 3 starts"), "{text}");
+        assert!(text.contains("3.0° vs 4.6°"), "{text}");
+        // Higher at one start: reproduced.
+        let (ok, text) = gp_mean_var_mark(&exp3([4.6, 4.0, 5.0], [3.0, 4.5, 3.5]));
+        assert!(ok, "{text}");
+        assert!(text.contains("at 1 of 3 starts"), "{text}");
+        // Equal is not higher; no landing (NaN) is not higher.
+        let (ok, text) = gp_mean_var_mark(&exp3([4.0, 4.0, 5.0], [4.0, f64::NAN, 3.5]));
+        assert!(!ok, "{text}");
+    }
+
+    #[test]
+    fn gp_mean_lowers_the_tilt_is_ticked_in_its_own_direction() {
+        let ok = |cells: &[CellSummary]| checks(Experiment::Exp3, cells)[0].0;
+        assert!(ok(&exp3([4.0; 3], [3.0; 3])));
+        // Steeper than cooperative: not reproduced.
+        assert!(!ok(&exp3([12.0; 3], [3.0; 3])));
+    }
 }
