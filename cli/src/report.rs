@@ -1042,6 +1042,18 @@ mod tests {
     }
 
     #[test]
+    fn the_summary_table_gives_each_success_rate_its_wilson_interval() {
+        let cells = [
+            cell(Strategy::Proposed, None, 1.0, 1.5),
+            cell(Strategy::Cooperative, Some(0), 0.5, 10.0),
+        ];
+        let table = crate::summary::summary_table(Experiment::Exp2, &cells);
+        // 10/10: from 10/(10 + z²) = 0.7225; 5/10: 0.2366-0.7634 (Newcombe's score method).
+        assert!(table.contains("| 10/10 [72, 100 %] |"), "{table}");
+        assert!(table.contains("| 5/10 [24, 76 %] |"), "{table}");
+    }
+
+    #[test]
     fn gp_mean_lowers_the_tilt_is_ticked_in_its_own_direction() {
         let ok = |cells: &[CellSummary]| checks(Experiment::Exp3, cells)[0].0;
         assert!(ok(&exp3([4.0; 3], [3.0; 3])));

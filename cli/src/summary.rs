@@ -19,7 +19,7 @@ pub fn summary_table(e: Experiment, cells: &[CellSummary]) -> String {
         return sweep_table(e, cells);
     }
     let mut s = format!(
-        "### {} ({} waves, A = {}°/m)\n\n| strategy | start | success | tilt median [IQR] | vs cooperative | linear KE | rotational KE | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "### {} ({} waves, A = {}°/m)\n\n| strategy | start | success [95 % CI] | tilt median [IQR] | vs cooperative | linear KE | rotational KE | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
         e.name(),
         if e == Experiment::Exp1 {
             "calm"
@@ -34,10 +34,11 @@ pub fn summary_table(e: Experiment, cells: &[CellSummary]) -> String {
             format!("({}, {})", p[0], p[1])
         });
         s.push_str(&format!(
-            "| {} | {start} | {}/{} | {:.1}° [{:.1}, {:.1}] | {} | {:.2} J | {:.4} J | {:.0} / {:.0} µs |\n",
+            "| {} | {start} | {}/{} {} | {:.1}° [{:.1}, {:.1}] | {} | {:.2} J | {:.4} J | {:.0} / {:.0} µs |\n",
             c.strategy,
             c.successes,
             c.trials,
+            success_interval(c),
             c.tilt_median_deg,
             c.tilt_q1_deg,
             c.tilt_q3_deg,
@@ -51,6 +52,17 @@ pub fn summary_table(e: Experiment, cells: &[CellSummary]) -> String {
     s
 }
 
+/// The success rate's 95 % Wilson interval, `[lo, hi] %` (SPEC 9's counts are small: 5/5
+/// is 57-100 %).
+fn success_interval(c: &CellSummary) -> String {
+    let (lo, hi) = dmpc::experiment::wilson_interval(c.successes, c.trials, dmpc::experiment::Z_95);
+    if lo.is_finite() {
+        format!("[{:.0}, {:.0} %]", 100.0 * lo, 100.0 * hi)
+    } else {
+        "—".into()
+    }
+}
+
 fn reduction(c: &CellSummary) -> String {
     if c.tilt_reduction_vs_cooperative.is_finite() && c.strategy != dmpc::Strategy::Cooperative {
         format!("{:+.0} %", -100.0 * c.tilt_reduction_vs_cooperative)
@@ -62,7 +74,7 @@ fn reduction(c: &CellSummary) -> String {
 /// A sweep's summary: one row per strategy and condition, over every start.
 fn sweep_table(e: Experiment, cells: &[CellSummary]) -> String {
     let mut s = format!(
-        "### {} (harsh waves unless A varies; every start pooled)\n\n| strategy | condition | success | tilt median [IQR] | vs cooperative | touchdown time | messages lost | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "### {} (harsh waves unless A varies; every start pooled)\n\n| strategy | condition | success [95 % CI] | tilt median [IQR] | vs cooperative | touchdown time | messages lost | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
         e.name()
     );
     for c in cells {
@@ -71,10 +83,11 @@ fn sweep_table(e: Experiment, cells: &[CellSummary]) -> String {
             .get(c.point)
             .map_or_else(|| "?".into(), |x| x.label());
         s.push_str(&format!(
-            "| {} | {condition} | {}/{} | {:.1}° [{:.1}, {:.1}] | {} | {:.2} s | {:.0} % | {:.0} / {:.0} µs |\n",
+            "| {} | {condition} | {}/{} {} | {:.1}° [{:.1}, {:.1}] | {} | {:.2} s | {:.0} % | {:.0} / {:.0} µs |\n",
             c.strategy,
             c.successes,
             c.trials,
+            success_interval(c),
             c.tilt_median_deg,
             c.tilt_q1_deg,
             c.tilt_q3_deg,

@@ -397,6 +397,32 @@ pub struct CellSummary {
     pub platform_solve_p95_us: f64,
 }
 
+/// The two-sided 95 % quantile of the standard normal, `z = Φ⁻¹(0.975)`.
+pub const Z_95: f64 = 1.959_963_984_540_054;
+
+/// The Wilson score interval of a success rate from `successes` of `trials` at the normal
+/// quantile `z` (Wilson 1927; [`Z_95`] for 95 %): with `p̂ = k/n`,
+///
+/// ```text
+/// centre = (p̂ + z²/2n) / (1 + z²/n),   half-width = z/(1 + z²/n) · √(p̂(1 − p̂)/n + z²/4n²)
+/// ```
+///
+/// clamped to [0, 1]. Unlike `p̂ ± z√(p̂(1−p̂)/n)` it stays inside [0, 1] and is not empty at
+/// 0/n or n/n, which five trials a cell often are. `(NaN, NaN)` without trials.
+#[must_use]
+pub fn wilson_interval(successes: usize, trials: usize, z: f64) -> (f64, f64) {
+    if trials == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let (k, n) = (successes.min(trials) as f64, trials as f64);
+    let p = k / n;
+    let z2 = z * z;
+    let d = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / d;
+    let half = z / d * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    ((centre - half).max(0.0), (centre + half).min(1.0))
+}
+
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     if n == 0 { f64::NAN } else { s / n as f64 }
@@ -579,6 +605,31 @@ pub fn csv_row(r: &TrialRecord) -> String {
 mod tests {
     use super::*;
     use crate::sim::{Outcome, SolveTimeSummary};
+
+    #[test]
+    fn wilson_intervals_match_newcombe_1998() {
+        // Newcombe (1998), Statistics in Medicine 17:857, Table I, method 3 (score), to the
+        // four decimals printed there.
+        for (k, n, lo, hi) in [
+            (81, 263, 0.2553, 0.3662),
+            (15, 148, 0.0624, 0.1605),
+            (0, 20, 0.0, 0.1611),
+            (1, 29, 0.0061, 0.1718),
+        ] {
+            let (l, h) = wilson_interval(k, n, Z_95);
+            assert!(
+                (l - lo).abs() < 5e-5 && (h - hi).abs() < 5e-5,
+                "{k}/{n}: {l} {h}"
+            );
+        }
+        // The closed forms at the ends: 0/n reaches z²/(n + z²), n/n starts at n/(n + z²).
+        let z2 = Z_95 * Z_95;
+        let (l, h) = wilson_interval(0, 5, Z_95);
+        assert!(l == 0.0 && (h - z2 / (5.0 + z2)).abs() < 1e-15);
+        let (l, h) = wilson_interval(5, 5, Z_95);
+        assert!((l - 5.0 / (5.0 + z2)).abs() < 1e-15 && h == 1.0);
+        assert!(wilson_interval(0, 0, Z_95).0.is_nan());
+    }
 
     pub(crate) fn record(
         strategy: Strategy,
