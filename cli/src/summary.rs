@@ -34,15 +34,9 @@ pub fn summary_table(e: Experiment, cells: &[CellSummary]) -> String {
             format!("({}, {})", p[0], p[1])
         });
         s.push_str(&format!(
-            "| {} | {start} | {}/{} {} | {:.1}° [{:.1}, {:.1}] | {} | {:.2} J | {:.4} J | {:.0} / {:.0} µs |\n",
+            "| {} | {start} | {} | {:.2} J | {:.4} J | {:.0} / {:.0} µs |\n",
             c.strategy,
-            c.successes,
-            c.trials,
-            success_interval(c),
-            c.tilt_median_deg,
-            c.tilt_q1_deg,
-            c.tilt_q3_deg,
-            reduction(c),
+            outcome_cells(c),
             c.mean_linear_energy_j,
             c.mean_rotational_energy_j,
             c.multirotor_solve_median_us,
@@ -50,6 +44,20 @@ pub fn summary_table(e: Experiment, cells: &[CellSummary]) -> String {
         ));
     }
     s
+}
+
+/// The cells both tables share: `success [95 % CI] | tilt median [IQR] | vs cooperative`.
+fn outcome_cells(c: &CellSummary) -> String {
+    format!(
+        "{}/{} {} | {:.1}° [{:.1}, {:.1}] | {}",
+        c.successes,
+        c.trials,
+        success_interval(c),
+        c.tilt_median_deg,
+        c.tilt_q1_deg,
+        c.tilt_q3_deg,
+        reduction(c)
+    )
 }
 
 /// The success rate's 95 % Wilson interval, `[lo, hi] %` (SPEC 9's counts are small: 5/5
@@ -83,15 +91,9 @@ fn sweep_table(e: Experiment, cells: &[CellSummary]) -> String {
             .get(c.point)
             .map_or_else(|| "?".into(), |x| x.label());
         s.push_str(&format!(
-            "| {} | {condition} | {}/{} {} | {:.1}° [{:.1}, {:.1}] | {} | {:.2} s | {:.0} % | {:.0} / {:.0} µs |\n",
+            "| {} | {condition} | {} | {:.2} s | {:.0} % | {:.0} / {:.0} µs |\n",
             c.strategy,
-            c.successes,
-            c.trials,
-            success_interval(c),
-            c.tilt_median_deg,
-            c.tilt_q1_deg,
-            c.tilt_q3_deg,
-            reduction(c),
+            outcome_cells(c),
             c.touchdown_time_median_secs,
             100.0 * c.messages_dropped_fraction,
             c.multirotor_solve_median_us,

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::ValueEnum;
 use dmpc::config::SolveMode;
+use dmpc::sim::SolveTimeSummary;
 use dmpc::tilt::WaveModel;
 use dmpc::{MapChoice, Strategy, TrialConfig, TrialResult};
 
@@ -184,17 +185,48 @@ pub fn map_of(config: &TrialConfig) -> Result<MapChoice> {
 /// The result as a two-column table.
 #[must_use]
 pub fn table(r: &TrialResult) -> String {
-    let rows = rows(r);
+    two_columns(&rows(r))
+}
+
+/// `(name, value)` rows as a two-column table, the names padded to the longest.
+#[must_use]
+pub fn two_columns(rows: &[(String, String)]) -> String {
     let w = rows
         .iter()
         .map(|(k, _)| k.chars().count())
         .max()
         .unwrap_or(0);
-    let mut out = String::new();
-    for (k, v) in rows {
-        out.push_str(&format!("{k:<w$}  {v}\n"));
-    }
-    out
+    rows.iter()
+        .map(|(k, v)| format!("{k:<w$}  {v}\n"))
+        .collect()
+}
+
+/// The rows `"<agent> solves"` of the multirotor's and the platform's solve statistics:
+/// count, median, p95 and largest time, QP iterations per solve when `qp_iterations`,
+/// and failures.
+#[must_use]
+pub fn solve_rows(
+    multirotor: &SolveTimeSummary,
+    platform: &SolveTimeSummary,
+    qp_iterations: bool,
+) -> Vec<(String, String)> {
+    [("multirotor", multirotor), ("platform", platform)]
+        .into_iter()
+        .map(|(name, s)| {
+            let qp = if qp_iterations {
+                format!("; {:.1} QP it/solve", s.mean_qp_iterations)
+            } else {
+                String::new()
+            };
+            (
+                format!("{name} solves"),
+                format!(
+                    "{} (median {:.0} µs, p95 {:.0} µs, max {:.0} µs{qp}; {} failed)",
+                    s.count, s.median_us, s.p95_us, s.max_us, s.failures
+                ),
+            )
+        })
+        .collect()
 }
 
 /// The result as `(name, value)` rows, formatted for people (the table and the recording's
@@ -267,18 +299,7 @@ pub fn rows(r: &TrialResult) -> Vec<(String, String)> {
             format!("{:.3} s", r.wave_offset_secs),
         ),
     ];
-    for (name, s) in [
-        ("multirotor", &r.multirotor_solves),
-        ("platform", &r.platform_solves),
-    ] {
-        rows.push((
-            format!("{name} solves"),
-            format!(
-                "{} (median {:.0} µs, p95 {:.0} µs, max {:.0} µs; {:.1} QP it/solve; {} failed)",
-                s.count, s.median_us, s.p95_us, s.max_us, s.mean_qp_iterations, s.failures
-            ),
-        ));
-    }
+    rows.extend(solve_rows(&r.multirotor_solves, &r.platform_solves, true));
     for (name, c) in [
         ("messages to platform", &r.messages_to_platform),
         ("messages to multirotor", &r.messages_to_multirotor),

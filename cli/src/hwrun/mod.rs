@@ -413,24 +413,10 @@ pub fn table(r: &HwTrialResult) -> String {
             r.sent.overruns
         ),
     ));
-    for (name, s) in [
-        ("multirotor", &r.multirotor_solves),
-        ("platform", &r.platform_solves),
-    ] {
-        rows.push((
-            format!("{name} solves"),
-            format!(
-                "{} (median {:.0} µs, p95 {:.0} µs, max {:.0} µs; {} failed)",
-                s.count, s.median_us, s.p95_us, s.max_us, s.failures
-            ),
-        ));
-    }
-    let w = rows
-        .iter()
-        .map(|(k, _)| k.chars().count())
-        .max()
-        .unwrap_or(0);
-    rows.iter()
-        .map(|(k, v)| format!("{k:<w$}  {v}\n"))
-        .collect()
+    rows.extend(crate::trial_args::solve_rows(
+        &r.multirotor_solves,
+        &r.platform_solves,
+        false,
+    ));
+    crate::trial_args::two_columns(&rows)
 }
