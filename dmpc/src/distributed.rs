@@ -83,9 +83,7 @@ use crate::sim::{
     TrialSeeds, World, build_agents, carrier_state_of, multirotor_state_of,
 };
 use crate::tilt::GpMap;
-use crate::wire::{
-    Clock, Command, Message, NodeState, Payload, Pose, Role, TiltSample, Vehicle, ros2,
-};
+use crate::wire::{Clock, Command, Message, NodeState, Payload, Pose, Role, TiltSample, Vehicle};
 
 /// Real time: the longest an agent waits for the pose of a period due, as a fraction of
 /// its period (a quarter: 5 ms of the multirotor's 20 ms).
@@ -781,7 +779,7 @@ pub fn run_world(
             for pose in world.sense().into_iter().flatten() {
                 link.publish(t, Payload::Pose(pose))?;
                 if let Some(ns) = &ros2.poses {
-                    let cdr = ros2::PoseStamped::from_pose(&pose, t, "world").to_cdr();
+                    let cdr = crate::ros2::cdr::PoseStamped::from_pose(&pose, t, "world").to_cdr();
                     link.put_bytes(&format!("{ns}/{}/pose", pose.vehicle.name()), cdr)?;
                 }
             }
@@ -1479,7 +1477,10 @@ fn platform_period(
         omega_rad_s: input[1],
     };
     link.publish(t, Payload::Command(command))?;
-    if let (Some(key), Some(twist)) = (&ros2.cmd_vel, ros2::Twist::from_command(&command)) {
+    if let (Some(key), Some(twist)) = (
+        &ros2.cmd_vel,
+        crate::ros2::cdr::Twist::from_command(&command),
+    ) {
         link.node.put_bytes(key, twist.to_cdr())?;
     }
     Ok(())

@@ -32,6 +32,7 @@ pub mod mpc;
 #[cfg(feature = "zenoh")]
 pub mod net;
 pub mod realism;
+pub mod ros2;
 pub mod seq;
 mod serde_nan;
 pub mod sim;

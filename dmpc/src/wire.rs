@@ -5,7 +5,7 @@
 //! of these messages: goals (with the platform's "landing possible" flag), poses, vehicle
 //! commands, the pad's state, heartbeats and the simulation clock. The transport (zenoh)
 //! only moves the bytes; this module says what they mean. Poses and carrier commands can
-//! also be read and written as ROS 2 messages ([`ros2`]: `geometry_msgs/PoseStamped` and
+//! also be read and written as ROS 2 messages ([`crate::ros2::cdr`]: `geometry_msgs/PoseStamped` and
 //! `Twist` in CDR), so a ROS 2 system bridged through zenoh can feed poses and drive the
 //! carrier.
 //!
@@ -45,8 +45,6 @@
 //! off by more than 1 % (one within 1 % is normalised), each with a [`WireError`] that
 //! names the field. Ranges that depend on the configuration (a goal outside the arena)
 //! are the receiver's to check ([`crate::channel::GoalInbox`]).
-
-pub mod ros2;
 
 use crate::channel::{AgentKind, GoalMessage};
 

@@ -1,10 +1,10 @@
-//! `dmpc::wire::ros2` against ROS 2 CDR bytes from an independent serialiser (rosbags,
+//! `dmpc::ros2::cdr` against ROS 2 CDR bytes from an independent serialiser (rosbags,
 //! `fixtures/make_ros2_cdr.py`): our encodings are byte for byte the reference's, and
 //! both byte orders decode to the reference's fields.
 
 #![allow(clippy::unwrap_used, clippy::float_cmp)]
 
-use dmpc::wire::ros2::{PoseStamped, Twist};
+use dmpc::ros2::cdr::{PoseStamped, Twist};
 
 fn hex(s: &str) -> Vec<u8> {
     (0..s.len())
@@ -101,4 +101,65 @@ fn corrupted_ros_messages_are_rejected_naming_the_field() {
             .to_string()
             .contains("Twist")
     );
+}
+
+fn types_fixture() -> serde_json::Value {
+    let path = format!("{}/fixtures/ros2_types.json", env!("CARGO_MANIFEST_DIR"));
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Our RIHS01 hashes, computed from our definitions, are rosbags' (`make_ros2_types.py`)
+/// and the ones ROS 2 Jazzy publishes (the rmw_zenoh keys of `ros2 topic echo`).
+#[test]
+fn type_hashes_are_the_references() {
+    use dmpc::ros2::types::{CLOCK, ODOMETRY, POSE_STAMPED, TWIST_MSG, TWIST_STAMPED};
+    let doc = types_fixture();
+    let ours = [POSE_STAMPED, TWIST_MSG, TWIST_STAMPED, CLOCK, ODOMETRY];
+    let refs = doc["types"].as_array().unwrap();
+    assert_eq!(refs.len(), ours.len());
+    for (def, r) in ours.iter().zip(refs) {
+        assert_eq!(def.name, r["name"].as_str().unwrap());
+        assert_eq!(def.type_hash(), r["hash"].as_str().unwrap(), "{}", def.name);
+    }
+    // As published by ROS 2 (Jazzy) itself, e.g. in rmw_zenoh's key expressions.
+    assert_eq!(
+        POSE_STAMPED.type_hash(),
+        "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8"
+    );
+    assert_eq!(
+        TWIST_STAMPED.type_hash(),
+        "RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64"
+    );
+}
+
+#[test]
+fn twist_stamped_clock_and_odometry_match_the_reference_bytes() {
+    use dmpc::ros2::cdr::{Odometry, TwistStamped, clock_cdr};
+    let doc = types_fixture();
+    let msg = |k: &str| hex(doc["messages"][k].as_str().unwrap());
+    let ts = TwistStamped {
+        sec: 12,
+        nanosec: 500_000_000,
+        frame_id: "base_link".into(),
+        twist: Twist {
+            linear: [0.5, 0.0, 0.0],
+            angular: [0.0, 0.0, -0.2],
+        },
+    };
+    assert_eq!(ts.to_cdr(), msg("twist_stamped"));
+    assert_eq!(TwistStamped::from_cdr(&msg("twist_stamped")).unwrap(), ts);
+    assert_eq!(clock_cdr(3, 20_000_000), msg("clock"));
+    let odom = Odometry::from_cdr(&msg("odometry")).unwrap();
+    assert_eq!(odom.stamp, (5, 250_000_000));
+    assert_eq!(odom.frame_id, "odom");
+    assert_eq!(odom.child_frame_id, "base_link");
+    assert_eq!(odom.position_m, [1.5, -0.25, 0.0]);
+    assert_eq!(odom.orientation_xyzw, [0.0, 0.0, 0.6, 0.8]);
+    assert_eq!(odom.linear, [0.4, 0.0, 0.0]);
+    assert_eq!(odom.angular, [0.0, 0.0, -0.3]);
+    // Truncated anywhere: an error, never a panic.
+    let full = msg("odometry");
+    for n in 0..full.len() - 3 {
+        assert!(Odometry::from_cdr(&full[..n]).is_err(), "{n} bytes");
+    }
 }

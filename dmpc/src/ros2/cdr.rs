@@ -1,6 +1,7 @@
-//! ROS 2 messages in CDR: `geometry_msgs/msg/PoseStamped` (poses in) and
-//! `geometry_msgs/msg/Twist` (carrier commands out), as rmw implementations and
-//! zenoh-bridge-ros2dds put them on the wire.
+//! ROS 2 messages in CDR: `geometry_msgs/msg/PoseStamped` (poses in and out),
+//! `geometry_msgs/msg/Twist` and `TwistStamped` (carrier commands out),
+//! `nav_msgs/msg/Odometry` (the carrier's odometry in) and `rosgraph_msgs/msg/Clock`
+//! (sim time out), as rmw implementations put them on the wire.
 //!
 //! A serialised message is a 4-byte encapsulation header (`00 01 00 00` little endian,
 //! `00 00 00 00` big endian; both are read, little endian is written) and the fields in
@@ -17,7 +18,7 @@
 //! frame: `linear.x = v`, `angular.z = ω`, the rest zero. The test fixtures come from an
 //! independent serialiser (rosbags; `dmpc/fixtures/make_ros2_cdr.py`).
 
-use super::{Command, Pose, Vehicle, WireError};
+use crate::wire::{Command, Pose, Vehicle, WireError};
 
 /// Little-endian CDR encapsulation header.
 pub const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
@@ -119,14 +120,7 @@ impl PoseStamped {
     /// normalised).
     pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
         let mut r = CdrReader::new(bytes, "PoseStamped")?;
-        let sec = i32::from_ne_bytes(r.word4()?);
-        let nanosec = u32::from_ne_bytes(r.word4()?);
-        if nanosec >= 1_000_000_000 {
-            return Err(WireError::Invalid {
-                field: "PoseStamped.header.stamp.nanosec",
-                value: f64::from(nanosec),
-            });
-        }
+        let (sec, nanosec) = r.stamp("PoseStamped.header.stamp.nanosec")?;
         let frame_id = r.string("PoseStamped.header.frame_id")?;
         let position_m: [f64; 3] = r.f64s("PoseStamped.pose.position")?;
         let q: [f64; 4] = r.f64s("PoseStamped.pose.orientation")?;
@@ -191,6 +185,113 @@ impl Twist {
         let angular = r.f64s("Twist.angular")?;
         r.finish()?;
         Ok(Twist { linear, angular })
+    }
+}
+
+/// `geometry_msgs/msg/TwistStamped`: a [`Twist`] with a header (what a Husky's
+/// `cmd_vel` takes from Jazzy on when its controller has `use_stamped_vel`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TwistStamped {
+    /// `header.stamp.sec`.
+    pub sec: i32,
+    /// `header.stamp.nanosec`, below 1e9.
+    pub nanosec: u32,
+    /// `header.frame_id`.
+    pub frame_id: String,
+    /// `twist`.
+    pub twist: Twist,
+}
+
+impl TwistStamped {
+    /// The little-endian CDR serialisation.
+    #[must_use]
+    pub fn to_cdr(&self) -> Vec<u8> {
+        let mut w = Writer::new();
+        w.u32(self.sec.to_le_bytes());
+        w.u32(self.nanosec.to_le_bytes());
+        w.string(&self.frame_id);
+        for v in self.twist.linear.iter().chain(&self.twist.angular) {
+            w.f64(*v);
+        }
+        w.out
+    }
+
+    /// Reads a CDR-serialised TwistStamped (either byte order).
+    ///
+    /// # Errors
+    /// As [`PoseStamped::from_cdr`], naming the field.
+    pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
+        let mut r = CdrReader::new(bytes, "TwistStamped")?;
+        let (sec, nanosec) = r.stamp("TwistStamped.header.stamp.nanosec")?;
+        let frame_id = r.string("TwistStamped.header.frame_id")?;
+        let linear = r.f64s("TwistStamped.twist.linear")?;
+        let angular = r.f64s("TwistStamped.twist.angular")?;
+        r.finish()?;
+        Ok(TwistStamped {
+            sec,
+            nanosec,
+            frame_id,
+            twist: Twist { linear, angular },
+        })
+    }
+}
+
+/// `rosgraph_msgs/msg/Clock` at `(sec, nanosec)`, little-endian CDR (ROS tools on sim
+/// time read `/clock`).
+#[must_use]
+pub fn clock_cdr(sec: i32, nanosec: u32) -> Vec<u8> {
+    let mut w = Writer::new();
+    w.u32(sec.to_le_bytes());
+    w.u32(nanosec.to_le_bytes());
+    w.out
+}
+
+/// The parts of `nav_msgs/msg/Odometry` dmpc reads (the covariances are checked for
+/// size and finiteness, not kept).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Odometry {
+    /// `header.stamp` as `(sec, nanosec)`.
+    pub stamp: (i32, u32),
+    /// `header.frame_id` (the odometry frame).
+    pub frame_id: String,
+    /// `child_frame_id` (the base frame).
+    pub child_frame_id: String,
+    /// `pose.pose.position`, m.
+    pub position_m: [f64; 3],
+    /// `pose.pose.orientation` `[x, y, z, w]`.
+    pub orientation_xyzw: [f64; 4],
+    /// `twist.twist.linear`, m/s, in the child frame.
+    pub linear: [f64; 3],
+    /// `twist.twist.angular`, rad/s.
+    pub angular: [f64; 3],
+}
+
+impl Odometry {
+    /// Reads a CDR-serialised Odometry (either byte order).
+    ///
+    /// # Errors
+    /// A [`WireError`] naming the field.
+    pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
+        let mut r = CdrReader::new(bytes, "Odometry")?;
+        let stamp = r.stamp("Odometry.header.stamp.nanosec")?;
+        let frame_id = r.string("Odometry.header.frame_id")?;
+        let child_frame_id = r.string("Odometry.child_frame_id")?;
+        let position_m = r.f64s("Odometry.pose.pose.position")?;
+        let orientation_xyzw = r.f64s("Odometry.pose.pose.orientation")?;
+        let _: [f64; 36] = r.f64s("Odometry.pose.covariance")?;
+        let linear = r.f64s("Odometry.twist.twist.linear")?;
+        let angular = r.f64s("Odometry.twist.twist.angular")?;
+        let _: [f64; 36] = r.f64s("Odometry.twist.covariance")?;
+        r.finish()?;
+        Ok(Odometry {
+            stamp,
+            frame_id,
+            child_frame_id,
+            position_m,
+            orientation_xyzw,
+            linear,
+            angular,
+        })
     }
 }
 
@@ -280,6 +381,18 @@ impl<'a> CdrReader<'a> {
 
     fn word4(&mut self) -> Result<[u8; 4], WireError> {
         self.bytes::<4>()
+    }
+
+    fn stamp(&mut self, field: &'static str) -> Result<(i32, u32), WireError> {
+        let sec = i32::from_ne_bytes(self.word4()?);
+        let nanosec = u32::from_ne_bytes(self.word4()?);
+        if nanosec >= 1_000_000_000 {
+            return Err(WireError::Invalid {
+                field,
+                value: f64::from(nanosec),
+            });
+        }
+        Ok((sec, nanosec))
     }
 
     fn f64(&mut self, field: &'static str) -> Result<f64, WireError> {
@@ -381,6 +494,8 @@ mod tests {
         fn random_bytes_never_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..120)) {
             let _ = PoseStamped::from_cdr(&bytes);
             let _ = Twist::from_cdr(&bytes);
+            let _ = TwistStamped::from_cdr(&bytes);
+            let _ = Odometry::from_cdr(&bytes);
         }
     }
 }

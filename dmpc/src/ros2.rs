@@ -1,0 +1,16 @@
+//! ROS 2 without a ROS installation: the messages (CDR), the names, the type hashes and
+//! rmw_zenoh's conventions, so the testbed's ROS 2 devices (motion capture, the Husky)
+//! and ROS tools (`ros2 topic echo`, rviz, rosbag) talk to dmpc directly.
+//!
+//! * [`cdr`]: `PoseStamped`, `Twist`, `TwistStamped`, `Odometry`, `Clock` in CDR.
+//! * [`names`]: topic and node names and domain ids, validated as ROS validates them.
+//! * [`types`]: the message definitions, their DDS names and RIHS01 type hashes.
+//! * [`rmw_zenoh`]: key expressions, liveliness tokens and attachments of rmw_zenoh.
+//! * `node` (feature `zenoh`): a ROS 2 node on a zenoh session.
+
+pub mod cdr;
+pub mod names;
+#[cfg(feature = "zenoh")]
+pub mod node;
+pub mod rmw_zenoh;
+pub mod types;
