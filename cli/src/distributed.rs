@@ -146,10 +146,15 @@ pub struct WorldArgs {
     /// Timing.
     #[command(flatten)]
     pub timing: TimingArgs,
-    /// Also publish both poses as ROS 2 `geometry_msgs/PoseStamped` (CDR) on
-    /// `NS/multirotor/pose` and `NS/carrier/pose`, for a ROS 2 system bridged by zenoh.
+    /// Also publish both poses as ROS 2 `geometry_msgs/PoseStamped` on the topics
+    /// `NS/multirotor/pose` and `NS/carrier/pose` (rmw_zenoh's keys, attachments and
+    /// liveliness tokens: `ros2 topic echo` on `rmw_zenoh_cpp` shows them), and in
+    /// lockstep the sim time on `/clock`.
     #[arg(long, value_name = "NS")]
     pub ros2_poses: Option<String>,
+    /// The ROS domain id of the ROS 2 topics (default: `ROS_DOMAIN_ID`, else 0).
+    #[arg(long, value_name = "ID")]
+    pub ros_domain_id: Option<u32>,
     /// Write the world's report (result, 50 Hz trace, events) as JSON to this file.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -175,10 +180,17 @@ pub struct AgentArgs {
     /// Timing (must match the world's).
     #[command(flatten)]
     pub timing: TimingArgs,
-    /// Platform: also publish the carrier's commands as ROS 2 `geometry_msgs/Twist` (CDR)
-    /// on this key, e.g. `husky/cmd_vel` behind `zenoh-bridge-ros2dds`.
-    #[arg(long, value_name = "KEY")]
+    /// Platform: also publish the carrier's commands as ROS 2 `geometry_msgs/Twist` on
+    /// this topic (e.g. `/husky/cmd_vel`), the way rmw_zenoh does.
+    #[arg(long, value_name = "TOPIC")]
     pub ros2_cmd_vel: Option<String>,
+    /// With `--ros2-cmd-vel`: publish `geometry_msgs/TwistStamped` instead (a Husky on
+    /// Jazzy whose controller has `use_stamped_vel`).
+    #[arg(long, requires = "ros2_cmd_vel")]
+    pub ros2_twist_stamped: bool,
+    /// The ROS domain id of the ROS 2 topics (default: `ROS_DOMAIN_ID`, else 0).
+    #[arg(long, value_name = "ID")]
+    pub ros_domain_id: Option<u32>,
     /// Write the agent's report (solves, messages, events) as JSON to this file.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -242,7 +254,7 @@ mod imp {
     use super::*;
     use dmpc::channel::AgentKind;
     use dmpc::distributed::{
-        AgentReport, Ros2Keys, Timing, WorldReport, merge, run_agent, run_world,
+        AgentReport, Ros2Config, Timing, WorldReport, merge, run_agent, run_world,
     };
     use dmpc::wire::Role;
     use std::process::{Child, Command, Stdio};
@@ -257,6 +269,12 @@ mod imp {
         } else {
             Timing::Lockstep { speed: t.speed }
         })
+    }
+
+    /// The ROS domain id: the flag, else `ROS_DOMAIN_ID`, else 0.
+    pub(crate) fn domain_id(flag: Option<u32>) -> Result<u32> {
+        let env = std::env::var("ROS_DOMAIN_ID").ok();
+        Ok(dmpc::ros2::names::domain_id(flag, env.as_deref())?)
     }
 
     fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
@@ -274,13 +292,14 @@ mod imp {
         }
         let config = crate::trial_args::config_of(args.config.as_deref(), &args.trial)?;
         let net = args.net.config(Role::World)?;
-        let ros2 = Ros2Keys {
+        let ros2 = Ros2Config {
+            domain_id: domain_id(args.ros_domain_id)?,
             poses: args
                 .ros2_poses
                 .as_deref()
-                .map(|ns| dmpc::wire::key_name("--ros2-poses", ns))
+                .map(|ns| dmpc::ros2::names::topic("--ros2-poses", ns))
                 .transpose()?,
-            cmd_vel: None,
+            ..Ros2Config::default()
         };
         let json = args.json;
         let report = run_world(&config, &net, timing(args.timing)?, &ros2, &mut || {
@@ -414,13 +433,15 @@ mod imp {
         if args.ros2_cmd_vel.is_some() && kind != AgentKind::Platform {
             bail!("--ros2-cmd-vel is the platform's (it drives the carrier)");
         }
-        let ros2 = Ros2Keys {
+        let ros2 = Ros2Config {
+            domain_id: domain_id(args.ros_domain_id)?,
             poses: None,
             cmd_vel: args
                 .ros2_cmd_vel
                 .as_deref()
-                .map(|key| dmpc::wire::key_name("--ros2-cmd-vel", key))
+                .map(|topic| dmpc::ros2::names::topic("--ros2-cmd-vel", topic))
                 .transpose()?,
+            cmd_vel_stamped: args.ros2_twist_stamped,
         };
         let report = run_agent(
             kind,

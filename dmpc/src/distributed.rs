@@ -78,6 +78,7 @@ use crate::config::{LostPeerPolicy, TrialConfig};
 use crate::liveness::{Heard, Liveness, PeerStatus};
 use crate::models::multirotor::NX as MR_NX;
 use crate::net::{Inbox, InboxStats, NetConfig, NetError, Node};
+use crate::ros2::node::{RosNode, RosPublisher};
 use crate::sim::{
     Agents, MapChoice, Outcome, Schedule, SimError, SolveTimeSummary, Touchdown, TrialResult,
     TrialSeeds, World, build_agents, carrier_state_of, multirotor_state_of,
@@ -102,6 +103,9 @@ pub enum DistributedError {
     /// The transport failed.
     #[error(transparent)]
     Net(#[from] NetError),
+    /// A ROS 2 stream could not be set up or used.
+    #[error("ROS 2: {0}")]
+    Ros2(#[from] crate::ros2::node::RosError),
     /// The trial could not be set up.
     #[error(transparent)]
     Sim(#[from] SimError),
@@ -145,17 +149,155 @@ pub enum Timing {
     RealTime,
 }
 
-/// ROS 2 copies of the streams, for a ROS 2 system bridged through zenoh (for example
-/// `zenoh-bridge-ros2dds`, which maps the ROS topic `/a/b` to the key `a/b`).
+/// ROS 2 copies of the streams as rmw_zenoh puts them on zenoh ([`crate::ros2`]): a
+/// stock ROS 2 node on `rmw_zenoh_cpp` in the same domain, on the same zenoh network,
+/// lists the node and its topics and echoes them.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct Ros2Keys {
-    /// World: also publish each body's pose as `geometry_msgs/PoseStamped` (CDR, frame
-    /// `world`, stamped with the trial time) on `{poses}/multirotor/pose` and
-    /// `{poses}/carrier/pose`.
+pub struct Ros2Config {
+    /// The ROS domain id.
+    pub domain_id: u32,
+    /// World: also publish each body's pose as `geometry_msgs/PoseStamped` (frame
+    /// `world`) on the topics `{poses}/multirotor/pose` and `{poses}/carrier/pose`
+    /// (`poses` a ROS namespace, e.g. `/lab`); in lockstep also `/clock`.
     pub poses: Option<String>,
-    /// Platform: also publish the carrier's command as `geometry_msgs/Twist` (CDR) on
-    /// this key (a Husky's `cmd_vel`).
+    /// Platform: also publish the carrier's command on this topic (a Husky's `cmd_vel`),
+    /// as `geometry_msgs/Twist`, or `TwistStamped` with `cmd_vel_stamped`.
     pub cmd_vel: Option<String>,
+    /// Publish `cmd_vel` as `geometry_msgs/TwistStamped`.
+    pub cmd_vel_stamped: bool,
+}
+
+/// The pose topic of `vehicle` under the namespace `ns`.
+///
+/// # Errors
+/// A name ROS would refuse, naming `--ros2-poses`.
+pub fn pose_topic(ns: &str, vehicle: Vehicle) -> Result<String, crate::ros2::names::NameError> {
+    let ns = crate::ros2::names::topic("--ros2-poses", ns)?;
+    crate::ros2::names::topic("--ros2-poses", &format!("{ns}/{}/pose", vehicle.name()))
+}
+
+/// The ROS 2 publishers of one process.
+#[derive(Debug)]
+pub struct Ros2Streams {
+    _node: RosNode,
+    poses: Option<[RosPublisher; 2]>,
+    clock: Option<RosPublisher>,
+    cmd_vel: Option<(RosPublisher, bool)>,
+}
+
+impl Ros2Streams {
+    /// The node `name` on `node`'s session with the publishers `config` asks for (`None`
+    /// when it asks for none); `/clock` with `sim_clock`.
+    ///
+    /// # Errors
+    /// A name ROS would refuse, or a declaration zenoh refuses.
+    pub fn open(
+        node: &Node,
+        name: &str,
+        config: &Ros2Config,
+        sim_clock: bool,
+    ) -> Result<Option<Self>, DistributedError> {
+        use crate::ros2::types::{CLOCK, POSE_STAMPED, TWIST_MSG, TWIST_STAMPED};
+        if config.poses.is_none() && config.cmd_vel.is_none() {
+            return Ok(None);
+        }
+        let mut ros = RosNode::new(node.zenoh_session(), config.domain_id, name)?;
+        let poses = match &config.poses {
+            Some(ns) => {
+                let mut p = |v| -> Result<RosPublisher, DistributedError> {
+                    let topic = pose_topic(ns, v).map_err(crate::ros2::node::RosError::from)?;
+                    Ok(ros.publisher("--ros2-poses", &topic, &POSE_STAMPED)?)
+                };
+                Some([p(Vehicle::Multirotor)?, p(Vehicle::Carrier)?])
+            }
+            None => None,
+        };
+        let clock = if sim_clock && poses.is_some() {
+            Some(ros.publisher("/clock", "/clock", &CLOCK)?)
+        } else {
+            None
+        };
+        let cmd_vel = match &config.cmd_vel {
+            Some(topic) => {
+                let ty = if config.cmd_vel_stamped {
+                    &TWIST_STAMPED
+                } else {
+                    &TWIST_MSG
+                };
+                Some((
+                    ros.publisher("--ros2-cmd-vel", topic, ty)?,
+                    config.cmd_vel_stamped,
+                ))
+            }
+            None => None,
+        };
+        Ok(Some(Ros2Streams {
+            _node: ros,
+            poses,
+            clock,
+            cmd_vel,
+        }))
+    }
+
+    /// Publishes `pose` stamped `stamp_secs` (trial time in lockstep, the system clock
+    /// otherwise).
+    ///
+    /// # Errors
+    /// A transport failure.
+    pub fn pose(&mut self, pose: &Pose, stamp_secs: f64) -> Result<(), DistributedError> {
+        if let Some(p) = &mut self.poses {
+            let i = usize::from(pose.vehicle == Vehicle::Carrier);
+            let msg = crate::ros2::cdr::PoseStamped::from_pose(pose, stamp_secs, "world");
+            p[i].publish(msg.to_cdr())?;
+        }
+        Ok(())
+    }
+
+    /// Publishes the sim time `t_secs` on `/clock` (if asked for).
+    ///
+    /// # Errors
+    /// A transport failure.
+    pub fn clock(&mut self, t_secs: f64) -> Result<(), DistributedError> {
+        if let Some(c) = &mut self.clock {
+            let (sec, nanosec) = crate::ros2::cdr::stamp(t_secs);
+            c.publish(crate::ros2::cdr::clock_cdr(sec, nanosec))?;
+        }
+        Ok(())
+    }
+
+    /// Publishes the carrier's command (frame `base_link` when stamped).
+    ///
+    /// # Errors
+    /// A transport failure.
+    pub fn command(&mut self, command: &Command, stamp_secs: f64) -> Result<(), DistributedError> {
+        if let (Some((p, stamped)), Some(twist)) = (
+            &mut self.cmd_vel,
+            crate::ros2::cdr::Twist::from_command(command),
+        ) {
+            let cdr = if *stamped {
+                let (sec, nanosec) = crate::ros2::cdr::stamp(stamp_secs);
+                crate::ros2::cdr::TwistStamped {
+                    sec,
+                    nanosec,
+                    frame_id: "base_link".into(),
+                    twist,
+                }
+                .to_cdr()
+            } else {
+                twist.to_cdr()
+            };
+            p.publish(cdr)?;
+        }
+        Ok(())
+    }
+}
+
+/// The system clock in seconds since the Unix epoch (ROS time).
+#[must_use]
+pub fn ros_time_secs() -> f64 {
+    #[allow(clippy::cast_precision_loss)]
+    let ns = crate::ros2::node::system_time_ns() as f64;
+    ns * 1e-9
 }
 
 /// The role of an agent.
@@ -681,13 +823,10 @@ impl WorldLink {
         self.link.publish(t_secs, payload)
     }
 
-    /// Publishes raw bytes on `key` (the ROS 2 copies).
-    ///
-    /// # Errors
-    /// A transport failure.
-    pub fn put_bytes(&mut self, key: &str, bytes: Vec<u8>) -> Result<(), DistributedError> {
-        self.link.node.put_bytes(key, bytes)?;
-        Ok(())
+    /// The zenoh node (for the ROS 2 streams on its session).
+    #[must_use]
+    pub fn node(&self) -> &Node {
+        &self.link.node
     }
 
     /// Sets the state the heartbeats announce (told at once when it changes).
@@ -746,7 +885,7 @@ pub fn run_world(
     config: &TrialConfig,
     net: &NetConfig,
     timing: Timing,
-    ros2: &Ros2Keys,
+    ros2: &Ros2Config,
     on_running: &mut dyn FnMut(),
 ) -> Result<WorldReport, DistributedError> {
     config.validate()?;
@@ -758,6 +897,8 @@ pub fn run_world(
         stamp: [f64::NEG_INFINITY; 2],
     };
     let mut link = WorldLink::open(net, config, timing, initial, None)?;
+    let lockstep = matches!(timing, Timing::Lockstep { .. });
+    let mut ros = Ros2Streams::open(link.node(), "dmpc_world", ros2, lockstep)?;
     link.wait_for_agents()?;
     on_running();
 
@@ -778,14 +919,15 @@ pub fn run_world(
         if schedule.senses(i) {
             for pose in world.sense().into_iter().flatten() {
                 link.publish(t, Payload::Pose(pose))?;
-                if let Some(ns) = &ros2.poses {
-                    let cdr = crate::ros2::cdr::PoseStamped::from_pose(&pose, t, "world").to_cdr();
-                    link.put_bytes(&format!("{ns}/{}/pose", pose.vehicle.name()), cdr)?;
+                if let Some(r) = &mut ros {
+                    r.pose(&pose, if lockstep { t } else { ros_time_secs() })?;
                 }
+            }
+            if let Some(r) = &mut ros {
+                r.clock(t)?;
             }
         }
         let due = agents.map(|a| schedule.is_due(a, i));
-        let lockstep = matches!(timing, Timing::Lockstep { .. });
         // Lockstep: the clock steps the agents due now; real time: it only lets them
         // measure their offset, at the sensing rate.
         if (lockstep && due.contains(&true)) || (!lockstep && schedule.senses(i)) {
@@ -987,7 +1129,7 @@ pub fn run_agent(
     map_choice: &MapChoice,
     net: &NetConfig,
     timing: Timing,
-    ros2: &Ros2Keys,
+    ros2: &Ros2Config,
     on_running: &mut dyn FnMut(),
 ) -> Result<AgentReport, DistributedError> {
     config.validate()?;
@@ -1014,6 +1156,10 @@ pub fn run_agent(
         ..net.clone()
     };
     let mut link = Link::open(net, role_of(kind), config)?;
+    let mut ros = match kind {
+        AgentKind::Platform => Ros2Streams::open(&link.node, "dmpc_platform", ros2, false)?,
+        AgentKind::Multirotor => None,
+    };
     wait_for(
         &mut link,
         &[Role::World, peer_role],
@@ -1116,7 +1262,7 @@ pub fn run_agent(
                             goal_log.note("goal", || format!("multirotor goal {g:?}: {why:?}"));
                         }
                     }
-                    platform_period(a, &period, &mut link, ros2, &mut report)?;
+                    platform_period(a, &period, &mut link, ros.as_mut(), &mut report)?;
                 }
             }
         }
@@ -1460,7 +1606,7 @@ fn platform_period(
     a: &mut PlatformAgent,
     period: &Period<'_>,
     link: &mut Link,
-    ros2: &Ros2Keys,
+    ros2: Option<&mut Ros2Streams>,
     report: &mut AgentReport,
 ) -> Result<(), DistributedError> {
     let t = period.t_secs;
@@ -1477,11 +1623,8 @@ fn platform_period(
         omega_rad_s: input[1],
     };
     link.publish(t, Payload::Command(command))?;
-    if let (Some(key), Some(twist)) = (
-        &ros2.cmd_vel,
-        crate::ros2::cdr::Twist::from_command(&command),
-    ) {
-        link.node.put_bytes(key, twist.to_cdr())?;
+    if let Some(r) = ros2 {
+        r.command(&command, ros_time_secs())?;
     }
     Ok(())
 }

@@ -376,6 +376,12 @@ impl Node {
         Ok(msg)
     }
 
+    /// The zenoh session (for the ROS 2 streams on it, [`crate::ros2::node`]).
+    #[must_use]
+    pub fn zenoh_session(&self) -> &Session {
+        &self.session
+    }
+
     /// This run's session number (in the header of every message it publishes).
     #[must_use]
     pub fn session(&self) -> u64 {
