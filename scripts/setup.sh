@@ -23,3 +23,19 @@ if [ ${#need[@]} -gt 0 ]; then
 fi
 cargo --version
 avr-gcc --version | head -n 1
+# The independent peers of the ROS 2 interoperability tests, pinned, in .venv at the
+# repository's root (the tests look there, or in $DMPC_PYTHON): eclipse-zenoh (zenoh's
+# own Python binding, for rmw_zenoh's keys, attachments and liveliness tokens), rosbags
+# (an independent ROS 2 CDR serialiser and RIHS01 type hashes) and cyclonedds (an
+# independent DDS implementation).
+root="$(cd "$(dirname "$0")/.." && pwd)"
+if ! command -v python3 >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq python3 python3-venv; \
+  else echo "setup.sh: python3 is needed for the ROS 2 interoperability tests" >&2; exit 1; fi
+fi
+if [ ! -x "$root/.venv/bin/python" ]; then
+  python3 -m venv "$root/.venv" || { echo "setup.sh: python3 -m venv failed (apt-get install python3-venv)" >&2; exit 1; }
+fi
+"$root/.venv/bin/python" -m pip install -q --disable-pip-version-check \
+  -r "$root/scripts/requirements-test.txt"
+"$root/.venv/bin/python" -c "import zenoh, rosbags, cyclonedds; print('python test peers:', 'eclipse-zenoh', zenoh.__version__ if hasattr(zenoh, '__version__') else '', 'rosbags, cyclonedds')"

@@ -304,132 +304,6 @@ fn with_the_platform_gone_the_multirotor_lands_in_place_or_returns_as_configured
 }
 
 #[test]
-fn poses_and_carrier_commands_also_go_out_as_ros2_messages() {
-    use dmpc::net::{NetConfig, Node};
-    use dmpc::wire::ros2::{PoseStamped, Twist};
-    use dmpc::wire::{Command, Payload, Vehicle};
-
-    let sys = System::new("ros2", "");
-    // A tap on the network, as a ROS 2 bridge would be.
-    let tap_ep = format!("tcp/127.0.0.1:{}", free_port());
-    let tap = Node::open(&NetConfig {
-        prefix: sys.prefix.clone(),
-        node_id: 77,
-        listen: vec![tap_ep.clone()],
-        ..NetConfig::default()
-    })
-    .unwrap();
-    // ROS names: the flags take them absolute (a leading `/`), the keys are without it.
-    let ns = format!("{}/ros", sys.prefix);
-    let cmd_vel = format!("{ns}/husky/cmd_vel");
-    let mut ros_cmd = tap.subscribe_bytes(&cmd_vel).unwrap();
-    let mut ros_poses = tap.subscribe_bytes(&format!("{ns}/*/pose")).unwrap();
-    let mut wire = tap.subscribe_all().unwrap();
-
-    let mut w = sys.args(&["world"], "world.json", &["--listen", &sys.world_ep]);
-    w.extend([
-        "--connect".into(),
-        tap_ep.clone(),
-        "--ros2-poses".into(),
-        format!("/{ns}"),
-    ]);
-    let mut m = sys.args(
-        &["agent", "multirotor"],
-        "multirotor.json",
-        &["--listen", &sys.multirotor_ep, "--connect", &sys.world_ep],
-    );
-    m.extend(["--connect".into(), tap_ep.clone()]);
-    let mut p = sys.args(
-        &["agent", "platform"],
-        "platform.json",
-        &["--connect", &sys.world_ep, "--connect", &sys.multirotor_ep],
-    );
-    p.extend([
-        "--connect".into(),
-        tap_ep,
-        "--ros2-cmd-vel".into(),
-        format!("/{cmd_vel}"),
-    ]);
-    let mut nodes = [
-        Proc::spawn(&w, &sys.dir.join("world.stderr")),
-        Proc::spawn(&m, &sys.dir.join("multirotor.stderr")),
-        Proc::spawn(&p, &sys.dir.join("platform.stderr")),
-    ];
-    // Read while they run (the inboxes hold a few hundred messages).
-    let (mut cmds, mut poses, mut msgs) = (Vec::new(), Vec::new(), Vec::new());
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let mut quiet_since = None;
-    loop {
-        ros_cmd.drain(&mut cmds);
-        ros_poses.drain(&mut poses);
-        wire.drain(&mut msgs);
-        let all_done = nodes
-            .iter_mut()
-            .all(|n| n.child.try_wait().unwrap().is_some_and(|s| s.success()));
-        if all_done
-            && *quiet_since.get_or_insert_with(Instant::now) + Duration::from_millis(200)
-                < Instant::now()
-        {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the nodes did not finish");
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    let wire_cmds: Vec<Command> = msgs
-        .iter()
-        .filter_map(|m| match m.payload {
-            Payload::Command(c @ Command::Carrier { .. }) => Some(c),
-            _ => None,
-        })
-        .collect();
-    let wire_poses: Vec<(f64, dmpc::wire::Pose)> = msgs
-        .iter()
-        .filter_map(|m| match m.payload {
-            Payload::Pose(p) => Some((m.stamp_secs, p)),
-            _ => None,
-        })
-        .collect();
-    // The platform ran 42 periods (4.1 s at 10 Hz); every one went out both ways.
-    assert!(
-        wire_cmds.len() >= 40,
-        "{} carrier commands",
-        wire_cmds.len()
-    );
-    assert!(cmds.len().abs_diff(wire_cmds.len()) <= 2);
-    for ((key, bytes), wire_cmd) in cmds.iter().rev().zip(wire_cmds.iter().rev()) {
-        assert_eq!(key, &cmd_vel);
-        let twist = Twist::from_cdr(bytes).unwrap();
-        assert_eq!(&twist.to_command(), wire_cmd);
-        // The bytes are the CDR encoding checked against rosbags (tests/ros2_cdr.rs).
-        assert_eq!(bytes, &Twist::from_command(wire_cmd).unwrap().to_cdr());
-    }
-    assert!(
-        wire_cmds
-            .iter()
-            .any(|c| matches!(c, Command::Carrier { v_mps, .. } if v_mps.abs() > 0.05))
-    );
-    // Poses: the same bodies, positions and orientations, stamped with the trial time.
-    assert!(wire_poses.len() > 1500, "{} poses", wire_poses.len());
-    assert!(poses.len().abs_diff(wire_poses.len()) <= 4);
-    for ((key, bytes), (t, pose)) in poses.iter().rev().zip(wire_poses.iter().rev()) {
-        assert_eq!(key, &format!("{ns}/{}/pose", pose.vehicle.name()));
-        let ros = PoseStamped::from_cdr(bytes).unwrap();
-        assert_eq!(ros.frame_id, "world");
-        let (stamp, back) = ros.to_pose(pose.vehicle);
-        assert!((stamp - t).abs() < 1e-9, "{stamp} vs {t}");
-        assert_eq!(back.position_m, pose.position_m);
-        for (a, b) in back.orientation_wxyz.iter().zip(pose.orientation_wxyz) {
-            assert!((a - b).abs() < 1e-12);
-        }
-    }
-    assert!(
-        wire_poses
-            .iter()
-            .any(|(_, p)| p.vehicle == Vehicle::Carrier)
-    );
-}
-
-#[test]
 fn in_real_time_the_three_processes_land_as_in_process_within_a_period() {
     // Against the wall clock the agents step on their own clocks (offset measured from
     // the world's), so the run is close to, not bit for bit, the in-process trial.
@@ -726,35 +600,85 @@ fn listening_off_loopback_needs_tls_authentication_or_insecure() {
 }
 
 #[test]
-fn invalid_key_names_are_refused_before_any_session_starts() {
+fn invalid_key_and_ros_names_are_refused_before_any_session_starts() {
     let sys = System::new("keys", "");
-    for (flags, needle) in [
+    let ros_name = |flag: &str, name: &str, why: &str| format!("{flag} {name:?}: {why}");
+    for (flags, env, needle) in [
         (
             vec!["world", "--ros2-poses", "lab/*"],
-            "--ros2-poses `lab/*`",
+            None,
+            ros_name(
+                "--ros2-poses",
+                "lab/*",
+                "may hold only letters, digits, '_' and '/' separators",
+            ),
         ),
-        (vec!["world", "--ros2-poses", "/"], "--ros2-poses `/`"),
-        (vec!["world", "--prefix", "a//b"], "--prefix `a//b`"),
-        (vec!["world", "--prefix", "lab 1"], "--prefix `lab 1`"),
+        (
+            vec!["world", "--ros2-poses", "/"],
+            None,
+            ros_name("--ros2-poses", "/", "is empty"),
+        ),
+        (
+            vec!["world", "--ros2-poses", "/lab/2"],
+            None,
+            ros_name(
+                "--ros2-poses",
+                "/lab/2",
+                "a token must not start with a digit",
+            ),
+        ),
+        (
+            vec!["world", "--prefix", "a//b"],
+            None,
+            "--prefix `a//b` is not a valid key name".into(),
+        ),
+        (
+            vec!["world", "--prefix", "lab 1"],
+            None,
+            "--prefix `lab 1` is not a valid key name".into(),
+        ),
         (
             vec!["agent", "platform", "--ros2-cmd-vel", "husky/cmd_vel?x"],
-            "--ros2-cmd-vel `husky/cmd_vel?x`",
+            None,
+            ros_name(
+                "--ros2-cmd-vel",
+                "husky/cmd_vel?x",
+                "may hold only letters, digits, '_' and '/' separators",
+            ),
+        ),
+        (
+            vec!["agent", "platform", "--ros2-cmd-vel", "/husky/cmd_vel/"],
+            None,
+            ros_name("--ros2-cmd-vel", "/husky/cmd_vel/", "must not end with '/'"),
+        ),
+        (
+            vec!["world", "--ros2-poses", "/lab", "--ros-domain-id", "233"],
+            None,
+            ros_name(
+                "--ros-domain-id",
+                "233",
+                "is above 232, the largest ROS domain id",
+            ),
+        ),
+        (
+            vec!["world", "--ros2-poses", "/lab"],
+            Some("zero"),
+            ros_name("ROS_DOMAIN_ID", "zero", "is not a whole number"),
         ),
     ] {
         let mut args = flags.clone();
         let config = sys.config.to_str().unwrap();
         args.insert(if flags[0] == "agent" { 2 } else { 1 }, config);
         let start = Instant::now();
-        let out = std::process::Command::new(common::exe())
-            .args(&args)
-            .output()
-            .unwrap();
+        let mut cmd = std::process::Command::new(common::exe());
+        cmd.args(&args).env_remove("ROS_DOMAIN_ID");
+        if let Some(v) = env {
+            cmd.env("ROS_DOMAIN_ID", v);
+        }
+        let out = cmd.output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{args:?}");
-        assert!(
-            err.contains(needle) && err.contains("is not a valid key name"),
-            "{args:?}: {err}"
-        );
+        assert!(err.contains(&needle), "{args:?}: {err}");
         assert!(start.elapsed() < Duration::from_secs(5), "{args:?}");
     }
 }

@@ -157,3 +157,99 @@ impl Drop for System {
         std::fs::remove_dir_all(&self.dir).ok();
     }
 }
+
+/// The Python of the independent test peers (`$DMPC_PYTHON`, else the `.venv` that
+/// `scripts/setup.sh` makes at the repository's root) if it imports `modules`. Without
+/// one the caller skips, loudly; under CI (`CI` set) that is a failure, since
+/// scripts/setup.sh installs them there.
+pub fn python_with(modules: &[&str]) -> Option<PathBuf> {
+    let python = std::env::var_os("DMPC_PYTHON").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python"),
+        PathBuf::from,
+    );
+    let ok = Command::new(&python)
+        .arg("-c")
+        .arg(format!("import {}", modules.join(", ")))
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(python);
+    }
+    let why = format!(
+        "no Python with {} at {} (run scripts/setup.sh, or set DMPC_PYTHON)",
+        modules.join(", "),
+        python.display()
+    );
+    assert!(std::env::var_os("CI").is_none(), "{why}");
+    eprintln!("SKIPPED (loudly): {why}");
+    None
+}
+
+/// A Python peer's process: its stdout read as JSON lines by a thread, kept in order.
+pub struct PyPeer {
+    pub child: Child,
+    pub lines: std::sync::Arc<std::sync::Mutex<Vec<Value>>>,
+}
+
+impl PyPeer {
+    /// Starts `python script args` with a pipe on stdin (closing it stops the peer).
+    pub fn spawn(python: &Path, script: &Path, args: &[String], stderr: &Path) -> PyPeer {
+        let mut child = Command::new(python)
+            .arg(script)
+            .args(args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(stderr).unwrap())
+            .spawn()
+            .unwrap();
+        let out = child.stdout.take().unwrap();
+        let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let sink = lines.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(out).lines().map_while(Result::ok) {
+                if let Ok(v) = serde_json::from_str::<Value>(&line) {
+                    sink.lock().unwrap().push(v);
+                }
+            }
+        });
+        PyPeer { child, lines }
+    }
+
+    /// Waits up to `secs` for a line with `"kind": kind`.
+    pub fn wait_for(&self, kind: &str, secs: f64) -> bool {
+        let deadline = Instant::now() + Duration::from_secs_f64(secs);
+        while Instant::now() < deadline {
+            if self.of_kind(kind).next().is_some() {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        false
+    }
+
+    /// The lines of one kind so far.
+    pub fn of_kind(&self, kind: &str) -> std::vec::IntoIter<Value> {
+        let lines = self.lines.lock().unwrap();
+        lines
+            .iter()
+            .filter(|v| v["kind"] == kind)
+            .cloned()
+            .collect::<Vec<_>>()
+            .into_iter()
+    }
+}
+
+impl Drop for PyPeer {
+    fn drop(&mut self) {
+        drop(self.child.stdin.take());
+        let deadline = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < deadline {
+            if !matches!(self.child.try_wait(), Ok(None)) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

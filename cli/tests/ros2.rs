@@ -1,0 +1,264 @@
+//! ROS 2 interoperability (issue 18) against an independent implementation of rmw_zenoh's
+//! wire: `tests/ros2/rmw_zenoh_peer.py` (eclipse-zenoh, zenoh-ext's serializer, rosbags'
+//! CDR and type hashes), never our code on both ends.
+//!
+//! - `world --ros2-poses` and `agent platform --ros2-cmd-vel` publish on the keys a stock
+//!   rmw_zenoh subscriber declares (the peer computes them itself, type hash and all),
+//!   with rmw_zenoh's attachment on every sample, and their nodes and publishers are
+//!   seen through rmw_zenoh's liveliness tokens (what `ros2 node list` and
+//!   `ros2 topic list` read).
+//! - The hardware dry run with `pose.source = "ros2"` and `ground = "ros2"` lands with
+//!   every pose it reads and every carrier command it sends passing through the peer.
+//!
+//! The peer needs scripts/setup.sh's `.venv` (or `DMPC_PYTHON`); without it the tests
+//! skip loudly, and fail under CI.
+
+#![cfg(feature = "zenoh")]
+#![allow(clippy::unwrap_used, clippy::float_cmp)]
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+use common::{Proc, PyPeer, System, free_port, python_with};
+
+fn peer_script() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2/rmw_zenoh_peer.py")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dmpc-ros2-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A domain id of this test run's own (parallel runs on one machine do not mix).
+fn domain_id(salt: u32) -> u32 {
+    (std::process::id() + salt) % 200 + 1
+}
+
+/// The chunks of an rmw_zenoh liveliness token, checked as rmw_zenoh's parser
+/// (`Entity::make`) checks them: `@ros2_lv`, 9 chunks for a node and 13 for an
+/// endpoint, none empty.
+fn token_chunks(key: &str) -> Vec<String> {
+    let parts: Vec<String> = key.split('/').map(str::to_owned).collect();
+    assert_eq!(parts[0], "@ros2_lv", "{key}");
+    let n = if parts[5] == "NN" { 9 } else { 13 };
+    assert_eq!(parts.len(), n, "{key}");
+    assert!(parts.iter().all(|p| !p.is_empty()), "{key}");
+    parts
+}
+
+#[test]
+fn stock_rmw_zenoh_subscribers_receive_poses_commands_and_clock_and_see_the_nodes() {
+    let Some(python) = python_with(&["zenoh", "rosbags"]) else {
+        return;
+    };
+    let sys = System::at(
+        scratch("echo"),
+        scratch("echo").join("trial.toml"),
+        format!("dmpc-test/{}/ros2", std::process::id()),
+    );
+    std::fs::write(&sys.config, "").unwrap();
+    let domain = domain_id(0);
+    let tap = format!("tcp/127.0.0.1:{}", free_port());
+    let topics = [
+        ("/lab/multirotor/pose", "geometry_msgs/msg/PoseStamped"),
+        ("/lab/carrier/pose", "geometry_msgs/msg/PoseStamped"),
+        ("/husky/cmd_vel", "geometry_msgs/msg/Twist"),
+        ("/clock", "rosgraph_msgs/msg/Clock"),
+    ];
+    let mut peer_args = vec![
+        "--listen-endpoint".into(),
+        tap.clone(),
+        "--domain".into(),
+        domain.to_string(),
+    ];
+    for (topic, ty) in topics {
+        peer_args.extend(["--listen".into(), format!("{topic}:{ty}")]);
+    }
+    let peer = PyPeer::spawn(
+        &python,
+        &peer_script(),
+        &peer_args,
+        &sys.dir.join("peer.stderr"),
+    );
+    assert!(
+        peer.wait_for("ready", 20.0),
+        "{}",
+        std::fs::read_to_string(sys.dir.join("peer.stderr")).unwrap_or_default()
+    );
+
+    let ros = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+        v.extend([
+            "--connect".into(),
+            tap.clone(),
+            "--ros-domain-id".into(),
+            domain.to_string(),
+        ]);
+        v
+    };
+    let mut w = sys.args(&["world"], "world.json", &["--listen", &sys.world_ep]);
+    w.extend(ros(&["--ros2-poses", "/lab"]));
+    let mut m = sys.args(
+        &["agent", "multirotor"],
+        "multirotor.json",
+        &["--listen", &sys.multirotor_ep, "--connect", &sys.world_ep],
+    );
+    m.extend(ros(&[]));
+    let mut p = sys.args(
+        &["agent", "platform"],
+        "platform.json",
+        &["--connect", &sys.world_ep, "--connect", &sys.multirotor_ep],
+    );
+    p.extend(ros(&["--ros2-cmd-vel", "husky/cmd_vel"]));
+    let mut nodes = [
+        Proc::spawn(&w, &sys.dir.join("world.stderr")),
+        Proc::spawn(&m, &sys.dir.join("multirotor.stderr")),
+        Proc::spawn(&p, &sys.dir.join("platform.stderr")),
+    ];
+    let deadline = Instant::now() + Duration::from_secs(90);
+    while !nodes
+        .iter_mut()
+        .all(|n| n.child.try_wait().unwrap().is_some())
+    {
+        assert!(Instant::now() < deadline, "the nodes did not finish");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for (n, name) in nodes.iter_mut().zip(["world", "multirotor", "platform"]) {
+        assert!(n.child.wait().unwrap().success(), "{}", sys.stderr(name));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let world = sys.report("world.json");
+    assert_eq!(world["result"]["outcome"], "success");
+
+    // Liveliness: both nodes and the four publishers, as rmw_zenoh's graph cache reads them.
+    let tokens: Vec<String> = peer
+        .of_kind("token")
+        .filter(|t| t["op"] == "SampleKind.PUT")
+        .map(|t| t["key"].as_str().unwrap().to_owned())
+        .collect();
+    let nodes_seen: Vec<String> = tokens
+        .iter()
+        .map(|k| token_chunks(k))
+        .filter(|c| c[5] == "NN")
+        .map(|c| c[8].clone())
+        .collect();
+    for name in ["dmpc_world", "dmpc_platform", "py_peer"] {
+        assert!(nodes_seen.contains(&name.to_owned()), "{name}: {tokens:?}");
+    }
+    let mut publishers: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for c in tokens.iter().map(|k| token_chunks(k)) {
+        assert_eq!(c[1], domain.to_string());
+        if c[5] == "MP" && c[8].starts_with("dmpc_") {
+            assert_eq!((c[6].as_str(), c[7].as_str()), ("%", "%"), "{c:?}");
+            publishers.insert(c[9].replace('%', "/"), c);
+        }
+    }
+
+    let samples: Vec<Value> = peer.of_kind("sample").collect();
+    let now_ns = i64::try_from(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos(),
+    )
+    .unwrap();
+    let mut gids = Vec::new();
+    for (topic, ty) in topics {
+        let of: Vec<&Value> = samples.iter().filter(|s| s["topic"] == topic).collect();
+        assert!(of.len() > 10, "{topic}: {} samples", of.len());
+        // The key the peer subscribed (its own type hash) is the one the token announces.
+        let key = of[0]["key"].as_str().unwrap();
+        let token = &publishers[topic];
+        let dds = ty.replace('/', "::").replace("::msg::", "::msg::dds_::") + "_";
+        assert_eq!(token[10], dds, "{topic}");
+        assert!(
+            key.ends_with(&format!("/{dds}/{}", token[11])),
+            "{key} vs {token:?}"
+        );
+        assert_eq!(token[12], "::,:,:,:,,");
+        // Attachments: 33 bytes, one GID, sequence numbers 1, 2, 3, ... (TCP loses none),
+        // stamped with the publisher's system clock.
+        let gid = of[0]["attachment"]["gid"].as_str().unwrap().to_owned();
+        assert_eq!(gid.len(), 32);
+        for (i, s) in of.iter().enumerate() {
+            let a = &s["attachment"];
+            assert_eq!(a["len"], 33, "{s}");
+            assert_eq!(a["gid"].as_str().unwrap(), gid);
+            assert_eq!(
+                a["seq"].as_i64().unwrap(),
+                i64::try_from(i).unwrap() + 1,
+                "{topic}"
+            );
+            assert!((now_ns - a["ts_ns"].as_i64().unwrap()).abs() < 120_000_000_000);
+            assert!(s["msg"].get("error").is_none(), "{s}");
+        }
+        gids.push(gid);
+    }
+    eprintln!(
+        "peer: {} tokens, {} samples ({} twists of the platform's periods)",
+        tokens.len(),
+        samples.len(),
+        samples.iter().filter(|s| s["topic"] == "/husky/cmd_vel").count()
+    );
+    gids.sort();
+    gids.dedup();
+    assert_eq!(gids.len(), 4, "each publisher its own GID");
+
+    // The messages, decoded by rosbags.
+    let sim_secs = world["result"]["sim_duration_secs"].as_f64().unwrap();
+    let stamp = |h: &Value| {
+        h["stamp"]["sec"].as_f64().unwrap() + 1e-9 * h["stamp"]["nanosec"].as_f64().unwrap()
+    };
+    let of = |topic: &'static str| samples.iter().filter(move |s| s["topic"] == topic);
+    let mut last = -1.0;
+    for s in of("/lab/multirotor/pose") {
+        let msg = &s["msg"];
+        assert_eq!(msg["header"]["frame_id"], "world");
+        let t = stamp(&msg["header"]);
+        assert!(t >= last && t <= sim_secs + 1e-9, "trial time stamps: {t}");
+        last = t;
+        let q = &msg["pose"]["orientation"];
+        let n: f64 = ["x", "y", "z", "w"]
+            .iter()
+            .map(|k| q[k].as_f64().unwrap().powi(2))
+            .sum();
+        assert!((n - 1.0).abs() < 1e-9);
+    }
+    let first = of("/lab/multirotor/pose").next().unwrap();
+    assert!((first["msg"]["pose"]["position"]["z"].as_f64().unwrap() - 1.3).abs() < 0.05);
+    let twists: Vec<&Value> = of("/husky/cmd_vel").map(|s| &s["msg"]).collect();
+    assert!(twists.len() >= 40, "{} commands", twists.len());
+    for tw in &twists {
+        for (part, k) in [
+            ("linear", "y"),
+            ("linear", "z"),
+            ("angular", "x"),
+            ("angular", "y"),
+        ] {
+            assert_eq!(tw[part][k], 0.0, "REP 103: {tw}");
+        }
+    }
+    assert!(
+        twists
+            .iter()
+            .any(|tw| tw["linear"]["x"].as_f64().unwrap().abs() > 0.05)
+    );
+    let clocks: Vec<f64> = of("/clock")
+        .map(|s| {
+            let c = &s["msg"]["clock"];
+            c["sec"].as_f64().unwrap() + 1e-9 * c["nanosec"].as_f64().unwrap()
+        })
+        .collect();
+    assert!(clocks.windows(2).all(|w| w[0] <= w[1]));
+    assert!(
+        (clocks.last().unwrap() - sim_secs).abs() < 0.05,
+        "{clocks:?}"
+    );
+}
