@@ -205,7 +205,10 @@ fn stock_rmw_zenoh_subscribers_receive_poses_commands_and_clock_and_see_the_node
         "peer: {} tokens, {} samples ({} twists of the platform's periods)",
         tokens.len(),
         samples.len(),
-        samples.iter().filter(|s| s["topic"] == "/husky/cmd_vel").count()
+        samples
+            .iter()
+            .filter(|s| s["topic"] == "/husky/cmd_vel")
+            .count()
     );
     gids.sort();
     gids.dedup();

@@ -121,6 +121,12 @@ impl<L: GroundLink> GroundRobot<L> {
     }
 
     /// The link.
+    #[must_use]
+    pub fn link(&self) -> &L {
+        &self.link
+    }
+
+    /// The link.
     pub fn link_mut(&mut self) -> &mut L {
         &mut self.link
     }

@@ -51,6 +51,9 @@ pub enum PoseSourceKind {
     Udp,
     /// A CSV log replayed in real time, from `file`.
     Replay,
+    /// ROS 2 `geometry_msgs/PoseStamped` per rigid body (`multirotor_topic`,
+    /// `platform_topic`) over rmw_zenoh, the node set in `[hw.ros2]`.
+    Ros2,
 }
 
 /// The ground robot's link.
@@ -62,6 +65,52 @@ pub enum GroundKind {
     /// No robot link: the carrier stands still where motion capture sees it and its
     /// commands are only logged (a testbed without the Husky's bridge).
     Parked,
+    /// The Husky over ROS 2: `(v, ω)` as `geometry_msgs/Twist` (or `TwistStamped`) on
+    /// `hw.ros2.cmd_vel` every control period, a stop on every abort path.
+    Ros2,
+}
+
+/// The ROS 2 node of a hardware trial (`pose.source = "ros2"`, `ground = "ros2"`): a
+/// node on rmw_zenoh's wire (`dmpc::ros2`), on a zenoh session of its own.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Ros2HwConfig {
+    /// The ROS domain id (none: `ROS_DOMAIN_ID`, else 0).
+    pub domain_id: Option<u32>,
+    /// The node's name.
+    pub node_name: String,
+    /// zenoh endpoints to connect to: rmw_zenoh's router (`ros2 run rmw_zenoh_cpp
+    /// rmw_zenohd`) listens on `tcp/127.0.0.1:7447` by default.
+    pub connect: Vec<String>,
+    /// zenoh endpoints to listen on (loopback unless TLS or authentication, as for the
+    /// distributed nodes).
+    pub listen: Vec<String>,
+    /// The Husky's velocity command topic (`ground = "ros2"`).
+    pub cmd_vel: String,
+    /// Publish `geometry_msgs/TwistStamped` instead of `Twist` (a Husky on Jazzy whose
+    /// controller has `use_stamped_vel`).
+    pub cmd_vel_stamped: bool,
+    /// The Husky's odometry (`nav_msgs/Odometry`), read and reported if set.
+    pub odometry: Option<String>,
+    /// Dry run only (`crazyflie = "sim"`): the simulated lab publishes its poses and
+    /// listens for `cmd_vel` under this namespace instead of on the topics themselves,
+    /// for a bridge or relay in between (the interoperability test's independent peer).
+    pub lab_namespace: Option<String>,
+}
+
+impl Default for Ros2HwConfig {
+    fn default() -> Self {
+        Self {
+            domain_id: None,
+            node_name: "dmpc_hw".into(),
+            connect: vec!["tcp/127.0.0.1:7447".into()],
+            listen: Vec::new(),
+            cmd_vel: "/cmd_vel".into(),
+            cmd_vel_stamped: false,
+            odometry: None,
+            lab_namespace: None,
+        }
+    }
 }
 
 /// Pose input.
@@ -81,6 +130,11 @@ pub struct PoseConfig {
     /// Time constant of the first-order filter on the finite-difference velocity, s
     /// (0: the raw difference).
     pub velocity_filter_secs: f64,
+    /// The multirotor's `PoseStamped` topic (`ros2`; motion_capture_tracking publishes
+    /// `/<rigid body>/pose`, vrpn_mocap `/vrpn_mocap/<tracker>/pose`).
+    pub multirotor_topic: String,
+    /// The carrier's `PoseStamped` topic (`ros2`).
+    pub platform_topic: String,
 }
 
 impl Default for PoseConfig {
@@ -92,6 +146,8 @@ impl Default for PoseConfig {
             multirotor_body: 0,
             platform_body: 1,
             velocity_filter_secs: 0.01,
+            multirotor_topic: "/cf1/pose".into(),
+            platform_topic: "/husky/pose".into(),
         }
     }
 }
@@ -193,6 +249,8 @@ pub struct HwConfig {
     /// Touchdown: the feet are within this height above the pad's surface (or the floor,
     /// landing in place), m; the thrust is cut.
     pub touchdown_height_m: f64,
+    /// The ROS 2 node (`pose.source = "ros2"`, `ground = "ros2"`).
+    pub ros2: Ros2HwConfig,
 }
 
 impl Default for HwConfig {
@@ -221,6 +279,7 @@ impl Default for HwConfig {
             control_period_secs: 0.02,
             max_duration_secs: 60.0,
             touchdown_height_m: 0.01,
+            ros2: Ros2HwConfig::default(),
         }
     }
 }
@@ -248,6 +307,20 @@ impl HwConfig {
     #[must_use]
     pub fn simulated(&self) -> bool {
         self.pose.source == PoseSourceKind::Sim
+    }
+
+    /// Whether this is the ROS 2 dry run: the simulated vehicles in a lab that speaks
+    /// ROS 2 (`crazyflie = "sim"`, `pose.source = "ros2"`, `ground = "ros2"`), paced to
+    /// the wall clock since ROS stamps are the system clock.
+    #[must_use]
+    pub fn ros2_lab(&self) -> bool {
+        self.crazyflie == "sim" && self.pose.source == PoseSourceKind::Ros2
+    }
+
+    /// Whether the ROS 2 node is needed.
+    #[must_use]
+    pub fn uses_ros2(&self) -> bool {
+        self.pose.source == PoseSourceKind::Ros2 || self.ground == GroundKind::Ros2
     }
 
     /// Checks ranges and consistency, naming the field.
@@ -339,7 +412,7 @@ impl HwConfig {
         // A pad request blocks the loop; with real vehicles its worst case must stay well
         // under the Crazyflie commander's 0.5 s setpoint timeout.
         let worst = f64::from(self.pad_retries + 1) * self.pad_timeout_secs.max(0.1);
-        if !self.simulated() && worst > 0.4 {
+        if !(self.simulated() || self.ros2_lab()) && worst > 0.4 {
             return Err(invalid(
                 "pad_timeout_secs",
                 format!(
@@ -366,7 +439,16 @@ impl HwConfig {
                     ));
                 }
             }
-            PoseSourceKind::Udp | PoseSourceKind::Replay => {
+            PoseSourceKind::Ros2 if cf_sim => {
+                if self.ground != GroundKind::Ros2 {
+                    return Err(invalid(
+                        "ground",
+                        "crazyflie = \"sim\" with pose.source = \"ros2\" is the ROS 2 dry run \
+                         (the simulated lab on ROS 2): it needs ground = \"ros2\"",
+                    ));
+                }
+            }
+            PoseSourceKind::Udp | PoseSourceKind::Replay | PoseSourceKind::Ros2 => {
                 if cf_sim {
                     return Err(invalid(
                         "crazyflie",
@@ -396,6 +478,54 @@ impl HwConfig {
                     return Err(invalid("pose.file", "needed with source = \"replay\""));
                 }
             }
+        }
+        self.validate_ros2()
+    }
+
+    /// The ROS 2 names and domain id, checked as ROS checks them (only those in use).
+    fn validate_ros2(&self) -> Result<(), ConfigError> {
+        use dmpc::ros2::names;
+        let name = |field: &str, topic: &str| {
+            names::topic(&format!("hw.{field}"), topic)
+                .map(|_| ())
+                .map_err(|e| invalid(field, format!("{:?}: {}", e.name, e.reason)))
+        };
+        if self.pose.source == PoseSourceKind::Ros2 {
+            name("pose.multirotor_topic", &self.pose.multirotor_topic)?;
+            name("pose.platform_topic", &self.pose.platform_topic)?;
+            if self.pose.multirotor_topic == self.pose.platform_topic {
+                return Err(invalid(
+                    "pose.platform_topic",
+                    "must differ from pose.multirotor_topic (one topic per rigid body)",
+                ));
+            }
+        }
+        if self.ground == GroundKind::Ros2 {
+            name("ros2.cmd_vel", &self.ros2.cmd_vel)?;
+        }
+        if let Some(odom) = &self.ros2.odometry {
+            name("ros2.odometry", odom)?;
+        }
+        if let Some(ns) = &self.ros2.lab_namespace {
+            if !self.ros2_lab() {
+                return Err(invalid(
+                    "ros2.lab_namespace",
+                    "is for the ROS 2 dry run only (crazyflie = \"sim\", pose.source = \"ros2\")",
+                ));
+            }
+            name("ros2.lab_namespace", ns)?;
+        }
+        names::node("hw.ros2.node_name", &self.ros2.node_name)
+            .map_err(|e| invalid("ros2.node_name", format!("{:?}: {}", e.name, e.reason)))?;
+        if let Some(id) = self.ros2.domain_id {
+            names::domain_id(Some(id), None).map_err(|e| invalid("ros2.domain_id", e.reason))?;
+        }
+        if self.uses_ros2() && self.ros2.connect.is_empty() && self.ros2.listen.is_empty() {
+            return Err(invalid(
+                "ros2.connect",
+                "the ROS 2 node needs an endpoint to connect to (rmw_zenoh's router, \
+                 tcp/127.0.0.1:7447) or to listen on",
+            ));
         }
         Ok(())
     }

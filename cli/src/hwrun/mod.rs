@@ -25,6 +25,9 @@
 pub mod config;
 #[cfg(feature = "zenoh")]
 pub mod remote;
+#[cfg(feature = "zenoh")]
+pub mod ros2;
+pub mod ros2_summary;
 pub mod trial;
 pub mod world;
 
@@ -122,6 +125,9 @@ pub enum AnyPoseSource {
     Udp(UdpPoseSource),
     /// A replayed log.
     Replay(ReplayPoseSource),
+    /// ROS 2 `PoseStamped` topics.
+    #[cfg(feature = "zenoh")]
+    Ros2(ros2::Ros2PoseSource),
 }
 
 impl PoseSource for AnyPoseSource {
@@ -129,12 +135,66 @@ impl PoseSource for AnyPoseSource {
         match self {
             Self::Udp(s) => s.next_pose(timeout),
             Self::Replay(s) => s.next_pose(timeout),
+            #[cfg(feature = "zenoh")]
+            Self::Ros2(s) => s.next_pose(timeout),
         }
     }
 }
 
-fn pose_source(hw: &HwConfig) -> Result<AnyPoseSource> {
+/// The ground robot's link chosen by the configuration.
+#[derive(Debug)]
+pub enum AnyGroundLink {
+    /// No link (`parked`): commands are only logged.
+    Parked(MockGroundLink),
+    /// The Husky over ROS 2.
+    #[cfg(feature = "zenoh")]
+    Ros2(ros2::Ros2Ground),
+}
+
+impl hw::ground::GroundLink for AnyGroundLink {
+    fn send_velocity(&mut self, v_mps: f64, omega_rad_s: f64) -> Result<(), HwError> {
+        match self {
+            Self::Parked(l) => l.send_velocity(v_mps, omega_rad_s),
+            #[cfg(feature = "zenoh")]
+            Self::Ros2(l) => l.send_velocity(v_mps, omega_rad_s),
+        }
+    }
+}
+
+/// The ROS 2 session of a run, when the configuration uses ROS 2.
+#[cfg(feature = "zenoh")]
+type MaybeRos2 = Option<ros2::Ros2Session>;
+#[cfg(not(feature = "zenoh"))]
+type MaybeRos2 = Option<std::convert::Infallible>;
+
+fn ros2_session(hw: &HwConfig) -> Result<MaybeRos2> {
+    if !hw.uses_ros2() {
+        return Ok(None);
+    }
+    #[cfg(feature = "zenoh")]
+    {
+        Ok(Some(ros2::Ros2Session::open(hw)?))
+    }
+    #[cfg(not(feature = "zenoh"))]
+    bail!(
+        "pose.source = \"ros2\" and ground = \"ros2\" need the ROS 2 node: build dmpc-cli \
+         with `--features zenoh`"
+    )
+}
+
+fn ground_link(hw: &HwConfig, ros: &MaybeRos2) -> Result<AnyGroundLink> {
+    match (hw.ground, ros) {
+        #[cfg(feature = "zenoh")]
+        (config::GroundKind::Ros2, Some(r)) => Ok(AnyGroundLink::Ros2(r.ground(hw)?)),
+        (config::GroundKind::Parked, _) => Ok(AnyGroundLink::Parked(MockGroundLink::default())),
+        (g, _) => bail!("hw.ground = {g:?} has no link here"),
+    }
+}
+
+fn pose_source(hw: &HwConfig, ros: &MaybeRos2) -> Result<AnyPoseSource> {
     use config::PoseSourceKind;
+    #[cfg(not(feature = "zenoh"))]
+    let _ = ros;
     Ok(match hw.pose.source {
         PoseSourceKind::Udp => {
             let addr = hw.pose.address.as_deref().unwrap_or("0.0.0.0:51001");
@@ -152,6 +212,13 @@ fn pose_source(hw: &HwConfig) -> Result<AnyPoseSource> {
                     .with_context(|| format!("in {}", file.display()))?,
             )
         }
+        #[cfg(feature = "zenoh")]
+        PoseSourceKind::Ros2 => match ros {
+            Some(r) => AnyPoseSource::Ros2(r.poses(hw)?),
+            None => bail!("hw.pose.source = \"ros2\" without its session"),
+        },
+        #[cfg(not(feature = "zenoh"))]
+        PoseSourceKind::Ros2 => bail!("hw.pose.source = \"ros2\" needs `--features zenoh`"),
         PoseSourceKind::Sim => bail!("hw.pose.source = \"sim\" has no real pose source"),
     })
 }
@@ -255,7 +322,8 @@ pub fn fly(
     let simulated = config.hw.simulated();
     let emulator = if emulate_pad {
         let link = std::env::temp_dir().join(format!("dmpc-hw-pad-{}", std::process::id()));
-        let clock = if simulated {
+        // The simulated world (and the ROS 2 dry run's) drives the emulator's clock.
+        let clock = if simulated || config.hw.ros2_lab() {
             EmulatorClock::Manual
         } else {
             EmulatorClock::RealTime
@@ -272,6 +340,9 @@ pub fn fly(
         |e| e.path().to_path_buf(),
     );
     let port = port.display().to_string();
+    if config.hw.ros2_lab() {
+        return ros2_lab_run(config, &port, emulator.as_ref(), &flag, agents);
+    }
     Ok(if simulated {
         let (mut rig, _world) = sim_rig(config, &port, emulator.as_ref())?;
         if real_time {
@@ -289,9 +360,10 @@ fn real_run(
     flag: &AtomicBool,
     agents: &mut dyn Commander,
 ) -> Result<HwTrialResult> {
-    let poses = pose_source(&config.hw)?;
+    let ros = ros2_session(&config.hw)?;
+    let poses = pose_source(&config.hw, &ros)?;
     let pad = open_pad(port, &config.hw)?;
-    let ground = GroundRobot::new(MockGroundLink::default(), ground_config(config));
+    let ground = GroundRobot::new(ground_link(&config.hw, &ros)?, ground_config(config));
     let link = real_crazyflie(&config.hw.crazyflie)?;
     let mut rig = Rig {
         crazyflie: Crazyflie::new(link, crazyflie_config(config)),
@@ -301,7 +373,77 @@ fn real_run(
         pad_port: port.to_owned(),
         clock: WallClock::default(),
     };
-    Ok(run_hw_loop(config, &mut rig, flag, agents)?)
+    let result = run_hw_loop(config, &mut rig, flag, agents);
+    // The carrier stopped on every path out of the loop; a last stop for good measure.
+    let _ = rig.ground.stop();
+    #[cfg_attr(not(feature = "zenoh"), allow(unused_mut))]
+    let mut result = result?;
+    #[cfg(feature = "zenoh")]
+    {
+        let mut summary = match &rig.poses {
+            AnyPoseSource::Ros2(p) => Some(p.summary()),
+            _ => None,
+        };
+        if let AnyGroundLink::Ros2(g) = rig.ground.link() {
+            g.summarise(summary.get_or_insert_with(ros2::Ros2Summary::default));
+        }
+        result.ros2 = summary;
+    }
+    Ok(result)
+}
+
+/// The ROS 2 dry run: the simulated vehicles behind a simulated lab that speaks ROS 2
+/// (poses out, `cmd_vel` in), the loop reading and commanding them over ROS 2 as on the
+/// testbed, paced to the wall clock.
+#[cfg(feature = "zenoh")]
+fn ros2_lab_run(
+    config: &HwTrialConfig,
+    port: &str,
+    emulator: Option<&PtyEmulator>,
+    flag: &AtomicBool,
+    agents: &mut dyn Commander,
+) -> Result<HwTrialResult> {
+    let Some(ros) = ros2_session(&config.hw)? else {
+        bail!("the ROS 2 dry run needs pose.source = \"ros2\" and ground = \"ros2\"");
+    };
+    let (sim, world) = sim_rig(config, port, emulator)?;
+    let lab = ros.lab(&config.hw, world)?;
+    let mut clock = ros2::LabClock {
+        inner: sim.clock,
+        lab,
+        error: None,
+    };
+    clock.inner.paced_from = Some(std::time::Instant::now());
+    clock.lab.ros_offset_secs = dmpc::distributed::ros_time_secs() - clock.inner.now();
+    let mut rig = Rig {
+        crazyflie: sim.crazyflie,
+        ground: GroundRobot::new(ros.ground(&config.hw)?, ground_config(config)),
+        poses: ros.poses(&config.hw)?,
+        pad: sim.pad,
+        pad_port: sim.pad_port,
+        clock,
+    };
+    let result = run_hw_loop(config, &mut rig, flag, agents);
+    let _ = rig.ground.stop();
+    if let Some(e) = &rig.clock.error {
+        eprintln!("the simulated lab failed: {e}");
+    }
+    let mut result = result?;
+    let mut summary = rig.poses.summary();
+    rig.ground.link().summarise(&mut summary);
+    result.ros2 = Some(summary);
+    Ok(result)
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn ros2_lab_run(
+    _: &HwTrialConfig,
+    _: &str,
+    _: Option<&PtyEmulator>,
+    _: &AtomicBool,
+    _: &mut dyn Commander,
+) -> Result<HwTrialResult> {
+    bail!("the ROS 2 dry run needs the ROS 2 node: build dmpc-cli with `--features zenoh`")
 }
 
 #[cfg(feature = "crazyflie")]

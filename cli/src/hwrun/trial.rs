@@ -414,6 +414,9 @@ pub struct HwTrialResult {
     pub messages_to_platform: ChannelStats,
     /// Platform → multirotor messages.
     pub messages_to_multirotor: ChannelStats,
+    /// What the ROS 2 devices did (`pose.source = "ros2"`, `ground = "ros2"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ros2: Option<super::ros2_summary::Ros2Summary>,
 }
 
 /// One body's estimate from poses.
@@ -1581,6 +1584,7 @@ fn finish<
         platform_solves: summary.platform_solves,
         messages_to_platform: summary.messages_to_platform,
         messages_to_multirotor: summary.messages_to_multirotor,
+        ros2: None,
     }
 }
 
