@@ -265,3 +265,120 @@ fn stock_rmw_zenoh_subscribers_receive_poses_commands_and_clock_and_see_the_node
         "{clocks:?}"
     );
 }
+
+/// The hardware dry run on ROS 2: the simulated lab publishes its poses under `/sim` and
+/// listens for `/sim/husky/cmd_vel`; the independent peer relays `/sim/cf1/pose` →
+/// `/cf1/pose`, `/sim/husky/pose` → `/husky/pose` and `/husky/cmd_vel` →
+/// `/sim/husky/cmd_vel` (decoded and re-encoded by rosbags, its own attachments and
+/// GIDs), so every pose the loop flies on and every command the carrier gets went
+/// through the peer. The landing completes as the lockstep dry run's does.
+#[test]
+fn the_hardware_dry_run_lands_on_poses_and_cmd_vel_relayed_by_an_independent_peer() {
+    let Some(python) = python_with(&["zenoh", "rosbags"]) else {
+        return;
+    };
+    let dir = scratch("hw");
+    let domain = domain_id(7);
+    let port = free_port();
+    let relay = [
+        "/sim/cf1/pose=/cf1/pose:geometry_msgs/msg/PoseStamped",
+        "/sim/husky/pose=/husky/pose:geometry_msgs/msg/PoseStamped",
+        "/husky/cmd_vel=/sim/husky/cmd_vel:geometry_msgs/msg/Twist",
+    ];
+    let mut args = vec![
+        "--listen-endpoint".to_owned(),
+        format!("tcp/127.0.0.1:{port}"),
+        "--domain".into(),
+        domain.to_string(),
+        "--listen".into(),
+        "/husky/cmd_vel:geometry_msgs/msg/Twist".into(),
+    ];
+    for r in relay {
+        args.extend(["--relay".into(), r.into()]);
+    }
+    args.extend(["--forge".into(), "/cf1/pose".into()]);
+    let peer = PyPeer::spawn(&python, &peer_script(), &args, &dir.join("peer.stderr"));
+    assert!(peer.wait_for("ready", 20.0));
+
+    let dry_run = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/hw-dry-run.toml"),
+    )
+    .unwrap();
+    let config = dry_run
+        .replace("ground = \"sim\"", "ground = \"ros2\"")
+        .replace("source = \"sim\"", "source = \"ros2\"")
+        // The Python relay adds ~20 ms (median) and, on a loaded machine, spikes.
+        .replace("max_pose_age_secs = 0.1", "max_pose_age_secs = 0.3")
+        + &format!(
+            "\n[hw.ros2]\ndomain_id = {domain}\nconnect = [\"tcp/127.0.0.1:{port}\"]\n\
+             cmd_vel = \"/husky/cmd_vel\"\nlab_namespace = \"/sim\"\n"
+        );
+    assert!(config.contains("source = \"ros2\"") && config.contains("ground = \"ros2\""));
+    let path = dir.join("ros2-dry-run.toml");
+    std::fs::write(&path, config).unwrap();
+    let out = std::process::Command::new(common::exe())
+        .args([
+            "run",
+            "--hw",
+            path.to_str().unwrap(),
+            "--emulate-pad",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["end"], "landed", "{r}");
+    assert_eq!(r["touchdown"]["outcome"], "success", "{r}");
+    // The lockstep dry run of the same configuration (its own test pins it) lands at
+    // 0.5°; over ROS 2 the poses are up to a period later, so within a few degrees.
+    assert!(r["touchdown"]["tilt_deg"].as_f64().unwrap() < 5.0, "{r}");
+    let ros2 = &r["ros2"];
+    assert_eq!(ros2["domain_id"], domain);
+    // The multirotor's topic was attacked once every 10 relayed poses: every kind of
+    // forgery refused and counted as such, the landing the same; the carrier's topic,
+    // not attacked, refused nothing.
+    let forged = peer.of_kind("forged").count() as u64;
+    assert!(forged > 20, "{forged} attacks");
+    let [mr, carrier] = [&ros2["poses"][0], &ros2["poses"][1]];
+    assert_eq!(mr["topic"], "/cf1/pose");
+    for refused in ["bad_attachment", "other_publisher"] {
+        assert!(
+            mr[refused].as_u64().unwrap() + 2 >= forged,
+            "{refused}: {mr}"
+        );
+    }
+    // A far jump and a replay per attack: both counted as replayed.
+    assert!(mr["replayed"].as_u64().unwrap() + 4 >= 2 * forged, "{mr}");
+    for t in [mr, carrier] {
+        assert!(t["taken"].as_u64().unwrap() > 300, "{t}");
+        assert_eq!(t["oversized"], 0, "{t}");
+    }
+    for refused in ["bad_attachment", "other_publisher", "replayed"] {
+        assert_eq!(carrier[refused], 0, "{carrier}");
+    }
+    // The peer's first relayed poses come late (rosbags compiles its serialisers on
+    // first use, ~0.2 s) and may be refused by their stamps during pre-flight, as a
+    // replayed or delayed pose should be.
+    let stale = ros2["poses_stale_by_stamp"].as_u64().unwrap();
+    let taken = ros2["poses"][0]["taken"].as_u64().unwrap();
+    assert!(stale * 20 < taken, "{ros2}");
+    let latency = ros2["pose_latency_median_secs"].as_f64().unwrap();
+    assert!((0.0..0.05).contains(&latency), "{ros2}");
+    // Every command the loop published reached the peer (and through it the carrier).
+    let published = ros2["cmd_vel_published"].as_u64().unwrap();
+    assert!(published >= 40, "{ros2}");
+    let heard = peer.of_kind("sample").count() as u64;
+    assert!(
+        heard + 2 >= published && heard <= published,
+        "{heard} of {published}"
+    );
+    assert!(!peer.of_kind("relayed").collect::<Vec<_>>().is_empty());
+    eprintln!(
+        "ROS 2 dry run: {} tilt, {taken} poses per body ({stale} refused as stale), latency \
+         median {:.1} ms, {published} cmd_vel; {forged} attacks on /cf1/pose: {mr}",
+        r["touchdown"]["tilt_deg"],
+        latency * 1e3
+    );
+}

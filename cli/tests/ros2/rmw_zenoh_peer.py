@@ -13,7 +13,8 @@ messages by rosbags' CDR serialiser and the type hashes by rosbags' RIHS01.
 
 `--listen` prints one JSON line per sample on stdout (`{"kind": "sample", ...}`, its
 attachment decoded), `--relay IN=OUT:TYPE` republishes each sample of IN on OUT as a node
-`py_peer` of its own (decoded and re-encoded by rosbags, a new attachment), every
+`py_peer` of its own (decoded and re-encoded by rosbags, a new attachment), and with
+`--forge OUT` also attacks OUT (a second publisher, no attachment, a far jump, a replay), every
 liveliness token under `@ros2_lv/<domain>/**` is printed as `{"kind": "token", ...}`.
 Runs until stdin closes or `--secs` pass.
 """
@@ -60,6 +61,34 @@ def to_plain(msg):
     return msg
 
 
+def zero(ros_type):
+    """A message of `ros_type` with every field zero (rosbags' classes take no defaults)."""
+    T = TS.types
+    time0 = lambda: T["builtin_interfaces/msg/Time"](sec=0, nanosec=0)  # noqa: E731
+    header = lambda: T["std_msgs/msg/Header"](stamp=time0(), frame_id="")  # noqa: E731
+    v3 = lambda: T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)  # noqa: E731
+    twist = lambda: T["geometry_msgs/msg/Twist"](linear=v3(), angular=v3())  # noqa: E731
+    return {
+        "geometry_msgs/msg/PoseStamped": lambda: T[ros_type](
+            header=header(),
+            pose=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            ),
+        ),
+        "geometry_msgs/msg/Twist": twist,
+        "geometry_msgs/msg/TwistStamped": lambda: T[ros_type](header=header(), twist=twist()),
+        "rosgraph_msgs/msg/Clock": lambda: T[ros_type](clock=time0()),
+    }[ros_type]()
+
+
+def warm(ros_type):
+    """rosbags compiles a type's (de)serialiser on first use (~0.2 s): do it before ready."""
+    if ros_type in ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/Twist",
+                    "geometry_msgs/msg/TwistStamped", "rosgraph_msgs/msg/Clock"):
+        TS.deserialize_cdr(bytes(TS.serialize_cdr(zero(ros_type), ros_type)), ros_type)
+
+
 class Peer:
     def __init__(self, session, domain, zid):
         self.session = session
@@ -94,6 +123,8 @@ def main():
     ap.add_argument("--domain", type=int, default=0)
     ap.add_argument("--listen", action="append", default=[], help="TOPIC:TYPE")
     ap.add_argument("--relay", action="append", default=[], help="IN=OUT:TYPE")
+    ap.add_argument("--forge", action="append", default=[],
+                    help="a relayed topic to attack (see on_relay)")
     ap.add_argument("--secs", type=float, default=120.0)
     args = ap.parse_args()
 
@@ -141,14 +172,31 @@ def main():
                 return  # rmw_zenoh drops samples without an attachment
             msg = TS.deserialize_cdr(sample.payload.to_bytes(), ros_type)
             state["seq"] += 1
-            att = zext.z_serialize((zext.Int64(state["seq"]), zext.Int64(time.time_ns()), gid))
-            pub.put(bytes(TS.serialize_cdr(msg, ros_type)), attachment=att)
-            if state["seq"] == 1:
+            seq = state["seq"]
+            att = lambda s, g=gid: zext.z_serialize(  # noqa: E731
+                (zext.Int64(s), zext.Int64(time.time_ns()), g))
+            good = bytes(TS.serialize_cdr(msg, ros_type))
+            pub.put(good, attachment=att(seq))
+            if seq == 1:
                 emit({"kind": "relayed", "to": dst})
+            if dst in args.forge and seq > 100 and seq % 10 == 0:
+                # An attacker on the topic, once the subscriber has locked onto the relay:
+                # the pose teleported 3 m, from a second publisher, without an
+                # attachment, with the relay's GID and a sequence number far ahead, and
+                # the relay's last sample replayed.
+                msg.pose.position.x += 3.0
+                bad = bytes(TS.serialize_cdr(msg, ros_type))
+                pub.put(bad, attachment=att(1, bytes(16)))
+                pub.put(bad)
+                pub.put(bad, attachment=att(seq + 10**6))
+                pub.put(good, attachment=att(seq))
+                emit({"kind": "forged", "topic": dst, "seq": seq})
 
         keep.append(session.declare_subscriber(data_key(args.domain, src, ros_type), on_relay))
         keep.append(pub)
 
+    for spec in args.listen + args.relay:
+        warm(spec.rsplit(":", 1)[1])
     emit({"kind": "ready", "zid": str(session.zid())})
     deadline = time.time() + args.secs
     while time.time() < deadline:
