@@ -446,6 +446,40 @@ fn config_errors_name_the_field() {
         ),
         ("[hw.geofence]\nz = [0.0, 1.0]\n", "multirotor.start_m"),
         ("[multirotor]\nhorizn = 3\n", "horizn"),
+        // ROS 2 (issue 18): names as ROS checks them, each naming its key.
+        (
+            "[hw]\nground = \"sim\"\n[hw.pose]\nsource = \"ros2\"\n",
+            "hw.ground`: crazyflie = \"sim\" with pose.source = \"ros2\" is the ROS 2 dry run",
+        ),
+        (
+            "[hw]\nground = \"ros2\"\n[hw.pose]\nsource = \"ros2\"\nmultirotor_topic = \"/cf1//pose\"\n",
+            "hw.pose.multirotor_topic`: \"/cf1//pose\": has an empty token",
+        ),
+        (
+            "[hw]\nground = \"ros2\"\n[hw.pose]\nsource = \"ros2\"\nplatform_topic = \"/cf1/pose\"\n",
+            "hw.pose.platform_topic`: must differ from pose.multirotor_topic",
+        ),
+        (
+            "[hw]\nground = \"ros2\"\n[hw.pose]\nsource = \"ros2\"\n[hw.ros2]\ncmd_vel = \"husky/cmd-vel\"\n",
+            "hw.ros2.cmd_vel`: \"husky/cmd-vel\": may hold only letters",
+        ),
+        (
+            "[hw]\nground = \"ros2\"\n[hw.pose]\nsource = \"ros2\"\n[hw.ros2]\ndomain_id = 300\n",
+            "hw.ros2.domain_id`: is above 232",
+        ),
+        (
+            "[hw]\nground = \"ros2\"\n[hw.pose]\nsource = \"ros2\"\n[hw.ros2]\nnode_name = \"dmpc-hw\"\n",
+            "hw.ros2.node_name",
+        ),
+        (
+            "[hw]\nground = \"ros2\"\n[hw.pose]\nsource = \"ros2\"\n[hw.ros2]\nconnect = []\n",
+            "hw.ros2.connect`: the ROS 2 node needs an endpoint",
+        ),
+        (
+            "[hw.ros2]\nlab_namespace = \"/sim\"\n",
+            "hw.ros2.lab_namespace`: is for the ROS 2 dry run only",
+        ),
+        ("[hw.ros2]\ncmd_vell = \"/x\"\n", "cmd_vell"),
     ];
     for (text, field) in cases {
         let e = HwTrialConfig::from_toml(text).unwrap_err().to_string();
@@ -464,6 +498,23 @@ fn config_errors_name_the_field() {
     .unwrap();
     let dry = HwTrialConfig::from_toml(&file).unwrap();
     assert!(dry.hw.simulated());
+    let ros = HwTrialConfig::from_toml(
+        "[hw]\ncrazyflie = \"radio://0/80/2M/E7E7E7E7E7\"\nground = \"ros2\"\n\
+         [hw.pose]\nsource = \"ros2\"\n[hw.ros2]\ncmd_vel = \"husky/cmd_vel\"\n",
+    )
+    .unwrap();
+    assert!(!ros.hw.simulated() && !ros.hw.ros2_lab() && ros.hw.uses_ros2());
+    let lab = HwTrialConfig::from_toml(
+        "[hw]\nground = \"ros2\"\npad_timeout_secs = 0.2\npad_retries = 3\n\
+         [hw.pose]\nsource = \"ros2\"\n",
+    )
+    .unwrap();
+    assert!(lab.hw.ros2_lab());
+    for (name, ros2_lab) in [("hw-ros2-lab.toml", false), ("hw-ros2-dry-run.toml", true)] {
+        let path = format!("{}/../configs/{name}", env!("CARGO_MANIFEST_DIR"));
+        let c = HwTrialConfig::from_toml(&std::fs::read_to_string(path).unwrap()).unwrap();
+        assert!(c.hw.uses_ros2() && c.hw.ros2_lab() == ros2_lab, "{name}");
+    }
 }
 
 #[test]
