@@ -7,8 +7,12 @@
 //! * [`types`]: the message definitions, their DDS names and RIHS01 type hashes.
 //! * [`rmw_zenoh`]: key expressions, liveliness tokens and attachments of rmw_zenoh.
 //! * `node` (feature `zenoh`): a ROS 2 node on a zenoh session.
+//! * `dds` (feature `dds`): a ROS 2 node over DDS (RustDDS), what a stock ROS 2 speaks by
+//!   default: topics `rt/<name>`, types `pkg::msg::dds_::Name_`.
 
 pub mod cdr;
+#[cfg(feature = "dds")]
+pub mod dds;
 pub mod names;
 #[cfg(feature = "zenoh")]
 pub mod node;

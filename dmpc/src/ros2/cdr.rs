@@ -14,6 +14,11 @@
 //! Twist:       linear { x, y, z: f64 }, angular { x, y, z: f64 }
 //! ```
 //!
+//! What a received message must satisfy (its `validate`, which the CDR readers here and
+//! the DDS subscriptions of `dds`, feature `dds`, both apply): every number finite,
+//! nanoseconds below 1e9, frame ids of at most [`MAX_FRAME_ID`] bytes, and for a
+//! PoseStamped an orientation whose norm is within 1 % of one (then normalised).
+//!
 //! The carrier's command maps onto a Twist as REP 103 has it for a ground robot's base
 //! frame: `linear.x = v`, `angular.z = ω`, the rest zero. The test fixtures come from an
 //! independent serialiser (rosbags; `dmpc/fixtures/make_ros2_cdr.py`).
@@ -67,7 +72,63 @@ pub fn stamp(t_secs: f64) -> (i32, u32) {
     )
 }
 
+/// Refuses a non-finite number among `values`, naming `field`.
+///
+/// # Errors
+/// [`WireError::Invalid`] with the first non-finite value.
+pub fn check_finite(field: &'static str, values: &[f64]) -> Result<(), WireError> {
+    match values.iter().find(|v| !v.is_finite()) {
+        Some(&value) => Err(WireError::Invalid { field, value }),
+        None => Ok(()),
+    }
+}
+
+fn check_nanosec(field: &'static str, nanosec: u32) -> Result<(), WireError> {
+    if nanosec >= 1_000_000_000 {
+        return Err(WireError::Invalid {
+            field,
+            value: f64::from(nanosec),
+        });
+    }
+    Ok(())
+}
+
+fn check_frame_id(field: &'static str, frame_id: &str) -> Result<(), WireError> {
+    if frame_id.len() > MAX_FRAME_ID {
+        return Err(WireError::Invalid {
+            field,
+            value: frame_id.len() as f64,
+        });
+    }
+    Ok(())
+}
+
 impl PoseStamped {
+    /// This message if it is one dmpc accepts, its orientation normalised.
+    ///
+    /// # Errors
+    /// A [`WireError`] naming the field: nanoseconds of 1e9 or more, a frame id over
+    /// [`MAX_FRAME_ID`] bytes, a non-finite number, or an orientation whose norm is off
+    /// by more than 1 %.
+    pub fn validate(self) -> Result<Self, WireError> {
+        check_nanosec("PoseStamped.header.stamp.nanosec", self.nanosec)?;
+        check_frame_id("PoseStamped.header.frame_id", &self.frame_id)?;
+        check_finite("PoseStamped.pose.position", &self.position_m)?;
+        let q = self.orientation_xyzw;
+        check_finite("PoseStamped.pose.orientation", &q)?;
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if (norm - 1.0).abs() > 0.01 {
+            return Err(WireError::Invalid {
+                field: "PoseStamped.pose.orientation (norm)",
+                value: norm,
+            });
+        }
+        Ok(PoseStamped {
+            orientation_xyzw: q.map(|v| v / norm),
+            ..self
+        })
+    }
+
     /// The ROS message of a pose at `t_secs` in `frame_id`.
     #[must_use]
     pub fn from_pose(pose: &Pose, t_secs: f64, frame_id: &str) -> Self {
@@ -120,29 +181,38 @@ impl PoseStamped {
     /// normalised).
     pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
         let mut r = CdrReader::new(bytes, "PoseStamped")?;
-        let (sec, nanosec) = r.stamp("PoseStamped.header.stamp.nanosec")?;
+        let (sec, nanosec) = r.stamp()?;
         let frame_id = r.string("PoseStamped.header.frame_id")?;
-        let position_m: [f64; 3] = r.f64s("PoseStamped.pose.position")?;
-        let q: [f64; 4] = r.f64s("PoseStamped.pose.orientation")?;
+        let position_m = r.f64s()?;
+        let orientation_xyzw = r.f64s()?;
         r.finish()?;
-        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if (norm - 1.0).abs() > 0.01 {
-            return Err(WireError::Invalid {
-                field: "PoseStamped.pose.orientation (norm)",
-                value: norm,
-            });
-        }
-        Ok(PoseStamped {
+        PoseStamped {
             sec,
             nanosec,
             frame_id,
             position_m,
-            orientation_xyzw: q.map(|v| v / norm),
-        })
+            orientation_xyzw,
+        }
+        .validate()
     }
 }
 
 impl Twist {
+    /// This message if every number is finite, the two vectors named as given.
+    fn check(self, linear: &'static str, angular: &'static str) -> Result<Self, WireError> {
+        check_finite(linear, &self.linear)?;
+        check_finite(angular, &self.angular)?;
+        Ok(self)
+    }
+
+    /// This message if it is one dmpc accepts.
+    ///
+    /// # Errors
+    /// [`WireError::Invalid`] for a non-finite number, naming the field.
+    pub fn validate(self) -> Result<Self, WireError> {
+        self.check("Twist.linear", "Twist.angular")
+    }
+
     /// The Twist of a command to the carrier (`None` for a multirotor command).
     #[must_use]
     pub fn from_command(c: &Command) -> Option<Self> {
@@ -181,10 +251,10 @@ impl Twist {
     /// A bad header or length, or a non-finite number, naming the field.
     pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
         let mut r = CdrReader::new(bytes, "Twist")?;
-        let linear = r.f64s("Twist.linear")?;
-        let angular = r.f64s("Twist.angular")?;
+        let linear = r.f64s()?;
+        let angular = r.f64s()?;
         r.finish()?;
-        Ok(Twist { linear, angular })
+        Twist { linear, angular }.validate()
     }
 }
 
@@ -203,6 +273,20 @@ pub struct TwistStamped {
 }
 
 impl TwistStamped {
+    /// This message if it is one dmpc accepts.
+    ///
+    /// # Errors
+    /// A [`WireError`] naming the field: nanoseconds of 1e9 or more, a frame id over
+    /// [`MAX_FRAME_ID`] bytes or a non-finite number.
+    pub fn validate(self) -> Result<Self, WireError> {
+        check_nanosec("TwistStamped.header.stamp.nanosec", self.nanosec)?;
+        check_frame_id("TwistStamped.header.frame_id", &self.frame_id)?;
+        let twist = self
+            .twist
+            .check("TwistStamped.twist.linear", "TwistStamped.twist.angular")?;
+        Ok(TwistStamped { twist, ..self })
+    }
+
     /// The little-endian CDR serialisation.
     #[must_use]
     pub fn to_cdr(&self) -> Vec<u8> {
@@ -222,17 +306,18 @@ impl TwistStamped {
     /// As [`PoseStamped::from_cdr`], naming the field.
     pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
         let mut r = CdrReader::new(bytes, "TwistStamped")?;
-        let (sec, nanosec) = r.stamp("TwistStamped.header.stamp.nanosec")?;
+        let (sec, nanosec) = r.stamp()?;
         let frame_id = r.string("TwistStamped.header.frame_id")?;
-        let linear = r.f64s("TwistStamped.twist.linear")?;
-        let angular = r.f64s("TwistStamped.twist.angular")?;
+        let linear = r.f64s()?;
+        let angular = r.f64s()?;
         r.finish()?;
-        Ok(TwistStamped {
+        TwistStamped {
             sec,
             nanosec,
             frame_id,
             twist: Twist { linear, angular },
-        })
+        }
+        .validate()
     }
 }
 
@@ -267,23 +352,42 @@ pub struct Odometry {
 }
 
 impl Odometry {
+    /// This message if it is one dmpc accepts (the covariances, not kept, are the
+    /// reader's to check with [`check_finite`]).
+    ///
+    /// # Errors
+    /// A [`WireError`] naming the field: nanoseconds of 1e9 or more, a frame id over
+    /// [`MAX_FRAME_ID`] bytes or a non-finite number.
+    pub fn validate(self) -> Result<Self, WireError> {
+        check_nanosec("Odometry.header.stamp.nanosec", self.stamp.1)?;
+        check_frame_id("Odometry.header.frame_id", &self.frame_id)?;
+        check_frame_id("Odometry.child_frame_id", &self.child_frame_id)?;
+        check_finite("Odometry.pose.pose.position", &self.position_m)?;
+        check_finite("Odometry.pose.pose.orientation", &self.orientation_xyzw)?;
+        check_finite("Odometry.twist.twist.linear", &self.linear)?;
+        check_finite("Odometry.twist.twist.angular", &self.angular)?;
+        Ok(self)
+    }
+
     /// Reads a CDR-serialised Odometry (either byte order).
     ///
     /// # Errors
     /// A [`WireError`] naming the field.
     pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
         let mut r = CdrReader::new(bytes, "Odometry")?;
-        let stamp = r.stamp("Odometry.header.stamp.nanosec")?;
+        let stamp = r.stamp()?;
         let frame_id = r.string("Odometry.header.frame_id")?;
         let child_frame_id = r.string("Odometry.child_frame_id")?;
-        let position_m = r.f64s("Odometry.pose.pose.position")?;
-        let orientation_xyzw = r.f64s("Odometry.pose.pose.orientation")?;
-        let _: [f64; 36] = r.f64s("Odometry.pose.covariance")?;
-        let linear = r.f64s("Odometry.twist.twist.linear")?;
-        let angular = r.f64s("Odometry.twist.twist.angular")?;
-        let _: [f64; 36] = r.f64s("Odometry.twist.covariance")?;
+        let position_m = r.f64s()?;
+        let orientation_xyzw = r.f64s()?;
+        let pose_covariance: [f64; 36] = r.f64s()?;
+        let linear = r.f64s()?;
+        let angular = r.f64s()?;
+        let twist_covariance: [f64; 36] = r.f64s()?;
         r.finish()?;
-        Ok(Odometry {
+        check_finite("Odometry.pose.covariance", &pose_covariance)?;
+        check_finite("Odometry.twist.covariance", &twist_covariance)?;
+        Odometry {
             stamp,
             frame_id,
             child_frame_id,
@@ -291,7 +395,8 @@ impl Odometry {
             orientation_xyzw,
             linear,
             angular,
-        })
+        }
+        .validate()
     }
 }
 
@@ -383,31 +488,18 @@ impl<'a> CdrReader<'a> {
         self.bytes::<4>()
     }
 
-    fn stamp(&mut self, field: &'static str) -> Result<(i32, u32), WireError> {
+    /// `(sec, nanosec)`, unchecked (the message's `validate` checks them).
+    fn stamp(&mut self) -> Result<(i32, u32), WireError> {
         let sec = i32::from_ne_bytes(self.word4()?);
         let nanosec = u32::from_ne_bytes(self.word4()?);
-        if nanosec >= 1_000_000_000 {
-            return Err(WireError::Invalid {
-                field,
-                value: f64::from(nanosec),
-            });
-        }
         Ok((sec, nanosec))
     }
 
-    fn f64(&mut self, field: &'static str) -> Result<f64, WireError> {
-        let v = f64::from_ne_bytes(self.bytes::<8>()?);
-        if v.is_finite() {
-            Ok(v)
-        } else {
-            Err(WireError::Invalid { field, value: v })
-        }
-    }
-
-    fn f64s<const N: usize>(&mut self, field: &'static str) -> Result<[f64; N], WireError> {
+    /// `N` doubles, unchecked (the message's `validate` checks them).
+    fn f64s<const N: usize>(&mut self) -> Result<[f64; N], WireError> {
         let mut v = [0.0; N];
         for x in &mut v {
-            *x = self.f64(field)?;
+            *x = f64::from_ne_bytes(self.bytes::<8>()?);
         }
         Ok(v)
     }
