@@ -122,6 +122,27 @@ pub struct TimingArgs {
     pub speed: f64,
 }
 
+/// The ROS 2 middleware (`--rmw`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RmwArg {
+    /// rmw_zenoh.
+    Zenoh,
+    /// DDS on every interface.
+    Dds,
+    /// DDS on 127.0.0.1 only.
+    DdsLoopback,
+}
+
+impl From<RmwArg> for dmpc::ros2::Rmw {
+    fn from(a: RmwArg) -> Self {
+        match a {
+            RmwArg::Zenoh => dmpc::ros2::Rmw::Zenoh,
+            RmwArg::Dds => dmpc::ros2::Rmw::Dds,
+            RmwArg::DdsLoopback => dmpc::ros2::Rmw::DdsLoopback,
+        }
+    }
+}
+
 /// Arguments of `world`.
 #[derive(Debug, clap::Args)]
 pub struct WorldArgs {
@@ -155,6 +176,10 @@ pub struct WorldArgs {
     /// The ROS domain id of the ROS 2 topics (default: `ROS_DOMAIN_ID`, else 0).
     #[arg(long, value_name = "ID")]
     pub ros_domain_id: Option<u32>,
+    /// The middleware of the ROS 2 topics: rmw_zenoh (on this node's zenoh network) or
+    /// DDS (ROS 2's default; `dds-loopback`: 127.0.0.1 only; dmpc-cli feature `dds`).
+    #[arg(long, value_enum, default_value = "zenoh")]
+    pub rmw: RmwArg,
     /// Write the world's report (result, 50 Hz trace, events) as JSON to this file.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -191,6 +216,10 @@ pub struct AgentArgs {
     /// The ROS domain id of the ROS 2 topics (default: `ROS_DOMAIN_ID`, else 0).
     #[arg(long, value_name = "ID")]
     pub ros_domain_id: Option<u32>,
+    /// The middleware of the ROS 2 topics: rmw_zenoh (on this node's zenoh network) or
+    /// DDS (ROS 2's default; `dds-loopback`: 127.0.0.1 only; dmpc-cli feature `dds`).
+    #[arg(long, value_enum, default_value = "zenoh")]
+    pub rmw: RmwArg,
     /// Write the agent's report (solves, messages, events) as JSON to this file.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -293,6 +322,7 @@ mod imp {
         let config = crate::trial_args::config_of(args.config.as_deref(), &args.trial)?;
         let net = args.net.config(Role::World)?;
         let ros2 = Ros2Config {
+            rmw: args.rmw.into(),
             domain_id: domain_id(args.ros_domain_id)?,
             poses: args
                 .ros2_poses
@@ -434,6 +464,7 @@ mod imp {
             bail!("--ros2-cmd-vel is the platform's (it drives the carrier)");
         }
         let ros2 = Ros2Config {
+            rmw: args.rmw.into(),
             domain_id: domain_id(args.ros_domain_id)?,
             poses: None,
             cmd_vel: args

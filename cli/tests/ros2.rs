@@ -382,3 +382,122 @@ fn the_hardware_dry_run_lands_on_poses_and_cmd_vel_relayed_by_an_independent_pee
         latency * 1e3
     );
 }
+
+/// Over DDS (`--rmw dds-loopback`), against Cyclone DDS's Python binding
+/// (`dmpc/tests/ros2/dds_peer.py`, an independent DDS): the world's poses and the
+/// platform's `cmd_vel` reach a stock DDS subscriber of ROS 2's types on `rt/<topic>`.
+#[cfg(feature = "dds")]
+#[test]
+fn over_dds_a_cyclone_subscriber_receives_the_poses_and_commands() {
+    let Some(python) = python_with(&["cyclonedds"]) else {
+        return;
+    };
+    let dir = scratch("dds");
+    let sys = System::at(
+        dir.clone(),
+        dir.join("trial.toml"),
+        format!("dmpc-test/{}/dds", std::process::id()),
+    );
+    std::fs::write(&sys.config, "").unwrap();
+    let domain = 100 + domain_id(13) % 100;
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../dmpc/tests/ros2/dds_peer.py");
+    let xml = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2/cyclone_loopback.xml");
+    let mut child = std::process::Command::new(&python)
+        .arg(&script)
+        .args(["echo", "--domain", &domain.to_string(), "--secs", "60"])
+        .args([
+            "--pose",
+            "/lab/multirotor/pose",
+            "--pose",
+            "/lab/carrier/pose",
+        ])
+        .args(["--twist", "/husky/cmd_vel"])
+        .env("CYCLONEDDS_URI", format!("file://{}", xml.display()))
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::fs::File::create(dir.join("peer.stderr")).unwrap())
+        .spawn()
+        .unwrap();
+    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut out, &mut line).unwrap();
+    assert!(line.contains("ready"), "{line}");
+    let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::<Value>::new()));
+    let sink = lines.clone();
+    std::thread::spawn(move || {
+        for l in std::io::BufRead::lines(out).map_while(Result::ok) {
+            if let Ok(v) = serde_json::from_str(&l) {
+                sink.lock().unwrap().push(v);
+            }
+        }
+    });
+    let dds = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+        v.extend([
+            "--rmw".into(),
+            "dds-loopback".into(),
+            "--ros-domain-id".into(),
+            domain.to_string(),
+        ]);
+        v
+    };
+    let mut w = sys.args(&["world"], "world.json", &["--listen", &sys.world_ep]);
+    w.extend(dds(&["--ros2-poses", "/lab"]));
+    let m = sys.args(
+        &["agent", "multirotor"],
+        "multirotor.json",
+        &["--listen", &sys.multirotor_ep, "--connect", &sys.world_ep],
+    );
+    let mut p = sys.args(
+        &["agent", "platform"],
+        "platform.json",
+        &["--connect", &sys.world_ep, "--connect", &sys.multirotor_ep],
+    );
+    p.extend(dds(&["--ros2-cmd-vel", "/husky/cmd_vel"]));
+    let mut nodes = [
+        Proc::spawn(&w, &dir.join("world.stderr")),
+        Proc::spawn(&m, &dir.join("multirotor.stderr")),
+        Proc::spawn(&p, &dir.join("platform.stderr")),
+    ];
+    let deadline = Instant::now() + Duration::from_secs(90);
+    while !nodes
+        .iter_mut()
+        .all(|n| n.child.try_wait().unwrap().is_some())
+    {
+        assert!(Instant::now() < deadline, "the nodes did not finish");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for (n, name) in nodes.iter_mut().zip(["world", "multirotor", "platform"]) {
+        assert!(n.child.wait().unwrap().success(), "{}", sys.stderr(name));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    drop(child.stdin.take());
+    let _ = child.kill();
+    let _ = child.wait();
+    let got = lines.lock().unwrap().clone();
+    let of = |topic: &str| got.iter().filter(|v| v["topic"] == topic).count();
+    // Volatile DDS: the samples before discovery matched (~0.2 s) are not delivered.
+    assert!(
+        of("/lab/multirotor/pose") > 100,
+        "{}",
+        of("/lab/multirotor/pose")
+    );
+    assert!(of("/lab/carrier/pose") > 100);
+    assert!(of("/husky/cmd_vel") > 20, "{}", of("/husky/cmd_vel"));
+    for v in got.iter().filter(|v| v["topic"] == "/husky/cmd_vel") {
+        assert_eq!(v["type"], "Twist");
+        assert_eq!(v["linear"]["y"].as_f64().unwrap(), 0.0, "{v}");
+        assert_eq!(v["angular"]["x"].as_f64().unwrap(), 0.0, "{v}");
+    }
+    for v in got.iter().filter(|v| v["topic"] == "/lab/multirotor/pose") {
+        assert_eq!(v["header"]["frame_id"], "world", "{v}");
+        let z = v["pose"]["position"]["z"].as_f64().unwrap();
+        assert!((0.9..2.2).contains(&z), "{v}");
+    }
+    eprintln!(
+        "DDS: {} multirotor poses, {} carrier poses, {} commands",
+        of("/lab/multirotor/pose"),
+        of("/lab/carrier/pose"),
+        of("/husky/cmd_vel")
+    );
+}

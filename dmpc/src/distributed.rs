@@ -78,7 +78,7 @@ use crate::config::{LostPeerPolicy, TrialConfig};
 use crate::liveness::{Heard, Liveness, PeerStatus};
 use crate::models::multirotor::NX as MR_NX;
 use crate::net::{Inbox, InboxStats, NetConfig, NetError, Node};
-use crate::ros2::node::{RosNode, RosPublisher};
+use crate::ros2::any::{AnyNode, Publisher, Rmw};
 use crate::sim::{
     Agents, MapChoice, Outcome, Schedule, SimError, SolveTimeSummary, Touchdown, TrialResult,
     TrialSeeds, World, build_agents, carrier_state_of, multirotor_state_of,
@@ -149,11 +149,13 @@ pub enum Timing {
     RealTime,
 }
 
-/// ROS 2 copies of the streams as rmw_zenoh puts them on zenoh ([`crate::ros2`]): a
-/// stock ROS 2 node on `rmw_zenoh_cpp` in the same domain, on the same zenoh network,
-/// lists the node and its topics and echoes them.
+/// ROS 2 copies of the streams ([`crate::ros2`]), as rmw_zenoh puts them on zenoh or
+/// over DDS: a stock ROS 2 node in the same domain, on either middleware, lists the node
+/// and its topics and echoes them.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Ros2Config {
+    /// The middleware: rmw_zenoh (on this process's zenoh session) or DDS.
+    pub rmw: Rmw,
     /// The ROS domain id.
     pub domain_id: u32,
     /// World: also publish each body's pose as `geometry_msgs/PoseStamped` (frame
@@ -176,59 +178,59 @@ pub fn pose_topic(ns: &str, vehicle: Vehicle) -> Result<String, crate::ros2::nam
     crate::ros2::names::topic("--ros2-poses", &format!("{ns}/{}/pose", vehicle.name()))
 }
 
+/// The carrier's command publisher (`Twist` or `TwistStamped`).
+#[derive(Debug)]
+enum CmdVel {
+    Twist(Publisher<crate::ros2::cdr::Twist>),
+    Stamped(Publisher<crate::ros2::cdr::TwistStamped>),
+}
+
 /// The ROS 2 publishers of one process.
 #[derive(Debug)]
 pub struct Ros2Streams {
-    _node: RosNode,
-    poses: Option<[RosPublisher; 2]>,
-    clock: Option<RosPublisher>,
-    cmd_vel: Option<(RosPublisher, bool)>,
+    _node: AnyNode,
+    poses: Option<[Publisher<crate::ros2::cdr::PoseStamped>; 2]>,
+    clock: Option<Publisher<crate::ros2::cdr::Clock>>,
+    cmd_vel: Option<CmdVel>,
 }
 
 impl Ros2Streams {
-    /// The node `name` on `node`'s session with the publishers `config` asks for (`None`
-    /// when it asks for none); `/clock` with `sim_clock`.
+    /// The node `name` on `config.rmw` (rmw_zenoh on `node`'s session, or DDS) with the
+    /// publishers `config` asks for (`None` when it asks for none); `/clock` with
+    /// `sim_clock`.
     ///
     /// # Errors
-    /// A name ROS would refuse, or a declaration zenoh refuses.
+    /// A name ROS would refuse, or a declaration the middleware refuses.
     pub fn open(
         node: &Node,
         name: &str,
         config: &Ros2Config,
         sim_clock: bool,
     ) -> Result<Option<Self>, DistributedError> {
-        use crate::ros2::types::{CLOCK, POSE_STAMPED, TWIST_MSG, TWIST_STAMPED};
         if config.poses.is_none() && config.cmd_vel.is_none() {
             return Ok(None);
         }
-        let mut ros = RosNode::new(node.zenoh_session(), config.domain_id, name)?;
+        let mut ros = AnyNode::new(config.rmw, node.zenoh_session(), config.domain_id, name)?;
         let poses = match &config.poses {
             Some(ns) => {
-                let mut p = |v| -> Result<RosPublisher, DistributedError> {
+                let mut p = |v| -> Result<_, DistributedError> {
                     let topic = pose_topic(ns, v).map_err(crate::ros2::node::RosError::from)?;
-                    Ok(ros.publisher("--ros2-poses", &topic, &POSE_STAMPED)?)
+                    Ok(ros.publisher("--ros2-poses", &topic)?)
                 };
                 Some([p(Vehicle::Multirotor)?, p(Vehicle::Carrier)?])
             }
             None => None,
         };
         let clock = if sim_clock && poses.is_some() {
-            Some(ros.publisher("/clock", "/clock", &CLOCK)?)
+            Some(ros.publisher("/clock", "/clock")?)
         } else {
             None
         };
         let cmd_vel = match &config.cmd_vel {
-            Some(topic) => {
-                let ty = if config.cmd_vel_stamped {
-                    &TWIST_STAMPED
-                } else {
-                    &TWIST_MSG
-                };
-                Some((
-                    ros.publisher("--ros2-cmd-vel", topic, ty)?,
-                    config.cmd_vel_stamped,
-                ))
+            Some(topic) if config.cmd_vel_stamped => {
+                Some(CmdVel::Stamped(ros.publisher("--ros2-cmd-vel", topic)?))
             }
+            Some(topic) => Some(CmdVel::Twist(ros.publisher("--ros2-cmd-vel", topic)?)),
             None => None,
         };
         Ok(Some(Ros2Streams {
@@ -247,8 +249,9 @@ impl Ros2Streams {
     pub fn pose(&mut self, pose: &Pose, stamp_secs: f64) -> Result<(), DistributedError> {
         if let Some(p) = &mut self.poses {
             let i = usize::from(pose.vehicle == Vehicle::Carrier);
-            let msg = crate::ros2::cdr::PoseStamped::from_pose(pose, stamp_secs, "world");
-            p[i].publish(msg.to_cdr())?;
+            p[i].publish(&crate::ros2::cdr::PoseStamped::from_pose(
+                pose, stamp_secs, "world",
+            ))?;
         }
         Ok(())
     }
@@ -260,7 +263,7 @@ impl Ros2Streams {
     pub fn clock(&mut self, t_secs: f64) -> Result<(), DistributedError> {
         if let Some(c) = &mut self.clock {
             let (sec, nanosec) = crate::ros2::cdr::stamp(t_secs);
-            c.publish(crate::ros2::cdr::clock_cdr(sec, nanosec))?;
+            c.publish(&crate::ros2::cdr::Clock { sec, nanosec })?;
         }
         Ok(())
     }
@@ -270,23 +273,21 @@ impl Ros2Streams {
     /// # Errors
     /// A transport failure.
     pub fn command(&mut self, command: &Command, stamp_secs: f64) -> Result<(), DistributedError> {
-        if let (Some((p, stamped)), Some(twist)) = (
-            &mut self.cmd_vel,
-            crate::ros2::cdr::Twist::from_command(command),
-        ) {
-            let cdr = if *stamped {
+        let Some(twist) = crate::ros2::cdr::Twist::from_command(command) else {
+            return Ok(());
+        };
+        match &mut self.cmd_vel {
+            Some(CmdVel::Twist(p)) => p.publish(&twist)?,
+            Some(CmdVel::Stamped(p)) => {
                 let (sec, nanosec) = crate::ros2::cdr::stamp(stamp_secs);
-                crate::ros2::cdr::TwistStamped {
+                p.publish(&crate::ros2::cdr::TwistStamped {
                     sec,
                     nanosec,
                     frame_id: "base_link".into(),
                     twist,
-                }
-                .to_cdr()
-            } else {
-                twist.to_cdr()
-            };
-            p.publish(cdr)?;
+                })?;
+            }
+            None => {}
         }
         Ok(())
     }

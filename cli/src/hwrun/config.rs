@@ -75,6 +75,9 @@ pub enum GroundKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Ros2HwConfig {
+    /// The middleware: `"zenoh"` (rmw_zenoh), `"dds"` (ROS 2's default; dmpc-cli feature
+    /// `dds`) or `"dds-loopback"` (DDS on 127.0.0.1 only).
+    pub rmw: dmpc::ros2::Rmw,
     /// The ROS domain id (none: `ROS_DOMAIN_ID`, else 0).
     pub domain_id: Option<u32>,
     /// The node's name.
@@ -101,6 +104,7 @@ pub struct Ros2HwConfig {
 impl Default for Ros2HwConfig {
     fn default() -> Self {
         Self {
+            rmw: dmpc::ros2::Rmw::Zenoh,
             domain_id: None,
             node_name: "dmpc_hw".into(),
             connect: vec!["tcp/127.0.0.1:7447".into()],

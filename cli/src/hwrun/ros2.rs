@@ -14,10 +14,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use dmpc::net::{NetConfig, Node};
+use dmpc::ros2::any::{AnyNode, AnyStats, Publisher, Subscription};
 use dmpc::ros2::cdr::{Odometry, PoseStamped, Twist, TwistStamped};
 use dmpc::ros2::names;
-use dmpc::ros2::node::{RosNode, RosPublisher, RosSubscription, SubscriptionStats};
-use dmpc::ros2::types::{ODOMETRY, POSE_STAMPED, TWIST_MSG, TWIST_STAMPED};
 use hw::HwError;
 use hw::ground::GroundLink;
 use hw::pose::{PoseSample, PoseSource};
@@ -30,15 +29,29 @@ use super::world::{SharedWorld, SimClock, SimGround, SimPoses};
 /// The most latencies kept for the summary's median (the newest).
 const LATENCY_WINDOW: usize = 8192;
 
-fn topic_summary(topic: &str, s: SubscriptionStats) -> TopicSummary {
+fn topic_summary(topic: &str, s: AnyStats) -> TopicSummary {
     TopicSummary {
         topic: topic.to_owned(),
-        taken: s.taken,
-        bad_attachment: s.bad_attachment,
-        other_publisher: s.other_publisher,
-        replayed: s.replayed,
-        oversized: s.oversized,
+        taken: s.zenoh.taken,
+        bad_attachment: s.zenoh.bad_attachment,
+        other_publisher: s.zenoh.other_publisher,
+        replayed: s.zenoh.replayed,
+        oversized: s.zenoh.oversized,
     }
+}
+
+/// The carrier's command publisher (`Twist` or `TwistStamped`).
+#[derive(Debug)]
+enum CmdVel {
+    Twist(Publisher<Twist>),
+    Stamped(Publisher<TwistStamped>),
+}
+
+/// The lab's `cmd_vel` subscription.
+#[derive(Debug)]
+enum CmdVelIn {
+    Twist(Subscription<Twist>),
+    Stamped(Subscription<TwistStamped>),
 }
 
 /// The trial's zenoh session and ROS domain.
@@ -66,9 +79,9 @@ impl Ros2Session {
         Ok(Ros2Session { node, domain_id })
     }
 
-    fn node(&self, name: &str) -> Result<RosNode> {
-        RosNode::new(self.node.zenoh_session(), self.domain_id, name)
-            .with_context(|| format!("declaring the ROS 2 node {name}"))
+    fn node(&self, hw: &HwConfig, name: &str) -> Result<AnyNode> {
+        AnyNode::new(hw.ros2.rmw, self.node.zenoh_session(), self.domain_id, name)
+            .with_context(|| format!("declaring the ROS 2 node {name} ({:?})", hw.ros2.rmw))
     }
 
     /// The pose source of `[hw.pose]`'s two topics.
@@ -76,9 +89,9 @@ impl Ros2Session {
     /// # Errors
     /// A declaration zenoh refuses.
     pub fn poses(&self, hw: &HwConfig) -> Result<Ros2PoseSource> {
-        let mut node = self.node(&hw.ros2.node_name)?;
+        let mut node = self.node(hw, &hw.ros2.node_name)?;
         let mut sub = |what: &str, topic: &str| {
-            node.subscription(what, topic, &POSE_STAMPED)
+            node.subscription(what, topic)
                 .with_context(|| format!("subscribing {topic} ({what})"))
         };
         let subs = [
@@ -91,7 +104,6 @@ impl Ros2Session {
             bodies: [hw.pose.multirotor_body, hw.pose.platform_body],
             max_age_secs: hw.max_pose_age_secs,
             stale: 0,
-            malformed: 0,
             latencies: Vec::new(),
             latency_max: None,
             domain_id: self.domain_id,
@@ -103,18 +115,16 @@ impl Ros2Session {
     /// # Errors
     /// A declaration zenoh refuses.
     pub fn ground(&self, hw: &HwConfig) -> Result<Ros2Ground> {
-        let mut node = self.node(&format!("{}_ground", hw.ros2.node_name))?;
-        let ty = if hw.ros2.cmd_vel_stamped {
-            &TWIST_STAMPED
+        let mut node = self.node(hw, &format!("{}_ground", hw.ros2.node_name))?;
+        let (what, topic) = ("hw.ros2.cmd_vel", &hw.ros2.cmd_vel);
+        let cmd_vel = if hw.ros2.cmd_vel_stamped {
+            CmdVel::Stamped(node.publisher(what, topic)?)
         } else {
-            &TWIST_MSG
+            CmdVel::Twist(node.publisher(what, topic)?)
         };
-        let cmd_vel = node
-            .publisher("hw.ros2.cmd_vel", &hw.ros2.cmd_vel, ty)
-            .context("declaring the cmd_vel publisher")?;
         let odometry = match &hw.ros2.odometry {
             Some(topic) => Some(
-                node.subscription("hw.ros2.odometry", topic, &ODOMETRY)
+                node.subscription("hw.ros2.odometry", topic)
                     .context("subscribing the odometry")?,
             ),
             None => None,
@@ -122,7 +132,6 @@ impl Ros2Session {
         Ok(Ros2Ground {
             _node: node,
             cmd_vel,
-            stamped: hw.ros2.cmd_vel_stamped,
             odometry,
             odometry_taken: 0,
             odometry_last_speed_mps: None,
@@ -134,7 +143,7 @@ impl Ros2Session {
     /// # Errors
     /// A bad name or a declaration zenoh refuses.
     pub fn lab(&self, hw: &HwConfig, world: SharedWorld) -> Result<Ros2Lab> {
-        let mut node = self.node("dmpc_sim_lab")?;
+        let mut node = self.node(hw, "dmpc_sim_lab")?;
         let ns = hw.ros2.lab_namespace.clone().unwrap_or_default();
         let under = |topic: &str| {
             if ns.is_empty() {
@@ -143,24 +152,17 @@ impl Ros2Session {
                 format!("{}{topic}", ns.trim_end_matches('/'))
             }
         };
+        let what = "hw.ros2.lab_namespace";
         let publishers = [
-            node.publisher(
-                "hw.ros2.lab_namespace",
-                &under(&hw.pose.multirotor_topic),
-                &POSE_STAMPED,
-            )?,
-            node.publisher(
-                "hw.ros2.lab_namespace",
-                &under(&hw.pose.platform_topic),
-                &POSE_STAMPED,
-            )?,
+            node.publisher(what, &under(&hw.pose.multirotor_topic))?,
+            node.publisher(what, &under(&hw.pose.platform_topic))?,
         ];
-        let ty = if hw.ros2.cmd_vel_stamped {
-            &TWIST_STAMPED
+        let topic = under(&hw.ros2.cmd_vel);
+        let cmd_vel = if hw.ros2.cmd_vel_stamped {
+            CmdVelIn::Stamped(node.subscription(what, &topic)?)
         } else {
-            &TWIST_MSG
+            CmdVelIn::Twist(node.subscription(what, &topic)?)
         };
-        let cmd_vel = node.subscription("hw.ros2.lab_namespace", &under(&hw.ros2.cmd_vel), ty)?;
         Ok(Ros2Lab {
             _node: node,
             poses: SimPoses(world.clone()),
@@ -168,7 +170,6 @@ impl Ros2Session {
             publishers,
             bodies: [hw.pose.multirotor_body, hw.pose.platform_body],
             cmd_vel,
-            stamped: hw.ros2.cmd_vel_stamped,
             ros_offset_secs: dmpc::distributed::ros_time_secs(),
         })
     }
@@ -177,12 +178,11 @@ impl Ros2Session {
 /// Poses from two `PoseStamped` topics, one per rigid body.
 #[derive(Debug)]
 pub struct Ros2PoseSource {
-    _node: RosNode,
-    subs: [RosSubscription; 2],
+    _node: AnyNode,
+    subs: [Subscription<PoseStamped>; 2],
     bodies: [u8; 2],
     max_age_secs: f64,
     stale: u64,
-    malformed: u64,
     latencies: Vec<f64>,
     latency_max: Option<f64>,
     domain_id: u32,
@@ -190,11 +190,7 @@ pub struct Ros2PoseSource {
 
 impl Ros2PoseSource {
     fn take(&mut self, i: usize) -> Option<PoseSample> {
-        while let Some(sample) = self.subs[i].next(Duration::ZERO) {
-            let Ok(msg) = PoseStamped::from_cdr(&sample.cdr) else {
-                self.malformed += 1;
-                continue;
-            };
+        while let Some(msg) = self.subs[i].next() {
             let (stamp, pose) = msg.to_pose(dmpc::wire::Vehicle::Multirotor);
             let latency = dmpc::distributed::ros_time_secs() - stamp;
             if latency.abs() > self.max_age_secs {
@@ -229,7 +225,7 @@ impl Ros2PoseSource {
                 .map(|s| topic_summary(s.topic(), s.stats()))
                 .collect(),
             poses_stale_by_stamp: self.stale,
-            poses_malformed: self.malformed,
+            poses_malformed: self.subs.iter().map(|s| s.stats().malformed).sum(),
             pose_latency_median_secs: sorted.get(sorted.len() / 2).copied(),
             pose_latency_max_secs: self.latency_max,
             ..Ros2Summary::default()
@@ -257,10 +253,9 @@ impl PoseSource for Ros2PoseSource {
 /// The Husky over ROS 2.
 #[derive(Debug)]
 pub struct Ros2Ground {
-    _node: RosNode,
-    cmd_vel: RosPublisher,
-    stamped: bool,
-    odometry: Option<RosSubscription>,
+    _node: AnyNode,
+    cmd_vel: CmdVel,
+    odometry: Option<Subscription<Odometry>>,
     odometry_taken: u64,
     odometry_last_speed_mps: Option<f64>,
 }
@@ -268,7 +263,10 @@ pub struct Ros2Ground {
 impl Ros2Ground {
     /// Adds the ground's counts to `summary`.
     pub fn summarise(&self, summary: &mut Ros2Summary) {
-        summary.cmd_vel_published = self.cmd_vel.published();
+        summary.cmd_vel_published = match &self.cmd_vel {
+            CmdVel::Twist(p) => p.published(),
+            CmdVel::Stamped(p) => p.published(),
+        };
         summary.odometry_taken = self.odometry_taken;
         summary.odometry_last_speed_mps = self.odometry_last_speed_mps;
     }
@@ -280,27 +278,23 @@ impl GroundLink for Ros2Ground {
             linear: [v_mps, 0.0, 0.0],
             angular: [0.0, 0.0, omega_rad_s],
         };
-        let cdr = if self.stamped {
-            let (sec, nanosec) = dmpc::ros2::cdr::stamp(dmpc::distributed::ros_time_secs());
-            TwistStamped {
-                sec,
-                nanosec,
-                frame_id: "base_link".into(),
-                twist,
+        let sent = match &mut self.cmd_vel {
+            CmdVel::Twist(p) => p.publish(&twist),
+            CmdVel::Stamped(p) => {
+                let (sec, nanosec) = dmpc::ros2::cdr::stamp(dmpc::distributed::ros_time_secs());
+                p.publish(&TwistStamped {
+                    sec,
+                    nanosec,
+                    frame_id: "base_link".into(),
+                    twist,
+                })
             }
-            .to_cdr()
-        } else {
-            twist.to_cdr()
         };
-        self.cmd_vel
-            .publish(cdr)
-            .map_err(|e| HwError::Link(format!("cmd_vel: {e}")))?;
+        sent.map_err(|e| HwError::Link(format!("cmd_vel: {e}")))?;
         if let Some(sub) = &mut self.odometry {
-            while let Some(s) = sub.next(Duration::ZERO) {
-                if let Ok(odom) = Odometry::from_cdr(&s.cdr) {
-                    self.odometry_taken += 1;
-                    self.odometry_last_speed_mps = Some(odom.linear[0]);
-                }
+            while let Some(odom) = sub.next() {
+                self.odometry_taken += 1;
+                self.odometry_last_speed_mps = Some(odom.linear[0]);
             }
         }
         Ok(())
@@ -312,13 +306,12 @@ impl GroundLink for Ros2Ground {
 /// hands the newest `cmd_vel` to the simulated carrier's base controller.
 #[derive(Debug)]
 pub struct Ros2Lab {
-    _node: RosNode,
+    _node: AnyNode,
     poses: SimPoses,
     ground: SimGround,
-    publishers: [RosPublisher; 2],
+    publishers: [Publisher<PoseStamped>; 2],
     bodies: [u8; 2],
-    cmd_vel: RosSubscription,
-    stamped: bool,
+    cmd_vel: CmdVelIn,
     /// ROS time at world time 0, s (the world is paced to the wall clock from then).
     pub ros_offset_secs: f64,
 }
@@ -342,18 +335,16 @@ impl Ros2Lab {
             // Stamped when the frame was taken, as a motion capture driver stamps it.
             let msg = PoseStamped::from_pose(&pose, self.ros_offset_secs + s.t_secs, "world");
             self.publishers[i]
-                .publish(msg.to_cdr())
+                .publish(&msg)
                 .map_err(|e| HwError::Link(format!("lab poses: {e}")))?;
         }
-        while let Some(s) = self.cmd_vel.next(Duration::ZERO) {
-            let twist = if self.stamped {
-                TwistStamped::from_cdr(&s.cdr).map(|t| t.twist)
-            } else {
-                Twist::from_cdr(&s.cdr)
+        loop {
+            let twist = match &mut self.cmd_vel {
+                CmdVelIn::Twist(s) => s.next(),
+                CmdVelIn::Stamped(s) => s.next().map(|t| t.twist),
             };
-            if let Ok(t) = twist {
-                self.ground.send_velocity(t.linear[0], t.angular[2])?;
-            }
+            let Some(t) = twist else { break };
+            self.ground.send_velocity(t.linear[0], t.angular[2])?;
         }
         Ok(())
     }

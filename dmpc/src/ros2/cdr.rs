@@ -321,6 +321,40 @@ impl TwistStamped {
     }
 }
 
+/// `rosgraph_msgs/msg/Clock` (sim time for ROS tools).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Clock {
+    /// `clock.sec`.
+    pub sec: i32,
+    /// `clock.nanosec`, below 1e9.
+    pub nanosec: u32,
+}
+
+impl Clock {
+    /// The little-endian CDR serialisation.
+    #[must_use]
+    pub fn to_cdr(&self) -> Vec<u8> {
+        clock_cdr(self.sec, self.nanosec)
+    }
+
+    /// Reads a CDR-serialised Clock (either byte order).
+    ///
+    /// # Errors
+    /// A bad header or length, nanoseconds of 1e9 or more.
+    pub fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
+        let mut r = CdrReader::new(bytes, "Clock")?;
+        let (sec, nanosec) = r.stamp()?;
+        r.finish()?;
+        if nanosec >= 1_000_000_000 {
+            return Err(WireError::Invalid {
+                field: "Clock.clock.nanosec",
+                value: f64::from(nanosec),
+            });
+        }
+        Ok(Clock { sec, nanosec })
+    }
+}
+
 /// `rosgraph_msgs/msg/Clock` at `(sec, nanosec)`, little-endian CDR (ROS tools on sim
 /// time read `/clock`).
 #[must_use]

@@ -457,14 +457,7 @@ impl DdsMessage for Odometry {
     }
 }
 
-/// `rosgraph_msgs/msg/Clock` (sim time for ROS tools, [`cdr::clock_cdr`] in CDR).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Clock {
-    /// `clock.sec`.
-    pub sec: i32,
-    /// `clock.nanosec`, below 1e9.
-    pub nanosec: u32,
-}
+pub use super::cdr::Clock;
 
 /// `rosgraph_msgs/msg/Clock`; a received one must have nanoseconds below 1e9.
 impl DdsMessage for Clock {

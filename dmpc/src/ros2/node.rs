@@ -34,6 +34,9 @@ pub enum RosError {
     /// A name ROS would refuse.
     #[error(transparent)]
     Name(#[from] NameError),
+    /// The other middleware (DDS) refused, or is not built in.
+    #[error("{0}")]
+    Middleware(String),
     /// zenoh refused a declaration or a put.
     #[error("zenoh ({what}): {reason}")]
     Zenoh {
