@@ -127,7 +127,7 @@ pub enum AnyPoseSource {
     Replay(ReplayPoseSource),
     /// ROS 2 `PoseStamped` topics.
     #[cfg(feature = "zenoh")]
-    Ros2(ros2::Ros2PoseSource),
+    Ros2(Box<ros2::Ros2PoseSource>),
 }
 
 impl PoseSource for AnyPoseSource {
@@ -148,7 +148,7 @@ pub enum AnyGroundLink {
     Parked(MockGroundLink),
     /// The Husky over ROS 2.
     #[cfg(feature = "zenoh")]
-    Ros2(ros2::Ros2Ground),
+    Ros2(Box<ros2::Ros2Ground>),
 }
 
 impl hw::ground::GroundLink for AnyGroundLink {
@@ -185,7 +185,7 @@ fn ros2_session(hw: &HwConfig) -> Result<MaybeRos2> {
 fn ground_link(hw: &HwConfig, ros: &MaybeRos2) -> Result<AnyGroundLink> {
     match (hw.ground, ros) {
         #[cfg(feature = "zenoh")]
-        (config::GroundKind::Ros2, Some(r)) => Ok(AnyGroundLink::Ros2(r.ground(hw)?)),
+        (config::GroundKind::Ros2, Some(r)) => Ok(AnyGroundLink::Ros2(Box::new(r.ground(hw)?))),
         (config::GroundKind::Parked, _) => Ok(AnyGroundLink::Parked(MockGroundLink::default())),
         (g, _) => bail!("hw.ground = {g:?} has no link here"),
     }
@@ -214,7 +214,7 @@ fn pose_source(hw: &HwConfig, ros: &MaybeRos2) -> Result<AnyPoseSource> {
         }
         #[cfg(feature = "zenoh")]
         PoseSourceKind::Ros2 => match ros {
-            Some(r) => AnyPoseSource::Ros2(r.poses(hw)?),
+            Some(r) => AnyPoseSource::Ros2(Box::new(r.poses(hw)?)),
             None => bail!("hw.pose.source = \"ros2\" without its session"),
         },
         #[cfg(not(feature = "zenoh"))]

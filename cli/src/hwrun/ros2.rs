@@ -190,7 +190,7 @@ pub struct Ros2PoseSource {
 
 impl Ros2PoseSource {
     fn take(&mut self, i: usize) -> Option<PoseSample> {
-        while let Some(msg) = self.subs[i].next() {
+        while let Some(msg) = self.subs[i].take_next() {
             let (stamp, pose) = msg.to_pose(dmpc::wire::Vehicle::Multirotor);
             let latency = dmpc::distributed::ros_time_secs() - stamp;
             if latency.abs() > self.max_age_secs {
@@ -292,7 +292,7 @@ impl GroundLink for Ros2Ground {
         };
         sent.map_err(|e| HwError::Link(format!("cmd_vel: {e}")))?;
         if let Some(sub) = &mut self.odometry {
-            while let Some(odom) = sub.next() {
+            while let Some(odom) = sub.take_next() {
                 self.odometry_taken += 1;
                 self.odometry_last_speed_mps = Some(odom.linear[0]);
             }
@@ -340,8 +340,8 @@ impl Ros2Lab {
         }
         loop {
             let twist = match &mut self.cmd_vel {
-                CmdVelIn::Twist(s) => s.next(),
-                CmdVelIn::Stamped(s) => s.next().map(|t| t.twist),
+                CmdVelIn::Twist(s) => s.take_next(),
+                CmdVelIn::Stamped(s) => s.take_next().map(|t| t.twist),
             };
             let Some(t) = twist else { break };
             self.ground.send_velocity(t.linear[0], t.angular[2])?;

@@ -88,7 +88,7 @@ pub enum AnyNode {
     Zenoh(RosNode),
     /// On DDS.
     #[cfg(feature = "dds")]
-    Dds(super::dds::DdsNode),
+    Dds(Box<super::dds::DdsNode>),
 }
 
 impl AnyNode {
@@ -107,7 +107,7 @@ impl AnyNode {
                     super::dds::DdsNetwork::LoopbackOnly
                 };
                 super::dds::DdsNode::new(domain_id, name, network)
-                    .map(AnyNode::Dds)
+                    .map(|n| AnyNode::Dds(Box::new(n)))
                     .map_err(|e| RosError::Middleware(e.to_string()))
             }
             #[cfg(not(feature = "dds"))]
@@ -151,9 +151,10 @@ impl AnyNode {
             },
             #[cfg(feature = "dds")]
             AnyNode::Dds(n) => Subscription::Dds {
-                sub: n
-                    .subscription(what, topic)
-                    .map_err(|e| RosError::Middleware(e.to_string()))?,
+                sub: Box::new(
+                    n.subscription(what, topic)
+                        .map_err(|e| RosError::Middleware(e.to_string()))?,
+                ),
                 queue: std::collections::VecDeque::new(),
             },
         })
@@ -212,7 +213,7 @@ pub enum Subscription<M: Msg> {
     #[cfg(feature = "dds")]
     Dds {
         /// The subscription.
-        sub: super::dds::DdsSubscription<M>,
+        sub: Box<super::dds::DdsSubscription<M>>,
         /// Samples taken, not yet handed out.
         queue: std::collections::VecDeque<M>,
     },
@@ -229,7 +230,7 @@ pub struct AnyStats {
 
 impl<M: Msg> Subscription<M> {
     /// The next valid message that has arrived, if any.
-    pub fn next(&mut self) -> Option<M> {
+    pub fn take_next(&mut self) -> Option<M> {
         match self {
             Subscription::Zenoh { sub, malformed, .. } => {
                 while let Some(s) = sub.next(Duration::ZERO) {
