@@ -13,6 +13,8 @@
 # Then a type check of the default build, the one `cargo run -p dmpc-cli` makes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# What the tests need, installed if missing (idempotent: a few seconds once installed).
+bash scripts/setup.sh
 features="dmpc-hw/firmware-tests,dmpc-hw/crazyflie,dmpc-cli/rerun,dmpc/zenoh,dmpc-cli/zenoh,dmpc-cli/dds"
 cargo test --workspace --all-targets --features "$features"
 cargo test --workspace --doc --features "$features"

@@ -426,6 +426,13 @@ impl HwConfig {
                 ),
             ));
         }
+        self.validate_devices()?;
+        self.validate_ros2()
+    }
+
+    /// Which devices go together: the simulated vehicles come together, a real
+    /// Crazyflie needs a radio URI and real poses, each source its address or file.
+    fn validate_devices(&self) -> Result<(), ConfigError> {
         let cf_sim = self.crazyflie == "sim";
         match self.pose.source {
             PoseSourceKind::Sim => {
@@ -483,7 +490,7 @@ impl HwConfig {
                 }
             }
         }
-        self.validate_ros2()
+        Ok(())
     }
 
     /// The ROS 2 names and domain id, checked as ROS checks them (only those in use).
