@@ -375,6 +375,20 @@ fn the_hardware_dry_run_lands_on_poses_and_cmd_vel_relayed_by_an_independent_pee
         "{heard} of {published}"
     );
     assert!(!peer.of_kind("relayed").collect::<Vec<_>>().is_empty());
+    // The loop's node, its two subscriptions and its publisher, as rmw_zenoh sees them.
+    let tokens: Vec<Vec<String>> = peer
+        .of_kind("token")
+        .map(|t| token_chunks(t["key"].as_str().unwrap()))
+        .collect();
+    let has = |kind: &str, node: &str, topic: &str| {
+        tokens.iter().any(|c| {
+            c[5] == kind && c[8] == node && (kind == "NN" || c[9] == topic.replace('/', "%"))
+        })
+    };
+    assert!(has("NN", "dmpc_hw", ""), "{tokens:?}");
+    assert!(has("MS", "dmpc_hw", "/cf1/pose"), "{tokens:?}");
+    assert!(has("MS", "dmpc_hw", "/husky/pose"), "{tokens:?}");
+    assert!(has("MP", "dmpc_hw_ground", "/husky/cmd_vel"), "{tokens:?}");
     eprintln!(
         "ROS 2 dry run: {} tilt, {taken} poses per body ({stale} refused as stale), latency \
          median {:.1} ms, {published} cmd_vel; {forged} attacks on /cf1/pose: {mr}",
