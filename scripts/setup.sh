@@ -38,4 +38,4 @@ if [ ! -x "$root/.venv/bin/python" ]; then
 fi
 "$root/.venv/bin/python" -m pip install -q --disable-pip-version-check \
   -r "$root/scripts/requirements-test.txt"
-"$root/.venv/bin/python" -c "import zenoh, rosbags, cyclonedds; print('python test peers:', 'eclipse-zenoh', zenoh.__version__ if hasattr(zenoh, '__version__') else '', 'rosbags, cyclonedds')"
+"$root/.venv/bin/python" -c "import zenoh, rosbags, cyclonedds; from importlib.metadata import version as v; print('python test peers:', *(f'{p} {v(p)}' for p in ('eclipse-zenoh', 'rosbags', 'cyclonedds')))"

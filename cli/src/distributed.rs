@@ -300,6 +300,19 @@ mod imp {
         })
     }
 
+    /// `--rmw`, refused before any session when this build has no DDS.
+    fn rmw(arg: RmwArg) -> Result<dmpc::ros2::Rmw> {
+        if arg != RmwArg::Zenoh && !cfg!(feature = "dds") {
+            let name = if arg == RmwArg::Dds {
+                "dds"
+            } else {
+                "dds-loopback"
+            };
+            bail!("--rmw {name} needs dmpc-cli built with `--features dds`");
+        }
+        Ok(arg.into())
+    }
+
     /// The ROS domain id: the flag, else `ROS_DOMAIN_ID`, else 0.
     pub(crate) fn domain_id(flag: Option<u32>) -> Result<u32> {
         let env = std::env::var("ROS_DOMAIN_ID").ok();
@@ -322,7 +335,7 @@ mod imp {
         let config = crate::trial_args::config_of(args.config.as_deref(), &args.trial)?;
         let net = args.net.config(Role::World)?;
         let ros2 = Ros2Config {
-            rmw: args.rmw.into(),
+            rmw: rmw(args.rmw)?,
             domain_id: domain_id(args.ros_domain_id)?,
             poses: args
                 .ros2_poses
@@ -464,7 +477,7 @@ mod imp {
             bail!("--ros2-cmd-vel is the platform's (it drives the carrier)");
         }
         let ros2 = Ros2Config {
-            rmw: args.rmw.into(),
+            rmw: rmw(args.rmw)?,
             domain_id: domain_id(args.ros_domain_id)?,
             poses: None,
             cmd_vel: args

@@ -265,6 +265,21 @@ pub fn cli_config(args: &RunArgs) -> Result<Option<HwTrialConfig>> {
     if args.real_time && !config.hw.simulated() {
         bail!("--real-time paces the simulated vehicles; real ones run on the real clock anyway");
     }
+    if config.hw.uses_ros2() && !cfg!(feature = "zenoh") {
+        bail!(
+            "pose.source = \"ros2\" and ground = \"ros2\" need the ROS 2 node: build dmpc-cli \
+             with `--features zenoh` (and `dds` for hw.ros2.rmw = \"dds\")"
+        );
+    }
+    if config.hw.uses_ros2()
+        && config.hw.ros2.rmw != dmpc::ros2::Rmw::Zenoh
+        && !cfg!(feature = "dds")
+    {
+        bail!(
+            "hw.ros2.rmw = {:?} needs dmpc-cli built with `--features dds`",
+            config.hw.ros2.rmw
+        );
+    }
     if args.rrd.is_some() || args.spawn || args.connect.is_some() {
         bail!("recordings (--rrd, --spawn, --connect) are not available with --hw yet");
     }
