@@ -53,6 +53,22 @@ fn token_chunks(key: &str) -> Vec<String> {
     parts
 }
 
+/// Waits (at most 90 s) for the world and the two agents to end, and asserts each
+/// succeeded (its stderr in the message otherwise).
+fn wait_for_success(nodes: &mut [Proc; 3], sys: &System) {
+    let deadline = Instant::now() + Duration::from_secs(90);
+    while !nodes
+        .iter_mut()
+        .all(|n| n.child.try_wait().unwrap().is_some())
+    {
+        assert!(Instant::now() < deadline, "the nodes did not finish");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for (n, name) in nodes.iter_mut().zip(["world", "multirotor", "platform"]) {
+        assert!(n.child.wait().unwrap().success(), "{}", sys.stderr(name));
+    }
+}
+
 #[test]
 fn stock_rmw_zenoh_subscribers_receive_poses_commands_and_clock_and_see_the_nodes() {
     let Some(python) = python_with(&["zenoh", "rosbags"]) else {
@@ -122,17 +138,7 @@ fn stock_rmw_zenoh_subscribers_receive_poses_commands_and_clock_and_see_the_node
         Proc::spawn(&m, &sys.dir.join("multirotor.stderr")),
         Proc::spawn(&p, &sys.dir.join("platform.stderr")),
     ];
-    let deadline = Instant::now() + Duration::from_secs(90);
-    while !nodes
-        .iter_mut()
-        .all(|n| n.child.try_wait().unwrap().is_some())
-    {
-        assert!(Instant::now() < deadline, "the nodes did not finish");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    for (n, name) in nodes.iter_mut().zip(["world", "multirotor", "platform"]) {
-        assert!(n.child.wait().unwrap().success(), "{}", sys.stderr(name));
-    }
+    wait_for_success(&mut nodes, &sys);
     std::thread::sleep(Duration::from_millis(300));
     let world = sys.report("world.json");
     assert_eq!(world["result"]["outcome"], "success");
@@ -473,17 +479,7 @@ fn over_dds_a_cyclone_subscriber_receives_the_poses_and_commands() {
         Proc::spawn(&m, &dir.join("multirotor.stderr")),
         Proc::spawn(&p, &dir.join("platform.stderr")),
     ];
-    let deadline = Instant::now() + Duration::from_secs(90);
-    while !nodes
-        .iter_mut()
-        .all(|n| n.child.try_wait().unwrap().is_some())
-    {
-        assert!(Instant::now() < deadline, "the nodes did not finish");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    for (n, name) in nodes.iter_mut().zip(["world", "multirotor", "platform"]) {
-        assert!(n.child.wait().unwrap().success(), "{}", sys.stderr(name));
-    }
+    wait_for_success(&mut nodes, &sys);
     std::thread::sleep(Duration::from_millis(500));
     drop(child.stdin.take());
     let _ = child.kill();

@@ -78,7 +78,7 @@ use crate::config::{LostPeerPolicy, TrialConfig};
 use crate::liveness::{Heard, Liveness, PeerStatus};
 use crate::models::multirotor::NX as MR_NX;
 use crate::net::{Inbox, InboxStats, NetConfig, NetError, Node};
-use crate::ros2::any::{AnyNode, Publisher, Rmw};
+use crate::ros2::any::{AnyNode, CmdVel, Publisher, Rmw};
 use crate::sim::{
     Agents, MapChoice, Outcome, Schedule, SimError, SolveTimeSummary, Touchdown, TrialResult,
     TrialSeeds, World, build_agents, carrier_state_of, multirotor_state_of,
@@ -178,13 +178,6 @@ pub fn pose_topic(ns: &str, vehicle: Vehicle) -> Result<String, crate::ros2::nam
     crate::ros2::names::topic("--ros2-poses", &format!("{ns}/{}/pose", vehicle.name()))
 }
 
-/// The carrier's command publisher (`Twist` or `TwistStamped`).
-#[derive(Debug)]
-enum CmdVel {
-    Twist(Publisher<crate::ros2::cdr::Twist>),
-    Stamped(Publisher<crate::ros2::cdr::TwistStamped>),
-}
-
 /// The ROS 2 publishers of one process.
 #[derive(Debug)]
 pub struct Ros2Streams {
@@ -227,10 +220,12 @@ impl Ros2Streams {
             None
         };
         let cmd_vel = match &config.cmd_vel {
-            Some(topic) if config.cmd_vel_stamped => {
-                Some(CmdVel::Stamped(ros.publisher("--ros2-cmd-vel", topic)?))
-            }
-            Some(topic) => Some(CmdVel::Twist(ros.publisher("--ros2-cmd-vel", topic)?)),
+            Some(topic) => Some(CmdVel::new(
+                &mut ros,
+                "--ros2-cmd-vel",
+                topic,
+                config.cmd_vel_stamped,
+            )?),
             None => None,
         };
         Ok(Some(Ros2Streams {
@@ -273,21 +268,11 @@ impl Ros2Streams {
     /// # Errors
     /// A transport failure.
     pub fn command(&mut self, command: &Command, stamp_secs: f64) -> Result<(), DistributedError> {
-        let Some(twist) = crate::ros2::cdr::Twist::from_command(command) else {
-            return Ok(());
-        };
-        match &mut self.cmd_vel {
-            Some(CmdVel::Twist(p)) => p.publish(&twist)?,
-            Some(CmdVel::Stamped(p)) => {
-                let (sec, nanosec) = crate::ros2::cdr::stamp(stamp_secs);
-                p.publish(&crate::ros2::cdr::TwistStamped {
-                    sec,
-                    nanosec,
-                    frame_id: "base_link".into(),
-                    twist,
-                })?;
-            }
-            None => {}
+        if let (Some(p), Some(twist)) = (
+            &mut self.cmd_vel,
+            crate::ros2::cdr::Twist::from_command(command),
+        ) {
+            p.publish(twist, stamp_secs)?;
         }
         Ok(())
     }

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use dmpc::net::{NetConfig, Node};
-use dmpc::ros2::any::{AnyNode, AnyStats, Publisher, Subscription};
+use dmpc::ros2::any::{AnyNode, AnyStats, CmdVel, Publisher, Subscription};
 use dmpc::ros2::cdr::{Odometry, PoseStamped, Twist, TwistStamped};
 use dmpc::ros2::names;
 use hw::HwError;
@@ -38,13 +38,6 @@ fn topic_summary(topic: &str, s: AnyStats) -> TopicSummary {
         replayed: s.zenoh.replayed,
         oversized: s.zenoh.oversized,
     }
-}
-
-/// The carrier's command publisher (`Twist` or `TwistStamped`).
-#[derive(Debug)]
-enum CmdVel {
-    Twist(Publisher<Twist>),
-    Stamped(Publisher<TwistStamped>),
 }
 
 /// The lab's `cmd_vel` subscription.
@@ -117,11 +110,7 @@ impl Ros2Session {
     pub fn ground(&self, hw: &HwConfig) -> Result<Ros2Ground> {
         let mut node = self.node(hw, &format!("{}_ground", hw.ros2.node_name))?;
         let (what, topic) = ("hw.ros2.cmd_vel", &hw.ros2.cmd_vel);
-        let cmd_vel = if hw.ros2.cmd_vel_stamped {
-            CmdVel::Stamped(node.publisher(what, topic)?)
-        } else {
-            CmdVel::Twist(node.publisher(what, topic)?)
-        };
+        let cmd_vel = CmdVel::new(&mut node, what, topic, hw.ros2.cmd_vel_stamped)?;
         let odometry = match &hw.ros2.odometry {
             Some(topic) => Some(
                 node.subscription("hw.ros2.odometry", topic)
@@ -263,10 +252,7 @@ pub struct Ros2Ground {
 impl Ros2Ground {
     /// Adds the ground's counts to `summary`.
     pub fn summarise(&self, summary: &mut Ros2Summary) {
-        summary.cmd_vel_published = match &self.cmd_vel {
-            CmdVel::Twist(p) => p.published(),
-            CmdVel::Stamped(p) => p.published(),
-        };
+        summary.cmd_vel_published = self.cmd_vel.published();
         summary.odometry_taken = self.odometry_taken;
         summary.odometry_last_speed_mps = self.odometry_last_speed_mps;
     }
@@ -278,19 +264,9 @@ impl GroundLink for Ros2Ground {
             linear: [v_mps, 0.0, 0.0],
             angular: [0.0, 0.0, omega_rad_s],
         };
-        let sent = match &mut self.cmd_vel {
-            CmdVel::Twist(p) => p.publish(&twist),
-            CmdVel::Stamped(p) => {
-                let (sec, nanosec) = dmpc::ros2::cdr::stamp(dmpc::distributed::ros_time_secs());
-                p.publish(&TwistStamped {
-                    sec,
-                    nanosec,
-                    frame_id: "base_link".into(),
-                    twist,
-                })
-            }
-        };
-        sent.map_err(|e| HwError::Link(format!("cmd_vel: {e}")))?;
+        self.cmd_vel
+            .publish(twist, dmpc::distributed::ros_time_secs())
+            .map_err(|e| HwError::Link(format!("cmd_vel: {e}")))?;
         if let Some(sub) = &mut self.odometry {
             while let Some(odom) = sub.take_next() {
                 self.odometry_taken += 1;

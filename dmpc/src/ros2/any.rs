@@ -283,3 +283,60 @@ impl<M: Msg> Subscription<M> {
         }
     }
 }
+
+/// The carrier's velocity command publisher: `geometry_msgs/Twist`, or `TwistStamped`
+/// (frame `base_link`) for a controller with `use_stamped_vel`.
+#[derive(Debug)]
+pub enum CmdVel {
+    /// `Twist`.
+    Twist(Publisher<Twist>),
+    /// `TwistStamped`.
+    Stamped(Publisher<TwistStamped>),
+}
+
+impl CmdVel {
+    /// A publisher on `topic` of `node` (`what` names its flag or key in errors).
+    ///
+    /// # Errors
+    /// A bad name, a declaration the middleware refuses.
+    pub fn new(
+        node: &mut AnyNode,
+        what: &str,
+        topic: &str,
+        stamped: bool,
+    ) -> Result<Self, RosError> {
+        Ok(if stamped {
+            CmdVel::Stamped(node.publisher(what, topic)?)
+        } else {
+            CmdVel::Twist(node.publisher(what, topic)?)
+        })
+    }
+
+    /// Publishes `twist`, stamped `stamp_secs` (ROS time) when stamped.
+    ///
+    /// # Errors
+    /// The middleware refused the sample.
+    pub fn publish(&mut self, twist: Twist, stamp_secs: f64) -> Result<(), RosError> {
+        match self {
+            CmdVel::Twist(p) => p.publish(&twist),
+            CmdVel::Stamped(p) => {
+                let (sec, nanosec) = super::cdr::stamp(stamp_secs);
+                p.publish(&TwistStamped {
+                    sec,
+                    nanosec,
+                    frame_id: "base_link".into(),
+                    twist,
+                })
+            }
+        }
+    }
+
+    /// Commands published.
+    #[must_use]
+    pub fn published(&self) -> u64 {
+        match self {
+            CmdVel::Twist(p) => p.published(),
+            CmdVel::Stamped(p) => p.published(),
+        }
+    }
+}

@@ -163,12 +163,8 @@ impl PoseStamped {
     #[must_use]
     pub fn to_cdr(&self) -> Vec<u8> {
         let mut w = Writer::new();
-        w.u32(self.sec.to_le_bytes());
-        w.u32(self.nanosec.to_le_bytes());
-        w.string(&self.frame_id);
-        for v in self.position_m.iter().chain(&self.orientation_xyzw) {
-            w.f64(*v);
-        }
+        w.header(self.sec, self.nanosec, &self.frame_id);
+        w.f64s(self.position_m.iter().chain(&self.orientation_xyzw));
         w.out
     }
 
@@ -239,9 +235,7 @@ impl Twist {
     #[must_use]
     pub fn to_cdr(&self) -> Vec<u8> {
         let mut w = Writer::new();
-        for v in self.linear.iter().chain(&self.angular) {
-            w.f64(*v);
-        }
+        w.f64s(self.linear.iter().chain(&self.angular));
         w.out
     }
 
@@ -291,12 +285,8 @@ impl TwistStamped {
     #[must_use]
     pub fn to_cdr(&self) -> Vec<u8> {
         let mut w = Writer::new();
-        w.u32(self.sec.to_le_bytes());
-        w.u32(self.nanosec.to_le_bytes());
-        w.string(&self.frame_id);
-        for v in self.twist.linear.iter().chain(&self.twist.angular) {
-            w.f64(*v);
-        }
+        w.header(self.sec, self.nanosec, &self.frame_id);
+        w.f64s(self.twist.linear.iter().chain(&self.twist.angular));
         w.out
     }
 
@@ -360,8 +350,7 @@ impl Clock {
 #[must_use]
 pub fn clock_cdr(sec: i32, nanosec: u32) -> Vec<u8> {
     let mut w = Writer::new();
-    w.u32(sec.to_le_bytes());
-    w.u32(nanosec.to_le_bytes());
+    w.stamp(sec, nanosec);
     w.out
 }
 
@@ -458,11 +447,26 @@ impl Writer {
         self.align(8);
         self.out.extend_from_slice(&v.to_le_bytes());
     }
+    fn f64s<'v>(&mut self, values: impl IntoIterator<Item = &'v f64>) {
+        for v in values {
+            self.f64(*v);
+        }
+    }
     fn string(&mut self, s: &str) {
         let len = u32::try_from(s.len() + 1).unwrap_or(u32::MAX);
         self.u32(len.to_le_bytes());
         self.out.extend_from_slice(s.as_bytes());
         self.out.push(0);
+    }
+    /// `builtin_interfaces/Time`.
+    fn stamp(&mut self, sec: i32, nanosec: u32) {
+        self.u32(sec.to_le_bytes());
+        self.u32(nanosec.to_le_bytes());
+    }
+    /// `std_msgs/Header`.
+    fn header(&mut self, sec: i32, nanosec: u32, frame_id: &str) {
+        self.stamp(sec, nanosec);
+        self.string(frame_id);
     }
 }
 
