@@ -10,7 +10,10 @@ B=${DMPC_CLI:-target/release/dmpc-cli}
 OUT=benches/peer/instances
 rm -rf "$OUT"
 mkdir -p "$OUT"
-ex() { "$B" export-ocp -o "$OUT" "$@" >/dev/null; }
+ex() { "$B" export-ocp -o "$OUT" $CFG "$@" >/dev/null; }
+# Every capture twice: with SPEC's horizons (N = 20) and from trials whose agents plan
+# N = 50 stages (benches/peer/n50.toml; files prefixed n50-).
+for CFG in "" "--config benches/peer/n50.toml --prefix n50-"; do
 # proposed (oracle map), default start (1, 1): landing allowed at 3.04 s, touchdown 4.11 s
 ex --agent multirotor --strategy proposed --at 0.5 --at 2.0 --at 3.2 --at 3.6 --at 3.9
 ex --agent platform --strategy proposed --at 0 --at 0.5 --at 1.5 --at 3.0 --at 3.5
@@ -23,4 +26,5 @@ ex --agent platform --strategy gp-mean-var --platform-start 0.5 -0.5 --at 0.3 --
 # uav-tilt in calm waves and cooperative (no map on the platform)
 ex --agent multirotor --strategy uav-tilt --wave calm --platform-start -1 0 --at 1.0
 ex --agent platform --strategy cooperative --at 0.5
+done
 ls "$OUT" | wc -l

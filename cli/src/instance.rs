@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail, ensure};
 use clap::ValueEnum;
 use dmpc::channel::AgentKind;
 use dmpc::config::SolveMode;
-use dmpc::instance::{InstanceSolver, OcpInstance};
+use dmpc::instance::{AnyInstance, AnySolver, OcpInstance};
 use dmpc::run_trial;
 use dmpc::sim::TrialObserver;
 use serde::{Deserialize, Serialize};
@@ -222,13 +222,13 @@ fn write(inst: &OcpInstance, path: &Path) -> Result<()> {
 /// Arguments of `solve`.
 #[derive(Debug, clap::Args)]
 pub struct SolveArgs {
-    /// Instance file (JSON, SPEC 10).
+    /// Instance file (JSON, SPEC 10): an agent's OCP or a standard problem (version 2).
     pub file: PathBuf,
     /// Converged SQP (KKT residual ≤ `--tol`) or one real-time iteration.
     #[arg(long, value_enum, default_value_t = ModeArg::Converged)]
     pub mode: ModeArg,
     /// Hessian (default: the instance's `solver.hessian`, else Gauss-Newton for the
-    /// multirotor, exact for the platform).
+    /// multirotor and the standard problems, exact for the platform).
     #[arg(long, value_enum)]
     pub hessian: Option<crate::HessianArg>,
     /// KKT tolerance of the converged solve.
@@ -247,8 +247,10 @@ pub struct SolveArgs {
 pub struct SolveReport {
     /// The file.
     pub file: String,
-    /// Agent.
-    pub agent: AgentKind,
+    /// The problem: `multirotor`, `platform`, `hanging chain M = 4`, `pendulum on a cart`.
+    pub problem: String,
+    /// Horizon N.
+    pub horizon: usize,
     /// `rti` or `converged`.
     pub mode: String,
     /// Decision variables `(N+1) nx + N nu + np`.
@@ -291,7 +293,7 @@ pub const MAX_REPEATS: usize = 100_000;
 /// # Errors
 /// An invalid instance or a solver input error.
 pub fn solve_instance(
-    inst: &OcpInstance,
+    inst: &AnyInstance,
     mode: SolveMode,
     hessian: Option<crate::HessianArg>,
     tol: f64,
@@ -303,7 +305,7 @@ pub fn solve_instance(
         "--repeat {repeat}: must be in 1..={MAX_REPEATS} (the median of that many solves is \
          already steady; a longer timing is the criterion benchmarks' job)"
     );
-    let mut settings = InstanceSolver::default_settings(inst);
+    let mut settings = AnySolver::default_settings(inst);
     settings.tol = tol;
     if let Some(h) = hessian {
         settings.hessian = match h {
@@ -311,7 +313,7 @@ pub fn solve_instance(
             crate::HessianArg::Exact => solver::HessianMode::Exact,
         };
     }
-    let mut s = InstanceSolver::new(inst, settings)?;
+    let mut s = AnySolver::new(inst, settings)?;
     let mut times = Vec::new();
     for _ in 0..repeat {
         let sol = s.solve(mode)?;
@@ -327,7 +329,8 @@ pub fn solve_instance(
     let (nx, nu, _) = inst.sizes();
     Ok(SolveReport {
         file: String::new(),
-        agent: inst.agent,
+        problem: inst.name(),
+        horizon: inst.horizon(),
         mode: match mode {
             SolveMode::Rti => "rti".into(),
             SolveMode::Converged => "converged".into(),
@@ -362,7 +365,7 @@ fn mode_of(m: ModeArg) -> SolveMode {
 /// # Errors
 /// An unreadable or invalid instance.
 pub fn solve(args: &SolveArgs) -> Result<()> {
-    let inst = OcpInstance::load(&args.file)?;
+    let inst = AnyInstance::load(&args.file)?;
     let mut r = solve_instance(
         &inst,
         mode_of(args.mode),
@@ -406,11 +409,11 @@ fn print_report(r: &SolveReport) {
             .collect::<Vec<_>>()
             .join(", ")
     };
-    let n = r.states.len() - 1;
+    let n = r.horizon;
     println!("instance           {}", r.file);
     println!(
-        "agent              {:?}, N = {n}, {} variables",
-        r.agent, r.n_variables
+        "problem            {}, N = {n}, {} variables",
+        r.problem, r.n_variables
     );
     println!("mode               {}", r.mode);
     println!("status             {}", r.status);
@@ -429,7 +432,9 @@ fn print_report(r: &SolveReport) {
         r.time_median_secs * 1e6,
         r.times_secs.len()
     );
-    println!("goal               [{}]", fmt(&r.goal));
+    if !r.goal.is_empty() {
+        println!("goal               [{}]", fmt(&r.goal));
+    }
     println!("u_0                [{}]", fmt(&r.inputs[0]));
     println!("x_1                [{}]", fmt(&r.states[1]));
     println!("x_N                [{}]", fmt(&r.states[n]));
@@ -438,18 +443,20 @@ fn print_report(r: &SolveReport) {
 /// Arguments of `peer`.
 #[derive(Debug, clap::Args)]
 pub struct PeerArgs {
-    /// Directory of instance files.
-    pub dir: PathBuf,
-    /// IPOPT's results (written by `benches/peer/ipopt_peer.py`).
+    /// Directories (or single files) of instance files, agents' and standard problems'.
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// IPOPT's results (written by `benches/peer/ipopt_peer.py`; repeatable, merged by
+    /// file name).
     #[arg(long)]
-    pub ipopt: Option<PathBuf>,
+    pub ipopt: Vec<PathBuf>,
     /// Solves per instance and mode (the median is reported).
     #[arg(long, default_value_t = 20)]
     pub repeat: usize,
     /// Write our results as JSON to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Hessian of our SQP (default: the agent's, as `solve`).
+    /// Hessian of our SQP (default: the problem's, as `solve`).
     #[arg(long, value_enum)]
     pub hessian: Option<crate::HessianArg>,
 }
@@ -469,11 +476,14 @@ pub struct IpoptResult {
     pub n_variables: usize,
 }
 
-/// The instance files of `dir`, sorted by name.
+/// The instance files of `dir` (or `dir` itself if it is a file), sorted by name.
 ///
 /// # Errors
 /// An unreadable directory.
 pub fn instance_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    if dir.is_file() {
+        return Ok(vec![dir.to_path_buf()]);
+    }
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("reading {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -483,55 +493,113 @@ pub fn instance_files(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
+/// Reads and merges IPOPT's result files (keyed by instance file name).
+fn read_ipopt(paths: &[PathBuf]) -> Result<std::collections::BTreeMap<String, IpoptResult>> {
+    let mut all = std::collections::BTreeMap::new();
+    for p in paths {
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text)?;
+        let one: std::collections::BTreeMap<String, IpoptResult> =
+            serde_json::from_value(v["instances"].clone())
+                .with_context(|| format!("{}: `instances`", p.display()))?;
+        all.extend(one);
+    }
+    Ok(all)
+}
+
+/// One instance side by side: IPOPT's median time, our converged and RTI medians, the
+/// relative objective difference.
+#[derive(Debug, Clone, Copy)]
+struct Row {
+    ipopt_secs: f64,
+    converged_secs: f64,
+    rti_secs: f64,
+    dj_rel: f64,
+}
+
+/// The median of `v` (sorted here).
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    dmpc::sim::quantile(v, 0.5)
+}
+
+/// Prints the per-problem summary: per `(problem, N)` the medians, the median and worst
+/// (smallest) per-instance ratios, and the largest objective difference.
+fn print_summary(groups: &std::collections::BTreeMap<(String, usize), Vec<Row>>) {
+    println!(
+        "\n| problem | N | instances | IPOPT median | ours converged median | ratio median (worst) | RTI median | RTI ratio median (worst) | max ΔJ rel |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    let mut all: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    for ((problem, n), rows) in groups {
+        let pick = |f: fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+        let mut conv_ratio = pick(|r| r.ipopt_secs / r.converged_secs);
+        let mut rti_ratio = pick(|r| r.ipopt_secs / r.rti_secs);
+        all[0].extend(&conv_ratio);
+        all[1].extend(&rti_ratio);
+        let worst = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+        let (cw, rw) = (worst(&conv_ratio), worst(&rti_ratio));
+        println!(
+            "| {problem} | {n} | {} | {:.3} ms | {:.3} ms | {:.2}× ({cw:.2}×) | {:.0} µs | {:.1}× ({rw:.1}×) | {:.1e} |",
+            rows.len(),
+            median(&mut pick(|r| r.ipopt_secs)) * 1e3,
+            median(&mut pick(|r| r.converged_secs)) * 1e3,
+            median(&mut conv_ratio),
+            median(&mut pick(|r| r.rti_secs)) * 1e6,
+            median(&mut rti_ratio),
+            pick(|r| r.dj_rel).into_iter().fold(0.0, f64::max),
+        );
+    }
+    for (label, r) in ["converged", "RTI"].iter().zip(all.iter_mut()) {
+        if !r.is_empty() {
+            println!(
+                "\nmedian ratio IPOPT / ours ({label}): {:.2}× over {} instances",
+                median(r),
+                r.len()
+            );
+        }
+    }
+}
+
 /// Runs `peer`: our converged and RTI solves of every instance beside IPOPT's.
 ///
 /// # Errors
 /// An unreadable directory, instance or IPOPT file.
 pub fn peer(args: &PeerArgs) -> Result<()> {
-    let ipopt: std::collections::BTreeMap<String, IpoptResult> = match &args.ipopt {
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            let v: serde_json::Value = serde_json::from_str(&text)?;
-            serde_json::from_value(v["instances"].clone())
-                .with_context(|| format!("{}: `instances`", p.display()))?
-        }
-        None => Default::default(),
-    };
-    let files = instance_files(&args.dir)?;
-    ensure!(
-        !files.is_empty(),
-        "no *.json instances in {}",
-        args.dir.display()
-    );
+    let ipopt = read_ipopt(&args.ipopt)?;
+    let mut files = Vec::new();
+    for d in &args.dirs {
+        files.extend(instance_files(d)?);
+    }
+    ensure!(!files.is_empty(), "no *.json instances in {:?}", args.dirs);
     println!(
         "| instance | vars | IPOPT it | IPOPT median | ours it (SQP/IPM) | ours converged median | ratio | RTI median | ratio RTI | ΔJ rel |"
     );
     println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     let mut all = Vec::new();
-    // Per agent: IPOPT times, our converged and RTI times, relative objective differences.
-    let mut per_agent: std::collections::BTreeMap<String, [Vec<f64>; 4]> = Default::default();
-    let mut ratios: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    let mut groups: std::collections::BTreeMap<(String, usize), Vec<Row>> = Default::default();
     for f in &files {
         let name = f
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let inst = OcpInstance::load(f).with_context(|| format!("loading {}", f.display()))?;
+        let inst = AnyInstance::load(f).with_context(|| format!("loading {}", f.display()))?;
         let conv = solve_instance(&inst, SolveMode::Converged, args.hessian, 1e-8, args.repeat)?;
         let rti = solve_instance(&inst, SolveMode::Rti, args.hessian, 1e-8, args.repeat)?;
-        let ip = ipopt.get(&name);
         let ms = |s: f64| format!("{:.3} ms", s * 1e3);
-        let (ip_it, ip_t, ratio, ratio_rti, dj) = match ip {
+        let (ip_it, ip_t, ratio, ratio_rti, dj) = match ipopt.get(&name) {
             Some(r) => {
                 let d = (conv.objective - r.objective).abs() / r.objective.abs().max(1e-12);
-                let e = per_agent.entry(format!("{:?}", inst.agent)).or_default();
-                e[0].push(r.time_median_secs);
-                e[1].push(conv.time_median_secs);
-                e[2].push(rti.time_median_secs);
-                e[3].push(d);
-                ratios[0].push(r.time_median_secs / conv.time_median_secs);
-                ratios[1].push(r.time_median_secs / rti.time_median_secs);
+                groups
+                    .entry((inst.name(), inst.horizon()))
+                    .or_default()
+                    .push(Row {
+                        ipopt_secs: r.time_median_secs,
+                        converged_secs: conv.time_median_secs,
+                        rti_secs: rti.time_median_secs,
+                        dj_rel: d,
+                    });
                 (
                     r.iterations.to_string(),
                     ms(r.time_median_secs),
@@ -558,6 +626,8 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
         );
         all.push(serde_json::json!({
             "instance": name,
+            "problem": inst.name(),
+            "horizon": inst.horizon(),
             "converged": {"objective": conv.objective, "status": conv.status,
                 "iterations": conv.iterations, "qp_iterations": conv.qp_iterations,
                 "time_median_secs": conv.time_median_secs, "kkt_residual": conv.kkt_residual},
@@ -565,38 +635,8 @@ pub fn peer(args: &PeerArgs) -> Result<()> {
                 "time_median_secs": rti.time_median_secs},
         }));
     }
-    if !per_agent.is_empty() {
-        println!(
-            "\n| agent | instances | IPOPT median | ours converged median | ratio | RTI median | ratio RTI | max ΔJ rel |"
-        );
-        println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
-    }
-    for (agent, v) in &mut per_agent {
-        for x in v.iter_mut() {
-            x.sort_by(f64::total_cmp);
-        }
-        let med = |x: &[f64]| dmpc::sim::quantile(x, 0.5);
-        let (ip, cv, rt) = (med(&v[0]), med(&v[1]), med(&v[2]));
-        println!(
-            "| {agent} | {} | {:.3} ms | {:.3} ms | {:.2}× | {:.0} µs | {:.1}× | {:.1e} |",
-            v[0].len(),
-            ip * 1e3,
-            cv * 1e3,
-            ip / cv,
-            rt * 1e6,
-            ip / rt,
-            v[3].last().copied().unwrap_or(f64::NAN)
-        );
-    }
-    for (label, r) in ["converged", "RTI"].iter().zip(ratios.iter_mut()) {
-        if !r.is_empty() {
-            r.sort_by(f64::total_cmp);
-            println!(
-                "\nmedian ratio IPOPT / ours ({label}): {:.2}× over {} instances",
-                dmpc::sim::quantile(r, 0.5),
-                r.len()
-            );
-        }
+    if !groups.is_empty() {
+        print_summary(&groups);
     }
     if let Some(p) = &args.json {
         std::fs::write(p, serde_json::to_string_pretty(&all)?)

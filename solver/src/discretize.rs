@@ -24,20 +24,28 @@ pub const MAX_NX: usize = 32;
 /// rk4_step(&[1.0_f64], 0.1, |x, xd| xd[0] = -x[0], &mut out);
 /// assert!((out[0] - (-0.1_f64).exp()).abs() < 1e-7);
 /// ```
-pub fn rk4_step<T: Scalar>(
+pub fn rk4_step<T: Scalar>(x: &[T], dt_secs: f64, f: impl FnMut(&[T], &mut [T]), x_next: &mut [T]) {
+    rk4_step_n::<T, MAX_NX>(x, dt_secs, f, x_next);
+}
+
+/// [`rk4_step`] with stack buffers of `CAP` states: for models whose state is longer than
+/// [`MAX_NX`] (the hanging chain of [`crate::standard`]), or shorter, to keep dual-number
+/// buffers small. `x.len()` must not exceed `CAP` (debug builds assert; release builds
+/// integrate the first `CAP` entries).
+pub fn rk4_step_n<T: Scalar, const CAP: usize>(
     x: &[T],
     dt_secs: f64,
     mut f: impl FnMut(&[T], &mut [T]),
     x_next: &mut [T],
 ) {
-    let n = x.len().min(MAX_NX);
-    debug_assert!(x.len() <= MAX_NX, "rk4_step: state longer than MAX_NX");
+    let n = x.len().min(CAP);
+    debug_assert!(x.len() <= CAP, "rk4_step: state longer than its buffers");
     let zero = T::zero();
     let h = T::from(dt_secs);
     let half = T::from(0.5 * dt_secs);
-    let mut k = [zero; MAX_NX];
-    let mut acc = [zero; MAX_NX];
-    let mut tmp = [zero; MAX_NX];
+    let mut k = [zero; CAP];
+    let mut acc = [zero; CAP];
+    let mut tmp = [zero; CAP];
     f(&x[..n], &mut k[..n]);
     for i in 0..n {
         acc[i] = k[i];

@@ -35,6 +35,7 @@ pub mod problem;
 pub mod settings;
 pub mod solution;
 pub mod sqp;
+pub mod standard;
 pub mod status;
 
 pub use autodiff::AutoDiff;

@@ -267,10 +267,15 @@ fn bad_instance_files_get_errors_naming_the_field() {
     let good: serde_json::Value = serde_json::from_str(&a_good_file()).unwrap();
     assert!(OcpInstance::from_json(&good.to_string()).is_ok());
 
+    // Version 2 added the standard problems and changed nothing for agent files.
     let mut v = good.clone();
     v["version"] = 2.into();
-    let e = error_of(&v);
-    assert!(e.contains("`version`") && e.contains("unsupported"), "{e}");
+    assert!(OcpInstance::from_json(&v.to_string()).is_ok());
+    for version in [0, 3] {
+        v["version"] = version.into();
+        let e = error_of(&v);
+        assert!(e.contains("`version`") && e.contains("unsupported"), "{e}");
+    }
 
     let mut v = good.clone();
     v["format"] = "something-else".into();

@@ -36,8 +36,16 @@ use crate::tilt::{GpMap, TiltMap, WaveModel};
 
 /// The value of [`OcpInstance::format`].
 pub const INSTANCE_FORMAT: &str = "dmpc-ocp-instance";
-/// Schema version written to and required in [`OcpInstance::version`].
+/// Schema version written to agent files ([`OcpInstance::version`]); they may carry
+/// [`STANDARD_VERSION`] too (version 2 changed nothing for them).
 pub const INSTANCE_VERSION: u32 = 1;
+
+mod any;
+mod standard;
+pub use any::{AnyInstance, AnySolver};
+pub use standard::{
+    ChainSpec, PendulumSpec, STANDARD_VERSION, StandardGuess, StandardInstance, StandardProblem,
+};
 
 /// Why an instance file could not be read, checked or built. Every variant names the
 /// field (a JSON path such as `multirotor.weights.q[3]`) or the cause.
@@ -568,11 +576,12 @@ impl OcpInstance {
                 format!("expected \"{INSTANCE_FORMAT}\", got \"{}\"", self.format),
             ));
         }
-        if self.version != INSTANCE_VERSION {
+        if !(INSTANCE_VERSION..=STANDARD_VERSION).contains(&self.version) {
             return Err(invalid(
                 "version",
                 format!(
-                    "unsupported instance version {} (this build reads {INSTANCE_VERSION})",
+                    "unsupported instance version {} (this build reads \
+                     {INSTANCE_VERSION}..={STANDARD_VERSION})",
                     self.version
                 ),
             ));
