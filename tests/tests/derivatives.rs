@@ -6,6 +6,7 @@
 use dmpc::mpc::{MultirotorOcp, PlatformOcp};
 use dmpc_tests::{CartPole, UnicycleParking};
 use solver::fd::check_stage;
+use solver::standard::{HangingChain, PendulumOnCart};
 use solver::functions::{HessianRequest, StageEval};
 use solver::{AutoDiff, EvalError, OcpDims, OcpFunctions, OcpModel, Stage};
 
@@ -123,6 +124,43 @@ fn cart_pole_derivatives_match_finite_differences() {
         &[],
         3.0,
     );
+}
+
+/// The standard problems of `solver::standard`: a chain of four masses (27 states, two RK4
+/// steps per interval) and the pendulum on a cart.
+#[test]
+fn standard_problem_derivatives_match_finite_differences() {
+    let mut q = [1.0; 21];
+    q[9..12].fill(4.0);
+    let chain = HangingChain::<21> {
+        horizon: 6,
+        dt_secs: 0.2,
+        rk4_steps: 2,
+        mass_kg: 0.033,
+        spring_constant: 1.0,
+        rest_length_m: 0.033,
+        gravity: 9.81,
+        wall_y_m: -0.05,
+        max_input: 1.0,
+        x_ref: [0.1; 21],
+        q,
+        r: [0.01; 3],
+    };
+    check_all(AutoDiff::<_, 24>::new(chain).unwrap(), "chain", &[], 1.0);
+    let pendulum = PendulumOnCart {
+        horizon: 6,
+        dt_secs: 0.05,
+        rk4_steps: 1,
+        cart_mass_kg: 1.0,
+        pole_mass_kg: 0.1,
+        length_m: 0.8,
+        gravity: 9.81,
+        max_force_n: 80.0,
+        x_ref: [0.0; 4],
+        q: [1e3, 1e3, 1e-2, 1e-2],
+        r: [1e-2],
+    };
+    check_all(AutoDiff::<_, 5>::new(pendulum).unwrap(), "pendulum", &[], 3.0);
 }
 
 #[test]
