@@ -8,10 +8,17 @@ RK4, costs, bounds, the landing function and the tilt maps (the prescribed wave 
 posterior mean and latent variance, with its kernel tree) are written again from the
 formulas of SPEC 4-7.
 
+Standard problems (`"version": 2` with a `problem` field: the hanging chain and the
+pendulum on a cart of docs/instance-format.md) are rebuilt the same way from that
+document's formulas: RK4 with `rk4_steps` substeps per interval, the dynamics, the cost
+J = sum_{k<N} (|x_k - x_ref|^2_q + |u_k|^2_r) + |x_N - x_ref|^2_q and the hard bounds.
+
     python3 benches/peer/ipopt_peer.py benches/peer/instances -o benches/peer/ipopt-results.json
+    python3 benches/peer/ipopt_peer.py benches/peer/standard -o benches/peer/ipopt-results-standard.json
 
 writes, per instance file name: objective, iterations, status, median wall time over
---repeat solves, number of variables, and the goal IPOPT found.
+--repeat solves, number of variables, the goal IPOPT found (empty for standard problems)
+and the first input. Several directories or files may be given; names must not clash.
 """
 
 import argparse
@@ -27,6 +34,7 @@ import numpy as np
 
 FORMAT = "dmpc-ocp-instance"
 VERSION = 1
+VERSION_STANDARD = 2  # adds `problem` (standard problems); agent files may carry it too
 BRANCH_SWITCH_M = 0.16  # SPEC 7: the landing function switches branch at e = 0.16 m
 
 
@@ -203,14 +211,125 @@ def landing_function(e, h_d):
 
 
 # ---------------------------------------------------------------------------------------
+# Standard problems (docs/instance-format.md, "Standard problems (version 2)")
+
+
+def rk4_interval(f, x, u, dt, steps):
+    """One shooting interval: `steps` RK4 steps of h = dt / steps, the input held."""
+    h = dt / steps
+    for _ in range(steps):
+        x = rk4(f, x, u, h)
+    return x
+
+
+def hanging_chain_xdot(p):
+    """x = [p_1..p_M, v_1..v_{M-1}], u = velocity of p_M; anchor p_0 = 0,
+    F_i = D (1 - L / |p_i - p_{i-1}|) (p_i - p_{i-1}),
+    v_j' = (F_{j+1} - F_j) / m - [0, 0, g]."""
+    n_m, mass = p["masses"], p["mass_kg"]
+    d_spring, rest, g = p["spring_constant"], p["rest_length_m"], p["gravity"]
+
+    def f(x, u):
+        pos = [ca.DM.zeros(3)] + [x[3 * i:3 * i + 3] for i in range(n_m)]
+        forces = []
+        for i in range(1, n_m + 1):
+            d = pos[i] - pos[i - 1]
+            forces.append(d_spring * (1 - rest / ca.sqrt(ca.sumsqr(d))) * d)
+        vel = [x[3 * n_m + 3 * j:3 * n_m + 3 * j + 3] for j in range(n_m - 1)]
+        acc = [(forces[j + 1] - forces[j]) / mass - ca.DM([0.0, 0.0, g]) for j in range(n_m - 1)]
+        return ca.vertcat(*vel, u, *acc)
+
+    return f
+
+
+def pendulum_on_cart_xdot(p):
+    """x = [s, theta, s', theta'] with theta = 0 upright, u = [F]."""
+    mc, m, length, g = p["cart_mass_kg"], p["pole_mass_kg"], p["length_m"], p["gravity"]
+
+    def f(x, u):
+        th, om, force = x[1], x[3], u[0]
+        c, s = ca.cos(th), ca.sin(th)
+        den = mc + m - m * c**2
+        return ca.vertcat(
+            x[2],
+            om,
+            (-m * length * s * om**2 + m * g * c * s + force) / den,
+            (-m * length * c * s * om**2 + force * c + (mc + m) * g * s) / (length * den),
+        )
+
+    return f
+
+
+def build_standard(inst):
+    for k in ("agent", "t0_secs", "t_wave_secs", "multirotor", "platform", "map", "solver"):
+        if k in inst:
+            raise ValueError(f"{k}: not allowed in a standard problem")
+    if inst["version"] != VERSION_STANDARD:
+        raise ValueError(f"version: a standard problem needs version {VERSION_STANDARD}")
+    p = inst["problem"]
+    n, dt, steps = inst["horizon"], inst["dt_secs"], inst["rk4_steps"]
+    x0 = np.array(inst["x0"], dtype=float)
+    inf = float("inf")
+    if p["type"] == "hanging-chain":
+        n_m = p["masses"]
+        nx, nu = 6 * (n_m - 1) + 3, 3
+        f = hanging_chain_xdot(p)
+        x_lb, x_ub = np.full(nx, -inf), np.full(nx, inf)
+        x_lb[1:3 * n_m:3] = p["wall_y_m"]  # y of p_1..p_M
+        u_lb, u_ub = np.full(nu, -p["max_input"]), np.full(nu, p["max_input"])
+    elif p["type"] == "pendulum-on-cart":
+        nx, nu = 4, 1
+        f = pendulum_on_cart_xdot(p)
+        x_lb, x_ub = np.full(nx, -inf), np.full(nx, inf)
+        u_lb, u_ub = np.array([-p["max_force_n"]]), np.array([p["max_force_n"]])
+    else:
+        raise ValueError(f"problem.type: unknown {p['type']!r}")
+    x_ref, q, r = p["x_ref"], p["q"], p["r"]
+    if len(x0) != nx or len(x_ref) != nx or len(q) != nx or len(r) != nu:
+        raise ValueError(f"x0, problem.x_ref, problem.q, problem.r: sizes {nx}, {nx}, {nx}, {nu}")
+
+    def state_cost(x):
+        return sum(q[i] * (x[i] - x_ref[i]) ** 2 for i in range(nx))
+
+    X = ca.SX.sym("X", nx, n + 1)
+    U = ca.SX.sym("U", nu, n)
+    J = 0
+    cons = []
+    for k in range(n):
+        # the k = 0 state term is a constant, kept so that both solvers report the same J
+        J += state_cost(X[:, k]) + sum(r[i] * U[i, k] ** 2 for i in range(nu))
+        cons.append(X[:, k + 1] - rk4_interval(f, X[:, k], U[:, k], dt, steps))
+    J += state_cost(X[:, n])
+    w_all = ca.vertcat(ca.reshape(X, -1, 1), ca.reshape(U, -1, 1))
+    lbw = np.concatenate([np.tile(x_lb, n + 1), np.tile(u_lb, n)]).astype(float)
+    ubw = np.concatenate([np.tile(x_ub, n + 1), np.tile(u_ub, n)]).astype(float)
+    lbw[:nx] = x0  # x_0 fixed, as for the agents
+    ubw[:nx] = x0
+    guess = inst.get("initial_guess")
+    if guess is not None:
+        w0 = np.concatenate([np.array(guess["states"], dtype=float).ravel(),
+                             np.array(guess["inputs"], dtype=float).ravel()])
+    else:  # the format's cold start: x_k = x_0, u_k = 0, clamped into the bounds
+        w0 = np.concatenate([np.tile(x0, n + 1), np.zeros(n * nu)])
+        w0 = np.clip(w0, lbw, ubw)
+    w0[:nx] = x0
+    nlp = {"x": w_all, "f": J, "g": ca.vertcat(*cons)}
+    ng = n * nx
+    return nlp, w0, lbw, ubw, np.zeros(ng), np.zeros(ng), (nx, nu, 0, n), {}
+
+
+# ---------------------------------------------------------------------------------------
 # The NLP of one instance
 
 
 def build(inst):
     if inst.get("format") != FORMAT:
         raise ValueError(f"format: expected {FORMAT!r}")
-    if inst.get("version") != VERSION:
-        raise ValueError(f"version: this script reads version {VERSION}, got {inst.get('version')}")
+    if inst.get("version") not in (VERSION, VERSION_STANDARD):
+        raise ValueError(f"version: this script reads versions {VERSION} and {VERSION_STANDARD}, "
+                         f"got {inst.get('version')}")
+    if "problem" in inst:
+        return build_standard(inst)
     n, dt = inst["horizon"], inst["dt_secs"]
     x0 = np.array(inst["x0"], dtype=float)
     tilt_map = make_map(inst.get("map"))
@@ -361,9 +480,10 @@ def solve(path, repeat):
         walls.append(solver.stats().get("t_wall_total"))
     st = solver.stats()
     wopt = np.array(sol["x"]).ravel()
-    goal = wopt[-npg:].tolist()
+    goal = wopt[(n + 1) * nx + n * nu:].tolist()  # the last npg (none for standard problems)
+    kind = {"problem": inst["problem"]["type"]} if "problem" in inst else {"agent": inst["agent"]}
     return {
-        "agent": inst["agent"],
+        **kind,
         "objective": float(sol["f"]),
         "iterations": int(st["iter_count"]),
         "status": st["return_status"],
@@ -380,18 +500,27 @@ def solve(path, repeat):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("dir", help="directory of instance files (*.json)")
+    ap.add_argument("paths", nargs="+", metavar="dir",
+                    help="directories of instance files (*.json) or instance files")
     ap.add_argument("-o", "--out", required=True, help="results JSON file")
     ap.add_argument("--repeat", type=int, default=10, help="solves per instance (median time)")
     args = ap.parse_args(argv)
-    files = sorted(pathlib.Path(args.dir).glob("*.json"))
-    if not files:
-        sys.exit(f"no *.json instances in {args.dir}")
+    files = []
+    for d in map(pathlib.Path, args.paths):
+        found = sorted(d.glob("*.json")) if d.is_dir() else [d]
+        if not found:
+            sys.exit(f"no *.json instances in {d}")
+        files += found
+    names = [f.name for f in files]
+    clash = sorted({x for x in names if names.count(x) > 1})
+    if clash:
+        sys.exit(f"results are keyed by file name; given twice: {', '.join(clash)}")
     results = {}
     for f in files:
         r = solve(f, args.repeat)
         results[f.name] = r
-        print(f"{f.name:48s} {r['agent']:10s} n={r['n_variables']:4d} it={r['iterations']:3d} "
+        kind = r.get("agent", r.get("problem"))
+        print(f"{f.name:48s} {kind:10s} n={r['n_variables']:4d} it={r['iterations']:3d} "
               f"J={r['objective']:.10e} {r['time_median_secs'] * 1e3:7.2f} ms {r['status']}",
               flush=True)
     out = {
