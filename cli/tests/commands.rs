@@ -549,3 +549,41 @@ fn a_failed_solve_exits_non_zero_with_the_residual_it_had() {
         }
     }
 }
+
+/// Issue 19: a standard problem (format version 2) through the same `solve` and `peer`:
+/// the pendulum's stabilisation to IPOPT's objective, the peer's summary by problem and N.
+#[test]
+fn solve_and_peer_take_standard_problems() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../benches/peer");
+    let file = root.join("standard/pendulum-stabilise-n20.json");
+    let (ok, out, err) = cli(&["solve", file.to_str().unwrap(), "--json"]);
+    assert!(ok, "{err}");
+    let r: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(r["status"], "Converged");
+    assert_eq!(r["problem"], "pendulum on a cart");
+    assert_eq!(r["n_variables"], 104);
+    let fixture: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root.join("ipopt-results-standard.json")).unwrap(),
+    )
+    .unwrap();
+    let j_ipopt = fixture["instances"]["pendulum-stabilise-n20.json"]["objective"]
+        .as_f64()
+        .unwrap();
+    let j = r["objective"].as_f64().unwrap();
+    assert!((j - j_ipopt).abs() < 1e-6 * j_ipopt.abs(), "{j} {j_ipopt}");
+
+    let chain = root.join("standard/chain-m3-n20.json");
+    let (ok, out, err) = cli(&[
+        "peer",
+        file.to_str().unwrap(),
+        chain.to_str().unwrap(),
+        "--ipopt",
+        root.join("ipopt-results-standard.json").to_str().unwrap(),
+        "--repeat",
+        "1",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("| pendulum on a cart | 20 | 1 |"), "{out}");
+    assert!(out.contains("| hanging chain M = 3 | 20 | 1 |"), "{out}");
+    assert!(out.contains("over 2 instances"), "{out}");
+}

@@ -6,8 +6,8 @@
 use dmpc::mpc::{MultirotorOcp, PlatformOcp};
 use dmpc_tests::{CartPole, UnicycleParking};
 use solver::fd::check_stage;
-use solver::standard::{HangingChain, PendulumOnCart};
 use solver::functions::{HessianRequest, StageEval};
+use solver::standard::{HangingChain, PendulumOnCart};
 use solver::{AutoDiff, EvalError, OcpDims, OcpFunctions, OcpModel, Stage};
 
 struct Lcg(u64);
@@ -160,7 +160,12 @@ fn standard_problem_derivatives_match_finite_differences() {
         q: [1e3, 1e3, 1e-2, 1e-2],
         r: [1e-2],
     };
-    check_all(AutoDiff::<_, 5>::new(pendulum).unwrap(), "pendulum", &[], 3.0);
+    check_all(
+        AutoDiff::<_, 5>::new(pendulum).unwrap(),
+        "pendulum",
+        &[],
+        3.0,
+    );
 }
 
 #[test]

@@ -116,7 +116,7 @@ impl AnySolver {
     pub fn default_settings(inst: &AnyInstance) -> Settings {
         match inst {
             AnyInstance::Agent(a) => InstanceSolver::default_settings(a),
-            AnyInstance::Standard(_) => StandardSolver::default_settings(),
+            AnyInstance::Standard(s) => StandardSolver::default_settings(s),
         }
     }
 

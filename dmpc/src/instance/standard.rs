@@ -350,12 +350,18 @@ fn check_x0(x0: &[f64], bounds: &Bounds) -> Result<(), InstanceError> {
 }
 
 impl StandardSolver {
-    /// The default settings: Gauss-Newton (exact for these least-squares costs up to the
-    /// dynamics' curvature), KKT tolerance 1e-8, 100 SQP iterations.
+    /// The default settings: KKT tolerance 1e-8, 100 SQP iterations; Gauss-Newton for the
+    /// chain (its least-squares cost near a rest state makes it converge in 7-9 SQP
+    /// iterations, and the exact Hessian of 18-36 stage variables costs 4-8× more per
+    /// iteration), the exact Hessian for the pendulum (Gauss-Newton needs 36-51 SQP
+    /// iterations there, the exact Hessian of 5 variables is cheap: `docs/DECISIONS.md`).
     #[must_use]
-    pub fn default_settings() -> Settings {
+    pub fn default_settings(inst: &StandardInstance) -> Settings {
         Settings {
-            hessian: solver::HessianMode::GaussNewton,
+            hessian: match inst.problem {
+                StandardProblem::HangingChain(_) => solver::HessianMode::GaussNewton,
+                StandardProblem::PendulumOnCart(_) => solver::HessianMode::Exact,
+            },
             tol: 1e-8,
             max_iter: 100,
             ..Settings::default()
