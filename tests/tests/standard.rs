@@ -106,6 +106,9 @@ fn the_chains_reference_is_a_rest_state_of_our_model() {
     assert!((c.x_ref[9] - 6.0 * c.rest_length_m * 4.0).abs() < 1e-12);
 }
 
+/// A change to a good file.
+type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+
 fn error_of(v: &serde_json::Value) -> String {
     AnyInstance::from_json(&v.to_string())
         .unwrap_err()
@@ -116,7 +119,7 @@ fn error_of(v: &serde_json::Value) -> String {
 fn bad_standard_files_get_errors_naming_the_field() {
     let good: serde_json::Value = serde_json::from_str(&chain_file(3, 20)).unwrap();
     assert!(AnyInstance::from_json(&good.to_string()).is_ok());
-    let cases: Vec<(Box<dyn Fn(&mut serde_json::Value)>, &[&str])> = vec![
+    let cases: Vec<(Edit, &[&str])> = vec![
         (Box::new(|v| v["version"] = 1.into()), &["`version`", "2"]),
         (
             Box::new(|v| v["problem"]["masses"] = 7.into()),
