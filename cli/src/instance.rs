@@ -311,6 +311,7 @@ pub fn solve_instance(
         settings.hessian = match h {
             crate::HessianArg::GaussNewton => solver::HessianMode::GaussNewton,
             crate::HessianArg::Exact => solver::HessianMode::Exact,
+            crate::HessianArg::Hybrid => solver::HessianMode::Hybrid,
         };
     }
     let mut s = AnySolver::new(inst, settings)?;

@@ -82,6 +82,8 @@ pub enum HessianArg {
     GaussNewton,
     /// Exact Hessian of the Lagrangian.
     Exact,
+    /// Gauss-Newton until it converges slowly, then exact (converged solves).
+    Hybrid,
 }
 
 /// Arguments of `demo`.
@@ -141,6 +143,7 @@ fn demo(args: &DemoArgs) -> Result<()> {
     let hessian = match args.hessian {
         HessianArg::GaussNewton => HessianMode::GaussNewton,
         HessianArg::Exact => HessianMode::Exact,
+        HessianArg::Hybrid => HessianMode::Hybrid,
     };
     let mut solver = Solver::new(
         AutoDiff::<_, NZ>::new(ocp)?,

@@ -121,13 +121,16 @@ fn finite(v: &[f64]) -> bool {
 }
 
 /// Evaluates the pieces of `stage` with scalar type `T` on `z`, calling `sink` for each
-/// output group: (0) dynamics (unless `with_dynamics` is false), (1) residuals, (2)
-/// inequalities, and returns the general cost. The slices given to `sink` live in `buf`.
+/// output group: (0) dynamics (unless `with_dynamics` is false), (1) residuals (unless
+/// `with_residuals` is false), (2) inequalities, and returns the general cost. The slices given to `sink` live in `buf`.
 macro_rules! eval_stage {
     ($self:ident, $stage:expr, $z:expr, $param:expr, $buf:expr, $sink:expr) => {
-        eval_stage!($self, $stage, $z, $param, $buf, $sink, true)
+        eval_stage!($self, $stage, $z, $param, $buf, $sink, true, true)
     };
-    ($self:ident, $stage:expr, $z:expr, $param:expr, $buf:expr, $sink:expr, $with_dynamics:expr) => {{
+    ($self:ident, $stage:expr, $z:expr, $param:expr, $buf:expr, $sink:expr, $with_dynamics:expr) => {
+        eval_stage!($self, $stage, $z, $param, $buf, $sink, $with_dynamics, true)
+    };
+    ($self:ident, $stage:expr, $z:expr, $param:expr, $buf:expr, $sink:expr, $with_dynamics:expr, $with_residuals:expr) => {{
         let d = $self.dims;
         let (x, rest) = $z.split_at(d.nx);
         let (u, p) = rest.split_at(d.nu);
@@ -138,22 +141,28 @@ macro_rules! eval_stage {
                     m.dynamics(k, x, u, p, $param, &mut $buf[..d.nx]);
                     $sink(0, &$buf[..d.nx]);
                 }
-                m.stage_residual(k, x, u, p, $param, &mut $buf[..d.nr]);
-                $sink(1, &$buf[..d.nr]);
+                if $with_residuals {
+                    m.stage_residual(k, x, u, p, $param, &mut $buf[..d.nr]);
+                    $sink(1, &$buf[..d.nr]);
+                }
                 m.path_constraints(k, x, u, p, $param, &mut $buf[..d.ng]);
                 $sink(2, &$buf[..d.ng]);
                 m.stage_cost(k, x, u, p, $param)
             }
             Stage::Terminal => {
-                m.terminal_residual(x, p, $param, &mut $buf[..d.nr_terminal]);
-                $sink(1, &$buf[..d.nr_terminal]);
+                if $with_residuals {
+                    m.terminal_residual(x, p, $param, &mut $buf[..d.nr_terminal]);
+                    $sink(1, &$buf[..d.nr_terminal]);
+                }
                 m.terminal_constraints(x, p, $param, &mut $buf[..d.ng_terminal]);
                 $sink(2, &$buf[..d.ng_terminal]);
                 m.terminal_cost(x, p, $param)
             }
             Stage::Global => {
-                m.global_residual(p, $param, &mut $buf[..d.nr_global]);
-                $sink(1, &$buf[..d.nr_global]);
+                if $with_residuals {
+                    m.global_residual(p, $param, &mut $buf[..d.nr_global]);
+                    $sink(1, &$buf[..d.nr_global]);
+                }
                 m.global_cost(p, $param)
             }
         }
@@ -221,11 +230,16 @@ impl<M: OcpModel, const NZ: usize> OcpFunctions for AutoDiff<M, NZ> {
         let by_hand = self.dynamics_jacobian_by_hand(stage, z, param, out);
         // First derivatives of dynamics, residuals and constraints in one pass.
         let z1 = seed1::<NZ>(z);
-        let gn = hessian.mode == HessianMode::GaussNewton;
-        let mut cost = self.first_order_pass(stage, &z1, param, gn, by_hand, out);
+        // J_rᵀJ_r from the first-order pass: the Gauss-Newton Hessian, and in exact mode the
+        // residuals' whole Hessian when the model declares them affine.
+        let affine = self.model.residuals_affine();
+        // (A hybrid request is the Gauss-Newton Hessian: the SQP resolves it per iteration.)
+        let jtj = matches!(hessian.mode, HessianMode::GaussNewton | HessianMode::Hybrid) || affine;
+        let mut cost = self.first_order_pass(stage, &z1, param, jtj, by_hand, out);
 
-        // Second derivatives: the general cost always; in exact mode the whole Lagrangian.
-        cost += self.second_order_pass(stage, z, &z1, param, hessian, by_hand, out);
+        // Second derivatives: the general cost always; in exact mode the rest of the
+        // Lagrangian (the residuals only when they are not declared affine).
+        cost += self.second_order_pass(stage, z, &z1, param, hessian, by_hand, !affine, out);
         out.cost = cost;
         check_derivatives(stage.index(self.dims.horizon), out)
     }
@@ -320,7 +334,7 @@ impl<M: OcpModel, const NZ: usize> AutoDiff<M, NZ> {
 
     /// The first-order pass on `z1` (seeded by [`seed1`]): the dynamics `f, ∂f/∂z`
     /// (unless `by_hand`), the constraints `g, ∂g/∂z`, and from the residuals `r` the
-    /// gradient `J_rᵀ r` and, in Gauss-Newton mode (`gn`), the Hessian `J_rᵀ J_r`, all into
+    /// gradient `J_rᵀ r` and, when `gn` (Gauss-Newton, or affine residuals), the Hessian `J_rᵀ J_r`, all into
     /// `out`. Returns the least-squares cost `½‖r‖²`.
     fn first_order_pass(
         &mut self,
@@ -395,7 +409,7 @@ impl<M: OcpModel, const NZ: usize> AutoDiff<M, NZ> {
 
     /// The second-order pass: `l`, the general cost with its first and second derivatives,
     /// and `lag`, zero in Gauss-Newton mode and otherwise the rest of the Lagrangian
-    /// `λᵀf + ½‖r‖² + νᵀg` (the dynamics term by hand into `out.hess` where the model has
+    /// `λᵀf + ½‖r‖² + νᵀg` (without `½‖r‖²` unless `with_residuals`) (the dynamics term by hand into `out.hess` where the model has
     /// [`OcpModel::dynamics_hessian`] and `by_hand`, the Jacobian by hand too), added to
     /// `out` by [`add_second_order`]. Returns the value of `l`.
     #[allow(clippy::too_many_arguments)]
@@ -407,34 +421,47 @@ impl<M: OcpModel, const NZ: usize> AutoDiff<M, NZ> {
         param: &[f64],
         hessian: HessianRequest<'_>,
         by_hand: bool,
+        with_residuals: bool,
         out: &mut StageEval,
     ) -> f64 {
-        let z2 = seed2::<NZ>(z);
         let mut buf = std::mem::take(&mut self.buf2);
         let mut lag = D2::<NZ>::from_re(0.0);
         let (lambda, nu) = (hessian.lambda, hessian.nu);
-        let l = if hessian.mode == HessianMode::GaussNewton {
-            // A general cost that touches no variable (the default zero) has a structurally
-            // zero derivative part: skip its second-order pass.
+        let exact = hessian.mode == HessianMode::Exact;
+        // λᵀ∇²f by hand where the model has it (with its Jacobian by hand: the value and
+        // first derivatives then need no dual pass over the dynamics either).
+        let hessian_by_hand = exact
+            && by_hand
+            && match stage {
+                Stage::Path(k) => {
+                    let d = self.dims;
+                    let (x, rest) = z.split_at(d.nx);
+                    let (u, p) = rest.split_at(d.nu);
+                    self.model
+                        .dynamics_hessian(k, x, u, p, param, lambda, &mut out.hess)
+                }
+                _ => false,
+            };
+        // What is left of the Lagrangian for second-order duals: dynamics not by hand,
+        // residuals not declared affine, inequalities.
+        let d = self.dims;
+        let (has_dynamics, ng) = match stage {
+            Stage::Path(_) => (true, d.ng),
+            Stage::Terminal => (false, d.ng_terminal),
+            Stage::Global => (false, 0),
+        };
+        let lagrangian_pass =
+            exact && ((has_dynamics && !hessian_by_hand) || with_residuals || ng > 0);
+        let l = if !lagrangian_pass {
+            // Only the general cost: one that touches no variable (the default zero) has a
+            // structurally zero derivative part, so it skips the second-order pass.
             if self.general_cost(stage, z1, param).eps.0.is_none() {
                 D2::<NZ>::from_re(self.general_cost(stage, z, param))
             } else {
-                self.general_cost(stage, &z2, param)
+                self.general_cost(stage, &seed2::<NZ>(z), param)
             }
         } else {
-            // λᵀ∇²f by hand where the model has it (with its Jacobian by hand: the value
-            // and first derivatives then need no dual pass over the dynamics either).
-            let hessian_by_hand = by_hand
-                && match stage {
-                    Stage::Path(k) => {
-                        let d = self.dims;
-                        let (x, rest) = z.split_at(d.nx);
-                        let (u, p) = rest.split_at(d.nu);
-                        self.model
-                            .dynamics_hessian(k, x, u, p, param, lambda, &mut out.hess)
-                    }
-                    _ => false,
-                };
+            let z2 = seed2::<NZ>(z);
             eval_stage!(
                 self,
                 stage,
@@ -450,7 +477,8 @@ impl<M: OcpModel, const NZ: usize> AutoDiff<M, NZ> {
                         }
                     }
                 },
-                !hessian_by_hand
+                !hessian_by_hand,
+                with_residuals
             )
         };
         self.buf2 = buf;
@@ -462,7 +490,101 @@ impl<M: OcpModel, const NZ: usize> AutoDiff<M, NZ> {
 
 #[cfg(test)]
 mod tests {
-    use super::finite;
+    use super::{AutoDiff, finite};
+    use crate::functions::{HessianRequest, OcpFunctions, Stage, StageEval};
+    use crate::problem::{OcpDims, OcpModel, Scalar};
+    use crate::settings::HessianMode;
+
+    /// A curved pendulum-like step with affine residuals, declared affine or not.
+    struct Model {
+        declared: bool,
+    }
+
+    impl OcpModel for Model {
+        fn dims(&self) -> OcpDims {
+            OcpDims {
+                horizon: 3,
+                nx: 2,
+                nu: 1,
+                np: 1,
+                nr: 3,
+                nr_terminal: 2,
+                nr_global: 1,
+                ..Default::default()
+            }
+        }
+        fn dynamics<T: Scalar>(
+            &self,
+            _k: usize,
+            x: &[T],
+            u: &[T],
+            p: &[T],
+            _t: &[f64],
+            xn: &mut [T],
+        ) {
+            xn[0] = x[0] + x[1] * 0.1;
+            xn[1] = x[1] + (x[0].sin() * p[0] + u[0] * x[0].cos()) * 0.1;
+        }
+        fn stage_residual<T: Scalar>(
+            &self,
+            _k: usize,
+            x: &[T],
+            u: &[T],
+            p: &[T],
+            _t: &[f64],
+            r: &mut [T],
+        ) {
+            r[0] = (x[0] - p[0]) * 2.0;
+            r[1] = x[1] * 0.5 - 1.0;
+            r[2] = u[0] * 0.1 + x[1];
+        }
+        fn terminal_residual<T: Scalar>(&self, x: &[T], p: &[T], _t: &[f64], r: &mut [T]) {
+            r[0] = x[0] * 3.0 + p[0];
+            r[1] = x[1];
+        }
+        fn global_residual<T: Scalar>(&self, p: &[T], _t: &[f64], r: &mut [T]) {
+            r[0] = p[0] - 0.3;
+        }
+        fn global_cost<T: Scalar>(&self, p: &[T], _t: &[f64]) -> T {
+            p[0].exp()
+        }
+        fn residuals_affine(&self) -> bool {
+            self.declared
+        }
+    }
+
+    /// Declaring affine residuals changes how the exact Hessian is computed (from the
+    /// first-order pass), not what it is.
+    #[test]
+    fn declared_affine_residuals_give_the_same_exact_hessian() {
+        let mut declared = AutoDiff::<_, 4>::new(Model { declared: true }).unwrap();
+        let mut undeclared = AutoDiff::<_, 4>::new(Model { declared: false }).unwrap();
+        let z = [0.4, -0.7, 1.3, 0.2];
+        let lambda = [0.9, -1.4];
+        let dims = declared.dims();
+        for stage in [Stage::Path(1), Stage::Terminal, Stage::Global] {
+            let (mut a, mut b) = (
+                StageEval::for_stage(&dims, stage),
+                StageEval::for_stage(&dims, stage),
+            );
+            let req = HessianRequest {
+                mode: HessianMode::Exact,
+                lambda: &lambda,
+                nu: &[],
+            };
+            declared.derivatives(stage, &z, &[], req, &mut a).unwrap();
+            undeclared.derivatives(stage, &z, &[], req, &mut b).unwrap();
+            assert!(a.hess.iter().any(|&h| h != 0.0), "{stage:?}");
+            for (i, (x, y)) in a.hess.iter().zip(&b.hess).enumerate() {
+                assert!(
+                    (x - y).abs() <= 1e-14 * (1.0 + y.abs()),
+                    "{stage:?} [{i}]: {x} vs {y}"
+                );
+            }
+            assert_eq!(a.grad, b.grad);
+            assert_eq!(a.cost.to_bits(), b.cost.to_bits());
+        }
+    }
 
     #[test]
     fn finite_detects_every_non_finite_entry() {

@@ -120,6 +120,17 @@ pub trait OcpModel {
         false
     }
 
+    /// `true` when every least-squares residual (`r_k`, `r_N`, `r_p`) is affine in its
+    /// variables, or piecewise affine (a soft limit `max(0, v − v_max)`): then the exact
+    /// Hessian of `½‖r‖²` is `J_rᵀJ_r` wherever it exists, and the exact-Hessian mode of
+    /// [`crate::AutoDiff`] takes it from the first-order pass instead of a second-order
+    /// pass over the residuals (acados's `LINEAR_LS` cost, declared rather than detected).
+    /// The default, `false`, is always correct; `true` for a curved residual drops its
+    /// `Σ r_j ∇²r_j` from the exact Hessian (Gauss-Newton on that term).
+    fn residuals_affine(&self) -> bool {
+        false
+    }
+
     /// Least-squares stage residual `r_k(x, u, p)` (length `nr`); the cost is `½‖r_k‖²`.
     fn stage_residual<T: Scalar>(
         &self,

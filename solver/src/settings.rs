@@ -14,6 +14,13 @@ pub enum HessianMode {
     /// The exact Hessian of the Lagrangian, `∇²(½‖r‖² + l + λᵀf + νᵀg)`, with inertia
     /// correction when the QP is not convex on the constraint null space.
     Exact,
+    /// Gauss-Newton while it converges fast, then exact: a converged solve switches to
+    /// [`Self::Exact`] for the rest of the solve at the first iteration whose previous step
+    /// reduced the scaled KKT residual by less than [`Settings::hybrid_contraction`]
+    /// (Gauss-Newton converges linearly, at a rate set by the curvature it leaves out; the
+    /// exact Hessian converges quadratically but costs more per iteration). A real-time
+    /// iteration is one Gauss-Newton step.
+    Hybrid,
 }
 
 /// Which factorisation of the KKT matrix.
@@ -85,6 +92,9 @@ pub struct Settings {
     pub inertia_shift_init: f64,
     /// Largest primal shift the inertia correction may reach.
     pub inertia_shift_max: f64,
+    /// [`HessianMode::Hybrid`]: the largest ratio `res_k / res_{k−1}` of successive scaled
+    /// KKT residuals that keeps Gauss-Newton, in (0, 1).
+    pub hybrid_contraction: f64,
     /// Armijo sufficient-decrease constant of the merit line search, in (0, 1).
     pub armijo: f64,
     /// Backtracking factor of the merit line search, in (0, 1).
@@ -119,6 +129,7 @@ impl Default for Settings {
             refine_tol: 1e-12,
             inertia_shift_init: 1e-4,
             inertia_shift_max: 1e8,
+            hybrid_contraction: 0.25,
             armijo: 1e-4,
             backtrack: 0.5,
             min_step: 1e-10,
@@ -245,6 +256,7 @@ impl Settings {
                 expected: ">= inertia_shift_init",
             });
         }
+        open_unit("hybrid_contraction", self.hybrid_contraction)?;
         open_unit("armijo", self.armijo)?;
         open_unit("backtrack", self.backtrack)?;
         open_unit("min_step", self.min_step)?;

@@ -203,6 +203,10 @@ impl<const NX: usize> OcpModel for HangingChain<NX> {
     fn terminal_residual<T: Scalar>(&self, x: &[T], _p: &[T], _param: &[f64], r: &mut [T]) {
         weighted_residual(x, &self.x_ref, &self.q, r);
     }
+
+    fn residuals_affine(&self) -> bool {
+        true
+    }
 }
 
 /// The pendulum on a cart (acados's getting-started problem). State `x = [s, θ, ṡ, θ̇]`
@@ -311,6 +315,10 @@ impl OcpModel for PendulumOnCart {
 
     fn terminal_residual<T: Scalar>(&self, x: &[T], _p: &[T], _param: &[f64], r: &mut [T]) {
         weighted_residual(x, &self.x_ref, &self.q, r);
+    }
+
+    fn residuals_affine(&self) -> bool {
+        true
     }
 }
 

@@ -393,3 +393,40 @@ fn instance_files_take_the_configurations_limits() {
         );
     }
 }
+
+/// Issue 19: the hybrid Hessian (Gauss-Newton until it contracts by less than 0.25 a step,
+/// then exact) reaches the same optimum as Gauss-Newton on the approach, where Gauss-Newton
+/// converges slowly, in far fewer SQP iterations; on a descent instance, where
+/// Gauss-Newton is quick, it stays Gauss-Newton and takes the same iterations.
+#[test]
+fn the_hybrid_hessian_cuts_the_slow_gauss_newton_solves() {
+    use solver::HessianMode;
+    let solve = |file: &str, hessian: HessianMode| {
+        let inst = OcpInstance::load(peer_dir().join("instances").join(file)).unwrap();
+        let settings = solver::Settings {
+            hessian,
+            ..InstanceSolver::default_settings(&inst)
+        };
+        let mut s = InstanceSolver::new(&inst, settings).unwrap();
+        let sol = s.solve(SolveMode::Converged).unwrap().clone();
+        assert_eq!(sol.status, Status::Converged, "{file} {hessian:?}");
+        (s.objective_at(&sol.x, &sol.u, &sol.p), sol.iterations)
+    };
+    let approach = "multirotor-proposed-s0-t00.50.json";
+    let (j_gn, it_gn) = solve(approach, HessianMode::GaussNewton);
+    let (j_hy, it_hy) = solve(approach, HessianMode::Hybrid);
+    let (j_ex, it_ex) = solve(approach, HessianMode::Exact);
+    assert!(it_gn >= 10, "Gauss-Newton took {it_gn}");
+    assert!(
+        it_hy <= it_gn / 2 && it_hy > it_ex,
+        "{it_gn} {it_hy} {it_ex}"
+    );
+    for j in [j_hy, j_ex] {
+        assert!((j - j_gn).abs() <= 1e-9 * j_gn.abs(), "{j} {j_gn}");
+    }
+    let descent = "multirotor-proposed-s0-t03.20.json";
+    let (j_gn, it_gn) = solve(descent, HessianMode::GaussNewton);
+    let (j_hy, it_hy) = solve(descent, HessianMode::Hybrid);
+    assert_eq!(it_hy, it_gn);
+    assert!((j_hy - j_gn).abs() <= 1e-12 * j_gn.abs());
+}

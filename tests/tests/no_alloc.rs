@@ -55,7 +55,11 @@ fn count<R>(f: impl FnOnce() -> R) -> (R, usize) {
 // One test function: the counter is global, and tests of one binary run in parallel.
 #[test]
 fn solves_do_not_allocate_after_set_up() {
-    for hessian in [HessianMode::GaussNewton, HessianMode::Exact] {
+    for hessian in [
+        HessianMode::GaussNewton,
+        HessianMode::Exact,
+        HessianMode::Hybrid,
+    ] {
         let ocp = MultirotorOcp::default();
         let bounds = ocp.bounds();
         let settings = Settings::default().with_hessian(hessian);

@@ -423,6 +423,8 @@ pub enum HessianSpec {
     GaussNewton,
     /// Exact Hessian of the Lagrangian.
     Exact,
+    /// Gauss-Newton until it converges slowly, then exact ([`HessianMode::Hybrid`]).
+    Hybrid,
 }
 
 impl From<HessianSpec> for HessianMode {
@@ -430,6 +432,17 @@ impl From<HessianSpec> for HessianMode {
         match h {
             HessianSpec::GaussNewton => HessianMode::GaussNewton,
             HessianSpec::Exact => HessianMode::Exact,
+            HessianSpec::Hybrid => HessianMode::Hybrid,
+        }
+    }
+}
+
+impl From<HessianMode> for HessianSpec {
+    fn from(h: HessianMode) -> Self {
+        match h {
+            HessianMode::GaussNewton => HessianSpec::GaussNewton,
+            HessianMode::Exact => HessianSpec::Exact,
+            HessianMode::Hybrid => HessianSpec::Hybrid,
         }
     }
 }

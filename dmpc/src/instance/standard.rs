@@ -351,16 +351,16 @@ fn check_x0(x0: &[f64], bounds: &Bounds) -> Result<(), InstanceError> {
 
 impl StandardSolver {
     /// The default settings: KKT tolerance 1e-8, 100 SQP iterations; Gauss-Newton for the
-    /// chain (its least-squares cost near a rest state makes it converge in 7-9 SQP
-    /// iterations, and the exact Hessian of 18-36 stage variables costs 4-8× more per
-    /// iteration), the exact Hessian for the pendulum (Gauss-Newton needs 36-51 SQP
-    /// iterations there, the exact Hessian of 5 variables is cheap: `docs/DECISIONS.md`).
+    /// chain (it converges in 7-9 SQP iterations, and the exact Hessian of 18-36 stage
+    /// variables by second-order duals costs 8-15× more per iteration), the hybrid Hessian
+    /// for the pendulum (Gauss-Newton needs 36-51 SQP iterations there, the exact Hessian of
+    /// 5 variables is cheap: `docs/DECISIONS.md`).
     #[must_use]
     pub fn default_settings(inst: &StandardInstance) -> Settings {
         Settings {
             hessian: match inst.problem {
                 StandardProblem::HangingChain(_) => solver::HessianMode::GaussNewton,
-                StandardProblem::PendulumOnCart(_) => solver::HessianMode::Exact,
+                StandardProblem::PendulumOnCart(_) => solver::HessianMode::Hybrid,
             },
             tol: 1e-8,
             max_iter: 100,

@@ -223,6 +223,58 @@ impl Multirotor {
         }
     }
 
+    /// Adds `Σ_j λ_j ∇²x_next_j` of [`Self::step`] to `hess` (row-major, row `a` at
+    /// `hess[a * stride..]`, over `z = (x, u, …)`).
+    ///
+    /// Only the five variables `(φ, θ, φ_c, θ_c, T)` enter the step nonlinearly: the
+    /// attitude follows its command linearly, the thrust acts through `T cosφ sinθ`,
+    /// `T sinφ`, `T cosφ cosθ`, and positions and velocities enter every RK4 stage
+    /// affinely with constant coefficients. So the Hessian of every component is zero
+    /// outside that 5 × 5 block, which one pass of second-order dual numbers over five
+    /// directions gives exactly (instead of fourteen: `Dual2SVec64<5>` carries 31 numbers,
+    /// `Dual2SVec64<14>` 211).
+    pub fn step_hessian(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        dt_secs: f64,
+        lambda: &[f64],
+        hess: &mut [f64],
+        stride: usize,
+    ) {
+        type D = num_dual::Dual2SVec64<5>;
+        /// The nonlinear variables' indices in `z = (x, u)`.
+        const NONLINEAR: [usize; 5] = [6, 7, NX, NX + 1, NX + 2];
+        let mut xd = [D::from_re(0.0); NX];
+        let mut ud = [D::from_re(0.0); NU];
+        for i in 0..NX {
+            xd[i] = D::from_re(x[i]);
+        }
+        for i in 0..NU {
+            ud[i] = D::from_re(u[i]);
+        }
+        for (dir, &v) in NONLINEAR.iter().enumerate() {
+            if v < NX {
+                xd[v] = xd[v].derivative(dir);
+            } else {
+                ud[v - NX] = ud[v - NX].derivative(dir);
+            }
+        }
+        let mut xn = [D::from_re(0.0); NX];
+        self.step(&xd, &ud, dt_secs, &mut xn);
+        let mut lag = D::from_re(0.0);
+        for j in 0..NX {
+            lag += xn[j] * lambda[j];
+        }
+        if let Some(h) = lag.v2.0.as_ref() {
+            for (a, &ra) in NONLINEAR.iter().enumerate() {
+                for (b, &cb) in NONLINEAR.iter().enumerate() {
+                    hess[ra * stride + cb] += h[(a, b)];
+                }
+            }
+        }
+    }
+
     /// Lower and upper state bounds (positions unbounded).
     #[must_use]
     pub fn state_bounds(&self) -> ([f64; NX], [f64; NX]) {
@@ -285,6 +337,55 @@ impl JacRow {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The 5 × 5 block of [`Multirotor::step_hessian`] is the whole Hessian: full
+    /// second-order duals over all eleven variables give the same numbers there and zero
+    /// everywhere else.
+    #[test]
+    fn step_hessian_matches_full_second_order_duals() {
+        use num_dual::Dual2SVec64;
+        type D = Dual2SVec64<{ NX + NU }>;
+        let m = Multirotor {
+            drag: [0.1, 0.2, 0.3],
+            ..Multirotor::default()
+        };
+        let x = [0.3, -0.2, 1.3, 0.5, -0.4, 0.2, 0.3, -0.25];
+        let u = [0.2, -0.4, 11.0];
+        let lambda = [0.7, -1.1, 0.4, 2.0, -0.6, 1.3, -0.9, 0.5];
+        for dt in [0.02, 0.1] {
+            let stride = NX + NU + 3;
+            let mut hess = vec![0.25; (NX + NU + 3) * stride];
+            m.step_hessian(&x, &u, dt, &lambda, &mut hess, stride);
+            let xd: Vec<D> = (0..NX).map(|i| D::from_re(x[i]).derivative(i)).collect();
+            let ud: Vec<D> = (0..NU)
+                .map(|i| D::from_re(u[i]).derivative(NX + i))
+                .collect();
+            let mut xn = [D::from_re(0.0); NX];
+            m.step(&xd, &ud, dt, &mut xn);
+            let mut lag = D::from_re(0.0);
+            for j in 0..NX {
+                lag += xn[j] * lambda[j];
+            }
+            let h = lag.v2.0.as_ref().unwrap();
+            let mut nonzero = 0;
+            for a in 0..NX + NU {
+                for b in 0..NX + NU {
+                    let got = hess[a * stride + b] - 0.25;
+                    let want = h[(a, b)];
+                    assert!(
+                        (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                        "∂²/∂z[{a}]∂z[{b}]: {got} vs {want}"
+                    );
+                    nonzero += usize::from(want != 0.0);
+                }
+            }
+            assert!(nonzero >= 15, "{nonzero}");
+            // Columns past the state and input are untouched.
+            assert!(
+                (0..NX + NU).all(|a| hess[a * stride + NX + NU].to_bits() == 0.25_f64.to_bits())
+            );
+        }
+    }
 
     #[test]
     fn step_jacobian_matches_dual_numbers() {

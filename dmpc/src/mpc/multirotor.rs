@@ -199,6 +199,24 @@ impl OcpModel for MultirotorOcp {
         true
     }
 
+    /// `λᵀ∇²f` of the RK4 step on its five nonlinear variables
+    /// ([`Multirotor::step_hessian`]); the goal rows and columns get nothing.
+    #[allow(clippy::too_many_arguments)]
+    fn dynamics_hessian(
+        &self,
+        _k: usize,
+        x: &[f64],
+        u: &[f64],
+        _p: &[f64],
+        _th: &[f64],
+        lambda: &[f64],
+        hess: &mut [f64],
+    ) -> bool {
+        self.model
+            .step_hessian(x, u, self.dt_secs, lambda, hess, NZ);
+        true
+    }
+
     fn stage_residual<T: Scalar>(
         &self,
         k: usize,
@@ -216,6 +234,12 @@ impl OcpModel for MultirotorOcp {
         }
         let hover = self.model.hover_input().map(T::from);
         weighted(&self.weights.r, u, &hover, &mut r[NX + 3..]);
+    }
+
+    /// Weighted differences (and, for the multirotor, the piecewise-affine soft speed
+    /// limit): the exact Hessian of `½‖r‖²` is `J_rᵀJ_r`.
+    fn residuals_affine(&self) -> bool {
+        true
     }
 
     fn terminal_residual<T: Scalar>(&self, x: &[T], p: &[T], _th: &[f64], r: &mut [T]) {

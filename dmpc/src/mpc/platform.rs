@@ -206,6 +206,12 @@ impl OcpModel for PlatformOcp {
         weighted(&self.weights.r, u, &zero, &mut r[2..]);
     }
 
+    /// Weighted differences (and, for the multirotor, the piecewise-affine soft speed
+    /// limit): the exact Hessian of `½‖r‖²` is `J_rᵀJ_r`.
+    fn residuals_affine(&self) -> bool {
+        true
+    }
+
     fn terminal_residual<T: Scalar>(&self, x: &[T], p: &[T], _th: &[f64], r: &mut [T]) {
         weighted(&self.weights.q, &x[..2], p, r);
     }

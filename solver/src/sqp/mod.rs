@@ -41,6 +41,9 @@ macro_rules! qp_data {
 pub struct Solver<F> {
     funcs: F,
     settings: Settings,
+    /// The Hessian of the current iteration: the settings' mode, or for
+    /// [`HessianMode::Hybrid`] Gauss-Newton until it converges slowly, then exact.
+    hessian_now: HessianMode,
     dims: OcpDims,
     layout: KktLayout,
     pattern: KktPattern,
@@ -184,6 +187,7 @@ impl<F: OcpFunctions> Solver<F> {
         };
         Ok(Self {
             funcs,
+            hessian_now: start_hessian(settings.hessian),
             settings,
             dims,
             layout: layout.clone(),
@@ -456,7 +460,7 @@ impl<F: OcpFunctions> Solver<F> {
     /// Profiling hook: solves the QP formed by [`Self::prepare_qp`] (no step is taken).
     pub fn solve_prepared_qp(&mut self) -> QpInfo {
         let qp = qp_data!(self, None, [f64::INFINITY; 3], self.settings.qp_tol);
-        let check_inertia = self.settings.hessian == HessianMode::Exact;
+        let check_inertia = self.hessian_now == HessianMode::Exact;
         self.ipm
             .solve(&qp, &mut self.factor, &self.settings, check_inertia)
     }
@@ -514,6 +518,8 @@ impl<F: OcpFunctions> Solver<F> {
         self.initialized = true;
 
         let max_iter = if rti { 1 } else { self.settings.max_iter };
+        self.hessian_now = start_hessian(self.settings.hessian);
+        let mut prev_scaled = f64::INFINITY;
         let mut status = Status::MaxIterations;
         let mut iterations = 0;
         let mut qp_iterations = 0;
@@ -534,13 +540,28 @@ impl<F: OcpFunctions> Solver<F> {
                 status = Status::NumericalFailure;
                 break;
             }
-            let time_eval = t_eval.elapsed();
             objective = self.evals.iter().map(|e| e.cost).sum();
             res = self.residuals();
             if res.scaled <= self.settings.tol {
                 status = Status::Converged;
                 break;
             }
+            // Hybrid: the last step contracted too little for Gauss-Newton to be worth its
+            // lower cost; the same point again with the exact Hessian from here on.
+            if self.settings.hessian == HessianMode::Hybrid
+                && self.hessian_now == HessianMode::GaussNewton
+                && !rti
+                && res.scaled > self.settings.hybrid_contraction * prev_scaled
+            {
+                self.hessian_now = HessianMode::Exact;
+                if let Err(_e) = self.linearize(param) {
+                    res = Residuals::not_evaluated();
+                    status = Status::NumericalFailure;
+                    break;
+                }
+            }
+            prev_scaled = res.scaled;
+            let time_eval = t_eval.elapsed();
             if iter == max_iter && !rti {
                 break;
             }
@@ -566,7 +587,7 @@ impl<F: OcpFunctions> Solver<F> {
             if self.settings.qp_warm_start && self.have_multipliers {
                 qp.warm = Some((&self.lam_kkt, &self.z));
             }
-            let check_inertia = self.settings.hessian == HessianMode::Exact;
+            let check_inertia = self.hessian_now == HessianMode::Exact;
             let info: QpInfo = self
                 .ipm
                 .solve(&qp, &mut self.factor, &self.settings, check_inertia);
@@ -623,6 +644,12 @@ impl<F: OcpFunctions> Solver<F> {
         }
         self.write_solution(status, objective, res, iterations, qp_iterations, start);
         Ok(&self.solution)
+    }
+
+    /// The Hessian mode of the current iteration.
+    #[must_use]
+    pub fn hessian_now(&self) -> HessianMode {
+        self.hessian_now
     }
 
     fn cold_start(&mut self, x0: &[f64]) {
@@ -687,7 +714,7 @@ impl<F: OcpFunctions> Solver<F> {
             let g0 = nb + self.ineq.gen_start[s];
             let g1 = nb + self.ineq.gen_start[s + 1];
             let req = HessianRequest {
-                mode: self.settings.hessian,
+                mode: self.hessian_now,
                 lambda,
                 nu: &self.z[g0..g1],
             };
@@ -1028,4 +1055,12 @@ fn build_inequalities(layout: &KktLayout, lb: &[f64], ub: &[f64]) -> Inequalitie
     }
     ineq.gen_start.push(start);
     ineq
+}
+
+/// The Hessian a solve starts with: Gauss-Newton for [`HessianMode::Hybrid`].
+fn start_hessian(mode: HessianMode) -> HessianMode {
+    match mode {
+        HessianMode::Hybrid => HessianMode::GaussNewton,
+        m => m,
+    }
 }
