@@ -74,6 +74,11 @@ pub struct Settings {
     /// Smallest fraction to the boundary of the interior-point steps, in (0, 1): the step
     /// of an iteration with average complementarity `μ` uses `max(qp_step_fraction, 1 − μ)`.
     pub qp_step_fraction: f64,
+    /// How a QP without a warm start begins. `Some(μ0)`: at the step zero with every slack
+    /// the distance to its bound (at least 0.1) and every multiplier `μ0 / s` (HPIPM's cold
+    /// start), falling back to the least-squares start if that does not end solved; `None`:
+    /// the least-squares start (`Σ = I`, shifted into the interior), one factorisation more.
+    pub qp_start_mu: Option<f64>,
     /// Static regularisation added to the primal diagonal of the KKT matrix.
     pub static_reg_primal: f64,
     /// Static regularisation subtracted from the dual diagonal of the KKT matrix.
@@ -121,6 +126,7 @@ impl Default for Settings {
             rti_qp_tol: 1e-5,
             qp_max_iter: 50,
             qp_step_fraction: 0.995,
+            qp_start_mu: Some(1.0),
             static_reg_primal: 1e-9,
             static_reg_dual: 1e-9,
             dynamic_reg_eps: 1e-13,
@@ -242,6 +248,9 @@ impl Settings {
         at_least_one("max_iter", self.max_iter)?;
         at_least_one("qp_max_iter", self.qp_max_iter)?;
         open_unit("qp_step_fraction", self.qp_step_fraction)?;
+        if let Some(mu0) = self.qp_start_mu {
+            positive("qp_start_mu", mu0)?;
+        }
         non_negative("static_reg_primal", self.static_reg_primal)?;
         positive("static_reg_dual", self.static_reg_dual)?;
         positive("dynamic_reg_eps", self.dynamic_reg_eps)?;

@@ -247,6 +247,29 @@ impl Ipm {
                 }
             }
         }
+        let m = qp.ineq.len();
+        if let (Some(mu0), true) = (settings.qp_start_mu, m > 0) {
+            // The interior start: step zero, slacks the distances to the bounds (at least
+            // INTERIOR_FLOOR), multipliers μ0 / s.
+            self.v.fill(0.0);
+            for ((s, z), &b) in self.s.iter_mut().zip(&mut self.z).zip(qp.b) {
+                *s = b.max(INTERIOR_FLOOR);
+                *z = mu0 / *s;
+            }
+            let done = info.iterations;
+            let mut first = self.iterate(qp, factor, settings, check_inertia, info);
+            first.iterations += done;
+            match first.status {
+                QpStatus::Solved | QpStatus::MaxTime => return first,
+                // Anything else is retried from the least-squares start.
+                _ => {
+                    info.iterations = first.iterations;
+                    info.time_factor = first.time_factor;
+                    info.time_solve = first.time_solve;
+                    info.dynamic_reg_count = first.dynamic_reg_count;
+                }
+            }
+        }
         let done = info.iterations;
         if let Err(status) =
             self.least_squares_start(qp, factor, settings, check_inertia, &mut info)
@@ -870,6 +893,9 @@ pub(crate) fn norm_inf_masked(a: &[f64], signs: &[i8], sign: i8) -> f64 {
 
 /// The warm start's floor on slacks and multipliers (as the least-squares start's).
 const WARM_FLOOR: f64 = 1e-2;
+
+/// The interior start's floor on slacks (HPIPM's `thr0`).
+const INTERIOR_FLOOR: f64 = 0.1;
 
 /// Shifts `v` so that its smallest entry is at least 1 when any entry is not positive.
 fn shift_positive(v: &mut [f64]) {
