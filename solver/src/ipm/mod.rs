@@ -116,6 +116,11 @@ pub struct QpData<'a> {
     /// positions) and inequality multipliers; the step starts at zero and the slacks at
     /// `b`, both pushed into the interior. `None`: the least-squares start.
     pub warm: Option<(&'a [f64], &'a [f64])>,
+    /// Without a warm start: begin at the interior start of `Settings::qp_start_mu` (the
+    /// primal iterate is informative: a given or shifted guess) or, when `false`, at the
+    /// least-squares start (the primal iterate is the constant cold start, whose step the
+    /// least-squares point finds in one solve).
+    pub interior_start: bool,
 }
 
 /// Workspace and result of the interior-point method; allocated once.
@@ -248,7 +253,7 @@ impl Ipm {
             }
         }
         let m = qp.ineq.len();
-        if let (Some(mu0), true) = (settings.qp_start_mu, m > 0) {
+        if let (Some(mu0), true) = (settings.qp_start_mu, m > 0 && qp.interior_start) {
             // The interior start: step zero, slacks the distances to the bounds (at least
             // INTERIOR_FLOOR), multipliers μ0 / s.
             self.v.fill(0.0);

@@ -32,6 +32,7 @@ macro_rules! qp_data {
             abs_tol: $abs_tol,
             tol: $tol,
             warm: None,
+            interior_start: !$s.primal_is_flat(),
         }
     };
 }
@@ -644,6 +645,14 @@ impl<F: OcpFunctions> Solver<F> {
         }
         self.write_solution(status, objective, res, iterations, qp_iterations, start);
         Ok(&self.solution)
+    }
+
+    /// `true` when every state of the iterate equals `x_0` (the cold start, or a guess that
+    /// carries no trajectory): its first QP then starts at the least-squares point.
+    fn primal_is_flat(&self) -> bool {
+        let nx = self.dims.nx;
+        let x0 = &self.w[..nx];
+        (1..=self.dims.horizon).all(|k| &self.w[k * nx..(k + 1) * nx] == x0)
     }
 
     /// The Hessian mode of the current iteration.
