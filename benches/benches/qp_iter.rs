@@ -1,6 +1,6 @@
 //! The cost of one interior-point iteration on the multirotor QP compared with HPIPM
 //! (`benches/hpipm.md`): the QP of the RTI step after 25 closed-loop steps of the approach
-//! (`dmpc_benches::qp`), N = 20 and N = 50, solved from the cold (least-squares) start at
+//! (`dmpc_benches::qp`), N = 20 and N = 50, solved from the cold start (no multipliers) at
 //! the default QP tolerance (1e-10) and at 1e-6; one KKT factorisation; and, for the
 //! warm-started QPs, RTI steps along the approach with the linearisation alone.
 //! Iteration counts are printed; per-iteration cost = median / iterations.

@@ -10,8 +10,7 @@ use dmpc::mpc::MultirotorOcp;
 use dmpc::mpc::multirotor::NZ;
 use solver::{AutoDiff, LinearSolver, Settings, Solver};
 
-const PARAM: [f64; 5] = [0.4, -0.3, 1.18, 0.0, 1.0];
-const START: [f64; 8] = [0.0, 0.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0];
+use dmpc_benches::qp::{PARAM, START};
 
 fn solver(horizon: usize) -> Solver<AutoDiff<MultirotorOcp, NZ>> {
     solver_with(horizon, LinearSolver::Stagewise)

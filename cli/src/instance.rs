@@ -308,11 +308,7 @@ pub fn solve_instance(
     let mut settings = AnySolver::default_settings(inst);
     settings.tol = tol;
     if let Some(h) = hessian {
-        settings.hessian = match h {
-            crate::HessianArg::GaussNewton => solver::HessianMode::GaussNewton,
-            crate::HessianArg::Exact => solver::HessianMode::Exact,
-            crate::HessianArg::Hybrid => solver::HessianMode::Hybrid,
-        };
+        settings.hessian = h.into();
     }
     let mut s = AnySolver::new(inst, settings)?;
     let mut times = Vec::new();

@@ -86,6 +86,16 @@ pub enum HessianArg {
     Hybrid,
 }
 
+impl From<HessianArg> for HessianMode {
+    fn from(h: HessianArg) -> Self {
+        match h {
+            HessianArg::GaussNewton => HessianMode::GaussNewton,
+            HessianArg::Exact => HessianMode::Exact,
+            HessianArg::Hybrid => HessianMode::Hybrid,
+        }
+    }
+}
+
 /// Arguments of `demo`.
 #[derive(Debug, clap::Args)]
 pub struct DemoArgs {
@@ -140,11 +150,7 @@ fn demo(args: &DemoArgs) -> Result<()> {
     };
     let dt_secs = ocp.dt_secs;
     let bounds = ocp.bounds();
-    let hessian = match args.hessian {
-        HessianArg::GaussNewton => HessianMode::GaussNewton,
-        HessianArg::Exact => HessianMode::Exact,
-        HessianArg::Hybrid => HessianMode::Hybrid,
-    };
+    let hessian = HessianMode::from(args.hessian);
     let mut solver = Solver::new(
         AutoDiff::<_, NZ>::new(ocp)?,
         &bounds,

@@ -280,13 +280,13 @@ impl StandardInstance {
 /// A solver of one width, boxed (each is a few kB of buffers).
 type Boxed<M, const NZ: usize> = Box<Solver<AutoDiff<M, NZ>>>;
 
-/// The solver and the model it was built on, per compiled width.
+/// The solver, per compiled width.
 enum Inner {
-    Chain3(Boxed<HangingChain<15>, 18>, HangingChain<15>),
-    Chain4(Boxed<HangingChain<21>, 24>, HangingChain<21>),
-    Chain5(Boxed<HangingChain<27>, 30>, HangingChain<27>),
-    Chain6(Boxed<HangingChain<33>, 36>, HangingChain<33>),
-    Pendulum(Boxed<PendulumOnCart, 5>, PendulumOnCart),
+    Chain3(Boxed<HangingChain<15>, 18>),
+    Chain4(Boxed<HangingChain<21>, 24>),
+    Chain5(Boxed<HangingChain<27>, 30>),
+    Chain6(Boxed<HangingChain<33>, 36>),
+    Pendulum(Boxed<PendulumOnCart, 5>),
 }
 
 impl std::fmt::Debug for Inner {
@@ -383,8 +383,8 @@ impl StandardSolver {
                 let model = $model;
                 let bounds = model.bounds();
                 check_x0(&inst.x0, &bounds)?;
-                let ad = AutoDiff::new(model.clone()).map_err(solver::SolveError::from)?;
-                Inner::$variant(Box::new(Solver::new(ad, &bounds, settings)?), model)
+                let ad = AutoDiff::new(model).map_err(solver::SolveError::from)?;
+                Inner::$variant(Box::new(Solver::new(ad, &bounds, settings)?))
             }};
         }
         let inner = match &inst.problem {
@@ -446,26 +446,26 @@ impl StandardSolver {
             }};
         }
         match &mut self.inner {
-            Inner::Chain3(s, _) => go!(s),
-            Inner::Chain4(s, _) => go!(s),
-            Inner::Chain5(s, _) => go!(s),
-            Inner::Chain6(s, _) => go!(s),
-            Inner::Pendulum(s, _) => go!(s),
+            Inner::Chain3(s) => go!(s),
+            Inner::Chain4(s) => go!(s),
+            Inner::Chain5(s) => go!(s),
+            Inner::Chain6(s) => go!(s),
+            Inner::Pendulum(s) => go!(s),
         }
     }
 
     /// The objective at `(x, u)`, evaluated with the model's own functions.
     #[must_use]
     pub fn objective_at(&self, x: &[f64], u: &[f64]) -> f64 {
-        fn of<M: OcpModel>(m: &M, x: &[f64], u: &[f64]) -> f64 {
-            objective(m, x, u, &[], &[])
+        fn of<M: OcpModel, const NZ: usize>(s: &Boxed<M, NZ>, x: &[f64], u: &[f64]) -> f64 {
+            objective(s.functions().model(), x, u, &[], &[])
         }
         match &self.inner {
-            Inner::Chain3(_, m) => of(m, x, u),
-            Inner::Chain4(_, m) => of(m, x, u),
-            Inner::Chain5(_, m) => of(m, x, u),
-            Inner::Chain6(_, m) => of(m, x, u),
-            Inner::Pendulum(_, m) => of(m, x, u),
+            Inner::Chain3(s) => of(s, x, u),
+            Inner::Chain4(s) => of(s, x, u),
+            Inner::Chain5(s) => of(s, x, u),
+            Inner::Chain6(s) => of(s, x, u),
+            Inner::Pendulum(s) => of(s, x, u),
         }
     }
 }

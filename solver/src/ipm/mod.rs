@@ -240,16 +240,8 @@ impl Ipm {
                 *s = b.max(WARM_FLOOR);
                 *zi = zw.max(WARM_FLOOR);
             }
-            let warm = self.iterate(qp, factor, settings, check_inertia, info);
-            match warm.status {
-                QpStatus::Solved | QpStatus::MaxTime => return warm,
-                // Anything else is retried from the least-squares start.
-                _ => {
-                    info.iterations = warm.iterations;
-                    info.time_factor = warm.time_factor;
-                    info.time_solve = warm.time_solve;
-                    info.dynamic_reg_count = warm.dynamic_reg_count;
-                }
+            if let Some(done) = self.attempt(qp, factor, settings, check_inertia, &mut info) {
+                return done;
             }
         }
         let m = qp.ineq.len();
@@ -261,18 +253,8 @@ impl Ipm {
                 *s = b.max(INTERIOR_FLOOR);
                 *z = mu0 / *s;
             }
-            let done = info.iterations;
-            let mut first = self.iterate(qp, factor, settings, check_inertia, info);
-            first.iterations += done;
-            match first.status {
-                QpStatus::Solved | QpStatus::MaxTime => return first,
-                // Anything else is retried from the least-squares start.
-                _ => {
-                    info.iterations = first.iterations;
-                    info.time_factor = first.time_factor;
-                    info.time_solve = first.time_solve;
-                    info.dynamic_reg_count = first.dynamic_reg_count;
-                }
+            if let Some(done) = self.attempt(qp, factor, settings, check_inertia, &mut info) {
+                return done;
             }
         }
         let done = info.iterations;
@@ -285,6 +267,30 @@ impl Ipm {
         let mut cold = self.iterate(qp, factor, settings, check_inertia, info);
         cold.iterations += done;
         cold
+    }
+
+    /// The predictor-corrector iterations from the start just set: their result if it
+    /// ended solved (or out of time), else `None` with their iterations, times and
+    /// regularisations carried in `info`, for the next start to retry.
+    fn attempt(
+        &mut self,
+        qp: &QpData<'_>,
+        factor: &mut impl KktFactor,
+        settings: &Settings,
+        check_inertia: bool,
+        info: &mut QpInfo,
+    ) -> Option<QpInfo> {
+        let before = info.iterations;
+        let mut tried = self.iterate(qp, factor, settings, check_inertia, *info);
+        tried.iterations += before;
+        if matches!(tried.status, QpStatus::Solved | QpStatus::MaxTime) {
+            return Some(tried);
+        }
+        info.iterations = tried.iterations;
+        info.time_factor = tried.time_factor;
+        info.time_solve = tried.time_solve;
+        info.dynamic_reg_count = tried.dynamic_reg_count;
+        None
     }
 
     /// The least-squares start: `[v; s; z]` from the QP with `Σ = I`, shifted into the

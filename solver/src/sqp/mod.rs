@@ -229,6 +229,11 @@ impl<F: OcpFunctions> Solver<F> {
         &self.settings
     }
 
+    /// The stage functions.
+    pub fn functions(&self) -> &F {
+        &self.funcs
+    }
+
     /// The stage functions (e.g. to change a model weight between calls).
     pub fn functions_mut(&mut self) -> &mut F {
         &mut self.funcs
@@ -653,12 +658,6 @@ impl<F: OcpFunctions> Solver<F> {
         let nx = self.dims.nx;
         let x0 = &self.w[..nx];
         (1..=self.dims.horizon).all(|k| &self.w[k * nx..(k + 1) * nx] == x0)
-    }
-
-    /// The Hessian mode of the current iteration.
-    #[must_use]
-    pub fn hessian_now(&self) -> HessianMode {
-        self.hessian_now
     }
 
     fn cold_start(&mut self, x0: &[f64]) {
