@@ -1,0 +1,206 @@
+//! The deck the simulated world plays under `[sea]` (issue 21): a realised sea state on a
+//! vessel, or a recorded deck motion; either gives the pad's attitude, its heave and their
+//! rates at any time.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use super::SeaError;
+use super::record::DeckRecord;
+use super::spectrum::{Component, SeaState};
+use super::vessel::{DeckMotion, Vessel, VesselPose};
+
+/// The `[sea]` table of a trial configuration: the deck moves with a vessel in a sea (or
+/// replays a record) instead of the paper's prescribed sine.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SeaConfig {
+    /// The sea state (`[sea.state]`).
+    pub state: SeaState,
+    /// The vessel (`[sea.vessel]`).
+    pub vessel: Vessel,
+    /// A recorded deck motion to replay instead (CSV, [`DeckRecord`]); the trial starts at
+    /// `record_start_secs` into it.
+    pub record: Option<PathBuf>,
+    /// Where in the record the trial starts, s from its first row.
+    pub record_start_secs: f64,
+}
+
+impl Default for SeaConfig {
+    fn default() -> Self {
+        Self {
+            state: SeaState::default(),
+            vessel: Vessel::default(),
+            record: None,
+            record_start_secs: 0.0,
+        }
+    }
+}
+
+impl SeaConfig {
+    /// Checks the sea state, the vessel and the record's start (not the file: [`Deck::build`]
+    /// reads it).
+    ///
+    /// # Errors
+    /// [`SeaError::Invalid`] naming the field.
+    pub fn validate(&self) -> Result<(), SeaError> {
+        self.state.validate()?;
+        self.vessel.validate()?;
+        let s = self.record_start_secs;
+        if !(s.is_finite() && (0.0..=86_400.0).contains(&s)) {
+            return Err(SeaError::Invalid(
+                "sea.record_start_secs: must be in [0, 86400] s".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The deck's motion source.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Deck {
+    /// A realised sea on a vessel.
+    Sea {
+        /// The sea's components.
+        components: Vec<Component>,
+        /// The vessel.
+        vessel: Vessel,
+    },
+    /// A recorded motion, from `start_secs` into it.
+    Record {
+        /// The record.
+        record: DeckRecord,
+        /// Record time at trial time 0, s.
+        start_secs: f64,
+    },
+}
+
+impl Deck {
+    /// The deck of `config`, its sea realised from `seed` (or its record read).
+    ///
+    /// # Errors
+    /// [`SeaError`] for a bad setting or an unreadable or malformed record.
+    pub fn build(config: &SeaConfig, seed: u64) -> Result<Self, SeaError> {
+        config.validate()?;
+        match &config.record {
+            Some(path) => {
+                let record = DeckRecord::load(path)?;
+                Ok(Deck::Record {
+                    start_secs: record.span_secs()[0] + config.record_start_secs,
+                    record,
+                })
+            }
+            None => Ok(Deck::Sea {
+                components: config.state.realise(seed)?,
+                vessel: config.vessel.clone(),
+            }),
+        }
+    }
+
+    /// The deck's motion at trial time `t_secs` with the vessel at `pose` (a record
+    /// ignores the pose: it was taken on its own vessel).
+    #[must_use]
+    pub fn motion(&self, pose: &VesselPose, t_secs: f64) -> DeckMotion {
+        match self {
+            Deck::Sea { components, vessel } => vessel.deck_motion(components, pose, t_secs),
+            Deck::Record { record, start_secs } => record.motion_at(start_secs + t_secs),
+        }
+    }
+
+    /// A record of this deck's motion at a fixed pose, sampled every `dt_secs` over
+    /// `[0, duration_secs]` (what `pad wave --sea` plays and what a test can replay).
+    ///
+    /// # Errors
+    /// [`SeaError::Invalid`] for a bad step or more than [`super::record::MAX_ROWS`] rows.
+    pub fn sample(
+        &self,
+        pose: &VesselPose,
+        dt_secs: f64,
+        duration_secs: f64,
+    ) -> Result<DeckRecord, SeaError> {
+        if !(dt_secs.is_finite()
+            && dt_secs > 0.0
+            && duration_secs.is_finite()
+            && duration_secs > 0.0)
+        {
+            return Err(SeaError::Invalid(
+                "deck sample: step and duration must be positive".into(),
+            ));
+        }
+        let rows = (duration_secs / dt_secs).floor() + 1.0;
+        if rows > super::record::MAX_ROWS as f64 {
+            return Err(SeaError::Invalid(format!(
+                "deck sample: {rows} rows, more than {}",
+                super::record::MAX_ROWS
+            )));
+        }
+        let n = rows as usize;
+        let mut cols: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(n));
+        for i in 0..n {
+            let t = dt_secs * i as f64;
+            let m = self.motion(pose, t);
+            cols[0].push(t);
+            cols[1].push(m.roll_rad.clamp(-1.5, 1.5));
+            cols[2].push(m.pitch_rad.clamp(-1.5, 1.5));
+            cols[3].push(m.heave_m.clamp(-20.0, 20.0));
+        }
+        let [t, roll, pitch, heave] = cols;
+        DeckRecord::new(t, roll, pitch, heave)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sampled_sea_replays_as_the_sea() {
+        let config = SeaConfig::default();
+        let deck = Deck::build(&config, 5).unwrap();
+        let pose = VesselPose {
+            position_m: [0.3, 0.1],
+            heading_rad: 0.4,
+            velocity_m_s: [0.0, 0.0],
+        };
+        let rec = deck.sample(&pose, 0.01, 20.0).unwrap();
+        let dir = std::env::temp_dir().join(format!("dmpc-deck-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("deck.csv");
+        std::fs::write(&path, rec.to_csv()).unwrap();
+        let replay = Deck::build(
+            &SeaConfig {
+                record: Some(path),
+                record_start_secs: 2.0,
+                ..SeaConfig::default()
+            },
+            0,
+        )
+        .unwrap();
+        // Linear interpolation of a 100 Hz record: within a small fraction of the motion.
+        let mut worst: f64 = 0.0;
+        for i in 0..500 {
+            let t = 0.0313 * f64::from(i);
+            let (a, b) = (
+                deck.motion(&pose, t + 2.0),
+                replay.motion(&VesselPose::default(), t),
+            );
+            worst = worst
+                .max((a.roll_rad - b.roll_rad).abs())
+                .max((a.pitch_rad - b.pitch_rad).abs());
+            assert!((a.heave_m - b.heave_m).abs() < 2e-3, "t {t}");
+        }
+        assert!(worst < 2e-3, "worst angle error {worst} rad");
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn a_missing_record_names_the_file() {
+        let config = SeaConfig {
+            record: Some("/nonexistent/sea.csv".into()),
+            ..SeaConfig::default()
+        };
+        let e = Deck::build(&config, 0).unwrap_err().to_string();
+        assert!(e.contains("/nonexistent/sea.csv"), "{e}");
+    }
+}

@@ -1,0 +1,45 @@
+//! Sea states, vessel response and deck-motion prediction (issue 21): beyond the paper's
+//! prescribed sine, a deck that heaves, rolls and pitches irregularly in a directional
+//! sea, a record of a real vessel's motion to replay, and the predictor that tells the
+//! multirotor when the deck will be quiet.
+//!
+//! - [`spectrum`]: JONSWAP / Pierson-Moskowitz spectra, spreading, seeded realisation.
+//! - [`vessel`]: closed-form RAOs of a small vessel and the deck's motion at the pad.
+//! - [`record`]: a recorded deck motion (CSV: time, roll, pitch, heave) to replay.
+//! - [`deck`]: the deck the world plays (a sea on a vessel, or a record), in one type.
+
+pub mod deck;
+pub mod record;
+pub mod spectrum;
+pub mod vessel;
+
+pub use deck::{Deck, SeaConfig};
+pub use record::DeckRecord;
+pub use spectrum::{Component, SeaState};
+pub use vessel::{DeckMotion, Vessel, VesselPose};
+
+/// A bad sea state, vessel, record or predictor setting.
+#[derive(Debug, thiserror::Error)]
+pub enum SeaError {
+    /// A parameter out of range, naming the field.
+    #[error("{0}")]
+    Invalid(String),
+    /// A record file that cannot be read.
+    #[error("cannot read the deck record {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A malformed record, naming the line and the column.
+    #[error("deck record {path}, line {line}: {why}")]
+    Record {
+        /// The file.
+        path: String,
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        why: String,
+    },
+}
