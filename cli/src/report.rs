@@ -38,6 +38,7 @@ fn colour(s: Strategy) -> RGBColor {
         Strategy::Proposed => RGBColor(31, 119, 180),
         Strategy::GpMean => RGBColor(44, 160, 44),
         Strategy::GpMeanVar => RGBColor(23, 190, 207),
+        Strategy::Predictor => RGBColor(140, 86, 75),
     }
 }
 
@@ -263,6 +264,7 @@ fn strategy_in_words(s: Strategy) -> &'static str {
         Strategy::Proposed => "proposed (both)",
         Strategy::GpMean => "gp-mean (both, GP mean)",
         Strategy::GpMeanVar => "gp-mean-var (both, GP mean and variance)",
+        Strategy::Predictor => "predictor (both, deck-motion forecast)",
     }
 }
 

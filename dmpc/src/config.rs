@@ -507,7 +507,9 @@ pub struct TrialConfig {
     pub distributed: DistributedConfig,
     /// How the simulated testbed departs from the models (issue 17; every table left out,
     /// the ideal simulator of SPEC 8).
-    pub realism: crate::realism::RealismConfig,
+    pub realism: crate::realism::RealismConfig,    /// The deck moves with a vessel in a sea, or replays a recorded motion (issue 21);
+    /// left out, the pad plays the prescribed wave of `[wave]` (SPEC 5).
+    pub sea: Option<crate::sea::SeaConfig>,
 }
 
 impl Default for TrialConfig {
@@ -527,6 +529,7 @@ impl Default for TrialConfig {
             gp: GpConfig::default(),
             distributed: DistributedConfig::default(),
             realism: crate::realism::RealismConfig::default(),
+            sea: None,
         }
     }
 }
@@ -601,6 +604,9 @@ impl TrialConfig {
         self.realism
             .validate()
             .map_err(|e| invalid(&e.field, e.reason))?;
+        if let Some(sea) = &self.sea {
+            sea.validate().map_err(|e| invalid("sea", e.to_string()))?;
+        }
         ranges::check(self)
     }
 

@@ -889,7 +889,7 @@ pub fn run_world(
     on_running();
 
     let seeds = TrialSeeds::of(config);
-    let mut world = World::new(config, &seeds);
+    let mut world = World::new(config, &seeds)?;
     let schedule = Schedule::of(config);
     let dt = schedule.dt_secs;
     let agents = [AgentKind::Multirotor, AgentKind::Platform];

@@ -20,6 +20,7 @@ use crate::instance::{InstanceSource, OcpInstance};
 use crate::models::multirotor::NX as MR_NX;
 use crate::models::{PadPlane, ServoPad, TiltingPad};
 use crate::realism::{Actuation, MocapLink, ServoLink};
+use crate::sea::{Deck, DeckMotion, VesselPose};
 use crate::tilt::{GpMap, TiltMap, WaveModel};
 use crate::wire::{Pose, Vehicle, quaternion_from_rpy, roll_pitch_yaw_of};
 
@@ -35,6 +36,9 @@ pub enum SimError {
     /// The GP map could not be built.
     #[error("GP map")]
     Gp(#[from] gp::GpError),
+    /// The sea's deck could not be built (a bad record file).
+    #[error("sea")]
+    Sea(#[from] crate::sea::SeaError),
     /// An agent's solver could not be set up.
     #[error("{agent} MPC set-up")]
     Solver {
@@ -511,8 +515,11 @@ pub struct TrialSeeds {
     pub to_platform: u64,
     /// Seed of the platform → multirotor link.
     pub to_multirotor: u64,
-    /// Seed of the realism model's effects (drawn last, so the others are as before it).
+    /// Seed of the realism model's effects (drawn after the links, so they are as before
+    /// it).
     pub realism: u64,
+    /// Seed of the sea's realisation (`[sea]`; drawn last, so the others are as before it).
+    pub sea: u64,
 }
 
 impl TrialSeeds {
@@ -525,12 +532,14 @@ impl TrialSeeds {
         let to_platform = seeds.random::<u64>();
         let to_multirotor = seeds.random::<u64>();
         let realism = seeds.random::<u64>();
+        let sea = seeds.random::<u64>();
         Self {
             wave_offset_secs,
             noise,
             to_platform,
             to_multirotor,
             realism,
+            sea,
         }
     }
 
@@ -823,15 +832,25 @@ pub struct World {
     servo_link: ServoLink,
     history: VecDeque<Snapshot>,
     settling: Option<Settling>,
+    /// The deck's motion source under `[sea]` (none: the prescribed wave drives the pad).
+    deck: Option<Deck>,
+    /// The deck's motion at the pad now (zero without `[sea]`).
+    deck_motion: DeckMotion,
 }
 
 impl World {
     /// The world of `config` at its start, with the trial's seeds.
-    #[must_use]
-    pub fn new(config: &TrialConfig, seeds: &TrialSeeds) -> Self {
+    ///
+    /// # Errors
+    /// [`SimError::Sea`] if the `[sea]` deck cannot be built (an unreadable record).
+    pub fn new(config: &TrialConfig, seeds: &TrialSeeds) -> Result<Self, SimError> {
         let mut x_m = [0.0; MR_NX];
         x_m[..3].copy_from_slice(&config.multirotor.start_m);
-        Self {
+        let deck = match &config.sea {
+            Some(sea) => Some(Deck::build(sea, seeds.sea)?),
+            None => None,
+        };
+        let mut world = Self {
             config: config.clone(),
             noise: Noise {
                 rng: ChaCha8Rng::seed_from_u64(seeds.noise),
@@ -852,7 +871,29 @@ impl World {
             servo_link: ServoLink::new(&config.realism),
             history: VecDeque::new(),
             settling: None,
+            deck,
+            deck_motion: DeckMotion::default(),
+        };
+        if let Some(deck) = &world.deck {
+            // The deck at t = 0 (the carrier at rest at its start).
+            let pose = vessel_pose(&world.x_s, &[0.0; 2]);
+            world.deck_motion = deck.motion(&pose, world.t_wave_secs(0.0));
+            world.pad = world.deck_motion.attitude();
+            world.pad_commanded = world.pad;
         }
+        Ok(world)
+    }
+
+    /// The deck's heave, roll, pitch and rates at the pad now (all zero without `[sea]`).
+    #[must_use]
+    pub fn deck_motion(&self) -> DeckMotion {
+        self.deck_motion
+    }
+
+    /// The deck's motion source (`[sea]`), if any.
+    #[must_use]
+    pub fn deck(&self) -> Option<&Deck> {
+        self.deck.as_ref()
     }
 
     /// The wave clock at trial time `t_secs`, s.
@@ -946,7 +987,11 @@ impl World {
     /// The pad's plane now.
     #[must_use]
     pub fn plane(&self) -> PadPlane {
-        plane_of(&self.x_s, self.pad, self.config.platform.deck_height_m)
+        plane_of(
+            &self.x_s,
+            self.pad,
+            self.config.platform.deck_height_m + self.deck_motion.heave_m,
+        )
     }
 
     /// Integrates one step from trial time `t_secs` with the commands `u_m`, `u_s` (the
@@ -1007,9 +1052,19 @@ impl World {
         self.distance += (sn[0] - self.x_s[0]).hypot(sn[1] - self.x_s[1]);
         self.x_s = sn;
         self.u_s = *u_s;
+        let pad = self.pad;
+        if let Some(deck) = &self.deck {
+            // On a vessel the pad is the deck: it moves as the hull does.
+            self.deck_motion = deck.motion(&vessel_pose(&self.x_s, u_s), t_wave + dt);
+            self.pad = self.deck_motion.attitude();
+            self.pad_commanded = self.pad;
+            let rate = [self.deck_motion.pitch_rate_rad_s, self.deck_motion.roll_rate_rad_s];
+            self.linear_energy += 0.5 * pc.model.mass_kg * u_s[0] * u_s[0] * dt;
+            self.rotational_energy += self.config.pad.rotational_energy(rate) * dt;
+            return;
+        }
         let wave = &self.config.wave.model;
         let command = [wave.pitch_deg(self.x_s[0], t_wave + dt).to_radians(), 0.0];
-        let pad = self.pad;
         let commanded_next = match self.servo.as_mut() {
             Some(servo) => {
                 // The host sends the wave's command every step (a non-finite one is not
@@ -1100,7 +1155,7 @@ impl World {
             });
             self.ride(point, velocity);
             None
-        } else if !inside && feet[2] <= z_d {
+        } else if !inside && feet[2] <= z_d + self.deck_motion.heave_m {
             Some(Touchdown {
                 outcome: Outcome::MissedPad,
                 world_m: feet,
@@ -1245,6 +1300,16 @@ impl World {
     }
 }
 
+/// The carrier as the vessel's pose: its position, heading and the velocity of its
+/// last command (`v (cos ψ, sin ψ)`).
+fn vessel_pose(x_s: &[f64; 3], u_s: &[f64; 2]) -> VesselPose {
+    VesselPose {
+        position_m: [x_s[0], x_s[1]],
+        heading_rad: x_s[2],
+        velocity_m_s: [u_s[0] * x_s[2].cos(), u_s[0] * x_s[2].sin()],
+    }
+}
+
 fn plane_of(x_s: &[f64; 3], pad: [f64; 2], deck_height_m: f64) -> PadPlane {
     PadPlane {
         centre: [x_s[0], x_s[1], deck_height_m],
@@ -1281,7 +1346,7 @@ pub fn run_trial(
 ) -> Result<TrialResult, SimError> {
     config.validate()?;
     let seeds = TrialSeeds::of(config);
-    let mut world = World::new(config, &seeds);
+    let mut world = World::new(config, &seeds)?;
     let mut to_platform = seeds.channel_to(config, AgentKind::Platform);
     let mut to_multirotor = seeds.channel_to(config, AgentKind::Multirotor);
 

@@ -36,17 +36,21 @@ pub enum Strategy {
     GpMean,
     /// Both, with the GP's mean and a variance term on the platform.
     GpMeanVar,
+    /// Beyond the paper, at sea (issue 21): both, with the deck-motion predictor (the
+    /// deck's tilt forecast from its recent history, mean and variance).
+    Predictor,
 }
 
 impl Strategy {
     /// Every strategy, in the SPEC's order.
-    pub const ALL: [Strategy; 6] = [
+    pub const ALL: [Strategy; 7] = [
         Strategy::Cooperative,
         Strategy::UavTilt,
         Strategy::UsvTilt,
         Strategy::Proposed,
         Strategy::GpMean,
         Strategy::GpMeanVar,
+        Strategy::Predictor,
     ];
 
     /// The strategy's name, as in configurations.
@@ -59,6 +63,7 @@ impl Strategy {
             Strategy::Proposed => "proposed",
             Strategy::GpMean => "gp-mean",
             Strategy::GpMeanVar => "gp-mean-var",
+            Strategy::Predictor => "predictor",
         }
     }
 
@@ -85,6 +90,12 @@ impl Strategy {
     pub fn uses_gp(self) -> bool {
         matches!(self, Strategy::GpMean | Strategy::GpMeanVar)
     }
+
+    /// The map is the deck-motion predictor (at sea).
+    #[must_use]
+    pub fn uses_predictor(self) -> bool {
+        self == Strategy::Predictor
+    }
 }
 
 impl fmt::Display for Strategy {
@@ -96,7 +107,7 @@ impl fmt::Display for Strategy {
 /// An unknown strategy name.
 #[derive(Debug, Clone, thiserror::Error)]
 #[error(
-    "unknown strategy `{0}` (valid: cooperative, uav-tilt, usv-tilt, proposed, gp-mean, gp-mean-var)"
+    "unknown strategy `{0}` (valid: cooperative, uav-tilt, usv-tilt, proposed, gp-mean, gp-mean-var, predictor)"
 )]
 pub struct UnknownStrategy(pub String);
 

@@ -35,7 +35,7 @@ fn config(realism: RealismConfig, amplitude_deg: f64, x: f64, height_m: f64) -> 
 }
 
 fn world(c: &TrialConfig) -> World {
-    World::new(c, &TrialSeeds::of(c))
+    World::new(c, &TrialSeeds::of(c)).unwrap()
 }
 
 /// Steps until touchdown (or `max_steps`) with the command `u(t)`; the touchdown and the

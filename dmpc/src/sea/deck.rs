@@ -108,6 +108,27 @@ impl Deck {
         }
     }
 
+    /// The long-run mean of the squared tilt, rad²: for a sea, `Σ_i ½ a_i² (|H_4|² + |H_5|²)`
+    /// at the pose (the variance of roll plus pitch, the small-angle `φ_tilt²`); for a
+    /// record, the mean of `arccos(cos α cos β)²` over its rows.
+    #[must_use]
+    pub fn mean_tilt_sq(&self, pose: &VesselPose) -> f64 {
+        match self {
+            Deck::Sea { components, vessel } => components
+                .iter()
+                .map(|c| {
+                    let (sd, cd) = c.direction_rad.sin_cos();
+                    let v = pose.velocity_m_s;
+                    let omega_e = c.omega_rad_s - c.wavenumber_rad_m * (v[0] * cd + v[1] * sd);
+                    let h = vessel.rao(c.wavenumber_rad_m, c.direction_rad - pose.heading_rad, omega_e);
+                    let gain = h[1].0.powi(2) + h[1].1.powi(2) + h[2].0.powi(2) + h[2].1.powi(2);
+                    0.5 * c.amplitude_m.powi(2) * gain
+                })
+                .sum(),
+            Deck::Record { record, .. } => record.mean_tilt_sq(),
+        }
+    }
+
     /// A record of this deck's motion at a fixed pose, sampled every `dt_secs` over
     /// `[0, duration_secs]` (what `pad wave --sea` plays and what a test can replay).
     ///

@@ -7,8 +7,10 @@
 //! - [`vessel`]: closed-form RAOs of a small vessel and the deck's motion at the pad.
 //! - [`record`]: a recorded deck motion (CSV: time, roll, pitch, heave) to replay.
 //! - [`deck`]: the deck the world plays (a sea on a vessel, or a record), in one type.
+//! - [`maps`]: the tilt maps of a deck at sea (the oracle, the periodic GP's data).
 
 pub mod deck;
+pub mod maps;
 pub mod record;
 pub mod spectrum;
 pub mod vessel;

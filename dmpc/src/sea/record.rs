@@ -204,6 +204,15 @@ impl DeckRecord {
         }
     }
 
+    /// The mean over the rows of `φ_tilt² = arccos(cos α cos β)²`, rad².
+    #[must_use]
+    pub fn mean_tilt_sq(&self) -> f64 {
+        let sum: f64 = (0..self.len())
+            .map(|i| (self.pitch_rad[i].cos() * self.roll_rad[i].cos()).clamp(-1.0, 1.0).acos().powi(2))
+            .sum();
+        sum / self.len() as f64
+    }
+
     /// The record as CSV text (the format [`DeckRecord::load`] reads).
     #[must_use]
     pub fn to_csv(&self) -> String {

@@ -100,7 +100,7 @@ impl SeaState {
     /// # Errors
     /// [`SeaError::Invalid`] for a non-finite or out-of-range value.
     pub fn validate(&self) -> Result<(), SeaError> {
-        let bad = |field: &str, why: &str| Err(SeaError::Invalid(format!("sea.{field}: {why}")));
+        let bad = |field: &str, why: &str| Err(SeaError::Invalid(format!("sea.state.{field}: {why}")));
         let h = self.significant_height_m;
         if !(h.is_finite() && (0.0..=20.0).contains(&h)) {
             return bad("significant_height_m", "must be in [0, 20] m");

@@ -149,28 +149,28 @@ impl Vessel {
         for (field, v) in positive {
             if !(v.is_finite() && v > 0.0 && v <= 500.0) {
                 return Err(SeaError::Invalid(format!(
-                    "vessel.{field}: must be in (0, 500], got {v}"
+                    "sea.vessel.{field}: must be in (0, 500], got {v}"
                 )));
             }
         }
         for (i, &t) in self.natural_periods_secs.iter().enumerate() {
             if !(t.is_finite() && (0.05..=60.0).contains(&t)) {
                 return Err(SeaError::Invalid(format!(
-                    "vessel.natural_periods_secs[{i}]: must be in [0.05, 60] s, got {t}"
+                    "sea.vessel.natural_periods_secs[{i}]: must be in [0.05, 60] s, got {t}"
                 )));
             }
         }
         for (i, &z) in self.damping_ratios.iter().enumerate() {
             if !(z.is_finite() && (0.005..=2.0).contains(&z)) {
                 return Err(SeaError::Invalid(format!(
-                    "vessel.damping_ratios[{i}]: must be in [0.005, 2], got {z}"
+                    "sea.vessel.damping_ratios[{i}]: must be in [0.005, 2], got {z}"
                 )));
             }
         }
         let [x, y] = self.pad_from_flotation_m;
         if !(x.is_finite() && y.is_finite() && x.abs() <= self.length_m && y.abs() <= self.beam_m) {
             return Err(SeaError::Invalid(
-                "vessel.pad_from_flotation_m: must be finite and on the deck (|x| ≤ L, |y| ≤ B)"
+                "sea.vessel.pad_from_flotation_m: must be finite and on the deck (|x| ≤ L, |y| ≤ B)"
                     .into(),
             ));
         }
