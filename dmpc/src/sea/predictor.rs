@@ -32,6 +32,12 @@
 //! past and future innovations set to zero; the mean is `μ + ŷ_{n+h}` and the forecast-error
 //! variance is `σ_e² Σ_{j<h} ψ_j²`, with the MA(∞) weights `ψ_0 = 1`,
 //! `ψ_j = Σ_{i=1}^{min(j,p)} φ_i ψ_{j−i}`. Step 0 is the newest sample itself (variance 0).
+//! `σ_e²` is Akaike's final prediction error `σ_p² (N + p) / (N − p)` (H. Akaike,
+//! "Statistical predictor identification", Ann. Inst. Statist. Math. 22, 1970), not Burg's
+//! residual `σ_p²` itself: the residual of a window is smaller than the innovation variance
+//! by about `p / N`, and forecasting with estimated coefficients adds about another `p / N`
+//! (at p = 20, N = 300 together 14 %; without it the 95 % interval of an AR(2) process
+//! fitted with the default order covered 91 % at 1 s instead of 95 %).
 //! A time between samples, `s = k + w` steps with `0 < w < 1`, gets the linear
 //! interpolation of the two neighbouring steps' means and of their variances; the latter is
 //! an upper bound on the variance of the interpolated error, since
@@ -124,7 +130,7 @@ impl Default for PredictorConfig {
         Self {
             sample_rate_hz: 10.0,
             window_secs: 30.0,
-            order: 16,
+            order: 20,
             refit_every_secs: 1.0,
             min_fit_secs: 10.0,
             max_horizon_secs: 5.0,
@@ -294,7 +300,8 @@ pub enum ForecastModel {
 pub struct Forecast {
     /// The forecast mean `μ + ŷ_{n+s}` (the channel's unit).
     pub mean: f64,
-    /// The forecast-error variance `σ_e² Σ_{j<s} ψ_j²` (the channel's unit, squared).
+    /// The forecast-error variance `σ_e² Σ_{j<s} ψ_j²` (the channel's unit, squared;
+    /// `σ_e²` is [`ArPredictor::prediction_variance`]).
     pub variance: f64,
     /// The model behind it.
     pub model: ForecastModel,
@@ -383,8 +390,11 @@ struct ArModel {
     mean: f64,
     /// `φ_1..φ_p` in `phi[0..p]`, zero beyond.
     phi: [f64; MAX_ORDER],
-    /// The innovation variance σ_e².
+    /// Burg's innovation variance σ_p².
     sigma2: f64,
+    /// The one-step prediction-error variance used by forecasts, Akaike's FPE
+    /// `σ_e² = σ_p² (N + p) / (N − p)`.
+    fpe: f64,
     /// `ψ_j`, j = 0..len.
     psi: Vec<f64>,
     /// `cum_var[h] = σ_e² Σ_{j<h} ψ_j²`, h = 0..len.
@@ -424,6 +434,7 @@ impl ArPredictor {
                 mean: 0.0,
                 phi: [0.0; MAX_ORDER],
                 sigma2: 0.0,
+                fpe: 0.0,
                 psi: vec![0.0; table],
                 cum_var: vec![0.0; table],
             },
@@ -509,6 +520,8 @@ impl ArPredictor {
             );
         }
         let p = self.sizes.order;
+        // n ≥ min_fit > 2p.
+        model.fpe = model.sigma2 * (n + p) as f64 / (n - p) as f64;
         model.psi[0] = 1.0;
         model.cum_var[0] = 0.0;
         for j in 1..model.psi.len() {
@@ -519,7 +532,7 @@ impl ArPredictor {
             model.psi[j] = s;
         }
         for h in 1..model.cum_var.len() {
-            model.cum_var[h] = model.cum_var[h - 1] + model.sigma2 * model.psi[h - 1].powi(2);
+            model.cum_var[h] = model.cum_var[h - 1] + model.fpe * model.psi[h - 1].powi(2);
         }
         self.fitted = true;
         self.since_fit = 0;
@@ -636,10 +649,18 @@ impl ArPredictor {
         self.fitted.then(|| &self.model.phi[..self.sizes.order])
     }
 
-    /// The fitted innovation variance σ_e² (Burg's `σ_p²`), or `None` before the first fit.
+    /// The fitted innovation variance (Burg's `σ_p²`, the mean squared forward/backward
+    /// residual of the window), or `None` before the first fit.
     #[must_use]
     pub fn innovation_variance(&self) -> Option<f64> {
         self.fitted.then_some(self.model.sigma2)
+    }
+
+    /// The one-step forecast-error variance the forecasts use, Akaike's final prediction
+    /// error `σ_e² = σ_p² (N + p) / (N − p)` (module doc), or `None` before the first fit.
+    #[must_use]
+    pub fn prediction_variance(&self) -> Option<f64> {
+        self.fitted.then_some(self.model.fpe)
     }
 
     /// The mean μ removed at the last fit, or `None` before the first fit.
@@ -967,7 +988,9 @@ impl DeckPredictor {
     }
 
     /// The forecast at `t_secs` (at or after the newest sample, at most `max_horizon_secs`
-    /// after it), per channel, with the mean squared tilt and the heave rate.
+    /// after it), per channel, with the mean squared tilt and the heave rate. A time up to
+    /// `jitter_fraction · dt_secs` before the newest sample is taken as the newest sample's
+    /// (the same tolerance as [`DeckPredictor::observe`]'s grid).
     ///
     /// # Errors
     /// [`ForecastError::TooFewSamples`] with fewer than 2 samples,
@@ -978,12 +1001,17 @@ impl DeckPredictor {
             return Err(ForecastError::TooFewSamples { have: 0, need: 2 });
         };
         let steps = (t_secs - newest_secs) / self.roll.dt_secs();
-        if steps < 0.0 {
+        if steps.is_nan() {
+            return Err(ForecastError::InvalidHorizon { steps });
+        }
+        if steps < -self.roll.sizes.jitter {
             return Err(ForecastError::BeforeNewest {
                 t_secs,
                 newest_secs,
             });
         }
+        // Within the sampling grid's tolerance of the newest sample: the newest sample.
+        let steps = steps.max(0.0);
         let roll_rad = self.roll.forecast_steps(steps)?;
         let pitch_rad = self.pitch.forecast_steps(steps)?;
         let heave_m = self.heave.forecast_steps(steps)?;
@@ -1057,5 +1085,592 @@ impl DeckPredictor {
     #[must_use]
     pub fn heave(&self) -> &ArPredictor {
         &self.heave
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::channel::standard_normal;
+    use rand::SeedableRng;
+    use rand::rngs::ChaCha8Rng;
+    use std::f64::consts::PI;
+
+    const DT: f64 = 0.1;
+
+    /// The 0.3 Hz damped oscillation at 10 Hz: `a1 = 2 r cos ω`, `a2 = −r²`.
+    fn ar2_true() -> [f64; 2] {
+        let r: f64 = 0.95;
+        let w = 2.0 * PI * 0.3 * DT;
+        [2.0 * r * w.cos(), -r * r]
+    }
+
+    /// `n` samples of `x_t = a1 x_{t−1} + a2 x_{t−2} + σ e_t` after a 2000-sample burn-in.
+    fn ar2_series(a: [f64; 2], sigma: f64, n: usize, seed: u64) -> Vec<f64> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (mut x1, mut x2) = (0.0, 0.0);
+        let mut out = Vec::with_capacity(n);
+        for t in 0..n + 2000 {
+            let x = a[0] * x1 + a[1] * x2 + sigma * standard_normal(&mut rng);
+            x2 = x1;
+            x1 = x;
+            if t >= 2000 {
+                out.push(x);
+            }
+        }
+        out
+    }
+
+    /// `Σ_{j<h} ψ_j²` of the AR model `phi`, by the MA(∞) recursion written out directly.
+    fn psi_sq_sum(phi: &[f64], h: usize) -> f64 {
+        let mut psi = vec![1.0];
+        for j in 1..h {
+            let s = (1..=j.min(phi.len()))
+                .map(|i| phi[i - 1] * psi[j - i])
+                .sum();
+            psi.push(s);
+        }
+        psi.iter().map(|p| p * p).sum()
+    }
+
+    /// A narrow-band "sea": two sinusoids (periods `periods_secs`, amplitudes `amps`) whose
+    /// phases random-walk by `phase_sd` rad per sample; returns (clean, measured with
+    /// `noise_sd` white noise).
+    fn narrow_band(
+        n: usize,
+        periods_secs: [f64; 2],
+        amps: [f64; 2],
+        phase_sd: f64,
+        noise_sd: f64,
+        seed: u64,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut phase = [0.3, 1.9];
+        let mut clean = Vec::with_capacity(n);
+        let mut measured = Vec::with_capacity(n);
+        for t in 0..n {
+            let time = t as f64 * DT;
+            let mut x = 0.0;
+            for c in 0..2 {
+                phase[c] += phase_sd * standard_normal(&mut rng);
+                x += amps[c] * (2.0 * PI * time / periods_secs[c] + phase[c]).sin();
+            }
+            clean.push(x);
+            measured.push(x + noise_sd * standard_normal(&mut rng));
+        }
+        (clean, measured)
+    }
+
+    fn std_of(x: &[f64]) -> f64 {
+        let m = x.iter().sum::<f64>() / x.len() as f64;
+        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt()
+    }
+
+    fn config(order: usize, window_secs: f64) -> PredictorConfig {
+        PredictorConfig {
+            order,
+            window_secs,
+            min_fit_secs: window_secs.min(10.0),
+            ..PredictorConfig::default()
+        }
+    }
+
+    /// RMS of the `h`-step error of `pred` fed `measured`, against `truth`, over origins
+    /// every 5 samples once fitted; `model` optionally replaces the predictor's own.
+    fn rms_error(
+        cfg: &PredictorConfig,
+        measured: &[f64],
+        truth: &[f64],
+        h: usize,
+        model: Option<&ArModel>,
+    ) -> f64 {
+        let mut pred = ArPredictor::new(cfg).unwrap();
+        let (mut sum, mut count) = (0.0, 0usize);
+        for t in 0..measured.len() - h {
+            pred.push(measured[t]).unwrap();
+            if t < 300 || t % 5 != 0 || pred.coefficients().is_none() {
+                continue;
+            }
+            let mean = match model {
+                None => pred.forecast(h).unwrap().mean,
+                Some(m) => {
+                    let mut out = [0.0];
+                    ar_mean_path(m, pred.order(), &pred.window, h as isize, &mut out);
+                    out[0]
+                }
+            };
+            sum += (truth[t + h] - mean).powi(2);
+            count += 1;
+        }
+        (sum / count as f64).sqrt()
+    }
+
+    #[test]
+    fn ar2_burg_fit_matches_true_coefficients() {
+        let a = ar2_true();
+        let sigma = 0.02;
+        // 600 s at 10 Hz: one fit of the full window.
+        let cfg = PredictorConfig {
+            order: 2,
+            window_secs: 600.0,
+            min_fit_secs: 600.0,
+            refit_every_secs: 600.0,
+            ..PredictorConfig::default()
+        };
+        for seed in [1, 2, 3] {
+            let x = ar2_series(a, sigma, 6000, seed);
+            let mut pred = ArPredictor::new(&cfg).unwrap();
+            for &v in &x {
+                pred.push(v).unwrap();
+            }
+            assert_eq!(pred.len(), 6000);
+            assert_eq!(pred.fits(), 1);
+            let phi = pred.coefficients().unwrap();
+            // Asymptotic standard error of either AR(2) coefficient: √((1 − a2²) / N)
+            // (Box, Jenkins and Reinsel, sec. 7.2).
+            let se = ((1.0 - a[1] * a[1]) / 6000.0).sqrt();
+            let s2 = pred.innovation_variance().unwrap();
+            println!(
+                "seed {seed}: phi = [{:.5}, {:.5}] (true [{:.5}, {:.5}], se {se:.5}), \
+                 sigma_e^2 / sigma^2 = {:.4}",
+                phi[0],
+                phi[1],
+                a[0],
+                a[1],
+                s2 / (sigma * sigma)
+            );
+            for i in 0..2 {
+                assert!((phi[i] - a[i]).abs() < 4.0 * se, "φ_{} = {}", i + 1, phi[i]);
+            }
+            assert!((s2 / (sigma * sigma) - 1.0).abs() < 0.10);
+        }
+    }
+
+    #[test]
+    fn ar2_forecast_error_variance_and_coverage() {
+        let a = ar2_true();
+        let sigma = 0.02;
+        let x = ar2_series(a, sigma, 60_000, 7);
+        for order in [2, PredictorConfig::default().order] {
+            // The default window (30 s = 300 samples), refits every second.
+            let cfg = config(order, 30.0);
+            let mut pred = ArPredictor::new(&cfg).unwrap();
+            let hs = [1usize, 5, 10];
+            let mut sq = [0.0; 3];
+            let mut covered = [0usize; 3];
+            let mut count = 0usize;
+            for t in 0..x.len() - 10 {
+                pred.push(x[t]).unwrap();
+                // Origins 10 samples apart: the 10-step errors share no innovations.
+                if t < 300 || t % 10 != 0 {
+                    continue;
+                }
+                count += 1;
+                for (j, &h) in hs.iter().enumerate() {
+                    let f = pred.forecast(h).unwrap();
+                    assert_eq!(f.model, ForecastModel::Ar);
+                    let e = x[t + h] - f.mean;
+                    sq[j] += e * e;
+                    if e.abs() <= 1.96 * f.std_dev() {
+                        covered[j] += 1;
+                    }
+                }
+            }
+            for (j, &h) in hs.iter().enumerate() {
+                let empirical = sq[j] / count as f64;
+                let theory = sigma * sigma * psi_sq_sum(&a, h);
+                let ratio = empirical / theory;
+                let coverage = covered[j] as f64 / count as f64;
+                println!(
+                    "order {order}, h = {h}: empirical/theoretical variance = {ratio:.3}, \
+                     95 % coverage = {:.1} % ({count} origins)",
+                    100.0 * coverage
+                );
+                assert!((ratio - 1.0).abs() < 0.15, "h = {h}: ratio {ratio}");
+                assert!((0.92..=0.98).contains(&coverage), "h = {h}: {coverage}");
+            }
+        }
+    }
+
+    #[test]
+    fn narrow_band_sea_one_second_forecast() {
+        // Tilt-like: 0.12 rad at 2 s (the prescribed wave's period) and 0.07 rad at 2.9 s,
+        // phases diffusing by 0.02 rad per sample, measured with 0.5° noise (SPEC 6).
+        let noise = 0.5_f64.to_radians();
+        let (clean, measured) = narrow_band(20_000, [2.0, 2.9], [0.12, 0.07], 0.02, noise, 11);
+        let sd = std_of(&clean);
+        let cfg = PredictorConfig::default();
+        let right = rms_error(&cfg, &measured, &clean, 10, None);
+        // A model fitted to the same kind of sea at 1.25× the periods.
+        let (_, other) = narrow_band(600, [2.5, 3.625], [0.12, 0.07], 0.02, noise, 12);
+        let mut wrong = ArPredictor::new(&cfg).unwrap();
+        for &v in &other[300..] {
+            wrong.push(v).unwrap();
+        }
+        wrong.refit().unwrap();
+        let wrong_err = rms_error(&cfg, &measured, &clean, 10, Some(&wrong.model));
+        println!(
+            "1 s forecast: rms error / signal std = {:.3} (right model), {:.3} (1.25× period)",
+            right / sd,
+            wrong_err / sd
+        );
+        assert!(right < 0.2 * sd, "{right} vs std {sd}");
+        assert!(wrong_err > 0.5 * sd, "{wrong_err} vs std {sd}");
+    }
+
+    /// The order sweep behind the default order (run with `--ignored --nocapture`).
+    #[test]
+    #[ignore = "prints the order sweep that justifies the default order"]
+    fn order_sweep() {
+        for (noise_deg, seed) in [(0.5, 11), (0.5, 13), (0.0, 11)] {
+            let noise = f64::to_radians(noise_deg);
+            let (clean, measured) =
+                narrow_band(20_000, [2.0, 2.9], [0.12, 0.07], 0.02, noise, seed);
+            let sd = std_of(&clean);
+            for order in [2, 4, 8, 12, 16, 20, 24, 32, 48] {
+                let cfg = PredictorConfig {
+                    order,
+                    ..PredictorConfig::default()
+                };
+                let e: Vec<f64> = [4, 10, 20]
+                    .iter()
+                    .map(|&h| rms_error(&cfg, &measured, &clean, h, None) / sd)
+                    .collect();
+                println!(
+                    "noise {noise_deg}°, seed {seed}, order {order:2}: rms/std at 0.4 s {:.3}, \
+                     1 s {:.3}, 2 s {:.3}",
+                    e[0], e[1], e[2]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn constant_signal_has_zero_variance_and_no_nan() {
+        for c in [0.0, 0.05, -3.0] {
+            let mut pred = ArPredictor::new(&PredictorConfig::default()).unwrap();
+            for _ in 0..400 {
+                pred.push(c).unwrap();
+            }
+            assert!(pred.fits() > 0);
+            assert!(pred.coefficients().unwrap().iter().all(|v| v.is_finite()));
+            let s2 = pred.innovation_variance().unwrap();
+            assert!(s2.is_finite() && (0.0..1e-24).contains(&s2), "{s2}");
+            for h in [0, 1, 10, 50] {
+                let f = pred.forecast(h).unwrap();
+                assert!((f.mean - c).abs() < 1e-12, "{f:?}");
+                assert!(f.variance.is_finite() && f.variance < 1e-20, "{f:?}");
+            }
+            assert!(pred.mean_rate(3.5).unwrap().abs() < 1e-9);
+        }
+        let mut deck = DeckPredictor::new(&PredictorConfig::default()).unwrap();
+        for i in 0..400 {
+            deck.observe(i as f64 * DT, 0.1, -0.2, 1.0).unwrap();
+        }
+        let f = deck.predict(40.0).unwrap();
+        assert!((f.tilt_sq_rad2 - 0.05).abs() < 1e-12);
+        assert!(f.heave_rate_mps.abs() < 1e-9);
+        assert!((deck.stationary_tilt_sq().unwrap() - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn too_few_samples_is_honest() {
+        let cfg = PredictorConfig::default();
+        let mut pred = ArPredictor::new(&cfg).unwrap();
+        let too_few = |have| Err(ForecastError::TooFewSamples { have, need: 2 });
+        assert_eq!(pred.forecast(1), too_few(0));
+        assert_eq!(pred.window_variance(), None);
+        pred.push(1.0).unwrap();
+        assert_eq!(pred.forecast(1), too_few(1));
+        for v in [2.0, 4.0, 5.0] {
+            pred.push(v).unwrap();
+        }
+        // Mean 3, sample variance 10 / 3 (divisor n − 1).
+        let f = pred.forecast(3).unwrap();
+        assert_eq!(f.model, ForecastModel::Unconditional);
+        assert!((f.mean - 3.0).abs() < 1e-12);
+        assert!((f.variance - 10.0 / 3.0).abs() < 1e-12);
+        // Step 0 is the newest sample.
+        let f0 = pred.forecast(0).unwrap();
+        assert!((f0.mean - 5.0).abs() < 1e-12 && f0.variance.abs() < 1e-15);
+        assert_eq!(pred.coefficients(), None);
+        assert_eq!(pred.innovation_variance(), None);
+        assert_eq!(
+            pred.refit(),
+            Err(ForecastError::TooFewSamples { have: 4, need: 100 })
+        );
+        let deck = DeckPredictor::new(&cfg).unwrap();
+        assert!(matches!(
+            deck.predict(1.0),
+            Err(ForecastError::TooFewSamples { have: 0, .. })
+        ));
+        assert!(deck.stationary_tilt_sq().is_err());
+    }
+
+    #[test]
+    fn non_finite_input_is_rejected_and_changes_nothing() {
+        let mut pred = ArPredictor::new(&PredictorConfig::default()).unwrap();
+        pred.push(0.1).unwrap();
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert!(matches!(
+                pred.push(bad),
+                Err(ObserveError::NonFinite {
+                    field: "sample",
+                    ..
+                })
+            ));
+        }
+        assert_eq!(pred.len(), 1);
+        let mut deck = DeckPredictor::new(&PredictorConfig::default()).unwrap();
+        deck.observe(0.0, 0.0, 0.0, 0.0).unwrap();
+        let err = deck.observe(0.1, 0.01, f64::NAN, 0.0).unwrap_err();
+        assert!(matches!(
+            err,
+            ObserveError::NonFinite {
+                field: "pitch_rad",
+                ..
+            }
+        ));
+        let err = deck.observe(f64::NAN, 0.01, 0.0, 0.0).unwrap_err();
+        assert!(matches!(
+            err,
+            ObserveError::NonFinite {
+                field: "t_secs",
+                ..
+            }
+        ));
+        assert_eq!(
+            (deck.roll().len(), deck.pitch().len(), deck.heave().len()),
+            (1, 1, 1)
+        );
+        assert_eq!(deck.newest_secs(), Some(0.0));
+        assert!(matches!(
+            deck.predict(f64::NAN),
+            Err(ForecastError::InvalidHorizon { .. })
+        ));
+        pred.push(0.2).unwrap();
+        assert!(matches!(
+            pred.forecast_steps(-1.0),
+            Err(ForecastError::InvalidHorizon { .. })
+        ));
+    }
+
+    #[test]
+    fn refit_timing() {
+        // 10 Hz: the first fit at 100 samples (10 s), then every 10 samples (1 s).
+        let mut pred = ArPredictor::new(&PredictorConfig::default()).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut refits = Vec::new();
+        for i in 1..=130 {
+            if pred.push(standard_normal(&mut rng)).unwrap() {
+                refits.push(i);
+            }
+            assert_eq!(pred.coefficients().is_some(), i >= 100);
+        }
+        assert_eq!(refits, [100, 110, 120, 130]);
+        assert_eq!(pred.fits(), 4);
+        // On demand: a fit now, and the count to the next one starts again.
+        for _ in 0..3 {
+            pred.push(standard_normal(&mut rng)).unwrap();
+        }
+        pred.refit().unwrap();
+        assert_eq!((pred.fits(), pred.samples_since_fit()), (5, 0));
+        let next = (1..=10)
+            .find(|_| pred.push(standard_normal(&mut rng)).unwrap())
+            .unwrap();
+        assert_eq!(next, 10);
+        // The window slides at capacity.
+        for _ in 0..400 {
+            pred.push(standard_normal(&mut rng)).unwrap();
+        }
+        assert_eq!(pred.len(), 300);
+        assert_eq!(pred.capacity(), 300);
+    }
+
+    #[test]
+    fn deck_sampling_rules() {
+        let cfg = PredictorConfig::default();
+        let mut deck = DeckPredictor::new(&cfg).unwrap();
+        assert_eq!(deck.observe(5.0, 0.0, 0.0, 0.0), Ok(Observed::Appended));
+        // Jitter within 25 % of dt is accepted, and the newest time is the stamp.
+        assert_eq!(deck.observe(5.12, 0.01, 0.0, 0.0), Ok(Observed::Appended));
+        assert_eq!(deck.newest_secs(), Some(5.12));
+        // Duplicate and late samples.
+        for t in [5.12, 5.0, 5.13] {
+            assert!(matches!(
+                deck.observe(t, 9.0, 9.0, 9.0),
+                Err(ObserveError::NotAfterNewest { .. })
+            ));
+        }
+        // Off the grid.
+        assert!(matches!(
+            deck.observe(5.27, 9.0, 9.0, 9.0),
+            Err(ObserveError::OffGrid { .. })
+        ));
+        assert_eq!(deck.roll().len(), 2);
+        assert_eq!(deck.newest_secs(), Some(5.12));
+        // A gap of three intervals: two points interpolated.
+        assert_eq!(
+            deck.observe(5.42, 0.04, 0.3, -0.3),
+            Ok(Observed::GapFilled { interpolated: 2 })
+        );
+        assert_eq!(deck.roll().len(), 5);
+        let f = deck.roll().forecast(0).unwrap();
+        assert!((f.mean - 0.04).abs() < 1e-12);
+        let w = &deck.roll().window;
+        assert!((w[2] - 0.02).abs() < 1e-12 && (w[3] - 0.03).abs() < 1e-12);
+        let p = &deck.pitch().window;
+        assert!((p[2] - 0.1).abs() < 1e-12 && (p[3] - 0.2).abs() < 1e-12);
+        // Longer than 0.5 s: a restart.
+        assert!(matches!(
+            deck.observe(6.42, 0.0, 0.0, 0.0),
+            Ok(Observed::Restarted { .. })
+        ));
+        assert_eq!(deck.heave().len(), 1);
+        // Forecast times.
+        deck.observe(6.52, 0.0, 0.1, 0.0).unwrap();
+        assert!(matches!(
+            deck.predict(6.49),
+            Err(ForecastError::BeforeNewest { .. })
+        ));
+        // Within the grid's tolerance before the newest: the newest sample.
+        let f = deck.predict(6.5).unwrap();
+        assert!(f.steps_ahead.abs() < 1e-15 && (f.pitch_rad.mean - 0.1).abs() < 1e-15);
+        assert!(matches!(
+            deck.predict(6.52 + 5.01),
+            Err(ForecastError::HorizonTooLong { max_steps: 50, .. })
+        ));
+        assert!(deck.predict(6.52 + 5.0).is_ok());
+    }
+
+    #[test]
+    fn forecast_between_samples_interpolates() {
+        let x = ar2_series(ar2_true(), 0.02, 400, 3);
+        let mut pred = ArPredictor::new(&PredictorConfig::default()).unwrap();
+        for &v in &x {
+            pred.push(v).unwrap();
+        }
+        let (f2, f3) = (pred.forecast(2).unwrap(), pred.forecast(3).unwrap());
+        let f = pred.forecast_steps(2.25).unwrap();
+        assert!((f.mean - (0.75 * f2.mean + 0.25 * f3.mean)).abs() < 1e-15);
+        assert!((f.variance - (0.75 * f2.variance + 0.25 * f3.variance)).abs() < 1e-18);
+        // The variance grows with the horizon and starts at σ_e².
+        let s2 = pred.innovation_variance().unwrap();
+        let fpe = pred.prediction_variance().unwrap();
+        assert!((fpe / s2 - 320.0 / 280.0).abs() < 1e-12);
+        assert!((pred.forecast(1).unwrap().variance - fpe).abs() < 1e-18);
+        assert!(f3.variance > f2.variance);
+    }
+
+    #[test]
+    fn deck_forecast_tilt_and_heave_rate() {
+        // Roll and pitch from AR(2) processes, heave a 5 s sinusoid of 0.3 m.
+        let a = ar2_true();
+        let roll = ar2_series(a, 0.01, 400, 21);
+        let pitch = ar2_series(a, 0.01, 400, 22);
+        let omega = 2.0 * PI / 5.0;
+        let mut deck = DeckPredictor::new(&PredictorConfig::default()).unwrap();
+        for i in 0..400 {
+            let t = i as f64 * DT;
+            deck.observe(t, roll[i], pitch[i], 0.3 * (omega * t).sin())
+                .unwrap();
+        }
+        let t_newest = deck.newest_secs().unwrap();
+        assert!((t_newest - 39.9).abs() < 1e-9);
+        assert!(deck.predict(39.9 - 0.02).is_ok());
+        for ahead in [0.0, 0.05, 0.3, 1.0] {
+            let t = t_newest + ahead;
+            let f = deck.predict(t).unwrap();
+            let (r, p) = (f.roll_rad, f.pitch_rad);
+            let tilt = r.mean * r.mean + r.variance + p.mean * p.mean + p.variance;
+            assert!((f.tilt_sq_rad2 - tilt).abs() < 1e-15);
+            let rate = 0.3 * omega * (omega * t).cos();
+            assert!(
+                (f.heave_rate_mps - rate).abs() < 0.02 * 0.3 * omega,
+                "{ahead}: {} vs {rate}",
+                f.heave_rate_mps
+            );
+            assert!((f.heave_m.mean - 0.3 * (omega * t).sin()).abs() < 0.003);
+        }
+        // The long-run mean square: the window's Σ x² / n.
+        let n = 300.0;
+        let ms = |x: &[f64]| x[100..].iter().map(|v| v * v).sum::<f64>() / n;
+        let stationary = deck.stationary_tilt_sq().unwrap();
+        assert!((stationary - ms(&roll) - ms(&pitch)).abs() < 1e-15);
+        // Far ahead the forecast tends to it (mean → μ, variance → the process variance).
+        let far = deck.predict(t_newest + 5.0).unwrap();
+        assert!((far.tilt_sq_rad2 / stationary - 1.0).abs() < 0.5);
+    }
+
+    #[test]
+    fn small_angle_tilt_error_at_15_and_15_degrees() {
+        let a = 15.0_f64.to_radians();
+        let exact = (a.cos() * a.cos()).acos().powi(2);
+        let approx = 2.0 * a * a;
+        assert!((exact - 0.13550).abs() < 5e-6 && (approx - 0.13708).abs() < 5e-6);
+        assert!(((approx / exact - 1.0) - 0.0117).abs() < 5e-4);
+    }
+
+    #[test]
+    fn config_defaults_serde_and_bounds() {
+        let cfg = PredictorConfig::default();
+        cfg.validate().unwrap();
+        assert!((cfg.dt_secs() - 0.1).abs() < 1e-15);
+        let text = toml::to_string(&cfg).unwrap();
+        assert_eq!(toml::from_str::<PredictorConfig>(&text).unwrap(), cfg);
+        let partial: PredictorConfig = toml::from_str("order = 12").unwrap();
+        assert_eq!(partial.order, 12);
+        assert_eq!(partial.window_secs, 30.0);
+        assert!(toml::from_str::<PredictorConfig>("ordre = 12").is_err());
+        let field = |c: PredictorConfig| c.validate().unwrap_err().field;
+        let d = PredictorConfig::default;
+        assert_eq!(field(PredictorConfig { order: 0, ..d() }), "order");
+        assert_eq!(field(PredictorConfig { order: 65, ..d() }), "order");
+        // 2 · 20 ≥ 30 samples.
+        let short = PredictorConfig {
+            window_secs: 3.0,
+            min_fit_secs: 3.0,
+            ..d()
+        };
+        assert_eq!(field(short), "order");
+        let rate = |sample_rate_hz| PredictorConfig {
+            sample_rate_hz,
+            ..d()
+        };
+        for bad in [0.0, -1.0, 1000.5, f64::NAN, f64::INFINITY] {
+            assert_eq!(field(rate(bad)), "sample_rate_hz");
+        }
+        assert!(rate(1000.0).validate().is_ok());
+        let window = |window_secs| PredictorConfig { window_secs, ..d() };
+        assert_eq!(field(window(600.5)), "window_secs");
+        assert_eq!(field(window(f64::NAN)), "window_secs");
+        let min_fit = |min_fit_secs| PredictorConfig {
+            min_fit_secs,
+            ..d()
+        };
+        assert_eq!(field(min_fit(31.0)), "min_fit_secs");
+        assert_eq!(field(min_fit(3.0)), "min_fit_secs");
+        let refit = |refit_every_secs| PredictorConfig {
+            refit_every_secs,
+            ..d()
+        };
+        assert_eq!(field(refit(0.0)), "refit_every_secs");
+        let horizon = |max_horizon_secs| PredictorConfig {
+            max_horizon_secs,
+            ..d()
+        };
+        assert_eq!(field(horizon(61.0)), "max_horizon_secs");
+        let gap = |max_gap_secs| PredictorConfig {
+            max_gap_secs,
+            ..d()
+        };
+        assert_eq!(field(gap(-0.1)), "max_gap_secs");
+        let jitter = |jitter_fraction| PredictorConfig {
+            jitter_fraction,
+            ..d()
+        };
+        assert_eq!(field(jitter(0.5)), "jitter_fraction");
+        assert!(ArPredictor::new(&jitter(0.5)).is_err());
+        assert!(DeckPredictor::new(&jitter(0.5)).is_err());
     }
 }
