@@ -85,16 +85,20 @@ pub const MAX_HORIZON_SECS: f64 = 60.0;
 /// The deck-motion predictor's settings (a `[predictor]`-style table; every field has a
 /// default, unknown fields are an error).
 ///
-/// Defaults: 10 Hz, a 30 s window (300 samples), order 16, a refit every 1 s, the first
+/// Defaults: 10 Hz, a 30 s window (300 samples), order 20, a refit every 1 s, the first
 /// fit after 10 s, forecasts up to 5 s ahead, gaps up to 0.5 s filled, ±25 % time jitter.
 /// 10 Hz is the platform's tilt-measurement and MPC rate (SPEC 6-7): a 2 s tilt period is
 /// 20 samples. 30 s holds about 15 periods of the prescribed wave (and several of a real
-/// sea's 5-10 s ones) while a sea state changes over minutes. The order is chosen by the
-/// narrow-band test of this module (`narrow_band_sea_one_second_forecast`): two slowly
-/// dephasing sinusoids need p ≥ 4 in principle, and the 1 s forecast error falls until
-/// p ≈ 12-16 and then flattens while the per-coefficient estimation noise grows with
-/// `p / N`; 16 keeps `N / p` ≈ 19. A refit every 1 s matches the GP's online
-/// re-conditioning (SPEC 6).
+/// sea's 5-10 s ones) while a sea state changes over minutes. The order comes from the
+/// narrow-band sea of this module's tests (two sinusoids at 2 s and 2.9 s, 0.12 and
+/// 0.07 rad, phases diffusing by 0.02 rad per sample, 0.5° measurement noise; the ignored
+/// test `order_sweep` prints it): the 1 s forecast's rms error over the signal's std is
+/// 0.80 at p = 2, 0.46-0.47 for p = 4-12, 0.23 at 16, **0.15 at 20**, 0.14 at 24, 0.13 at
+/// 32 (the sum of two narrow-band components is closer to an ARMA(4, 2) than to a low-order
+/// AR, and a long AR approximates its MA part). Past 20 the gain is small while the cost
+/// of over-fitting a shorter process grows with `p / N`: on an AR(2) process the default
+/// order's 1 s forecast-error variance is 9 % above the true model's, order 2's 4 %.
+/// `N / p = 15`. A refit every 1 s matches the GP's online re-conditioning (SPEC 6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PredictorConfig {
@@ -105,7 +109,7 @@ pub struct PredictorConfig {
     /// `N = round(window_secs · sample_rate_hz)` samples. Range (0, [`MAX_WINDOW_SECS`]],
     /// and `2 · order < N`. Default 30.
     pub window_secs: f64,
-    /// AR order `p`. Range 1..=[`MAX_ORDER`]. Default 16.
+    /// AR order `p`. Range 1..=[`MAX_ORDER`]. Default 20.
     pub order: usize,
     /// A refit every this long (rounded to whole samples, at least one), s. Range
     /// (0, `window_secs`]. Default 1.
@@ -1619,8 +1623,7 @@ mod tests {
         let text = toml::to_string(&cfg).unwrap();
         assert_eq!(toml::from_str::<PredictorConfig>(&text).unwrap(), cfg);
         let partial: PredictorConfig = toml::from_str("order = 12").unwrap();
-        assert_eq!(partial.order, 12);
-        assert_eq!(partial.window_secs, 30.0);
+        assert_eq!(partial, PredictorConfig { order: 12, ..cfg });
         assert!(toml::from_str::<PredictorConfig>("ordre = 12").is_err());
         let field = |c: PredictorConfig| c.validate().unwrap_err().field;
         let d = PredictorConfig::default;
