@@ -37,7 +37,7 @@
 //! residual `σ_p²` itself: the residual of a window is smaller than the innovation variance
 //! by about `p / N`, and forecasting with estimated coefficients adds about another `p / N`
 //! (at p = 20, N = 300 together 14 %; without it the 95 % interval of an AR(2) process
-//! fitted with the default order covered 91 % at 1 s instead of 95 %).
+//! fitted at order 16 covered 91.5 % at 1 s instead of 95 %).
 //! A time between samples, `s = k + w` steps with `0 < w < 1`, gets the linear
 //! interpolation of the two neighbouring steps' means and of their variances; the latter is
 //! an upper bound on the variance of the interpolated error, since
