@@ -20,7 +20,8 @@ use crate::instance::{InstanceSource, OcpInstance};
 use crate::models::multirotor::NX as MR_NX;
 use crate::models::{PadPlane, ServoPad, TiltingPad};
 use crate::realism::{Actuation, MocapLink, ServoLink};
-use crate::sea::{Deck, DeckMotion, VesselPose};
+use crate::sea::maps::{DeckForecastMap, DeckOracle, LiveDeckMap};
+use crate::sea::{Deck, DeckMotion, SeaConfig, VesselPose};
 use crate::tilt::{GpMap, TiltMap, WaveModel};
 use crate::wire::{Pose, Vehicle, quaternion_from_rpy, roll_pitch_yaw_of};
 
@@ -30,6 +31,9 @@ pub enum SimError {
     /// The configuration is invalid.
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
+    /// A strategy that needs a sea (`[sea]`) was asked for without one.
+    #[error("strategy `{0}` needs a deck at sea (a `[sea]` table)")]
+    NeedsSea(&'static str),
     /// A GP strategy was asked for without a GP map.
     #[error("strategy `{0}` needs a GP map (a model file, or one trained with train-gp)")]
     MissingGp(&'static str),
@@ -422,6 +426,9 @@ pub struct Agents {
     pub platform: PlatformAgent,
     /// The GP map both use, when the strategy uses one (online learning updates it).
     pub gp_map: Option<Rc<GpMap>>,
+    /// At sea, the map the world keeps up to date (the oracle's pose, the forecast's
+    /// measurements).
+    pub live_deck: Option<LiveDeckMap>,
 }
 
 /// Builds both agents of `config` on the map its strategy asks for: the oracle (the wave
@@ -438,7 +445,15 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
     let mut gp_map: Option<Rc<GpMap>> = None;
     let mut weights_map: Option<Rc<dyn TiltMap>> = None;
     let mut data_box = None;
-    let map: Rc<dyn TiltMap> = if strategy.uses_gp() {
+    let mut live = None;
+    let map: Rc<dyn TiltMap> = if let Some(sea) = &config.sea {
+        let m = sea_map(config, sea)?;
+        data_box = m.data_box;
+        live = m.live;
+        m.map
+    } else if strategy.uses_predictor() {
+        return Err(SimError::NeedsSea(strategy.name()));
+    } else if strategy.uses_gp() {
         let MapChoice::Gp(gp) = map_choice else {
             return Err(SimError::MissingGp(strategy.name()));
         };
@@ -485,6 +500,79 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
         multirotor,
         platform,
         gp_map,
+        live_deck: live,
+    })
+}
+
+/// The map of a trial at sea and what keeps it live.
+struct SeaMap {
+    map: Rc<dyn TiltMap>,
+    live: Option<LiveDeckMap>,
+    data_box: Option<([f64; 2], [f64; 2])>,
+}
+
+/// The sea's map for the strategy (issue 21): the deck oracle (`uav-tilt`, `usv-tilt`,
+/// `proposed`, and the unused map of `cooperative`), the paper's periodic GP learned from
+/// the deck's tilt over the `history_secs` before the trial (`gp-mean`, `gp-mean-var`), or
+/// the deck-motion predictor started from that history (`predictor`). All see the deck
+/// the world plays (the same seed); the learned two only through noisy measurements.
+fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
+    let seeds = TrialSeeds::of(config);
+    let deck = Deck::build(sea, seeds.sea)?;
+    let x0 = config.platform.start;
+    let at_start = vessel_pose(&x0, &[0.0; 2]);
+    let t0_wave = seeds.wave_offset_secs;
+    let period = sea.state.peak_period_secs;
+    let strategy = config.strategy;
+    let noise_deg = config.sensing.tilt_noise_deg;
+    if strategy.uses_gp() {
+        let plan = crate::learn::SamplingPlan::default();
+        let data = crate::sea::maps::sample_deck(
+            &deck,
+            plan.n,
+            plan.q_lo,
+            plan.q_hi,
+            x0[2],
+            [t0_wave - sea.history_secs, t0_wave],
+            noise_deg,
+            seeds.sea ^ 0x0067_7000,
+        )?;
+        let fit = crate::learn::fit_tilt_gp(data, period, 2, seeds.sea, &mut |_| {})?;
+        let map = GpMap::new(fit.gp)?;
+        let data_box = Some(map.data_box());
+        return Ok(SeaMap {
+            map: Rc::new(map),
+            live: None,
+            data_box,
+        });
+    }
+    if strategy.uses_predictor() {
+        let forecast = Rc::new(DeckForecastMap::new(&sea.predictor, period)?);
+        let mut rng = ChaCha8Rng::seed_from_u64(seeds.sea ^ 0x0f0e_ca57);
+        let dt = sea.predictor.dt_secs();
+        let n = (sea.predictor.window_secs / dt).ceil() as usize + 1;
+        let angle_sd = noise_deg.to_radians();
+        for j in (1..=n).rev() {
+            let t = t0_wave - dt * j as f64;
+            let m = deck.motion(&at_start, t);
+            forecast.observe(
+                t,
+                m.roll_rad + angle_sd * standard_normal(&mut rng),
+                m.pitch_rad + angle_sd * standard_normal(&mut rng),
+                m.heave_m + sea.heave_noise_m * standard_normal(&mut rng),
+            );
+        }
+        return Ok(SeaMap {
+            map: Rc::clone(&forecast) as Rc<dyn TiltMap>,
+            live: Some(LiveDeckMap::Forecast(forecast)),
+            data_box: None,
+        });
+    }
+    let oracle = Rc::new(DeckOracle::new(deck, at_start, period));
+    Ok(SeaMap {
+        map: Rc::clone(&oracle) as Rc<dyn TiltMap>,
+        live: Some(LiveDeckMap::Oracle(oracle)),
+        data_box: None,
     })
 }
 
@@ -984,6 +1072,26 @@ impl World {
         ([self.x_s[0], self.x_s[1]], tilt.to_radians().powi(2))
     }
 
+    /// The vessel's pose now: the carrier's position and heading, the velocity of its last
+    /// command.
+    #[must_use]
+    pub fn vessel_pose(&self) -> VesselPose {
+        vessel_pose(&self.x_s, &self.u_s)
+    }
+
+    /// The deck's own measurement of its motion (at sea): roll and pitch (rad) with the
+    /// tilt sensor's noise (`sensing.tilt_noise_deg`), heave (m) with `sea.heave_noise_m`.
+    pub fn measure_deck(&mut self) -> [f64; 3] {
+        let m = self.deck_motion;
+        let angle_sd = self.config.sensing.tilt_noise_deg.to_radians();
+        let heave_sd = self.config.sea.as_ref().map_or(0.0, |s| s.heave_noise_m);
+        [
+            m.roll_rad + self.noise.normal(angle_sd),
+            m.pitch_rad + self.noise.normal(angle_sd),
+            m.heave_m + self.noise.normal(heave_sd),
+        ]
+    }
+
     /// The pad's plane now.
     #[must_use]
     pub fn plane(&self) -> PadPlane {
@@ -1354,6 +1462,7 @@ pub fn run_trial(
         mut multirotor,
         mut platform,
         gp_map,
+        live_deck,
     } = build_agents(config, map_choice)?;
     let mc = &config.multirotor;
     let schedule = Schedule::of(config);
@@ -1427,6 +1536,11 @@ pub fn run_trial(
                 end_step = i;
                 break;
             }
+        }
+
+        // At sea: the oracle follows the vessel, the predictor takes the deck's measurements.
+        if let Some(live) = &live_deck {
+            keep_live(live, &mut world, t_wave);
         }
 
         // Online learning: the platform measures its own tilt.
@@ -1533,6 +1647,19 @@ fn platform_period(
 
 /// Online learning on step `i` of [`run_trial`]: the platform measures its own tilt when
 /// the schedule says so, and the map is reconditioned on its period.
+/// One step of a [`LiveDeckMap`] at wave-clock time `t_wave`.
+fn keep_live(live: &LiveDeckMap, world: &mut World, t_wave: f64) {
+    match live {
+        LiveDeckMap::Oracle(oracle) => oracle.set_pose(world.vessel_pose()),
+        LiveDeckMap::Forecast(forecast) => {
+            if forecast.is_due(t_wave) {
+                let [roll, pitch, heave] = world.measure_deck();
+                forecast.observe(t_wave, roll, pitch, heave);
+            }
+        }
+    }
+}
+
 fn learn_online(map: &GpMap, schedule: &Schedule, i: u64, world: &mut World, t_wave: f64) {
     if schedule.samples_tilt(i) {
         let (q, tilt_sq) = world.measure_tilt();

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use super::SeaError;
+use super::predictor::PredictorConfig;
 use super::record::DeckRecord;
 use super::spectrum::{Component, SeaState};
 use super::vessel::{DeckMotion, Vessel, VesselPose};
@@ -25,6 +26,15 @@ pub struct SeaConfig {
     pub record: Option<PathBuf>,
     /// Where in the record the trial starts, s from its first row.
     pub record_start_secs: f64,
+    /// The deck-motion predictor of strategy `predictor` (`[sea.predictor]`).
+    pub predictor: PredictorConfig,
+    /// How long the vessel has been at sea before the trial, s: the history the predictor
+    /// starts from and the paper's periodic GP is learned from (its 50 samples are drawn
+    /// over this span).
+    pub history_secs: f64,
+    /// Noise of the deck's heave measurement, m (its roll and pitch have
+    /// `sensing.tilt_noise_deg`).
+    pub heave_noise_m: f64,
 }
 
 impl Default for SeaConfig {
@@ -34,6 +44,9 @@ impl Default for SeaConfig {
             vessel: Vessel::default(),
             record: None,
             record_start_secs: 0.0,
+            predictor: PredictorConfig::default(),
+            history_secs: 60.0,
+            heave_noise_m: 0.005,
         }
     }
 }
@@ -52,6 +65,19 @@ impl SeaConfig {
             return Err(SeaError::Invalid(
                 "sea.record_start_secs: must be in [0, 86400] s".into(),
             ));
+        }
+        self.predictor
+            .validate()
+            .map_err(|e| SeaError::Invalid(format!("sea.{e}")))?;
+        let h = self.history_secs;
+        if !(h.is_finite() && self.predictor.window_secs <= h && h <= 3600.0) {
+            return Err(SeaError::Invalid(format!(
+                "sea.history_secs: must be in [sea.predictor.window_secs, 3600] s, got {h}"
+            )));
+        }
+        let n = self.heave_noise_m;
+        if !(n.is_finite() && (0.0..=1.0).contains(&n)) {
+            return Err(SeaError::Invalid("sea.heave_noise_m: must be in [0, 1] m".into()));
         }
         Ok(())
     }
