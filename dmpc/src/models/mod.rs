@@ -6,12 +6,14 @@ pub mod multirotor;
 pub mod pad;
 pub mod servo_pad;
 pub mod unicycle;
+pub mod usv;
 
 pub use double_integrator::DoubleIntegrator;
 pub use multirotor::Multirotor;
 pub use pad::{PadPlane, TiltingPad};
 pub use servo_pad::ServoPad;
 pub use unicycle::Unicycle;
+pub use usv::Usv;
 
 /// Standard gravity, m/s².
 pub const GRAVITY: f64 = 9.81;

@@ -107,21 +107,17 @@ impl PlatformOcp {
             .with_global_bounds(&self.goal_lb, &self.goal_ub)
     }
 
-    /// The map cost `N_w (λ_w mean_j μ + λ_v mean_j σ²)` at `q` with its derivatives.
+    /// The map cost `N_w (λ_w mean_j μ + λ_v mean_j σ²)` at `q` with its derivatives
+    /// (the one shared implementation, `mpc::map_cost`).
     #[must_use]
     pub fn map_cost(&self, q: [f64; 2]) -> crate::tilt::MapValue {
-        let mut total = crate::tilt::MapValue::default();
-        if let Some(map) = &self.map {
-            let n = self.n_w as f64;
-            if self.lambda_w != 0.0 {
-                total = total.add_scaled(self.lambda_w * n, &map.period_mean(q, self.n_w));
-            }
-            if self.lambda_v != 0.0 {
-                let var = map.period_mean_variance(q, self.n_w);
-                total = total.add_scaled(self.lambda_v * n, &var);
-            }
-        }
-        total
+        super::map_cost(
+            self.map.as_deref(),
+            self.lambda_w,
+            self.lambda_v,
+            self.n_w,
+            q,
+        )
     }
 }
 
@@ -222,10 +218,12 @@ impl OcpModel for PlatformOcp {
     }
 
     fn global_cost<T: Scalar>(&self, p: &[T], _th: &[f64]) -> T {
-        if self.map.is_none() || (self.lambda_w == 0.0 && self.lambda_v == 0.0) {
-            return T::zero();
-        }
-        let q0 = [p[0].re(), p[1].re()];
-        self.map_cost(q0).taylor(q0, p)
+        super::map_term(
+            self.map.as_deref(),
+            self.lambda_w,
+            self.lambda_v,
+            self.n_w,
+            p,
+        )
     }
 }
