@@ -12,9 +12,10 @@
 //!
 //! with `η = [x_n, y_n, ψ]`, `ν = [u, v, r]` and (Fossen 2011, *Handbook of Marine Craft
 //! Hydrodynamics and Motion Control*, Wiley: the rigid-body kinetics of Ch. 3 restricted to
-//! the horizontal plane, added mass and its Coriolis matrix of Ch. 6, the 3-DOF
-//! manoeuvring model of Sec. 7.1; the Coriolis matrices below are the book's
-//! skew-symmetric parameterisation, its Property 6.1/3.x: `C(ν) = −C(ν)ᵀ`):
+//! the horizontal plane, added mass and its Coriolis-centripetal matrix of Ch. 6, the
+//! 3-DOF manoeuvring model of Ch. 7; the Coriolis matrices below are the book's
+//! skew-symmetric parameterisation, `C(ν) = −C(ν)ᵀ`, which holds for `M = Mᵀ > 0`. We
+//! cite chapters, not equation numbers: the book was not at hand to check them):
 //!
 //! ```text
 //! M   = M_RB + M_A

@@ -54,9 +54,10 @@ impl Default for UsvPlatformWeights {
     /// bound), and a position-only cost over a 2 s horizon with the plain scaling (1.7e-4)
     /// spirals round the goal (from (1, 1), heading 0, still 0.11 m away after 30 s).
     /// Measured in closed loop (solve every 0.1 s, 1 ms RK4 plant) with these weights:
-    /// within 0.1 m of a goal at the origin after 11.0 s from (1, 1), 8.5-19 s from
-    /// (±1, ±1), (1, 0), (0, −1); 3.4e-3 takes 18 s, 8e-4 11 s; a yaw weight of 5.5e-5 or
-    /// more stalls the turn (SPEC 7.3 saw the same with the unicycle's turn weight).
+    /// within 0.1 m of a goal at the origin after 11.0 s from (1, 1), and 8.5-19 s from
+    /// the six Experiment 2 starts (±1, ±1), (±1, 0) at heading 0 (19 s from (−1, ±1));
+    /// from (1, 1) a surge weight of 3.4e-3 takes 18 s, 8e-4 11 s, and a yaw weight of
+    /// 5.5e-5 or more stalls the turn (SPEC 7.3 saw the same with the unicycle's).
     fn default() -> Self {
         Self {
             q: [10.0, 10.0],
@@ -412,18 +413,27 @@ mod tests {
 
     #[test]
     fn closed_loop_parks_at_the_goal() {
-        let (arrived, x, max_iter, violation) = park(
-            UsvPlatformOcp::default(),
-            [1.0, 1.0, 0.0, 0.0, 0.0, 0.0],
-            25.0,
-        );
-        let t = arrived.expect("arrives");
-        eprintln!(
-            "usv parked within 0.1 m after {t:.1} s; at 25 s: {x:?}; max SQP iterations {max_iter}"
-        );
-        assert!(t <= 20.0, "{t}");
-        assert!(x[0].hypot(x[1]) <= 0.1, "stays: {x:?}");
-        assert!(violation <= 1e-6, "input bounds violated by {violation}");
+        // The required start (1, 1) first, then the other Experiment 2 starts (SPEC 9).
+        for start in [
+            [1.0, 1.0],
+            [1.0, -1.0],
+            [-1.0, 1.0],
+            [-1.0, -1.0],
+            [1.0, 0.0],
+            [-1.0, 0.0],
+        ] {
+            let x0 = [start[0], start[1], 0.0, 0.0, 0.0, 0.0];
+            let (arrived, x, max_iter, violation) = park(UsvPlatformOcp::default(), x0, 25.0);
+            let t = arrived.unwrap_or(f64::INFINITY);
+            eprintln!(
+                "usv from {start:?}: within 0.1 m after {t:.1} s; at 25 s {:.4} m off, \
+                 max SQP iterations {max_iter}",
+                x[0].hypot(x[1])
+            );
+            assert!(t <= 20.0, "from {start:?}: {t}");
+            assert!(x[0].hypot(x[1]) <= 0.1, "stays: {x:?}");
+            assert!(violation <= 1e-6, "input bounds violated by {violation}");
+        }
     }
 
     #[test]
