@@ -36,7 +36,7 @@ pub fn paper_says(e: Experiment) -> &'static str {
         Experiment::Exp3 => {
             "gp-mean lowers the tilt by 23-32 % and raises success by 53 points over cooperative; gp-mean-var can land at a higher tilt than gp-mean."
         }
-        Experiment::Comms | Experiment::Waves => "",
+        Experiment::Comms | Experiment::Waves | Experiment::Sea => "",
     }
 }
 
@@ -161,7 +161,7 @@ pub fn checks(e: Experiment, cells: &[CellSummary]) -> Vec<Claim> {
         Experiment::Exp2 => exp2_claims(&n),
         Experiment::Exp3 => exp3_claims(&n),
         // Sweeps have findings, not the paper's claims.
-        Experiment::Comms | Experiment::Waves => Vec::new(),
+        Experiment::Comms | Experiment::Waves | Experiment::Sea => Vec::new(),
     }
 }
 
@@ -489,7 +489,7 @@ pub fn differences(e: Experiment, cells: &[CellSummary]) -> Vec<String> {
                 100.0 * (g - c)
             )]
         }
-        Experiment::Comms | Experiment::Waves => Vec::new(),
+        Experiment::Comms | Experiment::Waves | Experiment::Sea => Vec::new(),
     }
 }
 

@@ -27,7 +27,9 @@ pub struct ExperimentArgs {
     /// `exp1`, `exp2`, `exp3`, `all` (the paper's three), or a sweep beyond the paper:
     /// `comms` (goal-message drops 0-50 %, latency 0-1 s, outages 0.5-3 s; cooperative vs
     /// proposed) or
-    /// `waves` (wave amplitude A from 0 to 12 °/m; the four strategies of Exp 2).
+    /// `waves` (wave amplitude A from 0 to 12 °/m; the four strategies of Exp 2) or
+    /// `sea` (the deck of a small vessel in a JONSWAP sea of H_s = 0.1-0.3 m; cooperative,
+    /// proposed on the deck oracle, the paper's periodic GP, the deck-motion predictor).
     pub which: String,
     /// Output directory (finished trials found there are not rerun).
     #[arg(long)]
@@ -153,10 +155,15 @@ fn earlier_records(store: &store::Store, exps: &[Experiment]) -> Vec<TrialRecord
 pub const DEFAULT_TRIALS: usize = 20;
 /// Trials per strategy, start and condition of a sweep unless `--trials` says otherwise.
 pub const DEFAULT_SWEEP_TRIALS: usize = 5;
+/// Trials per strategy, start and sea state of `experiment sea` (four strategies, three
+/// seas, three starts: 108 trials per preset, under a minute on two cores).
+pub const DEFAULT_SEA_TRIALS: usize = 3;
 
 /// The trials per cell of experiment `e` under `--trials`.
 fn trials_of(args: &ExperimentArgs, e: Experiment) -> usize {
-    args.trials.unwrap_or(if e.is_sweep() {
+    args.trials.unwrap_or(if e == Experiment::Sea {
+        DEFAULT_SEA_TRIALS
+    } else if e.is_sweep() {
         DEFAULT_SWEEP_TRIALS
     } else {
         DEFAULT_TRIALS

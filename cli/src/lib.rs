@@ -32,6 +32,7 @@ pub mod pad;
 pub mod record;
 pub mod report;
 pub mod run;
+pub mod sea_report;
 pub mod signal;
 pub mod summary;
 pub mod train;

@@ -709,6 +709,9 @@ fn sweep_says(e: Experiment) -> &'static str {
         Experiment::Waves => {
             "not in the paper. The four strategies of Experiment 2 as the wave amplitude A grows from a still deck (0) past calm (2.3) and harsh (8) to 12 °/m. Seeds are paired across conditions."
         }
+        Experiment::Sea => {
+            "not in the paper: the paper's title, a surface vessel in waves. The pad is the deck of a small vessel (the Otter USV's seakeeping numbers) in a JONSWAP sea (T_p = 2 s, γ = 3.3, cos² spreading) of significant height 0.1, 0.2 and 0.3 m; the deck rolls, pitches and heaves irregularly, and a touchdown fails if it is faster than 0.5 m/s relative to the heaving deck. cooperative lands without timing; proposed times the descent with the deck oracle (the future known exactly); gp-mean with the paper's periodic GP learned from 50 deck samples over the minute before the trial; predictor with the deck-motion predictor (AR models fitted online to the last 30 s). The timing maps price a rising deck as well as tilt (docs/DECISIONS.md). Seeds are paired across conditions and strategies."
+        }
         _ => "",
     }
 }
@@ -958,6 +961,15 @@ pub fn write_report(
                     let _ = writeln!(md, "- {text}");
                 }
                 md.push('\n');
+                if e == Experiment::Sea {
+                    let rs: Vec<&TrialRecord> = by_preset
+                        .iter()
+                        .filter(|(q, _)| q == p)
+                        .flat_map(|(_, rs)| rs.iter().filter(|r| r.key.experiment == e))
+                        .collect();
+                    md.push_str(&crate::sea_report::section(&rs));
+                    md.push('\n');
+                }
                 for (stem, caption) in sweep_figures(dir, e, *p, c)? {
                     let _ = writeln!(
                         md,

@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use solver::{AutoDiff, HessianMode, Settings, SolveError, Solver, Status};
 
 use crate::channel::{AgentKind, GoalInbox, GoalMessage, Rejection};
+use crate::config::GateStatistic;
 use crate::config::{MultirotorConfig, PlatformConfig, SolveMode};
 use crate::freshness::{FreshnessLimits, PeerGoal};
 use crate::instance::{self, OcpInstance};
@@ -529,7 +530,9 @@ impl MultirotorAgent {
         } else {
             0.0
         };
-        let (mut sum_ucb, mut max_ucb) = (0.0_f64, 0.0_f64);
+        let (mut sum_ucb, mut max_ucb, mut max_tilt_ucb) = (0.0_f64, 0.0_f64, 0.0_f64);
+        // A map of tilt alone answers `tilt_sq` with its value: no second query.
+        let map_prices_more = map.prices_more_than_tilt();
         for k in 1..=n {
             let t = t_wave_secs + dt * k as f64;
             let sd = if kappa > 0.0 {
@@ -537,10 +540,17 @@ impl MultirotorAgent {
             } else {
                 0.0
             };
-            let u = map.eval(q, t).value + kappa * sd;
+            let value = map.eval(q, t).value;
+            let u = value + kappa * sd;
             sum_ucb += u;
-            // NaN propagates into the sum (checked below), not into the max.
+            // NaN propagates into the sum (checked below), not into the maxima.
             max_ucb = max_ucb.max(u);
+            let tilt_sq = if map_prices_more {
+                map.tilt_sq(q, t)
+            } else {
+                value
+            };
+            max_tilt_ucb = max_tilt_ucb.max(tilt_sq + kappa * sd);
         }
         // A failed query (non-finite) is no evidence: no latch, and a descent aborts.
         let evidence = sum_ucb.is_finite() && counted.is_none_or(|count| count >= gate.min_samples);
@@ -549,13 +559,15 @@ impl MultirotorAgent {
             // The deck's rms tilt over a whole period at q* is above φ_open: the gate can
             // close (it is not a still deck, or a node line).
             can_close: period_rms > phi_open_rad,
-            mean_ucb: if sum_ucb.is_finite() {
-                (sum_ucb / n as f64).max(0.0)
-            } else {
+            mean_ucb: if !sum_ucb.is_finite() {
                 0.0
+            } else if gate.statistic == GateStatistic::Max {
+                max_ucb.max(0.0)
+            } else {
+                (sum_ucb / n as f64).max(0.0)
             },
             max_tilt_rad: if sum_ucb.is_finite() {
-                max_ucb.sqrt().min(std::f64::consts::FRAC_PI_2)
+                max_tilt_ucb.sqrt().min(std::f64::consts::FRAC_PI_2)
             } else {
                 std::f64::consts::FRAC_PI_2
             },
@@ -665,9 +677,12 @@ impl MultirotorAgent {
         let mut lb = self.goal_lb;
         let mut ub = self.goal_ub;
         lb[2] = (self.goal[2] - cfg.goal_step_m).max(self.goal_lb[2]);
-        ub[2] = (self.goal[2] + cfg.goal_step_m)
-            .min(self.goal_ub[2])
-            .max(lb[2]);
+        let mut top = self.goal_ub[2];
+        if descending && cfg.gate.cap_at_holding {
+            // The gate holds the goal at the holding altitude, never above it (issue 21).
+            top = top.min(z_d + self.hold_above_deck_m);
+        }
+        ub[2] = (self.goal[2] + cfg.goal_step_m).min(top).max(lb[2]);
         let mut x0 = *measured;
         clamp_into(&mut x0, &self.state_lb, &self.state_ub);
         if std::mem::take(&mut self.capture) && x0.iter().all(|v| v.is_finite()) {

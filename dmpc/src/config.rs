@@ -227,6 +227,26 @@ pub struct GateConfig {
     pub min_samples: usize,
     /// `r`, the radius around the landing point within which a measurement counts, m.
     pub sample_radius_m: f64,
+    /// What of the horizon's predicted `f_w` the gate compares with `φ_open²` (and the tilt
+    /// term's weight scales with): its mean (SPEC 7.2, the paper's), or its largest value,
+    /// a quiescent-period test (every stage of the commit-to-contact window quiet; issue 21).
+    pub statistic: GateStatistic,
+    /// During the descent, keep the goal at or below the holding altitude: a closed gate
+    /// then holds the vehicle where the approach did, instead of lifting it as high as the
+    /// predicted motion pushes (from where the descent, at `goal_step_m` per solve, builds
+    /// up more speed than a heaving deck allows; issue 21). Off: SPEC 7.1.
+    pub cap_at_holding: bool,
+}
+
+/// The gate's statistic of the horizon's predicted `f_w` ([`GateConfig::statistic`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GateStatistic {
+    /// `(1/N) Σ_k u_k` (SPEC 7.2).
+    #[default]
+    Mean,
+    /// `max_k u_k`: the gate opens only if the whole horizon is predicted quiet.
+    Max,
 }
 
 impl Default for GateConfig {
@@ -235,6 +255,8 @@ impl Default for GateConfig {
             ucb_kappa: 2.0,
             min_samples: 5,
             sample_radius_m: 0.1,
+            statistic: GateStatistic::Mean,
+            cap_at_holding: false,
         }
     }
 }
@@ -507,7 +529,8 @@ pub struct TrialConfig {
     pub distributed: DistributedConfig,
     /// How the simulated testbed departs from the models (issue 17; every table left out,
     /// the ideal simulator of SPEC 8).
-    pub realism: crate::realism::RealismConfig,    /// The deck moves with a vessel in a sea, or replays a recorded motion (issue 21);
+    pub realism: crate::realism::RealismConfig,
+    /// The deck moves with a vessel in a sea, or replays a recorded motion (issue 21);
     /// left out, the pad plays the prescribed wave of `[wave]` (SPEC 5).
     pub sea: Option<crate::sea::SeaConfig>,
 }

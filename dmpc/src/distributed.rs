@@ -1119,11 +1119,23 @@ pub fn run_agent(
     on_running: &mut dyn FnMut(),
 ) -> Result<AgentReport, DistributedError> {
     config.validate()?;
+    if config.sea.is_some() {
+        // The maps at sea follow the simulated deck in-process; the processes do not
+        // carry the deck's measurements yet.
+        return Err(DistributedError::Sim(SimError::Config(
+            crate::config::ConfigError::Invalid {
+                field: "sea".into(),
+                reason: "the distributed agents do not run at sea yet (run the trial in-process)"
+                    .into(),
+            },
+        )));
+    }
     let d = &config.distributed;
     let Agents {
         multirotor,
         platform,
         gp_map,
+        live_deck: _,
     } = build_agents(config, map_choice)?;
     // Online learning: this agent's copy of the map takes the pad's samples in step order.
     let mut learner = gp_map.filter(|_| config.gp.online).map(OnlineLearner::new);

@@ -44,6 +44,11 @@ pub enum Experiment {
     /// Beyond the paper: the four strategies of Experiment 2 as the wave amplitude A runs
     /// from 0 (a still deck) to 12 °/m (harsher than Experiment 2).
     Waves,
+    /// Beyond the paper (issue 21): the deck of a small vessel (the Otter) in a JONSWAP
+    /// sea of significant height 0.1, 0.2 and 0.3 m (`[sea]`'s other numbers): the
+    /// paper's timing logic on the deck oracle, on the paper's periodic GP learned from
+    /// the minute before, and on the deck-motion predictor, against cooperative.
+    Sea,
 }
 
 /// The condition of the trials at one point of an experiment: the base configuration, or
@@ -62,6 +67,10 @@ pub enum Condition {
     /// One outage of the goal link (both ways) of this many seconds, from
     /// [`OUTAGE_START_SECS`] (`channel.outages = [[t_0, t_0 + d]]`).
     OutageSecs(f64),
+    /// At sea (`[sea]`, the base's or the default), with this significant wave height, m,
+    /// and the landing logic at sea (`multirotor.gate.statistic = "max"`,
+    /// `cap_at_holding = true`).
+    SignificantHeightM(f64),
 }
 
 /// When the outages of the comms sweep start, trial s: before the descent of most
@@ -80,6 +89,14 @@ impl Condition {
             Condition::OutageSecs(d) => {
                 c.channel.outages = vec![[OUTAGE_START_SECS, OUTAGE_START_SECS + d]];
             }
+            Condition::SignificantHeightM(h) => {
+                let sea = c.sea.get_or_insert_with(crate::sea::SeaConfig::default);
+                sea.state.significant_height_m = h;
+                // The landing logic at sea (docs/DECISIONS.md, "Landing on a heaving
+                // deck"): the whole horizon quiet, the goal held at the holding altitude.
+                c.multirotor.gate.statistic = crate::config::GateStatistic::Max;
+                c.multirotor.gate.cap_at_holding = true;
+            }
         }
     }
 
@@ -92,6 +109,7 @@ impl Condition {
             Condition::LatencySecs(_) => Some("goal-message latency (ms)"),
             Condition::WaveAmplitudeDeg(_) => Some("wave amplitude A (deg/m)"),
             Condition::OutageSecs(_) => Some("goal-link outage from 2 s (s)"),
+            Condition::SignificantHeightM(_) => Some("significant wave height H_s (m)"),
         }
     }
 
@@ -102,7 +120,9 @@ impl Condition {
             Condition::Nominal => f64::NAN,
             Condition::DropProbability(p) => 100.0 * p,
             Condition::LatencySecs(l) => 1000.0 * l,
-            Condition::WaveAmplitudeDeg(a) | Condition::OutageSecs(a) => a,
+            Condition::WaveAmplitudeDeg(a)
+            | Condition::OutageSecs(a)
+            | Condition::SignificantHeightM(a) => a,
         }
     }
 
@@ -117,6 +137,7 @@ impl Condition {
             Condition::LatencySecs(_) => format!("latency {v} ms"),
             Condition::WaveAmplitudeDeg(_) => format!("A = {v} °/m"),
             Condition::OutageSecs(_) => format!("outage {v} s"),
+            Condition::SignificantHeightM(_) => format!("H_s = {v} m"),
         }
     }
 }
@@ -159,12 +180,18 @@ const WAVES: [Condition; 8] = [
     Condition::WaveAmplitudeDeg(12.0),
 ];
 
+const SEA: [Condition; 3] = [
+    Condition::SignificantHeightM(0.1),
+    Condition::SignificantHeightM(0.2),
+    Condition::SignificantHeightM(0.3),
+];
+
 impl Experiment {
     /// The paper's three (what `experiment all` runs).
     pub const ALL: [Experiment; 3] = [Experiment::Exp1, Experiment::Exp2, Experiment::Exp3];
 
     /// Our sweeps beyond the paper.
-    pub const SWEEPS: [Experiment; 2] = [Experiment::Comms, Experiment::Waves];
+    pub const SWEEPS: [Experiment; 3] = [Experiment::Comms, Experiment::Waves, Experiment::Sea];
 
     /// Whether this is a sweep (several conditions, summarised per condition).
     #[must_use]
@@ -181,6 +208,7 @@ impl Experiment {
             Experiment::Exp3 => "exp3",
             Experiment::Comms => "comms",
             Experiment::Waves => "waves",
+            Experiment::Sea => "sea",
         }
     }
 
@@ -200,6 +228,7 @@ impl Experiment {
             Experiment::Exp1 | Experiment::Exp2 | Experiment::Exp3 => &NOMINAL,
             Experiment::Comms => &COMMS,
             Experiment::Waves => &WAVES,
+            Experiment::Sea => &SEA,
         }
     }
 
@@ -215,6 +244,12 @@ impl Experiment {
             ],
             Experiment::Exp3 => &[Strategy::Cooperative, Strategy::GpMeanVar, Strategy::GpMean],
             Experiment::Comms => &[Strategy::Cooperative, Strategy::Proposed],
+            Experiment::Sea => &[
+                Strategy::Cooperative,
+                Strategy::Proposed,
+                Strategy::GpMean,
+                Strategy::Predictor,
+            ],
         }
     }
 
@@ -231,6 +266,7 @@ impl Experiment {
                 [-1.0, 0.0],
             ],
             Experiment::Exp3 => &[[0.5, 0.5], [0.5, -0.5], [-0.5, 0.0]],
+            Experiment::Sea => &[[1.0, 1.0], [-1.0, 0.0], [1.0, -1.0]],
         }
     }
 }

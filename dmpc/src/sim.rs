@@ -547,7 +547,11 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
         });
     }
     if strategy.uses_predictor() {
-        let forecast = Rc::new(DeckForecastMap::new(&sea.predictor, period)?);
+        let forecast = Rc::new(DeckForecastMap::new(
+            &sea.predictor,
+            sea.heave_rate_weight,
+            period,
+        )?);
         let mut rng = ChaCha8Rng::seed_from_u64(seeds.sea ^ 0x0f0e_ca57);
         let dt = sea.predictor.dt_secs();
         let n = (sea.predictor.window_secs / dt).ceil() as usize + 1;
@@ -557,9 +561,12 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
             let m = deck.motion(&at_start, t);
             forecast.observe(
                 t,
-                m.roll_rad + angle_sd * standard_normal(&mut rng),
-                m.pitch_rad + angle_sd * standard_normal(&mut rng),
-                m.heave_m + sea.heave_noise_m * standard_normal(&mut rng),
+                [
+                    m.roll_rad + angle_sd * standard_normal(&mut rng),
+                    m.pitch_rad + angle_sd * standard_normal(&mut rng),
+                    m.heave_m + sea.heave_noise_m * standard_normal(&mut rng),
+                    m.heave_rate_m_s + sea.heave_rate_noise_m_s * standard_normal(&mut rng),
+                ],
             );
         }
         return Ok(SeaMap {
@@ -568,7 +575,12 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
             data_box: None,
         });
     }
-    let oracle = Rc::new(DeckOracle::new(deck, at_start, period));
+    let oracle = Rc::new(DeckOracle::new(
+        deck,
+        at_start,
+        sea.heave_rate_weight,
+        period,
+    ));
     Ok(SeaMap {
         map: Rc::clone(&oracle) as Rc<dyn TiltMap>,
         live: Some(LiveDeckMap::Oracle(oracle)),
@@ -1080,15 +1092,21 @@ impl World {
     }
 
     /// The deck's own measurement of its motion (at sea): roll and pitch (rad) with the
-    /// tilt sensor's noise (`sensing.tilt_noise_deg`), heave (m) with `sea.heave_noise_m`.
-    pub fn measure_deck(&mut self) -> [f64; 3] {
+    /// tilt sensor's noise (`sensing.tilt_noise_deg`), heave (m) with `sea.heave_noise_m`,
+    /// heave rate (m/s) with `sea.heave_rate_noise_m_s`.
+    pub fn measure_deck(&mut self) -> [f64; 4] {
         let m = self.deck_motion;
         let angle_sd = self.config.sensing.tilt_noise_deg.to_radians();
-        let heave_sd = self.config.sea.as_ref().map_or(0.0, |s| s.heave_noise_m);
+        let (heave_sd, rate_sd) = self
+            .config
+            .sea
+            .as_ref()
+            .map_or((0.0, 0.0), |s| (s.heave_noise_m, s.heave_rate_noise_m_s));
         [
             m.roll_rad + self.noise.normal(angle_sd),
             m.pitch_rad + self.noise.normal(angle_sd),
             m.heave_m + self.noise.normal(heave_sd),
+            m.heave_rate_m_s + self.noise.normal(rate_sd),
         ]
     }
 
@@ -1166,7 +1184,10 @@ impl World {
             self.deck_motion = deck.motion(&vessel_pose(&self.x_s, u_s), t_wave + dt);
             self.pad = self.deck_motion.attitude();
             self.pad_commanded = self.pad;
-            let rate = [self.deck_motion.pitch_rate_rad_s, self.deck_motion.roll_rate_rad_s];
+            let rate = [
+                self.deck_motion.pitch_rate_rad_s,
+                self.deck_motion.roll_rate_rad_s,
+            ];
             self.linear_energy += 0.5 * pc.model.mass_kg * u_s[0] * u_s[0] * dt;
             self.rotational_energy += self.config.pad.rotational_energy(rate) * dt;
             return;
@@ -1653,8 +1674,7 @@ fn keep_live(live: &LiveDeckMap, world: &mut World, t_wave: f64) {
         LiveDeckMap::Oracle(oracle) => oracle.set_pose(world.vessel_pose()),
         LiveDeckMap::Forecast(forecast) => {
             if forecast.is_due(t_wave) {
-                let [roll, pitch, heave] = world.measure_deck();
-                forecast.observe(t_wave, roll, pitch, heave);
+                forecast.observe(t_wave, world.measure_deck());
             }
         }
     }

@@ -70,6 +70,20 @@ pub trait TiltMap: std::fmt::Debug {
         MapValue::default()
     }
 
+    /// The squared tilt alone at `(q, t)`, rad²: [`TiltMap::eval`]'s value for a map of
+    /// tilt (the default); a map whose value also prices other motion (a deck at sea, its
+    /// heave rate) returns only its tilt part, which sets how high to hold above a tilted
+    /// deck.
+    fn tilt_sq(&self, q: [f64; 2], t_wave: f64) -> f64 {
+        self.eval(q, t_wave).value
+    }
+
+    /// Whether [`TiltMap::eval`] prices more than the tilt (then [`TiltMap::tilt_sq`] is
+    /// overridden); `false` by default.
+    fn prices_more_than_tilt(&self) -> bool {
+        false
+    }
+
     /// Temporal period of the map, s (the GP's time input is taken modulo it).
     fn period_secs(&self) -> f64;
 

@@ -761,10 +761,22 @@ impl LocalAgents {
     /// [`HwRunError::Setup`] if they cannot be built.
     pub fn new(config: &HwTrialConfig, map: &MapChoice) -> Result<Self, HwRunError> {
         let tc = &config.trial;
+        if tc.sea.is_some() {
+            // The hardware's deck is the pad: `pad wave --sea` plays a sea's roll and pitch
+            // on it, but a trial's maps at sea follow the simulated deck only.
+            return Err(HwRunError::Setup(SimError::Config(
+                dmpc::config::ConfigError::Invalid {
+                    field: "sea".into(),
+                    reason: "a hardware trial does not run at sea yet (the pad cannot heave;                              use `dmpc-cli pad wave --sea` to play a sea on the pad)"
+                        .into(),
+                },
+            )));
+        }
         let Agents {
             multirotor,
             platform,
             gp_map: _,
+            live_deck: _,
         } = build_agents(tc, map)?;
         let period = config.hw.control_period_secs;
         Ok(Self {

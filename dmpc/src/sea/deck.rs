@@ -35,6 +35,14 @@ pub struct SeaConfig {
     /// Noise of the deck's heave measurement, m (its roll and pitch have
     /// `sensing.tilt_noise_deg`).
     pub heave_noise_m: f64,
+    /// Noise of the deck's heave-rate measurement, m/s (an inertial navigation system's
+    /// vertical velocity; our choice).
+    pub heave_rate_noise_m_s: f64,
+    /// `c_z`, the weight of the deck's squared rising heave rate in the maps' quiescence
+    /// index `φ_tilt² + c_z max(ż, 0)²`, rad² per (m/s)². Default `(atan μ_s / v_max)²` = 0.34: a deck
+    /// tilted to the friction limit (16.7°) and one rising at the touchdown speed limit
+    /// (0.5 m/s) are equally bad. 0 prices tilt only, as the paper's maps do.
+    pub heave_rate_weight: f64,
 }
 
 impl Default for SeaConfig {
@@ -47,6 +55,8 @@ impl Default for SeaConfig {
             predictor: PredictorConfig::default(),
             history_secs: 60.0,
             heave_noise_m: 0.005,
+            heave_rate_noise_m_s: 0.02,
+            heave_rate_weight: (0.30_f64.atan() / 0.5).powi(2),
         }
     }
 }
@@ -77,7 +87,21 @@ impl SeaConfig {
         }
         let n = self.heave_noise_m;
         if !(n.is_finite() && (0.0..=1.0).contains(&n)) {
-            return Err(SeaError::Invalid("sea.heave_noise_m: must be in [0, 1] m".into()));
+            return Err(SeaError::Invalid(
+                "sea.heave_noise_m: must be in [0, 1] m".into(),
+            ));
+        }
+        let r = self.heave_rate_noise_m_s;
+        if !(r.is_finite() && (0.0..=1.0).contains(&r)) {
+            return Err(SeaError::Invalid(
+                "sea.heave_rate_noise_m_s: must be in [0, 1] m/s".into(),
+            ));
+        }
+        let c = self.heave_rate_weight;
+        if !(c.is_finite() && (0.0..=100.0).contains(&c)) {
+            return Err(SeaError::Invalid(
+                "sea.heave_rate_weight: must be in [0, 100] rad²/(m/s)²".into(),
+            ));
         }
         Ok(())
     }
@@ -146,12 +170,45 @@ impl Deck {
                     let (sd, cd) = c.direction_rad.sin_cos();
                     let v = pose.velocity_m_s;
                     let omega_e = c.omega_rad_s - c.wavenumber_rad_m * (v[0] * cd + v[1] * sd);
-                    let h = vessel.rao(c.wavenumber_rad_m, c.direction_rad - pose.heading_rad, omega_e);
+                    let h = vessel.rao(
+                        c.wavenumber_rad_m,
+                        c.direction_rad - pose.heading_rad,
+                        omega_e,
+                    );
                     let gain = h[1].0.powi(2) + h[1].1.powi(2) + h[2].0.powi(2) + h[2].1.powi(2);
                     0.5 * c.amplitude_m.powi(2) * gain
                 })
                 .sum(),
             Deck::Record { record, .. } => record.mean_tilt_sq(),
+        }
+    }
+
+    /// The long-run mean of the squared heave rate at the pad, (m/s)²: for a sea,
+    /// `Σ_i ½ a_i² ω_e² |H_3 − x_b H_5 + y_b H_4|²`; for a record, the mean over its
+    /// segments.
+    #[must_use]
+    pub fn mean_heave_rate_sq(&self, pose: &VesselPose) -> f64 {
+        match self {
+            Deck::Sea { components, vessel } => {
+                let [xb, yb] = vessel.pad_from_flotation_m;
+                components
+                    .iter()
+                    .map(|c| {
+                        let (sd, cd) = c.direction_rad.sin_cos();
+                        let v = pose.velocity_m_s;
+                        let omega_e = c.omega_rad_s - c.wavenumber_rad_m * (v[0] * cd + v[1] * sd);
+                        let h = vessel.rao(
+                            c.wavenumber_rad_m,
+                            c.direction_rad - pose.heading_rad,
+                            omega_e,
+                        );
+                        let re = h[0].0 - xb * h[2].0 + yb * h[1].0;
+                        let im = h[0].1 - xb * h[2].1 + yb * h[1].1;
+                        0.5 * (c.amplitude_m * omega_e).powi(2) * (re * re + im * im)
+                    })
+                    .sum()
+            }
+            Deck::Record { record, .. } => record.mean_heave_rate_sq(),
         }
     }
 

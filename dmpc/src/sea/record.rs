@@ -208,9 +208,28 @@ impl DeckRecord {
     #[must_use]
     pub fn mean_tilt_sq(&self) -> f64 {
         let sum: f64 = (0..self.len())
-            .map(|i| (self.pitch_rad[i].cos() * self.roll_rad[i].cos()).clamp(-1.0, 1.0).acos().powi(2))
+            .map(|i| {
+                (self.pitch_rad[i].cos() * self.roll_rad[i].cos())
+                    .clamp(-1.0, 1.0)
+                    .acos()
+                    .powi(2)
+            })
             .sum();
         sum / self.len() as f64
+    }
+
+    /// The mean over the record's segments of the squared heave rate, (m/s)².
+    #[must_use]
+    pub fn mean_heave_rate_sq(&self) -> f64 {
+        let n = self.len();
+        let sum: f64 = (1..n)
+            .map(|i| {
+                ((self.heave_m[i] - self.heave_m[i - 1])
+                    / (self.times_secs[i] - self.times_secs[i - 1]))
+                    .powi(2)
+            })
+            .sum();
+        sum / (n - 1) as f64
     }
 
     /// The record as CSV text (the format [`DeckRecord::load`] reads).

@@ -54,15 +54,17 @@ pub struct SeaState {
 }
 
 impl Default for SeaState {
-    /// A moderate sea scaled to the testbed (see `docs/DECISIONS.md`): `H_s = 0.3 m`,
-    /// `T_p = 2.5 s`, `γ = 3.3`, `cos²` spreading about +x, 48 × 5 components.
+    /// A short, moderate sea scaled to the testbed (see `docs/DECISIONS.md`): `H_s = 0.2 m`,
+    /// `T_p = 2 s`, `γ = 3.3`, `cos²` spreading about 2.4 rad (toward −x, +y: on the bow
+    /// of a vessel heading −x... and on the port quarter of one heading +x, so it rolls and
+    /// pitches), 48 × 5 components.
     fn default() -> Self {
         Self {
-            significant_height_m: 0.3,
-            peak_period_secs: 2.5,
+            significant_height_m: 0.2,
+            peak_period_secs: 2.0,
             peak_enhancement: 3.3,
             spreading_exponent: 2.0,
-            direction_rad: 0.0,
+            direction_rad: 2.4,
             frequencies: 48,
             directions: 5,
             band: [0.5, 3.5],
@@ -100,7 +102,8 @@ impl SeaState {
     /// # Errors
     /// [`SeaError::Invalid`] for a non-finite or out-of-range value.
     pub fn validate(&self) -> Result<(), SeaError> {
-        let bad = |field: &str, why: &str| Err(SeaError::Invalid(format!("sea.state.{field}: {why}")));
+        let bad =
+            |field: &str, why: &str| Err(SeaError::Invalid(format!("sea.state.{field}: {why}")));
         let h = self.significant_height_m;
         if !(h.is_finite() && (0.0..=20.0).contains(&h)) {
             return bad("significant_height_m", "must be in [0, 20] m");

@@ -1,0 +1,172 @@
+//! The `sea` experiment's own part of REPORT.md (issue 21): per sea state and strategy,
+//! how the trials ended, the touchdown tilt, the touchdown speed relative to the heaving
+//! deck, and the wait from "landing allowed" to touchdown; then, from those numbers, which
+//! strategy works in which sea and why (or that none does).
+
+use std::fmt::Write as _;
+
+use dmpc::experiment::{Experiment, TrialRecord};
+use dmpc::{Outcome, Strategy};
+
+/// The median of the finite values (NaN if none).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// One cell: a strategy at one sea state.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct SeaCell {
+    /// Trials.
+    pub trials: usize,
+    /// Landed.
+    pub successes: usize,
+    /// Touched down faster than the limit relative to the deck.
+    pub too_fast: usize,
+    /// No touchdown before the time limit.
+    pub timed_out: usize,
+    /// Any other failure (missed the pad, too steep, gave up, slipped, ...).
+    pub other: usize,
+    /// Median touchdown tilt, deg (touchdowns only).
+    pub tilt_median_deg: f64,
+    /// Median touchdown speed relative to the deck, m/s (touchdowns only).
+    pub speed_median_m_s: f64,
+    /// Median wait from landing allowed to touchdown, s (touchdowns only).
+    pub wait_median_secs: f64,
+}
+
+/// The cell of `strategy` at condition `point` under `records` (the ideal preset's).
+#[must_use]
+pub fn cell(records: &[&TrialRecord], strategy: Strategy, point: usize) -> SeaCell {
+    let mine: Vec<&TrialRecord> = records
+        .iter()
+        .copied()
+        .filter(|r| r.key.experiment == Experiment::Sea && r.key.strategy == strategy)
+        .filter(|r| r.key.point == point)
+        .collect();
+    let count = |o: Outcome| mine.iter().filter(|r| r.result.outcome == o).count();
+    let successes = mine.iter().filter(|r| r.result.success).count();
+    let too_fast = count(Outcome::TooFast);
+    let timed_out = count(Outcome::TimedOut);
+    let touched: Vec<&&TrialRecord> = mine
+        .iter()
+        .filter(|r| r.result.touchdown_time_secs.is_finite())
+        .collect();
+    SeaCell {
+        trials: mine.len(),
+        successes,
+        too_fast,
+        timed_out,
+        other: mine.len() - successes - too_fast - timed_out,
+        tilt_median_deg: median(
+            touched
+                .iter()
+                .map(|r| r.result.touchdown_tilt_deg)
+                .collect(),
+        ),
+        speed_median_m_s: median(
+            touched
+                .iter()
+                .map(|r| r.result.touchdown_speed_m_s)
+                .collect(),
+        ),
+        wait_median_secs: median(
+            touched
+                .iter()
+                .map(|r| r.result.touchdown_time_secs - r.result.landing_allowed_secs)
+                .collect(),
+        ),
+    }
+}
+
+/// The table and the findings, Markdown.
+#[must_use]
+pub fn section(records: &[&TrialRecord]) -> String {
+    let e = Experiment::Sea;
+    let mut md = String::from(
+        "**How the sea trials ended** (touchdown speed is relative to the heaving deck, limit 0.5 m/s; the wait runs from landing allowed to touchdown):\n\n| sea | strategy | landed | too fast | timed out | other | median tilt (°) | median touchdown speed (m/s) | median wait (s) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+    );
+    let mut best: Vec<(String, Option<(Strategy, SeaCell)>)> = Vec::new();
+    for (point, condition) in e.conditions().iter().enumerate() {
+        let mut top: Option<(Strategy, SeaCell)> = None;
+        for &s in e.strategies() {
+            let c = cell(records, s, point);
+            if c.trials == 0 {
+                continue;
+            }
+            let _ = writeln!(
+                md,
+                "| {} | {s} | {}/{} | {} | {} | {} | {:.1} | {:.2} | {:.2} |",
+                condition.label(),
+                c.successes,
+                c.trials,
+                c.too_fast,
+                c.timed_out,
+                c.other,
+                c.tilt_median_deg,
+                c.speed_median_m_s,
+                c.wait_median_secs
+            );
+            let better = top.as_ref().is_none_or(|(_, t)| {
+                c.successes > t.successes
+                    || (c.successes == t.successes && c.tilt_median_deg < t.tilt_median_deg)
+            });
+            if better {
+                top = Some((s, c));
+            }
+        }
+        best.push((condition.label(), top));
+    }
+    md.push_str("\n**Which strategy works in which sea, from these numbers:**\n\n");
+    for (label, top) in best {
+        match top {
+            Some((s, c)) if 2 * c.successes > c.trials => {
+                let _ = writeln!(
+                    md,
+                    "- {label}: {s} lands most often ({}/{}, median tilt {:.1}°).",
+                    c.successes, c.trials, c.tilt_median_deg
+                );
+            }
+            Some((s, c)) => {
+                let _ = writeln!(
+                    md,
+                    "- {label}: no strategy lands in most trials; the best is {s} with {}/{}.",
+                    c.successes, c.trials
+                );
+            }
+            None => {}
+        }
+    }
+    for &s in e.strategies() {
+        let cells: Vec<SeaCell> = (0..e.conditions().len())
+            .map(|p| cell(records, s, p))
+            .collect();
+        let trials: usize = cells.iter().map(|c| c.trials).sum();
+        if trials == 0 {
+            continue;
+        }
+        let fast: usize = cells.iter().map(|c| c.too_fast).sum();
+        let timed: usize = cells.iter().map(|c| c.timed_out).sum();
+        let why = if timed * 2 > trials {
+            "most of its trials time out: it never sees a quiet moment coming and holds above the deck (safe, but it does not land)"
+        } else if fast * 3 > trials {
+            "a third or more of its touchdowns are too fast: the deck rises into the vehicle at contact"
+        } else {
+            "its failures are spread over the causes"
+        };
+        let _ = writeln!(
+            md,
+            "- {s} over all seas: {fast} of {trials} too fast, {timed} timed out; {why}."
+        );
+    }
+    md
+}
