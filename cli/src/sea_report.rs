@@ -159,7 +159,7 @@ pub fn section(records: &[&TrialRecord]) -> String {
         let why = if timed * 2 > trials {
             "most of its trials time out: it never sees a quiet moment coming and holds above the deck (safe, but it does not land)"
         } else if fast * 3 > trials {
-            "a third or more of its touchdowns are too fast: the deck rises into the vehicle at contact"
+            "a third or more of its touchdowns are too fast: the vehicle, descending toward the deck's mean height from the holding altitude, meets the deck above that height (or rising) at full descent speed"
         } else {
             "its failures are spread over the causes"
         };

@@ -93,8 +93,13 @@ fn reduction(c: &CellSummary) -> String {
 
 /// A sweep's summary: one row per strategy and condition, over every start.
 fn sweep_table(e: Experiment, cells: &[CellSummary]) -> String {
+    let waves = if e == Experiment::Sea {
+        "the deck of a vessel at sea"
+    } else {
+        "harsh waves unless A varies"
+    };
     let mut s = format!(
-        "### {} (harsh waves unless A varies; every start pooled)\n\n| strategy | condition | success [95 % CI] | tilt median [95 % CI] | vs cooperative [95 % CI] | touchdown time | messages lost | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "### {} ({waves}; every start pooled)\n\n| strategy | condition | success [95 % CI] | tilt median [95 % CI] | vs cooperative [95 % CI] | touchdown time | messages lost | solve median MR / PF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
         e.name()
     );
     for c in cells {

@@ -499,14 +499,21 @@ impl MultirotorAgent {
     }
 
     /// `(φ_open, φ_rms,period)` at the landing location `q*`, rad: the configured or
-    /// relative threshold `ρ_open φ_rms,period(q*)`, at least [`PHI_OPEN_FLOOR_DEG`].
+    /// relative threshold `ρ_open φ_rms,period(q*)`, at least [`PHI_OPEN_FLOOR_DEG`] and
+    /// `gate.open_below_deg`.
     fn phi_open(&self, map: &dyn TiltMap, q: [f64; 2]) -> (f64, f64) {
         let rms = rms_tilt_over_period(map, q, RMS_PHASES);
         let phi = match self.config.phi_open_deg {
             Some(deg) => deg.to_radians(),
             None => self.config.rho_open * rms,
         };
-        (phi.max(PHI_OPEN_FLOOR_DEG.to_radians()), rms)
+        let floor = self
+            .config
+            .gate
+            .open_below_deg
+            .unwrap_or(PHI_OPEN_FLOOR_DEG)
+            .max(PHI_OPEN_FLOOR_DEG);
+        (phi.max(floor.to_radians()), rms)
     }
 
     /// The gate's view of the map at the landing location `q*` over the horizon (SPEC 7.1,

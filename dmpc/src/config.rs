@@ -236,6 +236,11 @@ pub struct GateConfig {
     /// predicted motion pushes (from where the descent, at `goal_step_m` per solve, builds
     /// up more speed than a heaving deck allows; issue 21). Off: SPEC 7.1.
     pub cap_at_holding: bool,
+    /// An absolute opening threshold, deg: the gate's `φ_open` is at least this, so a
+    /// deck quieter than it by the prediction is landed on whatever its own rms (a glassy
+    /// sea, where the relative threshold would sit inside the sensors' noise; issue 21).
+    /// Unset: SPEC 7.2's relative threshold alone.
+    pub open_below_deg: Option<f64>,
 }
 
 /// The gate's statistic of the horizon's predicted `f_w` ([`GateConfig::statistic`]).
@@ -257,6 +262,7 @@ impl Default for GateConfig {
             sample_radius_m: 0.1,
             statistic: GateStatistic::Mean,
             cap_at_holding: false,
+            open_below_deg: None,
         }
     }
 }
@@ -742,6 +748,15 @@ fn validate_multirotor(m: &MultirotorConfig) -> Result<(), ConfigError> {
     positive("multirotor.rho_open", m.rho_open)?;
     if let Some(phi) = m.phi_open_deg {
         positive("multirotor.phi_open_deg", phi)?;
+    }
+    if let Some(phi) = m.gate.open_below_deg {
+        positive("multirotor.gate.open_below_deg", phi)?;
+        if phi > 30.0 {
+            return Err(invalid(
+                "multirotor.gate.open_below_deg",
+                "must be at most 30°",
+            ));
+        }
     }
     if let Some(l) = m.lambda_u {
         nonnegative("multirotor.lambda_u", l)?;

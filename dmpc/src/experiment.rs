@@ -93,9 +93,11 @@ impl Condition {
                 let sea = c.sea.get_or_insert_with(crate::sea::SeaConfig::default);
                 sea.state.significant_height_m = h;
                 // The landing logic at sea (docs/DECISIONS.md, "Landing on a heaving
-                // deck"): the whole horizon quiet, the goal held at the holding altitude.
+                // deck"): the whole horizon quiet, the goal held at the holding altitude,
+                // a deck quieter than 2° landed on whatever its rms.
                 c.multirotor.gate.statistic = crate::config::GateStatistic::Max;
                 c.multirotor.gate.cap_at_holding = true;
+                c.multirotor.gate.open_below_deg = Some(SEA_OPEN_BELOW_DEG);
             }
         }
     }
@@ -179,6 +181,10 @@ const WAVES: [Condition; 8] = [
     Condition::WaveAmplitudeDeg(10.0),
     Condition::WaveAmplitudeDeg(12.0),
 ];
+
+/// The sea experiment's absolute gate threshold, deg: a deck predicted quieter than an
+/// index of 2° (a 2° tilt, or a deck rising at 6 cm/s) is landed on.
+pub const SEA_OPEN_BELOW_DEG: f64 = 2.0;
 
 const SEA: [Condition; 3] = [
     Condition::SignificantHeightM(0.1),

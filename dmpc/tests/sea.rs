@@ -1,9 +1,12 @@
 //! Trials at sea (issue 21): the deck heaves, rolls and pitches with the Otter in a
-//! JONSWAP sea; every strategy runs, and the touchdown is on the moving deck.
+//! JONSWAP sea; the world plays it, the maps see it, the touchdown is on the moving deck.
 
-use dmpc::sea::SeaConfig;
-use dmpc::sim::NoObserver;
-use dmpc::{MapChoice, Strategy, TrialConfig, run_trial};
+use dmpc::models::TiltingPad;
+use dmpc::sea::maps::DeckOracle;
+use dmpc::sea::{Deck, SeaConfig, VesselPose};
+use dmpc::sim::{NoObserver, TrialSeeds, World};
+use dmpc::tilt::TiltMap;
+use dmpc::{MapChoice, Outcome, Strategy, TrialConfig, run_trial};
 
 fn at_sea(strategy: Strategy, hs: f64, seed: u64) -> TrialConfig {
     let mut c = TrialConfig::default();
@@ -11,92 +14,182 @@ fn at_sea(strategy: Strategy, hs: f64, seed: u64) -> TrialConfig {
     c.seed = seed;
     let mut sea = SeaConfig::default();
     sea.state.significant_height_m = hs;
-    sea.state.peak_period_secs = 2.0;
-    sea.state.direction_rad = 2.4;
     c.sea = Some(sea);
-    if std::env::var("GATE_MAX").is_ok() {
-        c.multirotor.gate.statistic = dmpc::config::GateStatistic::Max;
-    }
-    if std::env::var("GATE_CAP").is_ok() {
-        c.multirotor.gate.cap_at_holding = true;
-    }
+    c.multirotor.gate.statistic = dmpc::config::GateStatistic::Max;
+    c.multirotor.gate.cap_at_holding = true;
+    c.multirotor.gate.open_below_deg = Some(2.0);
     c
 }
 
-#[test]
-fn explore() {
-    for hs in [0.1, 0.2, 0.3] {
-        let c = at_sea(Strategy::Proposed, hs, 0);
-        let deck = dmpc::sea::Deck::build(c.sea.as_ref().unwrap(), 1).unwrap();
-        let pose = dmpc::sea::VesselPose::default();
-        println!(
-            "hs {hs}: rms tilt {:.2} deg, rms heave rate {:.3} m/s",
-            deck.mean_tilt_sq(&pose).sqrt().to_degrees(),
-            deck.mean_heave_rate_sq(&pose).sqrt()
-        );
-        for s in [
-            Strategy::Cooperative,
-            Strategy::Proposed,
-            Strategy::GpMean,
-            Strategy::Predictor,
-        ] {
-            for seed in 0..6 {
-                let t = std::time::Instant::now();
-                let r =
-                    run_trial(&at_sea(s, hs, seed), &MapChoice::Oracle, &mut NoObserver).unwrap();
-                println!(
-                    "hs {hs} {:12} seed {seed}: {:?} tilt {:.1} speed {:.2} t {:.2} allowed {:.2} aborts {} ({:.0} ms)",
-                    s.name(),
-                    r.outcome,
-                    r.touchdown_tilt_deg,
-                    r.touchdown_speed_m_s,
-                    r.touchdown_time_secs,
-                    r.landing_allowed_secs,
-                    r.aborts,
-                    t.elapsed().as_secs_f64() * 1e3
-                );
-            }
-        }
-    }
+/// The deck the world would play for `c` (the same seed), with the vessel at its start.
+fn deck_of(c: &TrialConfig) -> (Deck, VesselPose, f64) {
+    let seeds = TrialSeeds::of(c);
+    let deck = Deck::build(c.sea.as_ref().unwrap(), seeds.sea).unwrap();
+    let x = c.platform.start;
+    let pose = VesselPose {
+        position_m: [x[0], x[1]],
+        heading_rad: x[2],
+        velocity_m_s: [0.0; 2],
+    };
+    (deck, pose, seeds.wave_offset_secs)
 }
 
 #[test]
-fn debug_oracle() {
-    use dmpc::sim::{Trace, TrialSeeds};
-    let mut c = at_sea(Strategy::Proposed, 0.3, 0);
-    c.multirotor.gate.statistic = dmpc::config::GateStatistic::Max;
-    let mut tr = Trace::default();
-    let r = run_trial(&c, &MapChoice::Oracle, &mut tr).unwrap();
-    let seeds = TrialSeeds::of(&c);
-    let deck = dmpc::sea::Deck::build(c.sea.as_ref().unwrap(), seeds.sea).unwrap();
-    println!(
-        "{:?} t {} speed {}",
-        r.outcome, r.touchdown_time_secs, r.touchdown_speed_m_s
-    );
-    for s in tr
-        .samples
-        .iter()
-        .rev()
-        .take(40)
-        .collect::<Vec<_>>()
-        .into_iter()
-        .rev()
-    {
-        let pose = dmpc::sea::VesselPose {
-            position_m: [s.platform[0], s.platform[1]],
-            heading_rad: s.platform[2],
-            velocity_m_s: [0.0, 0.0],
-        };
-        let m = deck.motion(&pose, s.t_secs + seeds.wave_offset_secs);
-        println!(
-            "t {:.3} h {:.3} vz {:.3} deck ż {:.3} tilt {:.2} phase {:?} goal z {:.3}",
-            s.t_secs,
-            s.height_above_deck_m,
-            s.multirotor[5],
-            m.heave_rate_m_s,
-            s.tilt_deg,
-            s.phase,
-            s.multirotor_goal[2]
-        );
+fn the_world_plays_the_deck_and_the_oracle_knows_it_in_advance() {
+    let c = at_sea(Strategy::Proposed, 0.3, 4);
+    let (deck, pose, offset) = deck_of(&c);
+    let mut world = World::new(&c, &TrialSeeds::of(&c)).unwrap();
+    let oracle = DeckOracle::new(deck.clone(), pose, 0.0, 2.0);
+    // The oracle's forecast for 1.5 s, made now, against what the world plays then.
+    let forecast = oracle.eval([0.0, 0.0], offset + 1.5).value;
+    let hover = c.multirotor.model.hover_input();
+    let dt = c.sim_dt_secs;
+    let mut t = 0.0;
+    for _ in 0..1500 {
+        assert!(world.advance(t, &hover, &[0.0, 0.0]).is_none());
+        t += dt;
     }
+    let m = deck.motion(&pose, offset + t);
+    let played = world.deck_motion();
+    assert!((played.heave_m - m.heave_m).abs() < 1e-12);
+    assert!(
+        (world.pad[0] - m.pitch_rad).abs() < 1e-12 && (world.pad[1] - m.roll_rad).abs() < 1e-12
+    );
+    let plane = world.plane();
+    assert!((plane.centre[2] - (c.platform.deck_height_m + m.heave_m)).abs() < 1e-12);
+    let tilt_sq = TiltingPad::tilt_rad(world.pad).powi(2);
+    assert!(
+        (forecast - tilt_sq).abs() < 1e-9 * (1.0 + tilt_sq),
+        "{forecast} vs {tilt_sq}"
+    );
+    // The sea moves the deck: over 1.5 s the heave is not constant.
+    assert!(played.heave_rate_m_s.abs() > 0.0 && played.heave_m.abs() < 0.5);
+}
+
+#[test]
+fn a_touchdown_s_speed_is_relative_to_the_heaving_deck() {
+    // A vehicle hovering just above the deck: the rising deck meets it, and the speed at
+    // contact is the deck's rise (the vehicle barely moves).
+    let mut c = at_sea(Strategy::Cooperative, 0.3, 9);
+    let z_d = c.platform.deck_height_m;
+    let mut world = None;
+    let mut trial_c = c.clone();
+    // Find a start height the deck reaches within 10 s.
+    for h in [0.05, 0.08, 0.12, 0.16] {
+        c.multirotor.start_m = [
+            c.platform.start[0],
+            c.platform.start[1],
+            z_d + c.multirotor.feet_offset_m + h,
+        ];
+        trial_c = c.clone();
+        world = Some(World::new(&c, &TrialSeeds::of(&c)).unwrap());
+        let w = world.as_mut().unwrap();
+        let hover = c.multirotor.model.hover_input();
+        let mut t = 0.0;
+        let mut hit = None;
+        for _ in 0..10_000 {
+            if let Some(td) = w.advance(t, &hover, &[0.0, 0.0]) {
+                hit = Some(td);
+                break;
+            }
+            t += c.sim_dt_secs;
+        }
+        if let Some(td) = hit {
+            let deck_rise = w.deck_motion().heave_rate_m_s;
+            let vehicle_vz = w.x_m[5];
+            assert!(deck_rise > 0.0, "the deck came up to the vehicle");
+            // Relative speed ≈ the deck's rate at the contact point minus the vehicle's
+            // (the contact point is near the pad's centre: the lever arm adds little).
+            assert!(
+                (td.speed_m_s - (deck_rise - vehicle_vz)).abs() < 0.03,
+                "{} vs {deck_rise} − {vehicle_vz}",
+                td.speed_m_s
+            );
+            return;
+        }
+    }
+    let _ = (world, trial_c);
+    panic!("the deck never reached a hovering vehicle within 16 cm");
+}
+
+#[test]
+fn every_strategy_runs_at_sea_and_the_predictor_needs_one() {
+    for s in [
+        Strategy::Cooperative,
+        Strategy::Proposed,
+        Strategy::GpMean,
+        Strategy::Predictor,
+    ] {
+        let c = at_sea(s, 0.2, 1);
+        let r = run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap();
+        assert!(r.sim_duration_secs > 0.0);
+        if s == Strategy::Predictor || s == Strategy::Proposed {
+            // A deck's tilt does not depend on where the vessel is: the platform's map
+            // term is flat, so its λ_w* is zero.
+            assert_eq!(r.platform_lambdas[0], 0.0, "{s}");
+        }
+    }
+    // On a glassy sea everyone lands.
+    for s in [Strategy::Cooperative, Strategy::Predictor] {
+        let r = run_trial(&at_sea(s, 0.02, 2), &MapChoice::Oracle, &mut NoObserver).unwrap();
+        assert_eq!(r.outcome, Outcome::Success, "{s}: {}", r.reason());
+    }
+    let mut c = TrialConfig::default();
+    c.strategy = Strategy::Predictor;
+    let e = run_trial(&c, &MapChoice::Oracle, &mut NoObserver)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("predictor") && e.contains("[sea]"), "{e}");
+}
+
+#[test]
+fn the_predictor_forecasts_the_deck_it_measures() {
+    use dmpc::sea::maps::DeckForecastMap;
+    let c = at_sea(Strategy::Predictor, 0.3, 3);
+    let sea = c.sea.as_ref().unwrap();
+    let (deck, pose, _) = deck_of(&c);
+    let map = DeckForecastMap::new(&sea.predictor, 0.0, 2.0).unwrap();
+    let dt = sea.predictor.dt_secs();
+    // 40 s of measurements (0.5° and 2 cm/s noise), then forecasts 0.1-0.5 s ahead.
+    let (mut err, mut var, mut n) = (0.0, 0.0, 0);
+    for i in 0..800 {
+        let t = dt * f64::from(i);
+        let m = deck.motion(&pose, t);
+        map.observe(t, [m.roll_rad, m.pitch_rad, m.heave_m, m.heave_rate_m_s]);
+        if i >= 400 && i % 10 == 0 {
+            for k in 1..=5 {
+                let ahead = t + dt * f64::from(k);
+                let truth = TiltingPad::tilt_rad(deck.motion(&pose, ahead).attitude()).powi(2);
+                let f = map.forecast(ahead).unwrap();
+                let mean_sq = f.roll_rad.mean.powi(2) + f.pitch_rad.mean.powi(2);
+                err += (mean_sq - truth).powi(2);
+                var += truth.powi(2);
+                n += 1;
+            }
+        }
+    }
+    // The forecast's mean squared tilt tracks the truth: its error is a small part of
+    // the signal (relative rms error under 25 %).
+    let rel = (err / var).sqrt();
+    assert!(
+        n > 100 && rel < 0.25,
+        "relative rms error {rel} over {n} forecasts"
+    );
+}
+
+#[test]
+fn a_bad_sea_names_the_field() {
+    let text = "[sea.state]\npeak_period_secs = 0.0\n";
+    let e = TrialConfig::from_toml(text).unwrap_err().to_string();
+    assert!(e.contains("sea.state.peak_period_secs"), "{e}");
+    let text = "[sea.vessel]\ndamping_ratios = [0.3, -1.0, 0.4]\n";
+    let e = TrialConfig::from_toml(text).unwrap_err().to_string();
+    assert!(e.contains("sea.vessel.damping_ratios[1]"), "{e}");
+    let text = "[sea]\nrecord = \"/nonexistent/deck.csv\"\n";
+    let c = TrialConfig::from_toml(text).unwrap();
+    let e = run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap_err();
+    assert!(format!("{e:#}").contains("sea"), "{e}");
+    let text = "[sea.predictor]\norder = 0\n";
+    let e = TrialConfig::from_toml(text).unwrap_err().to_string();
+    assert!(e.contains("order"), "{e}");
 }
