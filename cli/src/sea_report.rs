@@ -95,9 +95,9 @@ pub fn section(records: &[&TrialRecord]) -> String {
     let mut md = String::from(
         "**How the sea trials ended** (touchdown speed is relative to the heaving deck, limit 0.5 m/s; the wait runs from landing allowed to touchdown):\n\n| sea | strategy | landed | too fast | timed out | other | median tilt (°) | median touchdown speed (m/s) | median wait (s) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
-    let mut best: Vec<(String, Option<(Strategy, SeaCell)>)> = Vec::new();
+    let mut best: Vec<(String, Vec<(Strategy, SeaCell)>)> = Vec::new();
     for (point, condition) in e.conditions().iter().enumerate() {
-        let mut top: Option<(Strategy, SeaCell)> = None;
+        let mut all: Vec<(Strategy, SeaCell)> = Vec::new();
         for &s in e.strategies() {
             let c = cell(records, s, point);
             if c.trials == 0 {
@@ -116,34 +116,42 @@ pub fn section(records: &[&TrialRecord]) -> String {
                 c.speed_median_m_s,
                 c.wait_median_secs
             );
-            let better = top.as_ref().is_none_or(|(_, t)| {
-                c.successes > t.successes
-                    || (c.successes == t.successes && c.tilt_median_deg < t.tilt_median_deg)
-            });
-            if better {
-                top = Some((s, c));
-            }
+            all.push((s, c));
         }
-        best.push((condition.label(), top));
+        let most = all.iter().map(|(_, c)| c.successes).max().unwrap_or(0);
+        all.retain(|(_, c)| c.successes == most);
+        best.push((condition.label(), all));
     }
     md.push_str("\n**Which strategy works in which sea, from these numbers:**\n\n");
     for (label, top) in best {
-        match top {
-            Some((s, c)) if 2 * c.successes > c.trials => {
-                let _ = writeln!(
-                    md,
-                    "- {label}: {s} lands most often ({}/{}, median tilt {:.1}°).",
-                    c.successes, c.trials, c.tilt_median_deg
-                );
-            }
-            Some((s, c)) => {
-                let _ = writeln!(
-                    md,
-                    "- {label}: no strategy lands in most trials; the best is {s} with {}/{}.",
-                    c.successes, c.trials
-                );
-            }
-            None => {}
+        let Some((_, first)) = top.first() else {
+            continue;
+        };
+        let names: Vec<String> = top
+            .iter()
+            .map(|(s, c)| {
+                format!(
+                    "{s} (median tilt {:.1}°, speed {:.2} m/s)",
+                    c.tilt_median_deg, c.speed_median_m_s
+                )
+            })
+            .collect();
+        if 2 * first.successes > first.trials {
+            let _ = writeln!(
+                md,
+                "- {label}: most landings ({}/{}): {}.",
+                first.successes,
+                first.trials,
+                names.join(", ")
+            );
+        } else {
+            let _ = writeln!(
+                md,
+                "- {label}: no strategy lands in most trials; the best ({}/{}): {}.",
+                first.successes,
+                first.trials,
+                names.join(", ")
+            );
         }
     }
     for &s in e.strategies() {
@@ -156,7 +164,10 @@ pub fn section(records: &[&TrialRecord]) -> String {
         }
         let fast: usize = cells.iter().map(|c| c.too_fast).sum();
         let timed: usize = cells.iter().map(|c| c.timed_out).sum();
-        let why = if timed * 2 > trials {
+        let failed: usize = cells.iter().map(|c| c.trials - c.successes).sum();
+        let why = if failed == 0 {
+            "it lands every time"
+        } else if timed * 2 > trials {
             "most of its trials time out: it never sees a quiet moment coming and holds above the deck (safe, but it does not land)"
         } else if fast * 3 > trials {
             "a third or more of its touchdowns are too fast: the vehicle, descending toward the deck's mean height from the holding altitude, meets the deck above that height (or rising) at full descent speed"

@@ -254,6 +254,8 @@ pub struct MultirotorAgent {
     /// The holding altitude above the deck centre of the last period, m
     /// ([`MultirotorAgent::holding_altitude_m`]); the safe action holds it.
     hold_above_deck_m: f64,
+    /// The deck's measured heave, m ([`MultirotorAgent::set_deck_heave`]).
+    deck_heave_m: f64,
     solver: Solver<AutoDiff<MultirotorOcp, { multirotor::NZ }>>,
     goal_lb: [f64; 3],
     goal_ub: [f64; 3],
@@ -321,6 +323,7 @@ impl MultirotorAgent {
             deck_height_m,
             pad_side_m,
             hold_above_deck_m: config.holding_height_m + 0.02,
+            deck_heave_m: 0.0,
             solver,
             goal_lb,
             goal_ub,
@@ -635,6 +638,16 @@ impl MultirotorAgent {
         abort
     }
 
+    /// The deck's measured heave, m (`multirotor.track_deck_heave`): the deck's height for
+    /// the next periods is `z_d + heave_m` (the coupling altitude, the goal's lower bound,
+    /// the landing function's `e_g`, the holding altitude). A non-finite value is ignored;
+    /// the value is bounded to ±2 m.
+    pub fn set_deck_heave(&mut self, heave_m: f64) {
+        if heave_m.is_finite() {
+            self.deck_heave_m = heave_m.clamp(-2.0, 2.0);
+        }
+    }
+
     /// One period at trial time `now_secs` with the wave clock `t_wave_secs` and the
     /// measured state.
     pub fn step(
@@ -645,7 +658,7 @@ impl MultirotorAgent {
     ) -> MultirotorDecision {
         let (fresh, platform_goal) = self.peer_goal(now_secs);
         let cfg = &self.config;
-        let z_d = self.deck_height_m;
+        let z_d = self.deck_height_m + self.deck_heave_m;
 
         // The map's prediction at the landing location over the horizon.
         let n = cfg.mpc.horizon;
@@ -683,7 +696,7 @@ impl MultirotorAgent {
         // The goal altitude's trust region (SPEC 7.1 step 3).
         let mut lb = self.goal_lb;
         let mut ub = self.goal_ub;
-        lb[2] = (self.goal[2] - cfg.goal_step_m).max(self.goal_lb[2]);
+        lb[2] = (self.goal[2] - cfg.goal_step_m).max(self.goal_lb[2] + self.deck_heave_m);
         let mut top = self.goal_ub[2];
         if descending && cfg.gate.cap_at_holding {
             // The gate holds the goal at the holding altitude, never above it (issue 21).
@@ -818,7 +831,7 @@ impl MultirotorAgent {
     /// the deck by a PD law on the thrust,
     /// `T = g + 4 (z_h − z) − 3 v_z`, `θ_c = −0.3 v_x`, `φ_c = 0.3 v_y` (clamped to the limits).
     fn hold_holding_height(&self, x: &[f64; MR_NX]) -> [f64; MR_NU] {
-        let z_hold = self.deck_height_m + self.hold_above_deck_m;
+        let z_hold = self.deck_height_m + self.deck_heave_m + self.hold_above_deck_m;
         safe_altitude_input(&self.config.model, x, z_hold, 0.0)
     }
 }

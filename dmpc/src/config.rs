@@ -210,6 +210,10 @@ pub struct MultirotorConfig {
     pub speed_penalty: f64,
     /// The landing gate under map uncertainty.
     pub gate: GateConfig,
+    /// Take the deck's height as motion capture measures it every period (the carrier's
+    /// pose; at sea it heaves) instead of the fixed `platform.deck_height_m`: the vehicle
+    /// holds and descends relative to where the deck is (issue 21). Off: SPEC 7's fixed deck.
+    pub track_deck_heave: bool,
 }
 
 /// The landing gate under map uncertainty (docs/DECISIONS.md, "Landing gate under map
@@ -287,6 +291,7 @@ impl Default for MultirotorConfig {
             max_aborted_descents: 5,
             speed_penalty: 1e3,
             gate: GateConfig::default(),
+            track_deck_heave: false,
         }
     }
 }

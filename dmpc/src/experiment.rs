@@ -94,10 +94,12 @@ impl Condition {
                 sea.state.significant_height_m = h;
                 // The landing logic at sea (docs/DECISIONS.md, "Landing on a heaving
                 // deck"): the whole horizon quiet, the goal held at the holding altitude,
-                // a deck quieter than 2° landed on whatever its rms.
+                // a deck quieter than 2° landed on whatever its rms, the deck's height
+                // as measured.
                 c.multirotor.gate.statistic = crate::config::GateStatistic::Max;
                 c.multirotor.gate.cap_at_holding = true;
                 c.multirotor.gate.open_below_deg = Some(SEA_OPEN_BELOW_DEG);
+                c.multirotor.track_deck_heave = true;
             }
         }
     }

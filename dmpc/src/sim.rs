@@ -1064,7 +1064,14 @@ impl World {
         let heading = c[2] + n.normal(s.attitude_noise_rad);
         let carrier = Pose {
             vehicle: Vehicle::Carrier,
-            position_m: [cx, cy, self.config.platform.deck_height_m],
+            // The deck's height as motion capture sees it (heaving at sea).
+            position_m: [
+                cx,
+                cy,
+                self.config.platform.deck_height_m
+                    + self.deck_motion.heave_m
+                    + n.normal(s.position_noise_m),
+            ],
             orientation_wxyz: quaternion_from_rpy(0.0, 0.0, heading),
             velocity_mps: [u_s[0] * c[2].cos(), u_s[0] * c[2].sin(), 0.0],
         };
@@ -1492,6 +1499,7 @@ pub fn run_trial(
     let mut u_s = [0.0; 2];
     let mut meas_m = world.x_m;
     let mut meas_s = world.x_s;
+    let mut deck_z = config.platform.deck_height_m;
     let mut inbox_buf: Vec<GoalMessage> = Vec::new();
     let mut landing_allowed = f64::NAN;
     let mut touchdown = None;
@@ -1502,7 +1510,7 @@ pub fn run_trial(
         let t_wave = world.t_wave_secs(t);
 
         if schedule.senses(i) {
-            sense(&mut world, &mut meas_m, &mut meas_s);
+            sense(&mut world, &mut meas_m, &mut meas_s, &mut deck_z);
         }
 
         // Platform period.
@@ -1531,6 +1539,9 @@ pub fn run_trial(
             }
             if observer.wants_instance(AgentKind::Multirotor, t) {
                 multirotor.capture_next_solve();
+            }
+            if mc.track_deck_heave {
+                multirotor.set_deck_heave(deck_z - config.platform.deck_height_m);
             }
             let d = multirotor.step(t, t_wave, &meas_m);
             if let Some(mut inst) = multirotor.take_captured() {
@@ -1624,13 +1635,14 @@ pub fn run_trial(
 
 /// The pose feedback of [`run_trial`]: what a receiver of the poses decodes (bit for bit
 /// the distributed system's); a frame lost (realism `mocap`) leaves the last one in place.
-fn sense(world: &mut World, meas_m: &mut [f64; MR_NX], meas_s: &mut [f64; 3]) {
+fn sense(world: &mut World, meas_m: &mut [f64; MR_NX], meas_s: &mut [f64; 3], deck_z: &mut f64) {
     let [m, s] = world.sense().map(|p| p.map(Pose::as_received));
     if let Some(m) = m {
         *meas_m = multirotor_state_of(&m);
     }
     if let Some(s) = s {
         *meas_s = carrier_state_of(&s);
+        *deck_z = s.position_m[2];
     }
 }
 

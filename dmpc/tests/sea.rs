@@ -18,6 +18,7 @@ fn at_sea(strategy: Strategy, hs: f64, seed: u64) -> TrialConfig {
     c.multirotor.gate.statistic = dmpc::config::GateStatistic::Max;
     c.multirotor.gate.cap_at_holding = true;
     c.multirotor.gate.open_below_deg = Some(2.0);
+    c.multirotor.track_deck_heave = true;
     c
 }
 
