@@ -170,7 +170,7 @@ pub fn section(records: &[&TrialRecord]) -> String {
         } else if timed * 2 > trials {
             "most of its trials time out: it never sees a quiet moment coming and holds above the deck (safe, but it does not land)"
         } else if fast * 3 > trials {
-            "a third or more of its touchdowns are too fast: the vehicle, descending toward the deck's mean height from the holding altitude, meets the deck above that height (or rising) at full descent speed"
+            "a third or more of its touchdowns are too fast: the deck rises into the descending vehicle at contact (it descends at about 0.25-0.45 m/s; the deck's rise comes on top)"
         } else {
             "its failures are spread over the causes"
         };

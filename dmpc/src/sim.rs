@@ -304,6 +304,9 @@ pub struct Sample {
     pub platform_goal: [f64; 2],
     /// Landing phase.
     pub phase: LandingPhase,
+    /// The deck's heave at the pad, m (0 off the sea).
+    #[serde(default)]
+    pub deck_heave_m: f64,
 }
 
 /// Events of a trial as it runs (a recorder, a plot, a test).
@@ -1392,6 +1395,7 @@ impl World {
             multirotor_goal,
             platform_goal,
             phase,
+            deck_heave_m: self.deck_motion.heave_m,
         }
     }
 

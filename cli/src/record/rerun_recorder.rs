@@ -360,8 +360,9 @@ impl RerunRecorder {
                 quaternion(&body_rotation_yaw(psi)),
             ),
         )?;
+        // At sea the deck heaves: the pad rides on it.
         let plane = PadPlane {
-            centre: [x, y, zd],
+            centre: [x, y, zd + s.deck_heave_m],
             heading_rad: psi,
             attitude: s.pad,
         };
