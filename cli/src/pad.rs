@@ -8,23 +8,39 @@
 //!   the pad reports what it applied, and an ACK beyond ±60° is an error).
 //! * `neutral`: go level.
 //! * `wave`: plays the SPEC 5 wave `θ(q, t) = A (qx + b) sin(π (T0 + t + qx))` (degrees,
-//!   [`WaveModel`]) as the pad's pitch at a fixed platform position, at `--rate-hz`, then
-//!   levels the pad.
+//!   [`WaveModel`]; `--amplitude calm|harsh`, `--qx`) as the pad's pitch at a fixed
+//!   platform position, at `--rate-hz`, then levels the pad.
+//! * `wave --sea CONFIG.toml [--seed N]`: plays a deck's motion at sea instead (issue 21):
+//!   the `[sea]` table of a trial configuration (a JONSWAP sea on a vessel, realised from
+//!   `--seed`, default 0, with [`Deck::build`]; or its `record`), at the vessel at rest at
+//!   the configuration's `platform.start` (x, y, heading ψ), as the pad's pitch α and roll
+//!   β (SPEC 4.3's `[α, β]`, [`DeckMotion::attitude`]). `wave --record DECK.csv` plays a
+//!   recorded deck motion (CSV `time_s,roll_deg,pitch_deg,heave_m`, [`dmpc::sea::DeckRecord`]) from
+//!   its first row. Both conflict with the prescribed wave's `--amplitude` and `--qx`.
+//!   The commands sent follow the sea within the pad's limits: clamped to ±60° and slewed
+//!   at most at 135°/s (the firmware's ramp; the driver rounds them to 0.5°); if the sea
+//!   asks for more, that is said once on stderr. Heave cannot be played (the pad has no
+//!   vertical axis): its span is told at the start, and the summary gives the heave's
+//!   range and the largest angle and rate errors between the sea and the pad. A relative
+//!   `record` path in the configuration is read from the working directory, as
+//!   `dmpc-cli run` reads it.
 //!
 //! `set` and `wave` level the pad on SIGINT, SIGTERM or SIGHUP (NEUTRAL, waiting for its
 //! ACK within the request timeout and retries) before they exit non-zero; only if the
 //! program is killed outright does the pad's watchdog level it, 500 ms after the last
 //! command.
 
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, ensure};
 use clap::{Args, Subcommand, ValueEnum};
+use dmpc::sea::{Deck, DeckMotion, SeaConfig, VesselPose};
 use dmpc::tilt::WaveModel;
 use hw::emulator::PtyEmulator;
-use hw::pad_model::LIMIT_CDEG;
+use hw::pad_model::{FRAME_PERIOD, LIMIT_CDEG, STEP_CDEG};
 use hw::{BOOT_TIMEOUT, Pad, PadConfig, SerialTransport};
 
 /// Arguments of `pad`.
@@ -76,12 +92,14 @@ pub enum PadCommand {
     },
     /// NEUTRAL: go level.
     Neutral,
-    /// Play the SPEC 5 wave as the pad's pitch, then go level.
+    /// Play the SPEC 5 wave as the pad's pitch (or, with `--sea`/`--record`, a deck's
+    /// pitch and roll at sea), then go level.
     Wave {
-        /// Sea state (amplitude A).
+        /// Amplitude A of the prescribed wave: calm (A = 2.3, Experiment 1) or harsh
+        /// (A = 8, Experiments 2 and 3).
         #[arg(long, value_enum, default_value_t = Sea::Harsh)]
-        sea: Sea,
-        /// Platform position qx at which the wave is sampled, m.
+        amplitude: Sea,
+        /// Platform position qx at which the prescribed wave is sampled, m.
         #[arg(long, allow_hyphen_values = true, default_value_t = 0.0)]
         qx: f64,
         /// Duration, s.
@@ -90,6 +108,17 @@ pub enum PadCommand {
         /// Command rate, Hz (the servos refresh at 50 Hz).
         #[arg(long, default_value_t = 50.0)]
         rate_hz: f64,
+        /// Play the deck motion of this trial configuration's `[sea]` table (a sea state
+        /// on a vessel, or its `record`), the vessel at rest at `platform.start`.
+        #[arg(long, value_name = "CONFIG.toml", conflicts_with_all = ["amplitude", "qx", "record"])]
+        sea: Option<PathBuf>,
+        /// Play this recorded deck motion (CSV `time_s,roll_deg,pitch_deg,heave_m`) from
+        /// its first row.
+        #[arg(long, value_name = "DECK.csv", conflicts_with_all = ["amplitude", "qx"])]
+        record: Option<PathBuf>,
+        /// Seed of the sea's realisation (`--sea` with a sea state) [default: 0].
+        #[arg(long, requires = "sea", conflicts_with = "record")]
+        seed: Option<u64>,
     },
 }
 
@@ -111,8 +140,18 @@ fn connect(args: &PadArgs) -> Result<Session> {
         (None, false) => anyhow::bail!("no pad: give --port PATH (or --emulator for a dry run)"),
         (Some(p), false) => (p.clone(), None),
         (None, true) => {
-            let link =
-                std::env::temp_dir().join(format!("dmpc-pad-emulator-{}", std::process::id()));
+            // One link per emulator, so that emulators in one process (tests) never share it.
+            static EMULATORS: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+            let n = EMULATORS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let link = std::env::temp_dir().join(format!(
+                "dmpc-pad-emulator-{}{}",
+                std::process::id(),
+                if n == 0 {
+                    String::new()
+                } else {
+                    format!("-{n}")
+                }
+            ));
             let emu = PtyEmulator::spawn(&link).context("starting the pad emulator")?;
             println!("emulated pad at {}", link.display());
             (link.display().to_string(), Some(emu))
@@ -158,6 +197,14 @@ fn validate(command: &PadCommand) -> Result<()> {
         );
         ensure!(qx.is_finite(), "--qx must be a finite number");
     }
+    if let PadCommand::Wave {
+        sea: Some(_),
+        record: Some(_),
+        ..
+    } = command
+    {
+        anyhow::bail!("give either --sea or --record, not both");
+    }
     Ok(())
 }
 
@@ -169,7 +216,28 @@ fn validate(command: &PadCommand) -> Result<()> {
 /// Bad arguments, no pad on the port, a request that failed after its retries, an ACK
 /// beyond the pad's range, or an interruption (after levelling).
 pub fn run(args: &PadArgs) -> Result<()> {
+    execute(args).map(|_| ())
+}
+
+/// What a command did, for the tests: the samples of a sea replay and, on the emulator,
+/// the pad's target at the end.
+#[derive(Debug, Default)]
+struct Outcome {
+    /// The sea replay's samples (`wave --sea`/`--record`).
+    sea: Option<SeaSummary>,
+    /// The emulator's target after the command, centidegrees `[α, β]`.
+    emulator_target_cdeg: Option<[i16; 2]>,
+}
+
+fn execute(args: &PadArgs) -> Result<Outcome> {
     validate(&args.command)?;
+    // The deck is read before any pad is touched, so a bad file fails without one.
+    let replay = match &args.command {
+        PadCommand::Wave {
+            sea, record, seed, ..
+        } => load_replay(sea.as_deref(), record.as_deref(), seed.unwrap_or(0))?,
+        _ => None,
+    };
     let interrupt = if args.command.moves_pad() {
         crate::signal::interrupt_flag()
     } else {
@@ -180,6 +248,7 @@ pub fn run(args: &PadArgs) -> Result<()> {
         !crate::signal::raised(&interrupt),
         "interrupted by a signal while connecting; nothing was sent"
     );
+    let mut outcome = Outcome::default();
     match args.command {
         PadCommand::Ping { count } => {
             for _ in 0..count.max(1) {
@@ -203,12 +272,22 @@ pub fn run(args: &PadArgs) -> Result<()> {
             println!("levelling");
         }
         PadCommand::Wave {
-            sea,
+            amplitude,
             qx,
             duration,
             rate_hz,
-        } => wave(&mut s, sea, qx, duration, rate_hz, &interrupt)?,
+            ..
+        } => match &replay {
+            Some(r) => {
+                outcome.sea = Some(sea_wave(&mut s, r, duration, rate_hz, &interrupt)?);
+            }
+            None => wave(&mut s, amplitude, qx, duration, rate_hz, &interrupt)?,
+        },
     }
+    outcome.emulator_target_cdeg = s
+        .emulator
+        .as_ref()
+        .map(|e| e.with_emulator(|e| e.model().target_cdeg()));
     let st = s.pad.stats();
     if st.attempts > st.requests {
         println!(
@@ -216,7 +295,7 @@ pub fn run(args: &PadArgs) -> Result<()> {
             st.requests, st.attempts, st.timeouts, st.damaged_frames, st.reconnects
         );
     }
-    Ok(())
+    Ok(outcome)
 }
 
 /// Warns on stderr when `value_deg` lies beyond the pad's ±60° range, naming the value the
@@ -276,13 +355,13 @@ fn sleep_until(until: Instant, interrupt: &AtomicBool) -> bool {
 
 fn wave(
     s: &mut Session,
-    sea: Sea,
+    amplitude: Sea,
     qx: f64,
     duration: f64,
     rate_hz: f64,
     interrupt: &AtomicBool,
 ) -> Result<()> {
-    let model = match sea {
+    let model = match amplitude {
         Sea::Calm => WaveModel::calm(),
         Sea::Harsh => WaveModel::harsh(),
     };
@@ -344,9 +423,312 @@ fn wave(
     Ok(())
 }
 
+/// A deck to play on the pad (`wave --sea`/`--record`): its motion source, the vessel's
+/// pose, and what to call it.
+struct Replay {
+    deck: Deck,
+    pose: VesselPose,
+    what: String,
+}
+
+/// Reads the deck of `--sea CONFIG` (its `[sea]` table, realised from `seed`) or of
+/// `--record CSV`; `None` for the prescribed wave. Errors name the flag and the file.
+fn load_replay(sea: Option<&Path>, record: Option<&Path>, seed: u64) -> Result<Option<Replay>> {
+    if let Some(path) = sea {
+        let name = path.display();
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("--sea {name}: reading it"))?;
+        // A hardware configuration's `[hw]` table is checked and then ignored here.
+        let (config, _) = crate::hwrun::config::split_toml(&text)
+            .with_context(|| format!("--sea {name}: not a trial configuration"))?;
+        let Some(sea_config) = config.sea.as_ref() else {
+            anyhow::bail!(
+                "--sea {name}: the configuration has no [sea] table (a sea state or a record to play)"
+            );
+        };
+        let deck = Deck::build(sea_config, seed)
+            .with_context(|| format!("--sea {name}: building its deck"))?;
+        let [x, y, psi] = config.platform.start;
+        let pose = VesselPose {
+            position_m: [x, y],
+            heading_rad: psi,
+            velocity_m_s: [0.0, 0.0],
+        };
+        let what = match &sea_config.record {
+            Some(r) => format!("the deck record {} of {name}", r.display()),
+            None => format!(
+                "the [sea] of {name} (H_s {} m, T_p {} s, seed {seed}) on the vessel at rest at x {x} m, y {y} m, heading {:.1}°",
+                sea_config.state.significant_height_m,
+                sea_config.state.peak_period_secs,
+                psi.to_degrees()
+            ),
+        };
+        return Ok(Some(Replay { deck, pose, what }));
+    }
+    if let Some(path) = record {
+        let config = SeaConfig {
+            record: Some(path.to_path_buf()),
+            ..SeaConfig::default()
+        };
+        let deck =
+            Deck::build(&config, 0).with_context(|| format!("--record {}", path.display()))?;
+        let what = format!("the deck record {}", path.display());
+        return Ok(Some(Replay {
+            deck,
+            pose: VesselPose::default(),
+            what,
+        }));
+    }
+    Ok(None)
+}
+
+/// The pad's slew limit, °/s (135°/s: the firmware's 2.7° per 20 ms frame).
+fn rate_limit_deg_s() -> f64 {
+    f64::from(STEP_CDEG) / 100.0 / FRAME_PERIOD.as_secs_f64()
+}
+
+/// One SET_TILT of a sea replay, degrees `[α pitch, β roll]`.
+#[derive(Debug, Clone, Copy)]
+struct SeaSample {
+    /// Time since the replay's start, s.
+    t: f64,
+    /// The sea's attitude.
+    asked_deg: [f64; 2],
+    /// The sea's attitude rates, °/s.
+    asked_rate_deg_s: [f64; 2],
+    /// The command sent (within ±60° and 135°/s of the previous one), before the driver's
+    /// rounding to 0.5°.
+    command_deg: [f64; 2],
+    /// Whether the limits moved the command away from the sea, per axis.
+    limited: [bool; 2],
+    /// What the pad acknowledged.
+    applied_deg: [f64; 2],
+    /// The heave the pad cannot play, m.
+    heave_m: f64,
+}
+
+/// A sea replay's samples and errors.
+#[derive(Debug, Default)]
+struct SeaSummary {
+    samples: Vec<SeaSample>,
+    /// Lowest and highest heave played over, m.
+    heave_range_m: [f64; 2],
+    /// Largest `|asked − applied|` per axis, °.
+    angle_error_deg: [f64; 2],
+    /// Largest `|asked rate − applied rate|` per axis, °/s.
+    rate_error_deg_s: [f64; 2],
+}
+
+fn attitude_deg(m: &DeckMotion) -> [f64; 2] {
+    m.attitude().map(f64::to_degrees)
+}
+
+fn rates_deg_s(m: &DeckMotion) -> [f64; 2] {
+    [m.pitch_rate_rad_s, m.roll_rate_rad_s].map(f64::to_degrees)
+}
+
+/// The most samples the look-ahead over the replay takes (heave span, limits).
+const PRESCAN_SAMPLES: f64 = 100_000.0;
+
+/// What the sea asks for over `[0, duration]`: largest |angle| (°), largest |rate| (°/s),
+/// heave range (m), sampled at the command rate (at most [`PRESCAN_SAMPLES`] samples).
+fn prescan(r: &Replay, duration: f64, rate_hz: f64) -> (f64, f64, [f64; 2]) {
+    let n = (duration * rate_hz).ceil().clamp(1.0, PRESCAN_SAMPLES) as usize;
+    let (mut angle, mut rate, mut heave) = (0.0f64, 0.0f64, [f64::INFINITY, f64::NEG_INFINITY]);
+    for i in 0..=n {
+        let m = r.deck.motion(&r.pose, duration * i as f64 / n as f64);
+        angle = attitude_deg(&m).iter().fold(angle, |a, v| a.max(v.abs()));
+        rate = rates_deg_s(&m).iter().fold(rate, |a, v| a.max(v.abs()));
+        heave = [heave[0].min(m.heave_m), heave[1].max(m.heave_m)];
+    }
+    (angle, rate, heave)
+}
+
+/// Warns once (each) that the sea asks for more than the pad's ±60° or 135°/s.
+#[derive(Debug, Default)]
+struct LimitWarnings {
+    angle: bool,
+    rate: bool,
+}
+
+impl LimitWarnings {
+    fn check(&mut self, angle_deg: f64, rate_deg_s: f64, at: &str) {
+        let limit_deg = f64::from(LIMIT_CDEG) / 100.0;
+        let limit_rate = rate_limit_deg_s();
+        if !self.angle && angle_deg > limit_deg {
+            self.angle = true;
+            eprintln!(
+                "warning: the sea asks for {angle_deg:.1}° {at}, beyond the pad's ±{limit_deg}° range: commands are clamped to ±{limit_deg}°"
+            );
+        }
+        if !self.rate && rate_deg_s > limit_rate {
+            self.rate = true;
+            eprintln!(
+                "warning: the sea asks for {rate_deg_s:.0}°/s {at}, beyond the pad's {limit_rate}°/s: commands slew at {limit_rate}°/s"
+            );
+        }
+    }
+}
+
+/// Plays a deck's pitch and roll on the pad at `rate_hz` for `duration`, then levels it.
+/// Each command is the sea's attitude clamped to ±60° and moved at most 135°/s × the time
+/// since the previous one; the driver rounds it to 0.5°.
+fn sea_wave(
+    s: &mut Session,
+    r: &Replay,
+    duration: f64,
+    rate_hz: f64,
+    interrupt: &AtomicBool,
+) -> Result<SeaSummary> {
+    let limit_deg = f64::from(LIMIT_CDEG) / 100.0;
+    let limit_rate = rate_limit_deg_s();
+    println!("playing {} for {duration} s at {rate_hz} Hz", r.what);
+    if let Deck::Record { record, start_secs } = &r.deck {
+        let end = record.span_secs()[1] - start_secs;
+        if end < duration {
+            println!("the record ends {end:.2} s into the replay; the pad then holds its last row");
+        }
+    }
+    let (angle, rate, heave) = prescan(r, duration, rate_hz);
+    println!(
+        "heave is not played: the pad has no vertical axis; the deck's heave here spans ±{:.3} m ({:.3} to {:.3} m)",
+        0.5 * (heave[1] - heave[0]),
+        heave[0],
+        heave[1]
+    );
+    let mut warnings = LimitWarnings::default();
+    warnings.check(angle, rate, "in this replay");
+    println!(
+        "  t [s]   asked α [°]  β [°]   applied α [°]  β [°]{}",
+        if s.emulator.is_some() {
+            "   pad at α [°]  β [°]"
+        } else {
+            ""
+        }
+    );
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let start = Instant::now();
+    let mut summary = SeaSummary {
+        heave_range_m: [f64::INFINITY, f64::NEG_INFINITY],
+        ..SeaSummary::default()
+    };
+    // The pad starts level (a pad without commands levels within 520 ms).
+    let (mut command, mut t_prev) = ([0.0f64; 2], 0.0f64);
+    let mut next_print = 0.0;
+    loop {
+        let t = start.elapsed().as_secs_f64();
+        if t > duration {
+            break;
+        }
+        let m = r.deck.motion(&r.pose, t);
+        let asked = attitude_deg(&m);
+        let asked_rate = rates_deg_s(&m);
+        warnings.check(
+            asked[0].abs().max(asked[1].abs()),
+            asked_rate[0].abs().max(asked_rate[1].abs()),
+            &format!("at t = {t:.2} s"),
+        );
+        let dt = t - t_prev;
+        let step = limit_rate * dt;
+        let mut limited = [false; 2];
+        let mut applied_rate = asked_rate;
+        for i in 0..2 {
+            let target = asked[i].clamp(-limit_deg, limit_deg);
+            let next = (command[i] + (target - command[i]).clamp(-step, step))
+                .clamp(-limit_deg, limit_deg);
+            limited[i] = (next - asked[i]).abs() > 1e-9;
+            if limited[i] {
+                // Where the limits bite the pad moves as the commands do.
+                applied_rate[i] = if dt > 0.0 {
+                    (next - command[i]) / dt
+                } else {
+                    0.0
+                };
+            }
+            command[i] = next;
+        }
+        t_prev = t;
+        let a = match s
+            .pad
+            .set_tilt(command[0].to_radians(), command[1].to_radians())
+        {
+            Ok(a) => a,
+            // Best effort: a pad that still answers is levelled before the error is told.
+            Err(e) => {
+                let _ = s.pad.neutral();
+                return Err(e).context("pad wave");
+            }
+        };
+        let applied = [
+            f64::from(a.pitch_cdeg) / 100.0,
+            f64::from(a.roll_cdeg) / 100.0,
+        ];
+        for i in 0..2 {
+            summary.angle_error_deg[i] =
+                summary.angle_error_deg[i].max((asked[i] - applied[i]).abs());
+            summary.rate_error_deg_s[i] =
+                summary.rate_error_deg_s[i].max((asked_rate[i] - applied_rate[i]).abs());
+        }
+        summary.heave_range_m = [
+            summary.heave_range_m[0].min(m.heave_m),
+            summary.heave_range_m[1].max(m.heave_m),
+        ];
+        summary.samples.push(SeaSample {
+            t,
+            asked_deg: asked,
+            asked_rate_deg_s: asked_rate,
+            command_deg: command,
+            limited,
+            applied_deg: applied,
+            heave_m: m.heave_m,
+        });
+        if t >= next_print {
+            next_print += 0.25;
+            let at = s
+                .emulator
+                .as_ref()
+                .map(|e| {
+                    let p = e.with_emulator(|e| e.model().position_cdeg());
+                    format!(
+                        "{:14.2} {:6.2}",
+                        f64::from(p[0]) / 100.0,
+                        f64::from(p[1]) / 100.0
+                    )
+                })
+                .unwrap_or_default();
+            println!(
+                "{t:7.2} {:13.2} {:6.2} {:15.2} {:6.2}{at}",
+                asked[0], asked[1], applied[0], applied[1]
+            );
+        }
+        let sent = summary.samples.len();
+        if !sleep_until(start + period.mul_f64(sent as f64), interrupt) {
+            return Err(level_after_signal(s, "pad wave"));
+        }
+    }
+    s.pad.neutral()?;
+    let elapsed = start.elapsed().as_secs_f64();
+    let sent = summary.samples.len();
+    let [h0, h1] = summary.heave_range_m;
+    println!(
+        "{sent} commands in {elapsed:.2} s ({:.1} Hz); levelling",
+        sent as f64 / elapsed
+    );
+    if sent > 0 {
+        println!("heave not played: {h0:.3} to {h1:.3} m");
+    }
+    let [ea, eb] = summary.angle_error_deg;
+    let [ra, rb] = summary.rate_error_deg_s;
+    println!(
+        "largest error asked − applied: pitch {ea:.2}°, roll {eb:.2}° (limits ±{limit_deg}°, {limit_rate}°/s, 0.5° rounding); rate: pitch {ra:.1}°/s, roll {rb:.1}°/s"
+    );
+    Ok(summary)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
 
     fn args(command: PadCommand) -> PadArgs {
         PadArgs {
@@ -368,10 +750,13 @@ mod tests {
         .unwrap();
         run(&args(PadCommand::Neutral)).unwrap();
         run(&args(PadCommand::Wave {
-            sea: Sea::Calm,
+            amplitude: Sea::Calm,
             qx: 0.4,
             duration: 0.2,
             rate_hz: 50.0,
+            sea: None,
+            record: None,
+            seed: None,
         }))
         .unwrap();
     }
@@ -389,10 +774,13 @@ mod tests {
         .unwrap_err();
         assert!(e.to_string().contains("finite"), "{e}");
         let e = run(&args(PadCommand::Wave {
-            sea: Sea::Harsh,
+            amplitude: Sea::Harsh,
             qx: 0.0,
             duration: -1.0,
             rate_hz: 50.0,
+            sea: None,
+            record: None,
+            seed: None,
         }))
         .unwrap_err();
         assert!(e.to_string().contains("--duration"), "{e}");
@@ -401,5 +789,207 @@ mod tests {
         a.emulator = false;
         let e = run(&a).unwrap_err();
         assert!(format!("{e:#}").contains("/nonexistent/tty"), "{e:#}");
+    }
+
+    fn wave_args(sea: Option<PathBuf>, record: Option<PathBuf>, duration: f64) -> PadArgs {
+        args(PadCommand::Wave {
+            amplitude: Sea::Harsh,
+            qx: 0.0,
+            duration,
+            rate_hz: 50.0,
+            sea,
+            record,
+            seed: None,
+        })
+    }
+
+    /// A fresh directory for one test's files.
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("dmpc-pad-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    /// Every command within the pad's range, on the 0.5° grid within 0.25° of the limited
+    /// command; where the limits did not bite, the pad follows the sea within the quantum.
+    fn check_limits(summary: &SeaSummary) {
+        for s in &summary.samples {
+            for i in 0..2 {
+                assert!(s.applied_deg[i].abs() <= 60.0, "{s:?}");
+                assert!(
+                    (s.applied_deg[i] - s.command_deg[i]).abs() <= 0.25 + 1e-6,
+                    "{s:?}"
+                );
+                if !s.limited[i] {
+                    assert!((s.applied_deg[i] - s.asked_deg[i]).abs() <= 0.5, "{s:?}");
+                }
+            }
+        }
+        for w in summary.samples.windows(2) {
+            let dt = w[1].t - w[0].t;
+            for i in 0..2 {
+                let slew = (w[1].command_deg[i] - w[0].command_deg[i]).abs();
+                assert!(slew <= 135.0 * dt + 1e-9, "{w:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_sea_config_moves_the_pad_and_ends_level() {
+        let dir = temp_dir("sea");
+        let config = dir.join("sea.toml");
+        std::fs::write(
+            &config,
+            "[platform]\nstart = [0.0, 0.0, 0.0]\n[sea.state]\nsignificant_height_m = 0.2\n",
+        )
+        .unwrap();
+        let out = execute(&wave_args(Some(config), None, 1.0)).unwrap();
+        let sea = out.sea.unwrap();
+        assert!(sea.samples.len() >= 20, "{}", sea.samples.len());
+        check_limits(&sea);
+        let moved = sea
+            .samples
+            .iter()
+            .map(|s| s.applied_deg[0].abs().max(s.applied_deg[1].abs()))
+            .fold(0.0, f64::max);
+        assert!(moved >= 0.5, "the pad did not move: {moved}°");
+        let [h0, h1] = sea.heave_range_m;
+        assert!(h0 < h1 && h1 - h0 < 1.0, "{h0} {h1}");
+        assert_eq!(out.emulator_target_cdeg, Some([0, 0]), "not levelled");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_record_is_replayed_within_the_quantum() {
+        let dir = temp_dir("record");
+        let csv = dir.join("deck.csv");
+        // 15°/s of pitch and −10°/s of roll, back, a hold, then a jump to 70° (beyond the
+        // pad's range, at 1520°/s: beyond its rate).
+        std::fs::write(
+            &csv,
+            "time_s,roll_deg,pitch_deg,heave_m\n0.0,0,0,0\n0.4,-4,6,0.1\n0.8,4,-6,-0.1\n1.0,4,-6,0\n1.05,4,70,0\n",
+        )
+        .unwrap();
+        let out = execute(&wave_args(None, Some(csv), 1.8)).unwrap();
+        let sea = out.sea.unwrap();
+        check_limits(&sea);
+        for s in sea.samples.iter().filter(|s| s.t < 0.4) {
+            assert!((s.asked_deg[0] - 15.0 * s.t).abs() < 1e-9, "{s:?}");
+            assert!((s.asked_deg[1] + 10.0 * s.t).abs() < 1e-9, "{s:?}");
+            assert!((s.asked_rate_deg_s[0] - 15.0).abs() < 1e-9, "{s:?}");
+        }
+        for s in sea.samples.iter().filter(|s| s.t < 1.0) {
+            assert_eq!(s.limited, [false, false], "{s:?}");
+            for i in 0..2 {
+                assert!(
+                    (s.applied_deg[i] - s.asked_deg[i]).abs() <= 0.25 + 1e-6,
+                    "{s:?}"
+                );
+            }
+        }
+        // The jump: slewed at 135°/s, clamped to 60° (66° from −6° take 0.49 s).
+        assert!(sea.samples.iter().any(|s| s.t > 1.06 && s.limited[0]));
+        let last = sea.samples.last().unwrap();
+        assert!(last.t > 1.6 && last.applied_deg[0] == 60.0, "{last:?}");
+        // The largest pitch error is at the first command after the jump began.
+        let e = sea.angle_error_deg[0];
+        assert!(e > 40.0 && e <= 76.0, "{:?}", sea.angle_error_deg);
+        assert!(
+            sea.angle_error_deg[1] <= 0.25 + 1e-6,
+            "{:?}",
+            sea.angle_error_deg
+        );
+        assert!(
+            sea.rate_error_deg_s[0] > 1000.0,
+            "{:?}",
+            sea.rate_error_deg_s
+        );
+        let [h0, h1] = sea.heave_range_m;
+        assert!(
+            h0 >= -0.1 && h0 < -0.07 && h1 <= 0.1 && h1 > 0.07,
+            "{h0} {h1}"
+        );
+        assert!(sea.samples.iter().all(|s| s.heave_m.abs() <= 0.1));
+        assert_eq!(out.emulator_target_cdeg, Some([0, 0]), "not levelled");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn bad_sea_inputs_name_the_cause() {
+        let dir = temp_dir("bad");
+        let err = |a: PadArgs| format!("{:#}", execute(&a).unwrap_err());
+        let missing = dir.join("missing.toml");
+        let e = err(wave_args(Some(missing.clone()), None, 0.1));
+        assert!(e.contains("--sea") && e.contains("missing.toml"), "{e}");
+        let e = err(wave_args(None, Some(dir.join("missing.csv")), 0.1));
+        assert!(e.contains("--record") && e.contains("missing.csv"), "{e}");
+        let no_sea = dir.join("no-sea.toml");
+        std::fs::write(&no_sea, "seed = 3\n").unwrap();
+        let e = err(wave_args(Some(no_sea), None, 0.1));
+        assert!(e.contains("--sea") && e.contains("no [sea]"), "{e}");
+        let typo = dir.join("typo.toml");
+        std::fs::write(&typo, "[sea.state]\nsignificant_hieght_m = 0.2\n").unwrap();
+        let e = err(wave_args(Some(typo), None, 0.1));
+        assert!(
+            e.contains("--sea") && e.contains("significant_hieght_m"),
+            "{e}"
+        );
+        let gone = dir.join("gone-record.toml");
+        std::fs::write(&gone, "[sea]\nrecord = \"/nonexistent/deck.csv\"\n").unwrap();
+        let e = err(wave_args(Some(gone), None, 0.1));
+        assert!(
+            e.contains("--sea") && e.contains("/nonexistent/deck.csv"),
+            "{e}"
+        );
+        let bad_csv = dir.join("bad.csv");
+        std::fs::write(
+            &bad_csv,
+            "time_s,roll_deg,pitch_deg,heave_m\n0,0,0,0\n1,x,0,0\n",
+        )
+        .unwrap();
+        let e = err(wave_args(None, Some(bad_csv), 0.1));
+        assert!(e.contains("--record") && e.contains("line 3"), "{e}");
+        let e = err(wave_args(
+            Some(missing.clone()),
+            Some(dir.join("d.csv")),
+            0.1,
+        ));
+        assert!(e.contains("--sea") && e.contains("--record"), "{e}");
+        // On the command line, clap refuses the mixtures, naming both flags.
+        let parse = |extra: &[&str]| {
+            let mut argv = vec!["dmpc-cli", "pad", "--emulator", "wave"];
+            argv.extend_from_slice(extra);
+            crate::Cli::try_parse_from(argv).map(|_| ())
+        };
+        for (extra, flags) in [
+            (
+                &["--sea", "s.toml", "--amplitude", "calm"][..],
+                ["--sea", "--amplitude"],
+            ),
+            (&["--sea", "s.toml", "--qx", "0.3"][..], ["--sea", "--qx"]),
+            (
+                &["--record", "d.csv", "--qx", "0.3"][..],
+                ["--record", "--qx"],
+            ),
+            (
+                &["--sea", "s.toml", "--record", "d.csv"][..],
+                ["--sea", "--record"],
+            ),
+            (
+                &["--record", "d.csv", "--seed", "2"][..],
+                ["--seed", "--record"],
+            ),
+            (&["--seed", "2"][..], ["--seed", "--sea"]),
+        ] {
+            let e = parse(extra)
+                .map_err(|e| e.to_string())
+                .expect_err(&format!("{extra:?}"));
+            assert!(flags.iter().all(|f| e.contains(f)), "{extra:?}: {e}");
+        }
+        parse(&["--sea", "s.toml", "--seed", "2", "--duration", "3"]).unwrap();
+        parse(&["--record", "d.csv", "--rate-hz", "20"]).unwrap();
+        parse(&["--amplitude", "calm", "--qx", "0.4"]).unwrap();
+        let _ = std::fs::remove_dir_all(dir);
     }
 }
