@@ -222,6 +222,7 @@ pub fn run(args: &PadArgs) -> Result<()> {
 /// What a command did, for the tests: the samples of a sea replay and, on the emulator,
 /// the pad's target at the end.
 #[derive(Debug, Default)]
+#[cfg_attr(not(test), allow(dead_code, reason = "the tests read the outcome"))]
 struct Outcome {
     /// The sea replay's samples (`wave --sea`/`--record`).
     sea: Option<SeaSummary>,
@@ -489,6 +490,7 @@ fn rate_limit_deg_s() -> f64 {
 
 /// One SET_TILT of a sea replay, degrees `[α pitch, β roll]`.
 #[derive(Debug, Clone, Copy)]
+#[cfg_attr(not(test), allow(dead_code, reason = "the tests read the samples"))]
 struct SeaSample {
     /// Time since the replay's start, s.
     t: f64,
@@ -509,6 +511,7 @@ struct SeaSample {
 
 /// A sea replay's samples and errors.
 #[derive(Debug, Default)]
+#[cfg_attr(not(test), allow(dead_code, reason = "the tests read the samples"))]
 struct SeaSummary {
     samples: Vec<SeaSample>,
     /// Lowest and highest heave played over, m.
@@ -598,6 +601,37 @@ fn sea_wave(
     );
     let mut warnings = LimitWarnings::default();
     warnings.check(angle, rate, "in this replay");
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    // The pad starts level (a pad without commands levels within 520 ms); it is first
+    // slewed to the sea's attitude at t = 0, so the replay starts on the sea.
+    let first = attitude_deg(&r.deck.motion(&r.pose, 0.0)).map(|a| a.clamp(-limit_deg, limit_deg));
+    let largest = first[0].abs().max(first[1].abs());
+    if largest >= 0.25 {
+        println!(
+            "going to the sea's attitude at t = 0 first: pitch {:.2}°, roll {:.2}°",
+            first[0], first[1]
+        );
+        // A straight ramp of n commands, each at most 135°/s × the period from the last.
+        let n = (largest / (limit_rate / rate_hz)).ceil().max(1.0) as u32;
+        let lead_in = Instant::now();
+        for k in 1..=n {
+            let w = f64::from(k) / f64::from(n);
+            if let Err(e) = s
+                .pad
+                .set_tilt((w * first[0]).to_radians(), (w * first[1]).to_radians())
+            {
+                let _ = s.pad.neutral();
+                return Err(e).context("pad wave: going to the sea's first attitude");
+            }
+            // After the last, one servo frame to finish the slew; then the replay.
+            let pause = if k == n { FRAME_PERIOD } else { Duration::ZERO };
+            if !sleep_until(lead_in + period * k + pause, interrupt) {
+                return Err(level_after_signal(s, "pad wave"));
+            }
+        }
+    }
+    // Within 0.25° of level if there was no lead-in: the same 0.5° step on the pad.
+    let mut command = first;
     println!(
         "  t [s]   asked α [°]  β [°]   applied α [°]  β [°]{}",
         if s.emulator.is_some() {
@@ -606,14 +640,12 @@ fn sea_wave(
             ""
         }
     );
-    let period = Duration::from_secs_f64(1.0 / rate_hz);
     let start = Instant::now();
     let mut summary = SeaSummary {
         heave_range_m: [f64::INFINITY, f64::NEG_INFINITY],
         ..SeaSummary::default()
     };
-    // The pad starts level (a pad without commands levels within 520 ms).
-    let (mut command, mut t_prev) = ([0.0f64; 2], 0.0f64);
+    let mut t_prev = 0.0f64;
     let mut next_print = 0.0;
     loop {
         let t = start.elapsed().as_secs_f64();
@@ -865,10 +897,10 @@ mod tests {
         let dir = temp_dir("record");
         let csv = dir.join("deck.csv");
         // 15°/s of pitch and −10°/s of roll, back, a hold, then a jump to 70° (beyond the
-        // pad's range, at 1520°/s: beyond its rate).
+        // pad's range, at 380°/s: beyond its rate).
         std::fs::write(
             &csv,
-            "time_s,roll_deg,pitch_deg,heave_m\n0.0,0,0,0\n0.4,-4,6,0.1\n0.8,4,-6,-0.1\n1.0,4,-6,0\n1.05,4,70,0\n",
+            "time_s,roll_deg,pitch_deg,heave_m\n0.0,0,0,0\n0.4,-4,6,0.1\n0.8,4,-6,-0.1\n1.0,4,-6,0\n1.2,4,70,0\n",
         )
         .unwrap();
         let out = execute(&wave_args(None, Some(csv), 1.8)).unwrap();
@@ -889,25 +921,28 @@ mod tests {
             }
         }
         // The jump: slewed at 135°/s, clamped to 60° (66° from −6° take 0.49 s).
-        assert!(sea.samples.iter().any(|s| s.t > 1.06 && s.limited[0]));
+        assert!(sea.samples.iter().any(|s| s.t > 1.05 && s.limited[0]));
         let last = sea.samples.last().unwrap();
-        assert!(last.t > 1.6 && last.applied_deg[0] == 60.0, "{last:?}");
-        // The largest pitch error is at the first command after the jump began.
+        assert!(
+            last.t > 1.6 && (last.applied_deg[0] - 60.0).abs() < 1e-9,
+            "{last:?}"
+        );
+        // The largest pitch error: at the jump's end, asked 70°, the pad some 40° behind.
         let e = sea.angle_error_deg[0];
-        assert!(e > 40.0 && e <= 76.0, "{:?}", sea.angle_error_deg);
+        assert!(e > 30.0 && e <= 76.0, "{:?}", sea.angle_error_deg);
         assert!(
             sea.angle_error_deg[1] <= 0.25 + 1e-6,
             "{:?}",
             sea.angle_error_deg
         );
         assert!(
-            sea.rate_error_deg_s[0] > 1000.0,
+            sea.rate_error_deg_s[0] > 200.0,
             "{:?}",
             sea.rate_error_deg_s
         );
         let [h0, h1] = sea.heave_range_m;
         assert!(
-            h0 >= -0.1 && h0 < -0.07 && h1 <= 0.1 && h1 > 0.07,
+            (-0.1..-0.07).contains(&h0) && h1 <= 0.1 && h1 > 0.07,
             "{h0} {h1}"
         );
         assert!(sea.samples.iter().all(|s| s.heave_m.abs() <= 0.1));
