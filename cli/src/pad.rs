@@ -15,11 +15,12 @@
 //!   `--seed`, default 0, with [`Deck::build`]; or its `record`), at the vessel at rest at
 //!   the configuration's `platform.start` (x, y, heading ψ), as the pad's pitch α and roll
 //!   β (SPEC 4.3's `[α, β]`, [`DeckMotion::attitude`]). `wave --record DECK.csv` plays a
-//!   recorded deck motion (CSV `time_s,roll_deg,pitch_deg,heave_m`, [`dmpc::sea::DeckRecord`]) from
-//!   its first row. Both conflict with the prescribed wave's `--amplitude` and `--qx`.
-//!   The commands sent follow the sea within the pad's limits: clamped to ±60° and slewed
-//!   at most at 135°/s (the firmware's ramp; the driver rounds them to 0.5°); if the sea
-//!   asks for more, that is said once on stderr. Heave cannot be played (the pad has no
+//!   recorded deck motion (CSV `time_s,roll_deg,pitch_deg,heave_m`,
+//!   [`dmpc::sea::DeckRecord`]) from its first row. Both conflict with the prescribed
+//!   wave's `--amplitude` and `--qx`. The pad is first slewed (at 135°/s) to the sea's
+//!   attitude at t = 0; then the commands follow the sea within the pad's limits: clamped
+//!   to ±60° and slewed at most at 135°/s (the firmware's ramp; the driver rounds them to
+//!   0.5°); if the sea asks for more, that is said once on stderr. Heave cannot be played (the pad has no
 //!   vertical axis): its span is told at the start, and the summary gives the heave's
 //!   range and the largest angle and rate errors between the sea and the pad. A relative
 //!   `record` path in the configuration is read from the working directory, as
