@@ -12,7 +12,8 @@
 //!   platform position, at `--rate-hz`, then levels the pad.
 //! * `wave --sea CONFIG.toml [--seed N]`: plays a deck's motion at sea instead (issue 21):
 //!   the `[sea]` table of a trial configuration (a JONSWAP sea on a vessel, realised from
-//!   `--seed`, default 0, with [`Deck::build`]; or its `record`), at the vessel at rest at
+//!   `--seed`, by default the one a simulated `run` of the configuration meets, from
+//!   the trial's start, with [`Deck::build`]; or its `record`), at the vessel at rest at
 //!   the configuration's `platform.start` (x, y, heading ψ), as the pad's pitch α and roll
 //!   β (SPEC 4.3's `[α, β]`, [`DeckMotion::attitude`]). `wave --record DECK.csv` plays a
 //!   recorded deck motion (CSV `time_s,roll_deg,pitch_deg,heave_m`,
@@ -117,7 +118,9 @@ pub enum PadCommand {
         /// its first row.
         #[arg(long, value_name = "DECK.csv", conflicts_with_all = ["amplitude", "qx"])]
         record: Option<PathBuf>,
-        /// Seed of the sea's realisation (`--sea` with a sea state) [default: 0].
+        /// Seed of the sea's realisation (`--sea` with a sea state) [default: the one a
+        /// simulated `run` of the configuration meets, from its `seed`, from the trial's
+        /// start].
         #[arg(long, requires = "sea", conflicts_with = "record")]
         seed: Option<u64>,
     },
@@ -237,7 +240,7 @@ fn execute(args: &PadArgs) -> Result<Outcome> {
     let replay = match &args.command {
         PadCommand::Wave {
             sea, record, seed, ..
-        } => load_replay(sea.as_deref(), record.as_deref(), seed.unwrap_or(0))?,
+        } => load_replay(sea.as_deref(), record.as_deref(), *seed)?,
         _ => None,
     };
     let interrupt = if args.command.moves_pad() {
@@ -430,12 +433,18 @@ fn wave(
 struct Replay {
     deck: Deck,
     pose: VesselPose,
+    /// The deck's clock at the replay's start, s (the trial's wave-clock offset).
+    t0_secs: f64,
     what: String,
 }
 
 /// Reads the deck of `--sea CONFIG` (its `[sea]` table, realised from `seed`) or of
 /// `--record CSV`; `None` for the prescribed wave. Errors name the flag and the file.
-fn load_replay(sea: Option<&Path>, record: Option<&Path>, seed: u64) -> Result<Option<Replay>> {
+fn load_replay(
+    sea: Option<&Path>,
+    record: Option<&Path>,
+    seed: Option<u64>,
+) -> Result<Option<Replay>> {
     if let Some(path) = sea {
         let name = path.display();
         let text =
@@ -447,6 +456,12 @@ fn load_replay(sea: Option<&Path>, record: Option<&Path>, seed: u64) -> Result<O
             anyhow::bail!(
                 "--sea {name}: the configuration has no [sea] table (a sea state or a record to play)"
             );
+        };
+        // By default the sea a simulated `run` of this configuration meets, from its start.
+        let trial_seeds = dmpc::sim::TrialSeeds::of(&config);
+        let (seed, t0_secs) = match seed {
+            Some(s) => (s, 0.0),
+            None => (trial_seeds.sea, trial_seeds.wave_offset_secs),
         };
         let deck = Deck::build(sea_config, seed)
             .with_context(|| format!("--sea {name}: building its deck"))?;
@@ -465,7 +480,12 @@ fn load_replay(sea: Option<&Path>, record: Option<&Path>, seed: u64) -> Result<O
                 psi.to_degrees()
             ),
         };
-        return Ok(Some(Replay { deck, pose, what }));
+        return Ok(Some(Replay {
+            deck,
+            pose,
+            t0_secs,
+            what,
+        }));
     }
     if let Some(path) = record {
         let config = SeaConfig {
@@ -478,6 +498,7 @@ fn load_replay(sea: Option<&Path>, record: Option<&Path>, seed: u64) -> Result<O
         return Ok(Some(Replay {
             deck,
             pose: VesselPose::default(),
+            t0_secs: 0.0,
             what,
         }));
     }
@@ -540,7 +561,9 @@ fn prescan(r: &Replay, duration: f64, rate_hz: f64) -> (f64, f64, [f64; 2]) {
     let n = (duration * rate_hz).ceil().clamp(1.0, PRESCAN_SAMPLES) as usize;
     let (mut angle, mut rate, mut heave) = (0.0f64, 0.0f64, [f64::INFINITY, f64::NEG_INFINITY]);
     for i in 0..=n {
-        let m = r.deck.motion(&r.pose, duration * i as f64 / n as f64);
+        let m = r
+            .deck
+            .motion(&r.pose, r.t0_secs + duration * i as f64 / n as f64);
         angle = attitude_deg(&m).iter().fold(angle, |a, v| a.max(v.abs()));
         rate = rates_deg_s(&m).iter().fold(rate, |a, v| a.max(v.abs()));
         heave = [heave[0].min(m.heave_m), heave[1].max(m.heave_m)];
@@ -605,7 +628,8 @@ fn sea_wave(
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     // The pad starts level (a pad without commands levels within 520 ms); it is first
     // slewed to the sea's attitude at t = 0, so the replay starts on the sea.
-    let first = attitude_deg(&r.deck.motion(&r.pose, 0.0)).map(|a| a.clamp(-limit_deg, limit_deg));
+    let first =
+        attitude_deg(&r.deck.motion(&r.pose, r.t0_secs)).map(|a| a.clamp(-limit_deg, limit_deg));
     let largest = first[0].abs().max(first[1].abs());
     if largest >= 0.25 {
         println!(
@@ -653,7 +677,7 @@ fn sea_wave(
         if t > duration {
             break;
         }
-        let m = r.deck.motion(&r.pose, t);
+        let m = r.deck.motion(&r.pose, r.t0_secs + t);
         let asked = attitude_deg(&m);
         let asked_rate = rates_deg_s(&m);
         warnings.check(

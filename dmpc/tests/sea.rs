@@ -1,6 +1,12 @@
 //! Trials at sea (issue 21): the deck heaves, rolls and pitches with the Otter in a
 //! JONSWAP sea; the world plays it, the maps see it, the touchdown is on the moving deck.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::field_reassign_with_default,
+    clippy::float_cmp
+)]
+
 use dmpc::models::TiltingPad;
 use dmpc::sea::maps::DeckOracle;
 use dmpc::sea::{Deck, SeaConfig, VesselPose};

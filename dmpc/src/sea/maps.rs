@@ -303,7 +303,7 @@ pub fn sample_deck(
         &[q_hi[0], q_hi[1], t_to],
         seed,
     )?;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5ea_0f_da7a);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0005_ea0f_da7a);
     let mut targets = Vec::with_capacity(n);
     for a in design.chunks_exact_mut(3) {
         let pose = VesselPose {
@@ -391,7 +391,7 @@ mod tests {
         }
         // A zero-mean rate rises half the time: E = σ²/2.
         assert!((rising_mean_square(0.0, 0.09) - 0.045).abs() < 1e-8);
-        assert_eq!(rising_mean_square(0.4, 0.0), 0.16);
-        assert_eq!(rising_mean_square(-0.4, 0.0), 0.0);
+        assert!((rising_mean_square(0.4, 0.0) - 0.16).abs() < 1e-15);
+        assert!(rising_mean_square(-0.4, 0.0).abs() < 1e-15);
     }
 }
