@@ -609,22 +609,7 @@ fn sea_wave(
 ) -> Result<SeaSummary> {
     let limit_deg = f64::from(LIMIT_CDEG) / 100.0;
     let limit_rate = rate_limit_deg_s();
-    println!("playing {} for {duration} s at {rate_hz} Hz", r.what);
-    if let Deck::Record { record, start_secs } = &r.deck {
-        let end = record.span_secs()[1] - start_secs;
-        if end < duration {
-            println!("the record ends {end:.2} s into the replay; the pad then holds its last row");
-        }
-    }
-    let (angle, rate, heave) = prescan(r, duration, rate_hz);
-    println!(
-        "heave is not played: the pad has no vertical axis; the deck's heave here spans ±{:.3} m ({:.3} to {:.3} m)",
-        0.5 * (heave[1] - heave[0]),
-        heave[0],
-        heave[1]
-    );
-    let mut warnings = LimitWarnings::default();
-    warnings.check(angle, rate, "in this replay");
+    let mut warnings = announce(r, duration, rate_hz);
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     // The pad starts level (a pad without commands levels within 520 ms); it is first
     // slewed to the sea's attitude at t = 0, so the replay starts on the sea.
@@ -741,22 +726,7 @@ fn sea_wave(
         });
         if t >= next_print {
             next_print += 0.25;
-            let at = s
-                .emulator
-                .as_ref()
-                .map(|e| {
-                    let p = e.with_emulator(|e| e.model().position_cdeg());
-                    format!(
-                        "{:14.2} {:6.2}",
-                        f64::from(p[0]) / 100.0,
-                        f64::from(p[1]) / 100.0
-                    )
-                })
-                .unwrap_or_default();
-            println!(
-                "{t:7.2} {:13.2} {:6.2} {:15.2} {:6.2}{at}",
-                asked[0], asked[1], applied[0], applied[1]
-            );
+            print_row(s, t, asked, applied);
         }
         let sent = summary.samples.len();
         if !sleep_until(start + period.mul_f64(sent as f64), interrupt) {
@@ -764,7 +734,56 @@ fn sea_wave(
         }
     }
     s.pad.neutral()?;
-    let elapsed = start.elapsed().as_secs_f64();
+    print_summary(&summary, start.elapsed().as_secs_f64(), limit_deg);
+    Ok(summary)
+}
+
+/// What the replay will play, said before it starts: its source, a record's end, the
+/// heave it cannot play and the limits it will hit (the warnings, once each).
+fn announce(r: &Replay, duration: f64, rate_hz: f64) -> LimitWarnings {
+    println!("playing {} for {duration} s at {rate_hz} Hz", r.what);
+    if let Deck::Record { record, start_secs } = &r.deck {
+        let end = record.span_secs()[1] - start_secs;
+        if end < duration {
+            println!("the record ends {end:.2} s into the replay; the pad then holds its last row");
+        }
+    }
+    let (angle, rate, heave) = prescan(r, duration, rate_hz);
+    println!(
+        "heave is not played: the pad has no vertical axis; the deck's heave here spans ±{:.3} m ({:.3} to {:.3} m)",
+        0.5 * (heave[1] - heave[0]),
+        heave[0],
+        heave[1]
+    );
+    let mut warnings = LimitWarnings::default();
+    warnings.check(angle, rate, "in this replay");
+    warnings
+}
+
+/// One row of the sea's table: time, asked and applied pitch and roll (deg), and where the
+/// emulated pad is, if it is emulated.
+fn print_row(s: &Session, t: f64, asked: [f64; 2], applied: [f64; 2]) {
+    let at = s
+        .emulator
+        .as_ref()
+        .map(|e| {
+            let p = e.with_emulator(|e| e.model().position_cdeg());
+            format!(
+                "{:14.2} {:6.2}",
+                f64::from(p[0]) / 100.0,
+                f64::from(p[1]) / 100.0
+            )
+        })
+        .unwrap_or_default();
+    println!(
+        "{t:7.2} {:13.2} {:6.2} {:15.2} {:6.2}{at}",
+        asked[0], asked[1], applied[0], applied[1]
+    );
+}
+
+/// The sea's summary: commands and rate, the heave not played, the largest errors.
+fn print_summary(summary: &SeaSummary, elapsed: f64, limit_deg: f64) {
+    let limit_rate = rate_limit_deg_s();
     let sent = summary.samples.len();
     let [h0, h1] = summary.heave_range_m;
     println!(
@@ -779,7 +798,6 @@ fn sea_wave(
     println!(
         "largest error asked − applied: pitch {ea:.2}°, roll {eb:.2}° (limits ±{limit_deg}°, {limit_rate}°/s, 0.5° rounding); rate: pitch {ra:.1}°/s, roll {rb:.1}°/s"
     );
-    Ok(summary)
 }
 
 #[cfg(test)]

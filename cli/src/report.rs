@@ -604,6 +604,8 @@ fn axis_slug(axis: &str) -> &'static str {
         "latency"
     } else if axis.contains("outage") {
         "outage"
+    } else if axis.contains("significant wave height") {
+        "height"
     } else {
         "amplitude"
     }
@@ -969,6 +971,32 @@ pub fn write_report(
                         .collect();
                     md.push_str(&crate::sea_report::section(&rs));
                     md.push('\n');
+                    let stem = format!("{}-touchdowns", crate::summary::stem(e, *p));
+                    render(
+                        dir,
+                        &stem,
+                        (800, 600),
+                        &Scatter {
+                            title: format!(
+                                "{}: touchdown tilt and speed relative to the deck (× = failed)",
+                                stem
+                            ),
+                            x_desc: "touchdown tilt (deg)",
+                            y_desc: "touchdown speed relative to the deck (m/s)",
+                            x_range: 0.0..12.0,
+                            y_range: -0.2..1.2,
+                            square: None,
+                            data_box: None,
+                            records: &rs,
+                            strategies: e.strategies(),
+                            value: |r| (r.result.touchdown_tilt_deg, r.result.touchdown_speed_m_s),
+                        },
+                    )?;
+                    let caption = "Every touchdown at sea, all three seas: its tilt and its speed relative to the heaving deck (a landing fails above 0.5 m/s); failures marked ×, time-outs (no touchdown) not shown.";
+                    let _ = writeln!(
+                        md,
+                        "![{caption}]({stem}.png)\n\n*{caption}* ([SVG]({stem}.svg))\n"
+                    );
                 }
                 for (stem, caption) in sweep_figures(dir, e, *p, c)? {
                     let _ = writeln!(

@@ -134,6 +134,21 @@ impl From<crate::config::ConfigError> for DistributedError {
     }
 }
 
+/// The distributed agents do not run at sea yet: the maps at sea follow the simulated
+/// deck in-process, and the processes do not carry the deck's measurements.
+fn refuse_sea(config: &TrialConfig) -> Result<(), DistributedError> {
+    if config.sea.is_none() {
+        return Ok(());
+    }
+    Err(DistributedError::Sim(SimError::Config(
+        crate::config::ConfigError::Invalid {
+            field: "sea".into(),
+            reason: "the distributed agents do not run at sea yet (run the trial in-process)"
+                .into(),
+        },
+    )))
+}
+
 /// How the simulated world's time runs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -1119,17 +1134,7 @@ pub fn run_agent(
     on_running: &mut dyn FnMut(),
 ) -> Result<AgentReport, DistributedError> {
     config.validate()?;
-    if config.sea.is_some() {
-        // The maps at sea follow the simulated deck in-process; the processes do not
-        // carry the deck's measurements yet.
-        return Err(DistributedError::Sim(SimError::Config(
-            crate::config::ConfigError::Invalid {
-                field: "sea".into(),
-                reason: "the distributed agents do not run at sea yet (run the trial in-process)"
-                    .into(),
-            },
-        )));
-    }
+    refuse_sea(config)?;
     let d = &config.distributed;
     let Agents {
         multirotor,

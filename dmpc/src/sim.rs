@@ -1609,10 +1609,30 @@ pub fn run_trial(
         multirotor.phase(),
     ));
 
+    Ok(trial_result(
+        &world,
+        touchdown.as_ref(),
+        t_end,
+        (&multirotor, &platform),
+        [&to_platform, &to_multirotor],
+        landing_allowed,
+    ))
+}
+
+/// The metrics of a trial of [`run_trial`] that ended at `t_end` (s): the world's part,
+/// the agents' (solves, aborts, λ) and the links'.
+fn trial_result(
+    world: &World,
+    touchdown: Option<&Touchdown>,
+    t_end: f64,
+    (multirotor, platform): (&MultirotorAgent, &PlatformAgent),
+    [to_platform, to_multirotor]: [&SimChannel; 2],
+    landing_allowed: f64,
+) -> TrialResult {
     let (lambda_w, lambda_v) = platform.lambdas();
-    let world_part = world.result(touchdown.as_ref(), t_end);
+    let world_part = world.result(touchdown, t_end);
     let gave_up = multirotor.gave_up().filter(|_| touchdown.is_none());
-    Ok(TrialResult {
+    TrialResult {
         outcome: if gave_up.is_some() {
             Outcome::GaveUp
         } else {
@@ -1634,7 +1654,7 @@ pub fn run_trial(
         messages_unknown_sender: 0,
         platform_lambdas: [lambda_w, lambda_v],
         ..world_part
-    })
+    }
 }
 
 /// The pose feedback of [`run_trial`]: what a receiver of the poses decodes (bit for bit

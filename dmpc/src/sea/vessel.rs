@@ -352,6 +352,7 @@ mod tests {
         let sea = SeaState {
             spreading_exponent: 0.0,
             directions: 1,
+            direction_rad: 0.0,
             ..SeaState::default()
         };
         let comps = sea.realise(3).unwrap();
