@@ -1064,17 +1064,18 @@ impl World {
         let c = &x_s;
         let cx = c[0] + n.normal(s.position_noise_m);
         let cy = c[1] + n.normal(s.position_noise_m);
+        let deck_z_offset = if self.deck.is_some() {
+            self.deck_motion.heave_m + n.normal(s.position_noise_m)
+        } else {
+            0.0
+        };
         let heading = c[2] + n.normal(s.attitude_noise_rad);
         let carrier = Pose {
             vehicle: Vehicle::Carrier,
-            // The deck's height as motion capture sees it (heaving at sea).
-            position_m: [
-                cx,
-                cy,
-                self.config.platform.deck_height_m
-                    + self.deck_motion.heave_m
-                    + n.normal(s.position_noise_m),
-            ],
+            // The deck's height as motion capture sees it: heaving at sea, with the
+            // sensor's noise (drawn only there, so the trials off the sea keep their
+            // noise streams).
+            position_m: [cx, cy, self.config.platform.deck_height_m + deck_z_offset],
             orientation_wxyz: quaternion_from_rpy(0.0, 0.0, heading),
             velocity_mps: [u_s[0] * c[2].cos(), u_s[0] * c[2].sin(), 0.0],
         };
