@@ -11,16 +11,8 @@ use dmpc::{Outcome, Strategy};
 /// The median of the finite values (NaN if none).
 fn median(mut v: Vec<f64>) -> f64 {
     v.retain(|x| x.is_finite());
-    if v.is_empty() {
-        return f64::NAN;
-    }
     v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    dmpc::sim::quantile(&v, 0.5)
 }
 
 /// One cell: a strategy at one sea state.

@@ -167,14 +167,7 @@ impl Deck {
             Deck::Sea { components, vessel } => components
                 .iter()
                 .map(|c| {
-                    let (sd, cd) = c.direction_rad.sin_cos();
-                    let v = pose.velocity_m_s;
-                    let omega_e = c.omega_rad_s - c.wavenumber_rad_m * (v[0] * cd + v[1] * sd);
-                    let h = vessel.rao(
-                        c.wavenumber_rad_m,
-                        c.direction_rad - pose.heading_rad,
-                        omega_e,
-                    );
+                    let (_, h) = vessel.encounter(c, pose);
                     let gain = h[1].0.powi(2) + h[1].1.powi(2) + h[2].0.powi(2) + h[2].1.powi(2);
                     0.5 * c.amplitude_m.powi(2) * gain
                 })
@@ -194,14 +187,7 @@ impl Deck {
                 components
                     .iter()
                     .map(|c| {
-                        let (sd, cd) = c.direction_rad.sin_cos();
-                        let v = pose.velocity_m_s;
-                        let omega_e = c.omega_rad_s - c.wavenumber_rad_m * (v[0] * cd + v[1] * sd);
-                        let h = vessel.rao(
-                            c.wavenumber_rad_m,
-                            c.direction_rad - pose.heading_rad,
-                            omega_e,
-                        );
+                        let (omega_e, h) = vessel.encounter(c, pose);
                         let re = h[0].0 - xb * h[2].0 + yb * h[1].0;
                         let im = h[0].1 - xb * h[2].1 + yb * h[1].1;
                         0.5 * (c.amplitude_m * omega_e).powi(2) * (re * re + im * im)

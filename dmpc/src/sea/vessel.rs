@@ -211,6 +211,17 @@ impl Vessel {
         [0, 1, 2].map(|j| cmul(s[j], self.amplification(j, omega_e)))
     }
 
+    /// The encounter frequency `ω_e = ω − k·v` of component `c` seen from a vessel at
+    /// `pose`, and its RAOs there ([`Vessel::rao`], `β` the wave's direction off the bow).
+    #[must_use]
+    pub fn encounter(&self, c: &Component, pose: &VesselPose) -> (f64, [C; 3]) {
+        let (sd, cd) = c.direction_rad.sin_cos();
+        let [vx, vy] = pose.velocity_m_s;
+        let omega_e = c.omega_rad_s - c.wavenumber_rad_m * (vx * cd + vy * sd);
+        let beta = c.direction_rad - pose.heading_rad;
+        (omega_e, self.rao(c.wavenumber_rad_m, beta, omega_e))
+    }
+
     /// The deck's motion at the pad at time `t_secs` for the sea `components` and the
     /// vessel's `pose` (quasi-steady: the RAOs at the current heading and encounter
     /// frequencies).
@@ -222,20 +233,13 @@ impl Vessel {
         t_secs: f64,
     ) -> DeckMotion {
         let [px, py] = pose.position_m;
-        let [vx, vy] = pose.velocity_m_s;
         let mut out = [0.0_f64; 3];
         let mut rate = [0.0_f64; 3];
         for c in components {
-            let (sd, cd) = c.direction_rad.sin_cos();
-            let omega_e = c.omega_rad_s - c.wavenumber_rad_m * (vx * cd + vy * sd);
-            let beta = c.direction_rad - pose.heading_rad;
+            let (omega_e, rao) = self.encounter(c, pose);
             let chi = c.phase_at(t_secs, px, py);
             let e = (chi.cos(), chi.sin());
-            for (j, h) in self
-                .rao(c.wavenumber_rad_m, beta, omega_e)
-                .iter()
-                .enumerate()
-            {
+            for (j, h) in rao.iter().enumerate() {
                 let z = cmul(*h, e);
                 out[j] += c.amplitude_m * z.0;
                 // d/dt Re(H a e^{iχ}) = Re(i ω_e H a e^{iχ}) = −ω_e a Im(H e^{iχ}).
