@@ -165,6 +165,12 @@ pub fn capture_times(args: &ExportArgs, time_limit_secs: f64) -> Result<Vec<f64>
 pub fn capture(args: &ExportArgs) -> Result<Vec<OcpInstance>> {
     let config = config_of(args.config.as_deref(), &args.trial)?;
     let times = capture_times(args, config.time_limit_secs)?;
+    ensure!(
+        AgentKind::from(args.agent) != AgentKind::Platform
+            || config.platform.carrier == dmpc::config::CarrierKind::Unicycle,
+        "platform.carrier = \"usv\": the instance format (SPEC 10) has no vessel; \
+         export the multirotor's OCP, or the platform's on the unicycle"
+    );
     let map = map_of(&config)?;
     let mut cap = Capture {
         agent: args.agent.into(),

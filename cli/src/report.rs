@@ -750,7 +750,7 @@ pub fn figures(
         "Touchdown tilt per start and strategy (the paper's box plots): boxes from the lower to the upper quartile with the median, whiskers to the most extreme trial within 1.5 IQR, open circles beyond.".to_string(),
     ));
 
-    let a = base.platform.model.arena_half_width;
+    let a = base.platform.arena_half_width_m();
     let stem = format!("{name}-landing-xy");
     render(
         dir,

@@ -13,13 +13,16 @@ use solver::{AutoDiff, HessianMode, Settings, SolveError, Solver, Status};
 
 use crate::channel::{AgentKind, GoalInbox, GoalMessage, Rejection};
 use crate::config::GateStatistic;
-use crate::config::{MultirotorConfig, PlatformConfig, SolveMode};
+use crate::config::{CarrierKind, MultirotorConfig, PlatformConfig, SolveMode};
 use crate::freshness::{FreshnessLimits, PeerGoal};
 use crate::instance::{self, OcpInstance};
+use crate::models::Carrier;
+use crate::models::carrier::NU as CARRIER_NU;
 use crate::models::multirotor::{NU as MR_NU, NX as MR_NX};
-use crate::models::unicycle::{NU as UC_NU, NX as UC_NX};
+use crate::models::unicycle::NX as UC_NX;
 use crate::mpc::multirotor::{self, MultirotorOcp, Param};
-use crate::mpc::platform::{self, PlatformOcp};
+use crate::mpc::platform::{self, CarrierOcp, PlatformOcp, PlatformWeights};
+use crate::mpc::usv_platform::{self, UsvPlatformOcp};
 use crate::strategy::{self, Strategy};
 use crate::tilt::{TiltMap, rms_tilt_over_period};
 
@@ -879,8 +882,9 @@ pub fn safe_hold_input(
 /// What the platform decided in one period.
 #[derive(Debug, Clone)]
 pub struct PlatformDecision {
-    /// Command `[v, ω]` to hold until the next period.
-    pub input: [f64; UC_NU],
+    /// Command to hold until the next period: `[v, ω]` on the unicycle, `[X, N]` on the
+    /// vessel.
+    pub input: [f64; CARRIER_NU],
     /// Its goal message (with "landing possible").
     pub message: GoalMessage,
     /// Where the command came from.
@@ -889,16 +893,80 @@ pub struct PlatformDecision {
     pub predicted_positions: Vec<[f64; 2]>,
 }
 
-/// The platform agent.
+/// The platform's solver on its carrier.
+#[derive(Debug)]
+enum CarrierSolver {
+    /// SPEC 4.2's unicycle.
+    Unicycle(Box<Solver<AutoDiff<PlatformOcp, { platform::NZ }>>>),
+    /// The surface vessel (issue 21).
+    Usv(Box<Solver<AutoDiff<UsvPlatformOcp, { usv_platform::NZ }>>>),
+}
+
+impl CarrierSolver {
+    /// One solve from `x0` toward the multirotor's goal `target`.
+    fn solve(
+        &mut self,
+        mode: SolveMode,
+        x0: &[f64],
+        target: &[f64; 2],
+    ) -> Result<&solver::Solution, SolveError> {
+        match (self, mode) {
+            (Self::Unicycle(s), SolveMode::Rti) => s.solve_rti(x0, target),
+            (Self::Unicycle(s), SolveMode::Converged) => s.solve(x0, target),
+            (Self::Usv(s), SolveMode::Rti) => s.solve_rti(x0, target),
+            (Self::Usv(s), SolveMode::Converged) => s.solve(x0, target),
+        }
+    }
+
+    fn reset(&mut self) {
+        match self {
+            Self::Unicycle(s) => s.reset(),
+            Self::Usv(s) => s.reset(),
+        }
+    }
+
+    /// The carrier's state width.
+    fn nx(&self) -> usize {
+        match self {
+            Self::Unicycle(_) => UC_NX,
+            Self::Usv(_) => crate::models::usv::NX,
+        }
+    }
+}
+
+/// The platform's OCP on `model` with `weights` and the agent's map, λ and goal box.
+fn platform_ocp<C: Carrier>(
+    model: C,
+    weights: PlatformWeights,
+    config: &PlatformConfig,
+    map: Option<Rc<dyn TiltMap>>,
+    (lambda_w, lambda_v): (f64, f64),
+    (goal_lb, goal_ub): ([f64; 2], [f64; 2]),
+) -> CarrierOcp<C> {
+    CarrierOcp {
+        model,
+        horizon: config.mpc.horizon,
+        dt_secs: config.mpc.dt_secs,
+        weights,
+        map,
+        lambda_w,
+        lambda_v,
+        n_w: config.n_w,
+        goal_lb,
+        goal_ub,
+    }
+}
+
+/// The platform agent, on the unicycle or the surface vessel (`platform.carrier`).
 #[derive(Debug)]
 pub struct PlatformAgent {
     config: PlatformConfig,
     limits: FreshnessLimits,
     peer: PeerGoal,
     possible: bool,
-    solver: Solver<AutoDiff<PlatformOcp, { platform::NZ }>>,
-    state_lb: [f64; UC_NX],
-    state_ub: [f64; UC_NX],
+    solver: CarrierSolver,
+    state_lb: Vec<f64>,
+    state_ub: Vec<f64>,
     inbox: GoalInbox,
     goal: [f64; 2],
     seq: u64,
@@ -928,7 +996,7 @@ impl PlatformAgent {
         weights_map: Option<Rc<dyn TiltMap>>,
         data_box: Option<([f64; 2], [f64; 2])>,
     ) -> Result<Self, SolveError> {
-        let a = config.model.arena_half_width;
+        let a = config.arena_half_width_m();
         let mut goal_lb = [-a, -a];
         let mut goal_ub = [a, a];
         if let Some((lo, hi)) = data_box
@@ -962,27 +1030,35 @@ impl PlatformAgent {
                 });
             }
         }
-        let ocp = PlatformOcp {
-            model: config.model.clone(),
-            horizon: config.mpc.horizon,
-            dt_secs: config.mpc.dt_secs,
-            weights: config.weights.clone(),
-            map,
-            lambda_w,
-            lambda_v,
-            n_w: config.n_w,
-            goal_lb,
-            goal_ub,
-        };
-        let bounds = ocp.bounds();
-        let (state_lb, state_ub) = ocp.model.state_bounds();
         let settings = settings_for(
             config.mpc.mode,
             HessianMode::Exact,
             config.mpc.max_iter,
             config.mpc.tol,
         );
-        let solver = Solver::new(AutoDiff::new(ocp)?, &bounds, settings)?;
+        let lambdas = (lambda_w, lambda_v);
+        let goal_box = (goal_lb, goal_ub);
+        let (solver, (state_lb, state_ub)) = match config.carrier {
+            CarrierKind::Unicycle => {
+                let w = config.weights.clone();
+                let ocp = platform_ocp(config.model.clone(), w, config, map, lambdas, goal_box);
+                let (bounds, state_box) = (ocp.bounds(), ocp.model.state_box());
+                let s = Solver::new(AutoDiff::new(ocp)?, &bounds, settings)?;
+                (CarrierSolver::Unicycle(Box::new(s)), state_box)
+            }
+            CarrierKind::Usv => {
+                let u = &config.usv;
+                let w = u.weights.clone().into();
+                let ocp = platform_ocp(u.model.clone(), w, config, map, lambdas, goal_box);
+                let (bounds, state_box) = (ocp.bounds(), ocp.model.state_box());
+                let settings = Settings {
+                    hessian: HessianMode::Hybrid,
+                    ..settings
+                };
+                let s = Solver::new(AutoDiff::new(ocp)?, &bounds, settings)?;
+                (CarrierSolver::Usv(Box::new(s)), state_box)
+            }
+        };
         let goal = [
             config.start[0].clamp(goal_lb[0], goal_ub[0]),
             config.start[1].clamp(goal_lb[1], goal_ub[1]),
@@ -1010,7 +1086,8 @@ impl PlatformAgent {
 
     /// Asks the next [`Self::step`] to record its OCP as an instance file (SPEC 10);
     /// `t_wave_secs` is the wave clock at that step (informational: the platform's OCP
-    /// averages the map over a whole period).
+    /// averages the map over a whole period). On the unicycle only: SPEC 10's format has
+    /// no vessel, and `dmpc-cli export-ocp` refuses `carrier = "usv"` for the platform.
     pub fn capture_next_solve(&mut self, t_wave_secs: f64) {
         self.capture = Some(t_wave_secs);
     }
@@ -1026,10 +1103,13 @@ impl PlatformAgent {
         t_wave_secs: f64,
         x0: &[f64; UC_NX],
         target: [f64; 2],
-    ) -> OcpInstance {
-        let ocp = self.solver.functions_mut().model().clone();
+    ) -> Option<OcpInstance> {
+        let CarrierSolver::Unicycle(solver) = &mut self.solver else {
+            return None;
+        };
+        let ocp = solver.functions_mut().model().clone();
         let bounds = ocp.bounds();
-        let prev = self.solver.solution();
+        let prev = solver.solution();
         let guess = instance::solver_start(
             self.warm
                 .then_some((prev.x.as_slice(), prev.u.as_slice(), prev.p.as_slice())),
@@ -1037,8 +1117,8 @@ impl PlatformAgent {
             &bounds,
             ocp.horizon,
         );
-        let settings = self.solver.settings();
-        OcpInstance {
+        let settings = solver.settings();
+        Some(OcpInstance {
             format: instance::INSTANCE_FORMAT.into(),
             version: instance::INSTANCE_VERSION,
             agent: AgentKind::Platform,
@@ -1076,7 +1156,7 @@ impl PlatformAgent {
                 tol: settings.tol,
                 max_iter: self.config.mpc.max_iter,
             }),
-        }
+        })
     }
 
     /// "Landing possible" (SPEC 7.1) with hysteresis: set when the multirotor's goal is
@@ -1098,6 +1178,12 @@ impl PlatformAgent {
     #[must_use]
     pub fn lambdas(&self) -> (f64, f64) {
         (self.lambda_w, self.lambda_v)
+    }
+
+    /// The lowest multirotor goal the inbox takes, m (default: the deck's height; at sea
+    /// the deck's height less its heave envelope).
+    pub fn set_min_goal_altitude_m(&mut self, min_altitude_m: f64) {
+        self.inbox.set_min_altitude_m(min_altitude_m);
     }
 
     /// Forgets the other agent's last goal: it was lost (nothing stale is acted on) or
@@ -1133,22 +1219,39 @@ impl PlatformAgent {
         self.goal
     }
 
-    /// One period at `now_secs` with the measured state `[px, py, ψ]`.
-    pub fn step(&mut self, now_secs: f64, measured: &[f64; UC_NX]) -> PlatformDecision {
+    /// The carrier's state width: the measurement [`Self::step`] takes.
+    #[must_use]
+    pub fn state_width(&self) -> usize {
+        self.solver.nx()
+    }
+
+    /// One period at `now_secs` with the measured carrier state: `[px, py, ψ]` on the
+    /// unicycle, `[x_n, y_n, ψ, u, v, r]` on the vessel. A measurement of the wrong width
+    /// counts as a failed solve (the fallback acts).
+    pub fn step(&mut self, now_secs: f64, measured: &[f64]) -> PlatformDecision {
         self.peer.observe(self.inbox.latest(), now_secs);
         let fresh = self.peer.fresh(now_secs, &self.limits).copied();
         let target = self.peer.goal_xy().unwrap_or(self.goal);
-        let mut x0 = *measured;
+        let nx = self.solver.nx();
+        let mut x0 = measured.to_vec();
+        x0.resize(nx, f64::NAN);
         clamp_into(&mut x0, &self.state_lb, &self.state_ub);
         if let Some(t_wave) = self.capture.take()
             && x0.iter().all(|v| v.is_finite())
+            && let Ok(x0_uc) = <[f64; UC_NX]>::try_from(x0.as_slice())
         {
-            let inst = self.instance_of(now_secs, t_wave, &x0, target);
-            self.captured = Some(Box::new(inst));
+            self.captured = self
+                .instance_of(now_secs, t_wave, &x0_uc, target)
+                .map(Box::new);
         }
-        let outcome = match self.config.mpc.mode {
-            SolveMode::Rti => self.solver.solve_rti(&x0, &target),
-            SolveMode::Converged => self.solver.solve(&x0, &target),
+        let outcome = if measured.len() == nx {
+            self.solver.solve(self.config.mpc.mode, &x0, &target)
+        } else {
+            Err(SolveError::Problem(solver::ProblemError::Dimension {
+                what: "platform measurement",
+                expected: nx,
+                got: measured.len(),
+            }))
         };
         let mut source = CommandSource::Solver;
         let mut predicted_positions = Vec::new();
@@ -1170,7 +1273,7 @@ impl PlatformAgent {
                 self.plan.t0_secs = now_secs;
                 self.plan.inputs.clone_from(&sol.u);
                 self.plan.states.clone_from(&sol.x);
-                predicted_positions = sol.x.chunks_exact(UC_NX).map(|x| [x[0], x[1]]).collect();
+                predicted_positions = sol.x.chunks_exact(nx).map(|x| [x[0], x[1]]).collect();
                 let u = sol.input(0);
                 [u[0], u[1]]
             }
@@ -1190,7 +1293,10 @@ impl PlatformAgent {
                 self.stats.failures += 1;
                 self.solver.reset();
                 self.warm = false;
-                if let Some(u) = self.plan.input_at(now_secs, self.config.mpc.dt_secs, UC_NU) {
+                if let Some(u) = self
+                    .plan
+                    .input_at(now_secs, self.config.mpc.dt_secs, CARRIER_NU)
+                {
                     source = CommandSource::PreviousPlan;
                     self.stats.fallback_plan += 1;
                     [u[0], u[1]]

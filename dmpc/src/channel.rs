@@ -192,6 +192,12 @@ impl GoalInbox {
         }
     }
 
+    /// Lowers (or raises) the floor of the multirotor's goals, m: at sea the deck heaves
+    /// below its nominal height, and the multirotor's goal follows it down.
+    pub fn set_min_altitude_m(&mut self, min_altitude_m: f64) {
+        self.min_altitude_m = min_altitude_m;
+    }
+
     /// Offers a message.
     ///
     /// # Errors

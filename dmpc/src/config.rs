@@ -10,8 +10,8 @@ mod ranges;
 
 pub use crate::channel::ChannelConfig;
 use crate::freshness::FreshnessLimits;
-use crate::models::{Multirotor, TiltingPad, Unicycle};
-use crate::mpc::{MultirotorWeights, PlatformWeights};
+use crate::models::{Multirotor, TiltingPad, Unicycle, Usv};
+use crate::mpc::{MultirotorWeights, PlatformWeights, UsvPlatformWeights};
 use crate::strategy::Strategy;
 use crate::tilt::WaveModel;
 
@@ -312,13 +312,19 @@ impl MultirotorConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlatformConfig {
-    /// Carrier model and limits (SPEC 4.2).
+    /// Which carrier the platform rides: the SPEC's unicycle (`model`, `weights`) or the
+    /// surface vessel of issue 21 (`usv`).
+    pub carrier: CarrierKind,
+    /// The unicycle carrier's model and limits (SPEC 4.2).
     pub model: Unicycle,
     /// MPC loop.
     pub mpc: MpcConfig<PlatformMpc>,
-    /// OCP weights (SPEC 7.3).
+    /// The unicycle's OCP weights (SPEC 7.3).
     pub weights: PlatformWeights,
-    /// Start `[px, py, ψ]`, m and rad.
+    /// The surface vessel, its OCP weights and its own velocity sensing (with
+    /// `carrier = "usv"`).
+    pub usv: UsvCarrierConfig,
+    /// Start `[px, py, ψ]`, m and rad (the vessel starts at rest).
     pub start: [f64; 3],
     /// Deck height `z_d`, m.
     pub deck_height_m: f64,
@@ -340,9 +346,11 @@ pub struct PlatformConfig {
 impl Default for PlatformConfig {
     fn default() -> Self {
         Self {
+            carrier: CarrierKind::Unicycle,
             model: Unicycle::default(),
             mpc: MpcConfig::default(),
             weights: PlatformWeights::default(),
+            usv: UsvCarrierConfig::default(),
             start: [1.0, 1.0, 0.0],
             deck_height_m: 1.0,
             epsilon_p_m: 0.05,
@@ -351,6 +359,67 @@ impl Default for PlatformConfig {
             lambda_w: None,
             lambda_v: None,
             goal_in_data_box: true,
+        }
+    }
+}
+
+impl PlatformConfig {
+    /// The carrier's arena half-width, m (`model.arena_half_width` or
+    /// `usv.model.arena_half_width_m`).
+    #[must_use]
+    pub fn arena_half_width_m(&self) -> f64 {
+        match self.carrier {
+            CarrierKind::Unicycle => self.model.arena_half_width,
+            CarrierKind::Usv => self.usv.model.arena_half_width_m,
+        }
+    }
+
+    /// The carrier's state width (3 on the unicycle, 6 on the vessel).
+    #[must_use]
+    pub fn carrier_nx(&self) -> usize {
+        match self.carrier {
+            CarrierKind::Unicycle => crate::models::unicycle::NX,
+            CarrierKind::Usv => crate::models::usv::NX,
+        }
+    }
+}
+
+/// The platform's carrier.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CarrierKind {
+    /// SPEC 4.2's unicycle, state `[p_x, p_y, ψ]`, input `[v, ω]`.
+    #[default]
+    Unicycle,
+    /// Fossen's 3-DOF surface vessel ([`Usv`], the Otter by default), state
+    /// `[x_n, y_n, ψ, u, v, r]`, input `[X, N]`.
+    Usv,
+}
+
+/// The surface vessel as the carrier (`[platform.usv]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct UsvCarrierConfig {
+    /// The vessel's manoeuvring model and limits.
+    pub model: Usv,
+    /// Its OCP weights (their own defaults: forces, not speeds, are penalised).
+    pub weights: UsvPlatformWeights,
+    /// Noise (standard deviation) of the vessel's own surge and sway speed measurement
+    /// (its navigation filter's), m/s.
+    pub speed_noise_m_s: f64,
+    /// Noise of its yaw-rate measurement (its gyro's), rad/s.
+    pub yaw_rate_noise_rad_s: f64,
+}
+
+impl Default for UsvCarrierConfig {
+    /// The Otter, its weights, and a GNSS-INS's 0.02 m/s and a MEMS gyro's 0.005 rad/s
+    /// (docs/DECISIONS.md, "The vessel as the carrier").
+    fn default() -> Self {
+        Self {
+            model: Usv::default(),
+            weights: UsvPlatformWeights::default(),
+            speed_noise_m_s: 0.02,
+            yaw_rate_noise_rad_s: 0.005,
         }
     }
 }
@@ -783,6 +852,9 @@ fn validate_multirotor(m: &MultirotorConfig) -> Result<(), ConfigError> {
 /// The platform's loop, model and weights (`[platform]`, before its start).
 fn validate_platform_vehicle(p: &PlatformConfig) -> Result<(), ConfigError> {
     p.mpc.validate("platform.mpc")?;
+    if p.carrier == CarrierKind::Usv {
+        return validate_usv_carrier(p);
+    }
     positive("platform.model.max_speed", p.model.max_speed)?;
     positive("platform.model.max_turn_rate", p.model.max_turn_rate)?;
     positive("platform.model.arena_half_width", p.model.arena_half_width)?;
@@ -799,9 +871,44 @@ fn validate_platform_vehicle(p: &PlatformConfig) -> Result<(), ConfigError> {
     Ok(())
 }
 
+/// The vessel carrier (`[platform.usv]`): its model, weights and noise, through the OCP's
+/// own checks ([`crate::mpc::UsvPlatformOcp::validate`]).
+fn validate_usv_carrier(p: &PlatformConfig) -> Result<(), ConfigError> {
+    let u = &p.usv;
+    let ocp = crate::mpc::UsvPlatformOcp {
+        model: u.model.clone(),
+        weights: u.weights.clone().into(),
+        horizon: p.mpc.horizon,
+        dt_secs: p.mpc.dt_secs,
+        ..Default::default()
+    };
+    ocp.validate().map_err(|e| {
+        let field = match e {
+            crate::mpc::usv_platform::UsvPlatformError::Model(m) => {
+                format!("platform.usv.model.{}", m.field())
+            }
+            crate::mpc::usv_platform::UsvPlatformError::Invalid { field }
+            | crate::mpc::usv_platform::UsvPlatformError::Empty { field } => {
+                format!("platform.usv.{field}")
+            }
+            crate::mpc::usv_platform::UsvPlatformError::GoalBox => "platform.usv".into(),
+        };
+        invalid(&field, e.to_string())
+    })?;
+    if u.weights.r.contains(&0.0) {
+        return Err(invalid(
+            "platform.usv.weights.r",
+            "input weights must be positive",
+        ));
+    }
+    nonnegative("platform.usv.speed_noise_m_s", u.speed_noise_m_s)?;
+    nonnegative("platform.usv.yaw_rate_noise_rad_s", u.yaw_rate_noise_rad_s)?;
+    Ok(())
+}
+
 /// Both start positions: finite, inside the arena, the multirotor above the deck.
 fn validate_starts(m: &MultirotorConfig, p: &PlatformConfig) -> Result<(), ConfigError> {
-    let a = p.model.arena_half_width;
+    let a = p.arena_half_width_m();
     for (i, &x) in p.start.iter().enumerate() {
         finite(&format!("platform.start[{i}]"), x)?;
     }

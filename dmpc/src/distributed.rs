@@ -134,19 +134,32 @@ impl From<crate::config::ConfigError> for DistributedError {
     }
 }
 
-/// The distributed agents do not run at sea yet: the maps at sea follow the simulated
-/// deck in-process, and the processes do not carry the deck's measurements.
+/// The distributed system does not run at sea or on the vessel yet: the maps at sea follow
+/// the simulated deck in-process, the processes do not carry the deck's measurements, and
+/// the wire's carrier command and its limits ([`CommandLimits`]) are the unicycle's.
 fn refuse_sea(config: &TrialConfig) -> Result<(), DistributedError> {
-    if config.sea.is_none() {
-        return Ok(());
+    let refused = |field: &str, reason: &str| {
+        Err(DistributedError::Sim(SimError::Config(
+            crate::config::ConfigError::Invalid {
+                field: field.into(),
+                reason: reason.into(),
+            },
+        )))
+    };
+    if config.sea.is_some() {
+        return refused(
+            "sea",
+            "the distributed agents do not run at sea yet (run the trial in-process)",
+        );
     }
-    Err(DistributedError::Sim(SimError::Config(
-        crate::config::ConfigError::Invalid {
-            field: "sea".into(),
-            reason: "the distributed agents do not run at sea yet (run the trial in-process)"
-                .into(),
-        },
-    )))
+    if config.platform.carrier != crate::config::CarrierKind::Unicycle {
+        return refused(
+            "platform.carrier",
+            "the distributed system runs the unicycle carrier only (the vessel's [X, N] \
+             commands have no wire form yet; run the trial in-process)",
+        );
+    }
+    Ok(())
 }
 
 /// How the simulated world's time runs.
@@ -890,6 +903,7 @@ pub fn run_world(
     on_running: &mut dyn FnMut(),
 ) -> Result<WorldReport, DistributedError> {
     config.validate()?;
+    refuse_sea(config)?;
     let online = config.strategy.uses_gp() && config.gp.online;
     let model = config.multirotor.model.clone();
     let initial = Commands {

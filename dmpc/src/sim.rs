@@ -15,7 +15,7 @@ use crate::agent::{
     PlatformDecision, SolveStats,
 };
 use crate::channel::{AgentKind, Channel, ChannelStats, GoalMessage, SimChannel, standard_normal};
-use crate::config::TrialConfig;
+use crate::config::{CarrierKind, TrialConfig};
 use crate::instance::{InstanceSource, OcpInstance};
 use crate::models::multirotor::NX as MR_NX;
 use crate::models::{PadPlane, ServoPad, TiltingPad};
@@ -449,10 +449,12 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
     let mut weights_map: Option<Rc<dyn TiltMap>> = None;
     let mut data_box = None;
     let mut live = None;
+    let mut heave_envelope_m = 0.0;
     let map: Rc<dyn TiltMap> = if let Some(sea) = &config.sea {
         let m = sea_map(config, sea)?;
         data_box = m.data_box;
         live = m.live;
+        heave_envelope_m = m.heave_envelope_m;
         m.map
     } else if strategy.uses_predictor() {
         return Err(SimError::NeedsSea(strategy.name()));
@@ -480,7 +482,7 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
     let pc = &config.platform;
     let mc = &config.multirotor;
     let z_d = pc.deck_height_m;
-    let arena = pc.model.arena_half_width;
+    let arena = pc.arena_half_width_m();
     let side = config.pad.side_m;
     let multirotor = MultirotorAgent::new(mc, strategy, z_d, side, arena, Some(Rc::clone(&map)))
         .map_err(|source| SimError::Solver {
@@ -499,6 +501,11 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
         agent: "platform",
         source,
     })?;
+    let mut platform = platform;
+    if heave_envelope_m > 0.0 {
+        // The multirotor's goal follows the heaving deck below its nominal height.
+        platform.set_min_goal_altitude_m(z_d - heave_envelope_m);
+    }
     Ok(Agents {
         multirotor,
         platform,
@@ -512,6 +519,8 @@ struct SeaMap {
     map: Rc<dyn TiltMap>,
     live: Option<LiveDeckMap>,
     data_box: Option<([f64; 2], [f64; 2])>,
+    /// The deck's heave envelope at the start ([`Deck::heave_envelope_m`]), m.
+    heave_envelope_m: f64,
 }
 
 /// The sea's map for the strategy (issue 21): the deck oracle (`uav-tilt`, `usv-tilt`,
@@ -523,7 +532,13 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
     let seeds = TrialSeeds::of(config);
     let deck = Deck::build(sea, seeds.sea)?;
     let x0 = config.platform.start;
-    let at_start = vessel_pose(&x0, &[0.0; 2]);
+    // The carrier at rest at its start.
+    let at_start = VesselPose {
+        position_m: [x0[0], x0[1]],
+        heading_rad: x0[2],
+        velocity_m_s: [0.0; 2],
+    };
+    let heave_envelope_m = deck.heave_envelope_m(&at_start);
     let t0_wave = seeds.wave_offset_secs;
     let period = sea.state.peak_period_secs;
     let strategy = config.strategy;
@@ -547,6 +562,7 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
             map: Rc::new(map),
             live: None,
             data_box,
+            heave_envelope_m,
         });
     }
     if strategy.uses_predictor() {
@@ -576,6 +592,7 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
             map: Rc::clone(&forecast) as Rc<dyn TiltMap>,
             live: Some(LiveDeckMap::Forecast(forecast)),
             data_box: None,
+            heave_envelope_m,
         });
     }
     let oracle = Rc::new(DeckOracle::new(
@@ -588,6 +605,7 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
         map: Rc::clone(&oracle) as Rc<dyn TiltMap>,
         live: Some(LiveDeckMap::Oracle(oracle)),
         data_box: None,
+        heave_envelope_m,
     })
 }
 
@@ -902,6 +920,7 @@ struct Snapshot {
     t_secs: f64,
     x_m: [f64; MR_NX],
     x_s: [f64; 3],
+    nu_s: [f64; 3],
     u_s: [f64; 2],
 }
 
@@ -917,8 +936,11 @@ pub struct World {
     wave_offset_secs: f64,
     /// Multirotor state `[p, v, φ, θ]`.
     pub x_m: [f64; MR_NX],
-    /// Carrier state `[p_x, p_y, ψ]`.
+    /// Carrier pose `[p_x, p_y, ψ]`.
     pub x_s: [f64; 3],
+    /// The vessel carrier's body velocities `[u, v, r]` (m/s, m/s, rad/s; zero on the
+    /// unicycle, whose speed is its command).
+    pub nu_s: [f64; 3],
     /// Pad attitude `[α, β]`, rad.
     pub pad: [f64; 2],
     /// The pad controller's own position (the rate-limited command), before the servos'
@@ -961,6 +983,7 @@ impl World {
             wave_offset_secs: seeds.wave_offset_secs,
             x_m,
             x_s: config.platform.start,
+            nu_s: [0.0; 3],
             pad: [0.0; 2],
             pad_commanded: [0.0; 2],
             servo: config.pad.servo_frames.then(ServoPad::new),
@@ -979,7 +1002,7 @@ impl World {
         };
         if let Some(deck) = &world.deck {
             // The deck at t = 0 (the carrier at rest at its start).
-            let pose = vessel_pose(&world.x_s, &[0.0; 2]);
+            let pose = world.vessel_pose();
             world.deck_motion = deck.motion(&pose, world.t_wave_secs(0.0));
             world.pad = world.deck_motion.attitude();
             world.pad_commanded = world.pad;
@@ -1030,7 +1053,7 @@ impl World {
     /// `(v cos ψ, v sin ψ, 0)` from the last command. With the realism model's `mocap`
     /// each pose is of the state its latency ago, and a lost frame is `None`.
     pub fn sense(&mut self) -> [Option<Pose>; 2] {
-        let (x_m, x_s, u_s) = if self.mocap.is_active() {
+        let (x_m, x_s, nu_s, u_s) = if self.mocap.is_active() {
             let age = self.mocap.age_secs();
             let at = self.t_secs - age;
             let snap = self
@@ -1040,10 +1063,13 @@ impl World {
                 .find(|h| h.t_secs <= at + 1e-9)
                 .or(self.history.front())
                 .copied();
-            snap.map_or((self.x_m, self.x_s, self.u_s), |h| (h.x_m, h.x_s, h.u_s))
+            snap.map_or((self.x_m, self.x_s, self.nu_s, self.u_s), |h| {
+                (h.x_m, h.x_s, h.nu_s, h.u_s)
+            })
         } else {
-            (self.x_m, self.x_s, self.u_s)
+            (self.x_m, self.x_s, self.nu_s, self.u_s)
         };
+        let carrier_velocity = self.carrier_velocity(&x_s, &nu_s, &u_s);
         let s = &self.config.sensing;
         let n = &mut self.noise;
         let x = &x_m;
@@ -1077,7 +1103,7 @@ impl World {
             // noise streams).
             position_m: [cx, cy, self.config.platform.deck_height_m + deck_z_offset],
             orientation_wxyz: quaternion_from_rpy(0.0, 0.0, heading),
-            velocity_mps: [u_s[0] * c[2].cos(), u_s[0] * c[2].sin(), 0.0],
+            velocity_mps: [carrier_velocity[0], carrier_velocity[1], 0.0],
         };
         let arrive = [self.mocap.arrives(0), self.mocap.arrives(1)];
         [
@@ -1095,11 +1121,51 @@ impl World {
         ([self.x_s[0], self.x_s[1]], tilt.to_radians().powi(2))
     }
 
-    /// The vessel's pose now: the carrier's position and heading, the velocity of its last
-    /// command.
+    /// The vessel's pose now: the carrier's position, heading and velocity.
     #[must_use]
     pub fn vessel_pose(&self) -> VesselPose {
-        vessel_pose(&self.x_s, &self.u_s)
+        VesselPose {
+            position_m: [self.x_s[0], self.x_s[1]],
+            heading_rad: self.x_s[2],
+            velocity_m_s: self.carrier_velocity(&self.x_s, &self.nu_s, &self.u_s),
+        }
+    }
+
+    /// The carrier's velocity in the world frame, m/s: the vessel's `R(ψ) [u, v]`, or the
+    /// unicycle's last commanded speed along its heading, `v (cos ψ, sin ψ)`.
+    fn carrier_velocity(&self, x_s: &[f64; 3], nu_s: &[f64; 3], u_s: &[f64; 2]) -> [f64; 2] {
+        let (s, c) = x_s[2].sin_cos();
+        match self.config.platform.carrier {
+            CarrierKind::Unicycle => [u_s[0] * c, u_s[0] * s],
+            CarrierKind::Usv => [nu_s[0] * c - nu_s[1] * s, nu_s[0] * s + nu_s[1] * c],
+        }
+    }
+
+    /// The vessel's own measurement of its body velocities `[u, v, r]` now (its navigation
+    /// filter's speeds and its gyro's yaw rate, with `platform.usv.speed_noise_m_s` and
+    /// `yaw_rate_noise_rad_s`); on the unicycle `[0, 0, 0]` and no noise drawn.
+    pub fn measure_carrier_velocity(&mut self) -> [f64; 3] {
+        if self.config.platform.carrier != CarrierKind::Usv {
+            return [0.0; 3];
+        }
+        let u = &self.config.platform.usv;
+        let (sv, sr) = (u.speed_noise_m_s, u.yaw_rate_noise_rad_s);
+        let n = &mut self.noise;
+        [
+            self.nu_s[0] + n.normal(sv),
+            self.nu_s[1] + n.normal(sv),
+            self.nu_s[2] + n.normal(sr),
+        ]
+    }
+
+    /// The platform agent's measurement: the carrier's pose `meas_s` (as motion capture
+    /// gave it), and on the vessel its own velocities now ([`Self::measure_carrier_velocity`]).
+    pub fn carrier_measurement(&mut self, meas_s: &[f64; 3]) -> Vec<f64> {
+        let mut x = meas_s.to_vec();
+        if self.config.platform.carrier == CarrierKind::Usv {
+            x.extend(self.measure_carrier_velocity());
+        }
+        x
     }
 
     /// The deck's own measurement of its motion (at sea): roll and pitch (rad) with the
@@ -1179,27 +1245,22 @@ impl World {
     /// The carrier's and the pad's step, and the energies.
     fn step_platform(&mut self, t_secs: f64, u_s: &[f64; 2]) {
         let dt = self.config.sim_dt_secs;
-        let pc = &self.config.platform;
-        let arena = pc.model.arena_half_width;
         let t_wave = self.t_wave_secs(t_secs);
-        let mut sn = [0.0; 3];
-        pc.model.step(&self.x_s, u_s, dt, &mut sn);
-        sn[0] = sn[0].clamp(-arena, arena);
-        sn[1] = sn[1].clamp(-arena, arena);
+        let (sn, kinetic_j) = self.step_carrier(u_s);
         self.distance += (sn[0] - self.x_s[0]).hypot(sn[1] - self.x_s[1]);
         self.x_s = sn;
         self.u_s = *u_s;
         let pad = self.pad;
         if let Some(deck) = &self.deck {
             // On a vessel the pad is the deck: it moves as the hull does.
-            self.deck_motion = deck.motion(&vessel_pose(&self.x_s, u_s), t_wave + dt);
+            self.deck_motion = deck.motion(&self.vessel_pose(), t_wave + dt);
             self.pad = self.deck_motion.attitude();
             self.pad_commanded = self.pad;
             let rate = [
                 self.deck_motion.pitch_rate_rad_s,
                 self.deck_motion.roll_rate_rad_s,
             ];
-            self.linear_energy += 0.5 * pc.model.mass_kg * u_s[0] * u_s[0] * dt;
+            self.linear_energy += kinetic_j * dt;
             self.rotational_energy += self.config.pad.rotational_energy(rate) * dt;
             return;
         }
@@ -1219,8 +1280,47 @@ impl World {
         let pad_next = self.servo_link.step(commanded_next, dt);
         let rate = [(pad_next[0] - pad[0]) / dt, (pad_next[1] - pad[1]) / dt];
         self.pad = pad_next;
-        self.linear_energy += 0.5 * pc.model.mass_kg * u_s[0] * u_s[0] * dt;
+        self.linear_energy += kinetic_j * dt;
         self.rotational_energy += self.config.pad.rotational_energy(rate) * dt;
+    }
+
+    /// The carrier's step with the command `u_s` held: its next pose (clamped to the
+    /// arena) and its kinetic energy, J. The unicycle's `½ m v²` of its command; the
+    /// vessel's `½ νᵀMν` (with added mass), its velocity into a wall of the arena lost
+    /// (the basin's fenders stop it).
+    fn step_carrier(&mut self, u_s: &[f64; 2]) -> ([f64; 3], f64) {
+        let dt = self.config.sim_dt_secs;
+        let pc = &self.config.platform;
+        let arena = pc.arena_half_width_m();
+        match pc.carrier {
+            CarrierKind::Unicycle => {
+                let mut sn = [0.0; 3];
+                pc.model.step(&self.x_s, u_s, dt, &mut sn);
+                sn[0] = sn[0].clamp(-arena, arena);
+                sn[1] = sn[1].clamp(-arena, arena);
+                (sn, 0.5 * pc.model.mass_kg * u_s[0] * u_s[0])
+            }
+            CarrierKind::Usv => {
+                let model = &pc.usv.model;
+                let x = [
+                    self.x_s[0],
+                    self.x_s[1],
+                    self.x_s[2],
+                    self.nu_s[0],
+                    self.nu_s[1],
+                    self.nu_s[2],
+                ];
+                let mut xn = [0.0; 6];
+                model.step(&x, u_s, dt, &mut xn);
+                let clamped = [xn[0].clamp(-arena, arena), xn[1].clamp(-arena, arena)];
+                if clamped != [xn[0], xn[1]] {
+                    xn[3] = 0.0;
+                    xn[4] = 0.0;
+                }
+                self.nu_s = [xn[3], xn[4], xn[5]];
+                ([clamped[0], clamped[1], xn[2]], model.kinetic_energy_j(&xn))
+            }
+        }
     }
 
     /// Keeps this step's state for motion capture's latency (as many steps as its
@@ -1234,6 +1334,7 @@ impl World {
             t_secs: self.t_secs,
             x_m: self.x_m,
             x_s: self.x_s,
+            nu_s: self.nu_s,
             u_s: self.u_s,
         });
     }
@@ -1441,16 +1542,6 @@ impl World {
     }
 }
 
-/// The carrier as the vessel's pose: its position, heading and the velocity of its
-/// last command (`v (cos ψ, sin ψ)`).
-fn vessel_pose(x_s: &[f64; 3], u_s: &[f64; 2]) -> VesselPose {
-    VesselPose {
-        position_m: [x_s[0], x_s[1]],
-        heading_rad: x_s[2],
-        velocity_m_s: [u_s[0] * x_s[2].cos(), u_s[0] * x_s[2].sin()],
-    }
-}
-
 fn plane_of(x_s: &[f64; 3], pad: [f64; 2], deck_height_m: f64) -> PadPlane {
     PadPlane {
         centre: [x_s[0], x_s[1], deck_height_m],
@@ -1524,12 +1615,13 @@ pub fn run_trial(
             for m in inbox_buf.drain(..) {
                 let _ = platform.receive(&m);
             }
+            let measured = world.carrier_measurement(&meas_s);
             let d = platform_period(
                 config,
                 &mut platform,
                 multirotor.phase(),
                 [t, t_wave],
-                &meas_s,
+                &measured,
                 observer,
             );
             u_s = d.input;
@@ -1678,7 +1770,7 @@ fn platform_period(
     platform: &mut PlatformAgent,
     multirotor_phase: LandingPhase,
     [t, t_wave]: [f64; 2],
-    meas_s: &[f64; 3],
+    meas_s: &[f64],
     observer: &mut dyn TrialObserver,
 ) -> PlatformDecision {
     if observer.wants_instance(AgentKind::Platform, t) {

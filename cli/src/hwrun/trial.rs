@@ -772,6 +772,17 @@ impl LocalAgents {
                 },
             )));
         }
+        if tc.platform.carrier != dmpc::config::CarrierKind::Unicycle {
+            // The testbed's carrier is the Husky.
+            return Err(HwRunError::Setup(SimError::Config(
+                dmpc::config::ConfigError::Invalid {
+                    field: "platform.carrier".into(),
+                    reason: "the testbed's carrier is the Husky: a hardware trial runs \
+                             `carrier = \"unicycle\"` only"
+                        .into(),
+                },
+            )));
+        }
         let Agents {
             multirotor,
             platform,

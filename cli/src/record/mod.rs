@@ -58,7 +58,7 @@ impl Scene {
         Self {
             deck_height_m: config.platform.deck_height_m,
             pad_side_m: config.pad.side_m,
-            arena_half_width_m: config.platform.model.arena_half_width,
+            arena_half_width_m: config.platform.arena_half_width_m(),
         }
     }
 }

@@ -318,6 +318,47 @@ fn platform_bounds(v: &mut Vec<Bound<'static>>, p: &PlatformConfig) {
     weights(v, "platform.weights.q", &p.weights.q);
     weights(v, "platform.weights.r", &p.weights.r);
     weights(v, "platform.weights.w", &p.weights.w);
+    let u = &p.usv;
+    v.extend([
+        open(
+            "platform.usv.model.arena_half_width_m",
+            u.model.arena_half_width_m,
+            0.0,
+            1000.0,
+            "m",
+        ),
+        open(
+            "platform.usv.model.mass_kg",
+            u.model.mass_kg,
+            0.0,
+            1e6,
+            "kg",
+        ),
+        open(
+            "platform.usv.model.max_surge_speed_mps",
+            u.model.max_surge_speed_mps,
+            0.0,
+            30.0,
+            "m/s",
+        ),
+        b(
+            "platform.usv.speed_noise_m_s",
+            u.speed_noise_m_s,
+            0.0,
+            1.0,
+            "m/s",
+        ),
+        b(
+            "platform.usv.yaw_rate_noise_rad_s",
+            u.yaw_rate_noise_rad_s,
+            0.0,
+            1.0,
+            "rad/s",
+        ),
+    ]);
+    weights(v, "platform.usv.weights.q", &u.weights.q);
+    weights(v, "platform.usv.weights.r", &u.weights.r);
+    weights(v, "platform.usv.weights.w", &u.weights.w);
 }
 
 /// The pad, the wave and the sensors.

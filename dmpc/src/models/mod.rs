@@ -1,6 +1,7 @@
 //! Vehicle models (SPEC section 4), each a continuous-time `ẋ = f(x, u)` written once for
 //! every scalar type, with its RK4 step.
 
+pub mod carrier;
 pub mod double_integrator;
 pub mod multirotor;
 pub mod pad;
@@ -8,6 +9,7 @@ pub mod servo_pad;
 pub mod unicycle;
 pub mod usv;
 
+pub use carrier::Carrier;
 pub use double_integrator::DoubleIntegrator;
 pub use multirotor::Multirotor;
 pub use pad::{PadPlane, TiltingPad};

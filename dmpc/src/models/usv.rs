@@ -91,6 +91,21 @@ pub enum UsvError {
     SurgeForceRange,
 }
 
+impl UsvError {
+    /// The parameter the error names.
+    #[must_use]
+    pub fn field(&self) -> &'static str {
+        match *self {
+            Self::NonFinite { field }
+            | Self::NonPositive { field }
+            | Self::MassMatrixNotPositiveDefinite { field }
+            | Self::NotDissipative { field } => field,
+            Self::MassMatrixAsymmetric => "n_vdot_kg_m",
+            Self::SurgeForceRange => "min_surge_force_n",
+        }
+    }
+}
+
 /// Parameters and limits of the 3-DOF surface vessel (units in the names; hydrodynamic
 /// derivatives with Fossen's signs, see the module's equations).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -10,7 +10,7 @@ pub mod platform;
 pub mod usv_platform;
 
 pub use multirotor::{MultirotorOcp, MultirotorWeights};
-pub use platform::{PlatformOcp, PlatformWeights};
+pub use platform::{CarrierOcp, PlatformOcp, PlatformWeights};
 pub use usv_platform::{UsvPlatformOcp, UsvPlatformWeights};
 
 use crate::tilt::{MapValue, TiltMap};
@@ -24,7 +24,7 @@ pub(crate) fn weighted<T: solver::Scalar>(w: &[f64], a: &[T], b: &[T], r: &mut [
 
 /// The platform's map cost `N_w (λ_w mean_j μ + λ_v mean_j σ²)` at the goal `q`, with its
 /// gradient and Hessian in `q` (zero without a map); the one implementation behind
-/// [`PlatformOcp::map_cost`] and [`UsvPlatformOcp::map_cost`].
+/// [`PlatformOcp::map_cost`] on every carrier.
 pub(crate) fn map_cost(
     map: Option<&dyn TiltMap>,
     lambda_w: f64,

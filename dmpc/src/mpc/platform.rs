@@ -16,18 +16,26 @@
 //! carries its exact gradient and Hessian into the solver's dual numbers.
 //!
 //! Parameters `θ = [g^m_x, g^m_y]`: the multirotor's last goal.
+//!
+//! The OCP ([`CarrierOcp`]) is generic over its [`Carrier`]: the SPEC's unicycle (state `[p_x, p_y, ψ]`,
+//! input `[v, ω]`, the default) or the surface vessel of issue 21
+//! ([`UsvPlatformOcp`](super::UsvPlatformOcp): state `[x_n, y_n, ψ, u, v, r]`, input
+//! `[X, N]`). Either way `q_k` is the state's first two entries and the cost is the one
+//! above.
 
 use std::rc::Rc;
 
 use solver::{Bounds, OcpDims, OcpModel, Scalar};
 
 use super::weighted;
-use crate::models::unicycle::{NU, NX, Unicycle};
+use crate::models::Carrier;
+use crate::models::carrier::NU;
+use crate::models::unicycle::{NX, Unicycle};
 use crate::tilt::TiltMap;
 
 /// Number of goal variables.
 pub const NP: usize = 2;
-/// Width of a stage's variables `(x, u, g^s)`.
+/// Width of a stage's variables `(x, u, g^s)` on the unicycle.
 pub const NZ: usize = NX + NU + NP;
 
 /// Diagonal weights of the platform OCP.
@@ -53,11 +61,15 @@ impl Default for PlatformWeights {
     }
 }
 
-/// The platform's OCP.
+/// The platform's OCP on the unicycle (SPEC 7).
+pub type PlatformOcp = CarrierOcp<Unicycle>;
+
+/// The platform's OCP on the carrier `C` ([`PlatformOcp`] on the unicycle,
+/// [`UsvPlatformOcp`](super::UsvPlatformOcp) on the vessel).
 #[derive(Debug, Clone)]
-pub struct PlatformOcp {
+pub struct CarrierOcp<C: Carrier> {
     /// Carrier model.
-    pub model: Unicycle,
+    pub model: C,
     /// Horizon `N_s`.
     pub horizon: usize,
     /// Step `δ_s`, s.
@@ -78,7 +90,9 @@ pub struct PlatformOcp {
     pub goal_ub: [f64; NP],
 }
 
-impl Default for PlatformOcp {
+impl Default for CarrierOcp<Unicycle> {
+    /// SPEC 7's defaults: `N_s = 20`, `δ_s = 0.1 s`, SPEC 7.3's weights, no map, the arena
+    /// as the goal box.
     fn default() -> Self {
         Self {
             model: Unicycle::default(),
@@ -95,12 +109,15 @@ impl Default for PlatformOcp {
     }
 }
 
-impl PlatformOcp {
-    /// Box bounds: arena, input limits, the goal box.
+impl<C: Carrier> CarrierOcp<C> {
+    /// Width of a stage's variables `(x, u, g^s)`.
+    pub const NZ: usize = C::NX + NU + NP;
+
+    /// Box bounds: the carrier's state box (the arena), its input limits, the goal box.
     #[must_use]
     pub fn bounds(&self) -> Bounds {
-        let (xl, xu) = self.model.state_bounds();
-        let (ul, uu) = self.model.input_bounds();
+        let (xl, xu) = self.model.state_box();
+        let (ul, uu) = self.model.input_box();
         Bounds::unbounded(&self.dims())
             .with_state_bounds(&xl, &xu)
             .with_input_bounds(&ul, &uu)
@@ -121,11 +138,11 @@ impl PlatformOcp {
     }
 }
 
-impl OcpModel for PlatformOcp {
+impl<C: Carrier> OcpModel for CarrierOcp<C> {
     fn dims(&self) -> OcpDims {
         OcpDims {
             horizon: self.horizon,
-            nx: NX,
+            nx: C::NX,
             nu: NU,
             np: NP,
             n_param: 2,
@@ -148,8 +165,8 @@ impl OcpModel for PlatformOcp {
         self.model.step(x, u, self.dt_secs, x_next);
     }
 
-    /// The RK4 step's Jacobian in closed form ([`Unicycle::step_jacobian`]); the goal
-    /// columns stay zero.
+    /// The RK4 step's Jacobian in closed form where the carrier has one
+    /// ([`Unicycle::step_jacobian`]); the goal columns stay zero.
     #[allow(clippy::too_many_arguments)]
     fn dynamics_jacobian(
         &self,
@@ -162,12 +179,11 @@ impl OcpModel for PlatformOcp {
         jac: &mut [f64],
     ) -> bool {
         self.model
-            .step_jacobian(x, u, self.dt_secs, x_next, jac, NZ);
-        true
+            .step_jacobian(x, u, self.dt_secs, x_next, jac, Self::NZ)
     }
 
-    /// `λᵀ∇²f` in closed form ([`Unicycle::step_hessian`]); the goal rows and columns get
-    /// nothing (the dynamics do not depend on the goal).
+    /// `λᵀ∇²f` in closed form where the carrier has one ([`Unicycle::step_hessian`]);
+    /// the goal rows and columns get nothing (the dynamics do not depend on the goal).
     #[allow(clippy::too_many_arguments)]
     fn dynamics_hessian(
         &self,
@@ -180,8 +196,7 @@ impl OcpModel for PlatformOcp {
         hess: &mut [f64],
     ) -> bool {
         self.model
-            .step_hessian(x, u, self.dt_secs, lambda, hess, NZ);
-        true
+            .step_hessian(x, u, self.dt_secs, lambda, hess, Self::NZ)
     }
 
     fn stage_residual<T: Scalar>(

@@ -12,17 +12,13 @@
 //! `τ = [X, N]` (surge force, yaw moment) and `t_j = T_w j / N_w`. The map terms are the
 //! shared `mpc::map_cost` through [`MapValue::taylor`](crate::tilt::MapValue::taylor).
 //! The dynamics are one RK4 step of [`Usv::step`] per interval; their derivatives come
-//! from the solver's dual numbers (no closed form).
+//! from the solver's dual numbers (no closed form). The OCP itself is the one generic
+//! [`CarrierOcp`]; this module gives the vessel's defaults, weights and checks.
 //!
 //! Parameters `θ = [g^m_x, g^m_y]`: the multirotor's last goal.
 
-use std::rc::Rc;
-
-use solver::{Bounds, OcpDims, OcpModel, Scalar};
-
-use super::weighted;
+use super::{CarrierOcp, PlatformWeights};
 use crate::models::usv::{NU, NX, Usv, UsvError};
-use crate::tilt::TiltMap;
 
 /// Number of goal variables.
 pub const NP: usize = 2;
@@ -67,6 +63,16 @@ impl Default for UsvPlatformWeights {
     }
 }
 
+impl From<UsvPlatformWeights> for PlatformWeights {
+    fn from(w: UsvPlatformWeights) -> Self {
+        Self {
+            q: w.q,
+            r: w.r,
+            w: w.w,
+        }
+    }
+}
+
 /// A parameter of [`UsvPlatformOcp`] that cannot define an OCP; each names its field.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum UsvPlatformError {
@@ -90,32 +96,10 @@ pub enum UsvPlatformError {
     GoalBox,
 }
 
-/// The platform's OCP on the surface vessel.
-#[derive(Debug, Clone)]
-pub struct UsvPlatformOcp {
-    /// Carrier model.
-    pub model: Usv,
-    /// Horizon `N_s`.
-    pub horizon: usize,
-    /// Step `δ_s`, s.
-    pub dt_secs: f64,
-    /// Weights.
-    pub weights: UsvPlatformWeights,
-    /// The tilt map of the goal's cost (none: `cooperative`).
-    pub map: Option<Rc<dyn TiltMap>>,
-    /// `λ_w`, weight of the mean tilt term, rad⁻².
-    pub lambda_w: f64,
-    /// `λ_v`, weight of the variance term, rad⁻⁴.
-    pub lambda_v: f64,
-    /// `N_w`, phases sampled over one period.
-    pub n_w: usize,
-    /// Lower bounds of the goal (the arena, or the GP's data box).
-    pub goal_lb: [f64; NP],
-    /// Upper bounds of the goal.
-    pub goal_ub: [f64; NP],
-}
+/// The platform's OCP on the surface vessel: the one [`CarrierOcp`] on the [`Usv`].
+pub type UsvPlatformOcp = CarrierOcp<Usv>;
 
-impl Default for UsvPlatformOcp {
+impl Default for CarrierOcp<Usv> {
     /// The Otter, `N_s = 20`, `δ_s = 0.1 s` (SPEC 7's defaults), no map, the arena as the
     /// goal box.
     fn default() -> Self {
@@ -125,7 +109,7 @@ impl Default for UsvPlatformOcp {
             model,
             horizon: 20,
             dt_secs: 0.1,
-            weights: UsvPlatformWeights::default(),
+            weights: UsvPlatformWeights::default().into(),
             map: None,
             lambda_w: 0.0,
             lambda_v: 0.0,
@@ -136,7 +120,7 @@ impl Default for UsvPlatformOcp {
     }
 }
 
-impl UsvPlatformOcp {
+impl CarrierOcp<Usv> {
     /// Checks the model ([`Usv::validate`]), the weights and `λ` (finite, ≥ 0), the step
     /// (> 0), the horizon and `N_w` (≥ 1) and the goal box (`lb ≤ ub`).
     ///
@@ -178,100 +162,6 @@ impl UsvPlatformOcp {
         }
         Ok(())
     }
-
-    /// Box bounds: arena and speed bounds, input limits, the goal box.
-    #[must_use]
-    pub fn bounds(&self) -> Bounds {
-        let (xl, xu) = self.model.state_bounds();
-        let (ul, uu) = self.model.input_bounds();
-        Bounds::unbounded(&self.dims())
-            .with_state_bounds(&xl, &xu)
-            .with_input_bounds(&ul, &uu)
-            .with_global_bounds(&self.goal_lb, &self.goal_ub)
-    }
-
-    /// The map cost `N_w (λ_w mean_j μ + λ_v mean_j σ²)` at `q` with its derivatives
-    /// (the one shared implementation, `mpc::map_cost`).
-    #[must_use]
-    pub fn map_cost(&self, q: [f64; 2]) -> crate::tilt::MapValue {
-        super::map_cost(
-            self.map.as_deref(),
-            self.lambda_w,
-            self.lambda_v,
-            self.n_w,
-            q,
-        )
-    }
-}
-
-impl OcpModel for UsvPlatformOcp {
-    fn dims(&self) -> OcpDims {
-        OcpDims {
-            horizon: self.horizon,
-            nx: NX,
-            nu: NU,
-            np: NP,
-            n_param: 2,
-            nr: 2 + NU,
-            nr_terminal: 2,
-            nr_global: NP,
-            ..Default::default()
-        }
-    }
-
-    fn dynamics<T: Scalar>(
-        &self,
-        _k: usize,
-        x: &[T],
-        u: &[T],
-        _p: &[T],
-        _th: &[f64],
-        x_next: &mut [T],
-    ) {
-        self.model.step(x, u, self.dt_secs, x_next);
-    }
-
-    fn stage_residual<T: Scalar>(
-        &self,
-        k: usize,
-        x: &[T],
-        u: &[T],
-        p: &[T],
-        _th: &[f64],
-        r: &mut [T],
-    ) {
-        if k == 0 {
-            r[..2].fill(T::zero());
-        } else {
-            weighted(&self.weights.q, &x[..2], p, &mut r[..2]);
-        }
-        let zero = [T::zero(); NU];
-        weighted(&self.weights.r, u, &zero, &mut r[2..]);
-    }
-
-    /// Weighted differences: the exact Hessian of `½‖r‖²` is `J_rᵀJ_r`.
-    fn residuals_affine(&self) -> bool {
-        true
-    }
-
-    fn terminal_residual<T: Scalar>(&self, x: &[T], p: &[T], _th: &[f64], r: &mut [T]) {
-        weighted(&self.weights.q, &x[..2], p, r);
-    }
-
-    fn global_residual<T: Scalar>(&self, p: &[T], th: &[f64], r: &mut [T]) {
-        let target = [T::from(th[0]), T::from(th[1])];
-        weighted(&self.weights.w, p, &target, r);
-    }
-
-    fn global_cost<T: Scalar>(&self, p: &[T], _th: &[f64]) -> T {
-        super::map_term(
-            self.map.as_deref(),
-            self.lambda_w,
-            self.lambda_v,
-            self.n_w,
-            p,
-        )
-    }
 }
 
 #[cfg(test)]
@@ -282,10 +172,11 @@ mod tests {
     use solver::{AutoDiff, HessianMode, OcpFunctions, Settings, Solver, Stage, Status};
 
     fn solver_for(ocp: UsvPlatformOcp) -> Solver<AutoDiff<UsvPlatformOcp, NZ>> {
-        // As `PlatformAgent::new` builds the platform's: exact Hessian, converged SQP.
+        // As `PlatformAgent::new` builds the vessel's: Gauss-Newton then exact (a
+        // real-time iteration is one Gauss-Newton step), converged SQP.
         let bounds = ocp.bounds();
         let settings = Settings {
-            hessian: HessianMode::Exact,
+            hessian: HessianMode::Hybrid,
             max_iter: 100,
             tol: 1e-8,
             ..Settings::default()

@@ -176,6 +176,32 @@ impl Deck {
         }
     }
 
+    /// How far the deck's heave at the pad can go from its mean, m: for a sea at the
+    /// pose, the smaller of the strict bound `Σ_i a_i |H_z,i|` and six standard
+    /// deviations `6 √(Σ_i ½ a_i² |H_z,i|²)` (`H_z = H_3 − x_b H_5 + y_b H_4`, a Gaussian
+    /// sea passes 6σ with probability 2e-9 per independent sample); for a record, its
+    /// largest `|heave|`. The platform's inbox takes the multirotor's goals down to the
+    /// deck's height less this ([`crate::channel::GoalInbox::set_min_altitude_m`]).
+    #[must_use]
+    pub fn heave_envelope_m(&self, pose: &VesselPose) -> f64 {
+        match self {
+            Deck::Sea { components, vessel } => {
+                let [xb, yb] = vessel.pad_from_flotation_m;
+                let (mut sum, mut var) = (0.0, 0.0);
+                for c in components {
+                    let (_, h) = vessel.encounter(c, pose);
+                    let re = h[0].0 - xb * h[2].0 + yb * h[1].0;
+                    let im = h[0].1 - xb * h[2].1 + yb * h[1].1;
+                    let amp = c.amplitude_m * re.hypot(im);
+                    sum += amp;
+                    var += 0.5 * amp * amp;
+                }
+                sum.min(6.0 * var.sqrt())
+            }
+            Deck::Record { record, .. } => record.max_abs_heave_m(),
+        }
+    }
+
     /// The long-run mean of the squared heave rate at the pad, (m/s)²: for a sea,
     /// `Σ_i ½ a_i² ω_e² |H_3 − x_b H_5 + y_b H_4|²`; for a record, the mean over its
     /// segments.

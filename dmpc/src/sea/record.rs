@@ -169,6 +169,12 @@ impl DeckRecord {
         false
     }
 
+    /// The largest `|heave|` in the record, m (linear interpolation never exceeds it).
+    #[must_use]
+    pub fn max_abs_heave_m(&self) -> f64 {
+        self.heave_m.iter().fold(0.0, |m, h| m.max(h.abs()))
+    }
+
     /// The deck's motion at record time `t_secs` (linear interpolation; the ends held).
     #[must_use]
     pub fn motion_at(&self, t_secs: f64) -> DeckMotion {
