@@ -1051,8 +1051,12 @@ impl PlatformAgent {
                 let w = u.weights.clone().into();
                 let ocp = platform_ocp(u.model.clone(), w, config, map, lambdas, goal_box);
                 let (bounds, state_box) = (ocp.bounds(), ocp.model.state_box());
+                // Gauss-Newton then exact, with the inertia checked throughout: the map's
+                // curvature is indefinite where it bends down (docs/DECISIONS.md, "The
+                // vessel as the carrier").
                 let settings = Settings {
                     hessian: HessianMode::Hybrid,
+                    gauss_newton_inertia_check: true,
                     ..settings
                 };
                 let s = Solver::new(AutoDiff::new(ocp)?, &bounds, settings)?;

@@ -100,6 +100,8 @@ impl Condition {
                 c.multirotor.gate.cap_at_holding = true;
                 c.multirotor.gate.open_below_deg = Some(SEA_OPEN_BELOW_DEG);
                 c.multirotor.track_deck_heave = true;
+                // The carrier is the vessel (Fossen's 3-DOF Otter), not the unicycle.
+                c.platform.carrier = crate::config::CarrierKind::Usv;
             }
         }
     }

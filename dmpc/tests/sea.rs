@@ -200,3 +200,36 @@ fn a_bad_sea_names_the_field() {
     let e = TrialConfig::from_toml(text).unwrap_err().to_string();
     assert!(e.contains("order"), "{e}");
 }
+
+#[test]
+fn the_deck_stays_inside_its_heave_envelope_and_the_platform_takes_goals_down_to_it() {
+    let c = at_sea(Strategy::Predictor, 0.3, 4);
+    let (deck, pose, _) = deck_of(&c);
+    let envelope = deck.heave_envelope_m(&pose);
+    let rec = deck.sample(&pose, 0.05, 600.0).unwrap();
+    let csv = rec.to_csv();
+    let heave: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(3).unwrap().parse().unwrap())
+        .collect();
+    let n = heave.len() as f64;
+    let mean = heave.iter().sum::<f64>() / n;
+    let sd = (heave.iter().map(|h| (h - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let max = heave.iter().fold(0.0_f64, |m, h| m.max(h.abs()));
+    // Six standard deviations (the sum of amplitudes is larger with 240 components).
+    assert!(
+        (envelope / (6.0 * sd) - 1.0).abs() < 0.1,
+        "{envelope} vs 6 × {sd}"
+    );
+    assert!(max < envelope, "{max} ≥ {envelope}");
+    // In a trial the multirotor's goal follows the deck below its nominal height; the
+    // platform's inbox takes it (before the floor moved, 13 of one trial's goals were
+    // rejected as below the deck).
+    for seed in 1..4 {
+        let mut c = at_sea(Strategy::Predictor, 0.3, seed);
+        c.platform.carrier = dmpc::config::CarrierKind::Usv;
+        let r = run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap();
+        assert_eq!(r.messages_rejected, 0, "seed {seed}");
+    }
+}

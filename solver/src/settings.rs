@@ -97,6 +97,12 @@ pub struct Settings {
     pub inertia_shift_init: f64,
     /// Largest primal shift the inertia correction may reach.
     pub inertia_shift_max: f64,
+    /// Check the inertia under [`HessianMode::GaussNewton`] (and Hybrid's Gauss-Newton
+    /// iterations) too. `J_rᵀJ_r` is positive semidefinite, but the exact `∇²l` of a
+    /// general cost term need not be (a learned map's curvature): without the check the
+    /// factorisation forces its pivots' signs and the QP step is meaningless. Off by
+    /// default (the check counts pivots, and its shifts change a non-convex QP's step).
+    pub gauss_newton_inertia_check: bool,
     /// [`HessianMode::Hybrid`]: the largest ratio `res_k / res_{k−1}` of successive scaled
     /// KKT residuals that keeps Gauss-Newton, in (0, 1).
     pub hybrid_contraction: f64,
@@ -135,6 +141,7 @@ impl Default for Settings {
             refine_tol: 1e-12,
             inertia_shift_init: 1e-4,
             inertia_shift_max: 1e8,
+            gauss_newton_inertia_check: false,
             hybrid_contraction: 0.25,
             armijo: 1e-4,
             backtrack: 0.5,

@@ -466,7 +466,8 @@ impl<F: OcpFunctions> Solver<F> {
     /// Profiling hook: solves the QP formed by [`Self::prepare_qp`] (no step is taken).
     pub fn solve_prepared_qp(&mut self) -> QpInfo {
         let qp = qp_data!(self, None, [f64::INFINITY; 3], self.settings.qp_tol);
-        let check_inertia = self.hessian_now == HessianMode::Exact;
+        let check_inertia =
+            self.hessian_now == HessianMode::Exact || self.settings.gauss_newton_inertia_check;
         self.ipm
             .solve(&qp, &mut self.factor, &self.settings, check_inertia)
     }
@@ -593,7 +594,8 @@ impl<F: OcpFunctions> Solver<F> {
             if self.settings.qp_warm_start && self.have_multipliers {
                 qp.warm = Some((&self.lam_kkt, &self.z));
             }
-            let check_inertia = self.hessian_now == HessianMode::Exact;
+            let check_inertia =
+                self.hessian_now == HessianMode::Exact || self.settings.gauss_newton_inertia_check;
             let info: QpInfo = self
                 .ipm
                 .solve(&qp, &mut self.factor, &self.settings, check_inertia);
