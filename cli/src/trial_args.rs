@@ -312,6 +312,10 @@ pub fn rows(r: &TrialResult) -> Vec<(String, String)> {
             ),
         ),
         (
+            "λ_h (heading, at sea)".into(),
+            format!("{:.4e}", r.platform_lambda_h),
+        ),
+        (
             "wave clock offset".into(),
             format!("{:.3} s", r.wave_offset_secs),
         ),

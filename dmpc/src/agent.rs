@@ -21,13 +21,18 @@ use crate::models::carrier::NU as CARRIER_NU;
 use crate::models::multirotor::{NU as MR_NU, NX as MR_NX};
 use crate::models::unicycle::NX as UC_NX;
 use crate::mpc::multirotor::{self, MultirotorOcp, Param};
-use crate::mpc::platform::{self, CarrierOcp, PlatformOcp, PlatformWeights};
+use crate::mpc::platform::{self, CarrierOcp, HeadingTerm, PlatformOcp, PlatformWeights};
 use crate::mpc::usv_platform::{self, UsvPlatformOcp};
+use crate::sea::heading::HeadingMap;
 use crate::strategy::{self, Strategy};
 use crate::tilt::{TiltMap, rms_tilt_over_period};
 
 /// Phases sampled per period to compute the rms tilt at the landing location.
 const RMS_PHASES: usize = 40;
+
+/// The largest turn over the platform's horizon, rad, with which a vessel with the heading
+/// term at sea reports "landing possible" (8.6°; held up to twice that).
+pub const HEADING_SETTLED_RAD: f64 = 0.15;
 
 /// The smallest gate threshold φ_open, deg: half the pad's 0.5° quantum. A tilt finer than
 /// that cannot be timed, and on a still deck the relative φ_open (`ρ_open · 0`) would be 0
@@ -954,6 +959,7 @@ fn platform_ocp<C: Carrier>(
         n_w: config.n_w,
         goal_lb,
         goal_ub,
+        heading: None,
     }
 }
 
@@ -974,6 +980,9 @@ pub struct PlatformAgent {
     stats: SolveStats,
     lambda_w: f64,
     lambda_v: f64,
+    lambda_h: f64,
+    /// With the heading term: the plan's turn over the horizon, `|ψ_N − ψ_0|`, rad.
+    planned_turn_rad: f64,
     warm: bool,
     /// The wave clock of the capture requested for the next step.
     capture: Option<f64>,
@@ -1082,6 +1091,8 @@ impl PlatformAgent {
             stats: SolveStats::default(),
             lambda_w,
             lambda_v,
+            lambda_h: 0.0,
+            planned_turn_rad: 0.0,
             warm: false,
             capture: None,
             captured: None,
@@ -1168,13 +1179,19 @@ impl PlatformAgent {
     /// ε_p,hold` (`platform.epsilon_p_hold_m ≥ ε_p`), so a platform settling at its
     /// goal does not withdraw the flag for a few centimetres (over a slow link the
     /// multirotor only learns of it a latency later, and aborts its descent).
+    ///
+    /// At sea with the heading term the vessel must also lie as its plan wants: the plan
+    /// turns it by at most [`HEADING_SETTLED_RAD`] over the horizon (held while at most
+    /// twice that), so the multirotor does not descend onto a deck still turning toward its
+    /// quiet heading.
     fn landing_possible(&mut self, fresh: bool, dist_m: f64) -> bool {
-        let margin = if self.possible {
-            self.config.epsilon_p_hold_m
+        let (margin, turn) = if self.possible {
+            (self.config.epsilon_p_hold_m, 2.0 * HEADING_SETTLED_RAD)
         } else {
-            self.config.epsilon_p_m
+            (self.config.epsilon_p_m, HEADING_SETTLED_RAD)
         };
-        self.possible = fresh && dist_m <= margin;
+        let settled = self.lambda_h == 0.0 || self.planned_turn_rad <= turn;
+        self.possible = fresh && dist_m <= margin && settled;
         self.possible
     }
 
@@ -1182,6 +1199,27 @@ impl PlatformAgent {
     #[must_use]
     pub fn lambdas(&self) -> (f64, f64) {
         (self.lambda_w, self.lambda_v)
+    }
+
+    /// Gives the vessel's OCP the heading term `(λ_h/N) Σ_k f̂(ψ_k)` of `map` (at sea);
+    /// returns whether it took it (the unicycle does not: it stands in for a vessel only in
+    /// pose, and SPEC 10's instance has no heading term).
+    pub fn set_heading_map(&mut self, map: Rc<HeadingMap>, lambda_h: f64) -> bool {
+        let CarrierSolver::Usv(solver) = &mut self.solver else {
+            return false;
+        };
+        solver.functions_mut().model_mut().heading = Some(HeadingTerm {
+            map,
+            lambda: lambda_h,
+        });
+        self.lambda_h = lambda_h;
+        true
+    }
+
+    /// `λ_h` of the heading term in use (0 without one).
+    #[must_use]
+    pub fn lambda_h(&self) -> f64 {
+        self.lambda_h
     }
 
     /// The lowest multirotor goal the inbox takes, m (default: the deck's height; at sea
@@ -1278,6 +1316,8 @@ impl PlatformAgent {
                 self.plan.inputs.clone_from(&sol.u);
                 self.plan.states.clone_from(&sol.x);
                 predicted_positions = sol.x.chunks_exact(nx).map(|x| [x[0], x[1]]).collect();
+                let n = sol.x.len() / nx - 1;
+                self.planned_turn_rad = (sol.x[n * nx + 2] - sol.x[2]).abs();
                 let u = sol.input(0);
                 [u[0], u[1]]
             }

@@ -339,6 +339,9 @@ pub struct PlatformConfig {
     pub lambda_w: Option<f64>,
     /// `λ_v` (overrides the derived λ_v* when set), 1/rad⁴.
     pub lambda_v: Option<f64>,
+    /// `λ_h` of the heading term at sea on the vessel (overrides the derived λ_h*; 0
+    /// switches the term off), 1/rad².
+    pub lambda_h: Option<f64>,
     /// Keep the goal inside the GP's training box (SPEC 9); ignored with the oracle map.
     pub goal_in_data_box: bool,
 }
@@ -358,6 +361,7 @@ impl Default for PlatformConfig {
             n_w: 10,
             lambda_w: None,
             lambda_v: None,
+            lambda_h: None,
             goal_in_data_box: true,
         }
     }

@@ -929,6 +929,7 @@ mod tests {
                 messages_malformed: 0,
                 messages_unknown_sender: 0,
                 platform_lambdas: [0.0, 0.0],
+                platform_lambda_h: 0.0,
                 sim_duration_secs: 3.0,
             },
         }

@@ -20,6 +20,8 @@ use crate::instance::{InstanceSource, OcpInstance};
 use crate::models::multirotor::NX as MR_NX;
 use crate::models::{PadPlane, ServoPad, TiltingPad};
 use crate::realism::{Actuation, MocapLink, ServoLink};
+use crate::sea::deck::RaoCache;
+use crate::sea::heading::{HEADING_MAP_ORDER, HeadingMap};
 use crate::sea::maps::{DeckForecastMap, DeckOracle, LiveDeckMap};
 use crate::sea::{Deck, DeckMotion, SeaConfig, VesselPose};
 use crate::tilt::{GpMap, TiltMap, WaveModel};
@@ -261,6 +263,9 @@ pub struct TrialResult {
     /// `(λ_w, λ_v)` the platform used.
     #[serde(with = "crate::serde_nan::array_nan")]
     pub platform_lambdas: [f64; 2],
+    /// `λ_h` of the vessel's heading term at sea (0 without one).
+    #[serde(default)]
+    pub platform_lambda_h: f64,
     /// Simulated duration, s.
     pub sim_duration_secs: f64,
 }
@@ -450,11 +455,13 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
     let mut data_box = None;
     let mut live = None;
     let mut heave_envelope_m = 0.0;
+    let mut heading = None;
     let map: Rc<dyn TiltMap> = if let Some(sea) = &config.sea {
         let m = sea_map(config, sea)?;
         data_box = m.data_box;
         live = m.live;
         heave_envelope_m = m.heave_envelope_m;
+        heading = m.heading;
         m.map
     } else if strategy.uses_predictor() {
         return Err(SimError::NeedsSea(strategy.name()));
@@ -506,6 +513,20 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
         // The multirotor's goal follows the heaving deck below its nominal height.
         platform.set_min_goal_altitude_m(z_d - heave_envelope_m);
     }
+    // The platform's spatial job at sea: how the vessel lies to the waves (the paper's GP
+    // strategies keep the paper's map alone).
+    if let Some(h) = heading
+        && strategy.platform_uses_map()
+        && !strategy.uses_gp()
+    {
+        let q_s = pc.usv.weights.q[0].max(pc.usv.weights.q[1]);
+        let lambda_h = pc
+            .lambda_h
+            .unwrap_or_else(|| crate::strategy::lambda_h_star(&h, q_s, pc.mpc.horizon));
+        if lambda_h > 0.0 {
+            platform.set_heading_map(Rc::new(h), lambda_h);
+        }
+    }
     Ok(Agents {
         multirotor,
         platform,
@@ -521,6 +542,8 @@ struct SeaMap {
     data_box: Option<([f64; 2], [f64; 2])>,
     /// The deck's heave envelope at the start ([`Deck::heave_envelope_m`]), m.
     heave_envelope_m: f64,
+    /// The deck's quiescence against the heading at the start (none for a record).
+    heading: Option<HeadingMap>,
 }
 
 /// The sea's map for the strategy (issue 21): the deck oracle (`uav-tilt`, `usv-tilt`,
@@ -539,6 +562,12 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
         velocity_m_s: [0.0; 2],
     };
     let heave_envelope_m = deck.heave_envelope_m(&at_start);
+    let heading = HeadingMap::fit(
+        &deck,
+        at_start.position_m,
+        sea.heave_rate_weight,
+        HEADING_MAP_ORDER,
+    )?;
     let t0_wave = seeds.wave_offset_secs;
     let period = sea.state.peak_period_secs;
     let strategy = config.strategy;
@@ -563,6 +592,7 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
             live: None,
             data_box,
             heave_envelope_m,
+            heading,
         });
     }
     if strategy.uses_predictor() {
@@ -575,9 +605,10 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
         let dt = sea.predictor.dt_secs();
         let n = (sea.predictor.window_secs / dt).ceil() as usize + 1;
         let angle_sd = noise_deg.to_radians();
+        let mut rao_cache = RaoCache::default();
         for j in (1..=n).rev() {
             let t = t0_wave - dt * j as f64;
-            let m = deck.motion(&at_start, t);
+            let m = deck.motion_cached(&mut rao_cache, &at_start, t);
             forecast.observe(
                 t,
                 [
@@ -593,6 +624,7 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
             live: Some(LiveDeckMap::Forecast(forecast)),
             data_box: None,
             heave_envelope_m,
+            heading,
         });
     }
     let oracle = Rc::new(DeckOracle::new(
@@ -606,6 +638,7 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
         live: Some(LiveDeckMap::Oracle(oracle)),
         data_box: None,
         heave_envelope_m,
+        heading,
     })
 }
 
@@ -961,6 +994,8 @@ pub struct World {
     deck: Option<Deck>,
     /// The deck's motion at the pad now (zero without `[sea]`).
     deck_motion: DeckMotion,
+    /// The sea's RAOs at the vessel's recent heading and velocity.
+    rao_cache: RaoCache,
 }
 
 impl World {
@@ -999,11 +1034,13 @@ impl World {
             settling: None,
             deck,
             deck_motion: DeckMotion::default(),
+            rao_cache: RaoCache::default(),
         };
         if let Some(deck) = &world.deck {
             // The deck at t = 0 (the carrier at rest at its start).
             let pose = world.vessel_pose();
-            world.deck_motion = deck.motion(&pose, world.t_wave_secs(0.0));
+            let t0 = world.t_wave_secs(0.0);
+            world.deck_motion = deck.motion_cached(&mut world.rao_cache, &pose, t0);
             world.pad = world.deck_motion.attitude();
             world.pad_commanded = world.pad;
         }
@@ -1253,7 +1290,8 @@ impl World {
         let pad = self.pad;
         if let Some(deck) = &self.deck {
             // On a vessel the pad is the deck: it moves as the hull does.
-            self.deck_motion = deck.motion(&self.vessel_pose(), t_wave + dt);
+            let pose = self.vessel_pose();
+            self.deck_motion = deck.motion_cached(&mut self.rao_cache, &pose, t_wave + dt);
             self.pad = self.deck_motion.attitude();
             self.pad_commanded = self.pad;
             let rate = [
@@ -1537,6 +1575,7 @@ impl World {
             messages_malformed: 0,
             messages_unknown_sender: 0,
             platform_lambdas: [f64::NAN; 2],
+            platform_lambda_h: 0.0,
             sim_duration_secs: t_end_secs,
         }
     }
@@ -1746,6 +1785,7 @@ fn trial_result(
         messages_malformed: 0,
         messages_unknown_sender: 0,
         platform_lambdas: [lambda_w, lambda_v],
+        platform_lambda_h: platform.lambda_h(),
         ..world_part
     }
 }

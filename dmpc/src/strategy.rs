@@ -18,6 +18,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 use crate::landing::BRANCH_SWITCH_M;
+use crate::sea::heading::HeadingMap;
 use crate::tilt::TiltMap;
 
 /// A landing strategy (SPEC 7.2).
@@ -168,6 +169,26 @@ fn box_edge(lo: [f64; 2], hi: [f64; 2], per_side: usize) -> Vec<([f64; 2], [f64;
         pts.push(([hi[0], y], [1.0, 0.0]));
     }
     pts
+}
+
+/// λ_h* for the heading map at sea (issue 21): turning from the worst heading to the best
+/// is worth the vessel holding `ε_hold = 0.1 m` (the "landing possible" hold margin) off
+/// its goal at every stage, so the heading term never buys a turn with more station-keeping
+/// error than the landing allows:
+///
+/// ```text
+/// (λ_h/N) · N · (f_max − f_min) = Q_s · N · ε_hold²   ⇒   λ_h* = N Q_s ε_hold² / (f_max − f_min)
+/// ```
+///
+/// (`Q_s` the larger position weight; 0 for a heading map flat to 1e-12 rad²).
+#[must_use]
+pub fn lambda_h_star(map: &HeadingMap, q_s: f64, horizon: usize) -> f64 {
+    const EPS_HOLD_M: f64 = 0.1;
+    let (lo, hi) = map.range();
+    if !(hi - lo > 1e-12) {
+        return 0.0;
+    }
+    horizon as f64 * q_s * EPS_HOLD_M * EPS_HOLD_M / (hi - lo)
 }
 
 /// λ_w* for the oracle (SPEC 7.3): at the arena edge the tilt term's slope is 10× the

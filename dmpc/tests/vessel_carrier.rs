@@ -144,3 +144,61 @@ fn the_distributed_system_refuses_the_vessel_by_name() {
     .to_string();
     assert!(e.contains("platform.carrier"), "{e}");
 }
+
+/// The platform's pose at the trial's last sample.
+struct LastPose([f64; 3]);
+
+impl dmpc::sim::TrialObserver for LastPose {
+    fn sample(&mut self, s: &dmpc::sim::Sample) {
+        self.0 = s.platform;
+    }
+}
+
+#[test]
+fn at_sea_the_vessel_turns_to_its_quiet_heading_before_the_landing() {
+    use dmpc::sea::heading::{HEADING_MAP_ORDER, HeadingMap};
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/sea.toml"))
+        .unwrap();
+    let mut c = TrialConfig::from_toml(&text).unwrap();
+    assert_eq!(c.platform.carrier, CarrierKind::Usv);
+    c.sea.as_mut().unwrap().state.significant_height_m = 0.3;
+    let sea = c.sea.clone().unwrap();
+    let deck = dmpc::sea::Deck::build(&sea, TrialSeeds::of(&c).sea).unwrap();
+    let start = [c.platform.start[0], c.platform.start[1]];
+    let map = HeadingMap::fit(&deck, start, sea.heave_rate_weight, HEADING_MAP_ORDER)
+        .unwrap()
+        .unwrap();
+    let (lo, hi) = map.range();
+    let mut headings = Vec::new();
+    for lambda_h in [None, Some(0.0)] {
+        c.platform.lambda_h = lambda_h;
+        let mut last = LastPose([0.0; 3]);
+        let r = run_trial(&c, &MapChoice::Oracle, &mut last).unwrap();
+        assert_eq!(r.outcome, Outcome::Success, "{lambda_h:?}: {}", r.reason());
+        let f = map.value(last.0[2]);
+        headings.push((
+            last.0[2],
+            (f - lo) / (hi - lo),
+            r.platform_lambda_h,
+            r.landing_allowed_secs,
+        ));
+    }
+    let [
+        (psi, rank, lambda_h, allowed),
+        (psi0, rank0, lambda0, allowed0),
+    ] = headings[..]
+    else {
+        unreachable!()
+    };
+    // With the heading term (λ_h* > 0) the vessel lies near its quietest heading at
+    // touchdown, and "landing possible" waited for the turn; without it the vessel keeps
+    // about its start heading (0), a worse one.
+    eprintln!(
+        "with the heading term: ψ = {psi:.2} (rank {rank:.2}), allowed at {allowed:.2} s; \
+         without: ψ = {psi0:.2} (rank {rank0:.2}), allowed at {allowed0:.2} s"
+    );
+    assert!(lambda_h > 0.0 && lambda0 == 0.0);
+    assert!(rank < 0.15, "ψ = {psi}: {rank} of the map's range");
+    assert!(rank0 > rank + 0.2, "ψ = {psi0}: {rank0}");
+    assert!(allowed > allowed0 + 1.0, "{allowed} vs {allowed0}");
+}

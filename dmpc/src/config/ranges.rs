@@ -315,6 +315,9 @@ fn platform_bounds(v: &mut Vec<Bound<'static>>, p: &PlatformConfig) {
     if let Some(l) = p.lambda_v {
         v.push(b("platform.lambda_v", l, 0.0, MAX_WEIGHT, ""));
     }
+    if let Some(l) = p.lambda_h {
+        v.push(b("platform.lambda_h", l, 0.0, MAX_WEIGHT, ""));
+    }
     weights(v, "platform.weights.q", &p.weights.q);
     weights(v, "platform.weights.r", &p.weights.r);
     weights(v, "platform.weights.w", &p.weights.w);

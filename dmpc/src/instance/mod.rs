@@ -824,6 +824,7 @@ impl OcpInstance {
                     n_w: p.n_w,
                     goal_lb: p.goal_lb,
                     goal_ub: p.goal_ub,
+                    heading: None,
                 };
                 let bounds = ocp.bounds();
                 Ok(BuiltOcp::Platform {

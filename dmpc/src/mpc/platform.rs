@@ -31,6 +31,7 @@ use super::weighted;
 use crate::models::Carrier;
 use crate::models::carrier::NU;
 use crate::models::unicycle::{NX, Unicycle};
+use crate::sea::heading::HeadingMap;
 use crate::tilt::TiltMap;
 
 /// Number of goal variables.
@@ -88,6 +89,31 @@ pub struct CarrierOcp<C: Carrier> {
     pub goal_lb: [f64; NP],
     /// Upper bounds of the goal.
     pub goal_ub: [f64; NP],
+    /// At sea: the heading map and its weight, the cost `(λ_h/N) Σ_{k=1..N} f̂(ψ_k)`
+    /// (none: no heading term, SPEC 7).
+    pub heading: Option<HeadingTerm>,
+}
+
+/// The platform's heading term at sea ([`HeadingMap`]): where the deck moves least is
+/// how the vessel lies to the waves.
+#[derive(Debug, Clone)]
+pub struct HeadingTerm {
+    /// `f̂(ψ)`, rad².
+    pub map: Rc<HeadingMap>,
+    /// `λ_h`, 1/rad².
+    pub lambda: f64,
+}
+
+impl<C: Carrier> CarrierOcp<C> {
+    /// The heading term's cost at one stage's heading `ψ` (`λ_h/N f̂(ψ)`; zero without).
+    fn heading_cost<T: Scalar>(&self, heading_rad: T) -> T {
+        match &self.heading {
+            Some(h) if h.lambda != 0.0 => {
+                h.map.value(heading_rad) * (h.lambda / self.horizon.max(1) as f64)
+            }
+            _ => T::zero(),
+        }
+    }
 }
 
 impl Default for CarrierOcp<Unicycle> {
@@ -105,6 +131,7 @@ impl Default for CarrierOcp<Unicycle> {
             n_w: 10,
             goal_lb: [-1.5, -1.5],
             goal_ub: [1.5, 1.5],
+            heading: None,
         }
     }
 }
@@ -223,8 +250,20 @@ impl<C: Carrier> OcpModel for CarrierOcp<C> {
         true
     }
 
+    fn stage_cost<T: Scalar>(&self, k: usize, x: &[T], _u: &[T], _p: &[T], _th: &[f64]) -> T {
+        if k == 0 {
+            T::zero()
+        } else {
+            self.heading_cost(x[2])
+        }
+    }
+
     fn terminal_residual<T: Scalar>(&self, x: &[T], p: &[T], _th: &[f64], r: &mut [T]) {
         weighted(&self.weights.q, &x[..2], p, r);
+    }
+
+    fn terminal_cost<T: Scalar>(&self, x: &[T], _p: &[T], _th: &[f64]) -> T {
+        self.heading_cost(x[2])
     }
 
     fn global_residual<T: Scalar>(&self, p: &[T], th: &[f64], r: &mut [T]) {

@@ -116,6 +116,7 @@ impl Default for CarrierOcp<Usv> {
             n_w: 10,
             goal_lb: [-a, -a],
             goal_ub: [a, a],
+            heading: None,
         }
     }
 }
@@ -185,9 +186,36 @@ mod tests {
         Solver::new(funcs, &bounds, settings).expect("solver")
     }
 
+    /// The default OCP, and one with the heading term of a sea (issue 21) on it.
+    fn with_and_without_heading() -> [UsvPlatformOcp; 2] {
+        let mut sea = crate::sea::SeaConfig::default();
+        sea.state.significant_height_m = 0.3;
+        let deck = crate::sea::Deck::build(&sea, 3).expect("sea");
+        let map = crate::sea::heading::HeadingMap::fit(&deck, [0.0; 2], 0.34, 16)
+            .expect("order")
+            .expect("a sea has a heading map");
+        let heading = Some(super::super::platform::HeadingTerm {
+            map: std::rc::Rc::new(map),
+            lambda: 800.0,
+        });
+        [
+            UsvPlatformOcp::default(),
+            UsvPlatformOcp {
+                heading,
+                ..UsvPlatformOcp::default()
+            },
+        ]
+    }
+
     #[test]
     fn ocp_derivatives_match_finite_differences() {
-        let mut funcs = AutoDiff::<_, NZ>::new(UsvPlatformOcp::default()).expect("width");
+        for ocp in with_and_without_heading() {
+            derivatives_match_finite_differences(ocp);
+        }
+    }
+
+    fn derivatives_match_finite_differences(ocp: UsvPlatformOcp) {
+        let mut funcs = AutoDiff::<_, NZ>::new(ocp).expect("width");
         let dims = funcs.dims();
         let param = [0.2, -0.3];
         let points: [[f64; NZ]; 3] = [

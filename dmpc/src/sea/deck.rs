@@ -107,6 +107,22 @@ impl SeaConfig {
     }
 }
 
+/// How far the heading may move before [`Deck::motion_cached`] recomputes the RAOs, rad:
+/// the RAOs change by about this fraction of themselves (0.005° of a 5° roll).
+pub const RAO_HEADING_TOL_RAD: f64 = 1e-3;
+/// How far the velocity may move before the RAOs are recomputed, m/s: the encounter
+/// frequencies move by `k Δv` ≲ 1e-3 rad/s at the sea's peak.
+pub const RAO_VELOCITY_TOL_M_S: f64 = 1e-3;
+
+/// The RAOs of a sea's components at one heading and velocity ([`Deck::motion_cached`]).
+#[derive(Debug, Clone, Default)]
+pub struct RaoCache {
+    key: Option<(f64, [f64; 2])>,
+    encounters: Vec<(f64, [super::vessel::C; 3])>,
+    /// How many times the RAOs were computed.
+    pub refreshes: u64,
+}
+
 /// The deck's motion source.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Deck {
@@ -158,6 +174,40 @@ impl Deck {
         }
     }
 
+    /// [`Self::motion`] with the components' RAOs kept in `cache` while the vessel's
+    /// heading and velocity stay within [`RAO_HEADING_TOL_RAD`] and
+    /// [`RAO_VELOCITY_TOL_M_S`] of the pose they were computed at (the phases are exact
+    /// at the pose's position and time; only the quasi-steady RAOs are reused).
+    pub fn motion_cached(
+        &self,
+        cache: &mut RaoCache,
+        pose: &VesselPose,
+        t_secs: f64,
+    ) -> DeckMotion {
+        let Deck::Sea { components, vessel } = self else {
+            return self.motion(pose, t_secs);
+        };
+        let stale = cache.key.is_none_or(|(heading, v)| {
+            (pose.heading_rad - heading).abs() > RAO_HEADING_TOL_RAD
+                || (pose.velocity_m_s[0] - v[0]).hypot(pose.velocity_m_s[1] - v[1])
+                    > RAO_VELOCITY_TOL_M_S
+        });
+        if stale || cache.encounters.len() != components.len() {
+            cache.encounters.clear();
+            cache
+                .encounters
+                .extend(components.iter().map(|c| vessel.encounter(c, pose)));
+            cache.key = Some((pose.heading_rad, pose.velocity_m_s));
+            cache.refreshes += 1;
+        }
+        vessel.deck_motion_from(
+            components,
+            cache.encounters.iter().copied(),
+            pose.position_m,
+            t_secs,
+        )
+    }
+
     /// The long-run mean of the squared tilt, rad²: for a sea, `Σ_i ½ a_i² (|H_4|² + |H_5|²)`
     /// at the pose (the variance of roll plus pitch, the small-angle `φ_tilt²`); for a
     /// record, the mean of `arccos(cos α cos β)²` over its rows.
@@ -174,6 +224,14 @@ impl Deck {
                 .sum(),
             Deck::Record { record, .. } => record.mean_tilt_sq(),
         }
+    }
+
+    /// The long-run mean of the deck's quiescence index `φ_tilt² + c_z max(ż, 0)²` at
+    /// the pose: [`Self::mean_tilt_sq`] plus `c_z/2` [`Self::mean_heave_rate_sq`] (a
+    /// zero-mean rate rises half the time); `c_z = heave_rate_weight`, rad² per (m/s)².
+    #[must_use]
+    pub fn mean_index(&self, pose: &VesselPose, heave_rate_weight: f64) -> f64 {
+        self.mean_tilt_sq(pose) + 0.5 * heave_rate_weight * self.mean_heave_rate_sq(pose)
     }
 
     /// How far the deck's heave at the pad can go from its mean, m: for a sea at the
@@ -253,9 +311,10 @@ impl Deck {
         }
         let n = rows as usize;
         let mut cols: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(n));
+        let mut cache = RaoCache::default();
         for i in 0..n {
             let t = dt_secs * i as f64;
-            let m = self.motion(pose, t);
+            let m = self.motion_cached(&mut cache, pose, t);
             cols[0].push(t);
             cols[1].push(m.roll_rad.clamp(-1.5, 1.5));
             cols[2].push(m.pitch_rad.clamp(-1.5, 1.5));
@@ -269,6 +328,39 @@ impl Deck {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_cached_raos_give_the_exact_motion_to_a_thousandth() {
+        let mut c = SeaConfig::default();
+        c.state.significant_height_m = 0.3;
+        let deck = Deck::build(&c, 5).unwrap();
+        let mut cache = RaoCache::default();
+        let (mut worst, mut scale) = (0.0_f64, 0.0_f64);
+        // A vessel turning at 0.25 rad/s and speeding up to 1 m/s over 10 s, at 1 kHz.
+        for i in 0..10_000 {
+            let t = f64::from(i) * 1e-3;
+            let (psi, v) = (0.25 * t, 0.1 * t);
+            let pose = VesselPose {
+                position_m: [0.5 * v * t * psi.cos(), 0.5 * v * t * psi.sin()],
+                heading_rad: psi,
+                velocity_m_s: [v * psi.cos(), v * psi.sin()],
+            };
+            let exact = deck.motion(&pose, t);
+            let cached = deck.motion_cached(&mut cache, &pose, t);
+            for (a, b) in [
+                (exact.roll_rad, cached.roll_rad),
+                (exact.pitch_rad, cached.pitch_rad),
+                (exact.heave_m, cached.heave_m),
+                (exact.heave_rate_m_s, cached.heave_rate_m_s),
+            ] {
+                worst = worst.max((a - b).abs());
+                scale = scale.max(a.abs());
+            }
+        }
+        assert!(worst < 1e-3 * scale, "{worst} of {scale}");
+        // Recomputed about every 4 ms of turning, not every step.
+        assert!(cache.refreshes < 3000, "{}", cache.refreshes);
+    }
 
     #[test]
     fn a_sampled_sea_replays_as_the_sea() {

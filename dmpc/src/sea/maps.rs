@@ -20,7 +20,7 @@ use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 
 use super::SeaError;
-use super::deck::Deck;
+use super::deck::{Deck, RaoCache};
 use super::predictor::{
     ArPredictor, DeckForecast, DeckPredictor, Forecast, ForecastError, Observed, PredictorConfig,
 };
@@ -37,6 +37,7 @@ pub struct DeckOracle {
     pose: Cell<VesselPose>,
     heave_rate_weight: f64,
     period_secs: f64,
+    rao_cache: RefCell<RaoCache>,
 }
 
 impl DeckOracle {
@@ -50,7 +51,15 @@ impl DeckOracle {
             pose: Cell::new(pose),
             heave_rate_weight,
             period_secs,
+            rao_cache: RefCell::new(RaoCache::default()),
         }
+    }
+
+    /// The deck's motion at `t_wave` at the current pose (its RAOs cached as the world's
+    /// are, [`Deck::motion_cached`]).
+    fn motion(&self, t_wave: f64) -> crate::sea::DeckMotion {
+        self.deck
+            .motion_cached(&mut self.rao_cache.borrow_mut(), &self.pose.get(), t_wave)
     }
 
     /// The vessel's pose now (the world tells it every step).
@@ -64,7 +73,7 @@ impl TiltMap for DeckOracle {
     /// arccos(cos α cos β)`, `ż` the heave rate at the pad: only a rising deck adds to the
     /// touchdown speed), gradient and Hessian zero.
     fn eval(&self, _q: [f64; 2], t_wave: f64) -> MapValue {
-        let m = self.deck.motion(&self.pose.get(), t_wave);
+        let m = self.motion(t_wave);
         MapValue {
             value: TiltingPad::tilt_rad(m.attitude()).powi(2)
                 + self.heave_rate_weight * m.heave_rate_m_s.max(0.0).powi(2),
@@ -73,7 +82,7 @@ impl TiltMap for DeckOracle {
     }
 
     fn tilt_sq(&self, _q: [f64; 2], t_wave: f64) -> f64 {
-        let m = self.deck.motion(&self.pose.get(), t_wave);
+        let m = self.motion(t_wave);
         TiltingPad::tilt_rad(m.attitude()).powi(2)
     }
 
@@ -89,10 +98,10 @@ impl TiltMap for DeckOracle {
     /// `c_z/2` [`Deck::mean_heave_rate_sq`]: a zero-mean rate rises half the time), which sets the gate's opening threshold
     /// `φ_open = ρ_open √(mean)`.
     fn period_mean(&self, _q: [f64; 2], _n: usize) -> MapValue {
-        let pose = self.pose.get();
         MapValue {
-            value: self.deck.mean_tilt_sq(&pose)
-                + 0.5 * self.heave_rate_weight * self.deck.mean_heave_rate_sq(&pose),
+            value: self
+                .deck
+                .mean_index(&self.pose.get(), self.heave_rate_weight),
             ..MapValue::default()
         }
     }

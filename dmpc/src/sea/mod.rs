@@ -10,8 +10,10 @@
 //! - [`maps`]: the tilt maps of a deck at sea (the oracle, the forecast, the periodic
 //!   GP's data).
 //! - [`predictor`]: the deck-motion predictor (AR models by Burg's method, online).
+//! - [`heading`]: the deck's quiescence against the vessel's heading (the platform's map).
 
 pub mod deck;
+pub mod heading;
 pub mod maps;
 pub mod predictor;
 pub mod record;

@@ -128,7 +128,8 @@ fn moment_factor(u: f64) -> f64 {
 }
 
 /// A complex number `(re, im)`.
-type C = (f64, f64);
+/// A complex number `(re, im)`.
+pub type C = (f64, f64);
 
 fn cmul(a: C, b: C) -> C {
     (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0)
@@ -232,11 +233,24 @@ impl Vessel {
         pose: &VesselPose,
         t_secs: f64,
     ) -> DeckMotion {
-        let [px, py] = pose.position_m;
+        let encounters = components.iter().map(|c| self.encounter(c, pose));
+        self.deck_motion_from(components, encounters, pose.position_m, t_secs)
+    }
+
+    /// [`Self::deck_motion`] with each component's encounter frequency and RAOs given
+    /// (`encounters`, in the components' order, as [`Self::encounter`] gives them), the
+    /// vessel at `position_m`.
+    pub fn deck_motion_from(
+        &self,
+        components: &[Component],
+        encounters: impl IntoIterator<Item = (f64, [C; 3])>,
+        position_m: [f64; 2],
+        t_secs: f64,
+    ) -> DeckMotion {
+        let [px, py] = position_m;
         let mut out = [0.0_f64; 3];
         let mut rate = [0.0_f64; 3];
-        for c in components {
-            let (omega_e, rao) = self.encounter(c, pose);
+        for (c, (omega_e, rao)) in components.iter().zip(encounters) {
             let chi = c.phase_at(t_secs, px, py);
             let e = (chi.cos(), chi.sin());
             for (j, h) in rao.iter().enumerate() {
