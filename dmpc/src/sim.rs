@@ -1351,7 +1351,7 @@ impl World {
                 let mut xn = [0.0; 6];
                 model.step(&x, u_s, dt, &mut xn);
                 let clamped = [xn[0].clamp(-arena, arena), xn[1].clamp(-arena, arena)];
-                if clamped != [xn[0], xn[1]] {
+                if xn[0].abs() > arena || xn[1].abs() > arena {
                     xn[3] = 0.0;
                     xn[4] = 0.0;
                 }

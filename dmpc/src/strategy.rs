@@ -185,7 +185,7 @@ fn box_edge(lo: [f64; 2], hi: [f64; 2], per_side: usize) -> Vec<([f64; 2], [f64;
 pub fn lambda_h_star(map: &HeadingMap, q_s: f64, horizon: usize) -> f64 {
     const EPS_HOLD_M: f64 = 0.1;
     let (lo, hi) = map.range();
-    if !(hi - lo > 1e-12) {
+    if hi - lo <= 1e-12 || !(hi - lo).is_finite() {
         return 0.0;
     }
     horizon as f64 * q_s * EPS_HOLD_M * EPS_HOLD_M / (hi - lo)

@@ -2,7 +2,11 @@
 //! the world integrates Fossen's model, the agent's MPC commands its surge force and yaw
 //! moment, and what cannot run on it yet says so by name.
 
-#![allow(clippy::unwrap_used, clippy::field_reassign_with_default)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::field_reassign_with_default,
+    clippy::float_cmp
+)]
 
 use dmpc::agent::CommandSource;
 use dmpc::config::CarrierKind;

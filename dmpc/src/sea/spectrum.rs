@@ -96,11 +96,29 @@ impl Component {
     }
 }
 
+/// The largest average steepness of a sea of peak period `T_p` (DNV-RP-C205 3.5.5.4): 1/15
+/// up to `T_p = 8 s`, 1/25 from 15 s, linear in `T_p` between (API RP 2MET gives 1/16-1/20
+/// for severe seas).
+#[must_use]
+pub fn max_steepness(peak_period_secs: f64) -> f64 {
+    let t = peak_period_secs.clamp(8.0, 15.0);
+    1.0 / 15.0 + (t - 8.0) / 7.0 * (1.0 / 25.0 - 1.0 / 15.0)
+}
+
 impl SeaState {
+    /// The average steepness `S_p = 2π H_s / (g T_p²)` (`H_s` over the deep-water length of
+    /// the peak wave).
+    #[must_use]
+    pub fn steepness(&self) -> f64 {
+        std::f64::consts::TAU * self.significant_height_m
+            / (G * self.peak_period_secs * self.peak_period_secs)
+    }
+
     /// Checks every field, naming the first bad one.
     ///
     /// # Errors
-    /// [`SeaError::Invalid`] for a non-finite or out-of-range value.
+    /// [`SeaError::Invalid`] for a non-finite or out-of-range value, or a sea steeper than
+    /// [`max_steepness`].
     pub fn validate(&self) -> Result<(), SeaError> {
         let bad =
             |field: &str, why: &str| Err(SeaError::Invalid(format!("sea.state.{field}: {why}")));
@@ -111,6 +129,20 @@ impl SeaState {
         let tp = self.peak_period_secs;
         if !(tp.is_finite() && (0.5..=30.0).contains(&tp)) {
             return bad("peak_period_secs", "must be in [0.5, 30] s");
+        }
+        let steepest = max_steepness(tp);
+        if h > 0.0 && self.steepness() > steepest {
+            return bad(
+                "significant_height_m",
+                &format!(
+                    "{h} m at T_p = {tp} s is steeper than a sea can be: S_p = 2π H_s/(g T_p²) \
+                     = 1/{:.1} > 1/{:.0} (DNV-RP-C205 3.5.5.4; such waves break): at most \
+                     {:.3} m, or a longer peak_period_secs",
+                    1.0 / self.steepness(),
+                    1.0 / steepest,
+                    steepest * G * tp * tp / std::f64::consts::TAU
+                ),
+            );
         }
         let g = self.peak_enhancement;
         if !(g.is_finite() && (1.0..=7.0).contains(&g)) {
@@ -367,6 +399,28 @@ mod tests {
         let wp = 2.0 * PI / tp;
         let nf = f64::from(n);
         h * h / 16.0 * wp.powi(n) * 1.25_f64.powf(nf / 4.0) * ln_gamma(1.0 - nf / 4.0).exp()
+    }
+
+    #[test]
+    fn a_sea_steeper_than_breaking_is_refused_by_name() {
+        // T_p = 2 s: the peak wave is g T²/2π = 6.245 m long; S_p ≤ 1/15 is H_s ≤ 0.416 m.
+        let mut s = SeaState {
+            significant_height_m: 0.41,
+            ..SeaState::default()
+        };
+        assert!(s.validate().is_ok());
+        s.significant_height_m = 0.42;
+        let e = s.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("sea.state.significant_height_m") && e.contains("0.42"),
+            "{e}"
+        );
+        assert!(e.contains("at most 0.416 m"), "{e}");
+        // A longer period carries it; from 15 s the limit is 1/25.
+        s.peak_period_secs = 2.1;
+        assert!(s.validate().is_ok());
+        assert!((max_steepness(20.0) - 0.04).abs() < 1e-15);
+        assert!((max_steepness(11.5) - (1.0 / 15.0 + 1.0 / 25.0) / 2.0).abs() < 1e-15);
     }
 
     #[test]
