@@ -671,3 +671,19 @@ fn a_dead_ground_link_is_a_fault_and_the_multirotor_lands_in_place() {
         "the carrier still moves"
     );
 }
+
+#[test]
+fn a_trial_at_sea_or_on_the_vessel_is_refused_by_name_on_the_hardware() {
+    use dmpc_cli::hwrun::LocalAgents;
+    // The testbed's pad cannot heave, and its carrier is the Husky.
+    for (extra, field) in [
+        ("[sea.state]\nsignificant_height_m = 0.1\n", "`sea`"),
+        ("[platform]\ncarrier = \"usv\"\n", "`platform.carrier`"),
+    ] {
+        let e = LocalAgents::new(&config(extra), &MapChoice::Oracle)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains(field), "{extra}: {e}");
+    }
+}

@@ -856,9 +856,9 @@ fn validate_multirotor(m: &MultirotorConfig) -> Result<(), ConfigError> {
 /// The platform's loop, model and weights (`[platform]`, before its start).
 fn validate_platform_vehicle(p: &PlatformConfig) -> Result<(), ConfigError> {
     p.mpc.validate("platform.mpc")?;
-    if p.carrier == CarrierKind::Usv {
-        return validate_usv_carrier(p);
-    }
+    // Both carriers' tables, whichever runs: a bad `[platform.usv]` is an error even when
+    // the unicycle carries the pad (the file says something that cannot be).
+    validate_usv_carrier(p)?;
     positive("platform.model.max_speed", p.model.max_speed)?;
     positive("platform.model.max_turn_rate", p.model.max_turn_rate)?;
     positive("platform.model.arena_half_width", p.model.arena_half_width)?;
@@ -879,6 +879,7 @@ fn validate_platform_vehicle(p: &PlatformConfig) -> Result<(), ConfigError> {
 /// own checks ([`crate::mpc::UsvPlatformOcp::validate`]).
 fn validate_usv_carrier(p: &PlatformConfig) -> Result<(), ConfigError> {
     let u = &p.usv;
+    ranges::check_usv_model(&u.model)?;
     let ocp = crate::mpc::UsvPlatformOcp {
         model: u.model.clone(),
         weights: u.weights.clone().into(),

@@ -322,28 +322,8 @@ fn platform_bounds(v: &mut Vec<Bound<'static>>, p: &PlatformConfig) {
     weights(v, "platform.weights.r", &p.weights.r);
     weights(v, "platform.weights.w", &p.weights.w);
     let u = &p.usv;
+    usv_model_bounds(v, &u.model);
     v.extend([
-        open(
-            "platform.usv.model.arena_half_width_m",
-            u.model.arena_half_width_m,
-            0.0,
-            1000.0,
-            "m",
-        ),
-        open(
-            "platform.usv.model.mass_kg",
-            u.model.mass_kg,
-            0.0,
-            1e6,
-            "kg",
-        ),
-        open(
-            "platform.usv.model.max_surge_speed_mps",
-            u.model.max_surge_speed_mps,
-            0.0,
-            30.0,
-            "m/s",
-        ),
         b(
             "platform.usv.speed_noise_m_s",
             u.speed_noise_m_s,
@@ -362,6 +342,147 @@ fn platform_bounds(v: &mut Vec<Bound<'static>>, p: &PlatformConfig) {
     weights(v, "platform.usv.weights.q", &u.weights.q);
     weights(v, "platform.usv.weights.r", &u.weights.r);
     weights(v, "platform.usv.weights.w", &u.weights.w);
+}
+
+/// The vessel's parameters' ranges alone, checked before the model's own consistency
+/// ([`crate::models::Usv::validate`]), so an absurd value is named itself and not as the
+/// mass matrix it breaks.
+///
+/// # Errors
+/// The first field out of its range.
+pub(super) fn check_usv_model(m: &crate::models::Usv) -> Result<(), ConfigError> {
+    let mut v = Vec::new();
+    usv_model_bounds(&mut v, m);
+    v.iter().try_for_each(Bound::check)
+}
+
+/// The vessel's parameters (`[platform.usv.model]`) within an order of magnitude and more
+/// of a small USV's (the Otter: 80 kg, 2 m, forces of 150 N): a 1000 t, 100 m vessel at most.
+fn usv_model_bounds(v: &mut Vec<Bound<'static>>, m: &crate::models::Usv) {
+    const KG: f64 = 1e6;
+    const KG_M2: f64 = 1e9;
+    let sym = |field: &'static str, value: f64, max: f64, unit: &'static str| {
+        b(field, value, -max, max, unit)
+    };
+    v.extend([
+        open(
+            "platform.usv.model.arena_half_width_m",
+            m.arena_half_width_m,
+            0.0,
+            1000.0,
+            "m",
+        ),
+        open("platform.usv.model.mass_kg", m.mass_kg, 0.0, KG, "kg"),
+        open(
+            "platform.usv.model.max_surge_speed_mps",
+            m.max_surge_speed_mps,
+            0.0,
+            30.0,
+            "m/s",
+        ),
+        sym("platform.usv.model.x_g_m", m.x_g_m, 100.0, "m"),
+        open(
+            "platform.usv.model.iz_kg_m2",
+            m.iz_kg_m2,
+            0.0,
+            KG_M2,
+            "kg·m²",
+        ),
+        sym("platform.usv.model.x_udot_kg", m.x_udot_kg, KG, "kg"),
+        sym("platform.usv.model.y_vdot_kg", m.y_vdot_kg, KG, "kg"),
+        sym(
+            "platform.usv.model.y_rdot_kg_m",
+            m.y_rdot_kg_m,
+            KG * 100.0,
+            "kg·m",
+        ),
+        sym(
+            "platform.usv.model.n_vdot_kg_m",
+            m.n_vdot_kg_m,
+            KG * 100.0,
+            "kg·m",
+        ),
+        sym(
+            "platform.usv.model.n_rdot_kg_m2",
+            m.n_rdot_kg_m2,
+            KG_M2,
+            "kg·m²",
+        ),
+        sym(
+            "platform.usv.model.x_u_kg_per_s",
+            m.x_u_kg_per_s,
+            KG,
+            "kg/s",
+        ),
+        sym(
+            "platform.usv.model.x_uu_kg_per_m",
+            m.x_uu_kg_per_m,
+            KG,
+            "kg/m",
+        ),
+        sym(
+            "platform.usv.model.y_v_kg_per_s",
+            m.y_v_kg_per_s,
+            KG,
+            "kg/s",
+        ),
+        sym(
+            "platform.usv.model.y_r_kg_m_per_s",
+            m.y_r_kg_m_per_s,
+            KG * 100.0,
+            "kg·m/s",
+        ),
+        sym(
+            "platform.usv.model.n_v_kg_m_per_s",
+            m.n_v_kg_m_per_s,
+            KG * 100.0,
+            "kg·m/s",
+        ),
+        sym(
+            "platform.usv.model.n_r_kg_m2_per_s",
+            m.n_r_kg_m2_per_s,
+            KG_M2,
+            "kg·m²/s",
+        ),
+        sym(
+            "platform.usv.model.n_rr_kg_m2",
+            m.n_rr_kg_m2,
+            KG_M2,
+            "kg·m²",
+        ),
+        sym(
+            "platform.usv.model.max_surge_force_n",
+            m.max_surge_force_n,
+            1e7,
+            "N",
+        ),
+        sym(
+            "platform.usv.model.min_surge_force_n",
+            m.min_surge_force_n,
+            1e7,
+            "N",
+        ),
+        sym(
+            "platform.usv.model.max_yaw_moment_nm",
+            m.max_yaw_moment_nm,
+            1e9,
+            "N·m",
+        ),
+        open(
+            "platform.usv.model.max_sway_speed_mps",
+            m.max_sway_speed_mps,
+            0.0,
+            30.0,
+            "m/s",
+        ),
+        open(
+            "platform.usv.model.max_yaw_rate_radps",
+            m.max_yaw_rate_radps,
+            0.0,
+            20.0,
+            "rad/s",
+        ),
+    ]);
 }
 
 /// The pad, the wave and the sensors.
