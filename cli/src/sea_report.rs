@@ -157,19 +157,56 @@ pub fn section(records: &[&TrialRecord]) -> String {
         let fast: usize = cells.iter().map(|c| c.too_fast).sum();
         let timed: usize = cells.iter().map(|c| c.timed_out).sum();
         let failed: usize = cells.iter().map(|c| c.trials - c.successes).sum();
-        let why = if failed == 0 {
-            "it lands every time"
-        } else if timed * 2 > trials {
-            "most of its trials time out: it never sees a quiet moment coming and holds above the deck (safe, but it does not land)"
-        } else if fast * 3 > trials {
-            "a third or more of its touchdowns are too fast: the deck rises into the descending vehicle at contact (it descends at about 0.25-0.45 m/s; the deck's rise comes on top)"
-        } else {
-            "its failures are spread over the causes"
-        };
+        let why = failure_finding(trials, failed, fast, timed);
         let _ = writeln!(
             md,
             "- {s} over all seas: {fast} of {trials} too fast, {timed} timed out; {why}."
         );
     }
     md
+}
+
+/// What a strategy's failures over all seas say, from their counts: none; most trials timed
+/// out; a third or more too fast; else what most of the failures were, or that no cause
+/// dominates.
+fn failure_finding(trials: usize, failed: usize, fast: usize, timed: usize) -> String {
+    if failed == 0 {
+        "it lands every time".into()
+    } else if timed * 2 > trials {
+        "most of its trials time out: it never sees a quiet moment coming and holds above the deck (safe, but it does not land)".into()
+    } else if fast * 3 > trials {
+        "a third or more of its touchdowns are too fast: the deck rises into the descending vehicle at contact (it descends at about 0.25-0.45 m/s; the deck's rise comes on top)".into()
+    } else if fast * 2 > failed {
+        format!(
+            "{fast} of its {failed} failures are touchdowns too fast: the deck rose into the descending vehicle at contact"
+        )
+    } else if timed * 2 > failed {
+        format!(
+            "{timed} of its {failed} failures are time-outs: it held above the deck waiting for a quiet moment"
+        )
+    } else {
+        format!("its {failed} failures are spread over the causes")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::failure_finding;
+
+    #[test]
+    fn a_finding_says_what_the_failures_were() {
+        // The testbed's proposed on 2026-12-24: all 7 failures too fast, under a third of
+        // its 27 trials (the old wording called them "spread over the causes").
+        assert!(
+            failure_finding(27, 7, 7, 0).starts_with("7 of its 7 failures are touchdowns too fast")
+        );
+        assert_eq!(failure_finding(27, 0, 0, 0), "it lands every time");
+        assert!(failure_finding(27, 15, 0, 15).starts_with("most of its trials time out"));
+        assert!(failure_finding(27, 11, 10, 1).starts_with("a third or more"));
+        assert!(failure_finding(27, 6, 1, 4).starts_with("4 of its 6 failures are time-outs"));
+        assert_eq!(
+            failure_finding(27, 6, 2, 2),
+            "its 6 failures are spread over the causes"
+        );
+    }
 }

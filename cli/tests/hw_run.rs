@@ -680,10 +680,10 @@ fn a_trial_at_sea_or_on_the_vessel_is_refused_by_name_on_the_hardware() {
         ("[sea.state]\nsignificant_height_m = 0.1\n", "`sea`"),
         ("[platform]\ncarrier = \"usv\"\n", "`platform.carrier`"),
     ] {
-        let e = LocalAgents::new(&config(extra), &MapChoice::Oracle)
-            .err()
-            .expect("refused")
-            .to_string();
+        let Err(e) = LocalAgents::new(&config(extra), &MapChoice::Oracle) else {
+            panic!("{extra}: not refused");
+        };
+        let e = e.to_string();
         assert!(e.contains(field), "{extra}: {e}");
     }
 }
