@@ -17,7 +17,8 @@
 //!   the configuration's `platform.start` (x, y, heading ψ), as the pad's pitch α and roll
 //!   β (SPEC 4.3's `[α, β]`, [`DeckMotion::attitude`]). `wave --record DECK.csv` plays a
 //!   recorded deck motion (CSV `time_s,roll_deg,pitch_deg,heave_m`,
-//!   [`dmpc::sea::DeckRecord`]) from its first row. Both conflict with the prescribed
+//!   [`dmpc::sea::DeckRecord`]) from its first row, or `--from SECS` after it (before its
+//!   end). Both conflict with the prescribed
 //!   wave's `--amplitude` and `--qx`. The pad is first slewed (at 135°/s) to the sea's
 //!   attitude at t = 0; then the commands follow the sea within the pad's limits: clamped
 //!   to ±60° and slewed at most at 135°/s (the firmware's ramp; the driver rounds them to
@@ -115,9 +116,17 @@ pub enum PadCommand {
         #[arg(long, value_name = "CONFIG.toml", conflicts_with_all = ["amplitude", "qx", "record"])]
         sea: Option<PathBuf>,
         /// Play this recorded deck motion (CSV `time_s,roll_deg,pitch_deg,heave_m`) from
-        /// its first row.
+        /// its first row (or from `--from`).
         #[arg(long, value_name = "DECK.csv", conflicts_with_all = ["amplitude", "qx"])]
         record: Option<PathBuf>,
+        /// Start the record this far after its first row, s (before its end).
+        #[arg(
+            long,
+            value_name = "SECS",
+            requires = "record",
+            allow_hyphen_values = true
+        )]
+        from: Option<f64>,
         /// Seed of the sea's realisation (`--sea` with a sea state) [default: the one a
         /// simulated `run` of the configuration meets, from its `seed`, from the trial's
         /// start].
@@ -239,8 +248,12 @@ fn execute(args: &PadArgs) -> Result<Outcome> {
     // The deck is read before any pad is touched, so a bad file fails without one.
     let replay = match &args.command {
         PadCommand::Wave {
-            sea, record, seed, ..
-        } => load_replay(sea.as_deref(), record.as_deref(), *seed)?,
+            sea,
+            record,
+            seed,
+            from,
+            ..
+        } => load_replay(sea.as_deref(), record.as_deref(), *seed, *from)?,
         _ => None,
     };
     let interrupt = if args.command.moves_pad() {
@@ -439,11 +452,13 @@ struct Replay {
 }
 
 /// Reads the deck of `--sea CONFIG` (its `[sea]` table, realised from `seed`) or of
-/// `--record CSV`; `None` for the prescribed wave. Errors name the flag and the file.
+/// `--record CSV` from `from` seconds into it; `None` for the prescribed wave. Errors name
+/// the flag and the file.
 fn load_replay(
     sea: Option<&Path>,
     record: Option<&Path>,
     seed: Option<u64>,
+    from: Option<f64>,
 ) -> Result<Option<Replay>> {
     if let Some(path) = sea {
         let name = path.display();
@@ -488,13 +503,32 @@ fn load_replay(
         }));
     }
     if let Some(path) = record {
+        let from_secs = from.unwrap_or(0.0);
+        ensure!(
+            from_secs.is_finite() && from_secs >= 0.0,
+            "--from {from_secs}: must be a time ≥ 0 s into the record"
+        );
         let config = SeaConfig {
             record: Some(path.to_path_buf()),
+            record_start_secs: from_secs,
             ..SeaConfig::default()
         };
-        let deck =
-            Deck::build(&config, 0).with_context(|| format!("--record {}", path.display()))?;
-        let what = format!("the deck record {}", path.display());
+        let deck = Deck::build(&config, 0)
+            .with_context(|| format!("--record {} --from {from_secs}", path.display()))?;
+        if let Deck::Record { record, .. } = &deck {
+            let [t0, t1] = record.span_secs();
+            ensure!(
+                from_secs < t1 - t0,
+                "--from {from_secs}: at or after the end of the record {} ({:.3} s long)",
+                path.display(),
+                t1 - t0
+            );
+        }
+        let what = if from_secs > 0.0 {
+            format!("the deck record {} from {from_secs} s", path.display())
+        } else {
+            format!("the deck record {}", path.display())
+        };
         return Ok(Some(Replay {
             deck,
             pose: VesselPose::default(),
@@ -832,6 +866,7 @@ mod tests {
             sea: None,
             record: None,
             seed: None,
+            from: None,
         }))
         .unwrap();
     }
@@ -856,6 +891,7 @@ mod tests {
             sea: None,
             record: None,
             seed: None,
+            from: None,
         }))
         .unwrap_err();
         assert!(e.to_string().contains("--duration"), "{e}");
@@ -875,6 +911,7 @@ mod tests {
             sea,
             record,
             seed: None,
+            from: None,
         })
     }
 
@@ -990,6 +1027,44 @@ mod tests {
         );
         assert!(sea.samples.iter().all(|s| s.heave_m.abs() <= 0.1));
         assert_eq!(out.emulator_target_cdeg, Some([0, 0]), "not levelled");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_record_starts_where_from_says_and_not_past_its_end() {
+        let dir = temp_dir("record-from");
+        let csv = dir.join("deck.csv");
+        std::fs::write(
+            &csv,
+            "time_s,roll_deg,pitch_deg,heave_m\n10.0,0,0,0\n10.4,-4,6,0.1\n10.8,4,-6,-0.1\n11.0,4,-6,0\n",
+        )
+        .unwrap();
+        let mut a = wave_args(None, Some(csv.clone()), 0.3);
+        let PadCommand::Wave { from, .. } = &mut a.command else {
+            unreachable!()
+        };
+        *from = Some(0.4);
+        let sea = execute(&a).unwrap().sea.unwrap();
+        check_limits(&sea);
+        // 0.4 s after the first row: pitch 6° → −6° and roll −4° → 4° over 0.4 s.
+        for s in &sea.samples {
+            assert!((s.asked_deg[0] - (6.0 - 30.0 * s.t)).abs() < 1e-9, "{s:?}");
+            assert!((s.asked_deg[1] - (-4.0 + 20.0 * s.t)).abs() < 1e-9, "{s:?}");
+        }
+        let err = |from_secs: f64| {
+            let mut a = wave_args(None, Some(csv.clone()), 0.3);
+            let PadCommand::Wave { from, .. } = &mut a.command else {
+                unreachable!()
+            };
+            *from = Some(from_secs);
+            format!("{:#}", execute(&a).unwrap_err())
+        };
+        let e = err(1.0);
+        assert!(e.contains("--from 1") && e.contains("1.000 s long"), "{e}");
+        let e = err(-0.5);
+        assert!(e.contains("--from -0.5"), "{e}");
+        let e = err(f64::NAN);
+        assert!(e.contains("--from NaN"), "{e}");
         let _ = std::fs::remove_dir_all(dir);
     }
 
