@@ -481,11 +481,7 @@ fn load_replay(
         let deck = Deck::build(sea_config, seed)
             .with_context(|| format!("--sea {name}: building its deck"))?;
         let [x, y, psi] = config.platform.start;
-        let pose = VesselPose {
-            position_m: [x, y],
-            heading_rad: psi,
-            velocity_m_s: [0.0, 0.0],
-        };
+        let pose = VesselPose::at_rest(config.platform.start);
         let what = match &sea_config.record {
             Some(r) => format!("the deck record {} of {name}", r.display()),
             None => format!(

@@ -1317,7 +1317,7 @@ impl PlatformAgent {
                 self.plan.states.clone_from(&sol.x);
                 predicted_positions = sol.x.chunks_exact(nx).map(|x| [x[0], x[1]]).collect();
                 let n = sol.x.len() / nx - 1;
-                self.planned_turn_rad = (sol.x[n * nx + 2] - sol.x[2]).abs();
+                self.planned_turn_rad = (sol.state(n)[2] - sol.state(0)[2]).abs();
                 let u = sol.input(0);
                 [u[0], u[1]]
             }

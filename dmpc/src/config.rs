@@ -377,15 +377,6 @@ impl PlatformConfig {
             CarrierKind::Usv => self.usv.model.arena_half_width_m,
         }
     }
-
-    /// The carrier's state width (3 on the unicycle, 6 on the vessel).
-    #[must_use]
-    pub fn carrier_nx(&self) -> usize {
-        match self.carrier {
-            CarrierKind::Unicycle => crate::models::unicycle::NX,
-            CarrierKind::Usv => crate::models::usv::NX,
-        }
-    }
 }
 
 /// The platform's carrier.

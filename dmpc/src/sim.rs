@@ -513,12 +513,8 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
         // The multirotor's goal follows the heaving deck below its nominal height.
         platform.set_min_goal_altitude_m(z_d - heave_envelope_m);
     }
-    // The platform's spatial job at sea: how the vessel lies to the waves (the paper's GP
-    // strategies keep the paper's map alone).
-    if let Some(h) = heading
-        && strategy.platform_uses_map()
-        && !strategy.uses_gp()
-    {
+    // The platform's spatial job at sea: how the vessel lies to the waves.
+    if let Some(h) = heading {
         let q_s = pc.usv.weights.q[0].max(pc.usv.weights.q[1]);
         let lambda_h = pc
             .lambda_h
@@ -542,7 +538,9 @@ struct SeaMap {
     data_box: Option<([f64; 2], [f64; 2])>,
     /// The deck's heave envelope at the start ([`Deck::heave_envelope_m`]), m.
     heave_envelope_m: f64,
-    /// The deck's quiescence against the heading at the start (none for a record).
+    /// The deck's quiescence against the heading at the start, where the platform uses it
+    /// (on the vessel, for a strategy whose platform uses a map and not the paper's GP;
+    /// never for a record).
     heading: Option<HeadingMap>,
 }
 
@@ -555,22 +553,26 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
     let seeds = TrialSeeds::of(config);
     let deck = Deck::build(sea, seeds.sea)?;
     let x0 = config.platform.start;
-    // The carrier at rest at its start.
-    let at_start = VesselPose {
-        position_m: [x0[0], x0[1]],
-        heading_rad: x0[2],
-        velocity_m_s: [0.0; 2],
-    };
+    let at_start = VesselPose::at_rest(x0);
     let heave_envelope_m = deck.heave_envelope_m(&at_start);
-    let heading = HeadingMap::fit(
-        &deck,
-        at_start.position_m,
-        sea.heave_rate_weight,
-        HEADING_MAP_ORDER,
-    )?;
+    let strategy = config.strategy;
+    // The platform's spatial job at sea, on the vessel, for the strategies whose platform
+    // uses a map (the paper's GP strategies keep the paper's map alone).
+    let heading = if config.platform.carrier == CarrierKind::Usv
+        && strategy.platform_uses_map()
+        && !strategy.uses_gp()
+    {
+        HeadingMap::fit(
+            &deck,
+            at_start.position_m,
+            sea.heave_rate_weight,
+            HEADING_MAP_ORDER,
+        )?
+    } else {
+        None
+    };
     let t0_wave = seeds.wave_offset_secs;
     let period = sea.state.peak_period_secs;
-    let strategy = config.strategy;
     let noise_deg = config.sensing.tilt_noise_deg;
     if strategy.uses_gp() {
         let plan = crate::learn::SamplingPlan::default();

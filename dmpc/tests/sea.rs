@@ -32,12 +32,7 @@ fn at_sea(strategy: Strategy, hs: f64, seed: u64) -> TrialConfig {
 fn deck_of(c: &TrialConfig) -> (Deck, VesselPose, f64) {
     let seeds = TrialSeeds::of(c);
     let deck = Deck::build(c.sea.as_ref().unwrap(), seeds.sea).unwrap();
-    let x = c.platform.start;
-    let pose = VesselPose {
-        position_m: [x[0], x[1]],
-        heading_rad: x[2],
-        velocity_m_s: [0.0; 2],
-    };
+    let pose = VesselPose::at_rest(c.platform.start);
     (deck, pose, seeds.wave_offset_secs)
 }
 

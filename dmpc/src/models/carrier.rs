@@ -54,9 +54,6 @@ pub trait Carrier: Clone + std::fmt::Debug + 'static {
 
     /// Input box `(lb, ub)`, width [`NU`].
     fn input_box(&self) -> ([f64; NU], [f64; NU]);
-
-    /// Arena half-width: `|x|, |y|` ≤ this, m.
-    fn arena_half_width_m(&self) -> f64;
 }
 
 impl Carrier for Unicycle {
@@ -102,10 +99,6 @@ impl Carrier for Unicycle {
     fn input_box(&self) -> ([f64; NU], [f64; NU]) {
         self.input_bounds()
     }
-
-    fn arena_half_width_m(&self) -> f64 {
-        self.arena_half_width
-    }
 }
 
 impl Carrier for Usv {
@@ -122,9 +115,5 @@ impl Carrier for Usv {
 
     fn input_box(&self) -> ([f64; NU], [f64; NU]) {
         self.input_bounds()
-    }
-
-    fn arena_half_width_m(&self) -> f64 {
-        self.arena_half_width_m
     }
 }

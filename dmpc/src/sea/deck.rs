@@ -244,12 +244,10 @@ impl Deck {
     pub fn heave_envelope_m(&self, pose: &VesselPose) -> f64 {
         match self {
             Deck::Sea { components, vessel } => {
-                let [xb, yb] = vessel.pad_from_flotation_m;
                 let (mut sum, mut var) = (0.0, 0.0);
                 for c in components {
                     let (_, h) = vessel.encounter(c, pose);
-                    let re = h[0].0 - xb * h[2].0 + yb * h[1].0;
-                    let im = h[0].1 - xb * h[2].1 + yb * h[1].1;
+                    let (re, im) = vessel.pad_heave_rao(&h);
                     let amp = c.amplitude_m * re.hypot(im);
                     sum += amp;
                     var += 0.5 * amp * amp;
@@ -266,18 +264,14 @@ impl Deck {
     #[must_use]
     pub fn mean_heave_rate_sq(&self, pose: &VesselPose) -> f64 {
         match self {
-            Deck::Sea { components, vessel } => {
-                let [xb, yb] = vessel.pad_from_flotation_m;
-                components
-                    .iter()
-                    .map(|c| {
-                        let (omega_e, h) = vessel.encounter(c, pose);
-                        let re = h[0].0 - xb * h[2].0 + yb * h[1].0;
-                        let im = h[0].1 - xb * h[2].1 + yb * h[1].1;
-                        0.5 * (c.amplitude_m * omega_e).powi(2) * (re * re + im * im)
-                    })
-                    .sum()
-            }
+            Deck::Sea { components, vessel } => components
+                .iter()
+                .map(|c| {
+                    let (omega_e, h) = vessel.encounter(c, pose);
+                    let (re, im) = vessel.pad_heave_rao(&h);
+                    0.5 * (c.amplitude_m * omega_e).powi(2) * (re * re + im * im)
+                })
+                .sum(),
             Deck::Record { record, .. } => record.mean_heave_rate_sq(),
         }
     }

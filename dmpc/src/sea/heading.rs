@@ -63,11 +63,8 @@ impl HeadingMap {
         let m = 2 * order + 1;
         let samples: Vec<f64> = (0..m)
             .map(|j| {
-                let pose = VesselPose {
-                    position_m,
-                    heading_rad: std::f64::consts::TAU * j as f64 / m as f64,
-                    velocity_m_s: [0.0; 2],
-                };
+                let [x, y] = position_m;
+                let pose = VesselPose::at_rest([x, y, std::f64::consts::TAU * j as f64 / m as f64]);
                 deck.mean_index(&pose, heave_rate_weight)
             })
             .collect();
@@ -113,16 +110,6 @@ impl HeadingMap {
                 (lo.min(f), hi.max(f))
             })
     }
-
-    /// The sampled heading of the least index, rad in `[0, 2π)`.
-    #[must_use]
-    pub fn best_sampled_heading_rad(&self) -> f64 {
-        let m = self.samples.len();
-        let j = (0..m)
-            .min_by(|&a, &b| self.samples[a].total_cmp(&self.samples[b]))
-            .unwrap_or(0);
-        std::f64::consts::TAU * j as f64 / m as f64
-    }
 }
 
 #[cfg(test)]
@@ -145,11 +132,7 @@ mod tests {
         assert!(hi > 1.3 * lo, "the heading matters: {lo} .. {hi}");
         for i in 0..200 {
             let psi = std::f64::consts::TAU * (i as f64 + 0.37) / 200.0;
-            let pose = VesselPose {
-                position_m: [0.0, 0.0],
-                heading_rad: psi,
-                velocity_m_s: [0.0; 2],
-            };
+            let pose = VesselPose::at_rest([0.0, 0.0, psi]);
             let f = d.mean_index(&pose, 0.34);
             assert!(
                 (map.value(psi) - f).abs() < 1e-3 * (hi - lo),

@@ -109,6 +109,18 @@ pub struct VesselPose {
     pub velocity_m_s: [f64; 2],
 }
 
+impl VesselPose {
+    /// The vessel at rest at the carrier pose `[x, y, ψ]` (a trial's `platform.start`).
+    #[must_use]
+    pub fn at_rest([x, y, heading_rad]: [f64; 3]) -> Self {
+        Self {
+            position_m: [x, y],
+            heading_rad,
+            velocity_m_s: [0.0; 2],
+        }
+    }
+}
+
 /// `sin u / u`.
 fn sinc(u: f64) -> f64 {
     if u.abs() < 1e-4 {
@@ -127,7 +139,6 @@ fn moment_factor(u: f64) -> f64 {
     }
 }
 
-/// A complex number `(re, im)`.
 /// A complex number `(re, im)`.
 pub type C = (f64, f64);
 
@@ -204,6 +215,24 @@ impl Vessel {
         [(heave, 0.0), (0.0, -roll), (0.0, -pitch)]
     }
 
+    /// The heave at the pad from the hull's `[heave, roll, pitch]` at the centre of
+    /// flotation (or their rates, or one part of their RAOs): `z − x_b θ + y_b φ` for the
+    /// pad at `(x_b, y_b)`, small angles.
+    #[must_use]
+    pub fn heave_at_pad(&self, [heave, roll, pitch]: [f64; 3]) -> f64 {
+        let [xb, yb] = self.pad_from_flotation_m;
+        heave - xb * pitch + yb * roll
+    }
+
+    /// The pad's heave RAO from the hull's ([`Self::heave_at_pad`] of each part).
+    #[must_use]
+    pub fn pad_heave_rao(&self, h: &[C; 3]) -> C {
+        (
+            self.heave_at_pad([h[0].0, h[1].0, h[2].0]),
+            self.heave_at_pad([h[0].1, h[1].1, h[2].1]),
+        )
+    }
+
     /// The RAOs `[heave (m/m), roll (rad/m), pitch (rad/m)]` as complex multiples of
     /// `a e^{iχ}` at the centre of flotation, at encounter frequency `ω_e`.
     #[must_use]
@@ -260,12 +289,11 @@ impl Vessel {
                 rate[j] -= c.amplitude_m * omega_e * z.1;
             }
         }
-        let [xb, yb] = self.pad_from_flotation_m;
         DeckMotion {
-            heave_m: out[0] - xb * out[2] + yb * out[1],
+            heave_m: self.heave_at_pad(out),
             roll_rad: out[1],
             pitch_rad: out[2],
-            heave_rate_m_s: rate[0] - xb * rate[2] + yb * rate[1],
+            heave_rate_m_s: self.heave_at_pad(rate),
             roll_rate_rad_s: rate[1],
             pitch_rate_rad_s: rate[2],
         }
