@@ -26,6 +26,7 @@ use solver::{AutoDiff, HessianMode, Settings, Solver};
 pub mod claims;
 pub mod distributed;
 pub mod experiment;
+mod figure;
 pub mod hwrun;
 pub mod instance;
 pub mod pad;

@@ -3,77 +3,20 @@
 
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::Once;
 
-use anyhow::{Result, anyhow};
+use anyhow::Result;
 use dmpc::experiment::{CellSummary, Experiment, TrialKey, TrialRecord};
 use dmpc::realism::Preset;
 
 use crate::claims;
 use dmpc::sim::{Sample, Trace};
 use dmpc::{MapChoice, Strategy, TrialConfig, run_trial};
-use plotters::coord::Shift;
 use plotters::prelude::*;
 
-static FONT: Once = Once::new();
-
-/// Registers the shipped DejaVu Sans as plotters' "sans-serif" (once per process).
-fn register_font() {
-    FONT.call_once(|| {
-        // The font is compiled in; registering it cannot fail for a valid TTF.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            include_bytes!("../assets/DejaVuSans.ttf"),
-        );
-    });
-}
-
-/// The colour of a strategy in every figure.
-fn colour(s: Strategy) -> RGBColor {
-    match s {
-        Strategy::Cooperative => RGBColor(214, 39, 40),
-        Strategy::UavTilt => RGBColor(255, 127, 14),
-        Strategy::UsvTilt => RGBColor(148, 103, 189),
-        Strategy::Proposed => RGBColor(31, 119, 180),
-        Strategy::GpMean => RGBColor(44, 160, 44),
-        Strategy::GpMeanVar => RGBColor(23, 190, 207),
-        Strategy::Predictor => RGBColor(140, 86, 75),
-    }
-}
-
-type Area<'a, DB> = DrawingArea<DB, Shift>;
-
-fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow!("drawing a figure: {e:?}")
-}
+use crate::figure::{Area, Figure, colour, draw_legend, err, render};
 
 fn start_label(p: [f64; 2]) -> String {
     format!("({}, {})", p[0], p[1])
-}
-
-/// A figure drawer generic over the backend.
-trait Figure {
-    fn draw<DB: DrawingBackend>(&self, root: &Area<'_, DB>) -> Result<()>;
-}
-
-fn render(dir: &Path, name: &str, size: (u32, u32), fig: &impl Figure) -> Result<()> {
-    register_font();
-    let png = dir.join(format!("{name}.png"));
-    {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        fig.draw(&root)?;
-        root.present().map_err(err)?;
-    }
-    let svg = dir.join(format!("{name}.svg"));
-    {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        fig.draw(&root)?;
-        root.present().map_err(err)?;
-    }
-    Ok(())
 }
 
 /// Touchdown tilt per strategy (boxes) and start (groups): the paper's box plots.
@@ -244,13 +187,7 @@ impl Figure for TiltBoxes<'_> {
             .map_err(err)?
             .label("friction limit 16.7° (tan φ = μ_s = 0.3)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], BLACK.mix(0.4)));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK.mix(0.3))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     }
 }
@@ -367,13 +304,7 @@ impl Figure for Scatter<'_> {
                 )
                 .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK.mix(0.3))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     }
 }
@@ -449,13 +380,7 @@ impl Figure for TimeSeries<'_> {
                         PathElement::new(vec![(x, y), (x + 14, y)], style.stroke_width(2))
                     });
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.9))
-                .border_style(BLACK.mix(0.3))
-                .draw()
-                .map_err(err)?;
+            draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         Ok(())
     }
@@ -564,13 +489,7 @@ impl Figure for SweepChart<'_> {
                     .map_err(err)?;
             }
             if k == 0 {
-                chart
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::MiddleLeft)
-                    .background_style(WHITE.mix(0.9))
-                    .border_style(BLACK.mix(0.3))
-                    .draw()
-                    .map_err(err)?;
+                draw_legend(&mut chart, SeriesLabelPosition::MiddleLeft)?;
             }
         }
         Ok(())
@@ -956,6 +875,7 @@ pub fn write_report(
         let _ = writeln!(md, "## {}\n", e.name());
         if e.is_sweep() {
             let _ = writeln!(md, "**The paper:** {}\n", sweep_says(e));
+            let mut forecast_drawn = false;
             for (p, c) in &cells {
                 md.push_str(&preset_table(e, *p, c));
                 md.push_str("\n**What the sweep shows:**\n\n");
@@ -997,6 +917,16 @@ pub fn write_report(
                         md,
                         "![{caption}]({stem}.png)\n\n*{caption}* ([SVG]({stem}.svg))\n"
                     );
+                    // The predictor against the deck: the deck and its measurements are
+                    // the same under either preset, so once.
+                    if !forecast_drawn {
+                        forecast_drawn = true;
+                        let (stem, caption) = crate::sea_report::forecast_figure(dir, *p, base)?;
+                        let _ = writeln!(
+                            md,
+                            "![{caption}]({stem}.png)\n\n*{caption}* ([SVG]({stem}.svg))\n"
+                        );
+                    }
                 }
                 for (stem, caption) in sweep_figures(dir, e, *p, c)? {
                     let _ = writeln!(

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use dmpc::run_trial;
-use dmpc::sim::{NoObserver, TrialObserver};
+use dmpc::sim::{NoObserver, Traced, TrialObserver};
 
 pub use crate::trial_args::{
     ModeArg, RunArgs, TrialArgs, WaveArg, apply_args, config_of, map_of, rows, table,
@@ -37,22 +37,45 @@ pub fn run(args: &RunArgs) -> Result<()> {
         print!("{}", config.to_toml()?);
         return Ok(());
     }
+    if let Some(path) = &args.deck_csv {
+        anyhow::ensure!(
+            config.sea.is_some(),
+            "--deck-csv {}: the configuration has no [sea] table (no deck to record)",
+            path.display()
+        );
+    }
     let map = map_of(&config)?;
     let wants_recording = args.rrd.is_some() || args.spawn || args.connect.is_some();
-    let result = if wants_recording {
+    let mut recorder = if wants_recording {
         let scene = crate::record::Scene::of(&config);
-        let mut recorder = crate::record::open(
+        Some(crate::record::open(
             &scene,
             args.rrd.as_deref(),
             args.spawn,
             args.connect.as_deref(),
-        )?;
-        let r = run_trial(&config, &map, recorder.as_observer())?;
-        recorder.finish(&r)?;
-        r
+        )?)
     } else {
-        run_trial(&config, &map, &mut NoObserver as &mut dyn TrialObserver)?
+        None
     };
+    let mut none = NoObserver;
+    let observer: &mut dyn TrialObserver = match recorder.as_mut() {
+        Some(r) => r.as_observer(),
+        None => &mut none,
+    };
+    // The samples are kept only for --deck-csv.
+    let (result, samples) = if args.deck_csv.is_some() {
+        let mut traced = Traced::new(observer);
+        let r = run_trial(&config, &map, &mut traced)?;
+        (r, traced.trace.samples)
+    } else {
+        (run_trial(&config, &map, observer)?, Vec::new())
+    };
+    if let Some(r) = recorder.as_mut() {
+        r.finish(&result)?;
+    }
+    if let Some(path) = &args.deck_csv {
+        write_deck_csv(&config, &samples, path)?;
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result)?);
     } else {
@@ -75,4 +98,26 @@ fn run_hw(args: &RunArgs) -> Result<()> {
         return crate::distributed::run_hw_distributed(&config, args);
     }
     crate::hwrun::run_local(&config, args)
+}
+
+/// `run --deck-csv FILE`: the deck motion the trial met ([`dmpc::sim::deck_record_of_trial`]).
+fn write_deck_csv(
+    config: &dmpc::TrialConfig,
+    samples: &[dmpc::sim::Sample],
+    path: &std::path::Path,
+) -> Result<()> {
+    use anyhow::Context;
+    let record = dmpc::sim::deck_record_of_trial(config, samples)
+        .with_context(|| format!("--deck-csv {}", path.display()))?
+        .with_context(|| format!("--deck-csv {}: not at sea", path.display()))?;
+    std::fs::write(path, record.to_csv())
+        .with_context(|| format!("--deck-csv {}: writing it", path.display()))?;
+    let h = config.sea.as_ref().map_or(0.0, |s| s.history_secs);
+    eprintln!(
+        "deck motion written to {} ({} rows; the trial starts {h} s into it: pad wave --record {} --from {h})",
+        path.display(),
+        record.len(),
+        path.display()
+    );
+    Ok(())
 }

@@ -189,6 +189,244 @@ fn failure_finding(trials: usize, failed: usize, fast: usize, timed: usize) -> S
     }
 }
 
+/// How far ahead the forecast figure's forecasts run, s.
+const FORECAST_HORIZON_SECS: f64 = 2.0;
+/// The figure's forecast origins, s of trial time.
+const FORECAST_ORIGINS_SECS: [f64; 4] = [0.0, 3.0, 6.0, 9.0];
+/// Origins of the hindcast behind the caption's numbers (every 7.3 s from the trial's
+/// start: not a multiple of the peak period).
+const COVERAGE_ORIGINS: usize = 40;
+
+/// The deck-motion predictor against the deck it forecasts, in the experiment's roughest
+/// sea (trial 0 at the first start, the vessel at rest there): the deck's roll, pitch and
+/// heave, and from four origins the predictor's 2 s forecasts with their ±2σ bands, each
+/// made from the noisy measurements of the 30 s before it. Returns the file stem and a
+/// caption whose numbers (how often the truth is inside the band, the 1 s forecast's
+/// error) come from a hindcast at 40 origins.
+///
+/// # Errors
+/// A deck or predictor that cannot be built, or a failed drawing.
+pub fn forecast_figure(
+    dir: &std::path::Path,
+    preset: dmpc::realism::Preset,
+    base: &dmpc::TrialConfig,
+) -> anyhow::Result<(String, String)> {
+    use dmpc::sea::hindcast::{MeasurementNoise, hindcast, mean_coverage, pooled_rms};
+    let e = Experiment::Sea;
+    let point = e.conditions().len() - 1;
+    let key = dmpc::experiment::TrialKey {
+        experiment: e,
+        strategy: Strategy::Predictor,
+        point,
+        start: 0,
+        trial: 0,
+        realism: preset,
+    };
+    let config = key.config(base);
+    let Some(sea) = config.sea.as_ref() else {
+        anyhow::bail!("the sea experiment's configuration has no [sea] table");
+    };
+    let seeds = dmpc::sim::TrialSeeds::of(&config);
+    let deck = dmpc::sea::Deck::build(sea, seeds.sea)?;
+    let pose = dmpc::sea::VesselPose::at_rest(config.platform.start);
+    let t0 = seeds.wave_offset_secs;
+    let noise = MeasurementNoise {
+        angle_rad: config.sensing.tilt_noise_deg.to_radians(),
+        heave_m: sea.heave_noise_m,
+    };
+    let origins: Vec<f64> = FORECAST_ORIGINS_SECS.iter().map(|o| t0 + o).collect();
+    let runs = hindcast(
+        &deck,
+        &pose,
+        &sea.predictor,
+        noise,
+        &origins,
+        FORECAST_HORIZON_SECS,
+        seeds.sea ^ 0x00f0_1ca5,
+    )?;
+    let many: Vec<f64> = (0..COVERAGE_ORIGINS).map(|k| t0 + 7.3 * k as f64).collect();
+    let check = hindcast(
+        &deck,
+        &pose,
+        &sea.predictor,
+        noise,
+        &many,
+        FORECAST_HORIZON_SECS,
+        seeds.sea ^ 0x0c0f_e4a6,
+    )?;
+    let cover = mean_coverage(&check, 2.0);
+    let steps = check.first().map_or(0, |r| r.forecasts.len());
+    let short = 0..(5.min(steps));
+    let last = steps.saturating_sub(1)..steps;
+    // The pitch forecast's pooled rms error and the deck's rms over those steps, deg.
+    let pitch_err = |leads: std::ops::Range<usize>| {
+        (
+            pooled_rms(&check, leads.clone(), |r, k| {
+                r.forecasts[k].pitch_rad.mean - r.truth[k].pitch_rad
+            })
+            .to_degrees(),
+            pooled_rms(&check, leads, |r, k| r.truth[k].pitch_rad).to_degrees(),
+        )
+    };
+    let (short_err, short_rms) = pitch_err(short);
+    let (long_err, long_rms) = pitch_err(last);
+    let label = e.conditions()[point].label();
+    let stem = format!("{}-forecast", crate::summary::stem(e, preset));
+    let truth: Vec<(f64, dmpc::sea::DeckMotion)> = (0..=650)
+        .map(|k| {
+            let t = -1.0 + 0.02 * f64::from(k);
+            (t, deck.motion(&pose, t0 + t))
+        })
+        .collect();
+    crate::figure::render(
+        dir,
+        &stem,
+        (1000, 800),
+        &ForecastFigure {
+            title: format!("{stem}: the deck-motion predictor's 2 s forecasts, {label}"),
+            t0,
+            truth,
+            runs: &runs,
+        },
+    )?;
+    let caption = format!(
+        "The deck's roll, pitch and heave at the pad (black) in the roughest sea ({label}, trial 0, the vessel at rest at the first start), and the predictor's 2 s forecasts from four origins (mean and ±2σ band), each from the noisy measurements of the 30 s before it. Over 40 origins the truth lies inside the ±2σ band at {:.0} % (roll), {:.0} % (pitch) and {:.0} % (heave) of the forecast times (95 % claimed). Up to 0.5 s ahead the pitch forecast's rms error is {:.2}° against the deck's {:.2}° rms; 2 s ahead it is {:.2}° against {:.2}°{}.",
+        100.0 * cover[0],
+        100.0 * cover[1],
+        100.0 * cover[2],
+        short_err,
+        short_rms,
+        long_err,
+        long_rms,
+        if long_err > 0.8 * long_rms {
+            ": there the forecast is little better than the long-run mean, and its band says so"
+        } else {
+            ""
+        }
+    );
+    Ok((stem, caption))
+}
+
+/// [`forecast_figure`]'s drawing: three panels (roll, pitch, heave) against trial time.
+struct ForecastFigure<'a> {
+    title: String,
+    /// The wave clock at the trial's start, s (subtracted from the forecasts' times).
+    t0: f64,
+    truth: Vec<(f64, dmpc::sea::DeckMotion)>,
+    runs: &'a [dmpc::sea::hindcast::HindcastRun],
+}
+
+impl crate::figure::Figure for ForecastFigure<'_> {
+    fn draw<DB: plotters::prelude::DrawingBackend>(
+        &self,
+        root: &crate::figure::Area<'_, DB>,
+    ) -> anyhow::Result<()> {
+        use crate::figure::{draw_legend, err};
+        use dmpc::sea::DeckMotion;
+        use dmpc::sea::predictor::{DeckForecast, Forecast};
+        use plotters::prelude::*;
+        let root = root.titled(&self.title, ("sans-serif", 20)).map_err(err)?;
+        let panels = root.split_evenly((3, 1));
+        let style = crate::figure::colour(Strategy::Predictor);
+        type Channel = (
+            &'static str,
+            f64,
+            fn(&DeckMotion) -> f64,
+            fn(&DeckForecast) -> Forecast,
+        );
+        let channels: [Channel; 3] = [
+            (
+                "roll β (deg)",
+                180.0 / std::f64::consts::PI,
+                |m| m.roll_rad,
+                |f| f.roll_rad,
+            ),
+            (
+                "pitch α (deg)",
+                180.0 / std::f64::consts::PI,
+                |m| m.pitch_rad,
+                |f| f.pitch_rad,
+            ),
+            ("heave (m)", 1.0, |m| m.heave_m, |f| f.heave_m),
+        ];
+        let t_hi = self.truth.last().map_or(1.0, |p| p.0);
+        for (area, (desc, scale, truth_of, forecast_of)) in panels.iter().zip(channels) {
+            let mut lo = f64::INFINITY;
+            let mut hi = f64::NEG_INFINITY;
+            for (_, m) in &self.truth {
+                lo = lo.min(scale * truth_of(m));
+                hi = hi.max(scale * truth_of(m));
+            }
+            for r in self.runs {
+                for f in &r.forecasts {
+                    let g = forecast_of(f);
+                    lo = lo.min(scale * (g.mean - 2.0 * g.std_dev()));
+                    hi = hi.max(scale * (g.mean + 2.0 * g.std_dev()));
+                }
+            }
+            let margin = 0.05 * (hi - lo).max(1e-6);
+            let mut chart = ChartBuilder::on(area)
+                .margin(8)
+                .x_label_area_size(32)
+                .y_label_area_size(60)
+                .build_cartesian_2d(self.truth[0].0..t_hi, (lo - margin)..(hi + margin))
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc("trial time (s)")
+                .y_desc(desc)
+                .draw()
+                .map_err(err)?;
+            for (k, r) in self.runs.iter().enumerate() {
+                let t = |f: &DeckForecast| f.t_secs - self.t0;
+                let upper = r.forecasts.iter().map(|f| {
+                    (
+                        t(f),
+                        scale * (forecast_of(f).mean + 2.0 * forecast_of(f).std_dev()),
+                    )
+                });
+                let lower = r.forecasts.iter().rev().map(|f| {
+                    (
+                        t(f),
+                        scale * (forecast_of(f).mean - 2.0 * forecast_of(f).std_dev()),
+                    )
+                });
+                let band: Vec<(f64, f64)> = upper.chain(lower).collect();
+                let series = chart
+                    .draw_series(std::iter::once(Polygon::new(band, style.mix(0.2).filled())))
+                    .map_err(err)?;
+                if k == 0 {
+                    series.label("forecast ±2σ").legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 14, y + 5)], style.mix(0.2).filled())
+                    });
+                }
+                let mean = r
+                    .forecasts
+                    .iter()
+                    .map(|f| (t(f), scale * forecast_of(f).mean));
+                let series = chart
+                    .draw_series(LineSeries::new(mean, style.stroke_width(2)))
+                    .map_err(err)?;
+                if k == 0 {
+                    series.label("forecast mean").legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 14, y)], style.stroke_width(2))
+                    });
+                }
+            }
+            chart
+                .draw_series(LineSeries::new(
+                    self.truth.iter().map(|(t, m)| (*t, scale * truth_of(m))),
+                    BLACK.stroke_width(1),
+                ))
+                .map_err(err)?
+                .label("the deck")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], BLACK));
+            draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::failure_finding;

@@ -88,6 +88,12 @@ pub struct RunArgs {
     /// Stream to a rerun viewer at this address (needs the `rerun` feature).
     #[arg(long)]
     pub connect: Option<String>,
+    /// At sea: write the deck motion the trial's vessel met to this CSV
+    /// (`time_s,roll_deg,pitch_deg,heave_m`: the `sea.history_secs` before the trial, then
+    /// the trial at 50 Hz), to play on the pad with `pad wave --record FILE --from H` or
+    /// to replay in simulation as `[sea] record`.
+    #[arg(long, value_name = "FILE.csv", conflicts_with_all = ["hw", "distributed"])]
+    pub deck_csv: Option<PathBuf>,
     /// Run the trial on the hardware of the configuration's `[hw]` table (pre-flight
     /// checks, geofence, watchdogs, abort path on any fault or Ctrl-C).
     #[arg(long)]

@@ -587,3 +587,44 @@ fn solve_and_peer_take_standard_problems() {
     assert!(out.contains("| hanging chain M = 3 | 20 | 1 |"), "{out}");
     assert!(out.contains("over 2 instances"), "{out}");
 }
+
+/// `run --deck-csv FILE` writes the deck motion a sea trial met, and the pad plays it
+/// from the trial's start (`pad wave --record FILE --from H`, on the emulator); without a
+/// `[sea]` table there is no deck to record, and the error says so.
+#[test]
+fn a_sea_trial_s_deck_is_written_and_the_pad_plays_it() {
+    let csv = temp("sea-deck.csv");
+    let sea = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/sea.toml");
+    let (ok, out, err) = cli(&["run", sea, "--deck-csv", csv.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(out.contains("outcome"), "{out}");
+    assert!(err.contains("the trial starts 60 s into it"), "{err}");
+    let record = dmpc::sea::DeckRecord::load(&csv).unwrap();
+    let [t0, t1] = record.span_secs();
+    assert!(t0 == 0.0 && t1 > 60.5, "{t0} {t1}");
+    let (ok, out, err) = cli(&[
+        "pad",
+        "--emulator",
+        "wave",
+        "--record",
+        csv.to_str().unwrap(),
+        "--from",
+        "60",
+        "--duration",
+        "0.5",
+    ]);
+    assert!(ok, "{err}");
+    assert!(format!("{out}{err}").contains("heave"), "{out}{err}");
+    let (ok, _, err) = cli(&["run", "--deck-csv", csv.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(
+        err.contains("--deck-csv") && err.contains("no [sea] table"),
+        "{err}"
+    );
+    let (ok, _, err) = cli(&["run", sea, "--deck-csv", "/nonexistent-dir/deck.csv"]);
+    assert!(!ok);
+    assert!(
+        err.contains("--deck-csv /nonexistent-dir/deck.csv: writing it"),
+        "{err}"
+    );
+}

@@ -173,6 +173,9 @@ fn a_default_trial_records_the_scene_the_series_and_the_result() {
     ] {
         assert_eq!(has(e, c), samples, "{e} {c}");
     }
+    // Off the sea: the Husky, no water, no heave.
+    assert!(!rows.contains_key("/world/sea"), "{listing}");
+    assert!(!rows.contains_key("/plots/deck_heave_m"), "{listing}");
     // One plan and one solve time per solve.
     assert_eq!(
         has("/world/plans/multirotor", "LineStrips3D:strips"),
@@ -321,4 +324,93 @@ fn bad_destinations_are_errors_not_panics() {
     assert!(format!("{e:#}").contains("creating the recording"), "{e:#}");
     let e = run(&["--connect", "ftp://nowhere"]).unwrap_err();
     assert!(format!("{e:#}").contains("rerun gRPC address"), "{e:#}");
+}
+
+/// At sea (`configs/sea.toml`) the recording shows the vessel: its hull (the response
+/// model's box) and the pad on it move together, heaving, rolling and pitching with the
+/// deck as the trial's own samples say (a second, identical run kept as a `Trace`).
+#[test]
+fn a_sea_trial_records_the_vessel_moving_with_its_deck() {
+    let path = tmp("sea-trial.rrd");
+    let _ = std::fs::remove_file(&path);
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/sea.toml");
+    let args = dmpc_cli::trial_args::TrialArgs::default();
+    let config = dmpc_cli::trial_args::config_of(Some(&file), &args).unwrap();
+    let sea = config.sea.clone().unwrap();
+    let map = dmpc_cli::run::map_of(&config).unwrap();
+    let scene = Scene::of(&config);
+    assert!(scene.hull.is_some());
+    let mut recorder = record::open(&scene, Some(&path), false, None).unwrap();
+    let result = dmpc::run_trial(&config, &map, recorder.as_observer()).unwrap();
+    recorder.finish(&result).unwrap();
+    drop(recorder);
+    let mut trace = dmpc::sim::Trace::default();
+    let again = dmpc::run_trial(&config, &map, &mut trace).unwrap();
+    assert_eq!(
+        again.sim_duration_secs.to_bits(),
+        result.sim_duration_secs.to_bits(),
+        "the same trial"
+    );
+
+    let d = Decoded::read(&path);
+    let rows = d.rows();
+    assert_eq!(rows["/world/sea"]["Boxes3D:half_sizes"], 1);
+    // The hull: L × B, from the draft below the water line to the drawn freeboard, and
+    // the mast; in the pad's frame, so its centre is z_d below the pad.
+    let half = d.series::<rerun::components::HalfSize3D>("/world/carrier", "Boxes3D:half_sizes");
+    let centres = d.series::<rerun::components::Translation3D>("/world/carrier", "Boxes3D:centers");
+    let h = half[0].1.0.0.map(f64::from);
+    let v = &sea.vessel;
+    assert!((h[0] - 0.5 * v.length_m).abs() < 1e-6, "{h:?}");
+    assert!((h[1] - 0.5 * v.beam_m).abs() < 1e-6, "{h:?}");
+    assert!(
+        (h[2] - v.draft_m).abs() < 1e-6,
+        "draft and an equal freeboard: {h:?}"
+    );
+    let c = centres[0].1.0.0.map(f64::from);
+    assert!((c[2] + config.platform.deck_height_m).abs() < 1e-6, "{c:?}");
+
+    let pad_t =
+        d.series::<rerun::components::Translation3D>("/world/pad", "Transform3D:translation");
+    let pad_q = d.series::<rerun::components::RotationQuat>("/world/pad", "Transform3D:quaternion");
+    let hull_t =
+        d.series::<rerun::components::Translation3D>("/world/carrier", "Transform3D:translation");
+    let hull_q =
+        d.series::<rerun::components::RotationQuat>("/world/carrier", "Transform3D:quaternion");
+    let heave = d.series::<rerun::components::Scalar>("/plots/deck_heave_m", "Scalars:scalars");
+    let n = trace.samples.len();
+    for s in [
+        pad_t.len(),
+        pad_q.len(),
+        hull_t.len(),
+        hull_q.len(),
+        heave.len(),
+    ] {
+        assert_eq!(s, n);
+    }
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let (mut max_roll, mut max_pitch) = (0.0f64, 0.0f64);
+    for (k, s) in trace.samples.iter().enumerate() {
+        assert!((pad_t[k].0 - s.t_secs).abs() < 1e-9);
+        let z = f64::from(pad_t[k].1.0.0[2]);
+        assert!(
+            (z - config.platform.deck_height_m - s.deck_heave_m).abs() < 1e-5,
+            "t = {}: pad at {z}, heave {}",
+            s.t_secs,
+            s.deck_heave_m
+        );
+        assert!((heave[k].1.0.0 - s.deck_heave_m).abs() < 1e-12);
+        assert_eq!(hull_t[k].1, pad_t[k].1, "the hull is rigid with the pad");
+        assert_eq!(hull_q[k].1, pad_q[k].1, "the hull is rigid with the pad");
+        lo = lo.min(s.deck_heave_m);
+        hi = hi.max(s.deck_heave_m);
+        max_pitch = max_pitch.max(s.pad[0].abs());
+        max_roll = max_roll.max(s.pad[1].abs());
+    }
+    // H_s 0.2 m: the deck heaves by centimetres and both rolls and pitches.
+    assert!(hi - lo > 0.03, "heave range {lo}..{hi}");
+    assert!(
+        max_pitch.to_degrees() > 0.5 && max_roll.to_degrees() > 0.5,
+        "pitch {max_pitch}, roll {max_roll} rad"
+    );
 }

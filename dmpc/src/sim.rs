@@ -374,6 +374,128 @@ impl TrialObserver for Trace {
     }
 }
 
+/// Passes every event on to `inner` and keeps the samples too (a recording and a trace of
+/// the same trial).
+pub struct Traced<'a> {
+    /// The observer every event goes to.
+    pub inner: &'a mut dyn TrialObserver,
+    /// The samples, in time order.
+    pub trace: Trace,
+}
+
+impl std::fmt::Debug for Traced<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Traced")
+            .field("samples", &self.trace.samples.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'a> Traced<'a> {
+    /// `inner`, traced.
+    pub fn new(inner: &'a mut dyn TrialObserver) -> Self {
+        Self {
+            inner,
+            trace: Trace::default(),
+        }
+    }
+}
+
+impl TrialObserver for Traced<'_> {
+    fn sample(&mut self, sample: &Sample) {
+        self.trace.sample(sample);
+        self.inner.sample(sample);
+    }
+    fn multirotor_solve(
+        &mut self,
+        t_secs: f64,
+        predicted: &[[f64; 3]],
+        solve_us: f64,
+        source: CommandSource,
+    ) {
+        self.inner
+            .multirotor_solve(t_secs, predicted, solve_us, source);
+    }
+    fn platform_solve(
+        &mut self,
+        t_secs: f64,
+        predicted: &[[f64; 2]],
+        solve_us: f64,
+        source: CommandSource,
+    ) {
+        self.inner
+            .platform_solve(t_secs, predicted, solve_us, source);
+    }
+    fn abort(&mut self, t_secs: f64, reason: AbortReason) {
+        self.inner.abort(t_secs, reason);
+    }
+    fn wants_instance(&mut self, agent: AgentKind, t_secs: f64) -> bool {
+        self.inner.wants_instance(agent, t_secs)
+    }
+    fn instance(&mut self, instance: OcpInstance) {
+        self.inner.instance(instance);
+    }
+}
+
+/// The deck motion a trial at sea met, as a deck record (`time_s, roll, pitch, heave`):
+/// what the moving vessel's deck did at the pad, to play on the real pad
+/// (`pad wave --record FILE --from H`) or to replay in simulation (`[sea] record = FILE`,
+/// `record_start_secs = H`, with `wave.random_phase = false` and no phase offset, so the
+/// record's clock is the trial's).
+///
+/// Its rows are the `H = sea.history_secs` before the trial, the vessel at rest at its
+/// start as the learned maps saw it, every `1/SAMPLE_RATE_HZ` s (the trace's own rate),
+/// and then the trace's samples (the pad's `[α, β]` is the deck's `[pitch, roll]`, and its
+/// heave); the time column is 0 at the history's start, so the trial starts `H` s into
+/// it. Between rows a replay interpolates linearly. `None` off the sea.
+///
+/// # Errors
+/// [`SimError::Sea`] if the deck cannot be built or the rows do not make a record (too
+/// many, or a sample that is not finite).
+pub fn deck_record_of_trial(
+    config: &TrialConfig,
+    samples: &[Sample],
+) -> Result<Option<crate::sea::DeckRecord>, SimError> {
+    let Some(sea) = &config.sea else {
+        return Ok(None);
+    };
+    let seeds = TrialSeeds::of(config);
+    let deck = Deck::build(sea, seeds.sea)?;
+    let at_start = VesselPose::at_rest(config.platform.start);
+    let h = sea.history_secs;
+    let dt = 1.0 / SAMPLE_RATE_HZ;
+    let rows_before = (h / dt).round() as usize;
+    let rows = rows_before + samples.len();
+    if rows > crate::sea::record::MAX_ROWS {
+        return Err(crate::sea::SeaError::Invalid(format!(
+            "deck record of the trial: {rows} rows, more than {}",
+            crate::sea::record::MAX_ROWS
+        ))
+        .into());
+    }
+    let mut cols: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(rows));
+    let mut push = |t: f64, roll: f64, pitch: f64, heave: f64| {
+        // The trace's last sample may repeat the time of the one before it.
+        if cols[0].last().is_none_or(|&last| t > last) {
+            for (c, v) in cols.iter_mut().zip([t, roll, pitch, heave]) {
+                c.push(v);
+            }
+        }
+    };
+    let mut cache = RaoCache::default();
+    let t0_wave = seeds.wave_offset_secs;
+    for k in 0..rows_before {
+        let t = k as f64 * dt;
+        let m = deck.motion_cached(&mut cache, &at_start, t0_wave - h + t);
+        push(t, m.roll_rad, m.pitch_rad, m.heave_m);
+    }
+    for s in samples {
+        push(h + s.t_secs, s.pad[1], s.pad[0], s.deck_heave_m);
+    }
+    let [t, roll, pitch, heave] = cols;
+    Ok(Some(crate::sea::DeckRecord::new(t, roll, pitch, heave)?))
+}
+
 /// The tilt map the agents use for a trial.
 #[derive(Debug, Clone)]
 pub enum MapChoice {

@@ -228,3 +228,82 @@ fn the_deck_stays_inside_its_heave_envelope_and_the_platform_takes_goals_down_to
         assert_eq!(r.messages_rejected, 0, "seed {seed}");
     }
 }
+
+/// `deck_record_of_trial` (`run --deck-csv`): the deck a moving vessel met, written as a
+/// record and replayed in simulation (`[sea] record`, the trial `history_secs` into it,
+/// the wave clock at zero), is the same deck at every sample, and its history rows are
+/// the deck at rest before the trial as the learned maps see it.
+#[test]
+fn a_trial_s_deck_record_replays_the_same_deck() {
+    let mut c = at_sea(Strategy::Predictor, 0.3, 4);
+    c.platform.carrier = dmpc::config::CarrierKind::Usv;
+    let map = MapChoice::Oracle;
+    let mut trace = dmpc::sim::Trace::default();
+    let first = run_trial(&c, &map, &mut trace).unwrap();
+    let record = dmpc::sim::deck_record_of_trial(&c, &trace.samples)
+        .unwrap()
+        .unwrap();
+    let sea = c.sea.clone().unwrap();
+    let h = sea.history_secs;
+    // 50 Hz of history, then every sample (the last one's repeated time once).
+    let rows_before = (h * 50.0).round() as usize;
+    assert!(
+        record.len() == rows_before + trace.samples.len()
+            || record.len() + 1 == rows_before + trace.samples.len(),
+        "{} rows for {} samples",
+        record.len(),
+        trace.samples.len()
+    );
+    let [t0, t1] = record.span_secs();
+    assert!(t0 == 0.0 && (t1 - h - first.sim_duration_secs).abs() < 1e-9);
+    // The history: the deck at rest at the start, up to the trial's first instant.
+    let (deck, pose, offset) = deck_of(&c);
+    for t in [0.0, 12.34, h - 0.5] {
+        let (a, b) = (record.motion_at(t), deck.motion(&pose, offset - h + t));
+        assert!((a.heave_m - b.heave_m).abs() < 2e-3, "t = {t}: {a:?} {b:?}");
+        assert!(
+            (a.roll_rad - b.roll_rad).abs() < 2e-3,
+            "t = {t}: {a:?} {b:?}"
+        );
+    }
+    // The vessel turned during the trial, to the heading where its deck moves least (the
+    // record is not the deck at rest).
+    let last = trace.samples.last().unwrap();
+    assert!(
+        (last.platform[2] - c.platform.start[2]).abs() > 0.2,
+        "{:?} from {:?}",
+        last.platform,
+        c.platform.start
+    );
+
+    let dir = std::env::temp_dir().join(format!("dmpc-deck-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("deck.csv");
+    std::fs::write(&path, record.to_csv()).unwrap();
+    let mut replay = c.clone();
+    let mut replay_sea = sea;
+    replay_sea.record = Some(path);
+    replay_sea.record_start_secs = h;
+    replay.sea = Some(replay_sea);
+    replay.wave.random_phase = false;
+    replay.wave.phase_offset_secs = 0.0;
+    let mut again = dmpc::sim::Trace::default();
+    let second = run_trial(&replay, &map, &mut again).unwrap();
+    let n = trace.samples.len().min(again.samples.len()) - 1;
+    assert!(n > 100, "{n} samples in common");
+    for (a, b) in trace.samples.iter().zip(&again.samples).take(n) {
+        assert_eq!(a.t_secs, b.t_secs);
+        assert!(
+            (a.deck_heave_m - b.deck_heave_m).abs() < 1e-12,
+            "{a:?} {b:?}"
+        );
+        for i in 0..2 {
+            assert!((a.pad[i] - b.pad[i]).abs() < 1e-12, "{a:?} {b:?}");
+        }
+    }
+    eprintln!(
+        "sea trial {:?} at {:.3} s; its replay {:?} at {:.3} s",
+        first.outcome, first.touchdown_time_secs, second.outcome, second.touchdown_time_secs
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}

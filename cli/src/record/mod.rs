@@ -10,12 +10,13 @@
 //! | `world/arena` | `LineStrips3D` | the arena's outline on the ground (static) |
 //! | `world/multirotor` | `Transform3D`, `Boxes3D`, `TransformAxes3D` | body at `p`, rotated by roll/pitch, with its axes |
 //! | `world/multirotor_path` | `LineStrips3D` | the flown path, at the end |
-//! | `world/carrier` | `Transform3D`, `Boxes3D` | chassis and mast at `(x, y)`, heading `ψ` |
+//! | `world/carrier` | `Transform3D`, `Boxes3D` | chassis and mast at `(x, y)`, heading `ψ`; at sea the vessel's hull and mast, rigid with the pad (heave, roll, pitch) |
+//! | `world/sea` | `Boxes3D` | at sea, the mean water surface (static) |
 //! | `world/pad` | `Transform3D`, `Boxes3D` | the pad at deck height, rotated by `R_z(ψ) R_y(α) R_x(β)` |
 //! | `world/goals/multirotor`, `world/goals/platform` | `Points3D` | both goals |
 //! | `world/plans/multirotor`, `world/plans/platform` | `LineStrips3D` | predicted trajectories, at each solve |
 //! | `world/touchdown` | `Points3D` | the contact point, at touchdown |
-//! | `plots/tilt_deg`, `plots/height_above_deck_m`, `plots/goal_distance_m`, `plots/phase`, `plots/solve_time_us/{multirotor,platform}` | `Scalars` | time series |
+//! | `plots/tilt_deg`, `plots/height_above_deck_m`, `plots/goal_distance_m`, `plots/phase`, `plots/solve_time_us/{multirotor,platform}`, at sea `plots/deck_heave_m` | `Scalars` | time series |
 //! | `events` | `TextLog` | landing allowed, aborts, fallbacks, the outcome |
 //! | `result` | `TextDocument` | the `TrialResult` as a markdown table, at the end |
 
@@ -49,6 +50,22 @@ pub struct Scene {
     pub pad_side_m: f64,
     /// Half width of the square arena, m.
     pub arena_half_width_m: f64,
+    /// At sea, the vessel whose deck carries the pad (drawn in place of the Husky).
+    pub hull: Option<Hull>,
+}
+
+/// The vessel's hull as drawn: the box of the response model (`sea.vessel`), rigid with
+/// the deck, so it rolls, pitches and heaves with the pad.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hull {
+    /// Length `L`, m.
+    pub length_m: f64,
+    /// Beam `B`, m.
+    pub beam_m: f64,
+    /// Draft `T`, m.
+    pub draft_m: f64,
+    /// The pad's place on the deck from the centre of flotation `[x_b, y_b]`, m.
+    pub pad_from_flotation_m: [f64; 2],
 }
 
 impl Scene {
@@ -59,6 +76,12 @@ impl Scene {
             deck_height_m: config.platform.deck_height_m,
             pad_side_m: config.pad.side_m,
             arena_half_width_m: config.platform.arena_half_width_m(),
+            hull: config.sea.as_ref().map(|sea| Hull {
+                length_m: sea.vessel.length_m,
+                beam_m: sea.vessel.beam_m,
+                draft_m: sea.vessel.draft_m,
+                pad_from_flotation_m: sea.vessel.pad_from_flotation_m,
+            }),
         }
     }
 }

@@ -22,7 +22,9 @@ use rerun::{
     TransformAxes3D, ViewCoordinates,
 };
 
-use super::{Recorder, Scene, body_rotation, goal_distance_m, quaternion_xyzw, result_markdown};
+use super::{
+    Hull, Recorder, Scene, body_rotation, goal_distance_m, quaternion_xyzw, result_markdown,
+};
 
 /// The flown path is logged every this many samples (10 Hz at the 50 Hz samples). It is the
 /// whole path each time, so a 30 s recording holds about 300 × 750 points (2.7 MB) of path
@@ -39,6 +41,8 @@ const MULTIROTOR_COLOUR: [u8; 3] = [230, 120, 20];
 const PLATFORM_COLOUR: [u8; 3] = [30, 140, 230];
 const PAD_COLOUR: [u8; 4] = [90, 200, 120, 200];
 const CARRIER_COLOUR: [u8; 4] = [110, 110, 120, 255];
+const HULL_COLOUR: [u8; 4] = [235, 235, 225, 255];
+const SEA_COLOUR: [u8; 4] = [40, 90, 160, 70];
 
 /// Multirotor body half sizes (a Crazyflie's frame, a little enlarged to be seen), m.
 const BODY_HALF: [f32; 3] = [0.06, 0.06, 0.015];
@@ -46,6 +50,9 @@ const BODY_HALF: [f32; 3] = [0.06, 0.06, 0.015];
 const CHASSIS_HALF: [f32; 3] = [0.495, 0.335, 0.195];
 /// Pad thickness drawn, m.
 const PAD_THICKNESS: f32 = 0.01;
+/// The hull's freeboard drawn at sea, as a fraction of its draft (a drawing choice: the
+/// response model needs only the draft).
+const FREEBOARD_PER_DRAFT: f32 = 1.0;
 
 /// A rerun recording stream fed by the trial's observer calls.
 pub(crate) struct RerunRecorder {
@@ -106,7 +113,10 @@ fn blueprint() -> Blueprint {
     };
     let right = Vertical::new([
         series("tilt (deg)", "plots/tilt_deg"),
-        series("height above deck (m)", "plots/height_above_deck_m"),
+        TimeSeriesView::new("height above deck, deck heave (m)")
+            .with_origin("plots")
+            .with_contents(["plots/height_above_deck_m", "plots/deck_heave_m"])
+            .into(),
         series("goal distance |g^m_xy − g^s| (m)", "plots/goal_distance_m"),
         series("solve time (µs)", "plots/solve_time_us/**"),
         series("landing phase (0 approach, 1 descent)", "plots/phase"),
@@ -251,27 +261,10 @@ impl RerunRecorder {
                 .with_fill_mode(FillMode::Solid),
         )?;
         self.log_static("world/multirotor", &TransformAxes3D::new(0.15))?;
-        let zd = self.scene.deck_height_m as f32;
-        // The mast from the chassis top to just below the pad.
-        let mast_bottom = 2.0 * CHASSIS_HALF[2];
-        let mast_top = (zd - PAD_THICKNESS).max(mast_bottom);
-        self.log_static(
-            "world/carrier",
-            &Boxes3D::from_centers_and_half_sizes(
-                [
-                    [0.0, 0.0, CHASSIS_HALF[2]],
-                    [0.0, 0.0, 0.5 * (mast_bottom + mast_top)],
-                ],
-                [CHASSIS_HALF, [0.05, 0.05, 0.5 * (mast_top - mast_bottom)]],
-            )
-            .with_colors([Color::from_unmultiplied_rgba(
-                CARRIER_COLOUR[0],
-                CARRIER_COLOUR[1],
-                CARRIER_COLOUR[2],
-                CARRIER_COLOUR[3],
-            )])
-            .with_fill_mode(FillMode::Solid),
-        )?;
+        match self.scene.hull {
+            Some(hull) => self.log_static_vessel(&hull)?,
+            None => self.log_static_husky()?,
+        }
         let h = 0.5 * self.scene.pad_side_m as f32;
         // The top face is the pad's plane through its centre.
         self.log_static(
@@ -311,7 +304,11 @@ impl RerunRecorder {
                 PLATFORM_COLOUR,
             ),
             ("plots/phase", "phase", [60, 160, 60]),
+            ("plots/deck_heave_m", "deck heave (m)", [20, 150, 170]),
         ] {
+            if path == "plots/deck_heave_m" && self.scene.hull.is_none() {
+                continue;
+            }
             self.log_static(
                 path,
                 &SeriesLines::new()
@@ -320,6 +317,82 @@ impl RerunRecorder {
             )?;
         }
         Ok(())
+    }
+
+    /// The Husky's chassis and the mast from its top to just below the pad, in the
+    /// carrier's frame (at `(x, y)` on the ground, heading `ψ`).
+    fn log_static_husky(&self) -> Result<()> {
+        let zd = self.scene.deck_height_m as f32;
+        // The mast from the chassis top to just below the pad.
+        let mast_bottom = 2.0 * CHASSIS_HALF[2];
+        let mast_top = (zd - PAD_THICKNESS).max(mast_bottom);
+        self.log_static(
+            "world/carrier",
+            &Boxes3D::from_centers_and_half_sizes(
+                [
+                    [0.0, 0.0, CHASSIS_HALF[2]],
+                    [0.0, 0.0, 0.5 * (mast_bottom + mast_top)],
+                ],
+                [CHASSIS_HALF, [0.05, 0.05, 0.5 * (mast_top - mast_bottom)]],
+            )
+            .with_colors([Color::from_unmultiplied_rgba(
+                CARRIER_COLOUR[0],
+                CARRIER_COLOUR[1],
+                CARRIER_COLOUR[2],
+                CARRIER_COLOUR[3],
+            )])
+            .with_fill_mode(FillMode::Solid),
+        )
+    }
+
+    /// At sea: the hull (the response model's box, `L × B`, from its draft below the mean
+    /// water line to its drawn freeboard above) and a mast to the pad, in the pad's frame,
+    /// so the hull moves rigidly with the deck; and the mean water surface.
+    fn log_static_vessel(&self, hull: &Hull) -> Result<()> {
+        let zd = self.scene.deck_height_m as f32;
+        let draft = hull.draft_m as f32;
+        let freeboard = FREEBOARD_PER_DRAFT * draft;
+        let [xb, yb] = hull.pad_from_flotation_m.map(|v| v as f32);
+        // The pad's frame has its origin at the pad's centre, zd above the mean water line.
+        let keel = -zd - draft;
+        let top = -zd + freeboard;
+        let mast_top = (-PAD_THICKNESS).max(top);
+        self.log_static(
+            "world/carrier",
+            &Boxes3D::from_centers_and_half_sizes(
+                [
+                    [-xb, -yb, 0.5 * (keel + top)],
+                    [0.0, 0.0, 0.5 * (top + mast_top)],
+                ],
+                [
+                    [
+                        0.5 * hull.length_m as f32,
+                        0.5 * hull.beam_m as f32,
+                        0.5 * (top - keel),
+                    ],
+                    [0.05, 0.05, 0.5 * (mast_top - top)],
+                ],
+            )
+            .with_colors([Color::from_unmultiplied_rgba(
+                HULL_COLOUR[0],
+                HULL_COLOUR[1],
+                HULL_COLOUR[2],
+                HULL_COLOUR[3],
+            )])
+            .with_fill_mode(FillMode::Solid),
+        )?;
+        let a = self.scene.arena_half_width_m as f32;
+        self.log_static(
+            "world/sea",
+            &Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, -0.001]], [[a, a, 0.001]])
+                .with_colors([Color::from_unmultiplied_rgba(
+                    SEA_COLOUR[0],
+                    SEA_COLOUR[1],
+                    SEA_COLOUR[2],
+                    SEA_COLOUR[3],
+                )])
+                .with_fill_mode(FillMode::Solid),
+        )
     }
 
     fn event(&self, level: &str, text: String) -> Result<()> {
@@ -353,26 +426,30 @@ impl RerunRecorder {
         )?;
         let [x, y, psi] = s.platform;
         let zd = self.scene.deck_height_m;
-        self.log(
-            "world/carrier",
-            &Transform3D::from_translation_rotation(
-                f32s([x, y, 0.0]),
-                quaternion(&body_rotation_yaw(psi)),
-            ),
-        )?;
         // At sea the deck heaves: the pad rides on it.
         let plane = PadPlane {
             centre: [x, y, zd + s.deck_heave_m],
             heading_rad: psi,
             attitude: s.pad,
         };
-        self.log(
-            "world/pad",
-            &Transform3D::from_translation_rotation(
-                f32s(plane.centre),
-                quaternion(&plane.rotation()),
-            ),
-        )?;
+        let pad_pose = Transform3D::from_translation_rotation(
+            f32s(plane.centre),
+            quaternion(&plane.rotation()),
+        );
+        if self.scene.hull.is_some() {
+            // The hull is rigid with the deck.
+            self.log("world/carrier", &pad_pose)?;
+            self.log("plots/deck_heave_m", &Scalars::single(s.deck_heave_m))?;
+        } else {
+            self.log(
+                "world/carrier",
+                &Transform3D::from_translation_rotation(
+                    f32s([x, y, 0.0]),
+                    quaternion(&body_rotation_yaw(psi)),
+                ),
+            )?;
+        }
+        self.log("world/pad", &pad_pose)?;
         let g = s.multirotor_goal;
         self.log(
             "world/goals/multirotor",

@@ -11,9 +11,11 @@
 //!   GP's data).
 //! - [`predictor`]: the deck-motion predictor (AR models by Burg's method, online).
 //! - [`heading`]: the deck's quiescence against the vessel's heading (the platform's map).
+//! - [`hindcast`]: the predictor's forecasts against the deck they forecast.
 
 pub mod deck;
 pub mod heading;
+pub mod hindcast;
 pub mod maps;
 pub mod predictor;
 pub mod record;
