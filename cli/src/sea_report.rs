@@ -116,34 +116,8 @@ pub fn section(records: &[&TrialRecord]) -> String {
     }
     md.push_str("\n**Which strategy works in which sea, from these numbers:**\n\n");
     for (label, top) in best {
-        let Some((_, first)) = top.first() else {
-            continue;
-        };
-        let names: Vec<String> = top
-            .iter()
-            .map(|(s, c)| {
-                format!(
-                    "{s} (median tilt {:.1}°, speed {:.2} m/s)",
-                    c.tilt_median_deg, c.speed_median_m_s
-                )
-            })
-            .collect();
-        if 2 * first.successes > first.trials {
-            let _ = writeln!(
-                md,
-                "- {label}: most landings ({}/{}): {}.",
-                first.successes,
-                first.trials,
-                names.join(", ")
-            );
-        } else {
-            let _ = writeln!(
-                md,
-                "- {label}: no strategy lands in most trials; the best ({}/{}): {}.",
-                first.successes,
-                first.trials,
-                names.join(", ")
-            );
+        if let Some(finding) = sea_finding(&label, &top) {
+            let _ = writeln!(md, "{finding}");
         }
     }
     for &s in e.strategies() {
@@ -164,6 +138,33 @@ pub fn section(records: &[&TrialRecord]) -> String {
         );
     }
     md
+}
+
+/// What one sea's best strategies (`top`: those with the most landings, all with the same
+/// count) say: that they land in most trials, or that no strategy does and which came
+/// closest. `None` without strategies.
+fn sea_finding(label: &str, top: &[(Strategy, SeaCell)]) -> Option<String> {
+    let (_, first) = top.first()?;
+    let names: Vec<String> = top
+        .iter()
+        .map(|(s, c)| {
+            format!(
+                "{s} (median tilt {:.1}°, speed {:.2} m/s)",
+                c.tilt_median_deg, c.speed_median_m_s
+            )
+        })
+        .collect();
+    let verdict = if 2 * first.successes > first.trials {
+        "most landings"
+    } else {
+        "no strategy lands in most trials; the best"
+    };
+    Some(format!(
+        "- {label}: {verdict} ({}/{}): {}.",
+        first.successes,
+        first.trials,
+        names.join(", ")
+    ))
 }
 
 /// What a strategy's failures over all seas say, from their counts: none; most trials timed
@@ -429,7 +430,44 @@ impl crate::figure::Figure for ForecastFigure<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::failure_finding;
+    use super::{SeaCell, failure_finding, sea_finding};
+    use dmpc::Strategy;
+
+    fn landed(successes: usize, trials: usize) -> SeaCell {
+        SeaCell {
+            trials,
+            successes,
+            tilt_median_deg: 2.71,
+            speed_median_m_s: 0.224,
+            ..SeaCell::default()
+        }
+    }
+
+    #[test]
+    fn a_sea_where_no_strategy_lands_in_most_trials_is_said_so() {
+        let most = sea_finding(
+            "H_s 0.3 m",
+            &[
+                (Strategy::Predictor, landed(6, 9)),
+                (Strategy::Proposed, landed(6, 9)),
+            ],
+        );
+        assert_eq!(
+            most.as_deref(),
+            Some(
+                "- H_s 0.3 m: most landings (6/9): predictor (median tilt 2.7°, speed 0.22 m/s), proposed (median tilt 2.7°, speed 0.22 m/s)."
+            )
+        );
+        // Half is not most: 4 of 8 is a sea where none works.
+        let none = sea_finding("H_s 1.0 m", &[(Strategy::Predictor, landed(4, 8))]);
+        assert_eq!(
+            none.as_deref(),
+            Some(
+                "- H_s 1.0 m: no strategy lands in most trials; the best (4/8): predictor (median tilt 2.7°, speed 0.22 m/s)."
+            )
+        );
+        assert_eq!(sea_finding("H_s 0.1 m", &[]), None);
+    }
 
     #[test]
     fn a_finding_says_what_the_failures_were() {
