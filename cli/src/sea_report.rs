@@ -202,8 +202,8 @@ const COVERAGE_ORIGINS: usize = 40;
 /// sea (trial 0 at the first start, the vessel at rest there): the deck's roll, pitch and
 /// heave, and from four origins the predictor's 2 s forecasts with their ±2σ bands, each
 /// made from the noisy measurements of the 30 s before it. Returns the file stem and a
-/// caption whose numbers (how often the truth is inside the band, the 1 s forecast's
-/// error) come from a hindcast at 40 origins.
+/// caption whose numbers (how often the truth is inside the band, the pitch forecast's rms
+/// error up to 0.5 s and at 2 s ahead) come from a hindcast at 40 origins.
 ///
 /// # Errors
 /// A deck or predictor that cannot be built, or a failed drawing.
@@ -273,10 +273,12 @@ pub fn forecast_figure(
     let (long_err, long_rms) = pitch_err(last);
     let label = e.conditions()[point].label();
     let stem = format!("{}-forecast", crate::summary::stem(e, preset));
+    // The vessel is at rest: its RAOs are computed once.
+    let mut cache = dmpc::sea::deck::RaoCache::default();
     let truth: Vec<(f64, dmpc::sea::DeckMotion)> = (0..=650)
         .map(|k| {
             let t = -1.0 + 0.02 * f64::from(k);
-            (t, deck.motion(&pose, t0 + t))
+            (t, deck.motion_cached(&mut cache, &pose, t0 + t))
         })
         .collect();
     crate::figure::render(

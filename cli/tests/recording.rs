@@ -328,7 +328,7 @@ fn bad_destinations_are_errors_not_panics() {
 
 /// At sea (`configs/sea.toml`) the recording shows the vessel: its hull (the response
 /// model's box) and the pad on it move together, heaving, rolling and pitching with the
-/// deck as the trial's own samples say (a second, identical run kept as a `Trace`).
+/// deck as the trial's own samples say (kept as it is recorded, `Traced`).
 #[test]
 fn a_sea_trial_records_the_vessel_moving_with_its_deck() {
     let path = tmp("sea-trial.rrd");
@@ -341,16 +341,11 @@ fn a_sea_trial_records_the_vessel_moving_with_its_deck() {
     let scene = Scene::of(&config);
     assert!(scene.hull.is_some());
     let mut recorder = record::open(&scene, Some(&path), false, None).unwrap();
-    let result = dmpc::run_trial(&config, &map, recorder.as_observer()).unwrap();
+    let mut traced = dmpc::sim::Traced::new(recorder.as_observer());
+    let result = dmpc::run_trial(&config, &map, &mut traced).unwrap();
+    let trace = traced.trace;
     recorder.finish(&result).unwrap();
     drop(recorder);
-    let mut trace = dmpc::sim::Trace::default();
-    let again = dmpc::run_trial(&config, &map, &mut trace).unwrap();
-    assert_eq!(
-        again.sim_duration_secs.to_bits(),
-        result.sim_duration_secs.to_bits(),
-        "the same trial"
-    );
 
     let d = Decoded::read(&path);
     let rows = d.rows();

@@ -94,6 +94,11 @@ fn grpc_sink(url: &str) -> Result<GrpcSink> {
     Ok(GrpcSink::new(proxy))
 }
 
+/// A colour from its unmultiplied `[r, g, b, a]`.
+fn rgba([r, g, b, a]: [u8; 4]) -> Color {
+    Color::from_unmultiplied_rgba(r, g, b, a)
+}
+
 fn f32s<const N: usize>(v: [f64; N]) -> [f32; N] {
     v.map(|x| x as f32)
 }
@@ -273,12 +278,7 @@ impl RerunRecorder {
                 [[0.0, 0.0, -0.5 * PAD_THICKNESS]],
                 [[h, h, 0.5 * PAD_THICKNESS]],
             )
-            .with_colors([Color::from_unmultiplied_rgba(
-                PAD_COLOUR[0],
-                PAD_COLOUR[1],
-                PAD_COLOUR[2],
-                PAD_COLOUR[3],
-            )])
+            .with_colors([rgba(PAD_COLOUR)])
             .with_fill_mode(FillMode::Solid),
         )?;
         for (path, name, colour) in [
@@ -304,11 +304,7 @@ impl RerunRecorder {
                 PLATFORM_COLOUR,
             ),
             ("plots/phase", "phase", [60, 160, 60]),
-            ("plots/deck_heave_m", "deck heave (m)", [20, 150, 170]),
         ] {
-            if path == "plots/deck_heave_m" && self.scene.hull.is_none() {
-                continue;
-            }
             self.log_static(
                 path,
                 &SeriesLines::new()
@@ -335,19 +331,15 @@ impl RerunRecorder {
                 ],
                 [CHASSIS_HALF, [0.05, 0.05, 0.5 * (mast_top - mast_bottom)]],
             )
-            .with_colors([Color::from_unmultiplied_rgba(
-                CARRIER_COLOUR[0],
-                CARRIER_COLOUR[1],
-                CARRIER_COLOUR[2],
-                CARRIER_COLOUR[3],
-            )])
+            .with_colors([rgba(CARRIER_COLOUR)])
             .with_fill_mode(FillMode::Solid),
         )
     }
 
     /// At sea: the hull (the response model's box, `L × B`, from its draft below the mean
     /// water line to its drawn freeboard above) and a mast to the pad, in the pad's frame,
-    /// so the hull moves rigidly with the deck; and the mean water surface.
+    /// so the hull moves rigidly with the deck; the deck heave's series style; and the
+    /// mean water surface.
     fn log_static_vessel(&self, hull: &Hull) -> Result<()> {
         let zd = self.scene.deck_height_m as f32;
         let draft = hull.draft_m as f32;
@@ -373,24 +365,20 @@ impl RerunRecorder {
                     [0.05, 0.05, 0.5 * (mast_top - top)],
                 ],
             )
-            .with_colors([Color::from_unmultiplied_rgba(
-                HULL_COLOUR[0],
-                HULL_COLOUR[1],
-                HULL_COLOUR[2],
-                HULL_COLOUR[3],
-            )])
+            .with_colors([rgba(HULL_COLOUR)])
             .with_fill_mode(FillMode::Solid),
+        )?;
+        self.log_static(
+            "plots/deck_heave_m",
+            &SeriesLines::new()
+                .with_names(["deck heave (m)"])
+                .with_colors([Color::from_rgb(20, 150, 170)]),
         )?;
         let a = self.scene.arena_half_width_m as f32;
         self.log_static(
             "world/sea",
             &Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, -0.001]], [[a, a, 0.001]])
-                .with_colors([Color::from_unmultiplied_rgba(
-                    SEA_COLOUR[0],
-                    SEA_COLOUR[1],
-                    SEA_COLOUR[2],
-                    SEA_COLOUR[3],
-                )])
+                .with_colors([rgba(SEA_COLOUR)])
                 .with_fill_mode(FillMode::Solid),
         )
     }
