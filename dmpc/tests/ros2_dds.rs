@@ -2,7 +2,10 @@
 //! `tests/ros2/dds_peer.py`, ROS 2's DDS type names) on the loopback, each test in its own
 //! random domain. Our publications must reach it with exactly the values sent; its
 //! PoseStamped must reach our subscription through our validation, and the invalid ones
-//! be counted, not delivered.
+//! be counted, not delivered; a best-effort (sensor-data) publisher must be heard, a
+//! second publisher on the topic refused, a publisher our QoS cannot match named, and our
+//! node and its endpoints listed on `ros_discovery_info`, where `ros2 node list` reads
+//! them.
 //!
 //! Python comes from `$DMPC_PYTHON`, else `<workspace>/.venv/bin/python` (made by
 //! `scripts/setup.sh` with `cyclonedds==11.0.1`). Without one that imports cyclonedds the
@@ -18,7 +21,7 @@ use std::sync::mpsc::{Receiver, channel};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use dmpc::ros2::cdr::{PoseStamped, Twist, TwistStamped};
-use dmpc::ros2::dds::{DdsError, DdsNetwork, DdsNode};
+use dmpc::ros2::dds::{DdsError, DdsNetwork, DdsNode, Guid, ReaderQos, guid_string};
 use serde_json::Value;
 
 const CYCLONE_LOOPBACK: &str = r#"<?xml version="1.0" encoding="UTF-8" ?>
@@ -146,10 +149,11 @@ impl Peer {
         self.lines.recv_timeout(left).ok()
     }
 
-    fn wait_ready(&self, deadline: Instant) {
+    /// Waits for the peer's ready line and returns it.
+    fn wait_ready(&self, deadline: Instant) -> Value {
         loop {
             match self.next(deadline) {
-                Some(v) if v["event"] == "ready" => return,
+                Some(v) if v["event"] == "ready" => return v,
                 Some(v) => eprintln!("[peer, before ready] {v}"),
                 None => panic!("the Cyclone peer did not get ready in time"),
             }
@@ -464,4 +468,311 @@ fn names_are_checked_before_anything_is_declared() {
         .publisher::<Twist>("--cmd-vel", "/a__b/cmd_vel")
         .unwrap_err();
     assert!(matches!(e, DdsError::TopicName { .. }), "{e}");
+}
+
+/// A GUID from the peer's hex.
+fn guid_of(v: &Value) -> Guid {
+    let s = v.as_str().unwrap_or_else(|| panic!("not a hex GUID: {v}"));
+    assert_eq!(s.len(), 32, "{s}");
+    let mut g = [0u8; 16];
+    for (i, b) in g.iter_mut().enumerate() {
+        *b = u8::from_str_radix(&s[2 * i..2 * i + 2], 16).unwrap();
+    }
+    g
+}
+
+/// The peer's arguments to publish `poses` on `topic` at 50 Hz with `qos`.
+fn publish_args(topic: &str, qos: &str, poses: &[Value]) -> Vec<String> {
+    [
+        "publish",
+        "--secs",
+        "30",
+        "--rate",
+        "50",
+        "--topic",
+        topic,
+        "--qos",
+        qos,
+        "--poses",
+        &Value::Array(poses.to_vec()).to_string(),
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+/// A valid pose at `x` for the peer.
+fn pose_at(x: f64) -> (Value, PoseStamped) {
+    let n = |v: f64| Value::from(v);
+    let json = pose_json(
+        1_700_000_002,
+        0,
+        "mocap",
+        [n(x), n(0.5), n(1.0)],
+        [n(0.0), n(0.0), n(0.0), n(1.0)],
+    );
+    let pose = PoseStamped {
+        sec: 1_700_000_002,
+        nanosec: 0,
+        frame_id: "mocap".into(),
+        position_m: [x, 0.5, 1.0],
+        orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+    };
+    (json, pose)
+}
+
+/// Takes from `sub` every 10 ms until `done` holds of its stats or `secs` pass; what was
+/// delivered.
+fn take_until(
+    sub: &mut dmpc::ros2::dds::DdsSubscription<PoseStamped>,
+    secs: u64,
+    mut done: impl FnMut(&dmpc::ros2::dds::DdsSubscriptionStats) -> bool,
+) -> Vec<PoseStamped> {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    let mut out = Vec::new();
+    while Instant::now() < deadline {
+        out.extend(sub.take());
+        if done(&sub.stats()) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    out
+}
+
+#[test]
+fn a_best_effort_sensor_data_publisher_is_heard() {
+    let Some(py) = python() else { return };
+    let d = domain();
+    let mut node = DdsNode::new(d, "dmpc_dds_test_qos", DdsNetwork::LoopbackOnly).unwrap();
+    let mut sub = node
+        .subscription::<PoseStamped>("mocap pose", "/dmpc_test/be/pose")
+        .unwrap();
+    assert_eq!(sub.qos(), ReaderQos::SensorData);
+    let (json, expected) = pose_at(1.5);
+    let peer = Peer::spawn(
+        &py,
+        d,
+        &publish_args("/dmpc_test/be/pose", "sensor-data", &[json]),
+    );
+    let ready = peer.wait_ready(Instant::now() + Duration::from_secs(20));
+    let writer = guid_of(&ready["writer"]);
+    let got = take_until(&mut sub, 20, |s| s.taken >= 10);
+    let stats = sub.stats();
+    eprintln!("dds best-effort publisher (domain {d}): {stats:?}");
+    assert!(
+        stats.taken >= 10,
+        "the sensor-data publisher's poses were taken: {stats:?}"
+    );
+    assert_eq!(got.len() as u64, stats.taken);
+    assert!(got.iter().all(|p| *p == expected), "{got:?}");
+    assert_eq!(sub.locked_writer(), Some(writer));
+    assert_eq!(stats.incompatible_writers, 0);
+    assert_eq!(stats.other_writer + stats.invalid + stats.replayed, 0);
+}
+
+#[test]
+fn a_reliable_subscription_names_the_best_effort_writer_it_cannot_hear() {
+    let Some(py) = python() else { return };
+    let d = domain();
+    let mut node = DdsNode::new(d, "dmpc_dds_test_qos_named", DdsNetwork::LoopbackOnly).unwrap();
+    let mut sub = node
+        .subscription_with::<PoseStamped>("mocap pose", "/dmpc_test/rel/pose", ReaderQos::Reliable)
+        .unwrap();
+    let (json, _) = pose_at(2.0);
+    let peer = Peer::spawn(
+        &py,
+        d,
+        &publish_args("/dmpc_test/rel/pose", "sensor-data", &[json]),
+    );
+    let ready = peer.wait_ready(Instant::now() + Duration::from_secs(20));
+    let writer = guid_of(&ready["writer"]);
+    let got = take_until(&mut sub, 20, |s| s.incompatible_writers >= 1);
+    // Once more after the report: the writer is reported once, and nothing of it arrives.
+    std::thread::sleep(Duration::from_millis(300));
+    let got_after = sub.take();
+    let stats = sub.stats();
+    eprintln!(
+        "dds reliable subscription, best-effort writer (domain {d}): {stats:?}; {}",
+        sub.last_refusal()
+            .map(ToString::to_string)
+            .unwrap_or_default()
+    );
+    assert_eq!(stats.incompatible_writers, 1, "{stats:?}");
+    assert!(got.is_empty() && got_after.is_empty());
+    assert_eq!(stats.taken, 0);
+    let e = sub
+        .last_refusal()
+        .expect("the incompatible writer is reported");
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "DDS topic /dmpc_test/rel/pose: writer {} is not heard: its QoS policy \
+             RELIABILITY does not match the subscription's (requested reliable, offered \
+             best effort)",
+            guid_string(&writer)
+        )
+    );
+}
+
+#[test]
+fn a_second_publisher_on_the_topic_is_refused_and_counted() {
+    let Some(py) = python() else { return };
+    let d = domain();
+    let topic = "/dmpc_test/two/pose";
+    let mut node = DdsNode::new(d, "dmpc_dds_test_lock", DdsNetwork::LoopbackOnly).unwrap();
+    let mut sub = node
+        .subscription::<PoseStamped>("mocap pose", topic)
+        .unwrap();
+    let (first_json, first) = pose_at(1.0);
+    let (second_json, _) = pose_at(-4.0);
+
+    let a = Peer::spawn(&py, d, &publish_args(topic, "default", &[first_json]));
+    let writer_a = guid_of(&a.wait_ready(Instant::now() + Duration::from_secs(20))["writer"]);
+    let mut got = take_until(&mut sub, 20, |s| s.taken >= 5);
+    assert!(
+        sub.stats().taken >= 5,
+        "the first publisher was heard: {:?}",
+        sub.stats()
+    );
+    assert_eq!(sub.locked_writer(), Some(writer_a));
+
+    // The second one, best effort as a mocap driver would be: matched, and refused.
+    let b = Peer::spawn(&py, d, &publish_args(topic, "sensor-data", &[second_json]));
+    let writer_b = guid_of(&b.wait_ready(Instant::now() + Duration::from_secs(20))["writer"]);
+    assert_ne!(writer_a, writer_b);
+    let taken_before = sub.stats().taken;
+    got.extend(take_until(&mut sub, 20, |s| {
+        s.other_writer >= 20 && s.taken >= taken_before + 20
+    }));
+    let both = sub.stats();
+    assert!(
+        got.iter().all(|p| *p == first),
+        "only the first publisher's pose is delivered: {:?} among {} ({both:?})",
+        got.iter().find(|p| **p != first),
+        got.len()
+    );
+    assert!(
+        both.other_writer >= 20,
+        "the second publisher's poses refused: {both:?}"
+    );
+    assert!(
+        both.taken >= taken_before + 20,
+        "the first publisher's poses still taken: {both:?}"
+    );
+    let e = sub
+        .last_refusal()
+        .map(ToString::to_string)
+        .unwrap_or_default();
+    assert_eq!(
+        e,
+        format!(
+            "DDS topic {topic}: samples of writer {} refused: the subscription takes only \
+             writer {}'s, the first whose sample was valid (two publishers on one topic)",
+            guid_string(&writer_b),
+            guid_string(&writer_a)
+        )
+    );
+
+    // The first one goes away: the lock stays (a restarted driver has a new GUID), so the
+    // second one's poses are still refused.
+    drop(a);
+    std::thread::sleep(Duration::from_millis(200));
+    let refused = sub.stats().other_writer;
+    got.extend(take_until(&mut sub, 20, |s| s.other_writer >= refused + 20));
+    let after = sub.stats();
+    eprintln!(
+        "dds two publishers (domain {d}): with both {both:?}; after the first left {after:?}"
+    );
+    assert!(after.other_writer >= refused + 20, "{after:?}");
+    assert_eq!(sub.locked_writer(), Some(writer_a));
+    assert_eq!(got.len() as u64, after.taken);
+    assert!(
+        got.iter().all(|p| *p == first),
+        "only the first publisher's pose is delivered: {:?}",
+        got.iter().find(|p| **p != first)
+    );
+    assert_eq!(after.invalid + after.undecodable + after.replayed, 0);
+}
+
+/// The nodes a `nodes` peer has printed so far for `participant`: (namespace, name,
+/// readers, writers) of the newest entry.
+fn listed(
+    peer: &Peer,
+    participant: &Guid,
+    until: impl Fn(&[(String, String, Vec<Guid>, Vec<Guid>)]) -> bool,
+    secs: u64,
+) -> Vec<(String, String, Vec<Guid>, Vec<Guid>)> {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    let mut newest = Vec::new();
+    while let Some(v) = peer.next(deadline) {
+        if v["event"] != "participant" || guid_of(&v["gid"]) != *participant {
+            continue;
+        }
+        newest = v["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| {
+                let gids = |k: &str| n[k].as_array().unwrap().iter().map(guid_of).collect();
+                (
+                    n["namespace"].as_str().unwrap().to_owned(),
+                    n["name"].as_str().unwrap().to_owned(),
+                    gids("readers"),
+                    gids("writers"),
+                )
+            })
+            .collect();
+        if until(&newest) {
+            break;
+        }
+    }
+    newest
+}
+
+#[test]
+fn the_node_and_its_endpoints_are_listed_on_ros_discovery_info() {
+    let Some(py) = python() else { return };
+    let d = domain();
+    // One reader there before the node, as a running `ros2 daemon` is; one after, as a
+    // `ros2 node list` started later (transient local: it still gets the last update).
+    let early = Peer::spawn(&py, d, &["nodes".to_string(), "--secs".into(), "40".into()]);
+    early.wait_ready(Instant::now() + Duration::from_secs(20));
+    let mut node = DdsNode::new(d, "dmpc_dds_test_graph", DdsNetwork::LoopbackOnly).unwrap();
+    let publisher = node
+        .publisher::<Twist>("cmd_vel", "/dmpc_test/graph/cmd_vel")
+        .unwrap();
+    let sub = node
+        .subscription::<PoseStamped>("pose", "/dmpc_test/graph/pose")
+        .unwrap();
+    let participant = node.participant_guid();
+    let complete = |nodes: &[(String, String, Vec<Guid>, Vec<Guid>)]| {
+        nodes.iter().any(|(ns, name, readers, writers)| {
+            ns == "/"
+                && name == "dmpc_dds_test_graph"
+                && readers.contains(&sub.guid())
+                && writers.contains(&publisher.guid())
+        })
+    };
+    let seen_early = listed(&early, &participant, complete, 20);
+    let late = Peer::spawn(&py, d, &["nodes".to_string(), "--secs".into(), "40".into()]);
+    late.wait_ready(Instant::now() + Duration::from_secs(20));
+    let seen_late = listed(&late, &participant, complete, 20);
+    eprintln!(
+        "ros_discovery_info (domain {d}): participant {}: before {seen_early:?}; after \
+         {seen_late:?}",
+        guid_string(&participant)
+    );
+    assert!(
+        complete(&seen_early),
+        "a reader there first: {seen_early:?}"
+    );
+    assert!(
+        complete(&seen_late),
+        "a reader that joined later: {seen_late:?}"
+    );
+    assert_eq!(
+        seen_late.len(),
+        1,
+        "one node on the participant: {seen_late:?}"
+    );
 }

@@ -1,9 +1,10 @@
 //! One ROS 2 node, publisher or subscription on either middleware: rmw_zenoh's wire over
 //! a zenoh session ([`super::node`]) or DDS through RustDDS ([`super::dds`], feature
 //! `dds`), chosen by [`Rmw`]. What dmpc publishes and reads is the same on both; only
-//! the subscription's defences differ (rmw_zenoh's attachment gives a source to lock onto
-//! and sequence numbers to refuse replays; DDS has its own writer GUIDs and sequence
-//! numbers, which RustDDS checks).
+//! the subscription's defences differ in what identifies a publisher (rmw_zenoh's
+//! attachment carries its GID and sequence number; DDS gives each sample its writer's
+//! GUID and sequence number): both lock onto the first publisher and refuse the others'
+//! samples and replays, counted as `other_publisher` and `replayed`.
 //!
 //! Behind the `zenoh` feature of `dmpc`.
 
@@ -222,7 +223,7 @@ pub enum Subscription<M: Msg> {
 /// What a subscription took and refused, on either middleware.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct AnyStats {
-    /// rmw_zenoh's counts (DDS: `taken` only).
+    /// rmw_zenoh's counts (DDS: `taken`, `other_publisher`, `replayed`).
     pub zenoh: SubscriptionStats,
     /// Samples refused as malformed or invalid (CDR, non-finite, a bad quaternion).
     pub malformed: u64,
@@ -265,6 +266,8 @@ impl<M: Msg> Subscription<M> {
                 AnyStats {
                     zenoh: SubscriptionStats {
                         taken: s.taken,
+                        other_publisher: s.other_writer,
+                        replayed: s.replayed,
                         ..SubscriptionStats::default()
                     },
                     malformed: s.invalid + s.undecodable,

@@ -10,10 +10,23 @@
 //! * a message type `geometry_msgs/msg/Twist` is the DDS type
 //!   `geometry_msgs::msg::dds_::Twist_` ([`MessageDef::dds_name`]), its samples plain
 //!   little-endian CDR (XCDR1) of the `.msg` fields in order ([`idl`]);
-//! * QoS on both sides: reliable, volatile, keep last [`HISTORY_DEPTH`] (ROS 2's
-//!   default profile), which every default ROS 2 publisher and subscription matches (a
-//!   best-effort publisher, ROS 2's sensor-data profile, is not heard: DDS does not
-//!   match it with a reliable subscription);
+//! * QoS, chosen so that whatever a ROS 2 publisher or subscription uses is matched
+//!   (DDS matches a writer with a reader when the writer offers at least what the reader
+//!   requests: reliable ≥ best effort, transient local ≥ volatile):
+//!   - publishers: reliable, volatile, keep last [`HISTORY_DEPTH`] (ROS 2's default
+//!     profile), matched by reliable and best-effort subscriptions alike (a Husky's
+//!     `cmd_vel` subscription is reliable, and a best-effort publisher would not be
+//!     matched by it);
+//!   - subscriptions: [`ReaderQos::SensorData`] by default, best effort, volatile, keep
+//!     last [`SENSOR_DATA_DEPTH`] (ROS 2's sensor-data profile), matched by reliable
+//!     publishers and by the best-effort ones motion capture drivers commonly use; a lost
+//!     sample is not repaired, the next one replaces it (newest wins).
+//!     [`ReaderQos::Reliable`] asks for ROS 2's default profile instead;
+//!   - a publisher whose QoS still does not match (a best-effort one under
+//!     [`ReaderQos::Reliable`], an exclusive-ownership one, a latency budget) is not
+//!     silently ignored: the subscription reports it by its GUID and the policy
+//!     ([`DdsError::IncompatibleWriter`], counted in
+//!     [`DdsSubscriptionStats::incompatible_writers`], logged once);
 //! * the ROS domain id picks the DDS domain (RTPS ports `7400 + 250 × id + …`); the
 //!   caller decides it (`ros2-client` does not read `ROS_DOMAIN_ID`; use
 //!   [`names::domain_id`]).
@@ -26,6 +39,13 @@
 //! (non-finite numbers, nanoseconds of 1e9 or more, frame ids over
 //! [`super::cdr::MAX_FRAME_ID`] bytes and non-unit quaternions refused, near-unit ones
 //! normalised); refused samples are counted in [`DdsSubscriptionStats`], never delivered.
+//! It takes one writer's samples ([`WriterLock`], as rmw_zenoh's pose input takes one
+//! publisher's): the first writer (by its GUID) whose sample is valid is the topic's
+//! source; a second writer's samples are refused and counted (and logged once per
+//! writer), and so is a sample of the source whose sequence number is not above the last
+//! one taken. The lock outlives its writer: a motion capture driver that restarts has a
+//! new GUID and is refused until the next trial, whose stale-pose watchdog has by then
+//! ended this one.
 //!
 //! Publishing never waits either. Keep-last is DDS's "newest wins": a subscriber that
 //! reads slower than we publish may see only the newest [`HISTORY_DEPTH`] of a burst (the
@@ -34,15 +54,18 @@
 //! when it is full the sample is dropped and [`DdsError::Full`] returned at once (a
 //! control loop must not stall behind a stuck reader).
 //!
-//! Not done here: the node does not run `ros2-client`'s spinner, so it answers no
-//! parameter services and `ros2 node list` may not name it; topics, types and samples
-//! are all that DDS discovery needs.
+//! `ros2 node list` and `ros2 topic info -v` name the node and its endpoints from the
+//! `ParticipantEntitiesInfo` that `ros2-client` publishes on `ros_discovery_info`
+//! (reliable, transient local, keep last 1, so a tool started later still gets it) when
+//! the node and each endpoint are made. The node does not run `ros2-client`'s spinner
+//! (its task reads the graph, `/clock` and parameter requests, none of which dmpc uses):
+//! it answers no parameter services.
 //!
 //! Behind the `dds` feature of `dmpc`.
 
 use std::net::Ipv4Addr;
 
-use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::dds::rustdds::{DomainParticipantBuilder, RTPSEntity};
 use ros2_client::dds::{Context, Node, Publisher, Subscription};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
@@ -56,11 +79,40 @@ use super::names::{self, NameError};
 use super::types::{self, MessageDef};
 use crate::wire::WireError;
 
+pub mod watch;
+
+use watch::{Discovery, guid_bytes};
+pub use watch::{Guid, WriterLock, WriterRefusal, guid_string};
+
 /// Samples a subscription reads per call at most (a flood cannot hold the caller).
 pub const MAX_TAKE: usize = 256;
-/// The QoS history depth of every publisher and subscription (ROS 2's default): the
-/// newest samples DDS guarantees to keep for a slow reader.
+/// The QoS history depth of every publisher and of a [`ReaderQos::Reliable`]
+/// subscription (ROS 2's default): the newest samples DDS guarantees to keep for a slow
+/// reader.
 pub const HISTORY_DEPTH: usize = 10;
+/// The history depth of a [`ReaderQos::SensorData`] subscription (ROS 2's
+/// `rmw_qos_profile_sensor_data`).
+pub const SENSOR_DATA_DEPTH: usize = 5;
+/// The most writers a subscription logs by name when it refuses them (every refusal is
+/// counted all the same).
+pub const MAX_LOGGED_WRITERS: usize = 16;
+
+/// The QoS a subscription requests. DDS matches a writer with a reader when the writer
+/// offers at least what the reader requests (reliable ≥ best effort, transient local ≥
+/// volatile, keep-last depths independent).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum ReaderQos {
+    /// ROS 2's sensor-data profile: best effort, volatile, keep last
+    /// [`SENSOR_DATA_DEPTH`]. Reliable and best-effort writers are both matched; a
+    /// sample lost on the way is not repaired (the next one replaces it), which is what
+    /// a pose, odometry or velocity stream wants.
+    #[default]
+    SensorData,
+    /// ROS 2's default profile: reliable, volatile, keep last [`HISTORY_DEPTH`]. A
+    /// best-effort writer is not matched; the subscription names it
+    /// ([`DdsError::IncompatibleWriter`]).
+    Reliable,
+}
 
 /// A DDS endpoint could not be made or used.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -108,6 +160,63 @@ pub enum DdsError {
         /// The field and value refused.
         source: WireError,
     },
+    /// A sample from a second writer on the topic, refused: the subscription takes the
+    /// samples of the first writer that sent a valid one ([`WriterLock`]).
+    #[error(
+        "DDS topic {topic}: samples of writer {writer} refused: the subscription takes only \
+         writer {locked}'s, the first whose sample was valid (two publishers on one topic)"
+    )]
+    OtherWriter {
+        /// The fully qualified ROS topic.
+        topic: String,
+        /// The refused writer's GUID ([`guid_string`]).
+        writer: String,
+        /// The locked writer's GUID.
+        locked: String,
+    },
+    /// A sample of the locked writer whose sequence number is not above the last one
+    /// taken.
+    #[error(
+        "DDS topic {topic}: sample {sequence_number} of writer {writer} refused: not after \
+         the last one taken, {last}"
+    )]
+    Replayed {
+        /// The fully qualified ROS topic.
+        topic: String,
+        /// The writer's GUID.
+        writer: String,
+        /// The refused sample's sequence number.
+        sequence_number: i64,
+        /// The last sequence number taken.
+        last: i64,
+    },
+    /// A writer on the topic that DDS did not match with the subscription: its QoS offers
+    /// less than the subscription requests, so none of its samples arrive.
+    #[error(
+        "DDS topic {topic}: writer {writer} is not heard: its QoS policy {policy} does not \
+         match the subscription's{}",
+        describe_offer(requested, offered)
+    )]
+    IncompatibleWriter {
+        /// The fully qualified ROS topic.
+        topic: String,
+        /// The writer's GUID.
+        writer: String,
+        /// The DDS policy (`RELIABILITY`, `DURABILITY`, ...).
+        policy: &'static str,
+        /// What the subscription requests (empty when not spelled out).
+        requested: String,
+        /// What the writer offers.
+        offered: String,
+    },
+}
+
+fn describe_offer(requested: &str, offered: &str) -> String {
+    if requested.is_empty() && offered.is_empty() {
+        String::new()
+    } else {
+        format!(" (requested {requested}, offered {offered})")
+    }
 }
 
 fn dds_err(what: impl Into<String>) -> impl FnOnce(String) -> DdsError {
@@ -495,7 +604,7 @@ fn type_name(def: &MessageDef) -> MessageTypeName {
 }
 
 /// ROS 2's default QoS: reliable (a full send window fails at once), volatile, keep last
-/// [`HISTORY_DEPTH`].
+/// [`HISTORY_DEPTH`]; what every publisher offers.
 fn qos() -> QosProfile {
     QosProfile::publisher_default()
         .reliability_reliable(WhenFull::Fail)
@@ -505,11 +614,26 @@ fn qos() -> QosProfile {
         })
 }
 
+/// What a subscription requests.
+fn reader_qos(choice: ReaderQos) -> QosProfile {
+    match choice {
+        ReaderQos::Reliable => qos(),
+        ReaderQos::SensorData => QosProfile::subscription_default()
+            .reliability_best_effort()
+            .durability(Durability::Volatile)
+            .history(History::KeepLast {
+                depth: SENSOR_DATA_DEPTH,
+            }),
+    }
+}
+
 /// A ROS 2 node on its own DDS participant in one domain.
 pub struct DdsNode {
     node: Node,
     name: String,
     domain_id: u32,
+    participant: Guid,
+    discovery: Discovery,
 }
 
 impl std::fmt::Debug for DdsNode {
@@ -546,6 +670,8 @@ impl DdsNode {
             .build()
             .map_err(|e| e.to_string())
             .map_err(dds_err(what.clone()))?;
+        let discovery = Discovery::new(participant.status_listener());
+        let participant_guid = guid_bytes(participant.guid());
         let context = Context::from_domain_participant(participant)
             .map_err(|e| e.to_string())
             .map_err(dds_err(what))?;
@@ -561,7 +687,15 @@ impl DdsNode {
             node,
             name,
             domain_id,
+            participant: participant_guid,
+            discovery,
         })
+    }
+
+    /// The GUID of the node's DDS participant (what `ros_discovery_info` lists it under).
+    #[must_use]
+    pub fn participant_guid(&self) -> Guid {
+        self.participant
     }
 
     /// The node's name.
@@ -620,8 +754,10 @@ impl DdsNode {
         })
     }
 
-    /// A subscription to `M` on `topic` (as [`publisher`](Self::publisher)): it matches
-    /// every publisher of the type on the topic whose QoS is compatible (reliable).
+    /// A subscription to `M` on `topic` (as [`publisher`](Self::publisher)) with
+    /// [`ReaderQos::SensorData`]: it matches every publisher of the type on the topic,
+    /// reliable or best effort, and takes the samples of the first one whose sample is
+    /// valid ([`WriterLock`]).
     ///
     /// # Errors
     /// As [`publisher`](Self::publisher).
@@ -630,15 +766,34 @@ impl DdsNode {
         what: &str,
         topic: &str,
     ) -> Result<DdsSubscription<M>, DdsError> {
+        self.subscription_with(what, topic, ReaderQos::default())
+    }
+
+    /// A subscription to `M` on `topic` requesting `qos`.
+    ///
+    /// # Errors
+    /// As [`publisher`](Self::publisher).
+    pub fn subscription_with<M: DdsMessage>(
+        &mut self,
+        what: &str,
+        topic: &str,
+        qos: ReaderQos,
+    ) -> Result<DdsSubscription<M>, DdsError> {
         let (topic, t) = self.topic::<M>(what, topic)?;
         let sub = self
             .node
-            .create_subscription::<M::Idl>(&t, Some(qos()))
+            .create_subscription::<M::Idl>(&t, Some(reader_qos(qos)))
             .map_err(|e| e.to_string())
             .map_err(dds_err(format!("the subscription to {topic}")))?;
         Ok(DdsSubscription {
+            reader: guid_bytes(sub.guid()),
             sub,
             topic,
+            qos,
+            lock: WriterLock::default(),
+            discovery: self.discovery.clone(),
+            incompatible_seen: Vec::new(),
+            logged_writers: Vec::new(),
             stats: DdsSubscriptionStats::default(),
             last_refusal: None,
         })
@@ -698,6 +853,12 @@ impl<M: DdsMessage> DdsPublisher<M> {
         &self.topic
     }
 
+    /// The GUID of the publisher's DDS writer (its GID in `ros_discovery_info`).
+    #[must_use]
+    pub fn guid(&self) -> Guid {
+        guid_bytes(self.publisher.guid())
+    }
+
     /// Samples published.
     #[must_use]
     pub fn published(&self) -> u64 {
@@ -722,12 +883,25 @@ pub struct DdsSubscriptionStats {
     pub undecodable: u64,
     /// Reads that failed inside RustDDS (the call stopped there).
     pub read_errors: u64,
+    /// Refused: from another writer than the locked one.
+    pub other_writer: u64,
+    /// Refused: from the locked writer, not after the last sample taken.
+    pub replayed: u64,
+    /// Writers on the topic that DDS did not match with the subscription (their QoS
+    /// offers less than it requests).
+    pub incompatible_writers: u64,
 }
 
 /// A subscription to `M` on one topic.
 pub struct DdsSubscription<M: DdsMessage> {
     sub: Subscription<M::Idl>,
+    reader: Guid,
     topic: String,
+    qos: ReaderQos,
+    lock: WriterLock,
+    discovery: Discovery,
+    incompatible_seen: Vec<Guid>,
+    logged_writers: Vec<Guid>,
     stats: DdsSubscriptionStats,
     last_refusal: Option<DdsError>,
 }
@@ -737,34 +911,48 @@ impl<M: DdsMessage> std::fmt::Debug for DdsSubscription<M> {
         f.debug_struct("DdsSubscription")
             .field("topic", &self.topic)
             .field("type", &M::DEF.name)
+            .field("qos", &self.qos)
+            .field("locked", &self.lock.source().as_ref().map(guid_string))
             .field("stats", &self.stats)
             .finish_non_exhaustive()
     }
 }
 
 impl<M: DdsMessage> DdsSubscription<M> {
-    /// The valid messages that have arrived, oldest first, without waiting. At most
-    /// [`MAX_TAKE`] samples are read per call (the rest wait for the next call, the
-    /// oldest dropped by RustDDS past its cache's limits); refused ones are counted in
-    /// [`stats`](Self::stats) and the last kept in [`last_refusal`](Self::last_refusal).
+    /// The valid messages of the locked writer that have arrived, oldest first, without
+    /// waiting. At most [`MAX_TAKE`] samples are read per call (the rest wait for the
+    /// next call, the oldest dropped by RustDDS past its cache's limits); refused ones
+    /// (invalid, undecodable, from a second writer, not after the last one taken) are
+    /// counted in [`stats`](Self::stats) and the last kept in
+    /// [`last_refusal`](Self::last_refusal), and so are the writers DDS did not match.
     pub fn take(&mut self) -> Vec<M> {
+        self.note_incompatible_writers();
         let mut out = Vec::new();
         for _ in 0..MAX_TAKE {
             match self.sub.take() {
                 Ok(None) => break,
-                Ok(Some((idl, _info))) => match M::from_idl(idl) {
-                    Ok(m) => {
-                        self.stats.taken += 1;
-                        out.push(m);
+                Ok(Some((idl, info))) => {
+                    let writer = info.publisher_gid().to_bytes16();
+                    let sequence_number = info.sequence_number();
+                    if let Err(refusal) = self.lock.check(&writer, sequence_number) {
+                        self.refuse(refusal, writer, sequence_number);
+                        continue;
                     }
-                    Err(source) => {
-                        self.stats.invalid += 1;
-                        self.last_refusal = Some(DdsError::Invalid {
-                            topic: self.topic.clone(),
-                            source,
-                        });
+                    match M::from_idl(idl) {
+                        Ok(m) => {
+                            self.lock.accept(writer, sequence_number);
+                            self.stats.taken += 1;
+                            out.push(m);
+                        }
+                        Err(source) => {
+                            self.stats.invalid += 1;
+                            self.last_refusal = Some(DdsError::Invalid {
+                                topic: self.topic.clone(),
+                                source,
+                            });
+                        }
                     }
-                },
+                }
                 Err(ReadError::Deserialization { reason }) => {
                     self.stats.undecodable += 1;
                     self.last_refusal = Some(DdsError::Undecodable {
@@ -783,6 +971,71 @@ impl<M: DdsMessage> DdsSubscription<M> {
             }
         }
         out
+    }
+
+    fn refuse(&mut self, refusal: WriterRefusal, writer: Guid, sequence_number: i64) {
+        let locked = self.lock.source().unwrap_or_default();
+        let e = match refusal {
+            WriterRefusal::OtherWriter => {
+                self.stats.other_writer += 1;
+                DdsError::OtherWriter {
+                    topic: self.topic.clone(),
+                    writer: guid_string(&writer),
+                    locked: guid_string(&locked),
+                }
+            }
+            WriterRefusal::Replayed => {
+                self.stats.replayed += 1;
+                DdsError::Replayed {
+                    topic: self.topic.clone(),
+                    writer: guid_string(&writer),
+                    sequence_number,
+                    last: self.lock.last_sequence().unwrap_or_default(),
+                }
+            }
+        };
+        if !self.logged_writers.contains(&writer) && self.logged_writers.len() < MAX_LOGGED_WRITERS
+        {
+            self.logged_writers.push(writer);
+            tracing::warn!("{e}");
+        }
+        self.last_refusal = Some(e);
+    }
+
+    fn note_incompatible_writers(&mut self) {
+        for i in self
+            .discovery
+            .incompatible_for(&self.reader, &mut self.incompatible_seen)
+        {
+            self.stats.incompatible_writers += 1;
+            let e = DdsError::IncompatibleWriter {
+                topic: self.topic.clone(),
+                writer: guid_string(&i.writer),
+                policy: i.policy,
+                requested: i.requested,
+                offered: i.offered,
+            };
+            tracing::warn!("{e}");
+            self.last_refusal = Some(e);
+        }
+    }
+
+    /// The writer whose samples the subscription takes, once one sent a valid sample.
+    #[must_use]
+    pub fn locked_writer(&self) -> Option<Guid> {
+        self.lock.source()
+    }
+
+    /// The GUID of the subscription's DDS reader (its GID in `ros_discovery_info`).
+    #[must_use]
+    pub fn guid(&self) -> Guid {
+        self.reader
+    }
+
+    /// The QoS it requests.
+    #[must_use]
+    pub fn qos(&self) -> ReaderQos {
+        self.qos
     }
 
     /// The newest valid message of what has arrived ([`take`](Self::take), the rest

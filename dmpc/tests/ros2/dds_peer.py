@@ -13,11 +13,19 @@ object a line; every line is flushed):
   echo    --domain D --secs S [--pose TOPIC]... [--twist TOPIC]... [--twist-stamped TOPIC]...
           prints each received sample: {"topic": "/x", "type": "PoseStamped", ...fields}
           (the fields as the .msg nests them; floats as Python's repr, exact).
-  publish --domain D --secs S --rate HZ --topic TOPIC --poses JSON
+  publish --domain D --secs S --rate HZ --topic TOPIC --poses JSON [--qos Q]
           publishes PoseStamped samples on TOPIC at HZ, cycling through the list JSON of
           {"sec", "nanosec", "frame_id", "position": [x, y, z], "orientation": [x, y, z, w]}
           (a number may be given as a string, "nan" or "inf"); prints {"event": "done",
-          "published": N} at the end.
+          "published": N} at the end; its ready line names the writer, {"event": "ready",
+          "writer": HEX} (its GUID's 16 bytes). Q is "default" (the profile above) or
+          "sensor-data" (ROS 2's rmw_qos_profile_sensor_data: best effort, volatile, keep
+          last 5, what motion capture drivers commonly publish with).
+  nodes   --domain D --secs S
+          reads ParticipantEntitiesInfo on `ros_discovery_info` as `ros2 node list` does
+          (rmw_dds_common, Jazzy: 16-byte GIDs; reliable, transient local, keep last 1)
+          and prints each: {"event": "participant", "gid": HEX, "nodes": [{"namespace",
+          "name", "readers": [HEX], "writers": [HEX]}]}.
 
 Networking comes from CYCLONEDDS_URI (the tests point it at a loopback-only config).
 """
@@ -30,7 +38,7 @@ from dataclasses import dataclass, field
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import float64, int32, uint32
+from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint32
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
@@ -97,11 +105,46 @@ class PoseStamped_(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_")
 
 TYPES = {"PoseStamped": PoseStamped_, "Twist": Twist_, "TwistStamped": TwistStamped_}
 
+
+@dataclass
+class Gid_(IdlStruct, typename="rmw_dds_common::msg::dds_::Gid_"):
+    data: array[uint8, 16] = field(default_factory=lambda: [0] * 16)
+
+
+@dataclass
+class NodeEntitiesInfo_(IdlStruct, typename="rmw_dds_common::msg::dds_::NodeEntitiesInfo_"):
+    node_namespace: str = ""
+    node_name: str = ""
+    reader_gid_seq: sequence[Gid_] = field(default_factory=list)
+    writer_gid_seq: sequence[Gid_] = field(default_factory=list)
+
+
+@dataclass
+class ParticipantEntitiesInfo_(
+        IdlStruct, typename="rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_"):
+    gid: Gid_ = field(default_factory=Gid_)
+    node_entities_info_seq: sequence[NodeEntitiesInfo_] = field(default_factory=list)
+
 # ROS 2's default profile; XCDR1 because that is what ROS 2 and RustDDS speak.
 QOS = Qos(
     Policy.Reliability.Reliable(duration(milliseconds=100)),
     Policy.Durability.Volatile,
     Policy.History.KeepLast(10),
+    Policy.DataRepresentation(use_cdrv0_representation=True),
+)
+# rmw_qos_profile_sensor_data.
+SENSOR_DATA_QOS = Qos(
+    Policy.Reliability.BestEffort,
+    Policy.Durability.Volatile,
+    Policy.History.KeepLast(5),
+    Policy.DataRepresentation(use_cdrv0_representation=True),
+)
+PROFILES = {"default": QOS, "sensor-data": SENSOR_DATA_QOS}
+# What rmw_dds_common's graph cache reads `ros_discovery_info` with.
+DISCOVERY_QOS = Qos(
+    Policy.Reliability.Reliable(duration(milliseconds=100)),
+    Policy.Durability.TransientLocal,
+    Policy.History.KeepLast(1),
     Policy.DataRepresentation(use_cdrv0_representation=True),
 )
 
@@ -156,9 +199,10 @@ def publish(args, dp):
                            frame_id=p["frame_id"]),
             pose=Pose_(position=Point_(*pos), orientation=Quaternion_(*q)),
         ))
-    topic = Topic(dp, dds_topic(args.topic), PoseStamped_, qos=QOS)
-    writer = DataWriter(dp, topic, qos=QOS)
-    emit({"event": "ready"})
+    qos = PROFILES[args.qos]
+    topic = Topic(dp, dds_topic(args.topic), PoseStamped_, qos=qos)
+    writer = DataWriter(dp, topic, qos=qos)
+    emit({"event": "ready", "writer": writer.guid.bytes.hex()})
     t0 = time.time()
     n = 0
     next_at = t0
@@ -172,9 +216,29 @@ def publish(args, dp):
     emit({"event": "done", "published": n})
 
 
+def hexes(gids):
+    return [bytes(g.data).hex() for g in gids]
+
+
+def nodes(args, dp):
+    topic = Topic(dp, "ros_discovery_info", ParticipantEntitiesInfo_, qos=DISCOVERY_QOS)
+    reader = DataReader(dp, topic, qos=DISCOVERY_QOS)
+    emit({"event": "ready"})
+    t0 = time.time()
+    while time.time() - t0 < args.secs:
+        for s in reader.take(N=100):
+            if not isinstance(s, ParticipantEntitiesInfo_):
+                continue
+            emit({"event": "participant", "gid": bytes(s.gid.data).hex(), "nodes": [
+                {"namespace": n.node_namespace, "name": n.node_name,
+                 "readers": hexes(n.reader_gid_seq), "writers": hexes(n.writer_gid_seq)}
+                for n in s.node_entities_info_seq]})
+        time.sleep(0.005)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("mode", choices=["echo", "publish"])
+    ap.add_argument("mode", choices=["echo", "publish", "nodes"])
     ap.add_argument("--domain", type=int, required=True)
     ap.add_argument("--secs", type=float, default=10.0)
     ap.add_argument("--pose", action="append", default=[])
@@ -183,10 +247,13 @@ def main():
     ap.add_argument("--topic")
     ap.add_argument("--rate", type=float, default=20.0)
     ap.add_argument("--poses")
+    ap.add_argument("--qos", choices=sorted(PROFILES), default="default")
     args = ap.parse_args()
     dp = DomainParticipant(args.domain)
     if args.mode == "echo":
         echo(args, dp)
+    elif args.mode == "nodes":
+        nodes(args, dp)
     else:
         if not args.topic or not args.poses:
             ap.error("publish needs --topic and --poses")
