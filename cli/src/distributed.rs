@@ -96,8 +96,7 @@ impl NetArgs {
             &self.auth_password_file,
             &self.auth_dictionary,
         ) {
-            let text = std::fs::read_to_string(pw)
-                .with_context(|| format!("reading the password file {}", pw.display()))?;
+            let text = crate::files::read_text(pw, crate::files::PASSWORD_BYTES, "password file")?;
             net.auth = Some(dmpc::net::AuthConfig {
                 user: user.clone(),
                 password: text.lines().next().unwrap_or("").to_owned(),
@@ -637,8 +636,12 @@ mod imp {
                         let _ = tee.join();
                     }
                     if !status.success() {
-                        let err = std::fs::read_to_string(dir.join(format!("{}.stderr", n.name)))
-                            .unwrap_or_default();
+                        let err = crate::files::read_text(
+                            &dir.join(format!("{}.stderr", n.name)),
+                            crate::files::RESULT_BYTES,
+                            "node's log",
+                        )
+                        .unwrap_or_default();
                         bail!("the {} process failed ({status}):\n{}", n.name, err.trim());
                     }
                 }
@@ -673,8 +676,7 @@ mod imp {
     }
 
     fn read_report<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading the report {}", path.display()))?;
+        let text = crate::files::read_text(path, crate::files::RESULT_BYTES, "node's report")?;
         Ok(serde_json::from_str(&text)?)
     }
 

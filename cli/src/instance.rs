@@ -501,7 +501,7 @@ fn read_ipopt(paths: &[PathBuf]) -> Result<std::collections::BTreeMap<String, Ip
     let mut all = std::collections::BTreeMap::new();
     for p in paths {
         let text =
-            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            crate::files::read_text(p, crate::files::IPOPT_RESULTS_BYTES, "IPOPT results file")?;
         let v: serde_json::Value = serde_json::from_str(&text)?;
         let one: std::collections::BTreeMap<String, IpoptResult> =
             serde_json::from_value(v["instances"].clone())

@@ -27,8 +27,10 @@ pub mod claims;
 pub mod distributed;
 pub mod experiment;
 mod figure;
+pub mod files;
 pub mod hwrun;
 pub mod instance;
+pub mod message;
 pub mod pad;
 pub mod record;
 pub mod report;
@@ -140,12 +142,61 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn demo(args: &DemoArgs) -> Result<()> {
-    ensure!(args.horizon >= 1, "--horizon must be at least 1");
+/// Checks the demo's flags with `run`'s validation of the same numbers: `--horizon` as
+/// `multirotor.mpc.horizon`, `--duration` as `time_limit_secs`, and the goal
+/// (`--goal-x`, `--goal-y`, `--z-c`) as a multirotor position (`multirotor.start_m`:
+/// inside the arena, above the deck, within the altitude range). Errors name the flag.
+///
+/// # Errors
+/// The first flag outside its range, with `run`'s reason.
+pub fn check_demo_args(args: &DemoArgs) -> Result<()> {
+    let mut config = dmpc::TrialConfig::default();
+    config.time_limit_secs = args.duration;
+    config.multirotor.mpc.horizon = args.horizon;
+    config.multirotor.start_m = [args.goal_x, args.goal_y, args.z_c];
+    // The demo flies no platform: its MPC's start offset is not the demo's to check.
+    config.platform.mpc.start_offset_secs = 0.0;
+    config.multirotor.mpc.start_offset_secs = 0.0;
+    match config.validate() {
+        Ok(()) => Ok(()),
+        Err(dmpc::config::ConfigError::Invalid { field, reason }) => {
+            let flag = match field.as_str() {
+                "time_limit_secs" => "--duration",
+                "multirotor.mpc.horizon" => "--horizon",
+                "multirotor.start_m[0]" => "--goal-x",
+                "multirotor.start_m[1]" => "--goal-y",
+                "multirotor.start_m[2]" => "--z-c",
+                "multirotor.start_m" => "the goal (--goal-x, --goal-y, --z-c)",
+                _ => anyhow::bail!("demo: `{field}`: {reason}"),
+            };
+            anyhow::bail!("{flag}: {reason} (checked as `run` checks {field})")
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Whether a demo of `steps` steps, `failed` of which the MPC failed (numerical failure
+/// or infeasible), ending at state `x`, flew: at most half the steps failed and the state
+/// is finite.
+///
+/// # Errors
+/// Naming the count of failed steps and the final position (or that it is not finite).
+fn demo_outcome(failed: usize, steps: usize, x: &[f64]) -> Result<()> {
+    let finite = x.iter().all(|v| v.is_finite());
     ensure!(
-        args.duration > 0.0 && args.duration.is_finite(),
-        "--duration must be positive"
+        finite && 2 * failed <= steps,
+        "the MPC failed (numerical failure or infeasible) in {failed} of {steps} steps{}; the demo did not fly to its goal",
+        if finite {
+            format!(", final position {:.3?} m", &x[..3.min(x.len())])
+        } else {
+            ", and the state is no longer finite".to_owned()
+        }
     );
+    Ok(())
+}
+
+fn demo(args: &DemoArgs) -> Result<()> {
+    check_demo_args(args)?;
     let ocp = MultirotorOcp {
         horizon: args.horizon,
         ..MultirotorOcp::default()
@@ -166,6 +217,7 @@ fn demo(args: &DemoArgs) -> Result<()> {
     let sim_steps = (dt_secs / 1e-3).round() as usize;
     let mut times = Vec::with_capacity(steps);
     let mut qp_iterations = Vec::with_capacity(steps);
+    let mut failed = 0usize;
     println!(
         "  t [s]    px [m]    py [m]    pz [m]   goal x    goal y    goal z   solve [µs]  status"
     );
@@ -173,6 +225,12 @@ fn demo(args: &DemoArgs) -> Result<()> {
         let sol = solver.solve_rti(&x, &param).context("RTI step")?;
         times.push(sol.solve_time);
         qp_iterations.push(sol.qp_iterations);
+        if matches!(
+            sol.status,
+            solver::Status::NumericalFailure | solver::Status::Infeasible
+        ) {
+            failed += 1;
+        }
         let u = sol.input(0).to_vec();
         if step % (steps / 10).max(1) == 0 {
             println!(
@@ -194,6 +252,7 @@ fn demo(args: &DemoArgs) -> Result<()> {
             x = xn;
         }
     }
+    demo_outcome(failed, steps, &x)?;
     times.sort_unstable();
     qp_iterations.sort_unstable();
     let median_qp_iterations = qp_iterations
@@ -208,7 +267,7 @@ fn demo(args: &DemoArgs) -> Result<()> {
     let err =
         ((x[0] - goal[0]).powi(2) + (x[1] - goal[1]).powi(2) + (x[2] - goal[2]).powi(2)).sqrt();
     println!(
-        "final position {:.3?}, artificial goal {:.3?}, distance {:.4} m; RTI solve time median {:.0} µs over {} steps, {} interior-point iterations (median)",
+        "final position {:.3?}, artificial goal {:.3?}, distance {:.4} m; RTI solve time median {:.0} µs over {} steps ({failed} failed), {} interior-point iterations (median)",
         &x[..3],
         goal,
         err,
@@ -229,6 +288,65 @@ mod tests {
         run(cli).unwrap();
         let cli = Cli::parse_from(["dmpc-cli", "demo", "--horizon", "0"]);
         let e = run(cli).unwrap_err();
-        assert!(e.to_string().contains("--horizon"), "{e}");
+        assert_eq!(
+            e.to_string(),
+            "--horizon: must be in 2..=500, got 0 (checked as `run` checks multirotor.mpc.horizon)"
+        );
+    }
+
+    fn demo_error(args: &[&str]) -> String {
+        let cli = Cli::parse_from(["dmpc-cli", "demo"].into_iter().chain(args.iter().copied()));
+        match run(cli) {
+            Ok(()) => panic!("demo {args:?} was accepted"),
+            // As the binary prints it.
+            Err(e) => message::shorten(&format!("{e:#}")),
+        }
+    }
+
+    #[test]
+    fn demo_refuses_what_run_refuses_before_allocating_anything() {
+        assert_eq!(
+            demo_error(&["--duration", "1e300"]),
+            "--duration: more than 1e8 simulator steps (checked as `run` checks time_limit_secs)"
+        );
+        assert_eq!(
+            demo_error(&["--duration", "1e7"]),
+            "--duration: more than 1e8 simulator steps (checked as `run` checks time_limit_secs)"
+        );
+        assert_eq!(
+            demo_error(&["--duration", "4000"]),
+            "--duration: must be in (0, 3600] s (a plausible range for this testbed), got 4000 (checked as `run` checks time_limit_secs)"
+        );
+        assert_eq!(
+            demo_error(&["--horizon", "1000000"]),
+            "--horizon: must be in 2..=500, got 1000000 (checked as `run` checks multirotor.mpc.horizon)"
+        );
+        assert!(
+            demo_error(&["--goal-x", "1e300"])
+                .starts_with("the goal (--goal-x, --goal-y, --z-c): outside the arena ±"),
+            "{}",
+            demo_error(&["--goal-x", "1e300"])
+        );
+        assert_eq!(
+            demo_error(&["--z-c=-1e300"]),
+            "the goal (--goal-x, --goal-y, --z-c): the multirotor must start above the deck (checked as `run` checks multirotor.start_m)"
+        );
+    }
+
+    #[test]
+    fn a_demo_whose_mpc_fails_in_most_steps_is_an_error_naming_the_count() {
+        demo_outcome(100, 200, &[0.5, -0.4, 1.2]).unwrap();
+        assert_eq!(
+            demo_outcome(101, 200, &[0.5, -0.4, 1.2])
+                .unwrap_err()
+                .to_string(),
+            "the MPC failed (numerical failure or infeasible) in 101 of 200 steps, final position [0.500, -0.400, 1.200] m; the demo did not fly to its goal"
+        );
+        assert_eq!(
+            demo_outcome(0, 200, &[0.5, f64::NAN, 1.2])
+                .unwrap_err()
+                .to_string(),
+            "the MPC failed (numerical failure or infeasible) in 0 of 200 steps, and the state is no longer finite; the demo did not fly to its goal"
+        );
     }
 }

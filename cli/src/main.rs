@@ -6,11 +6,19 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     init_logging();
-    let cli = dmpc_cli::Cli::parse();
+    let cli = match dmpc_cli::Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if e.use_stderr() => {
+            // A usage error echoes the value given: shortened like every other message.
+            eprint!("{}", dmpc_cli::message::shorten(&e.render().to_string()));
+            return ExitCode::from(2);
+        }
+        Err(e) => e.exit(),
+    };
     match dmpc_cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", dmpc_cli::message::shorten(&format!("{e:#}")));
             ExitCode::FAILURE
         }
     }

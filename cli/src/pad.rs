@@ -462,8 +462,8 @@ fn load_replay(
 ) -> Result<Option<Replay>> {
     if let Some(path) = sea {
         let name = path.display();
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("--sea {name}: reading it"))?;
+        let text = crate::files::read_text(path, crate::files::CONFIG_BYTES, "configuration")
+            .context("--sea")?;
         // A hardware configuration's `[hw]` table is checked and then ignored here.
         let (config, _) = crate::hwrun::config::split_toml(&text)
             .with_context(|| format!("--sea {name}: not a trial configuration"))?;

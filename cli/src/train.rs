@@ -53,8 +53,7 @@ pub fn read_samples(
     period_secs: f64,
     check_rows: impl FnOnce(usize) -> Result<()>,
 ) -> Result<Dataset> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = crate::files::read_text(path, crate::files::SAMPLES_CSV_BYTES, "sample CSV")?;
     // A spreadsheet's UTF-8 byte-order mark is not part of the header.
     let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
     let mut lines = text
@@ -106,19 +105,80 @@ fn describe(gp: &GaussianProcess) -> String {
         .join("\n")
 }
 
+/// Likelihood evaluations per start of a fit, as measured (55-70 at n = 250 to 2000).
+const EVALUATIONS_PER_START: f64 = 60.0;
+/// Flops per second of one likelihood evaluation's O(n³) work
+/// ([`gp::fit_flops_per_evaluation`]), measured with `train-gp --restarts 0` (test profile,
+/// one thread, 2-core machine under load): 1.2 GFLOP/s at n = 2000 (8.7 s per
+/// evaluation), more at smaller n where the O(n²) terms do not count yet.
+const FIT_FLOPS_PER_SEC: f64 = 1.2e9;
+/// Peak memory of a fit per entry of the `n × n` covariance matrix, bytes: the matrix,
+/// its factor, `K⁻¹` and the gradient's work matrices, about ten `n × n` arrays of
+/// doubles (320 MB measured at n = 2000).
+const FIT_BYTES_PER_ENTRY: f64 = 80.0;
+
+/// The time (s) and peak memory (bytes) a fit of `n` points with `starts` starts is
+/// expected to take: `starts · 60 · (4/3) n³ / 1.2e9` s and `80 n²` bytes.
+fn fit_estimate(n: usize, starts: usize) -> (f64, f64) {
+    let secs =
+        gp::fit_flops_per_evaluation(n) * EVALUATIONS_PER_START * starts as f64 / FIT_FLOPS_PER_SEC;
+    (secs, FIT_BYTES_PER_ENTRY * (n as f64).powi(2))
+}
+
 /// The exact GP's size check with what to do instead, in `train-gp`'s terms, and the
-/// time a fit of `n` points would take at the measured speed (docs/DECISIONS.md).
+/// time a fit of `n` points would take at the measured speed ([`fit_estimate`]).
 fn check_fit_size(what: &str, n: usize, starts: usize) -> Result<()> {
     gp::check_exact_size(what, n).map_err(|e| {
-        // ~60 likelihood evaluations per start at ~1.2 GFLOP/s: n = 2000 measured 66
-        // evaluations of 8.7 s each on a loaded 2-core machine (gp::MAX_EXACT_POINTS).
-        let secs = gp::fit_flops_per_evaluation(n) * 60.0 * starts as f64 / 1.2e9;
+        let (secs, _) = fit_estimate(n, starts);
         anyhow::anyhow!(
             "{e}\n(a fit of {n} points with {starts} starts would take about {} on one core; use --subsample N with N ≤ {} on recorded data, or fewer --points)",
             human_secs(secs),
             gp::MAX_EXACT_POINTS
         )
     })
+}
+
+/// Checks `--out` before the fit: not a directory, not the `--csv` input, and a file that
+/// can be opened for writing (a file created by the check is removed again).
+///
+/// # Errors
+/// Naming `--out` and the cause.
+fn check_out(out: &Path, csv: Option<&Path>) -> Result<()> {
+    let name = out.display();
+    ensure!(
+        !out.is_dir(),
+        "--out {name}: is a directory; give the model file's name (e.g. {})",
+        out.join("gp.json").display()
+    );
+    if let Some(csv) = csv
+        && let (Ok(a), Ok(b)) = (out.canonicalize(), csv.canonicalize())
+    {
+        ensure!(
+            a != b,
+            "--out {name}: is the --csv input; the model would overwrite the samples"
+        );
+    }
+    let existed = out.exists();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(out)
+        .with_context(|| format!("--out {name}: cannot be written"))?;
+    if !existed {
+        std::fs::remove_file(out)
+            .with_context(|| format!("--out {name}: removing the check's file"))?;
+    }
+    Ok(())
+}
+
+/// `bytes` in kB, MB or GB.
+fn human_bytes(bytes: f64) -> String {
+    match bytes {
+        b if b < 1e6 => format!("{:.0} kB", b / 1e3),
+        b if b < 1e9 => format!("{:.0} MB", b / 1e6),
+        b => format!("{:.1} GB", b / 1e9),
+    }
 }
 
 fn human_secs(secs: f64) -> String {
@@ -140,8 +200,11 @@ fn fit_bar(n: usize, starts: usize) -> indicatif::ProgressBar {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     // Printed even when the bar is hidden (stderr not a terminal), so a long fit is seen.
+    let (secs, bytes) = fit_estimate(n, starts);
     eprintln!(
-        "fitting an exact GP to {n} samples: {starts} starts, O(n³) per likelihood evaluation"
+        "fitting an exact GP to {n} samples: {starts} starts, O(n³) per likelihood evaluation; expect about {} on one core and {} of memory",
+        human_secs(secs),
+        human_bytes(bytes)
     );
     bar
 }
@@ -174,6 +237,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         gp::MAX_RESTARTS
     );
     let starts = args.restarts + 1;
+    check_out(&args.out, args.csv.as_deref())?;
     let data = match (&args.csv, args.subsample) {
         (Some(path), None) => read_samples(path, period, |rows| {
             check_fit_size(&format!("{} (rows)", path.display()), rows, starts)

@@ -129,8 +129,7 @@ pub struct RunArgs {
 pub fn config_of(file: Option<&Path>, args: &TrialArgs) -> Result<TrialConfig> {
     let mut config = match file {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading {}", path.display()))?;
+            let text = crate::files::read_text(path, crate::files::CONFIG_BYTES, "configuration")?;
             // A hardware configuration's `[hw]` table is checked and then ignored here.
             crate::hwrun::config::split_toml(&text)
                 .with_context(|| format!("in {}", path.display()))?

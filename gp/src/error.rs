@@ -74,9 +74,19 @@ pub enum GpError {
     /// serde's (the field, line and column), so it is no source as well: printed once.
     #[error("model file: {0}")]
     Json(serde_json::Error),
-    /// Reading or writing a model file failed.
+    /// Writing a model file failed.
     #[error("model file I/O")]
     Io(#[from] std::io::Error),
+    /// Reading a model file failed, or it is larger than its limit (the message names the
+    /// file and the cause; no source, so it is printed once).
+    #[error("{0}")]
+    Read(crate::bounded::ReadError),
+}
+
+impl From<crate::bounded::ReadError> for GpError {
+    fn from(e: crate::bounded::ReadError) -> Self {
+        GpError::Read(e)
+    }
 }
 
 /// The largest training set, online window or reserved capacity of the exact GP. Its

@@ -31,6 +31,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{GpError, Result, check_positive};
 
+/// The most nodes (leaves, sums and products) a kernel tree may have. The tilt map's
+/// kernel has 3 (`Constant × SquaredExponential`), the only kernel the workspace builds;
+/// the cost of a kernel evaluation grows with its node count (a
+/// 1000-term sum made one trial take about a minute), so 32 leaves room for hand-built
+/// kernels and refuses a file that would stall a fit or a trial.
+pub const MAX_KERNEL_NODES: usize = 32;
+
 /// A covariance kernel (see the module documentation for the formulas).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
@@ -320,15 +327,46 @@ impl Kernel {
         }
     }
 
-    /// Checks the tree against an input dimension `input_dim`: dimension indices in
-    /// range and not repeated, one length scale per dimension, positive finite
-    /// hyperparameters, non-empty sums and products. Errors name the field under
-    /// `path` (e.g. `kernel.factors[1].length_scales[2]`).
+    /// Nodes of the tree: leaves, sums and products, each counted once.
+    ///
+    /// ```
+    /// # use dmpc_gp::Kernel;
+    /// assert_eq!(Kernel::se_ard(1.0, &[1.0, 2.0]).node_count(), 3);
+    /// ```
+    #[must_use]
+    pub fn node_count(&self) -> usize {
+        match self {
+            Kernel::Sum { terms: ks } | Kernel::Product { factors: ks } => {
+                1 + ks.iter().map(Kernel::node_count).sum::<usize>()
+            }
+            _ => 1,
+        }
+    }
+
+    /// Checks the tree against an input dimension `input_dim`: at most
+    /// [`MAX_KERNEL_NODES`] nodes, dimension indices in range and not repeated, one length
+    /// scale per dimension, positive finite hyperparameters, non-empty sums and products.
+    /// Errors name the field under `path` (e.g. `kernel.factors[1].length_scales[2]`).
+    /// The tree's depth is at most its node count; a model file's is bounded before that
+    /// by the JSON parser's recursion limit (128).
     ///
     /// # Errors
     /// [`GpError::Dimension`], [`GpError::Invalid`], [`GpError::NonPositive`] or
     /// [`GpError::NonFinite`].
     pub fn validate(&self, input_dim: usize, path: &str) -> Result<()> {
+        let nodes = self.node_count();
+        if nodes > MAX_KERNEL_NODES {
+            return Err(GpError::Invalid {
+                field: path.to_owned(),
+                reason: format!(
+                    "{nodes} nodes (leaves, sums and products) exceed the limit of {MAX_KERNEL_NODES}: every node is evaluated for each of the n² pairs of points at every likelihood evaluation and prediction"
+                ),
+            });
+        }
+        self.validate_tree(input_dim, path)
+    }
+
+    fn validate_tree(&self, input_dim: usize, path: &str) -> Result<()> {
         match self {
             Kernel::Constant { value } => check_positive(&format!("{path}.value"), *value),
             Kernel::SquaredExponential {
@@ -412,7 +450,7 @@ impl Kernel {
                     });
                 }
                 for (i, k) in ks.iter().enumerate() {
-                    k.validate(input_dim, &format!("{path}.{name}[{i}]"))?;
+                    k.validate_tree(input_dim, &format!("{path}.{name}[{i}]"))?;
                 }
                 Ok(())
             }
@@ -913,6 +951,24 @@ pub(crate) fn radial_value(kind: Radial, r2: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tree_of_more_than_the_node_limit_is_refused_naming_the_count() {
+        let leaf = Kernel::Constant { value: 1.0 };
+        let at_limit = Kernel::Sum {
+            terms: vec![leaf.clone(); MAX_KERNEL_NODES - 1],
+        };
+        assert_eq!(at_limit.node_count(), MAX_KERNEL_NODES);
+        at_limit.validate(1, "kernel").unwrap();
+        let nested = Kernel::Product {
+            factors: vec![at_limit, leaf],
+        };
+        let e = nested.validate(1, "kernel").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "invalid `kernel`: 34 nodes (leaves, sums and products) exceed the limit of 32: every node is evaluated for each of the n² pairs of points at every likelihood evaluation and prediction"
+        );
+    }
 
     /// Every kernel shape, for 3-dimensional inputs.
     pub(crate) fn all_kernels() -> Vec<(&'static str, Kernel)> {

@@ -22,9 +22,12 @@
 //! * [`latin_hypercube`]: seeded Latin hypercube sampling over a box;
 //! * [`OnlineGp`]: a sliding window over the newest `N_d` observations, re-conditioned
 //!   by O(n²) Cholesky updates and downdates;
-//! * [`ModelFile`]: the JSON model file, validated and re-factorised on load.
+//! * [`ModelFile`]: the JSON model file, validated and re-factorised on load;
+//! * [`read_bounded`]: a file read with a size limit, used by every file reader of the
+//!   workspace.
 #![warn(missing_docs)]
 
+mod bounded;
 mod error;
 mod fit;
 mod gp;
@@ -36,6 +39,7 @@ mod online;
 mod optim;
 mod predict;
 
+pub use bounded::{ReadError, read_bounded, read_text_bounded};
 pub use error::{
     GpError, MAX_EXACT_POINTS, Result, check_exact_size, fit_flops_per_evaluation, gram_bytes,
 };
@@ -46,10 +50,10 @@ pub use fit::{
 pub use gp::{
     Dataset, GaussianProcess, GpBuilder, InputPeriod, PriorMean, log_marginal_likelihood_at,
 };
-pub use kernel::Kernel;
+pub use kernel::{Kernel, MAX_KERNEL_NODES};
 pub use lhs::latin_hypercube;
 pub use linalg::JitterSettings;
-pub use model::{MODEL_FILE_VERSION, ModelFile};
+pub use model::{MAX_MODEL_FILE_BYTES, MODEL_FILE_VERSION, ModelFile};
 pub use online::OnlineGp;
 pub use optim::{BoundedLbfgs, OptimReport, OptimStatus};
 pub use predict::{BatchDerivatives, Derivatives, PosteriorDerivatives, Workspace};

@@ -13,6 +13,13 @@ use crate::kernel::Kernel;
 /// Schema version written to and required in [`ModelFile::version`].
 pub const MODEL_FILE_VERSION: u32 = 1;
 
+/// The largest model file read, bytes: 16 MB. The largest legitimate model, the tilt map
+/// at [`MAX_EXACT_POINTS`](crate::MAX_EXACT_POINTS) = 2000 three-dimensional points, is
+/// about 0.3 MB of pretty JSON (`train-gp` writes ~150 bytes per point), so this leaves
+/// room for 50 times that (or inputs of 100 dimensions) and stops a stream such as
+/// `/dev/zero` after 16 MB.
+pub const MAX_MODEL_FILE_BYTES: u64 = 16_000_000;
+
 /// A GP model as stored on disk.
 ///
 /// ```json
@@ -166,11 +173,44 @@ impl GaussianProcess {
         Ok(())
     }
 
-    /// Reads, validates and re-factorises a model file.
+    /// Reads (at most [`MAX_MODEL_FILE_BYTES`]), validates and re-factorises a model file.
     ///
     /// # Errors
-    /// [`GpError::Io`], [`GpError::Json`] and the errors of [`ModelFile::into_gp`].
+    /// [`GpError::Read`], [`GpError::Json`] and the errors of [`ModelFile::into_gp`].
     pub fn load_json(path: impl AsRef<Path>) -> Result<Self> {
-        ModelFile::from_json(&std::fs::read_to_string(path)?)?.into_gp()
+        let text = crate::bounded::read_text_bounded(path, MAX_MODEL_FILE_BYTES, "GP model file")?;
+        ModelFile::from_json(&text)?.into_gp()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_model_file_whose_kernel_is_a_sum_of_10000_terms_is_refused_before_conditioning() {
+        let term = r#"{ "type": "squared_exponential", "length_scales": [0.5] }"#;
+        let terms = vec![term; 10_000].join(",");
+        let text = format!(
+            r#"{{ "version": 1, "kernel": {{ "type": "sum", "terms": [{terms}] }},
+                "noise_variance": 1e-4, "prior_mean": {{ "type": "data_mean" }},
+                "inputs": [[0.0], [0.5], [1.0]], "targets": [0.1, 0.2, 0.3] }}"#
+        );
+        let e = ModelFile::from_json(&text).unwrap().into_gp().unwrap_err();
+        assert!(
+            e.to_string().starts_with(
+                "invalid `kernel`: 10001 nodes (leaves, sums and products) exceed the limit of 32"
+            ),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn an_endless_model_file_is_refused_at_its_limit() {
+        let e = GaussianProcess::load_json("/dev/zero").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "the GP model file /dev/zero is larger than the limit of 16.0 MB (16000000 bytes) for this kind of file; reading stopped there (is it the right file?)"
+        );
     }
 }

@@ -51,8 +51,9 @@ impl DirLock {
         match file.try_lock() {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {
+                // The holder's pid (a line of a few bytes); a larger file is not ours.
                 let mut holder = String::new();
-                let _ = file.read_to_string(&mut holder);
+                let _ = (&mut file).take(64).read_to_string(&mut holder);
                 let holder = match holder.trim() {
                     "" => "another process".to_string(),
                     pid => format!("process {pid}"),
@@ -103,7 +104,12 @@ fn write_atomically(path: &Path, text: &str) -> Result<()> {
 }
 
 fn gp_model_fingerprint(base: &TrialConfig) -> Option<Fingerprint> {
-    let bytes = std::fs::read(base.gp.model.as_ref()?).ok()?;
+    let bytes = gp::read_bounded(
+        base.gp.model.as_ref()?,
+        gp::MAX_MODEL_FILE_BYTES,
+        "GP model file",
+    )
+    .ok()?;
     Some(Fingerprint::of_parts(&[&bytes]))
 }
 
@@ -129,7 +135,12 @@ impl Store {
         };
         let toml = base.to_toml()?;
         let manifest = dir.join("manifest.json");
-        if let Ok(text) = std::fs::read_to_string(&manifest) {
+        if manifest.exists() {
+            let text = crate::files::read_text(
+                &manifest,
+                crate::files::RESULT_BYTES,
+                "experiment manifest",
+            )?;
             let theirs: Manifest = serde_json::from_str(&text)
                 .with_context(|| format!("reading {}", manifest.display()))?;
             if theirs.fingerprint != fingerprint {
@@ -167,7 +178,8 @@ impl Store {
     }
 
     fn load_path(&self, path: &Path, refused: &mut Vec<RecordError>) -> Option<TrialRecord> {
-        let text = std::fs::read_to_string(path).ok()?;
+        let text =
+            crate::files::read_text(path, crate::files::RESULT_BYTES, "trial record").ok()?;
         let record: TrialRecord = serde_json::from_str(&text).ok()?;
         let stem = path.file_stem()?.to_string_lossy();
         match check_record(&record, &stem, self.fingerprint) {
@@ -230,8 +242,7 @@ fn differences(dir: &Path, ours: &Manifest, theirs: &Manifest, our_toml: &str) -
         why.push("the GP model file's contents differ".into());
     }
     let config = dir.join("config.toml");
-    match std::fs::read_to_string(&config)
-        .map_err(anyhow::Error::from)
+    match crate::files::read_text(&config, crate::files::CONFIG_BYTES, "configuration")
         .and_then(|t| Ok(config_differences(our_toml, &t)?))
     {
         Ok(d) if !d.is_empty() => {

@@ -205,8 +205,11 @@ fn pose_source(hw: &HwConfig, ros: &MaybeRos2) -> Result<AnyPoseSource> {
         }
         PoseSourceKind::Replay => {
             let file = hw.pose.file.clone().unwrap_or_default();
-            let text = std::fs::read_to_string(&file)
-                .with_context(|| format!("reading {} (hw.pose.file)", file.display()))?;
+            let text = crate::files::read_text(
+                &file,
+                crate::files::POSE_REPLAY_BYTES,
+                "motion-capture replay (hw.pose.file)",
+            )?;
             AnyPoseSource::Replay(
                 ReplayPoseSource::from_csv(&text, Pacing::RealTime)
                     .with_context(|| format!("in {}", file.display()))?,
@@ -240,11 +243,10 @@ pub fn hw_config_of(path: Option<&std::path::Path>, trial: &TrialArgs) -> Result
     let Some(path) = path else {
         bail!("--hw needs a configuration file with a [hw] table");
     };
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = crate::files::read_text(path, crate::files::CONFIG_BYTES, "configuration")?;
     let mut config =
         HwTrialConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?;
-    crate::trial_args::apply_args(&mut config.trial, trial);
+    crate::trial_args::apply_args(&mut config.trial, trial)?;
     config
         .validate()
         .with_context(|| format!("in {} (with the flags)", path.display()))?;

@@ -4,7 +4,7 @@
 use solver::{Settings, Solution};
 
 use super::standard::{StandardInstance, StandardSolver};
-use super::{InstanceError, InstanceSolver, OcpInstance, invalid};
+use super::{InstanceError, InstanceSolver, OcpInstance};
 use crate::channel::AgentKind;
 use crate::config::SolveMode;
 
@@ -19,7 +19,8 @@ pub enum AnyInstance {
 
 impl AnyInstance {
     /// Parses and validates JSON text: a file with a top-level `problem` is a standard
-    /// problem, any other an agent's OCP.
+    /// problem, one with `agent` an agent's OCP; an object with neither is refused
+    /// naming both.
     ///
     /// # Errors
     /// As [`OcpInstance::from_json`] or [`StandardInstance::from_json`].
@@ -31,6 +32,11 @@ impl AnyInstance {
             })?;
         if value.get("problem").is_some() {
             Ok(Self::Standard(Box::new(StandardInstance::from_json(text)?)))
+        } else if value.is_object() && value.get("agent").is_none() {
+            Err(InstanceError::Parse {
+                path: ".".into(),
+                message: "missing field `problem` (a standard problem) or `agent` (an agent's OCP): the file names neither".into(),
+            })
         } else {
             Ok(Self::Agent(Box::new(OcpInstance::from_json(text)?)))
         }
@@ -39,12 +45,10 @@ impl AnyInstance {
     /// Reads, parses and validates a file.
     ///
     /// # Errors
-    /// As [`Self::from_json`], or the I/O error naming the path.
+    /// As [`Self::from_json`], or [`InstanceError::Read`] (unreadable, or larger than
+    /// [`MAX_INSTANCE_FILE_BYTES`](super::MAX_INSTANCE_FILE_BYTES)).
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, InstanceError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| invalid(path.display().to_string(), e.to_string()))?;
-        Self::from_json(&text)
+        Self::from_json(&super::read_instance_file(path.as_ref())?)
     }
 
     /// `(nx, nu, np)`.

@@ -76,6 +76,22 @@ pub enum InstanceError {
     /// Writing JSON failed.
     #[error("instance JSON: {0}")]
     Json(serde_json::Error),
+    /// The file could not be read, or is larger than [`MAX_INSTANCE_FILE_BYTES`] (the
+    /// message names the file and the cause).
+    #[error("{0}")]
+    Read(gp::ReadError),
+}
+
+/// The largest instance file read, bytes: 64 MB. The largest legitimate instance, the
+/// multirotor's OCP at horizon 500 with a GP map of 2000 points, is under 1 MB
+/// (`export-ocp` writes about 80 kB at horizon 20 with the default map and 0.3 MB is the
+/// map at 2000 points); a stream such as `/dev/zero` is refused after 64 MB.
+pub const MAX_INSTANCE_FILE_BYTES: u64 = 64_000_000;
+
+/// Reads an instance file (at most [`MAX_INSTANCE_FILE_BYTES`]).
+fn read_instance_file(path: &std::path::Path) -> Result<String, InstanceError> {
+    gp::read_text_bounded(path, MAX_INSTANCE_FILE_BYTES, "instance file")
+        .map_err(InstanceError::Read)
 }
 
 // The wrapped errors are part of the message, not a source (so an error chain does not
@@ -544,12 +560,9 @@ impl OcpInstance {
     /// Reads, parses and validates a file.
     ///
     /// # Errors
-    /// As [`Self::from_json`], or the I/O error as [`InstanceError::Invalid`] of `path`.
+    /// As [`Self::from_json`], or [`InstanceError::Read`].
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, InstanceError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| invalid(path.display().to_string(), e.to_string()))?;
-        Self::from_json(&text)
+        Self::from_json(&read_instance_file(path.as_ref())?)
     }
 
     /// Pretty JSON text.
@@ -1102,6 +1115,31 @@ pub fn solver_start(
 #[allow(clippy::float_cmp)] // exact copies by construction
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_missing_or_endless_file_is_a_read_error_naming_the_file_not_a_field() {
+        let e = AnyInstance::load("/nonexistent/i.json").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "cannot read the instance file /nonexistent/i.json: No such file or directory (os error 2)"
+        );
+        let e = OcpInstance::load("/dev/zero").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "the instance file /dev/zero is larger than the limit of 64.0 MB (64000000 bytes) for this kind of file; reading stopped there (is it the right file?)"
+        );
+    }
+
+    #[test]
+    fn a_file_naming_neither_problem_nor_agent_says_so() {
+        let text = r#"{"format": "dmpc-ocp-instance", "version": 2, "horizon": 10,
+            "dt_secs": 0.1, "rk4_steps": 2, "x0": [0.0]}"#;
+        let e = AnyInstance::from_json(text).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "instance file: at `.`: missing field `problem` (a standard problem) or `agent` (an agent's OCP): the file names neither"
+        );
+    }
 
     #[test]
     fn number_arrays_go_on_one_line_and_strings_are_untouched() {

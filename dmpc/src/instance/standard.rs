@@ -469,3 +469,43 @@ impl StandardSolver {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The range the format document gives a field in its table row `| `name` | ... (a..=b)`.
+    fn documented_range(doc: &str, row: &str) -> Vec<String> {
+        doc.lines()
+            .filter(|l| l.starts_with(row))
+            .map(|l| {
+                let start = l.find('(').expect("a range in parentheses") + 1;
+                let end = start + l[start..].find(')').expect("a closing parenthesis");
+                l[start..end].to_owned()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_format_document_gives_the_ranges_the_code_accepts() {
+        let doc = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../docs/instance-format.md"
+        ))
+        .unwrap();
+        let range = |r: &std::ops::RangeInclusive<usize>| format!("{}..={}", r.start(), r.end());
+        // The agent OCP's and the standard problem's tables both have a `horizon` row.
+        assert_eq!(
+            documented_range(&doc, "| `horizon` |"),
+            vec![range(&HORIZON_RANGE), range(&HORIZON_RANGE)]
+        );
+        assert_eq!(
+            documented_range(&doc, "| `masses` |"),
+            vec![range(&CHAIN_MASSES)]
+        );
+        assert_eq!(
+            documented_range(&doc, "| `rk4_steps` |"),
+            vec![range(&RK4_STEPS)]
+        );
+    }
+}

@@ -33,14 +33,10 @@ pub enum SeaError {
     /// A parameter out of range, naming the field.
     #[error("{0}")]
     Invalid(String),
-    /// A record file that cannot be read.
-    #[error("cannot read the deck record {path}: {source}")]
-    Io {
-        /// The file.
-        path: String,
-        /// Why.
-        source: std::io::Error,
-    },
+    /// A record file that cannot be read, or is larger than
+    /// [`record::MAX_BYTES`] (the message names the file and the cause, once).
+    #[error("{0}")]
+    Read(gp::ReadError),
     /// A malformed record, naming the line and the column.
     #[error("deck record {path}, line {line}: {why}")]
     Record {

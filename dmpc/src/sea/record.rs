@@ -15,8 +15,9 @@ use super::vessel::DeckMotion;
 
 /// The most rows a record may have.
 pub const MAX_ROWS: usize = 1_000_000;
-/// The largest file read, bytes.
-pub const MAX_BYTES: u64 = 64 * 1024 * 1024;
+/// The largest file read, bytes: 64 MB, about [`MAX_ROWS`] rows of 64 bytes. An hour
+/// recorded at 50 Hz (`run --deck-csv`) is 180,000 rows, about 7 MB.
+pub const MAX_BYTES: u64 = 64_000_000;
 
 /// A recorded deck motion: times, roll, pitch (rad) and heave (m).
 #[derive(Debug, Clone, PartialEq)]
@@ -75,23 +76,12 @@ impl DeckRecord {
     /// Reads a CSV record (see the module's doc).
     ///
     /// # Errors
-    /// [`SeaError::Io`], or [`SeaError::Record`] naming the line and the column.
+    /// [`SeaError::Read`] (unreadable, or more than [`MAX_BYTES`] of it, a stream such as
+    /// `/dev/zero` included), or [`SeaError::Record`] naming the line and the column.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, SeaError> {
         let path = path.as_ref();
         let name = path.display().to_string();
-        let io = |source| SeaError::Io {
-            path: name.clone(),
-            source,
-        };
-        let len = std::fs::metadata(path).map_err(io)?.len();
-        if len > MAX_BYTES {
-            return Err(SeaError::Record {
-                path: name,
-                line: 0,
-                why: format!("larger than {MAX_BYTES} bytes"),
-            });
-        }
-        let text = std::fs::read_to_string(path).map_err(io)?;
+        let text = gp::read_text_bounded(path, MAX_BYTES, "deck record").map_err(SeaError::Read)?;
         Self::parse(&text).map_err(|(line, why)| SeaError::Record {
             path: name,
             line,
@@ -278,6 +268,21 @@ fn check_row(row: usize, t: f64, roll: f64, pitch: f64, heave: f64) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_endless_record_is_refused_at_its_limit_and_a_missing_one_names_the_os_error_once() {
+        let e = DeckRecord::load("/dev/zero").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "the deck record /dev/zero is larger than the limit of 64.0 MB (64000000 bytes) for this kind of file; reading stopped there (is it the right file?)"
+        );
+        let e = DeckRecord::load("/nonexistent/deck.csv").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "cannot read the deck record /nonexistent/deck.csv: No such file or directory (os error 2)"
+        );
+        assert!(std::error::Error::source(&e).is_none());
+    }
 
     #[test]
     fn a_record_round_trips_and_interpolates() {
