@@ -13,7 +13,7 @@ use anyhow::Result;
 
 /// A trial or hardware configuration (TOML), and an experiment directory's copy of it:
 /// 1 MB. Every key of a configuration written out in full (`run --print-config`) is
-/// about 6 kB.
+/// 3 kB, 3.7 kB with a `[sea]` table.
 pub const CONFIG_BYTES: u64 = 1_000_000;
 
 /// Recorded tilt samples for `train-gp --csv`: 64 MB, a million rows of up to 64 bytes

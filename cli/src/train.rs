@@ -105,20 +105,24 @@ fn describe(gp: &GaussianProcess) -> String {
         .join("\n")
 }
 
-/// Likelihood evaluations per start of a fit, as measured (55-70 at n = 250 to 2000).
+/// Likelihood evaluations per start of a fit: at most 60 (27, 44, 54 and 66 measured at
+/// n = 250, 500, 1000 and 2000 with `train-gp --restarts 0`).
 const EVALUATIONS_PER_START: f64 = 60.0;
-/// Flops per second of one likelihood evaluation's O(n³) work
-/// ([`gp::fit_flops_per_evaluation`]), measured with `train-gp --restarts 0` (test profile,
-/// one thread, 2-core machine under load): 1.2 GFLOP/s at n = 2000 (8.7 s per
-/// evaluation), more at smaller n where the O(n²) terms do not count yet.
-const FIT_FLOPS_PER_SEC: f64 = 1.2e9;
+/// Wall-clock flops per second of a likelihood evaluation's O(n³) work
+/// ([`gp::fit_flops_per_evaluation`], `(4/3) n³`), measured with `train-gp --restarts 0`
+/// (test profile, one thread, on a 2-core machine at a load of ~6): 0.68 s per evaluation
+/// at n = 2000 (15.8 GFLOP/s), 0.13 s at 1000 (10.3), 24 ms at 500 (6.9), 7.3 ms at 250
+/// (2.9, where the O(n²) terms still count). 8 GFLOP/s puts every one of them within a
+/// factor of two (docs/DECISIONS.md).
+const FIT_FLOPS_PER_SEC: f64 = 8e9;
 /// Peak memory of a fit per entry of the `n × n` covariance matrix, bytes: the matrix,
 /// its factor, `K⁻¹` and the gradient's work matrices, about ten `n × n` arrays of
-/// doubles (320 MB measured at n = 2000).
+/// doubles (peak resident set 417 MB at n = 2000, 102 MB at 1000, both about 20 MB above
+/// `80 n²`).
 const FIT_BYTES_PER_ENTRY: f64 = 80.0;
 
 /// The time (s) and peak memory (bytes) a fit of `n` points with `starts` starts is
-/// expected to take: `starts · 60 · (4/3) n³ / 1.2e9` s and `80 n²` bytes.
+/// expected to take: `starts · 60 · (4/3) n³ / 8e9` s and `80 n²` bytes.
 fn fit_estimate(n: usize, starts: usize) -> (f64, f64) {
     let secs =
         gp::fit_flops_per_evaluation(n) * EVALUATIONS_PER_START * starts as f64 / FIT_FLOPS_PER_SEC;
@@ -202,8 +206,12 @@ fn fit_bar(n: usize, starts: usize) -> indicatif::ProgressBar {
     // Printed even when the bar is hidden (stderr not a terminal), so a long fit is seen.
     let (secs, bytes) = fit_estimate(n, starts);
     eprintln!(
-        "fitting an exact GP to {n} samples: {starts} starts, O(n³) per likelihood evaluation; expect about {} on one core and {} of memory",
-        human_secs(secs),
+        "fitting an exact GP to {n} samples: {starts} starts, O(n³) per likelihood evaluation; expect {} on one core and {} of memory",
+        if secs < 1.0 {
+            "under a second".to_owned()
+        } else {
+            format!("about {}", human_secs(secs))
+        },
         human_bytes(bytes)
     );
     bar
@@ -293,6 +301,44 @@ pub fn run(args: &TrainArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_fit_estimate_is_the_measured_rate_per_unit_of_cubic_work() {
+        // 60 evaluations of (4/3) 2000³ flops at 8 GFLOP/s; ten 2000 × 2000 matrices.
+        let (secs, bytes) = fit_estimate(2000, 1);
+        assert!((secs - 80.0).abs() < 1e-9, "{secs}");
+        assert!((bytes - 320e6).abs() < 1e-3, "{bytes}");
+        let (secs, _) = fit_estimate(1000, 9);
+        assert_eq!(human_secs(secs), "90 s");
+    }
+
+    #[test]
+    fn out_is_checked_before_the_fit() {
+        let dir = std::env::temp_dir().join(format!("dmpc-train-out-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let e = check_out(&dir, None).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "--out {}: is a directory; give the model file's name (e.g. {})",
+                dir.display(),
+                dir.join("gp.json").display()
+            )
+        );
+        let model = dir.join("gp.json");
+        check_out(&model, None).unwrap();
+        assert!(!model.exists(), "the check leaves no file behind");
+        std::fs::write(&model, "kept").unwrap();
+        check_out(&model, None).unwrap();
+        assert_eq!(std::fs::read_to_string(&model).unwrap(), "kept");
+        let e = check_out(&model, Some(&model)).unwrap_err();
+        assert!(
+            e.to_string()
+                .ends_with(": is the --csv input; the model would overwrite the samples"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_byte_order_mark_before_the_header_is_not_part_of_it() {

@@ -52,7 +52,12 @@ fn refused(args: &[&str], dir: &Path, expected: &str) {
         out.stderr
     );
     let first = out.stderr.lines().next().unwrap_or_default();
-    assert_eq!(first, format!("error: {expected}"), "`dmpc-cli {}`", args.join(" "));
+    assert_eq!(
+        first,
+        format!("error: {expected}"),
+        "`dmpc-cli {}`",
+        args.join(" ")
+    );
 }
 
 fn too_large(what: &str, limit: &str) -> String {
@@ -71,19 +76,44 @@ fn every_reader_refuses_an_endless_stream_at_its_limit() {
     refused(&["solve", "/dev/zero"], &dir, &instance);
     refused(&["run", "/dev/zero"], &dir, &config);
     refused(&["run", "/dev/zero", "--hw"], &dir, &config);
-    refused(&["experiment", "exp1", "--config", "/dev/zero", "--out", "exp"], &dir, &config);
+    refused(
+        &[
+            "experiment",
+            "exp1",
+            "--config",
+            "/dev/zero",
+            "--out",
+            "exp",
+        ],
+        &dir,
+        &config,
+    );
     refused(
         &["train-gp", "--csv", "/dev/zero", "--out", "m.json"],
         &dir,
         &too_large("sample CSV", "64.0 MB (64000000 bytes)"),
     );
     refused(
-        &["pad", "--port", "/nonexistent/tty", "wave", "--record", "/dev/zero"],
+        &[
+            "pad",
+            "--port",
+            "/nonexistent/tty",
+            "wave",
+            "--record",
+            "/dev/zero",
+        ],
         &dir,
         &format!("--record /dev/zero --from 0: {record}"),
     );
     refused(
-        &["pad", "--port", "/nonexistent/tty", "wave", "--sea", "/dev/zero"],
+        &[
+            "pad",
+            "--port",
+            "/nonexistent/tty",
+            "wave",
+            "--sea",
+            "/dev/zero",
+        ],
         &dir,
         &format!("--sea: {config}"),
     );
@@ -109,7 +139,10 @@ fn every_reader_refuses_an_endless_stream_at_its_limit() {
     );
     let sea = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/sea.toml"))
         .unwrap()
-        .replace("[sea.state]", "[sea]\nrecord = \"/dev/zero\"\n\n[sea.state]");
+        .replace(
+            "[sea.state]",
+            "[sea]\nrecord = \"/dev/zero\"\n\n[sea.state]",
+        );
     std::fs::write(dir.join("sea.toml"), sea).unwrap();
     let out = dmpc_cli(&["run", "sea.toml"], &dir);
     assert_eq!(out.code, Some(1), "{}", out.stderr);
@@ -159,7 +192,13 @@ fn train_gp_checks_out_before_fitting_and_estimates_the_fit() {
         "--out models: is a directory; give the model file's name (e.g. models/gp.json)",
     );
     refused(
-        &["train-gp", "--points", "2000", "--out", "no/such/dir/gp.json"],
+        &[
+            "train-gp",
+            "--points",
+            "2000",
+            "--out",
+            "no/such/dir/gp.json",
+        ],
         &dir,
         "--out no/such/dir/gp.json: cannot be written: No such file or directory (os error 2)",
     );
@@ -181,13 +220,21 @@ fn train_gp_checks_out_before_fitting_and_estimates_the_fit() {
     assert!(!dir.join("no").exists());
     // An accepted size: the estimate is printed before the fit.
     let out = dmpc_cli(
-        &["train-gp", "--points", "20", "--restarts", "0", "--out", "m.json"],
+        &[
+            "train-gp",
+            "--points",
+            "20",
+            "--restarts",
+            "0",
+            "--out",
+            "m.json",
+        ],
         &dir,
     );
     assert_eq!(out.code, Some(0), "{}", out.stderr);
     assert!(
         out.stderr.contains(
-            "fitting an exact GP to 20 samples: 1 starts, O(n³) per likelihood evaluation; expect about 0 s on one core and 32 kB of memory"
+            "fitting an exact GP to 20 samples: 1 starts, O(n³) per likelihood evaluation; expect under a second on one core and 32 kB of memory"
         ),
         "{}",
         out.stderr
@@ -226,13 +273,21 @@ fn huge_values_are_cut_in_messages() {
     let out = dmpc_cli(&["run", "--platform-start", "1e300", "0"], &dir);
     assert_eq!(out.code, Some(1), "{}", out.stderr);
     assert!(out.stderr.contains("1e300"), "{}", out.stderr);
-    assert!(!out.stderr.contains("00000000000000000000000000"), "{}", out.stderr);
+    assert!(
+        !out.stderr.contains("00000000000000000000000000"),
+        "{}",
+        out.stderr
+    );
     // A 10 MB value in a file.
     let csv = format!("{}\n0,0,0,1\n", "x".repeat(10_000_000));
     std::fs::write(dir.join("big.csv"), csv).unwrap();
     let out = dmpc_cli(&["train-gp", "--csv", "big.csv", "--out", "m.json"], &dir);
     assert_eq!(out.code, Some(1), "{}", out.stderr);
-    assert!(out.stderr.len() < 1000, "{} bytes of stderr", out.stderr.len());
+    assert!(
+        out.stderr.len() < 1000,
+        "{} bytes of stderr",
+        out.stderr.len()
+    );
     assert!(out.stderr.contains("…(10000002 bytes)"), "{}", out.stderr);
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -30,6 +30,10 @@ fn a_missing_file_prints_the_os_error_once() {
         &["run", "--strategy", "gp-mean", "--gp", m][..],
         &["train-gp", "--csv", m, "--out", m],
         &["experiment", "exp2", "--out", m, "--config", m],
+        &["solve", m],
+        &["run", m],
+        &["pad", "--port", m, "wave", "--record", m],
+        &["peer", ".", "--ipopt", m],
     ] {
         let err = stderr_of(args);
         assert!(err.contains("no-such-file"), "{err}");

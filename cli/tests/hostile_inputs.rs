@@ -382,7 +382,7 @@ fn bad_arguments_and_files_are_refused_naming_the_cause() {
         (&["export-ocp", "--out", "x.json", "--at", "nan"], &["--at"]),
         // solve: files and repeats.
         (&["solve", "missing.json"], &["missing.json"]),
-        (&["solve", "empty.json"], &["format"]),
+        (&["solve", "empty.json"], &["`problem`", "`agent`"]),
         (&["solve", "garbage.json"], &["instance"]),
         // pad: devices and limits.
         (

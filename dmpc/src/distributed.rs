@@ -29,8 +29,12 @@
 //! receiver's copy of the simulator's link model ([`crate::channel::SimChannel`], seeded
 //! from the trial as in-process), on its stamp in trial time. So a lockstep run is the
 //! in-process trial bit for bit, and latency and drops set in `[channel]` act exactly as
-//! they do there. Every wait is bounded by `distributed.peer_timeout_secs` of wall time;
-//! a node that is lost is not waited for.
+//! they do there. At the end, once the world beats `finished`, each agent still takes the
+//! peer's goals of the trial's last steps before it leaves (`LoopState::leaves`): they
+//! come peer to peer, a path that may be slower than the world's, and the in-process
+//! trial counts every goal sent, so the link's counters are the in-process ones too.
+//! Every wait is bounded by `distributed.peer_timeout_secs` of wall time; a node that is
+//! lost is not waited for.
 //!
 //! ## Real time
 //! The world integrates against the wall clock and applies the latest command of each
@@ -105,7 +109,7 @@ pub enum DistributedError {
     Net(#[from] NetError),
     /// A ROS 2 stream could not be set up or used.
     #[error("ROS 2: {0}")]
-    Ros2(#[from] crate::ros2::node::RosError),
+    Ros2(crate::ros2::node::RosError),
     /// The trial could not be set up.
     #[error(transparent)]
     Sim(#[from] SimError),
@@ -126,6 +130,14 @@ pub enum DistributedError {
         /// How long, wall s.
         secs: f64,
     },
+}
+
+// The ROS 2 error is part of the message, not a source (so an error chain does not print
+// it twice).
+impl From<crate::ros2::node::RosError> for DistributedError {
+    fn from(e: crate::ros2::node::RosError) -> Self {
+        DistributedError::Ros2(e)
+    }
 }
 
 impl From<crate::config::ConfigError> for DistributedError {
@@ -1712,5 +1724,187 @@ pub fn merge(world: &WorldReport, multirotor: &AgentReport, platform: &AgentRepo
         messages_unknown_sender: multirotor.inbox.unknown_sender + platform.inbox.unknown_sender,
         platform_lambdas: platform.lambdas,
         ..world.result.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ros_error_is_printed_once_in_an_error_chain() {
+        let e = DistributedError::from(crate::ros2::node::RosError::Middleware(
+            "DDS is not built in".into(),
+        ));
+        assert_eq!(e.to_string(), "ROS 2: DDS is not built in");
+        assert!(std::error::Error::source(&e).is_none());
+    }
+
+    /// A message from `sender_id` stamped `t`.
+    fn msg(sender_id: u32, seq: u64, t: f64, payload: Payload) -> Message {
+        Message {
+            sender_id,
+            session: 7,
+            seq,
+            stamp_secs: t,
+            payload,
+        }
+    }
+
+    fn multirotor_goal(seq: u64, t: f64) -> Message {
+        let payload = Payload::Goal {
+            agent: AgentKind::Multirotor,
+            goal_m: [0.1, 0.2, 0.3],
+            landing_possible: false,
+        };
+        msg(MULTIROTOR_NODE_ID, seq, t, payload)
+    }
+
+    fn finished(t: f64) -> Message {
+        let payload = Payload::Heartbeat {
+            role: Role::World,
+            state: NodeState::Finished,
+        };
+        msg(WORLD_NODE_ID, 1, t, payload)
+    }
+
+    /// The platform's loop state fed, as in lockstep, the world's clocks of steps
+    /// `0..=last` and the multirotor's goal of each of its due steps, except the goals of
+    /// the steps after `goals_through`. Returns the state, its modelled link and the goals
+    /// fed.
+    fn platform_heard(
+        schedule: &Schedule,
+        last: u64,
+        goals_through: u64,
+    ) -> (LoopState, SimChannel, u64) {
+        let config = TrialConfig::default();
+        let mut link_in = TrialSeeds::of(&config).channel_to(&config, AgentKind::Platform);
+        let mut heard = LoopState::new(AgentKind::Platform, true);
+        let mut report = AgentReport::new(AgentKind::Platform);
+        let mut goals = 0;
+        for i in 0..=last {
+            let t = schedule.time_secs(i);
+            let due = [AgentKind::Multirotor, AgentKind::Platform].map(|a| schedule.is_due(a, i));
+            if due.contains(&true) {
+                let clock = Payload::Clock(Clock {
+                    step: i,
+                    t_secs: t,
+                    dt_secs: schedule.dt_secs,
+                });
+                let m = msg(WORLD_NODE_ID, i + 1, t, clock);
+                heard.take_one(&m, 0.0, &mut link_in, None, schedule, &mut report);
+            }
+            if due[0] && i <= goals_through {
+                goals += 1;
+                let m = multirotor_goal(goals, t);
+                heard.take_one(&m, 0.0, &mut link_in, None, schedule, &mut report);
+            }
+        }
+        (heard, link_in, goals)
+    }
+
+    /// The last step, at or before `i`, on which only the multirotor is due.
+    fn multirotor_only_step(schedule: &Schedule, i: u64) -> u64 {
+        (1..=i)
+            .rev()
+            .find(|&k| {
+                schedule.is_due(AgentKind::Multirotor, k)
+                    && !schedule.is_due(AgentKind::Platform, k)
+            })
+            .unwrap()
+    }
+
+    #[test]
+    fn an_agent_leaves_only_with_every_goal_the_peer_sent_in_the_trial() {
+        let schedule = Schedule::of(&TrialConfig::default());
+        // The trial ends on a step where only the multirotor ran: its goal of that step
+        // was never awaited by the platform, and here it arrives after the world's
+        // "finished" (the multirotor's direct link slower than the world's).
+        let last = multirotor_only_step(&schedule, 300);
+        let before = schedule.last_due(AgentKind::Multirotor, last - 1).unwrap();
+        let (mut heard, mut link_in, goals) = platform_heard(&schedule, last, before);
+        let mut report = AgentReport::new(AgentKind::Platform);
+        let t_end = schedule.time_secs(last + 1);
+        heard.take_one(
+            &finished(t_end),
+            10.0,
+            &mut link_in,
+            None,
+            &schedule,
+            &mut report,
+        );
+        assert_eq!(link_in.stats().sent, goals);
+        assert!(!heard.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        assert!(!heard.leaves(&schedule, true, 10.4, 0.5, &mut report));
+        // The last goal arrives: now every goal the multirotor sent is counted.
+        let m = multirotor_goal(goals + 1, schedule.time_secs(last));
+        heard.take_one(&m, 10.4, &mut link_in, None, &schedule, &mut report);
+        assert!(heard.leaves(&schedule, true, 10.4, 0.5, &mut report));
+        let expected = (0..=last)
+            .filter(|&i| schedule.is_due(AgentKind::Multirotor, i))
+            .count() as u64;
+        assert_eq!(link_in.stats().sent, expected);
+        assert_eq!(expected, goals + 1);
+        assert_eq!(report.waits_timed_out, 0);
+    }
+
+    #[test]
+    fn an_agent_waits_for_the_peers_last_goal_at_most_the_peer_timeout() {
+        let schedule = Schedule::of(&TrialConfig::default());
+        let last = multirotor_only_step(&schedule, 300);
+        let before = schedule.last_due(AgentKind::Multirotor, last - 1).unwrap();
+        let (mut heard, mut link_in, _) = platform_heard(&schedule, last, before);
+        let mut report = AgentReport::new(AgentKind::Platform);
+        assert!(!heard.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        heard.take_one(
+            &finished(1.0),
+            10.0,
+            &mut link_in,
+            None,
+            &schedule,
+            &mut report,
+        );
+        // The goal never comes: the agent leaves once 0.5 s of wall time have passed
+        // since "finished", and counts a timed-out wait.
+        assert!(!heard.leaves(&schedule, true, 10.5, 0.5, &mut report));
+        assert_eq!(report.waits_timed_out, 0);
+        assert!(heard.leaves(&schedule, true, 10.51, 0.5, &mut report));
+        assert_eq!(report.waits_timed_out, 1);
+        // A peer out of the loop, or restarting, is not waited for.
+        let mut report = AgentReport::new(AgentKind::Platform);
+        assert!(heard.leaves(&schedule, false, 10.0, 0.5, &mut report));
+        heard.peer_restarting = true;
+        assert!(heard.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        assert_eq!(report.waits_timed_out, 0);
+    }
+
+    #[test]
+    fn with_every_goal_taken_or_in_real_time_an_agent_leaves_at_finished() {
+        let schedule = Schedule::of(&TrialConfig::default());
+        let last = multirotor_only_step(&schedule, 300);
+        let (mut heard, mut link_in, goals) = platform_heard(&schedule, last, last);
+        let mut report = AgentReport::new(AgentKind::Platform);
+        heard.take_one(
+            &finished(1.0),
+            10.0,
+            &mut link_in,
+            None,
+            &schedule,
+            &mut report,
+        );
+        assert!(heard.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        assert_eq!(link_in.stats().sent, goals);
+        let mut real_time = LoopState::new(AgentKind::Platform, false);
+        assert!(!real_time.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        real_time.take_one(
+            &finished(1.0),
+            10.0,
+            &mut link_in,
+            None,
+            &schedule,
+            &mut report,
+        );
+        assert!(real_time.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        assert_eq!(report.waits_timed_out, 0);
     }
 }

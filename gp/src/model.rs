@@ -15,8 +15,8 @@ pub const MODEL_FILE_VERSION: u32 = 1;
 
 /// The largest model file read, bytes: 16 MB. The largest legitimate model, the tilt map
 /// at [`MAX_EXACT_POINTS`](crate::MAX_EXACT_POINTS) = 2000 three-dimensional points, is
-/// about 0.3 MB of pretty JSON (`train-gp` writes ~150 bytes per point), so this leaves
-/// room for 50 times that (or inputs of 100 dimensions) and stops a stream such as
+/// 0.24 MB of pretty JSON (`train-gp --points 2000` wrote 235,397 bytes), so this leaves
+/// room for 60 times that (or inputs of 100 dimensions) and stops a stream such as
 /// `/dev/zero` after 16 MB.
 pub const MAX_MODEL_FILE_BYTES: u64 = 16_000_000;
 

@@ -83,9 +83,9 @@ pub enum InstanceError {
 }
 
 /// The largest instance file read, bytes: 64 MB. The largest legitimate instance, the
-/// multirotor's OCP at horizon 500 with a GP map of 2000 points, is under 1 MB
-/// (`export-ocp` writes about 80 kB at horizon 20 with the default map and 0.3 MB is the
-/// map at 2000 points); a stream such as `/dev/zero` is refused after 64 MB.
+/// multirotor's OCP at horizon 500 with a GP map of 2000 points, is under 0.4 MB
+/// (`export-ocp` wrote 128 kB at horizon 500 with a 200-point map, and 2000 more points
+/// are 0.24 MB); a stream such as `/dev/zero` is refused after 64 MB.
 pub const MAX_INSTANCE_FILE_BYTES: u64 = 64_000_000;
 
 /// Reads an instance file (at most [`MAX_INSTANCE_FILE_BYTES`]).

@@ -153,12 +153,12 @@ pub enum DdsError {
         reason: String,
     },
     /// A received sample refused by the message's validation.
-    #[error("DDS topic {topic}: {source}")]
+    #[error("DDS topic {topic}: {error}")]
     Invalid {
         /// The fully qualified ROS topic.
         topic: String,
-        /// The field and value refused.
-        source: WireError,
+        /// The field and value refused (part of the message, not a source: printed once).
+        error: WireError,
     },
     /// A sample from a second writer on the topic, refused: the subscription takes the
     /// samples of the first writer that sent a valid one ([`WriterLock`]).
@@ -944,11 +944,11 @@ impl<M: DdsMessage> DdsSubscription<M> {
                             self.stats.taken += 1;
                             out.push(m);
                         }
-                        Err(source) => {
+                        Err(error) => {
                             self.stats.invalid += 1;
                             self.last_refusal = Some(DdsError::Invalid {
                                 topic: self.topic.clone(),
-                                source,
+                                error,
                             });
                         }
                     }
@@ -1067,6 +1067,20 @@ impl<M: DdsMessage> DdsSubscription<M> {
 #[allow(clippy::unwrap_used, clippy::float_cmp)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_refused_sample_names_its_field_once_in_an_error_chain() {
+        let e = DdsError::Invalid {
+            topic: "/pose".into(),
+            error: WireError::Length {
+                kind: "pose",
+                expected: 48,
+                got: 3,
+            },
+        };
+        assert_eq!(e.to_string(), "DDS topic /pose: a pose message has 48 bytes, got 3");
+        assert!(std::error::Error::source(&e).is_none());
+    }
 
     #[test]
     fn type_names_are_ros_dds_names() {
