@@ -206,6 +206,9 @@ fn check_counts(args: &ExperimentArgs) -> Result<()> {
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let exps = experiments(&args.which)?;
     check_counts(args)?;
+    if args.starts == Some(0) {
+        bail!("--starts must be at least 1");
+    }
     let mut base = match &args.config {
         Some(p) => TrialConfig::from_toml(&crate::files::read_text(
             p,
@@ -215,9 +218,6 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         .with_context(|| format!("in {}", p.display()))?,
         None => TrialConfig::default(),
     };
-    check_base(&exps, &base, args.config.as_deref())?;
-    check_starts(&exps, args.starts)?;
-    check_realism_off(args, &base)?;
     testbed_realism(&mut base, &args.realism_off)?;
     let presets = args.realism.presets();
     let store = store::Store::open(&args.out, &base, args.force_rerun)?;
