@@ -511,3 +511,140 @@ fn over_dds_a_cyclone_subscriber_receives_the_poses_and_commands() {
         of("/husky/cmd_vel")
     );
 }
+
+/// The hardware dry run over DDS (`hw.ros2.rmw = "dds-loopback"`) with a second, best-effort
+/// publisher on `/cf1/pose`: Cyclone DDS's Python binding (`dmpc/tests/ros2/dds_peer.py`)
+/// waits until it has heard 20 of the lab's poses, then publishes a pose 3 m away at
+/// 100 Hz, freshly stamped (so that only the writer lock stands between it and the
+/// loop). The loop stays on the lab's writer: it lands as without the intruder, and the
+/// intruder's poses are refused and counted in the result's `ros2` block.
+#[cfg(feature = "dds")]
+#[test]
+fn over_dds_the_dry_run_refuses_a_second_publisher_and_lands() {
+    let Some(python) = python_with(&["cyclonedds"]) else {
+        return;
+    };
+    let dir = scratch("dds-hw");
+    let domain = 100 + domain_id(29) % 100;
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../dmpc/tests/ros2/dds_peer.py");
+    let xml = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2/cyclone_loopback.xml");
+    let far = serde_json::json!([{
+        "sec": 0, "nanosec": 0, "frame_id": "world",
+        "position": [3.0, 0.0, 1.0], "orientation": [0.0, 0.0, 0.0, 1.0],
+    }]);
+    let mut child = std::process::Command::new(&python)
+        .arg(&script)
+        .args(["publish", "--domain", &domain.to_string(), "--secs", "2"])
+        .args([
+            "--rate",
+            "100",
+            "--topic",
+            "/cf1/pose",
+            "--qos",
+            "sensor-data",
+        ])
+        .args(["--after", "20", "--now-stamps", "--poses", &far.to_string()])
+        .env("CYCLONEDDS_URI", format!("file://{}", xml.display()))
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::fs::File::create(dir.join("peer.stderr")).unwrap())
+        .spawn()
+        .unwrap();
+    let out = child.stdout.take().unwrap();
+    let (tx, lines) = std::sync::mpsc::channel::<Value>();
+    std::thread::spawn(move || {
+        for l in std::io::BufRead::lines(std::io::BufReader::new(out)).map_while(Result::ok) {
+            if let Ok(v) = serde_json::from_str(&l) {
+                let _ = tx.send(v);
+            }
+        }
+    });
+    let ready = lines.recv_timeout(Duration::from_secs(20)).unwrap();
+    assert_eq!(ready["event"], "ready", "{ready}");
+
+    let dry_run = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/hw-ros2-dry-run.toml"),
+    )
+    .unwrap();
+    let config = dry_run.replace(
+        "listen = [\"tcp/127.0.0.1:7447\"]",
+        &format!(
+            "listen = [\"tcp/127.0.0.1:{}\"]\nrmw = \"dds-loopback\"\ndomain_id = {domain}",
+            free_port()
+        ),
+    );
+    assert!(config.contains("rmw = \"dds-loopback\""), "{config}");
+    let path = dir.join("ros2-dds-dry-run.toml");
+    std::fs::write(&path, config).unwrap();
+    let run = std::process::Command::new(common::exe())
+        .args([
+            "run",
+            "--hw",
+            path.to_str().unwrap(),
+            "--emulate-pad",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    let mut events = Vec::new();
+    while let Ok(v) = lines.recv_timeout(Duration::from_secs(30)) {
+        let done = v["event"] == "done";
+        events.push(v);
+        if done {
+            break;
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    let heard = events
+        .iter()
+        .find(|v| v["event"] == "intruding")
+        .and_then(|v| v["heard"].as_u64());
+    assert!(heard >= Some(20), "the lab's poses first: {events:?}");
+    let published = events
+        .iter()
+        .find(|v| v["event"] == "done")
+        .and_then(|v| v["published"].as_u64())
+        .unwrap_or_else(|| panic!("the intruder did not finish: {events:?}"));
+
+    let r: Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(r["end"], "landed", "{r}");
+    assert_eq!(r["touchdown"]["outcome"], "success", "{r}");
+    // As the lockstep dry run and the DDS dry run without an intruder: 0.50°.
+    let tilt = r["touchdown"]["tilt_deg"].as_f64().unwrap();
+    assert!(tilt < 5.0, "{r}");
+    let [mr, carrier] = [&r["ros2"]["poses"][0], &r["ros2"]["poses"][1]];
+    assert_eq!(mr["topic"], "/cf1/pose");
+    let refused = mr["other_publisher"].as_u64().unwrap();
+    assert!(
+        refused >= 50 && refused <= published,
+        "{refused} of the intruder's {published} poses refused: {mr}"
+    );
+    assert_eq!(carrier["other_publisher"], 0, "{carrier}");
+    assert_eq!(r["ros2"]["poses_malformed"], 0, "{r}");
+    // The first refusal is logged, naming both writers.
+    let writer = ready["writer"].as_str().unwrap();
+    let dotted = format!(
+        "{}.{}.{}.{}",
+        &writer[0..8],
+        &writer[8..16],
+        &writer[16..24],
+        &writer[24..32]
+    );
+    assert_eq!(
+        stderr
+            .matches(&format!(
+                "DDS topic /cf1/pose: samples of writer {dotted} refused"
+            ))
+            .count(),
+        1,
+        "{stderr}"
+    );
+    eprintln!(
+        "ROS 2 dry run over DDS: {tilt:.2}° at {} s; {refused} of the intruder's {published} \
+         poses refused; {mr}",
+        r["touchdown"]["trial_time_secs"]
+    );
+}

@@ -20,7 +20,11 @@ object a line; every line is flushed):
           "published": N} at the end; its ready line names the writer, {"event": "ready",
           "writer": HEX} (its GUID's 16 bytes). Q is "default" (the profile above) or
           "sensor-data" (ROS 2's rmw_qos_profile_sensor_data: best effort, volatile, keep
-          last 5, what motion capture drivers commonly publish with).
+          last 5, what motion capture drivers commonly publish with). With --after N
+          it first waits (up to S) until it has heard N samples of other publishers on
+          TOPIC, prints {"event": "intruding", "heard": N}, then publishes for S; with
+          --now-stamps every sample is stamped with the system clock when published (a
+          second motion capture publisher whose poses would pass a staleness check).
   nodes   --domain D --secs S
           reads ParticipantEntitiesInfo on `ros_discovery_info` as `ros2 node list` does
           (rmw_dds_common, Jazzy: 16-byte GIDs; reliable, transient local, keep last 1)
@@ -202,14 +206,26 @@ def publish(args, dp):
     qos = PROFILES[args.qos]
     topic = Topic(dp, dds_topic(args.topic), PoseStamped_, qos=qos)
     writer = DataWriter(dp, topic, qos=qos)
+    reader = DataReader(dp, topic, qos=SENSOR_DATA_QOS) if args.after else None
     emit({"event": "ready", "writer": writer.guid.bytes.hex()})
+    if reader is not None:
+        heard = 0
+        t0 = time.time()
+        while heard < args.after and time.time() - t0 < args.secs:
+            heard += sum(isinstance(x, PoseStamped_) for x in reader.take(N=100))
+            time.sleep(0.005)
+        emit({"event": "intruding", "heard": heard})
     t0 = time.time()
     n = 0
     next_at = t0
     while time.time() - t0 < args.secs:
         now = time.time()
         if now >= next_at:
-            writer.write(poses[n % len(poses)])
+            pose = poses[n % len(poses)]
+            if args.now_stamps:
+                ns = time.time_ns()
+                pose.header.stamp = Time_(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+            writer.write(pose)
             n += 1
             next_at += 1.0 / args.rate
         time.sleep(min(0.005, max(0.0, next_at - time.time())))
@@ -248,6 +264,8 @@ def main():
     ap.add_argument("--rate", type=float, default=20.0)
     ap.add_argument("--poses")
     ap.add_argument("--qos", choices=sorted(PROFILES), default="default")
+    ap.add_argument("--after", type=int, default=0)
+    ap.add_argument("--now-stamps", action="store_true")
     args = ap.parse_args()
     dp = DomainParticipant(args.domain)
     if args.mode == "echo":
