@@ -108,6 +108,108 @@ fn testbed_realism(base: &mut TrialConfig, off: &[Effect]) -> Result<()> {
     Ok(())
 }
 
+/// Refuses a base configuration whose `[sea]` would make a sweep's conditions say what
+/// its trials did not meet: every experiment but `sea` plays the prescribed wave it names
+/// (a `[sea]` deck would replace it in every condition), and `sea` realises a sea of each
+/// significant height (a `sea.record` would replay the same recorded deck in all three).
+fn check_base(exps: &[Experiment], base: &TrialConfig, file: Option<&Path>) -> Result<()> {
+    let Some(sea) = &base.sea else {
+        return Ok(());
+    };
+    let file = file.map_or_else(String::new, |p| format!(" {}", p.display()));
+    for &e in exps {
+        if e != Experiment::Sea {
+            bail!(
+                "experiment {}: the configuration{file} has a [sea] table, which would replace the experiment's wave ({}) with the deck at sea in every trial: remove [sea], or run `experiment sea`",
+                e.name(),
+                wave_label(e)
+            );
+        }
+        if let Some(record) = &sea.record {
+            bail!(
+                "experiment sea: the configuration{file} sets sea.record = {}, which would replay that one recorded deck under every significant height H_s the experiment names: remove sea.record, or replay the record with `run`",
+                record.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// What an experiment's trials play: the calm or harsh wave, or for a wave sweep its
+/// amplitudes.
+fn wave_label(e: Experiment) -> String {
+    let amplitudes: Vec<String> = e
+        .conditions()
+        .iter()
+        .filter(|c| matches!(c, dmpc::experiment::Condition::WaveAmplitudeDeg(_)))
+        .map(|c| c.label())
+        .collect();
+    if amplitudes.is_empty() {
+        format!("A = {} °/m", e.wave().amplitude_deg)
+    } else {
+        amplitudes.join(", ")
+    }
+}
+
+/// `--starts N` keeps the first N starts of each experiment: refused when no experiment has
+/// that many (it would select nothing more than all of them), and said when some have fewer.
+fn check_starts(exps: &[Experiment], starts: Option<usize>) -> Result<()> {
+    let Some(n) = starts else {
+        return Ok(());
+    };
+    if n == 0 {
+        bail!("--starts must be at least 1");
+    }
+    let counts: Vec<String> = exps
+        .iter()
+        .map(|e| format!("{} has {}", e.name(), e.starts().len()))
+        .collect();
+    let most = exps.iter().map(|e| e.starts().len()).max().unwrap_or(0);
+    if n > most {
+        bail!(
+            "--starts {n}: more platform starts than the experiment has ({}); give at most {most}, or leave --starts out for all of them",
+            counts.join(", ")
+        );
+    }
+    for e in exps.iter().filter(|e| e.starts().len() < n) {
+        eprintln!(
+            "warning: --starts {n}: {} has only {} platform starts; it runs all of them",
+            e.name(),
+            e.starts().len()
+        );
+    }
+    Ok(())
+}
+
+/// `--realism-off` switches effects off the testbed column: refused when no testbed runs
+/// (`--realism ideal`), said when an effect named is not on in the testbed's tables.
+fn check_realism_off(args: &ExperimentArgs, base: &TrialConfig) -> Result<()> {
+    if args.realism_off.is_empty() {
+        return Ok(());
+    }
+    let names: Vec<&str> = args.realism_off.iter().map(|e| e.table()).collect();
+    if args.realism == RealismArg::Ideal {
+        bail!(
+            "--realism-off {}: switches effects off the testbed, but --realism ideal runs SPEC 8's simulator alone (every effect already off): give --realism testbed or both, or leave --realism-off out",
+            names.join(",")
+        );
+    }
+    let testbed = if base.realism.is_ideal() {
+        RealismConfig::testbed()
+    } else {
+        base.realism.clone()
+    };
+    for &e in &args.realism_off {
+        if !testbed.has(e) {
+            eprintln!(
+                "warning: --realism-off {}: the configuration's [realism] tables do not switch it on; nothing to switch off",
+                e.table()
+            );
+        }
+    }
+    Ok(())
+}
+
 fn experiments(which: &str) -> Result<Vec<Experiment>> {
     if which == "all" {
         return Ok(Experiment::ALL.to_vec());
@@ -206,9 +308,6 @@ fn check_counts(args: &ExperimentArgs) -> Result<()> {
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let exps = experiments(&args.which)?;
     check_counts(args)?;
-    if args.starts == Some(0) {
-        bail!("--starts must be at least 1");
-    }
     let mut base = match &args.config {
         Some(p) => TrialConfig::from_toml(&crate::files::read_text(
             p,
@@ -218,6 +317,9 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         .with_context(|| format!("in {}", p.display()))?,
         None => TrialConfig::default(),
     };
+    check_base(&exps, &base, args.config.as_deref())?;
+    check_starts(&exps, args.starts)?;
+    check_realism_off(args, &base)?;
     testbed_realism(&mut base, &args.realism_off)?;
     let presets = args.realism.presets();
     let store = store::Store::open(&args.out, &base, args.force_rerun)?;

@@ -66,7 +66,8 @@ pub struct ExportArgs {
     pub prefix: String,
 }
 
-/// Captures the requested solves of one agent.
+/// Captures the requested solves of one agent: for each requested time, the first solve
+/// at or after it.
 #[derive(Debug)]
 struct Capture {
     agent: AgentKind,
@@ -158,11 +159,27 @@ pub fn capture_times(args: &ExportArgs, time_limit_secs: f64) -> Result<Vec<f64>
     Ok(times)
 }
 
+/// What a trial's capture got: its instances, and how the trial ended.
+#[derive(Debug)]
+pub struct Captured {
+    /// The instances, in time order.
+    pub instances: Vec<OcpInstance>,
+    /// The requested times, sorted ([`capture_times`]).
+    pub requested: Vec<f64>,
+    /// How many of `requested` had a solve at or after them (the rest came after the
+    /// agent's last solve: the trial had ended).
+    pub served: usize,
+    /// The trial's simulated duration, s.
+    pub duration_secs: f64,
+    /// How it ended (`landed`, `timed-out`, ...).
+    pub outcome: String,
+}
+
 /// Runs the trial of `args` and returns the captured instances.
 ///
 /// # Errors
 /// A bad configuration or arguments.
-pub fn capture(args: &ExportArgs) -> Result<Vec<OcpInstance>> {
+pub fn capture(args: &ExportArgs) -> Result<Captured> {
     let config = config_of(args.config.as_deref(), &args.trial)?;
     let times = capture_times(args, config.time_limit_secs)?;
     ensure!(
@@ -178,40 +195,125 @@ pub fn capture(args: &ExportArgs) -> Result<Vec<OcpInstance>> {
         next: 0,
         got: Vec::new(),
     };
-    run_trial(&config, &map, &mut cap)?;
-    Ok(cap.got)
+    let result = run_trial(&config, &map, &mut cap)?;
+    Ok(Captured {
+        instances: cap.got,
+        requested: cap.times,
+        served: cap.next,
+        duration_secs: result.sim_duration_secs,
+        outcome: result.reason(),
+    })
+}
+
+/// Refuses a capture that misses an `--at` time (the trial ended before a solve at or
+/// after it: nothing is written), and says how many `--every` times after the trial's end
+/// have no solve, and how many requested times shared a solve.
+///
+/// # Errors
+/// The first `--at` time without a solve, with the trial's end.
+fn check_served(args: &ExportArgs, c: &Captured) -> Result<()> {
+    let missed = &c.requested[c.served..];
+    let ended = format!(
+        "the trial ended at {:.3} s ({})",
+        c.duration_secs, c.outcome
+    );
+    // The missed times are the sorted tail: an `--at` time is missed when it is in it.
+    let is_missed = |t: f64| missed.first().is_some_and(|&m| t >= m);
+    let mut missed_at: Vec<f64> = args.at.iter().copied().filter(|&t| is_missed(t)).collect();
+    missed_at.sort_by(f64::total_cmp);
+    if let Some(&t) = missed_at.first() {
+        let others = missed_at.len() - 1;
+        let more = if others > 0 {
+            format!(" (and {others} later --at times)")
+        } else {
+            String::new()
+        };
+        bail!(
+            "--at {t}{more}: {ended}, before a solve of the {} at or after it; nothing written: give times before the end",
+            agent_name(args.agent.into())
+        );
+    }
+    if let (Some(&first), Some(&last)) = (missed.first(), missed.last()) {
+        eprintln!(
+            "warning: --every: {ended}; the {} requested times from {first} s to {last} s have no solve, and no file",
+            missed.len()
+        );
+    }
+    let served = c.served;
+    if c.instances.len() < served {
+        eprintln!(
+            "note: {served} requested times fell on {} solves (a time between two solves takes the next one)",
+            c.instances.len()
+        );
+    }
+    Ok(())
+}
+
+fn agent_name(agent: AgentKind) -> &'static str {
+    match agent {
+        AgentKind::Multirotor => "multirotor",
+        AgentKind::Platform => "platform",
+    }
+}
+
+/// The file names of `instances` in directory mode,
+/// `<prefix><agent>-<strategy>-s<seed>-t<time>.json`, the time with the fewest decimals
+/// (two at least) that keeps every name distinct: two solves 2 ms apart would share a
+/// name at 0.01 s, and the second file would overwrite the first.
+///
+/// # Errors
+/// Two solves whose times agree to a nanosecond (never in one trial).
+pub fn file_names(prefix: &str, instances: &[OcpInstance]) -> Result<Vec<String>> {
+    for decimals in 2..=9 {
+        let names: Vec<String> = instances
+            .iter()
+            .map(|inst| {
+                let src = inst.source.clone().unwrap_or_default();
+                format!(
+                    "{prefix}{}-{}-s{}-t{:0width$.decimals$}.json",
+                    agent_name(inst.agent),
+                    src.strategy.as_deref().unwrap_or("trial"),
+                    src.seed.unwrap_or(0),
+                    inst.t0_secs,
+                    width = decimals + 3
+                )
+            })
+            .collect();
+        let mut sorted = names.clone();
+        sorted.sort();
+        sorted.dedup();
+        if sorted.len() == names.len() {
+            return Ok(names);
+        }
+    }
+    bail!("two captured solves at the same time to 1 ns: their files would share a name")
 }
 
 /// Runs `export-ocp`.
 ///
 /// # Errors
-/// A bad configuration, no solve at the requested time, or an unwritable output.
+/// A bad configuration, no solve at a requested `--at` time, or an unwritable output.
 pub fn export(args: &ExportArgs) -> Result<()> {
-    let got = capture(args)?;
+    let captured = capture(args)?;
     let single = args.at.len() <= 1 && args.every.is_none() && !args.out.is_dir();
+    check_served(args, &captured)?;
+    let got = &captured.instances;
     if got.is_empty() {
-        bail!("the trial ended before a solve at the requested time(s)");
+        bail!(
+            "the trial ended at {:.3} s ({}) before a solve at the requested time(s)",
+            captured.duration_secs,
+            captured.outcome
+        );
     }
     if single {
         write(&got[0], &args.out)?;
         println!("{}", args.out.display());
         return Ok(());
     }
+    let names = file_names(&args.prefix, got)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    for inst in &got {
-        let src = inst.source.clone().unwrap_or_default();
-        let name = format!(
-            "{}{}-{}-s{}-t{:05.2}.json",
-            args.prefix,
-            match inst.agent {
-                AgentKind::Multirotor => "multirotor",
-                AgentKind::Platform => "platform",
-            },
-            src.strategy.as_deref().unwrap_or("trial"),
-            src.seed.unwrap_or(0),
-            inst.t0_secs
-        );
+    for (inst, name) in got.iter().zip(names) {
         let path = args.out.join(name);
         write(inst, &path)?;
         println!("{}", path.display());

@@ -44,6 +44,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             path.display()
         );
     }
+    check_outputs(args, &config)?;
     let map = map_of(&config)?;
     let wants_recording = args.rrd.is_some() || args.spawn || args.connect.is_some();
     let mut recorder = if wants_recording {
@@ -83,6 +84,48 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     // A failed landing is a result, not an error: the exit status stays 0.
     Ok(())
+}
+
+/// Refuses an output file (`--deck-csv`, `--rrd`) that is one of the trial's inputs (the
+/// configuration, its `[sea]` record, its GP model): writing it would destroy the input.
+///
+/// # Errors
+/// The flag and the input it names.
+fn check_outputs(args: &RunArgs, config: &dmpc::TrialConfig) -> Result<()> {
+    let mut inputs: Vec<(&str, &std::path::Path)> = Vec::new();
+    if let Some(p) = &args.config {
+        inputs.push(("the configuration", p));
+    }
+    if let Some(p) = config.sea.as_ref().and_then(|s| s.record.as_deref()) {
+        inputs.push(("its sea.record", p));
+    }
+    if let Some(p) = &config.gp.model {
+        inputs.push(("its GP model (gp.model)", p));
+    }
+    let outputs = [
+        ("--deck-csv", args.deck_csv.as_deref()),
+        ("--rrd", args.rrd.as_deref()),
+    ];
+    for (flag, out) in outputs {
+        let Some(out) = out else { continue };
+        for (what, input) in &inputs {
+            anyhow::ensure!(
+                !same_file(out, input),
+                "{flag} {}: is {what} ({}); writing it would overwrite the trial's own input: give another file",
+                out.display(),
+                input.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Whether two paths name one existing file (through links, `.` and `..`).
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
 }
 
 /// Runs `run --hw`: in this process, or with `--distributed` as the hardware world node

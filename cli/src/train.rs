@@ -24,11 +24,13 @@ pub struct TrainArgs {
     /// `qx,qy,t_wave,tilt_deg` (m, m, s on the wave clock, degrees).
     #[arg(long)]
     pub csv: Option<PathBuf>,
-    /// Number of synthetic points (Latin hypercube).
-    #[arg(long, default_value_t = 50)]
+    /// Number of synthetic points (Latin hypercube; not with `--csv`, whose rows are the
+    /// data).
+    #[arg(long, default_value_t = 50, conflicts_with = "csv")]
     pub points: usize,
-    /// Noise on the measured tilt angle, deg.
-    #[arg(long, default_value_t = 0.5)]
+    /// Noise added to the synthetic set's tilt angle, deg (not with `--csv`: recorded
+    /// samples carry their own noise).
+    #[arg(long, default_value_t = 0.5, conflicts_with = "csv")]
     pub noise_deg: f64,
     /// Seed of the design, the noise and the restarts.
     #[arg(long, default_value_t = 3)]
@@ -253,7 +255,15 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         (Some(path), Some(k)) => {
             ensure!(k >= 2, "--subsample must keep at least 2 rows");
             check_fit_size("--subsample", k, starts)?;
-            read_samples(path, period, |_| Ok(()))?.subsample(k, args.seed)?
+            let all = read_samples(path, period, |_| Ok(()))?;
+            if k > all.len() {
+                eprintln!(
+                    "warning: --subsample {k}: {} has only {} rows; fitting all of them",
+                    path.display(),
+                    all.len()
+                );
+            }
+            all.subsample(k, args.seed)?
         }
         (None, Some(_)) => {
             bail!("--subsample picks rows of --csv data; for synthetic data give --points")

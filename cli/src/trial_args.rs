@@ -137,13 +137,21 @@ pub fn config_of(file: Option<&Path>, args: &TrialArgs) -> Result<TrialConfig> {
         }
         None => TrialConfig::default(),
     };
-    apply_args(&mut config, args);
+    apply_args(&mut config, args)?;
     config.validate()?;
     Ok(config)
 }
 
-/// Applies the trial's flags to a configuration (not validated).
-pub fn apply_args(config: &mut TrialConfig, args: &TrialArgs) {
+/// Applies the trial's flags to a configuration (not validated), refusing a flag that the
+/// trial would ignore, by name: `--gp` with a strategy that uses no GP map (the trial
+/// would run on the oracle while the command line says GP), `--realism-off` on the ideal
+/// simulator (every effect is off already: the trial would be SPEC 8's while the command
+/// line names a testbed's effect). `--realism-off` naming an effect that a custom
+/// `[realism]` does not switch on is redundant, and only warned about.
+///
+/// # Errors
+/// The flag, its value and why the trial would ignore it.
+pub fn apply_args(config: &mut TrialConfig, args: &TrialArgs) -> Result<()> {
     if let Some(s) = args.strategy {
         config.strategy = s;
     }
@@ -171,14 +179,43 @@ pub fn apply_args(config: &mut TrialConfig, args: &TrialArgs) {
     if let Some(preset) = args.realism {
         config.realism = preset.config();
     }
-    for &effect in &args.realism_off {
-        config.realism.switch_off(effect);
-    }
+    switch_off(config, &args.realism_off)?;
     match args.gp.as_deref() {
+        Some(gp) if !config.strategy.uses_gp() => anyhow::bail!(
+            "--gp {gp}: strategy {} uses no GP map (only gp-mean and gp-mean-var do), so the trial would ignore it: give --strategy gp-mean or gp-mean-var, or leave --gp out",
+            config.strategy
+        ),
         Some("online") => config.gp.online = true,
         Some(path) => config.gp.model = Some(PathBuf::from(path)),
         None => {}
     }
+    Ok(())
+}
+
+/// `--realism-off`: refused on the ideal simulator, warned about for an effect that is
+/// not on.
+fn switch_off(config: &mut TrialConfig, off: &[dmpc::realism::Effect]) -> Result<()> {
+    if off.is_empty() {
+        return Ok(());
+    }
+    if config.realism.is_ideal() {
+        let names: Vec<&str> = off.iter().map(|e| e.table()).collect();
+        anyhow::bail!(
+            "--realism-off {}: the trial runs the ideal simulator (SPEC 8's: no [realism] table, or --realism ideal), where every effect is off already: give --realism testbed to switch effects off the testbed, or leave --realism-off out",
+            names.join(",")
+        );
+    }
+    for &effect in off {
+        if !config.realism.has(effect) {
+            eprintln!(
+                "warning: --realism-off {}: the realism model ({}) does not switch it on; nothing to switch off",
+                effect.table(),
+                config.realism.label()
+            );
+        }
+        config.realism.switch_off(effect);
+    }
+    Ok(())
 }
 
 /// The map a trial of `config` uses: the oracle, or the GP of the model file, or the GP

@@ -6,7 +6,10 @@
 
 use serde::{Deserialize, Serialize};
 
+mod arrays;
 mod ranges;
+
+pub use arrays::{check_array_lengths, first_difference};
 
 pub use crate::channel::ChannelConfig;
 use crate::freshness::FreshnessLimits;
@@ -670,9 +673,14 @@ impl TrialConfig {
     ///
     /// # Errors
     /// [`ConfigError::Parse`] for a syntax error, a wrong type or an unknown key (naming it
-    /// and the valid keys), [`ConfigError::Invalid`] from [`TrialConfig::validate`].
+    /// and the valid keys) or an array shorter than its field, [`ConfigError::Invalid`] for
+    /// an array longer than its field ([`check_array_lengths`]) and from
+    /// [`TrialConfig::validate`].
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
         let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let input: toml::Table =
+            toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        check_array_lengths(&input, &config, "")?;
         config.validate()?;
         Ok(config)
     }
@@ -704,6 +712,7 @@ impl TrialConfig {
             .map_err(|e| invalid(&e.field, e.reason))?;
         if let Some(sea) = &self.sea {
             sea.validate().map_err(|e| invalid("sea", e.to_string()))?;
+            validate_sea_record(sea)?;
         }
         ranges::check(self)
     }
@@ -850,6 +859,15 @@ fn validate_platform_vehicle(p: &PlatformConfig) -> Result<(), ConfigError> {
     // Both carriers' tables, whichever runs: a bad `[platform.usv]` is an error even when
     // the unicycle carries the pad (the file says something that cannot be).
     validate_usv_carrier(p)?;
+    // A `[platform.usv]` setting under the unicycle would be ignored: refused by name.
+    if p.carrier == CarrierKind::Unicycle
+        && let Some(field) = first_difference(&p.usv, &UsvCarrierConfig::default(), "platform.usv")
+    {
+        return Err(invalid(
+            &field,
+            "is a setting of the vessel carrier, but platform.carrier is \"unicycle\", which does not use it: set platform.carrier = \"usv\", or remove the key",
+        ));
+    }
     positive("platform.model.max_speed", p.model.max_speed)?;
     positive("platform.model.max_turn_rate", p.model.max_turn_rate)?;
     positive("platform.model.arena_half_width", p.model.arena_half_width)?;
@@ -864,6 +882,31 @@ fn validate_platform_vehicle(p: &PlatformConfig) -> Result<(), ConfigError> {
         ));
     }
     Ok(())
+}
+
+/// A `[sea]` that replays a record uses neither its sea state (but for the peak period,
+/// the period the learned maps assume) nor its vessel: a setting of either that differs
+/// from its default would say the deck is something it is not, so it is refused by name.
+fn validate_sea_record(sea: &crate::sea::SeaConfig) -> Result<(), ConfigError> {
+    let Some(record) = &sea.record else {
+        return Ok(());
+    };
+    let unused_state = crate::sea::SeaState {
+        peak_period_secs: sea.state.peak_period_secs,
+        ..crate::sea::SeaState::default()
+    };
+    let field = first_difference(&sea.state, &unused_state, "sea.state")
+        .or_else(|| first_difference(&sea.vessel, &crate::sea::Vessel::default(), "sea.vessel"));
+    match field {
+        Some(field) => Err(invalid(
+            &field,
+            format!(
+                "the deck replays sea.record ({}), which does not use it: a record is its own vessel's motion in its own sea (only sea.state.peak_period_secs, the period the learned maps assume, applies); remove the key, or the record",
+                record.display()
+            ),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// The vessel carrier (`[platform.usv]`): its model, weights and noise, through the OCP's
@@ -1094,5 +1137,74 @@ mod tests {
         assert!(TrialConfig::from_toml("[pad]\nservo_frames = true\n").is_ok());
         assert!(TrialConfig::from_toml("seed = \"x\"").is_err());
         assert!(TrialConfig::from_toml("[[[").is_err());
+    }
+
+    #[test]
+    fn an_array_longer_than_its_field_is_refused_naming_it() {
+        for (text, want) in [
+            (
+                "[multirotor.model]\nthrust_range = [2.0, 17.0, 99.0, \"junk\", [1, 2]]\n",
+                "configuration field `multirotor.model.thrust_range`: a fixed-length array: expected 2 elements, found 5",
+            ),
+            // Too short is the reader's own error, naming the line.
+            (
+                "[platform]\nstart = [0.5, 0.5]\n",
+                "invalid length 2, expected an array of length 3",
+            ),
+            (
+                "[channel]\noutages = [[1.0, 2.0], [3.0, 4.0, 5.0]]\n",
+                "configuration field `channel.outages[1]`: a fixed-length array: expected 2 elements, found 3",
+            ),
+        ] {
+            let e = TrialConfig::from_toml(text).unwrap_err().to_string();
+            assert!(e.contains(want), "{text}: {e}");
+        }
+        let ok =
+            TrialConfig::from_toml("[multirotor.model]\nthrust_range = [2.0, 17.0]\n").unwrap();
+        assert_eq!(ok.multirotor.model.thrust_range, [2.0, 17.0]);
+    }
+
+    #[test]
+    fn a_vessel_setting_under_the_unicycle_is_refused_naming_it() {
+        let e = TrialConfig::from_toml("[platform.usv.model]\nmass_kg = 70.0\n")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "configuration field `platform.usv.model.mass_kg`: is a setting of the vessel carrier, but platform.carrier is \"unicycle\", which does not use it: set platform.carrier = \"usv\", or remove the key"
+        );
+        let c = TrialConfig::from_toml(
+            "[platform]\ncarrier = \"usv\"\n[platform.usv.model]\nmass_kg = 70.0\n",
+        )
+        .unwrap();
+        assert_eq!(c.platform.usv.model.mass_kg, 70.0);
+        // The full printed configuration (every key at its default) is accepted.
+        let text = TrialConfig::default().to_toml().unwrap();
+        assert!(TrialConfig::from_toml(&text).is_ok());
+    }
+
+    #[test]
+    fn a_sea_state_or_vessel_beside_a_record_is_refused_naming_the_key() {
+        let e = TrialConfig::from_toml(
+            "[sea]\nrecord = \"deck.csv\"\n[sea.state]\nsignificant_height_m = 0.3\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            "configuration field `sea.state.significant_height_m`: the deck replays sea.record (deck.csv), which does not use it: a record is its own vessel's motion in its own sea (only sea.state.peak_period_secs, the period the learned maps assume, applies); remove the key, or the record"
+        );
+        let e = TrialConfig::from_toml(
+            "[sea]\nrecord = \"deck.csv\"\n[sea.vessel]\ndamping_ratios = [0.2, 0.2, 0.2]\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("`sea.vessel.damping_ratios`"), "{e}");
+        // The period the maps assume applies to a record.
+        let c = TrialConfig::from_toml(
+            "[sea]\nrecord = \"deck.csv\"\n[sea.state]\npeak_period_secs = 3.0\n",
+        )
+        .unwrap();
+        assert_eq!(c.sea.unwrap().state.peak_period_secs, 3.0);
     }
 }

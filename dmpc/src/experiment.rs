@@ -289,7 +289,12 @@ impl std::str::FromStr for Experiment {
             .chain(Experiment::SWEEPS)
             .find(|e| e.name() == s)
             .ok_or_else(|| {
-                format!("unknown experiment `{s}` (valid: exp1, exp2, exp3, comms, waves)")
+                let names: Vec<&str> = Experiment::ALL
+                    .into_iter()
+                    .chain(Experiment::SWEEPS)
+                    .map(Experiment::name)
+                    .collect();
+                format!("unknown experiment `{s}` (valid: {})", names.join(", "))
             })
     }
 }

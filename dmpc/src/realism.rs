@@ -4,7 +4,9 @@
 //! Each effect is one optional table of `[realism]`; a table left out is an effect
 //! switched off, and with every table left out ([`RealismConfig::ideal`], the default)
 //! the simulator is bit for bit the ideal one of SPEC 8. [`RealismConfig::testbed`] holds
-//! the realistic values; every parameter's source is in docs/DECISIONS.md ("The realism
+//! the realistic values, and a key left out of a table that is present takes its testbed
+//! value (`[realism.servo]` with `backlash_deg = 2` alone is the testbed's servo lag with
+//! a 2° backlash); every parameter's source is in docs/DECISIONS.md ("The realism
 //! model: parameters and sources").
 //!
 //! | effect | table | what it does |
@@ -33,7 +35,7 @@ use crate::channel::standard_normal;
 /// The command's lag behind the radio: the Crazyflie's motors and inner attitude-rate loop
 /// as one first-order lag `u̇_a = (u − u_a)/τ_a` on the roll, pitch and thrust commands.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct ActuatorLag {
     /// Time constant `τ_a`, s.
     pub time_constant_secs: f64,
@@ -43,7 +45,7 @@ pub struct ActuatorLag {
 /// `T = k (1 − s t / 60) T_c` for the commanded `T_c`, with `k` drawn per trial uniformly
 /// in `[1 − e, 1 + e]` and the battery's sag `s` per minute of flight.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct ThrustError {
     /// Half-width `e` of the per-trial thrust coefficient's range (0.03 = ±3 %).
     pub max_gain_error: f64,
@@ -54,7 +56,7 @@ pub struct ThrustError {
 /// The radio's delay: a command reaches the vehicle `L + U[0, J]` after it was sent, and
 /// never before the one sent before it (the link is in order).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct CommandLatency {
     /// Fixed latency `L`, s.
     pub latency_secs: f64,
@@ -67,7 +69,7 @@ pub struct CommandLatency {
 /// on the vehicle through the rotors' linear drag, `a = d (w − v)`. The MPC's model has
 /// no drag (SPEC 4.1), so the `−d v` part is a model error even in still air.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct Gust {
     /// Horizontal wind standard deviation `σ`, m/s.
     pub sd_m_s: f64,
@@ -84,7 +86,7 @@ pub struct Gust {
 /// height `z` above the deck under the vehicle (the deck moves, so the boost does too);
 /// `z` is kept at `R/2` or more, so the boost is at most 4/3.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct GroundEffect {
     /// Rotor radius `R`, m.
     pub rotor_radius_m: f64,
@@ -94,7 +96,7 @@ pub struct GroundEffect {
 /// in bursts (occlusion), per body: a two-state chain in which a fraction `p` of frames is
 /// lost in gaps of `n` frames on average.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct Mocap {
     /// Latency `L` from the cameras to the controller, s.
     pub latency_secs: f64,
@@ -110,7 +112,7 @@ pub struct Mocap {
 /// first-order lag `τ_s` and a backlash (dead band) of total width `b`: the output moves
 /// only when the lagged input is more than `b/2` away from it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct Servo {
     /// Lag time constant `τ_s`, s.
     pub time_constant_secs: f64,
@@ -129,7 +131,7 @@ pub struct Servo {
 /// low-passed with the feet's compliance `τ_c` (a rigid contact would feel every 1 ms kink
 /// of a rate-limited servo). Success is on the pad and settled.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct DeckContact {
     /// Time on the deck before the landing counts as settled, s.
     pub settle_secs: f64,
@@ -139,6 +141,85 @@ pub struct DeckContact {
     pub com_height_m: f64,
     /// Compliance time constant `τ_c` of the feet on the deck, s.
     pub compliance_secs: f64,
+}
+
+// The testbed's values (docs/DECISIONS.md, "The realism model: parameters and
+// sources"): every key of an effect's table left out takes its value here.
+
+impl Default for ActuatorLag {
+    fn default() -> Self {
+        Self {
+            time_constant_secs: 0.03,
+        }
+    }
+}
+
+impl Default for ThrustError {
+    fn default() -> Self {
+        Self {
+            max_gain_error: 0.03,
+            sag_per_min: 0.02,
+        }
+    }
+}
+
+impl Default for CommandLatency {
+    fn default() -> Self {
+        Self {
+            latency_secs: 0.004,
+            jitter_secs: 0.004,
+        }
+    }
+}
+
+impl Default for Gust {
+    fn default() -> Self {
+        Self {
+            sd_m_s: 0.1,
+            vertical_sd_m_s: 0.05,
+            time_constant_secs: 2.0,
+            drag_per_sec: 0.2,
+        }
+    }
+}
+
+impl Default for GroundEffect {
+    fn default() -> Self {
+        Self {
+            rotor_radius_m: 0.0231,
+        }
+    }
+}
+
+impl Default for Mocap {
+    fn default() -> Self {
+        Self {
+            latency_secs: 0.007,
+            jitter_secs: 0.002,
+            drop_fraction: 0.01,
+            mean_gap_frames: 3.0,
+        }
+    }
+}
+
+impl Default for Servo {
+    fn default() -> Self {
+        Self {
+            time_constant_secs: 0.05,
+            backlash_deg: 1.0,
+        }
+    }
+}
+
+impl Default for DeckContact {
+    fn default() -> Self {
+        Self {
+            settle_secs: 0.5,
+            footprint_half_width_m: 0.046,
+            com_height_m: 0.03,
+            compliance_secs: 0.02,
+        }
+    }
 }
 
 /// A realism parameter out of its range.
@@ -307,42 +388,14 @@ impl RealismConfig {
     #[must_use]
     pub fn testbed() -> Self {
         Self {
-            actuator_lag: Some(ActuatorLag {
-                time_constant_secs: 0.03,
-            }),
-            thrust_error: Some(ThrustError {
-                max_gain_error: 0.03,
-                sag_per_min: 0.02,
-            }),
-            command_latency: Some(CommandLatency {
-                latency_secs: 0.004,
-                jitter_secs: 0.004,
-            }),
-            gust: Some(Gust {
-                sd_m_s: 0.1,
-                vertical_sd_m_s: 0.05,
-                time_constant_secs: 2.0,
-                drag_per_sec: 0.2,
-            }),
-            ground_effect: Some(GroundEffect {
-                rotor_radius_m: 0.0231,
-            }),
-            mocap: Some(Mocap {
-                latency_secs: 0.007,
-                jitter_secs: 0.002,
-                drop_fraction: 0.01,
-                mean_gap_frames: 3.0,
-            }),
-            servo: Some(Servo {
-                time_constant_secs: 0.05,
-                backlash_deg: 1.0,
-            }),
-            contact: Some(DeckContact {
-                settle_secs: 0.5,
-                footprint_half_width_m: 0.046,
-                com_height_m: 0.03,
-                compliance_secs: 0.02,
-            }),
+            actuator_lag: Some(ActuatorLag::default()),
+            thrust_error: Some(ThrustError::default()),
+            command_latency: Some(CommandLatency::default()),
+            gust: Some(Gust::default()),
+            ground_effect: Some(GroundEffect::default()),
+            mocap: Some(Mocap::default()),
+            servo: Some(Servo::default()),
+            contact: Some(DeckContact::default()),
         }
     }
 
@@ -848,6 +901,28 @@ mod tests {
             toml::from_str("[servo]\ntime_constant_secs = 0.1\nbacklash_deg = 0.0\n").unwrap();
         assert_eq!(only.effects(), vec![Effect::Servo]);
         assert!(toml::from_str::<RealismConfig>("[wind]\nx = 1\n").is_err());
+    }
+
+    #[test]
+    fn a_key_left_out_of_an_effect_s_table_takes_the_testbed_value() {
+        let testbed = RealismConfig::testbed();
+        let one: RealismConfig = toml::from_str("[servo]\nbacklash_deg = 2.0\n").unwrap();
+        assert_eq!(
+            one.servo,
+            Some(Servo {
+                backlash_deg: 2.0,
+                ..testbed.servo.clone().unwrap()
+            })
+        );
+        assert_eq!(one.effects(), vec![Effect::Servo]);
+        // An empty table is the effect on with every testbed value.
+        let text = Effect::ALL
+            .iter()
+            .map(|e| format!("[{}]\n", e.table()))
+            .collect::<String>();
+        let all: RealismConfig = toml::from_str(&text).unwrap();
+        assert_eq!(all, testbed);
+        assert!(toml::from_str::<RealismConfig>("[servo]\nbacklash = 2.0\n").is_err());
     }
 
     #[test]

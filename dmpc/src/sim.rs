@@ -766,6 +766,75 @@ fn sea_map(config: &TrialConfig, sea: &SeaConfig) -> Result<SeaMap, SimError> {
     })
 }
 
+/// How long before the trial's start the strategy's map reads the deck, s: the paper's
+/// periodic GP learns from the `sea.history_secs` before it, the predictor starts from
+/// `⌈W/Δ⌉ + 1` samples `Δ` apart (its window `W`), the other maps read none.
+fn history_read_secs(config: &TrialConfig, sea: &SeaConfig) -> f64 {
+    if config.strategy.uses_gp() {
+        sea.history_secs
+    } else if config.strategy.uses_predictor() {
+        let dt = sea.predictor.dt_secs();
+        dt * ((sea.predictor.window_secs / dt).ceil() + 1.0)
+    } else {
+        0.0
+    }
+}
+
+/// A deck record must hold every instant the trial reads: record time (from its first
+/// row) `s + o − H` to `s + o + T`, with `s = sea.record_start_secs`, `o` the wave clock's
+/// offset, `H` the history the strategy's map reads ([`history_read_secs`]) and `T =
+/// time_limit_secs`. A record that ran out would hold its end row for the rest of the
+/// trial (a still deck nobody recorded), so a short record is refused before the trial
+/// starts, with the numbers that would make it fit.
+///
+/// # Errors
+/// [`crate::sea::SeaError::Invalid`] naming `sea.record` and the window.
+fn check_record_covers(
+    config: &TrialConfig,
+    sea: &SeaConfig,
+    deck: &Deck,
+    offset_secs: f64,
+) -> Result<(), crate::sea::SeaError> {
+    let Deck::Record { record, .. } = deck else {
+        return Ok(());
+    };
+    let [first, last] = record.span_secs();
+    let length = last - first;
+    let path = sea
+        .record
+        .as_ref()
+        .map_or_else(String::new, |p| format!(" {}", p.display()));
+    let s = sea.record_start_secs;
+    let t = config.time_limit_secs;
+    let begin = s + offset_secs;
+    let history = history_read_secs(config, sea);
+    // A thousandth of the simulator's step: the sum's rounding, not a real shortfall.
+    let tol = 1e-3 * config.sim_dt_secs;
+    if begin >= length {
+        return Err(crate::sea::SeaError::Invalid(format!(
+            "sea.record{path}: the trial starts {begin:.3} s after its first row (sea.record_start_secs {s} + the wave clock's offset {offset_secs:.3} s), at or after its end: the record is {length:.3} s long ({} rows)",
+            record.len()
+        )));
+    }
+    if begin - history < -tol {
+        return Err(crate::sea::SeaError::Invalid(format!(
+            "sea.record{path}: strategy {} reads the {history:.3} s of deck before the trial, but the trial starts {begin:.3} s after the record's first row (sea.record_start_secs {s} + the wave clock's offset {offset_secs:.3} s): set sea.record_start_secs to at least {:.3}",
+            config.strategy,
+            history - offset_secs
+        )));
+    }
+    if begin + t > length + tol {
+        return Err(crate::sea::SeaError::Invalid(format!(
+            "sea.record{path}: the record is {length:.3} s long ({} rows), but the trial plays it from {begin:.3} s (sea.record_start_secs {s} + the wave clock's offset {offset_secs:.3} s) for time_limit_secs {t} s, to {:.3} s: it would hold its last row for the trial's last {:.3} s. Set time_limit_secs to at most {:.3}, or give a longer record",
+            record.len(),
+            begin + t,
+            begin + t - length,
+            length - begin
+        )));
+    }
+    Ok(())
+}
+
 /// The trial's wave-clock offset, s: drawn uniformly over one period from the seed
 /// (the first draw of the trial's seed stream, SPEC 8) or the configured fixed offset.
 #[must_use]
@@ -1131,7 +1200,11 @@ impl World {
         let mut x_m = [0.0; MR_NX];
         x_m[..3].copy_from_slice(&config.multirotor.start_m);
         let deck = match &config.sea {
-            Some(sea) => Some(Deck::build(sea, seeds.sea)?),
+            Some(sea) => {
+                let deck = Deck::build(sea, seeds.sea)?;
+                check_record_covers(config, sea, &deck, seeds.wave_offset_secs)?;
+                Some(deck)
+            }
             None => None,
         };
         let mut world = Self {

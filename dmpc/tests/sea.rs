@@ -281,12 +281,19 @@ fn a_trial_s_deck_record_replays_the_same_deck() {
     let path = dir.join("deck.csv");
     std::fs::write(&path, record.to_csv()).unwrap();
     let mut replay = c.clone();
+    // A record is its own sea: of the sea state only the period the maps assume applies.
     let mut replay_sea = sea;
+    replay_sea.state = dmpc::sea::SeaState {
+        peak_period_secs: replay_sea.state.peak_period_secs,
+        ..dmpc::sea::SeaState::default()
+    };
     replay_sea.record = Some(path);
     replay_sea.record_start_secs = h;
     replay.sea = Some(replay_sea);
     replay.wave.random_phase = false;
     replay.wave.phase_offset_secs = 0.0;
+    // The record ends where the first trial did: a replay may run no longer.
+    replay.time_limit_secs = first.sim_duration_secs;
     let mut again = dmpc::sim::Trace::default();
     let second = run_trial(&replay, &map, &mut again).unwrap();
     let n = trace.samples.len().min(again.samples.len()) - 1;
@@ -306,4 +313,75 @@ fn a_trial_s_deck_record_replays_the_same_deck() {
         first.outcome, first.touchdown_time_secs, second.outcome, second.touchdown_time_secs
     );
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A deck record that does not cover the trial is refused before it starts, with the
+/// numbers that would make it fit (a record that ran out held its last row: a still deck
+/// nobody recorded); one that covers it exactly is played.
+#[test]
+fn a_record_that_would_run_out_is_refused_before_the_trial() {
+    let dir = std::env::temp_dir().join(format!("dmpc-short-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("deck.csv");
+    // 10 s of a 2 s roll at 50 Hz: 501 rows.
+    let mut text = String::from("time_s,roll_deg,pitch_deg,heave_m\n");
+    for k in 0..=500 {
+        let t = f64::from(k) * 0.02;
+        text.push_str(&format!(
+            "{t},{},0,0\n",
+            3.0 * (std::f64::consts::PI * t).sin()
+        ));
+    }
+    std::fs::write(&path, &text).unwrap();
+    let config = |strategy: Strategy, start: f64, limit: f64| {
+        let mut c = TrialConfig::default();
+        c.strategy = strategy;
+        c.wave.random_phase = false;
+        c.time_limit_secs = limit;
+        c.sea = Some(SeaConfig {
+            record: Some(path.clone()),
+            record_start_secs: start,
+            ..SeaConfig::default()
+        });
+        c
+    };
+    let err = |c: &TrialConfig| {
+        let e = World::new(c, &TrialSeeds::of(c)).err().unwrap();
+        format!("{:#}", anyhow_like(&e))
+    };
+    let name = path.display();
+    assert_eq!(
+        err(&config(Strategy::Proposed, 2.0, 30.0)),
+        format!(
+            "sea: sea.record {name}: the record is 10.000 s long (501 rows), but the trial plays it from 2.000 s (sea.record_start_secs 2 + the wave clock's offset 0.000 s) for time_limit_secs 30 s, to 32.000 s: it would hold its last row for the trial's last 22.000 s. Set time_limit_secs to at most 8.000, or give a longer record"
+        )
+    );
+    assert_eq!(
+        err(&config(Strategy::Proposed, 10.0, 1.0)),
+        format!(
+            "sea: sea.record {name}: the trial starts 10.000 s after its first row (sea.record_start_secs 10 + the wave clock's offset 0.000 s), at or after its end: the record is 10.000 s long (501 rows)"
+        )
+    );
+    // The periodic GP learns from the 60 s before the trial (sea.history_secs).
+    assert_eq!(
+        err(&config(Strategy::GpMean, 2.0, 8.0)),
+        format!(
+            "sea: sea.record {name}: strategy gp-mean reads the 60.000 s of deck before the trial, but the trial starts 2.000 s after the record's first row (sea.record_start_secs 2 + the wave clock's offset 0.000 s): set sea.record_start_secs to at least 60.000"
+        )
+    );
+    // Exactly covered: played.
+    let c = config(Strategy::Proposed, 2.0, 8.0);
+    assert!(World::new(&c, &TrialSeeds::of(&c)).is_ok());
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The error and its sources, as `{:#}` of an anyhow error prints them.
+fn anyhow_like(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut source = e.source();
+    while let Some(inner) = source {
+        s.push_str(&format!(": {inner}"));
+        source = inner.source();
+    }
+    s
 }

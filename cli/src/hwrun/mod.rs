@@ -246,7 +246,7 @@ pub fn hw_config_of(path: Option<&std::path::Path>, trial: &TrialArgs) -> Result
     let text = crate::files::read_text(path, crate::files::CONFIG_BYTES, "configuration")?;
     let mut config =
         HwTrialConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?;
-    crate::trial_args::apply_args(&mut config.trial, trial);
+    crate::trial_args::apply_args(&mut config.trial, trial)?;
     config
         .validate()
         .with_context(|| format!("in {} (with the flags)", path.display()))?;

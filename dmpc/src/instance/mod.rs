@@ -147,6 +147,14 @@ fn positive(field: &str, v: f64) -> Result<(), InstanceError> {
     }
 }
 
+fn nonnegative1(field: &str, v: f64) -> Result<(), InstanceError> {
+    finite1(field, v)?;
+    if v < 0.0 {
+        return Err(invalid(field, format!("must be ≥ 0, got {v}")));
+    }
+    Ok(())
+}
+
 fn nonnegative(field: &str, values: &[f64]) -> Result<(), InstanceError> {
     finite(field, values)?;
     for (i, v) in values.iter().enumerate() {
@@ -630,17 +638,17 @@ impl OcpInstance {
                 nonnegative("multirotor.weights.r", &m.weights.r)?;
                 nonnegative("multirotor.weights.w", &m.weights.w)?;
                 positive("multirotor.holding_height_m", m.holding_height_m)?;
-                nonnegative("multirotor.speed_penalty", &[m.speed_penalty])?;
+                nonnegative1("multirotor.speed_penalty", m.speed_penalty)?;
                 ordered(
                     "multirotor.goal_lb",
                     &m.goal_lb,
                     "multirotor.goal_ub",
                     &m.goal_ub,
                 )?;
-                nonnegative("multirotor.lambda_u", &[m.lambda_u])?;
+                nonnegative1("multirotor.lambda_u", m.lambda_u)?;
                 finite("multirotor.platform_goal", &m.platform_goal)?;
                 finite1("multirotor.coupling_altitude_m", m.coupling_altitude_m)?;
-                nonnegative("multirotor.tilt_weight", &[m.tilt_weight])?;
+                nonnegative1("multirotor.tilt_weight", m.tilt_weight)?;
                 finite1("multirotor.deck_height_m", m.deck_height_m)?;
                 if !m.landing && m.tilt_weight != 0.0 {
                     return Err(invalid(
@@ -664,8 +672,8 @@ impl OcpInstance {
                 nonnegative("platform.weights.q", &p.weights.q)?;
                 nonnegative("platform.weights.r", &p.weights.r)?;
                 nonnegative("platform.weights.w", &p.weights.w)?;
-                nonnegative("platform.lambda_w", &[p.lambda_w])?;
-                nonnegative("platform.lambda_v", &[p.lambda_v])?;
+                nonnegative1("platform.lambda_w", p.lambda_w)?;
+                nonnegative1("platform.lambda_v", p.lambda_v)?;
                 check_count(p.n_w, &N_W_RANGE).map_err(|reason| invalid("platform.n_w", reason))?;
                 ordered(
                     "platform.goal_lb",
@@ -688,7 +696,7 @@ impl OcpInstance {
         }
         finite("x0", &self.x0)?;
         if let Some(MapSpec::Gp { jitter, .. }) = &self.map {
-            nonnegative("map.jitter", &[*jitter])?;
+            nonnegative1("map.jitter", *jitter)?;
         }
         if let Some(g) = &self.initial_guess {
             if g.states.len() != self.horizon + 1 {

@@ -8,8 +8,8 @@ use solver::standard::{HangingChain, PendulumOnCart};
 use solver::{AutoDiff, Bounds, OcpModel, Settings, Solution, Solver, WarmStart};
 
 use super::{
-    INSTANCE_FORMAT, InstanceError, InstanceSource, compact_number_arrays, finite, invalid,
-    nonnegative, objective, positive,
+    INSTANCE_FORMAT, InstanceError, InstanceSource, compact_number_arrays, finite, finite1,
+    invalid, nonnegative, objective, positive,
 };
 use crate::config::{HORIZON_RANGE, SolveMode, check_count};
 
@@ -216,8 +216,8 @@ impl StandardInstance {
                 ] {
                     positive(field, v)?;
                 }
-                finite("problem.gravity", &[c.gravity])?;
-                finite("problem.wall_y_m", &[c.wall_y_m])?;
+                finite1("problem.gravity", c.gravity)?;
+                finite1("problem.wall_y_m", c.wall_y_m)?;
                 self.check_reference(nx, nu, &c.x_ref, &c.q, &c.r)?;
             }
             StandardProblem::PendulumOnCart(p) => {
@@ -229,7 +229,7 @@ impl StandardInstance {
                 ] {
                     positive(field, v)?;
                 }
-                finite("problem.gravity", &[p.gravity])?;
+                finite1("problem.gravity", p.gravity)?;
                 self.check_reference(nx, nu, &p.x_ref, &p.q, &p.r)?;
             }
         }

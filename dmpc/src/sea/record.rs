@@ -51,20 +51,17 @@ impl DeckRecord {
             ));
         }
         for i in 0..n {
-            check_row(i + 1, times_secs[i], roll_rad[i], pitch_rad[i], heave_m[i])
-                .map_err(SeaError::Invalid)?;
-            if i > 0 && times_secs[i] <= times_secs[i - 1] {
-                return Err(SeaError::Invalid(format!(
-                    "deck record, row {}: time_s must increase strictly",
-                    i + 1
-                )));
-            }
+            let previous = i.checked_sub(1).map(|j| times_secs[j]);
+            check_row(
+                previous,
+                times_secs[i],
+                roll_rad[i],
+                pitch_rad[i],
+                heave_m[i],
+            )
+            .map_err(|why| SeaError::Invalid(format!("deck record, row {}: {why}", i + 1)))?;
         }
-        if times_secs[n - 1] - times_secs[0] > 86_400.0 {
-            return Err(SeaError::Invalid(
-                "deck record: spans more than a day".into(),
-            ));
-        }
+        check_span(times_secs[0], times_secs[n - 1]).map_err(SeaError::Invalid)?;
         Ok(Self {
             times_secs,
             roll_rad,
@@ -112,30 +109,38 @@ impl DeckRecord {
             col("heave_m")?,
         ];
         let mut cols: [Vec<f64>; 4] = Default::default();
+        let mut last_line = 1;
         for (i, line) in lines {
             let line_no = i + 1;
             if cols[0].len() >= MAX_ROWS {
                 return Err((line_no, format!("more than {MAX_ROWS} rows")));
             }
             let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-            for (c, &j) in idx.iter().enumerate() {
+            let mut row = [0.0_f64; 4];
+            for (v, &j) in row.iter_mut().zip(&idx) {
                 let raw = fields
                     .get(j)
                     .ok_or((line_no, format!("missing column {}", names[j])))?;
-                let v: f64 = raw
+                *v = raw
                     .parse()
                     .map_err(|_| (line_no, format!("{}: not a number: {raw:?}", names[j])))?;
-                cols[c].push(v);
             }
+            let [t, roll_deg, pitch_deg, heave] = row;
+            let (roll, pitch) = (roll_deg.to_radians(), pitch_deg.to_radians());
+            check_row(cols[0].last().copied(), t, roll, pitch, heave)
+                .map_err(|why| (line_no, why))?;
+            for (c, v) in cols.iter_mut().zip([t, roll, pitch, heave]) {
+                c.push(v);
+            }
+            last_line = line_no;
         }
         let [t, roll, pitch, heave] = cols;
         let n = t.len();
         if n < 2 {
-            return Err((1, format!("needs at least 2 rows, has {n}")));
+            return Err((last_line, format!("needs at least 2 rows, has {n}")));
         }
-        let roll: Vec<f64> = roll.iter().map(|d| d.to_radians()).collect();
-        let pitch: Vec<f64> = pitch.iter().map(|d| d.to_radians()).collect();
-        Self::new(t, roll, pitch, heave).map_err(|e| (0, e.to_string()))
+        check_span(t[0], t[n - 1]).map_err(|why| (last_line, why))?;
+        Self::new(t, roll, pitch, heave).map_err(|e| (last_line, e.to_string()))
     }
 
     /// The record's time span `[first, last]`, s.
@@ -245,22 +250,39 @@ impl DeckRecord {
     }
 }
 
-fn check_row(row: usize, t: f64, roll: f64, pitch: f64, heave: f64) -> Result<(), String> {
+/// Why a row is not a deck sample: a time that is not finite or not after the
+/// `previous` row's, an angle (rad) not within ±90°, a heave not within ±20 m.
+fn check_row(
+    previous: Option<f64>,
+    t: f64,
+    roll: f64,
+    pitch: f64,
+    heave: f64,
+) -> Result<(), String> {
     let limit = std::f64::consts::FRAC_PI_2;
     if !t.is_finite() {
-        return Err(format!("deck record, row {row}: time_s is not finite"));
+        return Err("time_s is not finite".into());
+    }
+    if let Some(p) = previous
+        && t <= p
+    {
+        return Err(format!("time_s must increase strictly ({t} after {p})"));
     }
     for (name, v) in [("roll_deg", roll), ("pitch_deg", pitch)] {
         if !(v.is_finite() && v.abs() <= limit) {
-            return Err(format!(
-                "deck record, row {row}: {name} must be finite and within ±90°"
-            ));
+            return Err(format!("{name} must be finite and within ±90°"));
         }
     }
     if !(heave.is_finite() && heave.abs() <= 20.0) {
-        return Err(format!(
-            "deck record, row {row}: heave_m must be finite and within ±20 m"
-        ));
+        return Err("heave_m must be finite and within ±20 m".into());
+    }
+    Ok(())
+}
+
+/// A record spans at most a day.
+fn check_span(first: f64, last: f64) -> Result<(), String> {
+    if last - first > 86_400.0 {
+        return Err(format!("spans {} s, more than a day", last - first));
     }
     Ok(())
 }
@@ -335,6 +357,37 @@ mod tests {
         for (text, want) in cases {
             let (_, why) = DeckRecord::parse(text).unwrap_err();
             assert!(why.contains(want), "{text:?}: {why}");
+        }
+        // The line is the file's (1-based, blank lines counted), never 0.
+        let h = "time_s,roll_deg,pitch_deg,heave_m\n";
+        for (body, line, want) in [
+            (
+                "0,1,2,0\n\n1,1,95,0\n",
+                4,
+                "pitch_deg must be finite and within ±90°",
+            ),
+            (
+                "0,1,2,0\n1,1,2,0\n1,1,2,0\n",
+                4,
+                "time_s must increase strictly (1 after 1)",
+            ),
+            (
+                "0,1,2,0\n1,1,2,25\n",
+                3,
+                "heave_m must be finite and within ±20 m",
+            ),
+            ("0,1,2,0\n", 2, "needs at least 2 rows, has 1"),
+            (
+                "0,1,2,0\n90000,1,2,0\n",
+                3,
+                "spans 90000 s, more than a day",
+            ),
+        ] {
+            assert_eq!(
+                DeckRecord::parse(&format!("{h}{body}")).unwrap_err(),
+                (line, want.to_owned()),
+                "{body:?}"
+            );
         }
         let e = DeckRecord::load("/nonexistent/deck.csv")
             .unwrap_err()
