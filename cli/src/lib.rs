@@ -150,8 +150,10 @@ pub fn run(cli: Cli) -> Result<()> {
 /// # Errors
 /// The first flag outside its range, with `run`'s reason.
 pub fn check_demo_args(args: &DemoArgs) -> Result<()> {
-    let mut config = dmpc::TrialConfig::default();
-    config.time_limit_secs = args.duration;
+    let mut config = dmpc::TrialConfig {
+        time_limit_secs: args.duration,
+        ..dmpc::TrialConfig::default()
+    };
     config.multirotor.mpc.horizon = args.horizon;
     config.multirotor.start_m = [args.goal_x, args.goal_y, args.z_c];
     // The demo flies no platform: its MPC's start offset is not the demo's to check.
