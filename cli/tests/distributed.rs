@@ -20,6 +20,8 @@
 
 mod common;
 
+use std::io::{Read, Write};
+use std::net::{Shutdown, TcpListener, TcpStream};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -163,6 +165,123 @@ impl System {
         platform.wait_running();
         (world, multirotor, platform)
     }
+}
+
+/// A relay on loopback to the zenoh endpoint `to` that hands on every byte `delay` after
+/// it arrived, in order, both ways: a slow link. Returns the relay's endpoint.
+fn slow_relay(to: &str, delay: Duration) -> String {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let target = to.strip_prefix("tcp/").unwrap().to_owned();
+    std::thread::spawn(move || {
+        for inbound in listener.incoming() {
+            let Ok(inbound) = inbound else { return };
+            // The node behind may not listen yet.
+            let outbound = (0..3000).find_map(|_| {
+                let s = TcpStream::connect(&target).ok();
+                if s.is_none() {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                s
+            });
+            let Some(outbound) = outbound else { continue };
+            let (i, o) = (inbound.try_clone().unwrap(), outbound.try_clone().unwrap());
+            delayed_copy(i, outbound, delay);
+            delayed_copy(o, inbound, delay);
+        }
+    });
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// Copies `from` to `to`, each chunk `delay` after it was read.
+fn delayed_copy(mut from: TcpStream, mut to: TcpStream, delay: Duration) {
+    let (tx, rx) = std::sync::mpsc::channel::<(Instant, Vec<u8>)>();
+    std::thread::spawn(move || {
+        let mut buf = vec![0; 1 << 16];
+        while let Ok(n @ 1..) = from.read(&mut buf) {
+            if tx
+                .send((Instant::now() + delay, buf[..n].to_vec()))
+                .is_err()
+            {
+                return;
+            }
+        }
+    });
+    std::thread::spawn(move || {
+        for (due, bytes) in rx {
+            std::thread::sleep(due.saturating_duration_since(Instant::now()));
+            if to.write_all(&bytes).is_err() {
+                return;
+            }
+        }
+        let _ = to.shutdown(Shutdown::Write);
+    });
+}
+
+#[test]
+fn in_lockstep_a_slow_link_between_the_agents_changes_nothing_not_even_a_message_count() {
+    // Everything between the two agents takes 100 ms more: the platform connects only to
+    // a relay to the multirotor (it finds the world through the multirotor and connects
+    // to it directly). So the goals an agent sent after its peer's last step are still
+    // on their way when the world beats "finished": the platform's goal of the
+    // touchdown step (4.105 s, the multirotor's last at 4.10 s) in the nominal trial,
+    // the multirotor's of 6.82 to 6.86 s (the platform's last at 6.805 s) in the online
+    // one. Lockstep is the in-process trial whatever the delays, and the in-process
+    // trial counts every goal sent.
+    let timeout = "[distributed]\npeer_timeout_secs = 2.0\n";
+    let online = "strategy = \"gp-mean-var\"\n[gp]\nonline = true\n";
+    let mut differences = Vec::new();
+    for (name, toml) in [("nominal", String::new()), ("online", online.to_owned())] {
+        let sys = System::new(&format!("slow-link-{name}"), &(toml + timeout));
+        let in_process = json_of(&["run", sys.config.to_str().unwrap(), "--json"]);
+        let relay = slow_relay(&sys.multirotor_ep, Duration::from_millis(100));
+        let mut world = sys.world(0.0);
+        let mut multirotor = sys.multirotor();
+        let a = sys.args(
+            &["agent", "platform"],
+            "platform.json",
+            &["--connect", &relay],
+        );
+        let mut platform = Proc::spawn(&a, &sys.dir.join("platform.stderr"));
+        world.wait_running();
+        multirotor.wait_running();
+        platform.wait_running();
+        world.wait(Duration::from_secs(180));
+        multirotor.wait(Duration::from_secs(10));
+        platform.wait(Duration::from_secs(10));
+        let (w, m, p) = (
+            sys.report("world.json"),
+            sys.report("multirotor.json"),
+            sys.report("platform.json"),
+        );
+        let mut compare = |what: String, got: &Value, want: &Value| {
+            if got != want {
+                differences.push(format!("{name}: {what} {got}, in-process {want}"));
+            }
+        };
+        for k in ["outcome", "touchdown_time_secs", "touchdown_tilt_deg"] {
+            compare(k.into(), &w["result"][k], &in_process[k]);
+        }
+        compare(
+            "to the platform".into(),
+            &p["link"],
+            &in_process["messages_to_platform"],
+        );
+        compare(
+            "to the multirotor".into(),
+            &m["link"],
+            &in_process["messages_to_multirotor"],
+        );
+        // The goals were waited for, never given up on.
+        for (node, r) in [("world", &w), ("multirotor", &m), ("platform", &p)] {
+            compare(
+                format!("{node} waits timed out"),
+                &r["waits_timed_out"],
+                &0.into(),
+            );
+        }
+    }
+    assert!(differences.is_empty(), "{differences:#?}");
 }
 
 fn events(report: &Value, node: &str, event: &str) -> Vec<f64> {

@@ -228,12 +228,6 @@ fn without_wall_times(mut r: Value) -> Value {
         }
     }
     r["preflight"].as_object_mut().unwrap().remove("pad_port");
-    // The multirotor's goal of the touchdown period may or may not reach the platform
-    // before the node's `finished` does (it is never used).
-    r["messages_to_platform"]
-        .as_object_mut()
-        .unwrap()
-        .remove("sent");
     r
 }
 

@@ -29,8 +29,12 @@
 //! receiver's copy of the simulator's link model ([`crate::channel::SimChannel`], seeded
 //! from the trial as in-process), on its stamp in trial time. So a lockstep run is the
 //! in-process trial bit for bit, and latency and drops set in `[channel]` act exactly as
-//! they do there. Every wait is bounded by `distributed.peer_timeout_secs` of wall time;
-//! a node that is lost is not waited for.
+//! they do there. At the end, once the world beats `finished`, each agent still takes the
+//! peer's goals of the trial's last steps before it leaves (`LoopState::leaves`): they
+//! come peer to peer, a path that may be slower than the world's, and the in-process
+//! trial counts every goal sent, so the link's counters are the in-process ones too.
+//! Every wait is bounded by `distributed.peer_timeout_secs` of wall time; a node that is
+//! lost is not waited for.
 //!
 //! ## Real time
 //! The world integrates against the wall clock and applies the latest command of each
@@ -1140,6 +1144,45 @@ fn forget_peer_goal(me: &mut Me) {
     }
 }
 
+/// Hands the goals delivered by the modelled link to the agent's landing logic; each one
+/// its inbox rejects (outside the arena, out of order) is logged.
+fn receive_goals(me: &mut Me, goals: &mut Vec<GoalMessage>, log: &mut crate::net::RejectionLog) {
+    for g in goals.drain(..) {
+        let refused = match me {
+            Me::Multirotor(a) => a.receive(&g).err().map(|why| ("platform", why)),
+            Me::Platform(a) => a.receive(&g).err().map(|why| ("multirotor", why)),
+        };
+        if let Some((peer, why)) = refused {
+            log.note("goal", || format!("{peer} goal {g:?}: {why:?}"));
+        }
+    }
+}
+
+/// An agent's session (blocking on congestion in lockstep: every message goes out) and
+/// its ROS 2 streams, once the world and the peer are heard; it then beats `running`.
+fn open_agent_link(
+    kind: AgentKind,
+    config: &TrialConfig,
+    net: &NetConfig,
+    lockstep: bool,
+    ros2: &Ros2Config,
+) -> Result<(Link, Option<Ros2Streams>), DistributedError> {
+    let net = &NetConfig {
+        block_on_congestion: lockstep,
+        ..net.clone()
+    };
+    let mut link = Link::open(net, role_of(kind), config)?;
+    let ros = match kind {
+        AgentKind::Platform => Ros2Streams::open(&link.node, "dmpc_platform", ros2, false)?,
+        AgentKind::Multirotor => None,
+    };
+    let peer_role = role_of(other(kind));
+    let timeout_secs = config.distributed.startup_timeout_secs;
+    wait_for(&mut link, &[Role::World, peer_role], false, timeout_secs)?;
+    link.set_state(NodeState::Running);
+    Ok((link, ros))
+}
+
 /// Runs one agent as its own node until the world finishes; `on_running` is called once
 /// the world and the other agent are heard and the agent enters its loop.
 ///
@@ -1175,23 +1218,7 @@ pub fn run_agent(
     let mut link_in: SimChannel = seeds.channel_to(config, kind);
     let schedule = Schedule::of(config);
     let lockstep = matches!(timing, Timing::Lockstep { .. });
-
-    let net = &NetConfig {
-        block_on_congestion: lockstep,
-        ..net.clone()
-    };
-    let mut link = Link::open(net, role_of(kind), config)?;
-    let mut ros = match kind {
-        AgentKind::Platform => Ros2Streams::open(&link.node, "dmpc_platform", ros2, false)?,
-        AgentKind::Multirotor => None,
-    };
-    wait_for(
-        &mut link,
-        &[Role::World, peer_role],
-        false,
-        d.startup_timeout_secs,
-    )?;
-    link.set_state(NodeState::Running);
+    let (mut link, mut ros) = open_agent_link(kind, config, net, lockstep, ros2)?;
     on_running();
 
     let mut report = AgentReport::new(kind);
@@ -1211,8 +1238,19 @@ pub fn run_agent(
             &schedule,
             &mut report,
         );
-        if heard.finished {
-            break;
+        if heard.finished_wall.is_some() {
+            let peer_in = participating(link.status(peer_role));
+            if heard.leaves(
+                &schedule,
+                peer_in,
+                link.wall(),
+                d.peer_timeout_secs,
+                &mut report,
+            ) {
+                break;
+            }
+            link.beat(last_t)?;
+            continue;
         }
         let peer_was_up = peer_watch.up;
         let peer_up = peer_watch.update(&link, last_t, &mut report.events);
@@ -1263,13 +1301,9 @@ pub fn run_agent(
                 pose: &p,
                 peer_lost,
             };
+            receive_goals(&mut me, &mut inbox_buf, &mut goal_log);
             match &mut me {
                 Me::Multirotor(a) => {
-                    for g in inbox_buf.drain(..) {
-                        if let Err(why) = a.receive(&g) {
-                            goal_log.note("goal", || format!("platform goal {g:?}: {why:?}"));
-                        }
-                    }
                     let wave_offset_secs = seeds.wave_offset_secs;
                     multirotor_period(
                         a,
@@ -1282,11 +1316,6 @@ pub fn run_agent(
                     )?;
                 }
                 Me::Platform(a) => {
-                    for g in inbox_buf.drain(..) {
-                        if let Err(why) = a.receive(&g) {
-                            goal_log.note("goal", || format!("multirotor goal {g:?}: {why:?}"));
-                        }
-                    }
                     platform_period(a, &period, &mut link, ros.as_mut(), &mut report)?;
                 }
             }
@@ -1345,7 +1374,7 @@ impl AgentReport {
 
 /// What an agent's loop has heard from the wire: its vehicle's newest pose, the peer's
 /// goals and session, the world's clock (lockstep: the clock steps still to take; real
-/// time: the offset of the world's clock) and whether the world finished.
+/// time: the offset of the world's clock) and when the world finished.
 struct LoopState {
     kind: AgentKind,
     lockstep: bool,
@@ -1370,7 +1399,8 @@ struct LoopState {
     /// since: not waited for.
     peer_restarting: bool,
     peer_session: Option<u64>,
-    finished: bool,
+    /// The wall time the world's `finished` was first heard.
+    finished_wall: Option<f64>,
 }
 
 impl LoopState {
@@ -1389,18 +1419,34 @@ impl LoopState {
             newest_clock_step: 0,
             peer_restarting: false,
             peer_session: None,
-            finished: false,
+            finished_wall: None,
         }
     }
 
-    /// Takes the messages that arrive within 0.5 ms: poses, the peer's goals (into
-    /// `link_in`, the modelled link), the pad's tilt samples (into `learner`), the clock,
-    /// and the world's "finished".
+    /// Takes the messages that arrive within 0.5 ms ([`LoopState::take_one`]).
     fn take(
         &mut self,
         link: &mut Link,
         link_in: &mut SimChannel,
         mut learner: Option<&mut OnlineLearner>,
+        schedule: &Schedule,
+        report: &mut AgentReport,
+    ) {
+        for (m, _) in link.poll(Duration::from_micros(500)) {
+            let wall = link.wall();
+            self.take_one(&m, wall, link_in, learner.as_deref_mut(), schedule, report);
+        }
+    }
+
+    /// Takes one message, received at `wall` (s): a pose, the peer's goal (into
+    /// `link_in`, the modelled link), the pad's tilt sample (into `learner`), the clock,
+    /// or the world's "finished".
+    fn take_one(
+        &mut self,
+        m: &Message,
+        wall: f64,
+        link_in: &mut SimChannel,
+        learner: Option<&mut OnlineLearner>,
         schedule: &Schedule,
         report: &mut AgentReport,
     ) {
@@ -1411,64 +1457,107 @@ impl LoopState {
             AgentKind::Multirotor => Vehicle::Multirotor,
             AgentKind::Platform => Vehicle::Carrier,
         };
-        for (m, _) in link.poll(Duration::from_micros(500)) {
-            // A restart (a new session; not a peer back after a silence, which ran all
-            // along) needs no reset of the goal inbox: goals are renumbered on arrival
-            // (below), and the wire's numbers are judged per session by the transport.
-            // Only what the peer's loop itself sends (its heartbeats and goals) tells its
-            // session: a message this agent ignores (a command under the peer's id, seen
-            // through the world's links) changes nothing, or it would stop the lockstep
-            // waits for the peer's goals.
-            let from_peer_loop = match m.payload {
-                Payload::Heartbeat { role, .. } => role == peer_role,
-                Payload::Goal { agent, .. } => agent == peer,
-                _ => false,
-            };
-            if m.sender_id == peer_id && from_peer_loop {
-                if self.peer_session.is_some_and(|s| s != m.session) {
-                    self.peer_restarting = true;
-                    report.peer_restarts += 1;
-                }
-                self.peer_session = Some(m.session);
+        // A restart (a new session; not a peer back after a silence, which ran all
+        // along) needs no reset of the goal inbox: goals are renumbered on arrival
+        // (below), and the wire's numbers are judged per session by the transport.
+        // Only what the peer's loop itself sends (its heartbeats and goals) tells its
+        // session: a message this agent ignores (a command under the peer's id, seen
+        // through the world's links) changes nothing, or it would stop the lockstep
+        // waits for the peer's goals.
+        let from_peer_loop = match m.payload {
+            Payload::Heartbeat { role, .. } => role == peer_role,
+            Payload::Goal { agent, .. } => agent == peer,
+            _ => false,
+        };
+        if m.sender_id == peer_id && from_peer_loop {
+            if self.peer_session.is_some_and(|s| s != m.session) {
+                self.peer_restarting = true;
+                report.peer_restarts += 1;
             }
-            match m.payload {
-                Payload::Pose(p) if p.vehicle == my_vehicle && m.sender_id == WORLD_NODE_ID => {
-                    self.pose = Some((p, m.stamp_secs));
-                }
-                Payload::Goal { agent, .. } if agent == peer && m.sender_id == peer_id => {
-                    if let Some(mut g) = m.to_goal() {
-                        self.peer_goal_stamp = self.peer_goal_stamp.max(m.stamp_secs);
-                        if !self.lockstep {
-                            g.stamp_secs = link.wall() - self.clock_offset;
-                        }
-                        self.goals_taken += 1;
-                        g.seq = self.goals_taken;
-                        link_in.send(g.stamp_secs, g);
-                    }
-                }
-                Payload::TiltSample(sample) if m.sender_id == WORLD_NODE_ID => {
-                    if let Some(l) = learner.as_deref_mut() {
-                        let step = (m.stamp_secs / schedule.dt_secs).round() as u64;
-                        l.samples.push_back((step, sample));
-                        l.newest_stamp = l.newest_stamp.max(m.stamp_secs);
-                    }
-                }
-                Payload::Clock(c) if m.sender_id == WORLD_NODE_ID => {
-                    if self.lockstep {
-                        self.wait_goals_from.get_or_insert(c.step);
-                        self.newest_clock_step = self.newest_clock_step.max(c.step);
-                        self.clocks.push_back((c, link.wall()));
-                    } else {
-                        self.clock_offset = self.clock_offset.min(link.wall() - c.t_secs);
-                    }
-                }
-                Payload::Heartbeat {
-                    role: Role::World,
-                    state: NodeState::Finished,
-                } if m.sender_id == WORLD_NODE_ID => self.finished = true,
-                _ => {}
-            }
+            self.peer_session = Some(m.session);
         }
+        match m.payload {
+            Payload::Pose(p) if p.vehicle == my_vehicle && m.sender_id == WORLD_NODE_ID => {
+                self.pose = Some((p, m.stamp_secs));
+            }
+            Payload::Goal { agent, .. } if agent == peer && m.sender_id == peer_id => {
+                if let Some(mut g) = m.to_goal() {
+                    self.peer_goal_stamp = self.peer_goal_stamp.max(m.stamp_secs);
+                    if !self.lockstep {
+                        g.stamp_secs = wall - self.clock_offset;
+                    }
+                    self.goals_taken += 1;
+                    g.seq = self.goals_taken;
+                    link_in.send(g.stamp_secs, g);
+                }
+            }
+            Payload::TiltSample(sample) if m.sender_id == WORLD_NODE_ID => {
+                if let Some(l) = learner {
+                    let step = (m.stamp_secs / schedule.dt_secs).round() as u64;
+                    l.samples.push_back((step, sample));
+                    l.newest_stamp = l.newest_stamp.max(m.stamp_secs);
+                }
+            }
+            Payload::Clock(c) if m.sender_id == WORLD_NODE_ID => {
+                if self.lockstep {
+                    self.wait_goals_from.get_or_insert(c.step);
+                    self.newest_clock_step = self.newest_clock_step.max(c.step);
+                    self.clocks.push_back((c, wall));
+                } else {
+                    self.clock_offset = self.clock_offset.min(wall - c.t_secs);
+                }
+            }
+            Payload::Heartbeat {
+                role: Role::World,
+                state: NodeState::Finished,
+            } if m.sender_id == WORLD_NODE_ID => {
+                self.finished_wall.get_or_insert(wall);
+            }
+            _ => {}
+        }
+    }
+
+    /// Lockstep: whether the peer's goal of its step `j` has been taken (or is not
+    /// awaited: sent before this agent listened, or before a restarted peer was back).
+    /// Zenoh delivers one publisher's messages in order, so every earlier goal has been
+    /// taken too.
+    fn has_peer_goal_of(&self, j: u64, schedule: &Schedule) -> bool {
+        self.wait_goals_from.is_some_and(|f| j < f) || self.peer_goal_stamp >= schedule.time_secs(j)
+    }
+
+    /// Once the world finished, whether the agent may leave its loop (at wall time
+    /// `wall`, s). In lockstep, not before it has taken the peer's goals of every step of
+    /// the trial: those of the peer's last due step at or before the newest clock step
+    /// heard, whose commands the world waited for before it finished. A goal the peer
+    /// sent after this agent's last step reaches it by a path of its own (peer to
+    /// peer), which may be slower than the world's "finished"; the in-process trial
+    /// counts every goal sent, so the modelled link's `sent` and `dropped` are final only
+    /// then. The wait ends early when the peer is not participating (`peer_in`) or is
+    /// restarting, and after `timeout_secs` of wall time since "finished" (counted in
+    /// `waits_timed_out`). In real time it leaves at once.
+    fn leaves(
+        &self,
+        schedule: &Schedule,
+        peer_in: bool,
+        wall: f64,
+        timeout_secs: f64,
+        report: &mut AgentReport,
+    ) -> bool {
+        let Some(since) = self.finished_wall else {
+            return false;
+        };
+        if !self.lockstep || !peer_in || self.peer_restarting || self.wait_goals_from.is_none() {
+            return true;
+        }
+        let last = schedule.last_due(other(self.kind), self.newest_clock_step);
+        if last.is_none_or(|j| self.has_peer_goal_of(j, schedule)) {
+            return true;
+        }
+        if wall - since > timeout_secs {
+            report.waits_timed_out += 1;
+            return true;
+        }
+        false
     }
 
     /// Lockstep: the trial time of the next clock step due to this agent once it is ready
@@ -1501,10 +1590,7 @@ impl LoopState {
             };
             let goal_ok = !peer_up
                 || self.peer_restarting
-                || needed.is_none_or(|j| {
-                    self.wait_goals_from.is_some_and(|f| j < f)
-                        || self.peer_goal_stamp >= schedule.time_secs(j)
-                });
+                || needed.is_none_or(|j| self.has_peer_goal_of(j, schedule));
             // The pad's samples of the steps before this one (taken after their steps).
             let samples_ok = learner.is_none_or(|l| {
                 c.step.checked_sub(1).is_none_or(|j| {
@@ -1734,5 +1820,173 @@ mod tests {
         ));
         assert_eq!(e.to_string(), "ROS 2: DDS is not built in");
         assert!(std::error::Error::source(&e).is_none());
+    }
+
+    /// A message from `sender_id` stamped `t`.
+    fn msg(sender_id: u32, seq: u64, t: f64, payload: Payload) -> Message {
+        Message {
+            sender_id,
+            session: 7,
+            seq,
+            stamp_secs: t,
+            payload,
+        }
+    }
+
+    fn multirotor_goal(seq: u64, t: f64) -> Message {
+        let payload = Payload::Goal {
+            agent: AgentKind::Multirotor,
+            goal_m: [0.1, 0.2, 0.3],
+            landing_possible: false,
+        };
+        msg(MULTIROTOR_NODE_ID, seq, t, payload)
+    }
+
+    fn finished(t: f64) -> Message {
+        let payload = Payload::Heartbeat {
+            role: Role::World,
+            state: NodeState::Finished,
+        };
+        msg(WORLD_NODE_ID, 1, t, payload)
+    }
+
+    /// The platform's loop state fed, as in lockstep, the world's clocks of steps
+    /// `0..=last` and the multirotor's goal of each of its due steps, except the goals of
+    /// the steps after `goals_through`. Returns the state, its modelled link and the goals
+    /// fed.
+    fn platform_heard(
+        schedule: &Schedule,
+        last: u64,
+        goals_through: u64,
+    ) -> (LoopState, SimChannel, u64) {
+        let config = TrialConfig::default();
+        let mut link_in = TrialSeeds::of(&config).channel_to(&config, AgentKind::Platform);
+        let mut heard = LoopState::new(AgentKind::Platform, true);
+        let mut report = AgentReport::new(AgentKind::Platform);
+        let mut goals = 0;
+        for i in 0..=last {
+            let t = schedule.time_secs(i);
+            let due = [AgentKind::Multirotor, AgentKind::Platform].map(|a| schedule.is_due(a, i));
+            if due.contains(&true) {
+                let clock = Payload::Clock(Clock {
+                    step: i,
+                    t_secs: t,
+                    dt_secs: schedule.dt_secs,
+                });
+                let m = msg(WORLD_NODE_ID, i + 1, t, clock);
+                heard.take_one(&m, 0.0, &mut link_in, None, schedule, &mut report);
+            }
+            if due[0] && i <= goals_through {
+                goals += 1;
+                let m = multirotor_goal(goals, t);
+                heard.take_one(&m, 0.0, &mut link_in, None, schedule, &mut report);
+            }
+        }
+        (heard, link_in, goals)
+    }
+
+    /// The last step, at or before `i`, on which only the multirotor is due.
+    fn multirotor_only_step(schedule: &Schedule, i: u64) -> u64 {
+        (1..=i)
+            .rev()
+            .find(|&k| {
+                schedule.is_due(AgentKind::Multirotor, k)
+                    && !schedule.is_due(AgentKind::Platform, k)
+            })
+            .unwrap()
+    }
+
+    #[test]
+    fn an_agent_leaves_only_with_every_goal_the_peer_sent_in_the_trial() {
+        let schedule = Schedule::of(&TrialConfig::default());
+        // The trial ends on a step where only the multirotor ran: its goal of that step
+        // was never awaited by the platform, and here it arrives after the world's
+        // "finished" (the multirotor's direct link slower than the world's).
+        let last = multirotor_only_step(&schedule, 300);
+        let before = schedule.last_due(AgentKind::Multirotor, last - 1).unwrap();
+        let (mut heard, mut link_in, goals) = platform_heard(&schedule, last, before);
+        let mut report = AgentReport::new(AgentKind::Platform);
+        let t_end = schedule.time_secs(last + 1);
+        heard.take_one(
+            &finished(t_end),
+            10.0,
+            &mut link_in,
+            None,
+            &schedule,
+            &mut report,
+        );
+        assert_eq!(link_in.stats().sent, goals);
+        assert!(!heard.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        assert!(!heard.leaves(&schedule, true, 10.4, 0.5, &mut report));
+        // The last goal arrives: now every goal the multirotor sent is counted.
+        let m = multirotor_goal(goals + 1, schedule.time_secs(last));
+        heard.take_one(&m, 10.4, &mut link_in, None, &schedule, &mut report);
+        assert!(heard.leaves(&schedule, true, 10.4, 0.5, &mut report));
+        let expected = (0..=last)
+            .filter(|&i| schedule.is_due(AgentKind::Multirotor, i))
+            .count() as u64;
+        assert_eq!(link_in.stats().sent, expected);
+        assert_eq!(expected, goals + 1);
+        assert_eq!(report.waits_timed_out, 0);
+    }
+
+    #[test]
+    fn an_agent_waits_for_the_peers_last_goal_at_most_the_peer_timeout() {
+        let schedule = Schedule::of(&TrialConfig::default());
+        let last = multirotor_only_step(&schedule, 300);
+        let before = schedule.last_due(AgentKind::Multirotor, last - 1).unwrap();
+        let (mut heard, mut link_in, _) = platform_heard(&schedule, last, before);
+        let mut report = AgentReport::new(AgentKind::Platform);
+        assert!(!heard.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        heard.take_one(
+            &finished(1.0),
+            10.0,
+            &mut link_in,
+            None,
+            &schedule,
+            &mut report,
+        );
+        // The goal never comes: the agent leaves once 0.5 s of wall time have passed
+        // since "finished", and counts a timed-out wait.
+        assert!(!heard.leaves(&schedule, true, 10.5, 0.5, &mut report));
+        assert_eq!(report.waits_timed_out, 0);
+        assert!(heard.leaves(&schedule, true, 10.51, 0.5, &mut report));
+        assert_eq!(report.waits_timed_out, 1);
+        // A peer out of the loop, or restarting, is not waited for.
+        let mut report = AgentReport::new(AgentKind::Platform);
+        assert!(heard.leaves(&schedule, false, 10.0, 0.5, &mut report));
+        heard.peer_restarting = true;
+        assert!(heard.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        assert_eq!(report.waits_timed_out, 0);
+    }
+
+    #[test]
+    fn with_every_goal_taken_or_in_real_time_an_agent_leaves_at_finished() {
+        let schedule = Schedule::of(&TrialConfig::default());
+        let last = multirotor_only_step(&schedule, 300);
+        let (mut heard, mut link_in, goals) = platform_heard(&schedule, last, last);
+        let mut report = AgentReport::new(AgentKind::Platform);
+        heard.take_one(
+            &finished(1.0),
+            10.0,
+            &mut link_in,
+            None,
+            &schedule,
+            &mut report,
+        );
+        assert!(heard.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        assert_eq!(link_in.stats().sent, goals);
+        let mut real_time = LoopState::new(AgentKind::Platform, false);
+        assert!(!real_time.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        real_time.take_one(
+            &finished(1.0),
+            10.0,
+            &mut link_in,
+            None,
+            &schedule,
+            &mut report,
+        );
+        assert!(real_time.leaves(&schedule, true, 10.0, 0.5, &mut report));
+        assert_eq!(report.waits_timed_out, 0);
     }
 }
