@@ -156,11 +156,13 @@ fn write_deck_csv(
     std::fs::write(path, record.to_csv())
         .with_context(|| format!("--deck-csv {}: writing it", path.display()))?;
     let h = config.sea.as_ref().map_or(0.0, |s| s.history_secs);
+    let [_, end] = record.span_secs();
     eprintln!(
-        "deck motion written to {} ({} rows; the trial starts {h} s into it: pad wave --record {} --from {h})",
+        "deck motion written to {} ({} rows; the trial starts {h} s into it: pad wave --record {} --from {h}; to replay it in simulation, [sea] record with record_start_secs = {h}, [wave] random_phase = false and time_limit_secs at most {:.3})",
         path.display(),
         record.len(),
-        path.display()
+        path.display(),
+        end - h
     );
     Ok(())
 }
