@@ -346,6 +346,11 @@ fn run_refuses_to_write_its_deck_csv_over_its_own_configuration() {
             )],
         );
     }
+    let out = cli_in(&dir, &["run", "s.toml", "--rrd", "s.toml"]);
+    refused(
+        &out,
+        &["--rrd s.toml: is the configuration (s.toml); writing it would overwrite"],
+    );
     assert_eq!(std::fs::read_to_string(dir.join("s.toml")).unwrap(), text);
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -391,6 +396,24 @@ fn export_ocp_writes_one_file_per_solve_and_refuses_times_after_the_trial() {
         ],
     );
     assert!(!dir.join("later").exists());
+    // The tail of an --every window after the trial's end: said, with its count.
+    let out = cli_in(&dir, &["export-ocp", "--every", "0.5", "-o", "tail"]);
+    assert_eq!(out.code, Some(0), "{}", out.stderr);
+    let written = out.stdout.lines().count();
+    let missed = 61 - written;
+    assert!(
+        out.stderr.contains(&format!(
+            "the {missed} requested times from {} s to 30 s have no solve, and no file",
+            0.5 * written as f64
+        )),
+        "{written} written: {}",
+        out.stderr
+    );
+    assert!(
+        out.stderr.contains("warning: --every: the trial ended at "),
+        "{}",
+        out.stderr
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
