@@ -81,7 +81,9 @@ fn python() -> Option<PathBuf> {
     None
 }
 
-/// A domain id in 100..=200 no other test of this process uses, random across processes.
+/// A domain id in 1..=232 (0, ROS 2's default, is left to the machine's own ROS nodes)
+/// no other test of this process uses, random across processes: the domain is all that
+/// separates concurrent DDS test runs on one machine.
 fn domain() -> u32 {
     static NEXT: AtomicU32 = AtomicU32::new(0);
     let base = SystemTime::now()
@@ -90,8 +92,8 @@ fn domain() -> u32 {
         .subsec_nanos()
         ^ std::process::id().wrapping_mul(2_654_435_761);
     static BASE: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
-    let base = *BASE.get_or_init(|| base % 101);
-    100 + (base + NEXT.fetch_add(1, Ordering::Relaxed)) % 101
+    let base = *BASE.get_or_init(|| base % 232);
+    1 + (base + NEXT.fetch_add(1, Ordering::Relaxed)) % 232
 }
 
 /// The Cyclone peer: its stdout as JSON values, one a line.

@@ -71,7 +71,7 @@ pub enum GroundKind {
 }
 
 /// The ROS 2 node of a hardware trial (`pose.source = "ros2"`, `ground = "ros2"`): a
-/// node on rmw_zenoh's wire (`dmpc::ros2`), on a zenoh session of its own.
+/// node on rmw_zenoh's wire (`dmpc::ros2`), on a zenoh session of its own, or on DDS.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Ros2HwConfig {
@@ -83,10 +83,10 @@ pub struct Ros2HwConfig {
     /// The node's name.
     pub node_name: String,
     /// zenoh endpoints to connect to: rmw_zenoh's router (`ros2 run rmw_zenoh_cpp
-    /// rmw_zenohd`) listens on `tcp/127.0.0.1:7447` by default.
+    /// rmw_zenohd`) listens on `tcp/127.0.0.1:7447` by default. Not used over DDS.
     pub connect: Vec<String>,
     /// zenoh endpoints to listen on (loopback unless TLS or authentication, as for the
-    /// distributed nodes).
+    /// distributed nodes); refused over DDS, which uses none.
     pub listen: Vec<String>,
     /// The Husky's velocity command topic (`ground = "ros2"`).
     pub cmd_vel: String,
@@ -531,11 +531,20 @@ impl HwConfig {
         if let Some(id) = self.ros2.domain_id {
             names::domain_id(Some(id), None).map_err(|e| invalid("ros2.domain_id", e.reason))?;
         }
-        if self.uses_ros2() && self.ros2.connect.is_empty() && self.ros2.listen.is_empty() {
+        let zenoh = self.ros2.rmw == dmpc::ros2::Rmw::Zenoh;
+        if self.uses_ros2() && zenoh && self.ros2.connect.is_empty() && self.ros2.listen.is_empty()
+        {
             return Err(invalid(
                 "ros2.connect",
                 "the ROS 2 node needs an endpoint to connect to (rmw_zenoh's router, \
                  tcp/127.0.0.1:7447) or to listen on",
+            ));
+        }
+        if !zenoh && !self.ros2.listen.is_empty() {
+            return Err(invalid(
+                "ros2.listen",
+                "is a zenoh endpoint for rmw = \"zenoh\"; over DDS the node finds its peers by \
+                 DDS discovery and listens on no zenoh port (remove it, or set rmw = \"zenoh\")",
             ));
         }
         Ok(())

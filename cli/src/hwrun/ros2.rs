@@ -56,19 +56,25 @@ pub struct Ros2Session {
 
 impl Ros2Session {
     /// Opens the session of `[hw.ros2]` (its endpoints checked as the distributed nodes'
-    /// are: no listening off loopback without TLS or authentication).
+    /// are: no listening off loopback without TLS or authentication). Over DDS the zenoh
+    /// session has no endpoints (nothing rides on it; DDS discovers its peers itself).
     ///
     /// # Errors
     /// A bad domain id (`ROS_DOMAIN_ID`), an endpoint zenoh refuses.
     pub fn open(hw: &HwConfig) -> Result<Self> {
         let env = std::env::var("ROS_DOMAIN_ID").ok();
         let domain_id = names::domain_id(hw.ros2.domain_id, env.as_deref())?;
-        let node = Node::open(&NetConfig {
-            listen: hw.ros2.listen.clone(),
-            connect: hw.ros2.connect.clone(),
-            ..NetConfig::default()
-        })
-        .context("opening the ROS 2 node's zenoh session ([hw.ros2] connect/listen)")?;
+        let net = if hw.ros2.rmw == dmpc::ros2::Rmw::Zenoh {
+            NetConfig {
+                listen: hw.ros2.listen.clone(),
+                connect: hw.ros2.connect.clone(),
+                ..NetConfig::default()
+            }
+        } else {
+            NetConfig::default()
+        };
+        let node = Node::open(&net)
+            .context("opening the ROS 2 node's zenoh session ([hw.ros2] connect/listen)")?;
         Ok(Ros2Session { node, domain_id })
     }
 

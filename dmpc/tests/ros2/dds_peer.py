@@ -22,7 +22,8 @@ object a line; every line is flushed):
           "sensor-data" (ROS 2's rmw_qos_profile_sensor_data: best effort, volatile, keep
           last 5, what motion capture drivers commonly publish with). With --after N
           it first waits (up to S) until it has heard N samples of other publishers on
-          TOPIC, prints {"event": "intruding", "heard": N}, then publishes for S; with
+          TOPIC (with --after-twist T: N Twist samples on T), prints {"event":
+          "intruding", "heard": N}, then publishes for S; with
           --now-stamps every sample is stamped with the system clock when published (a
           second motion capture publisher whose poses would pass a staleness check).
   nodes   --domain D --secs S
@@ -206,15 +207,20 @@ def publish(args, dp):
     qos = PROFILES[args.qos]
     topic = Topic(dp, dds_topic(args.topic), PoseStamped_, qos=qos)
     writer = DataWriter(dp, topic, qos=qos)
-    reader = DataReader(dp, topic, qos=SENSOR_DATA_QOS) if args.after else None
+    reader = None
+    if args.after:
+        kind = Twist_ if args.after_twist else PoseStamped_
+        heard_on = Topic(dp, dds_topic(args.after_twist), Twist_, qos=QOS) \
+            if args.after_twist else topic
+        reader = DataReader(dp, heard_on, qos=SENSOR_DATA_QOS)
     emit({"event": "ready", "writer": writer.guid.bytes.hex()})
     if reader is not None:
         heard = 0
         t0 = time.time()
         while heard < args.after and time.time() - t0 < args.secs:
-            heard += sum(isinstance(x, PoseStamped_) for x in reader.take(N=100))
+            heard += sum(isinstance(x, kind) for x in reader.take(N=100))
             time.sleep(0.005)
-        emit({"event": "intruding", "heard": heard})
+        emit({"event": "intruding", "heard": heard, "at": time.time()})
     t0 = time.time()
     n = 0
     next_at = t0
@@ -265,6 +271,7 @@ def main():
     ap.add_argument("--poses")
     ap.add_argument("--qos", choices=sorted(PROFILES), default="default")
     ap.add_argument("--after", type=int, default=0)
+    ap.add_argument("--after-twist")
     ap.add_argument("--now-stamps", action="store_true")
     args = ap.parse_args()
     dp = DomainParticipant(args.domain)
