@@ -13,13 +13,13 @@ use solver::{AutoDiff, HessianMode, Settings, SolveError, Solver, Status};
 
 use crate::channel::{AgentKind, GoalInbox, GoalMessage, Rejection};
 use crate::config::GateStatistic;
-use crate::config::{CarrierKind, MultirotorConfig, PlatformConfig, SolveMode};
+use crate::config::{CarrierKind, MultirotorConfig, PlatformConfig, SolveMode, TouchdownConfig};
 use crate::freshness::{FreshnessLimits, PeerGoal};
 use crate::instance::{self, OcpInstance};
-use crate::models::Carrier;
 use crate::models::carrier::NU as CARRIER_NU;
 use crate::models::multirotor::{NU as MR_NU, NX as MR_NX};
 use crate::models::unicycle::NX as UC_NX;
+use crate::models::{Carrier, TiltingPad};
 use crate::mpc::multirotor::{self, MultirotorOcp, Param};
 use crate::mpc::platform::{self, CarrierOcp, HeadingTerm, PlatformOcp, PlatformWeights};
 use crate::mpc::usv_platform::{self, UsvPlatformOcp};
@@ -38,6 +38,25 @@ pub const HEADING_SETTLED_RAD: f64 = 0.15;
 /// that cannot be timed, and on a still deck the relative φ_open (`ρ_open · 0`) would be 0
 /// and λ_u* infinite (docs/DECISIONS.md, "A still deck").
 pub const PHI_OPEN_FLOOR_DEG: f64 = 0.25;
+
+/// The touchdown guard's share of the touchdown speed limit `v_td`: a descent whose last
+/// plan, with the pad's motion at the contact, meets the deck faster than `0.9 v_td`
+/// aborts, leaving the rest for what the plan does not model.
+pub const GUARD_SPEED_FRACTION: f64 = 0.9;
+
+/// The touchdown guard's share of the friction angle `atan μ_s`: a descent whose last plan
+/// meets the deck where the map's bound on the tilt exceeds `0.9 atan μ_s` aborts.
+pub const GUARD_FRICTION_FRACTION: f64 = 0.9;
+
+/// How far ahead the touchdown guard looks for the plan's contact, s: the plan made while
+/// the goal still descends lands later than it says, and a contact this near can still be
+/// braked (from 0.5 m/s at 7 m/s² of spare thrust in 36 mm).
+pub const GUARD_LOOKAHEAD_SECS: f64 = 0.3;
+
+/// The window over which the touchdown guard takes the deck's heave rate from its
+/// measured heave, s: five 50 Hz periods, so 5 mm of noise on the heave is 0.07 m/s on the
+/// rate.
+pub const HEAVE_RATE_WINDOW_SECS: f64 = 0.1;
 
 /// Where the multirotor is in the landing logic (SPEC 7.1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -63,6 +82,10 @@ pub enum AbortReason {
     /// The map has too few of its own measurements near the landing point at the
     /// horizon's wave phases (`multirotor.gate.min_samples`).
     MapUncertain,
+    /// The last plan reaches the deck within its horizon faster than the touchdown's speed
+    /// margin, or when the map's bound on the tilt there is beyond its friction margin
+    /// ([`MultirotorAgent::touchdown_guard`]).
+    UnsafeTouchdown,
 }
 
 /// The gate's view of the map over one horizon ([`MultirotorAgent::gate_prediction`]).
@@ -81,6 +104,8 @@ struct GatePrediction {
     lambda_u: f64,
     /// The map has the evidence to land (always, for a map whose evidence is not counted).
     evidence: bool,
+    /// `κ` of the bound `μ + κ σ` (0 on a map whose evidence is not counted).
+    kappa: f64,
 }
 
 impl Default for GatePrediction {
@@ -93,6 +118,7 @@ impl Default for GatePrediction {
             max_tilt_rad: 0.0,
             lambda_u: 0.0,
             evidence: true,
+            kappa: 0.0,
         }
     }
 }
@@ -106,6 +132,7 @@ impl AbortReason {
             AbortReason::LandingNotPossible => "landing-not-possible",
             AbortReason::SolverFailure => "solver-failure",
             AbortReason::MapUncertain => "map-uncertain",
+            AbortReason::UnsafeTouchdown => "unsafe-touchdown",
         }
     }
 }
@@ -264,6 +291,14 @@ pub struct MultirotorAgent {
     hold_above_deck_m: f64,
     /// The deck's measured heave, m ([`MultirotorAgent::set_deck_heave`]).
     deck_heave_m: f64,
+    /// The touchdown's limits the guard keeps a margin to
+    /// ([`MultirotorAgent::set_touchdown_limits`]).
+    touchdown: TouchdownConfig,
+    /// The pad's largest tilt rate, rad/s (the guard's bound on the deck's motion at an
+    /// off-centre contact).
+    pad_rate_rad_s: f64,
+    /// The deck's measured heave of the last [`HEAVE_RATE_WINDOW_SECS`], `(t, heave)`.
+    heave_history: std::collections::VecDeque<(f64, f64)>,
     solver: Solver<AutoDiff<MultirotorOcp, { multirotor::NZ }>>,
     goal_lb: [f64; 3],
     goal_ub: [f64; 3],
@@ -332,6 +367,9 @@ impl MultirotorAgent {
             pad_side_m,
             hold_above_deck_m: config.holding_height_m + 0.02,
             deck_heave_m: 0.0,
+            touchdown: TouchdownConfig::default(),
+            pad_rate_rad_s: TiltingPad::default().max_rate_rad_s,
+            heave_history: std::collections::VecDeque::new(),
             solver,
             goal_lb,
             goal_ub,
@@ -593,6 +631,7 @@ impl MultirotorAgent {
                 strategy::lambda_u_star(cfg.weights.w[2], cfg.holding_height_m, n, phi_open_rad)
             }),
             evidence,
+            kappa,
         }
     }
 
@@ -607,6 +646,8 @@ impl MultirotorAgent {
         gate: &GatePrediction,
         measured: &[f64; MR_NX],
         now_secs: f64,
+        q: [f64; 2],
+        unsafe_touchdown: bool,
     ) -> Option<AbortReason> {
         let cfg = &self.config;
         let mut abort = None;
@@ -618,6 +659,8 @@ impl MultirotorAgent {
                     abort = Some(AbortReason::LandingNotPossible);
                 } else if !gate.evidence {
                     abort = Some(AbortReason::MapUncertain);
+                } else if unsafe_touchdown {
+                    abort = Some(AbortReason::UnsafeTouchdown);
                 }
             }
             LandingPhase::Approach => {
@@ -629,8 +672,17 @@ impl MultirotorAgent {
                 // Latch only while the gate is closed (SPEC 7.1), unless it never closes:
                 // then there is no window to wait for.
                 let gate_closed = self.map.is_none() || gate.mean_ucb.sqrt() > gate.phi_open_rad;
+                // From the holding altitude only: the tilt term times the descent there (its
+                // landing function's slope vanishes below), and a vehicle still sinking after
+                // an abort is not ready.
+                let z_hold = self.deck_height_m + self.deck_heave_m + self.hold_above_deck_m;
+                // Over the pad: within ⅛ of its side of where its centre may be (a pad
+                // tilting at 135°/s moves the deck 0.15 m/s there).
+                let offset = self.pad_offset_bound_m([p[0], p[1]], q, now_secs, 0.0);
                 if fresh.is_some_and(|m| m.landing_possible)
                     && dist <= cfg.epsilon_q_m
+                    && p[2] >= z_hold - cfg.epsilon_q_m
+                    && offset <= 0.125 * self.pad_side_m
                     && gate.evidence
                     && (gate_closed || !gate.can_close)
                     && self.aborts.gave_up.is_none()
@@ -642,6 +694,11 @@ impl MultirotorAgent {
         if let Some(reason) = abort {
             self.phase = LandingPhase::Approach;
             self.aborts.record(reason, now_secs);
+            // The goal no lower than the vehicle: the approach's trust region then brakes
+            // the descent at once instead of following the goal down.
+            if measured[2].is_finite() {
+                self.goal[2] = self.goal[2].max(measured[2]).min(self.goal_ub[2]);
+            }
         }
         abort
     }
@@ -656,6 +713,130 @@ impl MultirotorAgent {
         }
     }
 
+    /// The touchdown's limits (`[touchdown]`, SPEC 8) and the pad's largest tilt rate and
+    /// range the touchdown guard uses ([`MultirotorAgent::touchdown_guard`]); the defaults'
+    /// until set.
+    pub fn set_touchdown_limits(&mut self, touchdown: &TouchdownConfig, pad: &TiltingPad) {
+        self.touchdown = touchdown.clone();
+        if pad.max_rate_rad_s.is_finite() && pad.max_rate_rad_s >= 0.0 {
+            self.pad_rate_rad_s = pad.max_rate_rad_s;
+        }
+    }
+
+    /// The deck's heave rate from its measured heave, m/s: the slope over the last
+    /// [`HEAVE_RATE_WINDOW_SECS`], `(h_now − h_first)/(t_now − t_first)` (0 before two
+    /// measurements, and off the sea, where the heave is not tracked and stays 0).
+    fn heave_rate_m_s(&self) -> f64 {
+        match (self.heave_history.front(), self.heave_history.back()) {
+            (Some(&(t0, h0)), Some(&(t1, h1))) if t1 > t0 => (h1 - h0) / (t1 - t0),
+            _ => 0.0,
+        }
+    }
+
+    /// Notes the deck's heave at `now_secs` for [`Self::heave_rate_m_s`].
+    fn note_heave(&mut self, now_secs: f64) {
+        if !now_secs.is_finite() {
+            return;
+        }
+        self.heave_history.push_back((now_secs, self.deck_heave_m));
+        while self
+            .heave_history
+            .front()
+            .is_some_and(|&(t, _)| now_secs - t > HEAVE_RATE_WINDOW_SECS + 1e-9)
+        {
+            self.heave_history.pop_front();
+        }
+    }
+
+    /// The touchdown guard: whether the last plan, made at `t_p`, meets the deck unsafely
+    /// within [`GUARD_LOOKAHEAD_SECS`]. Where the pad's centre will be is known only from
+    /// the platform's goal q* ([`Self::pad_offset_bound_m`]), so a stage `k` of the plan may
+    /// be `r_k` off the centre, where a deck tilted by `φ̄` (the map's largest predicted
+    /// tilt; 0 without a map) is up to `r_k sin φ̄` higher, and a heaving deck rising at
+    /// `ż⁺ = max(0, ż)` ([`Self::heave_rate_m_s`]) `ż⁺ (t_k − t)` higher. The first
+    /// stage with the feet at or below that,
+    /// `z_k − l_f ≤ z_d + ż⁺ (t_k − t) + min(r_k, ½ s) sin φ̄`, is the predicted contact.
+    /// A pad tilting at its largest rate `ω_max` moves the deck there by `ω_max r_k`, so the
+    /// contact is unsafe if `−v_z,k + ω_max r_k + ż⁺ > GUARD_SPEED_FRACTION · v_td`, if
+    /// `r_k > ¼ s` (half way to the
+    /// pad's edge), or (with a map) if the map's bound on the squared tilt at q* at stage
+    /// `k` or `k + 1`, `u_j = f_tilt(q*, t_j) + κ σ_j`, exceeds
+    /// `(GUARD_FRICTION_FRACTION · atan μ_s)²` or is not finite.
+    fn touchdown_guard(
+        &self,
+        gate: &GatePrediction,
+        q: [f64; 2],
+        [now_secs, t_wave_secs]: [f64; 2],
+        z_d: f64,
+    ) -> bool {
+        let states = &self.plan.states;
+        let stages = states.len() / MR_NX;
+        let l_f = self.config.feet_offset_m;
+        let dt = self.config.mpc.dt_secs;
+        let rise = gate
+            .max_tilt_rad
+            .clamp(0.0, std::f64::consts::FRAC_PI_2)
+            .sin();
+        let heave_rate = self.heave_rate_m_s().max(0.0);
+        let ahead_of = |k: usize| self.plan.t0_secs + dt * k as f64 - now_secs;
+        let offset_of = |k: usize| {
+            let p = &states[k * MR_NX..k * MR_NX + 2];
+            self.pad_offset_bound_m([p[0], p[1]], q, now_secs, ahead_of(k))
+        };
+        let half_side = 0.5 * self.pad_side_m;
+        let Some(k) = (1..stages).find(|&k| {
+            let deck = z_d + heave_rate * ahead_of(k).max(0.0);
+            states[k * MR_NX + 2] - l_f <= deck + offset_of(k).min(half_side) * rise
+        }) else {
+            return false;
+        };
+        if ahead_of(k) > GUARD_LOOKAHEAD_SECS {
+            return false;
+        }
+        let r = offset_of(k);
+        let speed = -states[k * MR_NX + 5] + self.pad_rate_rad_s * r + heave_rate;
+        if !(speed <= GUARD_SPEED_FRACTION * self.touchdown.max_speed_m_s && r <= 0.5 * half_side) {
+            tracing::debug!(
+                t = now_secs,
+                speed,
+                r,
+                "touchdown guard: too fast or off the pad"
+            );
+            return true;
+        }
+        let Some(map) = self.map.as_ref() else {
+            return false;
+        };
+        let limit = (GUARD_FRICTION_FRACTION * self.touchdown.friction.atan()).powi(2);
+        let map_prices_more = map.prices_more_than_tilt();
+        let steep = (k..=(k + 1).min(stages - 1)).any(|j| {
+            let t = t_wave_secs + ahead_of(j);
+            let tilt_sq = if map_prices_more {
+                map.tilt_sq(q, t)
+            } else {
+                map.eval(q, t).value
+            };
+            let sd = if gate.kappa > 0.0 {
+                map.variance(q, t).value.max(0.0).sqrt()
+            } else {
+                0.0
+            };
+            !(tilt_sq + gate.kappa * sd <= limit)
+        });
+        if steep {
+            tracing::debug!(t = now_secs, "touchdown guard: too steep");
+        }
+        steep
+    }
+
+    /// How far from the pad's centre a point `p` may be at `ahead` s from `now_secs`, m:
+    /// the centre is known only as the platform's goal q*, `a` old and moving at `|q̇*|`
+    /// (its last two goals), so `r = |p − q*| + |q̇*| (a + ahead)`.
+    fn pad_offset_bound_m(&self, p: [f64; 2], q: [f64; 2], now_secs: f64, ahead: f64) -> f64 {
+        let age = self.peer.age_secs(now_secs).unwrap_or(0.0);
+        (p[0] - q[0]).hypot(p[1] - q[1]) + self.peer.goal_speed_m_s() * (age + ahead.max(0.0))
+    }
+
     /// One period at trial time `now_secs` with the wave clock `t_wave_secs` and the
     /// measured state.
     pub fn step(
@@ -665,6 +846,7 @@ impl MultirotorAgent {
         measured: &[f64; MR_NX],
     ) -> MultirotorDecision {
         let (fresh, platform_goal) = self.peer_goal(now_secs);
+        self.note_heave(now_secs);
         let cfg = &self.config;
         let z_d = self.deck_height_m + self.deck_heave_m;
 
@@ -680,10 +862,19 @@ impl MultirotorAgent {
         let predicted_rms = mean_f.sqrt();
 
         // SPEC 7.1: abort, or latch.
-        let mut abort = self.abort_or_latch(fresh.as_ref(), &gate, measured, now_secs);
+        self.hold_above_deck_m = self.holding_altitude_m(gate.max_tilt_rad);
+        let unsafe_touchdown = self.phase == LandingPhase::Descent
+            && self.touchdown_guard(&gate, platform_goal, [now_secs, t_wave_secs], z_d);
+        let mut abort = self.abort_or_latch(
+            fresh.as_ref(),
+            &gate,
+            measured,
+            now_secs,
+            platform_goal,
+            unsafe_touchdown,
+        );
 
         let descending = self.phase == LandingPhase::Descent;
-        self.hold_above_deck_m = self.holding_altitude_m(gate.max_tilt_rad);
         let cfg = &self.config;
         let param = Param {
             platform_goal,
@@ -1524,6 +1715,88 @@ mod tests {
             g.to_string(),
             "gave-up: 5 aborted descents (last: landing-not-possible) at 3.430 s"
         );
+    }
+
+    #[test]
+    fn after_an_abort_the_multirotor_latches_again_only_from_the_holding_altitude() {
+        // A vehicle still sinking 9 cm below the holding altitude (1.18 m) after an abort,
+        // at its goal, with a fresh "possible": it used to latch there, where the landing
+        // function's slope is too small for the tilt term to hold it off a rising deck.
+        let mut a = agent(Strategy::Cooperative);
+        a.receive(&platform_msg(1, 0.0, true)).unwrap();
+        let mut low = HOVER;
+        low[2] = 1.09;
+        a.goal = [0.0, 0.0, 1.10];
+        let d = a.step(0.0, 0.0, &low);
+        assert_eq!((d.phase, d.abort), (LandingPhase::Approach, None));
+        // Within ε_q (5 cm) of the holding altitude it latches.
+        a.receive(&platform_msg(2, 0.02, true)).unwrap();
+        let mut held = HOVER;
+        held[2] = 1.14;
+        held[..2].copy_from_slice(&a.goal()[..2]);
+        a.goal[2] = 1.14;
+        assert_eq!(a.step(0.02, 0.02, &held).phase, LandingPhase::Descent);
+        // An abort lifts the goal to the vehicle: the approach brakes the sink at once.
+        a.goal[2] = 1.0;
+        a.receive(&platform_msg(3, 0.04, false)).unwrap();
+        let mut sinking = held;
+        sinking[2] = 1.08;
+        let d = a.step(0.04, 0.04, &sinking);
+        assert_eq!(d.abort, Some(AbortReason::LandingNotPossible));
+        assert!(a.goal()[2] >= 1.08 - 0.02 - 1e-9, "{:?}", a.goal());
+    }
+
+    /// A plan from `now` of 21 stages at `[x, 0]` sinking 1 cm per stage from 1.10 m at
+    /// `vz` m/s: the feet (3 cm below) reach the deck centre (1 m) at stage 7, 0.14 s ahead.
+    fn sinking_plan(a: &mut MultirotorAgent, now: f64, x: f64, vz: f64) {
+        a.plan.t0_secs = now;
+        a.plan.states = (0..21)
+            .flat_map(|k| [x, 0.0, 1.10 - 0.01 * f64::from(k), 0.0, 0.0, vz, 0.0, 0.0])
+            .collect();
+    }
+
+    #[test]
+    fn the_touchdown_guard_predicts_the_contact_s_speed_offset_and_tilt() {
+        let gate = GatePrediction::default();
+        let mut a = agent(Strategy::Cooperative);
+        a.receive(&platform_msg(1, 0.0, true)).unwrap();
+        a.step(0.0, 0.0, &HOVER);
+        // 0.3 m/s at the pad's centre: 0.3 ≤ 0.9 · 0.5.
+        sinking_plan(&mut a, 0.0, 0.0, -0.3);
+        assert!(!a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0));
+        // 0.5 m/s: beyond 0.45.
+        sinking_plan(&mut a, 0.0, 0.0, -0.5);
+        assert!(a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0));
+        // 0.3 m/s 6 cm off the centre, where the pad at 135°/s moves the deck by
+        // 2.356 · 0.06 = 0.141 m/s: 0.441 m/s, safe; 8 cm: 0.488 m/s, unsafe.
+        sinking_plan(&mut a, 0.0, 0.06, -0.3);
+        assert!(!a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0));
+        sinking_plan(&mut a, 0.0, 0.08, -0.3);
+        assert!(a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0));
+        // A plan that stays above the deck is safe at any speed.
+        sinking_plan(&mut a, 0.0, 0.0, -0.9);
+        assert!(!a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 0.5));
+        // The goal moving 0.2 m/s (its last two, 0.1 s apart) and 0.3 s old: the pad may be
+        // 0.2 · (0.3 + 0.14) = 8.8 cm away at the contact (stage 7):
+        // 0.35 + 2.356 · 0.088 = 0.56 m/s, unsafe.
+        let mut b = agent(Strategy::Cooperative);
+        b.receive(&platform_msg(1, 0.0, true)).unwrap();
+        b.step(0.1, 0.1, &HOVER);
+        let mut moved = platform_msg(2, 0.1, true);
+        moved.goal[0] = 0.02;
+        b.receive(&moved).unwrap();
+        b.step(0.4, 0.4, &HOVER);
+        sinking_plan(&mut b, 0.4, 0.02, -0.35);
+        assert!((b.peer.goal_speed_m_s() - 0.2).abs() < 1e-9);
+        assert!(b.touchdown_guard(&gate, [0.02, 0.0], [0.4, 0.4], 1.0));
+        // With the map (the harsh wave, 28° sin(π(5 + t)) at the origin): a contact at the
+        // crest (t = 0.5 s) is beyond 0.9 atan 0.3 = 15.0°; at the zero crossing it is not.
+        let mut m = agent(Strategy::UavTilt);
+        m.receive(&platform_msg(1, 0.0, true)).unwrap();
+        m.step(0.0, 0.0, &HOVER);
+        sinking_plan(&mut m, 0.0, 0.0, -0.3);
+        assert!(m.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.36], 1.0));
+        assert!(!m.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.86], 1.0));
     }
 
     #[test]

@@ -32,6 +32,8 @@ pub struct FreshnessLimits {
 pub struct PeerGoal {
     newest: Option<GoalMessage>,
     first_seen_secs: f64,
+    /// The goal before the newest (for [`PeerGoal::goal_speed_m_s`]).
+    previous: Option<GoalMessage>,
 }
 
 impl PeerGoal {
@@ -41,7 +43,7 @@ impl PeerGoal {
         match latest {
             None => *self = Self::default(),
             Some(m) if self.newest.as_ref() != Some(m) => {
-                self.newest = Some(*m);
+                self.previous = self.newest.replace(*m);
                 self.first_seen_secs = now_secs;
             }
             Some(_) => {}
@@ -66,6 +68,28 @@ impl PeerGoal {
     pub fn silence_secs(&self, now_secs: f64) -> Option<f64> {
         self.newest
             .map(|_| (now_secs - self.first_seen_secs).max(0.0))
+    }
+
+    /// How fast the other agent's goal moves, from its newest two, m/s:
+    /// `|g_n − g_{n−1}| / (t_n − t_{n−1})` in x-y by their stamps (0 before the second goal,
+    /// or for stamps that do not increase).
+    #[must_use]
+    pub fn goal_speed_m_s(&self) -> f64 {
+        match (self.newest, self.previous) {
+            (Some(n), Some(p)) if n.stamp_secs > p.stamp_secs => {
+                let d = (n.goal[0] - p.goal[0]).hypot(n.goal[1] - p.goal[1]);
+                let v = d / (n.stamp_secs - p.stamp_secs);
+                if v.is_finite() { v } else { 0.0 }
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// The newest goal's age at `now_secs`, `t_now − t_stamp`, s (0 for a stamp in the
+    /// future).
+    #[must_use]
+    pub fn age_secs(&self, now_secs: f64) -> Option<f64> {
+        self.newest.map(|m| (now_secs - m.stamp_secs).max(0.0))
     }
 
     /// The newest goal if it is fresh at `now_secs`: `s ≤ s_max` and `d ≤ d_max`.

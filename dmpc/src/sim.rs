@@ -613,11 +613,14 @@ pub fn build_agents(config: &TrialConfig, map_choice: &MapChoice) -> Result<Agen
     let z_d = pc.deck_height_m;
     let arena = pc.arena_half_width_m();
     let side = config.pad.side_m;
-    let multirotor = MultirotorAgent::new(mc, strategy, z_d, side, arena, Some(Rc::clone(&map)))
-        .map_err(|source| SimError::Solver {
-            agent: "multirotor",
-            source,
-        })?;
+    let mut multirotor =
+        MultirotorAgent::new(mc, strategy, z_d, side, arena, Some(Rc::clone(&map))).map_err(
+            |source| SimError::Solver {
+                agent: "multirotor",
+                source,
+            },
+        )?;
+    multirotor.set_touchdown_limits(&config.touchdown, &config.pad);
     let platform = PlatformAgent::new(
         pc,
         strategy,

@@ -633,6 +633,9 @@ impl TrialObserver for RerunRecorder {
                 AbortReason::MapUncertain => {
                     "the map has too few measurements near the landing point and phase"
                 }
+                AbortReason::UnsafeTouchdown => {
+                    "the plan's touchdown would exceed the speed or friction margin"
+                }
             };
             self.event(
                 TextLogLevel::WARN,
