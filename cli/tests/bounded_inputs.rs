@@ -139,9 +139,10 @@ fn every_reader_refuses_an_endless_stream_at_its_limit() {
     );
     let sea = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/sea.toml"))
         .unwrap()
+        // The table's header line, not its mentions in comments.
         .replace(
-            "[sea.state]",
-            "[sea]\nrecord = \"/dev/zero\"\n\n[sea.state]",
+            "\n[sea.state]\n",
+            "\n[sea]\nrecord = \"/dev/zero\"\n\n[sea.state]\n",
         );
     std::fs::write(dir.join("sea.toml"), sea).unwrap();
     let out = dmpc_cli(&["run", "sea.toml"], &dir);
