@@ -526,30 +526,22 @@ fn over_dds_a_cyclone_subscriber_receives_the_poses_and_commands() {
     );
 }
 
-/// The hardware dry run over DDS (`hw.ros2.rmw = "dds-loopback"`) with a second, best-effort
-/// publisher on `/cf1/pose`: Cyclone DDS's Python binding (`dmpc/tests/ros2/dds_peer.py`)
-/// waits until the trial runs (it has heard two of the loop's `cmd_vel`, so the loop has
-/// taken the lab's poses), then publishes a pose 3 m away at 100 Hz, freshly stamped (so
-/// that only the writer lock stands between it and the loop). A publisher that is there
-/// first becomes the source instead, and pre-flight refuses to start on its poses (the
-/// geofence), as on rmw_zenoh. The loop stays on the lab's writer: it lands as without
-/// the intruder, and the intruder's poses are refused and counted in the result's `ros2`
-/// block.
+/// The DDS dry run's intruder (`dds_peer.py publish --after 2 --after-twist
+/// /husky/cmd_vel`): a best-effort publisher of a pose 3 m away on `/cf1/pose`, freshly
+/// stamped, at 100 Hz for 2 s once the trial runs; its JSON lines on the receiver.
 #[cfg(feature = "dds")]
-#[test]
-fn over_dds_the_dry_run_refuses_a_second_publisher_and_lands() {
-    let Some(python) = python_with(&["cyclonedds"]) else {
-        return;
-    };
-    let dir = scratch("dds-hw");
-    let domain = dds_domain(1);
+fn spawn_intruder(
+    python: &std::path::Path,
+    domain: u32,
+    dir: &std::path::Path,
+) -> (std::process::Child, std::sync::mpsc::Receiver<Value>) {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../dmpc/tests/ros2/dds_peer.py");
     let xml = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2/cyclone_loopback.xml");
     let far = serde_json::json!([{
         "sec": 0, "nanosec": 0, "frame_id": "world",
         "position": [3.0, 0.0, 1.0], "orientation": [0.0, 0.0, 0.0, 1.0],
     }]);
-    let mut child = std::process::Command::new(&python)
+    let mut child = std::process::Command::new(python)
         .arg(&script)
         .args(["publish", "--domain", &domain.to_string(), "--secs", "2"])
         .args([
@@ -577,6 +569,27 @@ fn over_dds_the_dry_run_refuses_a_second_publisher_and_lands() {
             }
         }
     });
+    (child, lines)
+}
+
+/// The hardware dry run over DDS (`hw.ros2.rmw = "dds-loopback"`) with a second, best-effort
+/// publisher on `/cf1/pose`: Cyclone DDS's Python binding (`dmpc/tests/ros2/dds_peer.py`)
+/// waits until the trial runs (it has heard two of the loop's `cmd_vel`, so the loop has
+/// taken the lab's poses), then publishes a pose 3 m away at 100 Hz, freshly stamped (so
+/// that only the writer lock stands between it and the loop). A publisher that is there
+/// first becomes the source instead, and pre-flight refuses to start on its poses (the
+/// geofence), as on rmw_zenoh. The loop stays on the lab's writer: it lands as without
+/// the intruder, and the intruder's poses are refused and counted in the result's `ros2`
+/// block.
+#[cfg(feature = "dds")]
+#[test]
+fn over_dds_the_dry_run_refuses_a_second_publisher_and_lands() {
+    let Some(python) = python_with(&["cyclonedds"]) else {
+        return;
+    };
+    let dir = scratch("dds-hw");
+    let domain = dds_domain(1);
+    let (mut child, lines) = spawn_intruder(&python, domain, &dir);
     let ready = lines.recv_timeout(Duration::from_secs(20)).unwrap();
     assert_eq!(ready["event"], "ready", "{ready}");
 
