@@ -636,10 +636,13 @@ impl MultirotorAgent {
     }
 
     /// SPEC 7.1's landing phase, one period: a descent aborts on a stale goal, the
-    /// platform's "not possible" or lost evidence (the reason is returned and counted);
-    /// an approach latches into the descent on a fresh "possible" within `ε_q` of the
-    /// goal, with the map's evidence, while the gate is closed (or can never close), unless
-    /// the multirotor gave up.
+    /// platform's "not possible", lost evidence or an unsafe touchdown
+    /// ([`Self::touchdown_guard`]; the reason is returned and counted, and the goal lifted
+    /// to the vehicle); an approach latches into the descent on a fresh "possible" within
+    /// `ε_q` of the goal, at most `ε_q` below the holding altitude, within ⅛ of the pad's
+    /// side of where its centre q* may be ([`Self::pad_offset_bound_m`]), with the map's
+    /// evidence, while the gate is closed (or can never close), unless the multirotor gave
+    /// up.
     fn abort_or_latch(
         &mut self,
         fresh: Option<&GoalMessage>,
@@ -795,7 +798,8 @@ impl MultirotorAgent {
         }
         let r = offset_of(k);
         let speed = -states[k * MR_NX + 5] + self.pad_rate_rad_s * r + heave_rate;
-        if !(speed <= GUARD_SPEED_FRACTION * self.touchdown.max_speed_m_s && r <= 0.5 * half_side) {
+        let fast = speed.is_nan() || speed > GUARD_SPEED_FRACTION * self.touchdown.max_speed_m_s;
+        if fast || r.is_nan() || r > 0.5 * half_side {
             tracing::debug!(
                 t = now_secs,
                 speed,
@@ -821,7 +825,8 @@ impl MultirotorAgent {
             } else {
                 0.0
             };
-            !(tilt_sq + gate.kappa * sd <= limit)
+            let u = tilt_sq + gate.kappa * sd;
+            u.is_nan() || u > limit
         });
         if steep {
             tracing::debug!(t = now_secs, "touchdown guard: too steep");
@@ -875,7 +880,6 @@ impl MultirotorAgent {
         );
 
         let descending = self.phase == LandingPhase::Descent;
-        let cfg = &self.config;
         let param = Param {
             platform_goal,
             coupling_altitude_m: if descending {
@@ -892,16 +896,7 @@ impl MultirotorAgent {
         }
         .to_array();
 
-        // The goal altitude's trust region (SPEC 7.1 step 3).
-        let mut lb = self.goal_lb;
-        let mut ub = self.goal_ub;
-        lb[2] = (self.goal[2] - cfg.goal_step_m).max(self.goal_lb[2] + self.deck_heave_m);
-        let mut top = self.goal_ub[2];
-        if descending && cfg.gate.cap_at_holding {
-            // The gate holds the goal at the holding altitude, never above it (issue 21).
-            top = top.min(z_d + self.hold_above_deck_m);
-        }
-        ub[2] = (self.goal[2] + cfg.goal_step_m).min(top).max(lb[2]);
+        let (lb, ub) = self.goal_box(descending, z_d);
         let mut x0 = *measured;
         clamp_into(&mut x0, &self.state_lb, &self.state_ub);
         if std::mem::take(&mut self.capture) && x0.iter().all(|v| v.is_finite()) {
@@ -993,6 +988,23 @@ impl MultirotorAgent {
             phi_open_rad: phi_open,
             predicted_rms_tilt_rad: predicted_rms,
         }
+    }
+
+    /// The goal's box for this solve: the arena, and the goal altitude's trust region
+    /// (SPEC 7.1 step 3) `|g_z − g_z,prev| ≤ Δz_g` above the deck's floor; during a descent
+    /// with `gate.cap_at_holding`, no higher than the holding altitude above the deck `z_d`.
+    fn goal_box(&self, descending: bool, z_d: f64) -> ([f64; 3], [f64; 3]) {
+        let cfg = &self.config;
+        let mut lb = self.goal_lb;
+        let mut ub = self.goal_ub;
+        lb[2] = (self.goal[2] - cfg.goal_step_m).max(self.goal_lb[2] + self.deck_heave_m);
+        let mut top = self.goal_ub[2];
+        if descending && cfg.gate.cap_at_holding {
+            // The gate holds the goal at the holding altitude, never above it (issue 21).
+            top = top.min(z_d + self.hold_above_deck_m);
+        }
+        ub[2] = (self.goal[2] + cfg.goal_step_m).min(top).max(lb[2]);
+        (lb, ub)
     }
 
     /// The platform's goal message if fresh, and its goal `[x, y]` (the newest one

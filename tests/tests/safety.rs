@@ -5,7 +5,7 @@
 //! The tilt-blind baselines (cooperative, usv-tilt) may touch down steep: that is the
 //! paper's comparison.
 
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::unwrap_used, clippy::float_cmp)] // amplitudes compared as drawn
 
 use dmpc::agent::AbortReason;
 use dmpc::experiment::Condition;
