@@ -369,3 +369,53 @@ fn survey() {
     }
     println!("SUMMARY\n{summary}");
 }
+
+/// Which testbed effects the testbed's violations need (`--ignored --nocapture`): each
+/// violating trial of 9 starts × 4 seeds rerun with one effect switched off at a time; an
+/// effect whose removal makes the touchdown safe is named.
+#[test]
+#[ignore = "a survey of a few hundred trials, run by hand"]
+fn testbed_attribution() {
+    use dmpc::realism::{Effect, RealismConfig};
+    let gp = exp3_gp();
+    let mut trials = Vec::new();
+    for strategy in Strategy::ALL.into_iter().filter(|s| !s.uses_predictor()) {
+        for start in STARTS {
+            for seed in 0..4 {
+                let mut c = base(strategy, seed, start);
+                c.realism = RealismConfig::testbed();
+                trials.push((format!("{strategy} {start:?} seed {seed}"), c));
+            }
+        }
+    }
+    let results = run_all(&trials, &gp);
+    let bad: Vec<(String, TrialConfig)> = trials
+        .into_iter()
+        .zip(&results)
+        .filter(|((_, c), r)| violation(c, r).is_some())
+        .map(|(t, _)| t)
+        .collect();
+    let mut needed = std::collections::BTreeMap::new();
+    for effect in Effect::ALL {
+        let off: Vec<(String, TrialConfig)> = bad
+            .iter()
+            .map(|(id, c)| {
+                let mut c = c.clone();
+                c.realism.switch_off(effect);
+                (id.clone(), c)
+            })
+            .collect();
+        for ((id, c), r) in off.iter().zip(run_all(&off, &gp)) {
+            if violation(c, &r).is_none() {
+                needed
+                    .entry(id.clone())
+                    .or_insert_with(Vec::new)
+                    .push(effect.table());
+            }
+        }
+    }
+    println!(
+        "{} testbed violations; safe with one effect off: {needed:#?}",
+        bad.len()
+    );
+}
