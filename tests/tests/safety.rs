@@ -296,6 +296,19 @@ fn survey() {
             groups.push((format!("{strategy} online 9x12"), v));
         }
     }
+    if which.contains("exp3") {
+        for strategy in [Strategy::GpMean, Strategy::GpMeanVar] {
+            let mut v = Vec::new();
+            for start in [[0.5, 0.5], [0.5, -0.5], [-0.5, 0.0]] {
+                for seed in 0..10 {
+                    let mut c = base(strategy, seed, start);
+                    c.gp.online = true;
+                    v.push((format!("{strategy} online {start:?} seed {seed}"), c));
+                }
+            }
+            groups.push((format!("{strategy} online exp3 3x10"), v));
+        }
+    }
     if which.is_empty() || which.contains("comms") {
         for strategy in [Strategy::Proposed, Strategy::Cooperative, Strategy::UavTilt] {
             let conds: Vec<Condition> = [0.4, 0.5, 0.7, 1.0, 1.2]
