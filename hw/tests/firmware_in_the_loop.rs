@@ -187,8 +187,39 @@ impl Sim {
         }
     }
 
-    fn last_rx(&self) -> u64 {
-        self.log.lock().unwrap().rx.last().map_or(0, |r| r.0)
+    /// The simulated cycle at which the UART was handed the `byte`-th host byte (counting
+    /// from 1 since the simulation started), waiting (real time) until the harness has
+    /// reported it. The harness prints `@@rx` before the firmware can answer, but the
+    /// thread that parses its output may run after the host has read the reply, so the
+    /// log is only complete once it is waited for.
+    fn rx_cycle_of_byte(&self, byte: usize) -> u64 {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let mut total = 0;
+            for &(cycle, n) in &self.log.lock().unwrap().rx {
+                total += n;
+                if total >= byte {
+                    return cycle;
+                }
+            }
+            assert!(
+                Instant::now() < deadline,
+                "byte {byte} never reached the UART"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Simulated cycles at which the firmware received the end of the first and of the
+    /// last of `frames` equal host frames of `len` bytes, the only host traffic so far.
+    /// Every one is a valid SET_TILT that resets the watchdog, so the last one (a retry's,
+    /// if the driver retried) is the command the watchdog counts from.
+    fn command_frames(&self, frames: u64, len: usize) -> (u64, u64) {
+        let frames = usize::try_from(frames).unwrap();
+        (
+            self.rx_cycle_of_byte(len),
+            self.rx_cycle_of_byte(frames * len),
+        )
     }
 }
 
@@ -311,24 +342,29 @@ fn out_of_range_is_clamped_and_malformed_frames_are_nacked() {
     );
 }
 
-#[test]
-fn servo_pulses_show_centres_rate_limit_and_watchdog() {
-    let sim = Sim::start();
-    let mut pad = sim.pad();
-    sim.wait_frames(3);
-    for ch in 0..4 {
-        let p = *sim.pulses(ch, 0).last().unwrap();
-        assert!(
-            (p.width_us() - centre_us(ch)).abs() <= 0.5,
-            "channel {ch} at level: {p:?}"
-        );
+/// Length in bytes of a SET_TILT frame on the wire.
+fn set_tilt_len() -> usize {
+    Request::SetTilt {
+        pitch_cdeg: 0,
+        roll_cdeg: 0,
     }
-    let before = sim.last_rise();
-    pad.set_tilt(40f64.to_radians(), (-20f64).to_radians())
-        .unwrap();
-    let command_at = sim.last_rx();
-    sim.wait_frames(45);
+    .to_frame(0)
+    .encode()
+    .as_slice()
+    .len()
+}
 
+/// Checks pitch A's ramp to 40°, its hold and the watchdog's levelling after a
+/// SET_TILT(40°, −20°) whose first frame reached the UART at cycle `first_at` and whose
+/// last (the one the watchdog counts from; a retry's if the driver retried) at
+/// `command_at`, with `before` a cycle before either. Returns the cycle of the first
+/// levelling pitch B pulse.
+///
+/// The ramp starts with the first frame; a retry arriving `s` frame starts later resets
+/// the watchdog `s` frames later, so the hold lasts frames 15..25 + s after the first
+/// step, and the first levelling pitch B pulse rises, 10 ms into its frame, between 500
+/// and 520 ms of simulated time after `command_at` (the frame boundary quantises it).
+fn check_tilt_and_watchdog(sim: &Sim, before: u64, first_at: u64, command_at: u64) -> u64 {
     // Pitch A (hardware PWM): one pulse per 20 ms frame.
     let pitch_a = sim.pulses(0, before);
     for w in pitch_a.windows(2) {
@@ -339,6 +375,8 @@ fn servo_pulses_show_centres_rate_limit_and_watchdog() {
         .iter()
         .position(|w| (w - centre_us(0)).abs() > 1.0)
         .expect("pitch A never moved");
+    let frame_after = |at: u64| pitch_a.iter().position(|p| p.rise > at).unwrap();
+    let shift = frame_after(command_at) - frame_after(first_at);
     // 40° at 2.7° per frame: 14 steps of 27 µs and one of 13 µs, then a hold.
     for k in 0..15 {
         let cdeg = (270 * (k as i16 + 1)).min(4000);
@@ -360,16 +398,17 @@ fn servo_pulses_show_centres_rate_limit_and_watchdog() {
         (rate_deg_s - 135.0).abs() < 1.0,
         "fastest slew {rate_deg_s} °/s"
     );
-    // Held for frames 15..25 after the first step, then the watchdog levels it.
-    for k in 14..25 {
+    // Held from frame 15 after the first step until the watchdog levels it.
+    for k in 14..25 + shift {
         assert!(
             (widths[k0 + k] - expected_us(0, 4000)).abs() <= 0.5,
-            "hold at {k}"
+            "hold at {k} (command frame {shift} frames after the first)"
         );
     }
     assert!(
-        (widths[k0 + 25] - expected_us(0, 3730)).abs() <= 0.5,
-        "levelling starts at frame 26"
+        (widths[k0 + 25 + shift] - expected_us(0, 3730)).abs() <= 0.5,
+        "levelling starts at frame {} (command frame {shift} frames after the first)",
+        26 + shift
     );
     assert!(
         (widths.last().unwrap() - centre_us(0)).abs() <= 0.5,
@@ -387,8 +426,8 @@ fn servo_pulses_show_centres_rate_limit_and_watchdog() {
         );
     }
 
-    // Watchdog timing from the command's arrival: the B pulses rise 10 ms into the
-    // frame whose start applied the level target.
+    // Watchdog timing from the command's arrival, in simulated cycles: the B pulses rise
+    // 10 ms into the frame whose start applied the level target.
     let pitch_b = sim.pulses(2, command_at);
     let first_down = pitch_b
         .windows(2)
@@ -400,6 +439,98 @@ fn servo_pulses_show_centres_rate_limit_and_watchdog() {
     assert!(
         (499.0..=522.0).contains(&level_ms),
         "levelling began {level_ms} ms after the command"
+    );
+    first_down.rise
+}
+
+#[test]
+fn servo_pulses_show_centres_rate_limit_and_watchdog() {
+    let sim = Sim::start();
+    let mut pad = sim.pad();
+    sim.wait_frames(3);
+    for ch in 0..4 {
+        let p = *sim.pulses(ch, 0).last().unwrap();
+        assert!(
+            (p.width_us() - centre_us(ch)).abs() <= 0.5,
+            "channel {ch} at level: {p:?}"
+        );
+    }
+    let before = sim.last_rise();
+    pad.set_tilt(40f64.to_radians(), (-20f64).to_radians())
+        .unwrap();
+    // The driver may have retried (a slowed simulation answers after its timeout): the
+    // frames it wrote are the only host traffic, each acted on by the firmware.
+    let (first_at, command_at) = sim.command_frames(pad.stats().attempts, set_tilt_len());
+    sim.wait_frames(45);
+    check_tilt_and_watchdog(&sim, before, first_at, command_at);
+}
+
+/// The simulated port with the firmware's first reply swallowed: the first read after
+/// the first write consumes that reply, waits until the simulation has run `frames` more
+/// frames and reports nothing, so the driver's first attempt times out whatever the
+/// machine's load and its retry reaches the firmware at least `frames` frames later.
+struct DropFirstReply<'a> {
+    port: SerialTransport,
+    sim: &'a Sim,
+    frames: u64,
+    writes: u32,
+    dropped: bool,
+}
+
+impl Transport for DropFirstReply<'_> {
+    fn write_all(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.writes += 1;
+        self.port.write_all(bytes)
+    }
+
+    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> std::io::Result<usize> {
+        if self.writes == 1 && !self.dropped {
+            self.dropped = true;
+            let _ = read_reply(&mut self.port);
+            self.sim.wait_frames(self.frames);
+            return Ok(0);
+        }
+        self.port.read(buf, timeout)
+    }
+
+    fn reconnect(&mut self) -> std::io::Result<()> {
+        self.port.reconnect()
+    }
+}
+
+#[test]
+fn watchdog_counts_from_the_retry_the_firmware_acted_on() {
+    let sim = Sim::start();
+    let port = DropFirstReply {
+        port: sim.port(),
+        sim: &sim,
+        frames: 4,
+        writes: 0,
+        dropped: false,
+    };
+    let config = PadConfig {
+        timeout: Duration::from_millis(300),
+        ..PadConfig::default()
+    };
+    let mut pad = Pad::new(port, config).unwrap();
+    sim.wait_frames(3);
+    let before = sim.last_rise();
+    pad.set_tilt(40f64.to_radians(), (-20f64).to_radians())
+        .unwrap();
+    assert_eq!((pad.stats().attempts, pad.stats().timeouts), (2, 1));
+    let (first_at, command_at) = sim.command_frames(2, set_tilt_len());
+    assert!(
+        command_at - first_at >= 4 * FRAME_CYCLES,
+        "the retry reached the UART {} cycles after the first frame",
+        command_at - first_at
+    );
+    sim.wait_frames(50);
+    let first_down = check_tilt_and_watchdog(&sim, before, first_at, command_at);
+    // Measured from the first frame instead, the retry's delay would be counted too.
+    let from_first_ms = (first_down - FRAME_CYCLES / 2 - first_at) as f64 / 16_000.0;
+    assert!(
+        from_first_ms >= 499.0 + 80.0,
+        "levelling {from_first_ms} ms after the first frame"
     );
 }
 
