@@ -179,7 +179,11 @@ impl Sim {
 
     /// Waits (real time) until the simulation has produced `frames` more frames.
     fn wait_frames(&self, frames: u64) {
-        let target = self.last_rise() + frames * FRAME_CYCLES;
+        self.wait_until(self.last_rise() + frames * FRAME_CYCLES);
+    }
+
+    /// Waits (real time) until a pulse has risen at or after simulated cycle `target`.
+    fn wait_until(&self, target: u64) {
         let deadline = Instant::now() + Duration::from_secs(30);
         while self.last_rise() < target {
             assert!(Instant::now() < deadline, "simulation stalled");
@@ -461,14 +465,15 @@ fn servo_pulses_show_centres_rate_limit_and_watchdog() {
     // The driver may have retried (a slowed simulation answers after its timeout): the
     // frames it wrote are the only host traffic, each acted on by the firmware.
     let (first_at, command_at) = sim.command_frames(pad.stats().attempts, set_tilt_len());
-    sim.wait_frames(45);
+    sim.wait_until(command_at + 45 * FRAME_CYCLES);
     check_tilt_and_watchdog(&sim, before, first_at, command_at);
 }
 
 /// The simulated port with the firmware's first reply swallowed: the first read after
-/// the first write consumes that reply, waits until the simulation has run `frames` more
-/// frames and reports nothing, so the driver's first attempt times out whatever the
-/// machine's load and its retry reaches the firmware at least `frames` frames later.
+/// the first write consumes that reply, waits until the simulation has run `frames`
+/// frames past the first frame's arrival (simulated cycles) and reports nothing, so the
+/// driver's first attempt times out whatever the machine's load and its retry reaches
+/// the firmware at least `frames` frames after the first frame.
 struct DropFirstReply<'a> {
     port: SerialTransport,
     sim: &'a Sim,
@@ -487,7 +492,8 @@ impl Transport for DropFirstReply<'_> {
         if self.writes == 1 && !self.dropped {
             self.dropped = true;
             let _ = read_reply(&mut self.port);
-            self.sim.wait_frames(self.frames);
+            let first_at = self.sim.rx_cycle_of_byte(set_tilt_len());
+            self.sim.wait_until(first_at + self.frames * FRAME_CYCLES);
             return Ok(0);
         }
         self.port.read(buf, timeout)
@@ -524,7 +530,7 @@ fn watchdog_counts_from_the_retry_the_firmware_acted_on() {
         "the retry reached the UART {} cycles after the first frame",
         command_at - first_at
     );
-    sim.wait_frames(50);
+    sim.wait_until(command_at + 45 * FRAME_CYCLES);
     let first_down = check_tilt_and_watchdog(&sim, before, first_at, command_at);
     // Measured from the first frame instead, the retry's delay would be counted too.
     let from_first_ms = (first_down - FRAME_CYCLES / 2 - first_at) as f64 / 16_000.0;
