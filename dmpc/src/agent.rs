@@ -58,6 +58,23 @@ pub const GUARD_LOOKAHEAD_SECS: f64 = 0.3;
 /// rate.
 pub const HEAVE_RATE_WINDOW_SECS: f64 = 0.1;
 
+/// The window over which the approach takes the deck's crest from its measured heave, s:
+/// longer than the sea's wave periods (about 2 s at `H_s` 0.4 m), so a vehicle holding
+/// above the crest is not caught by the deck rising under it.
+pub const HEAVE_CREST_WINDOW_SECS: f64 = 3.0;
+
+/// Why the touchdown guard aborts a descent ([`MultirotorAgent::touchdown_guard`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GuardTrip {
+    /// Faster than the speed margin, or too far off the pad's centre.
+    FastOrOff,
+    /// The map's bound on the tilt beyond the friction margin.
+    MapSteep,
+    /// The deck's measured tilt, carried on at its rate to the contact, beyond the
+    /// friction margin while the map's bound was not.
+    MeasuredSteep,
+}
+
 /// Where the multirotor is in the landing logic (SPEC 7.1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -297,8 +314,18 @@ pub struct MultirotorAgent {
     /// The pad's largest tilt rate, rad/s (the guard's bound on the deck's motion at an
     /// off-centre contact).
     pad_rate_rad_s: f64,
-    /// The deck's measured heave of the last [`HEAVE_RATE_WINDOW_SECS`], `(t, heave)`.
-    heave_history: std::collections::VecDeque<(f64, f64)>,
+    /// The deck's measured tilt, rad ([`MultirotorAgent::set_deck_tilt`]; `None` off the
+    /// sea, where the vehicle does not measure the deck).
+    deck_tilt_rad: Option<f64>,
+    /// The touchdown guard measured the deck steeper than the map's bound allowed
+    /// ([`GuardTrip::MeasuredSteep`]): the descent does not latch again on this map.
+    map_contradicted: bool,
+    /// The deck's measured heave of the last [`HEAVE_CREST_WINDOW_SECS`], `(t, heave)`
+    /// ([`MultirotorAgent::heave_crest_m`]).
+    crest_history: std::collections::VecDeque<(f64, f64)>,
+    /// The deck's measured heave and tilt of the last [`HEAVE_RATE_WINDOW_SECS`],
+    /// `(t, heave, tilt)` (the tilt NaN while not measured).
+    heave_history: std::collections::VecDeque<(f64, f64, f64)>,
     solver: Solver<AutoDiff<MultirotorOcp, { multirotor::NZ }>>,
     goal_lb: [f64; 3],
     goal_ub: [f64; 3],
@@ -369,6 +396,9 @@ impl MultirotorAgent {
             deck_heave_m: 0.0,
             touchdown: TouchdownConfig::default(),
             pad_rate_rad_s: TiltingPad::default().max_rate_rad_s,
+            deck_tilt_rad: None,
+            map_contradicted: false,
+            crest_history: std::collections::VecDeque::new(),
             heave_history: std::collections::VecDeque::new(),
             solver,
             goal_lb,
@@ -678,7 +708,7 @@ impl MultirotorAgent {
                 // From the holding altitude only: the tilt term times the descent there (its
                 // landing function's slope vanishes below), and a vehicle still sinking after
                 // an abort is not ready.
-                let z_hold = self.deck_height_m + self.deck_heave_m + self.hold_above_deck_m;
+                let z_hold = self.deck_height_m + self.heave_crest_m() + self.hold_above_deck_m;
                 // Over the pad: within ⅛ of its side of where its centre may be (a pad
                 // tilting at 135°/s moves the deck 0.15 m/s there).
                 let offset = self.pad_offset_bound_m([p[0], p[1]], q, now_secs, 0.0);
@@ -687,6 +717,7 @@ impl MultirotorAgent {
                     && p[2] >= z_hold - cfg.epsilon_q_m
                     && offset <= 0.125 * self.pad_side_m
                     && gate.evidence
+                    && !self.map_contradicted
                     && (gate_closed || !gate.can_close)
                     && self.aborts.gave_up.is_none()
                 {
@@ -716,6 +747,29 @@ impl MultirotorAgent {
         }
     }
 
+    /// The deck's measured tilt `φ_m = arccos(cos α cos β)`, rad (at sea, with the heave):
+    /// the touchdown guard also bounds the tilt at contact by `φ_m + max(0, φ̇_m) τ`
+    /// ([`MultirotorAgent::touchdown_guard`]). A non-finite value is ignored.
+    pub fn set_deck_tilt(&mut self, tilt_rad: f64) {
+        if tilt_rad.is_finite() {
+            self.deck_tilt_rad = Some(tilt_rad.clamp(0.0, std::f64::consts::FRAC_PI_2));
+        }
+    }
+
+    /// The deck's measured tilt `φ_m` and its rate over the last
+    /// [`HEAVE_RATE_WINDOW_SECS`], `(φ_now − φ_first)/(t_now − t_first)`, rad and rad/s
+    /// (`None` while the tilt is not measured; a rate of 0 before two measurements).
+    fn measured_tilt(&self) -> Option<(f64, f64)> {
+        let tilt = self.deck_tilt_rad?;
+        let rate = match (self.heave_history.front(), self.heave_history.back()) {
+            (Some(&(t0, _, a0)), Some(&(t1, _, a1))) if t1 > t0 && a0.is_finite() => {
+                (a1 - a0) / (t1 - t0)
+            }
+            _ => 0.0,
+        };
+        Some((tilt, if rate.is_finite() { rate } else { 0.0 }))
+    }
+
     /// The touchdown's limits (`[touchdown]`, SPEC 8) and the pad's largest tilt rate and
     /// range the touchdown guard uses ([`MultirotorAgent::touchdown_guard`]); the defaults'
     /// until set.
@@ -731,9 +785,20 @@ impl MultirotorAgent {
     /// measurements, and off the sea, where the heave is not tracked and stays 0).
     fn heave_rate_m_s(&self) -> f64 {
         match (self.heave_history.front(), self.heave_history.back()) {
-            (Some(&(t0, h0)), Some(&(t1, h1))) if t1 > t0 => (h1 - h0) / (t1 - t0),
+            (Some(&(t0, h0, _)), Some(&(t1, h1, _))) if t1 > t0 => (h1 - h0) / (t1 - t0),
             _ => 0.0,
         }
+    }
+
+    /// The deck's crest, m: the highest measured heave of the last
+    /// [`HEAVE_CREST_WINDOW_SECS`] (0 off the sea). The approach holds its altitude above
+    /// the crest, `z_d0 + max h + h_hold`, not above the heave now: a vehicle following
+    /// the deck down into a trough cannot climb as fast as the deck rises after it.
+    fn heave_crest_m(&self) -> f64 {
+        self.crest_history
+            .iter()
+            .map(|&(_, h)| h)
+            .fold(self.deck_heave_m, f64::max)
     }
 
     /// Notes the deck's heave at `now_secs` for [`Self::heave_rate_m_s`].
@@ -741,11 +806,21 @@ impl MultirotorAgent {
         if !now_secs.is_finite() {
             return;
         }
-        self.heave_history.push_back((now_secs, self.deck_heave_m));
+        self.crest_history.push_back((now_secs, self.deck_heave_m));
+        while self
+            .crest_history
+            .front()
+            .is_some_and(|&(t, _)| now_secs - t > HEAVE_CREST_WINDOW_SECS + 1e-9)
+        {
+            self.crest_history.pop_front();
+        }
+        let tilt = self.deck_tilt_rad.unwrap_or(f64::NAN);
+        self.heave_history
+            .push_back((now_secs, self.deck_heave_m, tilt));
         while self
             .heave_history
             .front()
-            .is_some_and(|&(t, _)| now_secs - t > HEAVE_RATE_WINDOW_SECS + 1e-9)
+            .is_some_and(|&(t, _, _)| now_secs - t > HEAVE_RATE_WINDOW_SECS + 1e-9)
         {
             self.heave_history.pop_front();
         }
@@ -771,7 +846,7 @@ impl MultirotorAgent {
         q: [f64; 2],
         [now_secs, t_wave_secs]: [f64; 2],
         z_d: f64,
-    ) -> bool {
+    ) -> Option<GuardTrip> {
         let states = &self.plan.states;
         let stages = states.len() / MR_NX;
         let l_f = self.config.feet_offset_m;
@@ -791,10 +866,10 @@ impl MultirotorAgent {
             let deck = z_d + heave_rate * ahead_of(k).max(0.0);
             states[k * MR_NX + 2] - l_f <= deck + offset_of(k).min(half_side) * rise
         }) else {
-            return false;
+            return None;
         };
         if ahead_of(k) > GUARD_LOOKAHEAD_SECS {
-            return false;
+            return None;
         }
         let r = offset_of(k);
         let speed = -states[k * MR_NX + 5] + self.pad_rate_rad_s * r + heave_rate;
@@ -806,12 +881,13 @@ impl MultirotorAgent {
                 r,
                 "touchdown guard: too fast or off the pad"
             );
-            return true;
+            return Some(GuardTrip::FastOrOff);
         }
         let Some(map) = self.map.as_ref() else {
-            return false;
+            return None;
         };
-        let limit = (GUARD_FRICTION_FRACTION * self.touchdown.friction.atan()).powi(2);
+        let limit_rad = GUARD_FRICTION_FRACTION * self.touchdown.friction.atan();
+        let limit = limit_rad.powi(2);
         let map_prices_more = map.prices_more_than_tilt();
         let steep = (k..=(k + 1).min(stages - 1)).any(|j| {
             let t = t_wave_secs + ahead_of(j);
@@ -830,16 +906,27 @@ impl MultirotorAgent {
         });
         if steep {
             tracing::debug!(t = now_secs, "touchdown guard: too steep");
+            return Some(GuardTrip::MapSteep);
         }
-        steep
+        // What the vehicle measures of the deck now, carried on at its rate to the contact.
+        let measured_steep = self.measured_tilt().is_some_and(|(tilt, rate)| {
+            let at_contact = tilt + rate.max(0.0) * ahead_of(k).max(0.0);
+            at_contact.is_nan() || at_contact > limit_rad
+        });
+        if measured_steep {
+            tracing::debug!(t = now_secs, "touchdown guard: the measured deck too steep");
+        }
+        measured_steep.then_some(GuardTrip::MeasuredSteep)
     }
 
     /// How far from the pad's centre a point `p` may be at `ahead` s from `now_secs`, m:
-    /// the centre is known only as the platform's goal q*, `a` old and moving at `|q̇*|`
-    /// (its last two goals), so `r = |p − q*| + |q̇*| (a + ahead)`.
+    /// the centre is known only as the platform's goal q*, `a` old and moving at up to
+    /// `|q̇*|` (the largest speed of its goals over the `a` before the newest,
+    /// [`PeerGoal::peak_goal_speed_m_s`]), so `r = |p − q*| + |q̇*| (a + ahead)`.
     fn pad_offset_bound_m(&self, p: [f64; 2], q: [f64; 2], now_secs: f64, ahead: f64) -> f64 {
         let age = self.peer.age_secs(now_secs).unwrap_or(0.0);
-        (p[0] - q[0]).hypot(p[1] - q[1]) + self.peer.goal_speed_m_s() * (age + ahead.max(0.0))
+        let speed = self.peer.peak_goal_speed_m_s(age);
+        (p[0] - q[0]).hypot(p[1] - q[1]) + speed * (age + ahead.max(0.0))
     }
 
     /// One period at trial time `now_secs` with the wave clock `t_wave_secs` and the
@@ -868,8 +955,15 @@ impl MultirotorAgent {
 
         // SPEC 7.1: abort, or latch.
         self.hold_above_deck_m = self.holding_altitude_m(gate.max_tilt_rad);
-        let unsafe_touchdown = self.phase == LandingPhase::Descent
-            && self.touchdown_guard(&gate, platform_goal, [now_secs, t_wave_secs], z_d);
+        let trip = if self.phase == LandingPhase::Descent {
+            self.touchdown_guard(&gate, platform_goal, [now_secs, t_wave_secs], z_d)
+        } else {
+            None
+        };
+        // The deck measured steeper than the map's bound allows: the map is wrong here,
+        // and its gate does not open again on the same map.
+        self.map_contradicted |= trip == Some(GuardTrip::MeasuredSteep);
+        let unsafe_touchdown = trip.is_some();
         let mut abort = self.abort_or_latch(
             fresh.as_ref(),
             &gate,
@@ -885,7 +979,7 @@ impl MultirotorAgent {
             coupling_altitude_m: if descending {
                 z_d
             } else {
-                z_d + self.hold_above_deck_m
+                self.deck_height_m + self.heave_crest_m() + self.hold_above_deck_m
             },
             tilt_weight: if descending {
                 lambda_u * mean_f * n as f64
@@ -1042,7 +1136,7 @@ impl MultirotorAgent {
     /// the deck by a PD law on the thrust,
     /// `T = g + 4 (z_h − z) − 3 v_z`, `θ_c = −0.3 v_x`, `φ_c = 0.3 v_y` (clamped to the limits).
     fn hold_holding_height(&self, x: &[f64; MR_NX]) -> [f64; MR_NU] {
-        let z_hold = self.deck_height_m + self.deck_heave_m + self.hold_above_deck_m;
+        let z_hold = self.deck_height_m + self.heave_crest_m() + self.hold_above_deck_m;
         safe_altitude_input(&self.config.model, x, z_hold, 0.0)
     }
 }
@@ -1775,19 +1869,34 @@ mod tests {
         a.step(0.0, 0.0, &HOVER);
         // 0.3 m/s at the pad's centre: 0.3 ≤ 0.9 · 0.5.
         sinking_plan(&mut a, 0.0, 0.0, -0.3);
-        assert!(!a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0));
+        assert!(
+            a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0)
+                .is_none()
+        );
         // 0.5 m/s: beyond 0.45.
         sinking_plan(&mut a, 0.0, 0.0, -0.5);
-        assert!(a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0));
+        assert!(
+            a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0)
+                .is_some()
+        );
         // 0.3 m/s 6 cm off the centre, where the pad at 135°/s moves the deck by
         // 2.356 · 0.06 = 0.141 m/s: 0.441 m/s, safe; 8 cm: 0.488 m/s, unsafe.
         sinking_plan(&mut a, 0.0, 0.06, -0.3);
-        assert!(!a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0));
+        assert!(
+            a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0)
+                .is_none()
+        );
         sinking_plan(&mut a, 0.0, 0.08, -0.3);
-        assert!(a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0));
+        assert!(
+            a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 1.0)
+                .is_some()
+        );
         // A plan that stays above the deck is safe at any speed.
         sinking_plan(&mut a, 0.0, 0.0, -0.9);
-        assert!(!a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 0.5));
+        assert!(
+            a.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.0], 0.5)
+                .is_none()
+        );
         // The goal moving 0.2 m/s (its last two, 0.1 s apart) and 0.3 s old: the pad may be
         // 0.2 · (0.3 + 0.14) = 8.8 cm away at the contact (stage 7):
         // 0.35 + 2.356 · 0.088 = 0.56 m/s, unsafe.
@@ -1800,15 +1909,24 @@ mod tests {
         b.step(0.4, 0.4, &HOVER);
         sinking_plan(&mut b, 0.4, 0.02, -0.35);
         assert!((b.peer.goal_speed_m_s() - 0.2).abs() < 1e-9);
-        assert!(b.touchdown_guard(&gate, [0.02, 0.0], [0.4, 0.4], 1.0));
+        assert!(
+            b.touchdown_guard(&gate, [0.02, 0.0], [0.4, 0.4], 1.0)
+                .is_some()
+        );
         // With the map (the harsh wave, 28° sin(π(5 + t)) at the origin): a contact at the
         // crest (t = 0.5 s) is beyond 0.9 atan 0.3 = 15.0°; at the zero crossing it is not.
         let mut m = agent(Strategy::UavTilt);
         m.receive(&platform_msg(1, 0.0, true)).unwrap();
         m.step(0.0, 0.0, &HOVER);
         sinking_plan(&mut m, 0.0, 0.0, -0.3);
-        assert!(m.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.36], 1.0));
-        assert!(!m.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.86], 1.0));
+        assert!(
+            m.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.36], 1.0)
+                .is_some()
+        );
+        assert!(
+            m.touchdown_guard(&gate, [0.0, 0.0], [0.0, 0.86], 1.0)
+                .is_none()
+        );
     }
 
     #[test]

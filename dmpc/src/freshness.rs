@@ -34,7 +34,13 @@ pub struct PeerGoal {
     first_seen_secs: f64,
     /// The goal before the newest (for [`PeerGoal::goal_speed_m_s`]).
     previous: Option<GoalMessage>,
+    /// The goals seen, stamped within [`GOAL_HISTORY_SECS`] of the newest, oldest first
+    /// (for [`PeerGoal::peak_goal_speed_m_s`]).
+    history: std::collections::VecDeque<GoalMessage>,
 }
+
+/// How far back by stamp [`PeerGoal`] keeps the goals it saw, s.
+pub const GOAL_HISTORY_SECS: f64 = 3.0;
 
 impl PeerGoal {
     /// Notes the inbox's newest goal `latest` at `now_secs`: a goal not seen before becomes
@@ -45,6 +51,15 @@ impl PeerGoal {
             Some(m) if self.newest.as_ref() != Some(m) => {
                 self.previous = self.newest.replace(*m);
                 self.first_seen_secs = now_secs;
+                self.history.push_back(*m);
+                while self.history.len() > 1
+                    && self
+                        .history
+                        .front()
+                        .is_some_and(|o| !(o.stamp_secs >= m.stamp_secs - GOAL_HISTORY_SECS))
+                {
+                    self.history.pop_front();
+                }
             }
             Some(_) => {}
         }
@@ -83,6 +98,31 @@ impl PeerGoal {
             }
             _ => 0.0,
         }
+    }
+
+    /// The other agent's goal's largest speed over the goals stamped within `window_secs`
+    /// before the newest, m/s: `max_i |g_i − g_{i−1}| / (t_i − t_{i−1})` over consecutive
+    /// goals seen with `t_{i−1} ≥ t_n − window_secs`, and at least
+    /// [`PeerGoal::goal_speed_m_s`]. A goal `a` old moved on, unseen, for `a`; how fast it
+    /// moved over the `a` before it bounds that better than its last two alone, which a
+    /// delayed consensus swinging back and forth shows at rest at each turn.
+    #[must_use]
+    pub fn peak_goal_speed_m_s(&self, window_secs: f64) -> f64 {
+        let Some(n) = self.newest else {
+            return 0.0;
+        };
+        let since = n.stamp_secs - window_secs.max(0.0);
+        let peak = self
+            .history
+            .iter()
+            .zip(self.history.iter().skip(1))
+            .filter(|(p, c)| p.stamp_secs >= since && c.stamp_secs > p.stamp_secs)
+            .map(|(p, c)| {
+                (c.goal[0] - p.goal[0]).hypot(c.goal[1] - p.goal[1]) / (c.stamp_secs - p.stamp_secs)
+            })
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max);
+        peak.max(self.goal_speed_m_s())
     }
 
     /// The newest goal's age at `now_secs`, `t_now − t_stamp`, s (0 for a stamp in the
@@ -131,6 +171,26 @@ mod tests {
             goal: [x, 0.2, 1.0],
             landing_possible: true,
         }
+    }
+
+    #[test]
+    fn the_peak_goal_speed_spans_the_window_before_the_newest() {
+        // Goals at 10 Hz moving 0.04 m per 0.1 s (0.4 m/s), then stopping at a turn.
+        let mut peer = PeerGoal::default();
+        let xs = [0.0, 0.04, 0.08, 0.12, 0.16, 0.1605, 0.161];
+        for (i, x) in xs.iter().enumerate() {
+            peer.observe(
+                Some(&msg(i as u64, 0.1 * i as f64, *x)),
+                0.1 * i as f64 + 1.0,
+            );
+        }
+        // The last two: 5 mm/s; over the 0.25 s before the newest (stamps 0.35-0.6): the
+        // two 0.5 mm steps; over 0.35 s: the 0.4 m/s step from 0.3 to 0.4 too.
+        assert!((peer.goal_speed_m_s() - 0.005).abs() < 1e-9);
+        assert!((peer.peak_goal_speed_m_s(0.25) - 0.005).abs() < 1e-9);
+        assert!((peer.peak_goal_speed_m_s(0.35) - 0.4).abs() < 1e-9);
+        assert!((peer.peak_goal_speed_m_s(0.0) - 0.005).abs() < 1e-9);
+        assert_eq!(PeerGoal::default().peak_goal_speed_m_s(1.0), 0.0);
     }
 
     #[test]

@@ -1878,6 +1878,7 @@ pub fn run_trial(
             }
             if mc.track_deck_heave {
                 multirotor.set_deck_heave(deck_z - config.platform.deck_height_m);
+                multirotor.set_deck_tilt(TiltingPad::tilt_rad(world.plane().attitude));
             }
             let d = multirotor.step(t, t_wave, &meas_m);
             if let Some(mut inst) = multirotor.take_captured() {

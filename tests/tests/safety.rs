@@ -125,8 +125,9 @@ fn gp_mean_var_online_from_the_far_corner_touches_down_within_the_friction_limit
 fn a_one_second_goal_link_gives_up_instead_of_touching_down_too_fast() {
     // At 1.0 s latency, seed 0, `proposed` touched down at 0.67 m/s (limit 0.5): it chased a
     // platform goal 1 s old and met a tilting pad 0.16 m off its centre. The touchdown guard
-    // now aborts a descent whose plan would meet the deck too fast, too far off the pad's
-    // centre as the goal's age and motion place it, or too steep.
+    // aborts a descent whose plan would meet the deck too fast, too far off the pad's
+    // centre as the goal's age and motion place it, or too steep; placed by the goal's
+    // largest speed over its age, the centre is never close enough to latch at all.
     let mut c = TrialConfig::default();
     c.channel.latency_secs = 1.0;
     let mut aborts = Aborts::default();
@@ -135,15 +136,9 @@ fn a_one_second_goal_link_gives_up_instead_of_touching_down_too_fast() {
         r.touchdown_time_secs.is_nan() || r.touchdown_speed_m_s <= c.touchdown.max_speed_m_s,
         "{r:?}"
     );
-    assert_eq!(r.outcome, Outcome::GaveUp, "{r:?}");
-    let g = r.gave_up.unwrap();
-    assert_eq!(g.aborted_descents, 5);
-    let guarded = aborts
-        .0
-        .iter()
-        .filter(|(_, why)| *why == AbortReason::UnsafeTouchdown)
-        .count();
-    assert!(guarded >= 1, "{:?}", aborts.0);
+    assert_eq!(r.outcome, Outcome::TimedOut, "{r:?}");
+    assert!(r.landing_allowed_secs.is_nan(), "{r:?}");
+    assert_eq!(r.aborts, 0, "{:?}", aborts.0);
 }
 
 /// A deterministic stream of random numbers (SplitMix64).
@@ -431,4 +426,44 @@ fn testbed_attribution() {
         "{} testbed violations; safe with one effect off: {needed:#?}",
         bad.len()
     );
+}
+
+#[test]
+fn cooperative_at_a_one_second_goal_link_from_the_corner_touches_down_within_the_speed_limit() {
+    // `cooperative` at 1.0 s latency from (1, 1), seed 5, touched down at 0.658 m/s, 0.19 m
+    // off the pad's centre: the delayed consensus swung the platform's goal back and forth
+    // (up to 0.43 m/s, period about 1.5 s), and the vehicle latched at a turn, where the
+    // last two goals (1.1 s old) moved at 6 mm/s, so the guard placed the centre within
+    // 0.12 m. The guard now takes the goal's largest speed over the age before the newest.
+    let mut c = base(Strategy::Cooperative, 5, [1.0, 1.0]);
+    Condition::LatencySecs(1.0).apply(&mut c);
+    let mut aborts = Aborts::default();
+    let r = run_trial(&c, &MapChoice::Oracle, &mut aborts).unwrap();
+    assert_eq!(violation(&c, &r), None, "{r:?}");
+    assert!(r.touchdown_time_secs.is_nan(), "{r:?}");
+    assert_eq!(r.outcome, Outcome::TimedOut, "{r:?}");
+    // It never latches on a goal it cannot place.
+    assert!(r.landing_allowed_secs.is_nan(), "{r:?}");
+    assert_eq!(aborts.0.len(), 0, "{:?}", aborts.0);
+}
+
+#[test]
+fn gp_mean_at_sea_touches_down_within_the_friction_limit() {
+    // `gp-mean` at sea, H_s 0.4 m, seed 7, touched down at 21.2° after two guard aborts:
+    // the sea's map bounded the tilt at 7.4° where the deck rolled through 12° at 1 rad/s,
+    // and after each abort the vehicle, holding above the heave of the moment, followed the
+    // deck into a trough and was caught by it rising. The guard now also carries the
+    // measured tilt to the contact, a map so contradicted does not latch again, and the
+    // approach holds above the crest of the last 3 s of heave: the trial times out.
+    let mut c = base(Strategy::GpMean, 7, [0.0, 0.0]);
+    Condition::SignificantHeightM(0.4).apply(&mut c);
+    let mut aborts = Aborts::default();
+    let r = run_trial(&c, &MapChoice::Oracle, &mut aborts).unwrap();
+    assert_eq!(violation(&c, &r), None, "{r:?}");
+    assert!(r.touchdown_time_secs.is_nan(), "{r:?}");
+    assert_eq!(r.outcome, Outcome::TimedOut, "{r:?}");
+    assert_eq!(aborts.0.len(), 1, "{:?}", aborts.0);
+    let (t, why) = aborts.0[0];
+    assert_eq!(why, AbortReason::UnsafeTouchdown);
+    assert!((t - 20.94).abs() < 1e-6, "{t}");
 }
