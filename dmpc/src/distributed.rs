@@ -478,6 +478,102 @@ impl Link {
     }
 }
 
+/// Real time: a multirotor command first seen longer ago than this many of its periods is
+/// missing, and the multirotor holds instead ([`CommandGuard`]).
+pub const FRESH_PERIODS: f64 = 1.5;
+
+/// The world's guard on the multirotor's command (the simulated world in real time and
+/// `dmpc-cli world --hw`). The newest command is *fresh* when, in lockstep, it is stamped
+/// at the step's trial time `t` or later (`stamp ≥ t`) and, in real time, when it was
+/// first seen (a new stamp) at most [`FRESH_PERIODS`] periods ago
+/// (`now − seen ≤ 1.5 T`). A fresh command is applied; otherwise the multirotor holds the
+/// altitude `z_h` it had when the commands stopped, level, no descent
+/// ([`safe_altitude_input`] with `z_ref = z_h`, `vz_ref = 0`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CommandGuard {
+    lockstep: bool,
+    period_secs: f64,
+    seen_stamp: f64,
+    seen_at: f64,
+    hold_z: Option<f64>,
+    held: u64,
+}
+
+impl CommandGuard {
+    /// A guard for the multirotor's period `period_secs` (s), nothing seen yet: the age
+    /// counts from `now` (s, the caller's clock).
+    #[must_use]
+    pub fn new(lockstep: bool, period_secs: f64, now: f64) -> Self {
+        Self {
+            lockstep,
+            period_secs,
+            seen_stamp: f64::NEG_INFINITY,
+            seen_at: now,
+            hold_z: None,
+            held: 0,
+        }
+    }
+
+    /// Restarts the age from `now` (s): nothing was expected before.
+    pub fn restart(&mut self, now: f64) {
+        self.seen_at = now;
+    }
+
+    /// The input to apply at trial time `t_secs` and clock `now` (s) for the multirotor
+    /// in state `x_m`, given the newest commands `c`.
+    pub fn input(
+        &mut self,
+        model: &crate::models::Multirotor,
+        x_m: &[f64; MR_NX],
+        c: &Commands,
+        t_secs: f64,
+        now: f64,
+    ) -> [f64; 3] {
+        if c.stamp[0] > self.seen_stamp {
+            self.seen_stamp = c.stamp[0];
+            self.seen_at = now;
+        }
+        let fresh = c.stamp[0].is_finite()
+            && if self.lockstep {
+                c.stamp[0] >= t_secs
+            } else {
+                now - self.seen_at <= FRESH_PERIODS * self.period_secs
+            };
+        if fresh {
+            self.hold_z = None;
+            c.u_m
+        } else {
+            self.held += 1;
+            let z = *self.hold_z.get_or_insert(x_m[2]);
+            safe_altitude_input(model, x_m, z, 0.0)
+        }
+    }
+
+    /// Seconds since the newest command was first seen (or since the start), at `now`.
+    #[must_use]
+    pub fn age_secs(&self, now: f64) -> f64 {
+        now - self.seen_at
+    }
+
+    /// Calls of [`CommandGuard::input`] that held for want of a fresh command.
+    #[must_use]
+    pub fn held(&self) -> u64 {
+        self.held
+    }
+}
+
+/// The world keeps beating `finished` (from wall time `since`, s) until each agent has
+/// either said it finished too (its heartbeat's state) or is not heard (silent for longer
+/// than the timeout, or never), and at most `bound_secs`: an agent that missed every
+/// beat so far still hears one, however congested the link, while it is alive.
+fn finish_over(liveness: &Liveness, since: f64, now: f64, bound_secs: f64) -> bool {
+    let done = |r: Role| match liveness.status(r, now) {
+        PeerStatus::Heard { state, .. } => state == Some(NodeState::Finished),
+        PeerStatus::Lost { .. } | PeerStatus::Unknown => true,
+    };
+    AGENT_ROLES.iter().all(|&r| done(r)) || now - since > bound_secs
+}
+
 /// Tracks one other node's participation for the event log.
 #[derive(Debug, Clone, Copy)]
 struct Watch {
@@ -574,6 +670,10 @@ pub struct WorldReport {
     pub carrier_stopped_steps: u64,
     /// Steps the multirotor was held level because its agent was lost.
     pub multirotor_failsafe_steps: u64,
+    /// Real time: steps the multirotor held its altitude because its newest command was
+    /// stale ([`CommandGuard`]; 0 in lockstep).
+    #[serde(default)]
+    pub multirotor_held_steps: u64,
     /// The inbox's counters.
     pub inbox: InboxStats,
     /// Wall time of the trial loop, s.
@@ -868,18 +968,24 @@ impl WorldLink {
         self.link.beat(t_secs)
     }
 
-    /// Beats `finished` a few times (over 0.1 s): the agents leave their loops.
+    /// Beats `finished` every 20 ms until each agent has finished too or is not heard,
+    /// for at most `distributed.startup_timeout_secs` ([`finish_over`]): the agents leave
+    /// their loops.
     ///
     /// # Errors
     /// A transport failure.
     pub fn finish(&mut self, t_secs: f64) -> Result<(), DistributedError> {
         self.link.set_state(NodeState::Finished);
-        for _ in 0..5 {
+        let since = self.link.wall();
+        loop {
             self.link.beat(t_secs)?;
-            std::thread::sleep(Duration::from_millis(20));
+            self.link.poll(Duration::from_millis(20));
             self.link.next_beat_secs = 0.0;
+            let (l, now) = (&self.link.liveness, self.link.wall());
+            if finish_over(l, since, now, self.startup_timeout_secs) {
+                return Ok(());
+            }
         }
-        Ok(())
     }
 
     /// The agents lost and back.
@@ -940,6 +1046,8 @@ pub fn run_world(
     let mut touchdown: Option<Touchdown> = None;
     let mut end_step = schedule.steps;
     let wall0 = link.wall();
+    let mr_period = schedule.period_secs(AgentKind::Multirotor);
+    let mut guard = (!lockstep).then(|| CommandGuard::new(false, mr_period, wall0));
 
     for i in 0..schedule.steps {
         let t = schedule.time_secs(i);
@@ -989,7 +1097,12 @@ pub fn run_world(
             link.commands_mut().u_s = [0.0; 2];
             carrier_stopped += 1;
         }
-        let mut u_m_applied = link.commands().u_m;
+        // Real time: a stale command is not applied ([`CommandGuard`]); lockstep: the
+        // world waited for it.
+        let mut u_m_applied = match &mut guard {
+            Some(g) => g.input(&model, &world.x_m, link.commands(), t, link.wall()),
+            None => link.commands().u_m,
+        };
         if !up[0] {
             u_m_applied = safe_altitude_input(&model, &world.x_m, world.x_m[2], 0.0);
             multirotor_failsafe += 1;
@@ -1034,6 +1147,7 @@ pub fn run_world(
         waits_timed_out_secs,
         carrier_stopped_steps: carrier_stopped,
         multirotor_failsafe_steps: multirotor_failsafe,
+        multirotor_held_steps: guard.as_ref().map_or(0, CommandGuard::held),
         inbox: link.inbox_stats(),
         wall_secs,
     })
@@ -1239,7 +1353,14 @@ pub fn run_agent(
             &mut report,
         );
         if heard.finished_wall.is_some() {
-            let peer_in = participating(link.status(peer_role));
+            // A peer that left may still have goals on the way.
+            let peer_in = match link.status(peer_role) {
+                PeerStatus::Heard {
+                    state: Some(NodeState::Finished),
+                    ..
+                } => true,
+                s => participating(s),
+            };
             if heard.leaves(
                 &schedule,
                 peer_in,
@@ -1322,6 +1443,9 @@ pub fn run_agent(
         }
         link.beat(last_t)?;
     }
+    // The world beats `finished` until it hears this (or this agent's silence).
+    link.set_state(NodeState::Finished);
+    link.beat(last_t)?;
 
     report.finish(&me, &link_in, &link);
     Ok(report)
@@ -1988,5 +2112,112 @@ mod tests {
         );
         assert!(real_time.leaves(&schedule, true, 10.0, 0.5, &mut report));
         assert_eq!(report.waits_timed_out, 0);
+    }
+
+    /// A heartbeat of `role` in `state` at local time `wall`, into `l`.
+    fn beat_into(l: &mut Liveness, role: Role, state: NodeState, wall: f64) {
+        let m = msg(node_id(role), 1, 0.0, Payload::Heartbeat { role, state });
+        l.heard(wall, &m);
+    }
+
+    #[test]
+    fn the_world_beats_finished_until_each_agent_finished_or_went_silent() {
+        // Both agents in their loops until 1.0 s; the world finishes at 1.0 s, and every
+        // one of its beats is lost on the way to the multirotor.
+        let mut l = Liveness::new(0.5);
+        let mut wall = 0.0;
+        while wall <= 1.0 {
+            beat_into(&mut l, Role::Multirotor, NodeState::Running, wall);
+            beat_into(&mut l, Role::Platform, NodeState::Running, wall);
+            wall += 0.05;
+        }
+        let (since, bound) = (1.0, 30.0);
+        beat_into(&mut l, Role::Platform, NodeState::Finished, 1.02);
+        // The multirotor never heard it and still beats `running`: five beats over
+        // 0.1 s are not the end.
+        for k in 1..=4 {
+            let w = 1.0 + 0.05 * f64::from(k);
+            beat_into(&mut l, Role::Multirotor, NodeState::Running, w);
+            assert!(!finish_over(&l, since, w + 0.01, bound), "over at {w}");
+        }
+        // It hears a beat and leaves.
+        beat_into(&mut l, Role::Multirotor, NodeState::Finished, 1.21);
+        assert!(finish_over(&l, since, 1.22, bound));
+
+        // An agent that left without being heard to: over once it is silent for longer
+        // than the timeout (its last `running` at 1.2 s).
+        let mut silent = l.clone();
+        beat_into(&mut silent, Role::Multirotor, NodeState::Running, 1.21);
+        assert!(!finish_over(&silent, since, 1.70, bound));
+        assert!(finish_over(&silent, since, 1.72, bound));
+
+        // One that never hears the world: at most the bound.
+        let mut deaf = l;
+        let mut w = 1.21;
+        while w < since + bound + 0.1 {
+            beat_into(&mut deaf, Role::Multirotor, NodeState::Running, w);
+            assert_eq!(finish_over(&deaf, since, w, bound), w - since > bound);
+            w += 0.05;
+        }
+        assert!(finish_over(&deaf, since, w, bound));
+        // A world whose agents are gone or never came: over at once.
+        assert!(finish_over(&Liveness::new(0.5), since, since, bound));
+    }
+
+    #[test]
+    fn in_real_time_a_command_older_than_one_and_a_half_periods_becomes_the_hold() {
+        let model = TrialConfig::default().multirotor.model;
+        let mut x = [0.0; MR_NX];
+        (x[2], x[3], x[5]) = (1.0, 0.2, -0.1);
+        let u = [0.05, -0.04, 10.5];
+        let mut c = Commands {
+            u_m: u,
+            u_s: [0.0; 2],
+            stamp: [f64::NEG_INFINITY; 2],
+        };
+        let period = 0.02;
+        let mut g = CommandGuard::new(false, period, 0.0);
+        // Nothing yet: hold the altitude of now, 1.0 m.
+        assert_eq!(
+            g.input(&model, &x, &c, 0.0, 0.0),
+            safe_altitude_input(&model, &x, 1.0, 0.0)
+        );
+        // A command stamped 0.01 s (the agent's clock), first seen at wall 0.012 s.
+        c.stamp[0] = 0.01;
+        assert_eq!(g.input(&model, &x, &c, 0.012, 0.012), u);
+        assert_eq!(g.input(&model, &x, &c, 0.04, 0.012 + 1.4 * period), u);
+        assert!((g.age_secs(0.012 + 1.4 * period) - 1.4 * period).abs() < 1e-12);
+        // Older than 1.5 periods: the hold, at the altitude when the commands stopped.
+        let late = 0.012 + 1.6 * period;
+        assert_eq!(
+            g.input(&model, &x, &c, late, late),
+            safe_altitude_input(&model, &x, 1.0, 0.0)
+        );
+        let mut lower = x;
+        lower[2] = 0.9;
+        let hold = safe_altitude_input(&model, &lower, 1.0, 0.0);
+        assert_eq!(g.input(&model, &lower, &c, 0.06, 0.06), hold);
+        assert!(
+            hold[2] > model.hover_input()[2],
+            "climbs back to 1.0 m: {hold:?}"
+        );
+        assert_eq!(g.held(), 3);
+        // A new command is applied at once, and the next hold latches afresh.
+        c.stamp[0] = 0.05;
+        assert_eq!(g.input(&model, &lower, &c, 0.07, 0.07), u);
+        assert_eq!(
+            g.input(&model, &lower, &c, 0.2, 0.2),
+            safe_altitude_input(&model, &lower, 0.9, 0.0)
+        );
+        assert_eq!(g.held(), 4);
+
+        // Lockstep: a command of this step is applied however long the wait was; one of
+        // an earlier step (a timed-out wait) is not.
+        let mut g = CommandGuard::new(true, period, 0.0);
+        assert_eq!(g.input(&model, &x, &c, 0.05, 100.0), u);
+        assert_eq!(
+            g.input(&model, &x, &c, 0.07, 100.0),
+            safe_altitude_input(&model, &x, 1.0, 0.0)
+        );
     }
 }

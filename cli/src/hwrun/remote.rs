@@ -20,7 +20,8 @@
 //!    command is used;
 //! 3. the multirotor's command is used if it is fresh (lockstep: stamped this period;
 //!    real time: arrived within 1.5 periods); otherwise the multirotor holds the altitude
-//!    it had when the commands stopped ([`safe_altitude_input`], level, no descent), and
+//!    it had when the commands stopped, level, no descent (the guard shared with the
+//!    simulated world, [`CommandGuard`]), and
 //!    once its newest command is older than `hw.max_command_age_secs` that is a
 //!    [`Fault::StaleCommand`]. The carrier's command is forwarded to the ground robot
 //!    when a new one arrives (lockstep: in the platform's periods); without new ones the
@@ -41,10 +42,9 @@
 
 use std::time::Duration;
 
-use dmpc::agent::safe_altitude_input;
 use dmpc::channel::AgentKind;
 use dmpc::config::ConfigError;
-use dmpc::distributed::{CommandLimits, Commands, PeerEvent, Timing, WorldLink};
+use dmpc::distributed::{CommandGuard, CommandLimits, Commands, PeerEvent, Timing, WorldLink};
 use dmpc::liveness::PeerStatus;
 use dmpc::models::Multirotor;
 use dmpc::net::{InboxStats, NetConfig};
@@ -54,9 +54,6 @@ use serde::{Deserialize, Serialize};
 
 use super::config::HwTrialConfig;
 use super::trial::{AgentsSummary, Commander, Fault, HwRunError, PeriodCommands, TrialPeriod};
-
-/// A command older than this many control periods is missing (real time).
-const FRESH_PERIODS: f64 = 1.5;
 
 /// What the hardware world node saw of the remote agents.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -88,15 +85,12 @@ pub struct RemoteAgents {
     model: Multirotor,
     ready: bool,
     aborted: bool,
-    /// Host time at which each agent's newest command (a new stamp) was first seen.
-    fresh_at: [f64; 2],
-    seen_stamp: [f64; 2],
+    /// The multirotor's command guard (its age on the host clock).
+    guard: CommandGuard,
     forwarded_stamp: f64,
-    hold_z: Option<f64>,
     last_t: f64,
     link_error: Option<String>,
     waits_timed_out: u64,
-    held_periods: u64,
     carrier_commands: u64,
     on_running: Box<dyn FnMut()>,
 }
@@ -201,14 +195,15 @@ impl RemoteAgents {
             model,
             ready: false,
             aborted: false,
-            fresh_at: [f64::NAN; 2],
-            seen_stamp: [f64::NEG_INFINITY; 2],
+            guard: CommandGuard::new(
+                matches!(timing, Timing::Lockstep { .. }),
+                config.hw.control_period_secs,
+                f64::NAN,
+            ),
             forwarded_stamp: f64::NEG_INFINITY,
-            hold_z: None,
             last_t: 0.0,
             link_error: None,
             waits_timed_out: 0,
-            held_periods: 0,
             carrier_commands: 0,
             on_running,
         })
@@ -220,7 +215,7 @@ impl RemoteAgents {
         RemoteReport {
             events: self.link.events().to_vec(),
             waits_timed_out: self.waits_timed_out,
-            held_periods: self.held_periods,
+            held_periods: self.guard.held(),
             commands_dropped: self.link.commands_dropped(),
             carrier_commands: self.carrier_commands,
             inbox: self.link.inbox_stats(),
@@ -316,7 +311,7 @@ impl Commander for RemoteAgents {
     fn trial_period(&mut self, p: &TrialPeriod<'_>) -> PeriodCommands {
         if p.k == 0 {
             // Nothing is expected before the trial's first clock.
-            self.fresh_at = [p.now; 2];
+            self.guard.restart(p.now);
         }
         self.last_t = p.t;
         // Trial period k is at trial time (k + 1) · period.
@@ -330,28 +325,8 @@ impl Commander for RemoteAgents {
         };
         let due = self.publish_period(p, i, ts);
         let c = *self.link.commands();
-        for k in 0..2 {
-            if c.stamp[k] > self.seen_stamp[k] {
-                self.seen_stamp[k] = c.stamp[k];
-                self.fresh_at[k] = p.now;
-            }
-        }
-
         // The multirotor: its command if fresh, else an altitude hold (never a descent).
-        let fresh = c.stamp[0].is_finite()
-            && if self.lockstep {
-                c.stamp[0] >= ts
-            } else {
-                p.now - self.fresh_at[0] <= FRESH_PERIODS * self.period_secs
-            };
-        let u_m = if fresh {
-            self.hold_z = None;
-            c.u_m
-        } else {
-            self.held_periods += 1;
-            let z = *self.hold_z.get_or_insert(p.x_m[2]);
-            safe_altitude_input(&self.model, p.x_m, z, 0.0)
-        };
+        let u_m = self.guard.input(&self.model, p.x_m, &c, ts, p.now);
         // The carrier: each new command once (lockstep: in the platform's periods).
         let u_s = (c.stamp[1] > self.forwarded_stamp && (!self.lockstep || due[1])).then(|| {
             self.forwarded_stamp = c.stamp[1];
@@ -363,7 +338,7 @@ impl Commander for RemoteAgents {
             .link_error
             .take()
             .map(|reason| Fault::AgentLink { reason });
-        let age = p.now - self.fresh_at[0];
+        let age = self.guard.age_secs(p.now);
         if fault.is_none() && age > self.max_command_age_secs {
             fault = Some(Fault::StaleCommand {
                 agent: AGENT_NAMES[0].into(),
