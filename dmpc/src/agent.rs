@@ -862,12 +862,10 @@ impl MultirotorAgent {
             self.pad_offset_bound_m([p[0], p[1]], q, now_secs, ahead_of(k))
         };
         let half_side = 0.5 * self.pad_side_m;
-        let Some(k) = (1..stages).find(|&k| {
+        let k = (1..stages).find(|&k| {
             let deck = z_d + heave_rate * ahead_of(k).max(0.0);
             states[k * MR_NX + 2] - l_f <= deck + offset_of(k).min(half_side) * rise
-        }) else {
-            return None;
-        };
+        })?;
         if ahead_of(k) > GUARD_LOOKAHEAD_SECS {
             return None;
         }
@@ -883,9 +881,7 @@ impl MultirotorAgent {
             );
             return Some(GuardTrip::FastOrOff);
         }
-        let Some(map) = self.map.as_ref() else {
-            return None;
-        };
+        let map = self.map.as_ref()?;
         let limit_rad = GUARD_FRICTION_FRACTION * self.touchdown.friction.atan();
         let limit = limit_rad.powi(2);
         let map_prices_more = map.prices_more_than_tilt();
@@ -917,6 +913,25 @@ impl MultirotorAgent {
             tracing::debug!(t = now_secs, "touchdown guard: the measured deck too steep");
         }
         measured_steep.then_some(GuardTrip::MeasuredSteep)
+    }
+
+    /// Whether a descent aborts for an unsafe touchdown ([`Self::touchdown_guard`]; never
+    /// outside a descent). The deck measured steeper than the map's bound allows
+    /// ([`GuardTrip::MeasuredSteep`]) means the map is wrong here: its gate does not open
+    /// again on the same map.
+    fn guard_descent(
+        &mut self,
+        gate: &GatePrediction,
+        q: [f64; 2],
+        clocks: [f64; 2],
+        z_d: f64,
+    ) -> bool {
+        if self.phase != LandingPhase::Descent {
+            return false;
+        }
+        let trip = self.touchdown_guard(gate, q, clocks, z_d);
+        self.map_contradicted |= trip == Some(GuardTrip::MeasuredSteep);
+        trip.is_some()
     }
 
     /// How far from the pad's centre a point `p` may be at `ahead` s from `now_secs`, m:
@@ -955,15 +970,8 @@ impl MultirotorAgent {
 
         // SPEC 7.1: abort, or latch.
         self.hold_above_deck_m = self.holding_altitude_m(gate.max_tilt_rad);
-        let trip = if self.phase == LandingPhase::Descent {
-            self.touchdown_guard(&gate, platform_goal, [now_secs, t_wave_secs], z_d)
-        } else {
-            None
-        };
-        // The deck measured steeper than the map's bound allows: the map is wrong here,
-        // and its gate does not open again on the same map.
-        self.map_contradicted |= trip == Some(GuardTrip::MeasuredSteep);
-        let unsafe_touchdown = trip.is_some();
+        let unsafe_touchdown =
+            self.guard_descent(&gate, platform_goal, [now_secs, t_wave_secs], z_d);
         let mut abort = self.abort_or_latch(
             fresh.as_ref(),
             &gate,

@@ -53,10 +53,14 @@ impl PeerGoal {
                 self.first_seen_secs = now_secs;
                 self.history.push_back(*m);
                 while self.history.len() > 1
-                    && self
-                        .history
-                        .front()
-                        .is_some_and(|o| !(o.stamp_secs >= m.stamp_secs - GOAL_HISTORY_SECS))
+                    && self.history.front().is_some_and(|o| {
+                        // Older than the window, or stamps that do not compare.
+                        let oldest = m.stamp_secs - GOAL_HISTORY_SECS;
+                        matches!(
+                            o.stamp_secs.partial_cmp(&oldest),
+                            None | Some(std::cmp::Ordering::Less)
+                        )
+                    })
                 {
                     self.history.pop_front();
                 }
