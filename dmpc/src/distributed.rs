@@ -2165,6 +2165,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::float_cmp)] // the same function of the same state: exact
     fn in_real_time_a_command_older_than_one_and_a_half_periods_becomes_the_hold() {
         let model = TrialConfig::default().multirotor.model;
         let mut x = [0.0; MR_NX];
