@@ -1078,7 +1078,10 @@ mod tests {
                 got: 3,
             },
         };
-        assert_eq!(e.to_string(), "DDS topic /pose: a pose message has 48 bytes, got 3");
+        assert_eq!(
+            e.to_string(),
+            "DDS topic /pose: a pose message has 48 bytes, got 3"
+        );
         assert!(std::error::Error::source(&e).is_none());
     }
 
