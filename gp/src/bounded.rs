@@ -28,7 +28,7 @@ pub enum ReadError {
     /// The file holds more than the limit of its kind.
     #[error(
         "the {what} {path} is larger than the limit of {} ({max_bytes} bytes) for this kind of file; reading stopped there (is it the right file?)",
-        human_bytes(*max_bytes)
+        human_bytes(u128::from(*max_bytes))
     )]
     TooLarge {
         /// What the file is.
@@ -50,9 +50,9 @@ pub enum ReadError {
     },
 }
 
-/// `bytes` in B, kB, MB or GB (powers of 1000, one decimal).
-fn human_bytes(bytes: u64) -> String {
-    let units = ["B", "kB", "MB", "GB", "TB"];
+/// `bytes` in B, kB, MB, GB, TB or PB (powers of 1000, one decimal).
+pub(crate) fn human_bytes(bytes: u128) -> String {
+    let units = ["B", "kB", "MB", "GB", "TB", "PB"];
     let mut v = bytes as f64;
     let mut u = 0;
     while v >= 1000.0 && u + 1 < units.len() {

@@ -43,7 +43,7 @@ pub enum GpError {
     /// anything of size n² is allocated.
     #[error(
         "`{field}`: {n} points exceed the exact GP's limit of {max}: its covariance matrix alone needs n² doubles ({}), and every likelihood evaluation of a fit O(n³) ≈ {:.1e} flops, 30-70 evaluations per start; subsample to at most {max} points (a sparse GP is not implemented)",
-        human_bytes(gram_bytes(*n)),
+        crate::bounded::human_bytes(gram_bytes(*n)),
         fit_flops_per_evaluation(*n)
     )]
     TooManyPoints {
@@ -110,18 +110,6 @@ pub fn gram_bytes(n: usize) -> u128 {
 pub fn fit_flops_per_evaluation(n: usize) -> f64 {
     let n = n as f64;
     n * n * n * (1.0 / 3.0 + 1.0)
-}
-
-/// `bytes` in B, kB, MB, GB or TB (powers of 1000).
-fn human_bytes(bytes: u128) -> String {
-    let units = ["B", "kB", "MB", "GB", "TB", "PB"];
-    let mut v = bytes as f64;
-    let mut u = 0;
-    while v >= 1000.0 && u + 1 < units.len() {
-        v /= 1000.0;
-        u += 1;
-    }
-    format!("{v:.1} {}", units[u])
 }
 
 /// Checks that an exact GP of `n` points is within [`MAX_EXACT_POINTS`].
