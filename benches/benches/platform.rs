@@ -1,4 +1,4 @@
-//! The platform's MPC step (SPEC 7) on instance files captured from trials
+//! The platform's MPC step (MODEL.md §5) on instance files captured from trials
 //! (`benches/peer/instances`): one real-time iteration and one converged solve from the
 //! agent's warm start at the default N = 20 and at N = 50 (the instance's horizon and
 //! initial guess extended by repeating the last stage), for the oracle map and the GP

@@ -1,4 +1,4 @@
-//! The solver on the SPEC 4.1 multirotor OCP with a 3-variable goal (SPEC 7, N = 20 and
+//! The solver on MODEL.md §2.1 multirotor OCP with a 3-variable goal (MODEL.md §5, N = 20 and
 //! N = 50): one KKT factorisation, one QP, one real-time iteration and one converged solve,
 //! warm-started along a closed-loop approach; interior-point iterations per QP are printed.
 

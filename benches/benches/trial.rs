@@ -1,4 +1,4 @@
-//! A whole simulated landing trial (SPEC 12: at least 100× faster than real time on one
+//! A whole simulated landing trial (MODEL.md §12: at least 100× faster than real time on one
 //! core), and each agent's MPC step inside it. The ratio simulated time / wall time is
 //! printed.
 

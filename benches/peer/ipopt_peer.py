@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""The peer of SPEC 12: rebuild each OCP instance file (SPEC 10, docs/instance-format.md)
+"""The peer of MODEL.md §12: rebuild each OCP instance file (MODEL.md §10, docs/instance-format.md)
 with an independent CasADi model and solve it with IPOPT (exact Hessian, tol 1e-8, MUMPS,
 from the instance's initial guess).
 
 Nothing here is generated from or shares code with the Rust crates: the vehicle models,
 RK4, costs, bounds, the landing function and the tilt maps (the prescribed wave and the GP
 posterior mean and latent variance, with its kernel tree) are written again from the
-formulas of SPEC 4-7.
+formulas of MODEL.md §2-5.
 
 Standard problems (`"version": 2` with a `problem` field: the hanging chain and the
 pendulum on a cart of docs/instance-format.md) are rebuilt the same way from that
@@ -35,11 +35,11 @@ import numpy as np
 FORMAT = "dmpc-ocp-instance"
 VERSION = 1
 VERSION_STANDARD = 2  # adds `problem` (standard problems); agent files may carry it too
-BRANCH_SWITCH_M = 0.16  # SPEC 7: the landing function switches branch at e = 0.16 m
+BRANCH_SWITCH_M = 0.16  # MODEL.md §5: the landing function switches branch at e = 0.16 m
 
 
 # ---------------------------------------------------------------------------------------
-# Tilt maps (SPEC 5, 6)
+# Tilt maps (MODEL.md §3, §4)
 
 
 class OracleWave:
@@ -170,7 +170,7 @@ def make_map(spec):
 
 
 # ---------------------------------------------------------------------------------------
-# Models (SPEC 4) and RK4
+# Models (MODEL.md §2) and RK4
 
 
 def rk4(f, x, u, h):
@@ -204,7 +204,7 @@ def unicycle_xdot(x, u):
 
 
 def landing_function(e, h_d):
-    """SPEC 7: 1/(1+exp((e-h_d)/0.15)) for e >= 0.16, 1/(1+exp(-(e-h_d)/0.01)) below."""
+    """MODEL.md §5: 1/(1+exp((e-h_d)/0.15)) for e >= 0.16, 1/(1+exp(-(e-h_d)/0.01)) below."""
     upper = 1 / (1 + ca.exp((e - h_d) / 0.15))
     lower = 1 / (1 + ca.exp(-(e - h_d) / 0.01))
     return ca.if_else(e >= BRANCH_SWITCH_M, upper, lower)
@@ -349,7 +349,7 @@ def build(inst):
         u_lb = [-c, -c, m["thrust_range"][0]]
         u_ub = [c, c, m["thrust_range"][1]]
         g_lb, g_ub = s["goal_lb"], s["goal_ub"]
-        # The tilt term's weight from the map (SPEC 7): lambda_u max(0, sum_k mu).
+        # The tilt term's weight from the map (MODEL.md §5): lambda_u max(0, sum_k mu).
         c_tilt = 0.0
         if s["landing"] and s["lambda_u"] > 0 and tilt_map is not None:
             total = sum(float(ca.DM(tilt_map.mean(s["platform_goal"],

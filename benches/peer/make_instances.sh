@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates benches/peer/instances/: OCP instance files (SPEC 10) of both agents captured
+# Regenerates benches/peer/instances/: OCP instance files (MODEL.md §10) of both agents captured
 # from simulated trials, approach and descent, oracle and GP maps. Then run
 #   python3 benches/peer/ipopt_peer.py benches/peer/instances -o benches/peer/ipopt-results.json
 # to refresh IPOPT's results (the fixtures of tests/tests/instance.rs).
@@ -11,7 +11,7 @@ OUT=benches/peer/instances
 rm -rf "$OUT"
 mkdir -p "$OUT"
 ex() { "$B" export-ocp -o "$OUT" $CFG "$@" >/dev/null; }
-# Every capture twice: with SPEC's horizons (N = 20) and from trials whose agents plan
+# Every capture twice: with the model's default horizons (N = 20) and from trials whose agents plan
 # N = 50 stages (benches/peer/n50.toml; files prefixed n50-).
 for CFG in "" "--config benches/peer/n50.toml --prefix n50-"; do
 # proposed (oracle map), default start (1, 1): landing allowed at 3.04 s, touchdown 4.11 s

@@ -1,4 +1,4 @@
-//! One QP of the SPEC 4.1 multirotor OCP (SPEC 7: nx = 8, nu = 3, a 3-variable goal `p`)
+//! One QP of MODEL.md §2.1 multirotor OCP (MODEL.md §5: nx = 8, nu = 3, a 3-variable goal `p`)
 //! at a point along a closed-loop approach, captured from the solver's own linearisation
 //! ([`Recorder`]), written as text for an external QP solver ([`RawQp::write`]) and
 //! replayed as an LQ OCP ([`QpReplay`]) to read our solver's QP solution.

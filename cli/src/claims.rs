@@ -1,4 +1,4 @@
-//! The paper's claims (SPEC 9) checked against our numbers: each claim's mark computed
+//! The paper's claims (MODEL.md §9) checked against our numbers: each claim's mark computed
 //! from the summary in the claim's own direction, the paper | ideal | testbed table of
 //! REPORT.md, and a paragraph per claim saying whether the testbed reproduces it and why.
 
@@ -23,7 +23,7 @@ pub struct Claim {
     pub strategies: &'static [Strategy],
 }
 
-/// What the paper reports per experiment (SPEC 9).
+/// What the paper reports per experiment (MODEL.md §9).
 #[must_use]
 pub fn paper_says(e: Experiment) -> &'static str {
     match e {
@@ -152,7 +152,7 @@ impl Numbers<'_> {
     }
 }
 
-/// The checks of SPEC 9 "in kind", with our numbers, each in its claim's own direction.
+/// The checks of MODEL.md §9 "in kind", with our numbers, each in its claim's own direction.
 #[must_use]
 pub fn checks(e: Experiment, cells: &[CellSummary]) -> Vec<Claim> {
     let n = Numbers { e, cells };
@@ -437,9 +437,9 @@ pub fn differences(e: Experiment, cells: &[CellSummary]) -> Vec<String> {
     let hi = reductions.iter().copied().fold(f64::NEG_INFINITY, f64::max) * 100.0;
     let rate = |s: Strategy| n.rate(s);
     let tilt = |s: Strategy| n.tilt(s);
-    let simulator = "the ideal simulator (SPEC 8) has none of the testbed's departures from \
+    let simulator = "the ideal simulator (MODEL.md §8) has none of the testbed's departures from \
         the models: the pad follows the wave command with only its clamp, 0.5° quantum and \
-        135°/s rate limit, the vehicles have no tracking error beyond SPEC 8's feedback \
+        135°/s rate limit, the vehicles have no tracking error beyond MODEL.md §8's feedback \
         noise, and a touchdown is judged at the instant of contact (the testbed column adds \
         servo lag and backlash, motion-capture and radio latency, actuator lag, thrust \
         error, gusts, ground effect and the settle on the moving deck)";

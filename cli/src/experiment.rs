@@ -1,5 +1,5 @@
 //! `dmpc-cli experiment exp1|exp2|exp3|all|comms|waves --out DIR`: the paper's
-//! experiments (SPEC 9) and our sweeps beyond them, in parallel, resumable, with a
+//! experiments (MODEL.md §9) and our sweeps beyond them, in parallel, resumable, with a
 //! progress bar; per trial a JSON record, per experiment a CSV of every trial and a
 //! summary (JSON and a Markdown table); REPORT.md covers every experiment found in DIR.
 
@@ -56,7 +56,7 @@ pub struct ExperimentArgs {
     /// version (those records are then not counted, and overwritten as trials rerun).
     #[arg(long)]
     pub force_rerun: bool,
-    /// Which simulator: `ideal` (SPEC 8's), `testbed` (the realism model: servo lag and
+    /// Which simulator: `ideal` (MODEL.md §8's), `testbed` (the realism model: servo lag and
     /// backlash, motion-capture latency and lost frames, radio latency, actuator lag,
     /// thrust error, gusts, ground effect, contact with the moving deck) or `both`, which
     /// REPORT.md sets side by side with the paper. The testbed runs the configuration's
@@ -73,7 +73,7 @@ pub struct ExperimentArgs {
 /// `--realism` of `experiment`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum RealismArg {
-    /// SPEC 8's simulator.
+    /// MODEL.md §8's simulator.
     Ideal,
     /// The realism model.
     Testbed,
@@ -190,7 +190,7 @@ fn check_realism_off(args: &ExperimentArgs, base: &TrialConfig) -> Result<()> {
     let names: Vec<&str> = args.realism_off.iter().map(|e| e.table()).collect();
     if args.realism == RealismArg::Ideal {
         bail!(
-            "--realism-off {}: switches effects off the testbed, but --realism ideal runs SPEC 8's simulator alone (every effect already off): give --realism testbed or both, or leave --realism-off out",
+            "--realism-off {}: switches effects off the testbed, but --realism ideal runs MODEL.md §8's simulator alone (every effect already off): give --realism testbed or both, or leave --realism-off out",
             names.join(",")
         );
     }

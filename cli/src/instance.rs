@@ -1,4 +1,4 @@
-//! `dmpc-cli export-ocp`, `solve` and `peer`: OCP instance files (SPEC 10) written from a
+//! `dmpc-cli export-ocp`, `solve` and `peer`: OCP instance files (MODEL.md §10) written from a
 //! moment of a simulated trial, solved with our solver, and compared with IPOPT's results.
 
 use std::path::{Path, PathBuf};
@@ -35,7 +35,7 @@ impl From<AgentArg> for AgentKind {
 /// Arguments of `export-ocp`.
 #[derive(Debug, clap::Args)]
 pub struct ExportArgs {
-    /// TOML configuration of the trial (as `run`; SPEC defaults when absent).
+    /// TOML configuration of the trial (as `run`; the defaults of MODEL.md when absent).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Which agent's OCP.
@@ -185,7 +185,7 @@ pub fn capture(args: &ExportArgs) -> Result<Captured> {
     ensure!(
         AgentKind::from(args.agent) != AgentKind::Platform
             || config.platform.carrier == dmpc::config::CarrierKind::Unicycle,
-        "platform.carrier = \"usv\": the instance format (SPEC 10) has no vessel; \
+        "platform.carrier = \"usv\": the instance format (MODEL.md §10) has no vessel; \
          export the multirotor's OCP, or the platform's on the unicycle"
     );
     let map = map_of(&config)?;
@@ -330,7 +330,7 @@ fn write(inst: &OcpInstance, path: &Path) -> Result<()> {
 /// Arguments of `solve`.
 #[derive(Debug, clap::Args)]
 pub struct SolveArgs {
-    /// Instance file (JSON, SPEC 10): an agent's OCP or a standard problem (version 2).
+    /// Instance file (JSON, MODEL.md §10): an agent's OCP or a standard problem (version 2).
     pub file: PathBuf,
     /// Converged SQP (KKT residual ≤ `--tol`) or one real-time iteration.
     #[arg(long, value_enum, default_value_t = ModeArg::Converged)]

@@ -2,12 +2,12 @@
 //!
 //! The command line of dmpc. Subcommands:
 //!
-//! * `run`: one simulated landing trial (SPEC 8) from a TOML configuration and flags;
+//! * `run`: one simulated landing trial (MODEL.md §8) from a TOML configuration and flags;
 //! * `train-gp`: make or read tilt samples, fit the GP tilt map, save its model file;
-//! * `experiment`: the paper's Experiments 1-3 (SPEC 9) and the `comms` and `waves` sweeps, parallel and resumable;
+//! * `experiment`: the paper's Experiments 1-3 (MODEL.md §9) and the `comms` and `waves` sweeps, parallel and resumable;
 //! * `pad`: the tilting pad over its serial port or its emulator ([`pad`]);
 //! * `demo`: the multirotor's MPC alone in closed loop toward a fixed platform goal;
-//! * `export-ocp`, `solve`, `peer`: OCP instance files (SPEC 10), solved alone or beside
+//! * `export-ocp`, `solve`, `peer`: OCP instance files (MODEL.md §10), solved alone or beside
 //!   IPOPT's results ([`instance`]);
 //! * `world`, `agent multirotor|platform`: the simulated world and each agent as its own
 //!   process over zenoh; `run --distributed` starts all three ([`distributed`]).
@@ -61,13 +61,13 @@ pub enum Command {
     Run(run::RunArgs),
     /// Fit the GP tilt map to samples and save its model file.
     TrainGp(train::TrainArgs),
-    /// Run the paper's experiments (SPEC 9), or the comms and waves sweeps, in parallel, resumably.
+    /// Run the paper's experiments (MODEL.md §9), or the comms and waves sweeps, in parallel, resumably.
     Experiment(experiment::ExperimentArgs),
     /// Fly the multirotor's MPC in closed loop toward a goal coupled to a platform goal.
     Demo(DemoArgs),
     /// Talk to the tilting pad (ping, set, neutral, wave) or its emulator.
     Pad(pad::PadArgs),
-    /// Write an agent's OCP at moments of a simulated trial as instance files (SPEC 10).
+    /// Write an agent's OCP at moments of a simulated trial as instance files (MODEL.md §10).
     ExportOcp(instance::ExportArgs),
     /// Solve an OCP instance file and print the objective, solution, KKT residuals, time.
     Solve(instance::SolveArgs),

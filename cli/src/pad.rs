@@ -1,4 +1,4 @@
-//! `dmpc-cli pad`: talk to the tilting pad (SPEC 11) over its serial port, or to the
+//! `dmpc-cli pad`: talk to the tilting pad (MODEL.md §11) over its serial port, or to the
 //! in-process emulator behind a pseudo-terminal (`--emulator`), which exercises the same
 //! driver, serial transport and protocol.
 //!
@@ -7,7 +7,7 @@
 //!   to 0.5°; a value beyond ±60° is warned about on stderr with the value sent instead;
 //!   the pad reports what it applied, and an ACK beyond ±60° is an error).
 //! * `neutral`: go level.
-//! * `wave`: plays the SPEC 5 wave `θ(q, t) = A (qx + b) sin(π (T0 + t + qx))` (degrees,
+//! * `wave`: plays MODEL.md §3 wave `θ(q, t) = A (qx + b) sin(π (T0 + t + qx))` (degrees,
 //!   [`WaveModel`]; `--amplitude calm|harsh`, `--qx`) as the pad's pitch at a fixed
 //!   platform position, at `--rate-hz`, then levels the pad.
 //! * `wave --sea CONFIG.toml [--seed N]`: plays a deck's motion at sea instead (issue 21):
@@ -15,7 +15,7 @@
 //!   `--seed`, by default the one a simulated `run` of the configuration meets, from
 //!   the trial's start, with [`Deck::build`]; or its `record`), at the vessel at rest at
 //!   the configuration's `platform.start` (x, y, heading ψ), as the pad's pitch α and roll
-//!   β (SPEC 4.3's `[α, β]`, [`DeckMotion::attitude`]). `wave --record DECK.csv` plays a
+//!   β (MODEL.md §2.3's `[α, β]`, [`DeckMotion::attitude`]). `wave --record DECK.csv` plays a
 //!   recorded deck motion (CSV `time_s,roll_deg,pitch_deg,heave_m`,
 //!   [`dmpc::sea::DeckRecord`]) from its first row, or `--from SECS` after it (before its
 //!   end). Both conflict with the prescribed
@@ -95,7 +95,7 @@ pub enum PadCommand {
     },
     /// NEUTRAL: go level.
     Neutral,
-    /// Play the SPEC 5 wave as the pad's pitch (or, with `--sea`/`--record`, a deck's
+    /// Play MODEL.md §3 wave as the pad's pitch (or, with `--sea`/`--record`, a deck's
     /// pitch and roll at sea), then go level.
     Wave {
         /// Amplitude A of the prescribed wave: calm (A = 2.3, Experiment 1) or harsh

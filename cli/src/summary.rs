@@ -64,7 +64,7 @@ fn outcome_cells(c: &CellSummary) -> String {
     )
 }
 
-/// The success rate's 95 % Wilson interval, `[lo, hi] %` (SPEC 9's counts are small: 5/5
+/// The success rate's 95 % Wilson interval, `[lo, hi] %` (MODEL.md §9's counts are small: 5/5
 /// is 57-100 %).
 fn success_interval(c: &CellSummary) -> String {
     let (lo, hi) = dmpc::experiment::wilson_interval(c.successes, c.trials, dmpc::experiment::Z_95);

@@ -12,7 +12,7 @@ use dmpc::sim::SolveTimeSummary;
 use dmpc::tilt::WaveModel;
 use dmpc::{MapChoice, Strategy, TrialConfig, TrialResult};
 
-/// Wave presets (SPEC 5).
+/// Wave presets (MODEL.md §3).
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum WaveArg {
     /// A = 2.3 (Experiment 1).
@@ -52,7 +52,7 @@ pub struct TrialArgs {
     /// Both agents' solve mode.
     #[arg(long, value_enum)]
     pub mode: Option<ModeArg>,
-    /// The realism model's preset: `ideal` (SPEC 8's simulator) or `testbed` (servo lag
+    /// The realism model's preset: `ideal` (MODEL.md §8's simulator) or `testbed` (servo lag
     /// and backlash, motion-capture latency and lost frames, radio latency, actuator lag,
     /// thrust error, gusts, ground effect, contact with the moving deck). Replaces the
     /// configuration's `[realism]` table.
@@ -68,7 +68,7 @@ pub struct TrialArgs {
 /// Arguments of `run`.
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
-    /// TOML configuration (every key optional; SPEC defaults when absent).
+    /// TOML configuration (every key optional; the defaults of MODEL.md when absent).
     pub config: Option<PathBuf>,
     /// The trial's flags.
     #[command(flatten)]
@@ -145,7 +145,7 @@ pub fn config_of(file: Option<&Path>, args: &TrialArgs) -> Result<TrialConfig> {
 /// Applies the trial's flags to a configuration (not validated), refusing a flag that the
 /// trial would ignore, by name: `--gp` with a strategy that uses no GP map (the trial
 /// would run on the oracle while the command line says GP), `--realism-off` on the ideal
-/// simulator (every effect is off already: the trial would be SPEC 8's while the command
+/// simulator (every effect is off already: the trial would be MODEL.md §8's while the command
 /// line names a testbed's effect). `--realism-off` naming an effect that a custom
 /// `[realism]` does not switch on is redundant, and only warned about.
 ///
@@ -201,7 +201,7 @@ fn switch_off(config: &mut TrialConfig, off: &[dmpc::realism::Effect]) -> Result
     if config.realism.is_ideal() {
         let names: Vec<&str> = off.iter().map(|e| e.table()).collect();
         anyhow::bail!(
-            "--realism-off {}: the trial runs the ideal simulator (SPEC 8's: no [realism] table, or --realism ideal), where every effect is off already: give --realism testbed to switch effects off the testbed, or leave --realism-off out",
+            "--realism-off {}: the trial runs the ideal simulator (MODEL.md §8's: no [realism] table, or --realism ideal), where every effect is off already: give --realism testbed to switch effects off the testbed, or leave --realism-off out",
             names.join(",")
         );
     }

@@ -1,7 +1,7 @@
-//! The two agents (SPEC 7): each solves its own OCP at its own rate from its own pose
+//! The two agents (MODEL.md §5): each solves its own OCP at its own rate from its own pose
 //! measurement and the last goal received from the other, and sends its goal back.
 //!
-//! The multirotor runs the landing logic of SPEC 7.1 ([`LandingPhase`]). A failed solve
+//! The multirotor runs the landing logic of MODEL.md §6 ([`LandingPhase`]). A failed solve
 //! never stops an agent: it falls back to the previous plan, shifted to the current time,
 //! while that plan lasts, and then to a safe action (the multirotor holds the holding
 //! height, the platform stops); every failure is counted.
@@ -75,7 +75,7 @@ enum GuardTrip {
     MeasuredSteep,
 }
 
-/// Where the multirotor is in the landing logic (SPEC 7.1).
+/// Where the multirotor is in the landing logic (MODEL.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LandingPhase {
@@ -492,7 +492,7 @@ impl MultirotorAgent {
         self.goal
     }
 
-    /// Asks the next [`Self::step`] to record its OCP as an instance file (SPEC 10).
+    /// Asks the next [`Self::step`] to record its OCP as an instance file (MODEL.md §10).
     pub fn capture_next_solve(&mut self) {
         self.capture = true;
     }
@@ -595,7 +595,7 @@ impl MultirotorAgent {
         (phi.max(floor.to_radians()), rms)
     }
 
-    /// The gate's view of the map at the landing location `q*` over the horizon (SPEC 7.1,
+    /// The gate's view of the map at the landing location `q*` over the horizon (MODEL.md §6,
     /// 7.2; docs/DECISIONS.md, "Landing gate under map uncertainty"). On a map that learns
     /// online (one that counts its own measurements, [`TiltMap::samples_near`]) each stage
     /// takes the upper confidence bound of the squared tilt, `u_k = μ_k + κ σ_k` (rad²,
@@ -665,7 +665,7 @@ impl MultirotorAgent {
         }
     }
 
-    /// SPEC 7.1's landing phase, one period: a descent aborts on a stale goal, the
+    /// MODEL.md §6's landing phase, one period: a descent aborts on a stale goal, the
     /// platform's "not possible", lost evidence or an unsafe touchdown
     /// ([`Self::touchdown_guard`]; the reason is returned and counted, and the goal lifted
     /// to the vehicle); an approach latches into the descent on a fresh "possible" within
@@ -702,7 +702,7 @@ impl MultirotorAgent {
                     + (p[1] - self.goal[1]).powi(2)
                     + (p[2] - self.goal[2]).powi(2))
                 .sqrt();
-                // Latch only while the gate is closed (SPEC 7.1), unless it never closes:
+                // Latch only while the gate is closed (MODEL.md §6), unless it never closes:
                 // then there is no window to wait for.
                 let gate_closed = self.map.is_none() || gate.mean_ucb.sqrt() > gate.phi_open_rad;
                 // From the holding altitude only: the tilt term times the descent there (its
@@ -770,7 +770,7 @@ impl MultirotorAgent {
         Some((tilt, if rate.is_finite() { rate } else { 0.0 }))
     }
 
-    /// The touchdown's limits (`[touchdown]`, SPEC 8) and the pad's largest tilt rate and
+    /// The touchdown's limits (`[touchdown]`, MODEL.md §8) and the pad's largest tilt rate and
     /// range the touchdown guard uses ([`MultirotorAgent::touchdown_guard`]); the defaults'
     /// until set.
     pub fn set_touchdown_limits(&mut self, touchdown: &TouchdownConfig, pad: &TiltingPad) {
@@ -968,7 +968,7 @@ impl MultirotorAgent {
         let (phi_open, mean_f, lambda_u) = (gate.phi_open_rad, gate.mean_ucb, gate.lambda_u);
         let predicted_rms = mean_f.sqrt();
 
-        // SPEC 7.1: abort, or latch.
+        // MODEL.md §6: abort, or latch.
         self.hold_above_deck_m = self.holding_altitude_m(gate.max_tilt_rad);
         let unsafe_touchdown =
             self.guard_descent(&gate, platform_goal, [now_secs, t_wave_secs], z_d);
@@ -1093,7 +1093,7 @@ impl MultirotorAgent {
     }
 
     /// The goal's box for this solve: the arena, and the goal altitude's trust region
-    /// (SPEC 7.1 step 3) `|g_z − g_z,prev| ≤ Δz_g` above the deck's floor; during a descent
+    /// (MODEL.md §6 step 3) `|g_z − g_z,prev| ≤ Δz_g` above the deck's floor; during a descent
     /// with `gate.cap_at_holding`, no higher than the holding altitude above the deck `z_d`.
     fn goal_box(&self, descending: bool, z_d: f64) -> ([f64; 3], [f64; 3]) {
         let cfg = &self.config;
@@ -1130,7 +1130,7 @@ impl MultirotorAgent {
     /// centre along the tilt axis), so the feet (`l_f` below the reference point) keep at
     /// least `c_d` above every point of the deck the multirotor can be over; on a deck
     /// that stays within `asin(2 (h_d + 0.02 − l_f − c_d) / s)` (11.5° by default) this is
-    /// SPEC 7.1's `h_d + 0.02` (docs/DECISIONS.md, "Holding clear of a steep deck").
+    /// MODEL.md §6's `h_d + 0.02` (docs/DECISIONS.md, "Holding clear of a steep deck").
     #[must_use]
     pub fn holding_altitude_m(&self, max_tilt_rad: f64) -> f64 {
         let cfg = &self.config;
@@ -1153,7 +1153,7 @@ impl MultirotorAgent {
 /// take-off paths): level the attitude, damp the horizontal velocity, and track the
 /// altitude `z_ref` (m) with the vertical speed `vz_ref` (m/s) by a PD law on the thrust,
 /// `T = g + 4 (z_ref − z) + 3 (vz_ref − v_z)`, `θ_c = −0.3 v_x`, `φ_c = 0.3 v_y`, each
-/// clamped to the model's input limits (SPEC 4.1).
+/// clamped to the model's input limits (MODEL.md §2.1).
 #[must_use]
 pub fn safe_altitude_input(
     model: &crate::models::Multirotor,
@@ -1206,7 +1206,7 @@ pub struct PlatformDecision {
 /// The platform's solver on its carrier.
 #[derive(Debug)]
 enum CarrierSolver {
-    /// SPEC 4.2's unicycle.
+    /// MODEL.md §2.2's unicycle.
     Unicycle(Box<Solver<AutoDiff<PlatformOcp, { platform::NZ }>>>),
     /// The surface vessel (issue 21).
     Usv(Box<Solver<AutoDiff<UsvPlatformOcp, { usv_platform::NZ }>>>),
@@ -1295,7 +1295,7 @@ pub struct PlatformAgent {
 }
 
 impl PlatformAgent {
-    /// Builds the agent; the map weights are the configured ones or the λ* (SPEC 7.2)
+    /// Builds the agent; the map weights are the configured ones or the λ* (MODEL.md §7)
     /// for `strategy` derived from `weights_map` (default: `map`), and with `data_box` the
     /// goal is kept inside it. The multirotor's goals are judged fresh by `limits`
     /// ([`crate::freshness`]).
@@ -1404,9 +1404,9 @@ impl PlatformAgent {
         })
     }
 
-    /// Asks the next [`Self::step`] to record its OCP as an instance file (SPEC 10);
+    /// Asks the next [`Self::step`] to record its OCP as an instance file (MODEL.md §10);
     /// `t_wave_secs` is the wave clock at that step (informational: the platform's OCP
-    /// averages the map over a whole period). On the unicycle only: SPEC 10's format has
+    /// averages the map over a whole period). On the unicycle only: MODEL.md §10's format has
     /// no vessel, and `dmpc-cli export-ocp` refuses `carrier = "usv"` for the platform.
     pub fn capture_next_solve(&mut self, t_wave_secs: f64) {
         self.capture = Some(t_wave_secs);
@@ -1479,7 +1479,7 @@ impl PlatformAgent {
         })
     }
 
-    /// "Landing possible" (SPEC 7.1) with hysteresis: set when the multirotor's goal is
+    /// "Landing possible" (MODEL.md §6) with hysteresis: set when the multirotor's goal is
     /// fresh and `|q − g^s| ≤ ε_p`, then held while it stays fresh and `|q − g^s| ≤
     /// ε_p,hold` (`platform.epsilon_p_hold_m ≥ ε_p`), so a platform settling at its
     /// goal does not withdraw the flag for a few centimetres (over a slow link the
@@ -1508,7 +1508,7 @@ impl PlatformAgent {
 
     /// Gives the vessel's OCP the heading term `(λ_h/N) Σ_k f̂(ψ_k)` of `map` (at sea);
     /// returns whether it took it (the unicycle does not: it stands in for a vessel only in
-    /// pose, and SPEC 10's instance has no heading term).
+    /// pose, and MODEL.md §10's instance has no heading term).
     pub fn set_heading_map(&mut self, map: Rc<HeadingMap>, lambda_h: f64) -> bool {
         let CarrierSolver::Usv(solver) = &mut self.solver else {
             return false;
@@ -1708,7 +1708,7 @@ mod tests {
         // Defaults: h_d = 0.16, l_f = 0.03, c_d = 0.1, a 0.5 m pad.
         let a = agent(Strategy::Proposed);
         let hold = |deg: f64| a.holding_altitude_m(f64::to_radians(deg));
-        // A level or mildly tilted deck: SPEC 7.1's h_d + 0.02.
+        // A level or mildly tilted deck: MODEL.md §6's h_d + 0.02.
         assert!((hold(0.0) - 0.18).abs() < 1e-15);
         assert!((hold(11.0) - 0.18).abs() < 1e-15);
         // The switch at asin(2 (0.18 − 0.03 − 0.1) / 0.5) = asin(0.2) = 11.537°.
@@ -1777,7 +1777,7 @@ mod tests {
     fn a_steady_latency_keeps_the_descent_and_the_fifth_abort_gives_up() {
         let mut a = agent(Strategy::Cooperative);
         // The platform's 10 Hz goals behind a steady 0.45 s link, read at 50 Hz: their age
-        // at use runs through 0.45-0.55 s, yet the descent holds (the SPEC's single 0.5 s
+        // at use runs through 0.45-0.55 s, yet the descent holds (a single 0.5 s
         // limit aborted it in every 0.1 s).
         let (mut seq, mut next_stamp_ms) = (0, 600_u64);
         let mut latched = false;

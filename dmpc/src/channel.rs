@@ -1,4 +1,4 @@
-//! The only thing the agents share: goal messages (SPEC 7), through a channel.
+//! The only thing the agents share: goal messages (MODEL.md §5), through a channel.
 //!
 //! A [`GoalMessage`] carries the sender's goal, its sequence number and its timestamp,
 //! and the platform's "landing possible" flag. A [`Channel`] delivers messages one way;
@@ -59,7 +59,7 @@ pub struct GoalMessage {
     pub stamp_secs: f64,
     /// The goal: `g^m` (multirotor) or `[g^s_x, g^s_y, z_d]` (platform), m.
     pub goal: [f64; 3],
-    /// Platform only: "landing possible" (SPEC 7.1).
+    /// Platform only: "landing possible" (MODEL.md §6).
     pub landing_possible: bool,
 }
 

@@ -1,4 +1,4 @@
-//! The trial configuration: every SPEC parameter, with the SPEC's defaults when absent.
+//! The trial configuration: every parameter of MODEL.md, with its defaults when absent.
 //!
 //! A configuration is TOML; every table rejects unknown keys, naming the key and the
 //! valid ones. [`TrialConfig::validate`] checks ranges and consistency and names the
@@ -43,7 +43,7 @@ fn invalid(field: &str, reason: impl Into<String>) -> ConfigError {
 }
 
 /// Horizons N an MPC accepts, in a configuration (`*.mpc.horizon`) and in an OCP
-/// instance file (`horizon`, SPEC 10): one range for both readers.
+/// instance file (`horizon`, MODEL.md §10): one range for both readers.
 pub const HORIZON_RANGE: std::ops::RangeInclusive<usize> = 2..=500;
 /// Phases N_w per wave period of the platform's map term (`platform.n_w`), in both
 /// readers.
@@ -172,11 +172,11 @@ impl<D: MpcDefaults> MpcConfig<D> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MultirotorConfig {
-    /// Vehicle model and limits (SPEC 4.1).
+    /// Vehicle model and limits (MODEL.md §2.1).
     pub model: Multirotor,
     /// MPC loop.
     pub mpc: MpcConfig<MultirotorMpc>,
-    /// OCP weights (SPEC 7.3).
+    /// OCP weights (MODEL.md §5.4).
     pub weights: MultirotorWeights,
     /// Start position, m.
     pub start_m: [f64; 3],
@@ -201,7 +201,7 @@ pub struct MultirotorConfig {
     /// `λ_u` (overrides the derived λ_u* when set), 1/rad².
     pub lambda_u: Option<f64>,
     /// The silence limit: the other agent's goal is stale once nothing newer has arrived
-    /// for this long, s (SPEC 7.1's 0.5 s; see [`crate::freshness`]).
+    /// for this long, s (MODEL.md §6's 0.5 s; see [`crate::freshness`]).
     pub stale_after_secs: f64,
     /// The delay limit: a goal that was older than this when it arrived is stale, s (both
     /// agents; a steady latency below it is tolerated, see [`crate::freshness`]).
@@ -215,7 +215,7 @@ pub struct MultirotorConfig {
     pub gate: GateConfig,
     /// Take the deck's height as motion capture measures it every period (the carrier's
     /// pose; at sea it heaves) instead of the fixed `platform.deck_height_m`: the vehicle
-    /// holds and descends relative to where the deck is (issue 21). Off: SPEC 7's fixed deck.
+    /// holds and descends relative to where the deck is (issue 21). Off: MODEL.md §5's fixed deck.
     pub track_deck_heave: bool,
 }
 
@@ -235,18 +235,18 @@ pub struct GateConfig {
     /// `r`, the radius around the landing point within which a measurement counts, m.
     pub sample_radius_m: f64,
     /// What of the horizon's predicted `f_w` the gate compares with `φ_open²` (and the tilt
-    /// term's weight scales with): its mean (SPEC 7.2, the paper's), or its largest value,
+    /// term's weight scales with): its mean (MODEL.md §7, the paper's), or its largest value,
     /// a quiescent-period test (every stage of the commit-to-contact window quiet; issue 21).
     pub statistic: GateStatistic,
     /// During the descent, keep the goal at or below the holding altitude: a closed gate
     /// then holds the vehicle where the approach did, instead of lifting it as high as the
     /// predicted motion pushes (from where the descent, at `goal_step_m` per solve, builds
-    /// up more speed than a heaving deck allows; issue 21). Off: SPEC 7.1.
+    /// up more speed than a heaving deck allows; issue 21). Off: MODEL.md §6.
     pub cap_at_holding: bool,
     /// An absolute opening threshold, deg: the gate's `φ_open` is at least this, so a
     /// deck quieter than it by the prediction is landed on whatever its own rms (a glassy
     /// sea, where the relative threshold would sit inside the sensors' noise; issue 21).
-    /// Unset: SPEC 7.2's relative threshold alone.
+    /// Unset: MODEL.md §7's relative threshold alone.
     pub open_below_deg: Option<f64>,
 }
 
@@ -254,7 +254,7 @@ pub struct GateConfig {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum GateStatistic {
-    /// `(1/N) Σ_k u_k` (SPEC 7.2).
+    /// `(1/N) Σ_k u_k` (MODEL.md §7).
     #[default]
     Mean,
     /// `max_k u_k`: the gate opens only if the whole horizon is predicted quiet.
@@ -315,14 +315,14 @@ impl MultirotorConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlatformConfig {
-    /// Which carrier the platform rides: the SPEC's unicycle (`model`, `weights`) or the
+    /// Which carrier the platform rides: the paper's unicycle (`model`, `weights`) or the
     /// surface vessel of issue 21 (`usv`).
     pub carrier: CarrierKind,
-    /// The unicycle carrier's model and limits (SPEC 4.2).
+    /// The unicycle carrier's model and limits (MODEL.md §2.2).
     pub model: Unicycle,
     /// MPC loop.
     pub mpc: MpcConfig<PlatformMpc>,
-    /// The unicycle's OCP weights (SPEC 7.3).
+    /// The unicycle's OCP weights (MODEL.md §5.4).
     pub weights: PlatformWeights,
     /// The surface vessel, its OCP weights and its own velocity sensing (with
     /// `carrier = "usv"`).
@@ -345,7 +345,7 @@ pub struct PlatformConfig {
     /// `λ_h` of the heading term at sea on the vessel (overrides the derived λ_h*; 0
     /// switches the term off), 1/rad².
     pub lambda_h: Option<f64>,
-    /// Keep the goal inside the GP's training box (SPEC 9); ignored with the oracle map.
+    /// Keep the goal inside the GP's training box (MODEL.md §9); ignored with the oracle map.
     pub goal_in_data_box: bool,
 }
 
@@ -386,7 +386,7 @@ impl PlatformConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum CarrierKind {
-    /// SPEC 4.2's unicycle, state `[p_x, p_y, ψ]`, input `[v, ω]`.
+    /// MODEL.md §2.2's unicycle, state `[p_x, p_y, ψ]`, input `[v, ω]`.
     #[default]
     Unicycle,
     /// Fossen's 3-DOF surface vessel ([`Usv`], the Otter by default), state
@@ -426,9 +426,9 @@ impl Default for UsvCarrierConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WaveConfig {
-    /// The prescribed wave model (SPEC 5).
+    /// The prescribed wave model (MODEL.md §3).
     pub model: WaveModel,
-    /// Draw the wave clock's offset uniformly over one period from the seed (SPEC 8);
+    /// Draw the wave clock's offset uniformly over one period from the seed (MODEL.md §8);
     /// otherwise use `phase_offset_secs`.
     pub random_phase: bool,
     /// Offset of the wave clock from the trial clock, s (when not random).
@@ -445,7 +445,7 @@ impl Default for WaveConfig {
     }
 }
 
-/// Pose feedback (SPEC 8: 240 Hz, as the paper's Vicon).
+/// Pose feedback (MODEL.md §8: 240 Hz, as the paper's Vicon).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SensingConfig {
@@ -520,7 +520,7 @@ impl Default for DistributedConfig {
     }
 }
 
-/// The touchdown outcome (SPEC 8, our choice).
+/// The touchdown outcome (MODEL.md §8, our choice).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TouchdownConfig {
@@ -539,7 +539,7 @@ impl Default for TouchdownConfig {
     }
 }
 
-/// Where the GP map comes from, and online learning (SPEC 6).
+/// Where the GP map comes from, and online learning (MODEL.md §4).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GpConfig {
@@ -581,7 +581,7 @@ impl Default for GpConfig {
 pub struct TrialConfig {
     /// Seed of every random draw of the trial.
     pub seed: u64,
-    /// The strategy (SPEC 7.2).
+    /// The strategy (MODEL.md §7).
     pub strategy: Strategy,
     /// Time limit, s (a trial without touchdown by then is a time-out).
     pub time_limit_secs: f64,
@@ -606,10 +606,10 @@ pub struct TrialConfig {
     /// The agents as separate processes.
     pub distributed: DistributedConfig,
     /// How the simulated testbed departs from the models (issue 17; every table left out,
-    /// the ideal simulator of SPEC 8).
+    /// the ideal simulator of MODEL.md §8).
     pub realism: crate::realism::RealismConfig,
     /// The deck moves with a vessel in a sea, or replays a recorded motion (issue 21);
-    /// left out, the pad plays the prescribed wave of `[wave]` (SPEC 5).
+    /// left out, the pad plays the prescribed wave of `[wave]` (MODEL.md §3).
     pub sea: Option<crate::sea::SeaConfig>,
 }
 
@@ -669,7 +669,7 @@ fn all_nonnegative(field: &str, v: &[f64]) -> Result<(), ConfigError> {
 }
 
 impl TrialConfig {
-    /// Parses TOML; absent keys take the SPEC defaults.
+    /// Parses TOML; absent keys take the defaults of MODEL.md.
     ///
     /// # Errors
     /// [`ConfigError::Parse`] for a syntax error, a wrong type or an unknown key (naming it

@@ -47,7 +47,7 @@
 //! - Liveness is judged on each node's own clock ([`Liveness`]): a node silent for longer
 //!   than `peer_timeout_secs` is lost.
 //! - The multirotor never starts or continues a descent on stale goals (the landing
-//!   logic's `stale_after_secs`, SPEC 7.1); a lost platform's last goal is forgotten at
+//!   logic's `stale_after_secs`, MODEL.md §6); a lost platform's last goal is forgotten at
 //!   once ([`MultirotorAgent::forget_peer_goal`]). With the platform lost it holds at the
 //!   holding height; after `lost_peer_hold_secs` it lands in place or returns over its
 //!   start, as `distributed.lost_peer` says.
@@ -711,7 +711,7 @@ pub struct CommandLimits {
 pub const COMMAND_TOLERANCE: f64 = 1e-6;
 
 impl CommandLimits {
-    /// The models' input limits of `config` (SPEC 4.1, 4.2).
+    /// The models' input limits of `config` (MODEL.md §2.1, §2.2).
     #[must_use]
     pub fn of(config: &TrialConfig) -> Self {
         let m = &config.multirotor.model;

@@ -1,4 +1,4 @@
-//! The paper's experiments (SPEC 9) and our sweeps beyond them, as grids of trials, and
+//! The paper's experiments (MODEL.md §9) and our sweeps beyond them, as grids of trials, and
 //! their statistics.
 //!
 //! An experiment is strategies × conditions × platform starts × seeded trials. The
@@ -263,7 +263,7 @@ impl Experiment {
         }
     }
 
-    /// The platform's start positions (SPEC 9, our choice; the sweeps use Experiment 2's).
+    /// The platform's start positions (MODEL.md §9, our choice; the sweeps use Experiment 2's).
     #[must_use]
     pub fn starts(self) -> &'static [[f64; 2]] {
         match self {

@@ -8,7 +8,7 @@
 //! - the **silence** `s = t_now − t_seen`, how long nothing newer has come, which grows
 //!   only when the link or the sender stops.
 //!
-//! The SPEC's single limit on `a` (0.5 s) mixes them: at a steady 0.42 s latency the age
+//! A single limit on `a` (0.5 s) mixes them: at a steady 0.42 s latency the age
 //! of the platform's goal runs through 0.42-0.54 s with every 0.1 s message, so the goal
 //! turned stale for 20 ms of every 100 and every descent was aborted (a livelock of
 //! 150-180 aborts). A goal is **fresh** here when `s ≤ s_max` (the silence limit,
@@ -200,7 +200,7 @@ mod tests {
     #[test]
     fn a_steady_latency_stays_fresh_and_a_silence_goes_stale() {
         // A 10 Hz sender behind a 0.42 s link, seen at 50 Hz: the age at use runs through
-        // 0.42-0.54 s (the SPEC's single 0.5 s limit would call 20 % of the periods stale),
+        // 0.42-0.54 s (a single 0.5 s limit would call 20 % of the periods stale),
         // the delay stays 0.42 s and the silence under 0.12 s.
         let mut peer = PeerGoal::default();
         let mut fresh = 0;

@@ -1,4 +1,4 @@
-//! The landing function of SPEC 7 (paper eq. land_fcn): with the goal's height above the
+//! The landing function of MODEL.md §5 (paper eq. land_fcn): with the goal's height above the
 //! deck `e = g^m_z − z_d` and the holding height `h_d`,
 //!
 //! ```text
@@ -35,7 +35,7 @@ mod tests {
         let below = landing_function(BRANCH_SWITCH_M - 1e-12, 0.16);
         let above = landing_function(BRANCH_SWITCH_M, 0.16);
         assert!((below - 0.5).abs() < 1e-9 && (above - 0.5).abs() < 1e-15);
-        // The authors' 0.3 m holding height makes h jump at the switch (SPEC 7).
+        // The authors' 0.3 m holding height makes h jump at the switch (MODEL.md §5).
         let jump = landing_function(0.16, 0.3) - landing_function(0.16 - 1e-9, 0.3);
         assert!(jump > 0.7, "{jump}");
     }

@@ -1,4 +1,4 @@
-//! Learning the tilt map (SPEC 6): the Experiment 3 data set and the GP fit.
+//! Learning the tilt map (MODEL.md §4): the Experiment 3 data set and the GP fit.
 //!
 //! Data: `n` points by Latin hypercube over `qx, qy ∈ [−0.5, 0.5]`, `t_w ∈ [0, T_w)`, with
 //! the pad's tilt measured with Gaussian noise on the angle (σ = 0.5° by default), the
@@ -66,7 +66,7 @@ pub fn sample_wave(wave: &WaveModel, plan: &SamplingPlan) -> Result<Dataset, GpE
     Dataset::from_flat(3, design, targets)
 }
 
-/// Fits the tilt GP of SPEC 6 to `data` (time input wrapped with `period_secs`),
+/// Fits the tilt GP of MODEL.md §4 to `data` (time input wrapped with `period_secs`),
 /// reporting each likelihood evaluation to `progress` ([`gp::fit_with_progress`]).
 ///
 /// # Errors

@@ -2,7 +2,7 @@
 //!
 //! Vehicle models, tilt maps, the two agents' MPCs, landing logic, strategies, the
 //! kinematic simulator and trial metrics of the learning-based distributed MPC for
-//! landing a multirotor on a tilting platform (see `SPEC.md`).
+//! landing a multirotor on a tilting platform (the mathematics is written out in `docs/MODEL.md`).
 //!
 //! ```no_run
 //! use dmpc::{MapChoice, TrialConfig, run_trial, sim::NoObserver};

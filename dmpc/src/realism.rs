@@ -3,7 +3,7 @@
 //!
 //! Each effect is one optional table of `[realism]`; a table left out is an effect
 //! switched off, and with every table left out ([`RealismConfig::ideal`], the default)
-//! the simulator is bit for bit the ideal one of SPEC 8. [`RealismConfig::testbed`] holds
+//! the simulator is bit for bit the ideal one of MODEL.md §8. [`RealismConfig::testbed`] holds
 //! the realistic values, and a key left out of a table that is present takes its testbed
 //! value (`[realism.servo]` with `backlash_deg = 2` alone is the testbed's servo lag with
 //! a 2° backlash); every parameter's source is in docs/DECISIONS.md ("The realism
@@ -21,7 +21,7 @@
 //! | deck contact | `contact` | normal speed on a moving deck, then settle: slip or tip-over |
 //!
 //! The randomness of every effect comes from its own stream of the trial's seed, so
-//! switching an effect on or off leaves the draws of the others (and of SPEC 8's sensor
+//! switching an effect on or off leaves the draws of the others (and of MODEL.md §8's sensor
 //! noise, wave phase and links) unchanged.
 
 use std::collections::VecDeque;
@@ -67,7 +67,7 @@ pub struct CommandLatency {
 /// Air moving in the room: a wind `w` per axis as an Ornstein-Uhlenbeck process of
 /// standard deviation `σ` (horizontal; `σ_z` vertical) and correlation time `τ_w`, acting
 /// on the vehicle through the rotors' linear drag, `a = d (w − v)`. The MPC's model has
-/// no drag (SPEC 4.1), so the `−d v` part is a model error even in still air.
+/// no drag (MODEL.md §2.1), so the `−d v` part is a model error even in still air.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Gust {
@@ -333,7 +333,7 @@ impl std::str::FromStr for Effect {
 )]
 #[serde(rename_all = "kebab-case")]
 pub enum Preset {
-    /// Every effect off: SPEC 8's simulator, bit for bit.
+    /// Every effect off: MODEL.md §8's simulator, bit for bit.
     #[default]
     Ideal,
     /// Every effect on with the testbed's values.
@@ -377,7 +377,7 @@ impl std::str::FromStr for Preset {
 }
 
 impl RealismConfig {
-    /// Every effect off (SPEC 8's simulator).
+    /// Every effect off (MODEL.md §8's simulator).
     #[must_use]
     pub fn ideal() -> Self {
         Self::default()

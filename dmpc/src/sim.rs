@@ -1,4 +1,4 @@
-//! The kinematic simulator (SPEC 8): both vehicles and the pad on a fixed step, each MPC
+//! The kinematic simulator (MODEL.md §8): both vehicles and the pad on a fixed step, each MPC
 //! at its own rate with its command held in between (zero-order hold), pose feedback at
 //! 240 Hz with noise, the goal messages through seeded [`SimChannel`]s, touchdown on the
 //! tilted pad plane, and the per-trial metrics.
@@ -107,7 +107,7 @@ impl Outcome {
     }
 }
 
-/// The outcome of a touchdown on the pad (SPEC 8): [`Outcome::TooFast`] if the vertical
+/// The outcome of a touchdown on the pad (MODEL.md §8): [`Outcome::TooFast`] if the vertical
 /// speed relative to the pad `speed_m_s` (positive downward) exceeds the limit,
 /// [`Outcome::TooSteep`] if `tan φ_tilt > μ_s` for the tilt `tilt_rad`, else
 /// [`Outcome::Success`].
@@ -190,7 +190,7 @@ impl SolveTimeSummary {
     }
 }
 
-/// Every per-trial metric of SPEC 8.
+/// Every per-trial metric of MODEL.md §8.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialResult {
     /// Strategy.
@@ -345,7 +345,7 @@ pub trait TrialObserver {
         let _ = (t_secs, reason);
     }
     /// Asked before each solve of `agent` at trial time `t_secs`: `true` records that
-    /// solve's OCP as an instance file (SPEC 10), handed to [`Self::instance`].
+    /// solve's OCP as an instance file (MODEL.md §10), handed to [`Self::instance`].
     fn wants_instance(&mut self, agent: AgentKind, t_secs: f64) -> bool {
         let _ = (agent, t_secs);
         false
@@ -839,7 +839,7 @@ fn check_record_covers(
 }
 
 /// The trial's wave-clock offset, s: drawn uniformly over one period from the seed
-/// (the first draw of the trial's seed stream, SPEC 8) or the configured fixed offset.
+/// (the first draw of the trial's seed stream, MODEL.md §8) or the configured fixed offset.
 #[must_use]
 pub fn wave_offset_secs(config: &TrialConfig) -> f64 {
     draw_wave_offset(config, &mut ChaCha8Rng::seed_from_u64(config.seed))
@@ -853,7 +853,7 @@ fn draw_wave_offset(config: &TrialConfig, seeds: &mut ChaCha8Rng) -> f64 {
     }
 }
 
-/// The trial's random streams, drawn from its seed in a fixed order (SPEC 8): the wave
+/// The trial's random streams, drawn from its seed in a fixed order (MODEL.md §8): the wave
 /// clock's offset, then the seeds of the sensor noise and of the two links.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrialSeeds {
@@ -1067,7 +1067,7 @@ impl Schedule {
         self.of_agent(agent).period_secs()
     }
 
-    /// The pose feedback's schedule (SPEC 8: 240 Hz).
+    /// The pose feedback's schedule (MODEL.md §8: 240 Hz).
     #[must_use]
     pub fn sensing(&self) -> &Periodic {
         &self.sense
@@ -1153,7 +1153,7 @@ struct Snapshot {
     u_s: [f64; 2],
 }
 
-/// The simulated world (SPEC 8): the multirotor, the carrier and the pad playing the
+/// The simulated world (MODEL.md §8): the multirotor, the carrier and the pad playing the
 /// wave, their sensors, integrated on the fixed step with the commands held in between,
 /// and the realism model's effects on top ([`crate::realism`]).
 /// The in-process trial ([`run_trial`]) and the simulator process of the distributed
@@ -1284,7 +1284,7 @@ impl World {
         self.mocap.dropped
     }
 
-    /// The pose feedback: both bodies' poses with the sensors' noise (SPEC 8), as motion
+    /// The pose feedback: both bodies' poses with the sensors' noise (MODEL.md §8), as motion
     /// capture and the estimators would give them. The multirotor's orientation is
     /// `q(φ, θ, 0)`, the carrier's `q(0, 0, ψ)` at the deck height, with its velocity
     /// `(v cos ψ, v sin ψ, 0)` from the last command. With the realism model's `mocap`

@@ -1,4 +1,4 @@
-//! The strategies of SPEC 7.2 and the derivation of their default weights λ*.
+//! The strategies of MODEL.md §7 and the derivation of their default weights λ*.
 //!
 //! | name | λ_u | λ_w | λ_v | map |
 //! | --- | --- | --- | --- | --- |
@@ -21,7 +21,7 @@ use crate::landing::BRANCH_SWITCH_M;
 use crate::sea::heading::HeadingMap;
 use crate::tilt::TiltMap;
 
-/// A landing strategy (SPEC 7.2).
+/// A landing strategy (MODEL.md §7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Strategy {
@@ -43,7 +43,7 @@ pub enum Strategy {
 }
 
 impl Strategy {
-    /// Every strategy, in the SPEC's order.
+    /// Every strategy, in the order of MODEL.md §7.
     pub const ALL: [Strategy; 7] = [
         Strategy::Cooperative,
         Strategy::UavTilt,
@@ -134,7 +134,7 @@ pub fn landing_slope_at_holding_height(holding_height_m: f64) -> f64 {
     0.25 / scale
 }
 
-/// λ_u* (SPEC 7.2): the gate opens when the mean squared tilt over the multirotor's
+/// λ_u* (MODEL.md §7): the gate opens when the mean squared tilt over the multirotor's
 /// horizon falls below `φ_open²`. At the holding height the coupling pulls the goal down
 /// with `2 W_z h_d` and the tilt term pushes it up with `λ_u Σ_k μ_k |h'(h_d)|`; they balance
 /// at `Σ_k μ_k = N_m φ_open²`:
@@ -191,7 +191,7 @@ pub fn lambda_h_star(map: &HeadingMap, q_s: f64, horizon: usize) -> f64 {
     horizon as f64 * q_s * EPS_HOLD_M * EPS_HOLD_M / (hi - lo)
 }
 
-/// λ_w* for the oracle (SPEC 7.3): at the arena edge the tilt term's slope is 10× the
+/// λ_w* for the oracle (MODEL.md §5.4): at the arena edge the tilt term's slope is 10× the
 /// coupling's slope at 1 m of goal disagreement, `2 W_s · 1 m`, wherever on the edge the
 /// map is flattest:
 ///
@@ -224,7 +224,7 @@ fn flat_or(slope: f64, numerator: f64) -> f64 {
     }
 }
 
-/// λ_w,gp* (SPEC 7.2): the slope rule with the median of `|∇_q Σ_j μ|` over a 21×21 grid
+/// λ_w,gp* (MODEL.md §7): the slope rule with the median of `|∇_q Σ_j μ|` over a 21×21 grid
 /// of the data box (a GP's best point is interior, so its edge slope says nothing):
 ///
 /// ```text
@@ -252,7 +252,7 @@ pub fn lambda_w_star_gp(
     flat_or(median(slopes), 20.0 * w_s)
 }
 
-/// λ_v* (SPEC 7.2): the smallest `λ_v` at which the map cost `λ_w Σμ + λ_v Σσ²` rises
+/// λ_v* (MODEL.md §7): the smallest `λ_v` at which the map cost `λ_w Σμ + λ_v Σσ²` rises
 /// outward everywhere on the data box's edge (where the variance rises outward at all):
 ///
 /// ```text
@@ -327,7 +327,10 @@ mod tests {
         let k2 = (std::f64::consts::PI / 180.0).powi(2);
         let expected = 2000.0 / (10.0 * k2 * 64.0 * 2.0);
         assert!((l - expected).abs() < 1e-6 * expected, "{l} vs {expected}");
-        assert!((l - 5.1e3).abs() < 0.05e3, "SPEC 7.3 quotes 5.1e3: {l}");
+        assert!(
+            (l - 5.1e3).abs() < 0.05e3,
+            "MODEL.md §5.4 quotes 5.1e3: {l}"
+        );
     }
 
     #[test]

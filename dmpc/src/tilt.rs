@@ -1,7 +1,7 @@
-//! Tilt maps (SPEC 5): the squared tilt `f_w(q, t) = φ_tilt(q, t)²` in rad² over the
+//! Tilt maps (MODEL.md §3): the squared tilt `f_w(q, t) = φ_tilt(q, t)²` in rad² over the
 //! platform position `q = (qx, qy)` and the wave clock `t`, with its gradient and Hessian
 //! in `q`, which the MPCs need. The prescribed wave model of the paper's Experiments 1
-//! and 2 is the oracle; a learned GP (SPEC 6) or a logged recording plugs in behind the
+//! and 2 is the oracle; a learned GP (MODEL.md §4) or a logged recording plugs in behind the
 //! same trait.
 
 use std::f64::consts::PI;
@@ -88,12 +88,12 @@ pub trait TiltMap: std::fmt::Debug {
     fn period_secs(&self) -> f64;
 
     /// The mean over one period sampled at `n` even phases, `(1/n) Σ_{j<n} f_w(q, T_w j/n)`
-    /// with its derivatives (the platform's tilt term of SPEC 7 is `λ_w N_w` times this).
+    /// with its derivatives (the platform's tilt term of MODEL.md §5 is `λ_w N_w` times this).
     fn period_mean(&self, q: [f64; 2], n: usize) -> MapValue {
         period_average(|t| self.eval(q, t), self.period_secs(), n)
     }
 
-    /// The map as an instance file writes it (SPEC 10); `None` for a map that cannot be
+    /// The map as an instance file writes it (MODEL.md §10); `None` for a map that cannot be
     /// written (the default).
     fn spec(&self) -> Option<MapSpec> {
         None

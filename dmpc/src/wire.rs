@@ -155,7 +155,7 @@ pub fn quaternion_from_rpy(roll_rad: f64, pitch_rad: f64, yaw_rad: f64) -> [f64;
 
 /// Roll φ (about x), pitch θ (about y) and yaw ψ (about z), rad, of a unit quaternion
 /// `[w, x, y, z]`: the Z-Y-X Euler angles of `R = Rz(ψ) Ry(θ) Rx(φ)`, the convention of
-/// the multirotor model (SPEC 4.1: with ψ = 0 the thrust axis is
+/// the multirotor model (MODEL.md §2.1: with ψ = 0 the thrust axis is
 /// `(cos φ sin θ, −sin φ, cos φ cos θ)`). Pitch is clamped to ±90° at the singularity.
 #[must_use]
 pub fn roll_pitch_yaw_of(q: [f64; 4]) -> [f64; 3] {
@@ -169,7 +169,7 @@ pub fn roll_pitch_yaw_of(q: [f64; 4]) -> [f64; 3] {
 /// A command to one vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Command {
-    /// Attitude, yaw-rate and thrust setpoint of the multirotor (SPEC 4.1 inputs).
+    /// Attitude, yaw-rate and thrust setpoint of the multirotor (MODEL.md §2.1 inputs).
     Multirotor {
         /// Roll φ, rad.
         roll_rad: f64,
@@ -180,7 +180,7 @@ pub enum Command {
         /// Collective thrust per unit mass, m/s².
         thrust_mps2: f64,
     },
-    /// Forward speed and turn rate of the carrier (SPEC 4.2 inputs).
+    /// Forward speed and turn rate of the carrier (MODEL.md §2.2 inputs).
     Carrier {
         /// v, m/s.
         v_mps: f64,
@@ -249,7 +249,7 @@ pub struct Clock {
     pub dt_secs: f64,
 }
 
-/// One measurement of the pad's own tilt for online learning (SPEC 6): where and when
+/// One measurement of the pad's own tilt for online learning (MODEL.md §4): where and when
 /// (on the wave clock) it was taken, and the squared tilt the GP learns.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TiltSample {
@@ -264,13 +264,13 @@ pub struct TiltSample {
 /// What a message carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Payload {
-    /// A goal (SPEC 7): `g^m` from the multirotor, `[g^s_x, g^s_y, z_d]` from the platform.
+    /// A goal (MODEL.md §5): `g^m` from the multirotor, `[g^s_x, g^s_y, z_d]` from the platform.
     Goal {
         /// The agent whose goal it is.
         agent: AgentKind,
         /// The goal, m.
         goal_m: [f64; 3],
-        /// Platform only: "landing possible" (SPEC 7.1).
+        /// Platform only: "landing possible" (MODEL.md §6).
         landing_possible: bool,
     },
     /// A pose.

@@ -13,7 +13,7 @@ use dmpc_gp::{
     latin_hypercube,
 };
 
-/// The harsh wave map f_w = θ² in rad² (SPEC 5).
+/// The harsh wave map f_w = θ² in rad² (MODEL.md §3).
 fn f_w(qx: f64, t: f64) -> f64 {
     (8.0 * (qx + 3.5) * (std::f64::consts::PI * (5.0 + t + qx)).sin())
         .to_radians()

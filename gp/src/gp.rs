@@ -175,7 +175,7 @@ impl Dataset {
 pub enum PriorMean {
     /// `m = 0` (the paper).
     Zero,
-    /// `m = mean(y)` (SPEC's recommended default: away from the data the GP predicts
+    /// `m = mean(y)` (the recommended default: away from the data the GP predicts
     /// the average tilt, not no tilt).
     DataMean,
     /// A given constant.
@@ -190,7 +190,7 @@ pub enum PriorMean {
     FittedConstant,
 }
 
-/// Wraps input dimension `dim` into `[0, period)` before every evaluation (SPEC 6:
+/// Wraps input dimension `dim` into `[0, period)` before every evaluation (MODEL.md §4:
 /// `t_w = t mod T_w`). Leave it out when the kernel is periodic in that input.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct InputPeriod {

@@ -13,7 +13,7 @@
 //! | `Matern52` | `(1 + √5 r + 5r²/3) exp(−√5 r)` |
 //! | `Periodic` | `exp(−2 sin²(π d_p / P) / ℓ²)` (scikit-learn's `ExpSineSquared`) |
 //!
-//! The SPEC's eq. (se), `σ_η² exp(−½ (a−a')ᵀ M⁻² (a−a')) + δ σ_ω²`, is
+//! The squared-exponential kernel of MODEL.md §4, `σ_η² exp(−½ (a−a')ᵀ M⁻² (a−a')) + δ σ_ω²`, is
 //! [`Kernel::se_ard`] (the product of a `Constant` σ_η² and the SE leaf) plus the GP's
 //! `noise_variance` σ_ω², which is not part of the kernel tree.
 //!
@@ -123,7 +123,7 @@ impl std::ops::Mul for Kernel {
 }
 
 impl Kernel {
-    /// `σ² exp(−½ Σ_j d_j²/ℓ_j²)` over all input dimensions (SPEC eq. se without noise).
+    /// `σ² exp(−½ Σ_j d_j²/ℓ_j²)` over all input dimensions (MODEL.md §4's squared-exponential kernel without noise).
     ///
     /// ```
     /// let k = dmpc_gp::Kernel::se_ard(0.5, &[0.3, 0.3, 0.4]);
@@ -169,7 +169,7 @@ impl Kernel {
     }
 
     /// `σ² · periodic(t) · SE(q)`: a periodic kernel in input `time_dim` times an SE
-    /// kernel with ARD length scales over `space_dims` (SPEC section 6).
+    /// kernel with ARD length scales over `space_dims` (MODEL.md §4).
     ///
     /// ```
     /// // a = [qx, qy, t_w]: period 2 s in dimension 2, SE in dimensions 0 and 1.

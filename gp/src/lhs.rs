@@ -13,7 +13,7 @@ use crate::error::{GpError, Result, check_finite};
 /// permutations (ChaCha8 seeded with `seed`). Returned row-major (`n × d`).
 ///
 /// ```
-/// // SPEC 6: 50 points over qx, qy ∈ [−0.5, 0.5], t_w ∈ [0, 2).
+/// // MODEL.md §4: 50 points over qx, qy ∈ [−0.5, 0.5], t_w ∈ [0, 2).
 /// let x = dmpc_gp::latin_hypercube(50, &[-0.5, -0.5, 0.0], &[0.5, 0.5, 2.0], 7).unwrap();
 /// assert_eq!(x.len(), 150);
 /// ```

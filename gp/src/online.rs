@@ -1,4 +1,4 @@
-//! Online mode: a sliding window over the newest `N_d` observations (SPEC 6), with
+//! Online mode: a sliding window over the newest `N_d` observations (MODEL.md §4), with
 //! fixed hyperparameters, re-conditioned in O(N_d²) per observation.
 //!
 //! Dropping the oldest point is a rank-one *update* of the trailing block of the

@@ -1,4 +1,4 @@
-//! The harsh wave map of SPEC 5 and 6 learned from 50 Latin-hypercube points.
+//! The harsh wave map of MODEL.md §3 and §4 learned from 50 Latin-hypercube points.
 //!
 //! `θ(q, t) = A (qx + b) sin(π (T0 + t + qx))` degrees with A = 8, b = 3.5, T0 = 5,
 //! target `f_w = θ²` in rad² (β = 0, so the tilt is |θ|), GP input

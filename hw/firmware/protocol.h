@@ -1,5 +1,5 @@
 /*
- * Tilting-pad serial protocol (SPEC section 11), shared by the firmware's decoder and
+ * Tilting-pad serial protocol (MODEL.md §11), shared by the firmware's decoder and
  * replies. Every frame, both directions:
  *
  *   0xAA 0x55 | type u8 | seq u8 | len u8 | payload (len bytes) | crc16 LE

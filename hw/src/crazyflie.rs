@@ -1,4 +1,4 @@
-//! The Crazyflie 2.1 link: the multirotor's input of SPEC 4.1, `u = [φ_c, θ_c, T]` (roll
+//! The Crazyflie 2.1 link: the multirotor's input of MODEL.md §2.1, `u = [φ_c, θ_c, T]` (roll
 //! and pitch commands in radians, mass-normalised collective thrust in m/s²) plus a yaw
 //! rate, sent as the commander's legacy roll/pitch/yaw-rate/thrust setpoint
 //! (`roll°, pitch°, yaw rate °/s, thrust u16`).
@@ -14,7 +14,7 @@
 
 use crate::error::HwError;
 
-/// Gravity, m/s² (SPEC 4.1).
+/// Gravity, m/s² (MODEL.md §2.1).
 const G: f64 = 9.81;
 
 /// One legacy commander setpoint, in the commander's units.
@@ -22,7 +22,7 @@ const G: f64 = 9.81;
 pub struct RpytSetpoint {
     /// Roll, degrees.
     pub roll_deg: f32,
-    /// Pitch, degrees (as the SPEC's θ; the link library applies the Crazyflie's sign).
+    /// Pitch, degrees (as the model's θ; the link library applies the Crazyflie's sign).
     pub pitch_deg: f32,
     /// Yaw rate, degrees per second.
     pub yaw_rate_deg_s: f32,
@@ -140,11 +140,11 @@ impl ThrustMap {
 /// Limits and mapping of the multirotor commands.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CrazyflieConfig {
-    /// Largest roll or pitch command, rad (SPEC 4.1: 0.5).
+    /// Largest roll or pitch command, rad (MODEL.md §2.1: 0.5).
     pub max_tilt_rad: f64,
     /// Largest yaw-rate command, rad/s.
     pub max_yaw_rate_rad_s: f64,
-    /// Largest collective thrust, m/s² (SPEC 4.1: 17).
+    /// Largest collective thrust, m/s² (MODEL.md §2.1: 17).
     pub max_thrust_mps2: f64,
     /// Thrust mapping.
     pub thrust: ThrustMap,

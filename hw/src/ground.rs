@@ -1,17 +1,17 @@
-//! The ground robot (Clearpath Husky, SPEC 4.2): unicycle velocity commands `u = [v, ω]`
+//! The ground robot (Clearpath Husky, MODEL.md §2.2): unicycle velocity commands `u = [v, ω]`
 //! (m/s, rad/s), clamped to the model's limits, with a watchdog that stops the robot
 //! when the commands stop.
 //!
 //! [`GroundRobot`] wraps any [`GroundLink`] (a ROS `cmd_vel` bridge, a serial base
 //! controller); the host calls [`command`](GroundRobot::command) at its control rate and
-//! [`tick`](GroundRobot::tick) in its loop. Time is the caller's clock (SPEC 3: seconds
+//! [`tick`](GroundRobot::tick) in its loop. Time is the caller's clock (MODEL.md §1: seconds
 //! since the trial started), so the watchdog is testable and runs on simulated time too.
 
 use std::time::Duration;
 
 use crate::error::HwError;
 
-/// Limits of the velocity commands (SPEC 4.2 defaults).
+/// Limits of the velocity commands (MODEL.md §2.2 defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GroundConfig {
     /// Largest |v|, m/s.

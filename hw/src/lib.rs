@@ -1,6 +1,6 @@
 //! # dmpc-hw
 //!
-//! Drivers for the real testbed (SPEC sections 1, 4.3 and 11).
+//! Drivers for the real testbed (MODEL.md §2.3 and §11).
 //!
 //! The tilting pad is a 2-DOF platform (pitch α about y, roll β about x) driven by an
 //! Arduino Uno; the host talks to it over USB serial at 115200 baud 8N1 in CRC-16/

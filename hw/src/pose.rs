@@ -52,7 +52,7 @@ impl PoseSample {
 
     /// Roll φ (about x), pitch θ (about y) and yaw ψ (about z) of the orientation, rad:
     /// the Z-Y-X Euler angles of `R = Rz(ψ) Ry(θ) Rx(φ)`, the convention of the
-    /// multirotor model (SPEC 4.1: with ψ = 0 the thrust axis is
+    /// multirotor model (MODEL.md §2.1: with ψ = 0 the thrust axis is
     /// `(cos φ sin θ, −sin φ, cos φ cos θ)`). Pitch is clamped to ±90° at the singularity.
     ///
     /// ```

@@ -1,4 +1,4 @@
-//! The tilting pad's serial protocol (SPEC 11): frames, messages and a streaming decoder.
+//! The tilting pad's serial protocol (MODEL.md §11): frames, messages and a streaming decoder.
 //!
 //! Every frame, both directions, at 115200 baud 8N1:
 //!

@@ -1,4 +1,4 @@
-//! Where the time of a real-time iteration goes: the multirotor MPC (SPEC 7) in closed
+//! Where the time of a real-time iteration goes: the multirotor MPC (MODEL.md §5) in closed
 //! loop for 100 steps, with the per-phase times of the observer averaged
 //! (`cargo run --release -p dmpc-tests --example rti_profile -- 20`).
 

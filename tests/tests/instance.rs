@@ -1,4 +1,4 @@
-//! OCP instance files (SPEC 10): the committed peer instances solve to IPOPT's objective,
+//! OCP instance files (MODEL.md §10): the committed peer instances solve to IPOPT's objective,
 //! an instance captured from a trial is the OCP the agent solved (export → file → rebuild
 //! → the same solution), and bad files get errors naming the field.
 

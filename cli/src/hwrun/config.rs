@@ -169,7 +169,7 @@ pub struct Geofence {
 }
 
 impl Default for Geofence {
-    /// The SPEC arena (±1.5 m) with 0.3 m of margin; from the floor to 2.2 m.
+    /// The arena of MODEL.md §5.3 (±1.5 m) with 0.3 m of margin; from the floor to 2.2 m.
     fn default() -> Self {
         Self {
             x: [-1.8, 1.8],

@@ -1,4 +1,4 @@
-//! `dmpc-cli run --hw CONFIG`: the simulator's agents on the testbed (SPEC 1), with
+//! `dmpc-cli run --hw CONFIG`: the simulator's agents on the testbed (MODEL.md, introduction), with
 //! pre-flight checks, a geofence, watchdogs and an abort path on any fault or Ctrl-C; and
 //! `dmpc-cli world --hw CONFIG`, the same loop as the distributed system's world node, its
 //! commands from the agent processes (`remote`, feature `zenoh`).
@@ -50,7 +50,7 @@ pub use world::{SharedWorld, SimClock, SimCrazyflie, SimGround, SimPoses, World}
 
 use crate::trial_args::{RunArgs, TrialArgs};
 
-/// The Crazyflie limits of a trial: the model's tilt and thrust limits (SPEC 4.1), the
+/// The Crazyflie limits of a trial: the model's tilt and thrust limits (MODEL.md §2.1), the
 /// default thrust map.
 #[must_use]
 pub fn crazyflie_config(config: &HwTrialConfig) -> CrazyflieConfig {
@@ -62,7 +62,7 @@ pub fn crazyflie_config(config: &HwTrialConfig) -> CrazyflieConfig {
     }
 }
 
-/// The ground robot's limits of a trial: the unicycle's (SPEC 4.2), the default watchdog.
+/// The ground robot's limits of a trial: the unicycle's (MODEL.md §2.2), the default watchdog.
 #[must_use]
 pub fn ground_config(config: &HwTrialConfig) -> GroundConfig {
     let u = &config.trial.platform.model;

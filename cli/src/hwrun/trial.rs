@@ -20,7 +20,7 @@
 //! 3. the phase: take-off (the safe action's altitude law, [`safe_hold_input`], on a
 //!    reference that climbs at `takeoff_speed_m_s` and brakes at 1 m/s² into the start
 //!    altitude), the trial (agents; the pad plays the wave
-//!    `θ(q_x, t)` of SPEC 5 at the carrier's measured position), or the abort path;
+//!    `θ(q_x, t)` of MODEL.md §3 at the carrier's measured position), or the abort path;
 //! 4. send: `u = [φ_c, θ_c, T]` through [`Crazyflie::send`] (clamped, thrust mapped by
 //!    the [`hw::crazyflie::ThrustMap`], a yaw rate `−2 ψ` holds yaw at 0), the carrier's
 //!    `(v, ω)` through [`GroundRobot::command`] at the platform's rate (clamped, with its
@@ -326,7 +326,7 @@ pub struct Preflight {
 /// A touchdown.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Touchdown {
-    /// The simulator's classification (SPEC 8).
+    /// The simulator's classification (MODEL.md §8).
     pub outcome: Outcome,
     /// Host time, s since the run started.
     pub t_secs: f64,
@@ -398,7 +398,7 @@ pub struct HwTrialResult {
     pub abort: Option<AbortReport>,
     /// Trial time at which landing was first allowed, s.
     pub landing_allowed_secs: Option<f64>,
-    /// Descents abandoned by the landing logic (SPEC 7.1 step 5).
+    /// Descents abandoned by the landing logic (MODEL.md §6 step 5).
     pub descents_aborted: u64,
     /// Duration of the run, s.
     pub duration_secs: f64,

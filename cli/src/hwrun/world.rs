@@ -1,5 +1,5 @@
 //! The simulated vehicles behind the hardware traits: one small world that integrates
-//! dmpc's multirotor and unicycle models (SPEC 4.1, 4.2, RK4 at the trial's `sim_dt_secs`)
+//! dmpc's multirotor and unicycle models (MODEL.md §2.1, §2.2, RK4 at the trial's `sim_dt_secs`)
 //! from the commands actually sent through [`CrazyflieLink`] and [`GroundLink`], and
 //! produces motion-capture poses through [`PoseSource`] at the trial's sensing rate.
 //!

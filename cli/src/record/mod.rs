@@ -93,7 +93,7 @@ impl Default for Scene {
 }
 
 /// The multirotor's attitude `R = R_y(θ) R_x(φ)` (yaw held at 0), row-major: its third
-/// column is the thrust direction `(cosφ sinθ, −sinφ, cosφ cosθ)` of SPEC 4.1.
+/// column is the thrust direction `(cosφ sinθ, −sinφ, cosφ cosθ)` of MODEL.md §2.1.
 #[must_use]
 pub fn body_rotation(roll_rad: f64, pitch_rad: f64) -> [[f64; 3]; 3] {
     let (sf, cf) = roll_rad.sin_cos();

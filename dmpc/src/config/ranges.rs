@@ -6,7 +6,7 @@
 //! typo such as `rate_hz = 5e3` or `epsilon_q_m = 1e3` is an error naming the field
 //! instead of a trial that runs and silently means something else (a 5 kHz MPC runs at the
 //! simulator's 1 kHz; a 1 km landing gate opens anywhere). Each bound is generous: an order
-//! of magnitude or more beyond any value the SPEC, the paper or the testbed uses
+//! of magnitude or more beyond any value MODEL.md, the paper or the testbed uses
 //! (docs/DECISIONS.md, "Plausible ranges of the configuration").
 
 use std::f64::consts::FRAC_PI_2;

@@ -1,4 +1,4 @@
-//! OCP instance files (SPEC 10): one JSON file that fully defines one agent's OCP at one
+//! OCP instance files (MODEL.md §10): one JSON file that fully defines one agent's OCP at one
 //! instant, so that any other solver can rebuild and solve exactly the same problem. The
 //! schema is documented in `docs/instance-format.md`; [`INSTANCE_VERSION`] is its version.
 //!
@@ -17,7 +17,7 @@
 //!     + λ_w Σ_{j<N_w} μ([g, T_w j/N_w]) + λ_v Σ_{j<N_w} σ²([g, T_w j/N_w])
 //! ```
 //!
-//! both subject to RK4 multiple-shooting dynamics, `x_0` fixed and the boxes of SPEC 4.
+//! both subject to RK4 multiple-shooting dynamics, `x_0` fixed and the boxes of MODEL.md §2.
 //! An instance is built with [`OcpInstance::build`] into the same [`MultirotorOcp`] /
 //! [`PlatformOcp`] the agents solve, and solved with [`InstanceSolver`].
 
@@ -189,7 +189,7 @@ fn ordered(lb_field: &str, lb: &[f64], ub_field: &str, ub: &[f64]) -> Result<(),
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InstanceSource {
-    /// Strategy of the trial (SPEC 7.2).
+    /// Strategy of the trial (MODEL.md §7).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub strategy: Option<String>,
     /// Seed of the trial.
@@ -203,7 +203,7 @@ pub struct InstanceSource {
     pub note: Option<String>,
 }
 
-/// The multirotor model of SPEC 4.1 with its limits (every field required).
+/// The multirotor model of MODEL.md §2.1 with its limits (every field required).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MultirotorModelSpec {
@@ -333,7 +333,7 @@ pub struct MultirotorSpec {
     pub deck_height_m: f64,
 }
 
-/// The platform carrier of SPEC 4.2 (every field required).
+/// The platform carrier of MODEL.md §2.2 (every field required).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlatformModelSpec {
@@ -486,7 +486,7 @@ pub struct SolverSpec {
     pub max_iter: usize,
 }
 
-/// One agent's OCP at one instant (SPEC 10).
+/// One agent's OCP at one instant (MODEL.md §10).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OcpInstance {
@@ -501,7 +501,7 @@ pub struct OcpInstance {
     pub source: Option<InstanceSource>,
     /// Trial time of the solve t0, s.
     pub t0_secs: f64,
-    /// The wave clock at t0, s (the map's time input; SPEC 6).
+    /// The wave clock at t0, s (the map's time input; MODEL.md §4).
     pub t_wave_secs: f64,
     /// Horizon N.
     pub horizon: usize,

@@ -1,4 +1,4 @@
-//! What the platform's OCP needs of its carrier ([`Carrier`]): the SPEC's unicycle
+//! What the platform's OCP needs of its carrier ([`Carrier`]): the paper's unicycle
 //! ([`Unicycle`]) or the surface vessel of issue 21 ([`Usv`]). Both have their position
 //! `q = [x, y]` first in the state and two inputs (`[v, ω]`, or `[X, N]`).
 

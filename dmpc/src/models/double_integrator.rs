@@ -1,4 +1,4 @@
-//! The multirotor as a double integrator `ṗ = v`, `v̇ = a` with input `u = a` (SPEC 4.1,
+//! The multirotor as a double integrator `ṗ = v`, `v̇ = a` with input `u = a` (MODEL.md §2.1,
 //! what the paper's authors flew through the Crazyflie's velocity controller).
 
 use solver::Scalar;

@@ -1,4 +1,4 @@
-//! Vehicle models (SPEC section 4), each a continuous-time `ẋ = f(x, u)` written once for
+//! Vehicle models (MODEL.md §2), each a continuous-time `ẋ = f(x, u)` written once for
 //! every scalar type, with its RK4 step.
 
 pub mod carrier;

@@ -1,4 +1,4 @@
-//! The multirotor with a roll/pitch/thrust commander (SPEC 4.1).
+//! The multirotor with a roll/pitch/thrust commander (MODEL.md §2.1).
 //!
 //! State `x = [px, py, pz, vx, vy, vz, φ, θ]`, input `u = [φ_c, θ_c, T]` (T is the
 //! mass-normalised collective thrust, m/s²), yaw held at zero:
@@ -49,7 +49,7 @@ pub struct Multirotor {
 }
 
 impl Default for Multirotor {
-    /// The identified Crazyflie 2.1 of SPEC 4.1.
+    /// The identified Crazyflie 2.1 of MODEL.md §2.1.
     fn default() -> Self {
         Self {
             gravity: GRAVITY,

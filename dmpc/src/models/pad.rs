@@ -1,4 +1,4 @@
-//! The 2-DOF tilting pad (SPEC 4.3, paper Table I): pitch `α` about y, roll `β` about x,
+//! The 2-DOF tilting pad (MODEL.md §2.3, paper Table I): pitch `α` about y, roll `β` about x,
 //! in the carrier's frame. A command is clamped to the range and quantised to the
 //! resolution; the pad then moves toward it no faster than the rate limit. The tilt angle
 //! is `φ_tilt = arccos(cos α cos β)` (paper eq. tilt).

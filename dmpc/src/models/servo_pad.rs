@@ -1,4 +1,4 @@
-//! The tilting pad's motion (SPEC 4.3), in integer centidegrees, exactly as the firmware
+//! The tilting pad's motion (MODEL.md §2.3), in integer centidegrees, exactly as the firmware
 //! computes it (`hw/firmware/pad.c`). The hardware crate's emulator and pad driver use
 //! this module, and so does the simulator when `pad.servo_frames` is set, so all three
 //! move the pad the same way. [`TiltingPad`](super::TiltingPad) is the continuous

@@ -1,4 +1,4 @@
-//! The platform carrier as a unicycle (SPEC 4.2): state `[px, py, ψ]`, input `[v, ω]`,
+//! The platform carrier as a unicycle (MODEL.md §2.2): state `[px, py, ψ]`, input `[v, ω]`,
 //! `ṗx = v cosψ`, `ṗy = v sinψ`, `ψ̇ = ω`.
 
 use solver::Scalar;

@@ -1,4 +1,4 @@
-//! The platform carrier as a small uncrewed surface vessel (SPEC 4.2's "welcome second
+//! The platform carrier as a small uncrewed surface vessel (MODEL.md §2.2's "welcome second
 //! carrier"): Fossen's 3-DOF manoeuvring model in surge, sway and yaw.
 //!
 //! State `x = [x_n, y_n, ψ, u, v, r]` (position in the world frame, heading, body
@@ -31,7 +31,7 @@
 //! damping derivatives are negative for a real hull).
 //!
 //! **Frames.** Fossen writes the model in NED (x north, y east, z down) with a body frame
-//! x forward, y starboard, z down. Ours (SPEC 3) is x forward, y left, z up, in the world
+//! x forward, y starboard, z down. Ours (MODEL.md §1) is x forward, y left, z up, in the world
 //! and the body. The two are related by the rotation by π about x, in the world and in the
 //! body: y and z change sign, and so do every lateral quantity (`y_n`, `v`, `Y`, `y_g`)
 //! and every rotation about z (`ψ`, `r`, `N`). A proper rotation leaves the Newton-Euler

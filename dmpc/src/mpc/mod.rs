@@ -1,8 +1,8 @@
-//! The two agents' optimal-control problems (SPEC 7): each optimises its trajectory and an
+//! The two agents' optimal-control problems (MODEL.md §5): each optimises its trajectory and an
 //! artificial goal, given the last goal received from the other agent.
 //!
 //! Quadratic terms `(a − b)ᵀ W (a − b)` with diagonal `W` are written as least-squares
-//! residuals `r = √(2W)(a − b)`, so that `½‖r‖²` is the SPEC's term and the solver's
+//! residuals `r = √(2W)(a − b)`, so that `½‖r‖²` is the model's term and the solver's
 //! Gauss-Newton Hessian is exact for them.
 
 pub mod multirotor;

@@ -1,4 +1,4 @@
-//! The multirotor's OCP (SPEC 7), horizon `N_m`, step `δ_m`, goal `g^m ∈ R³`:
+//! The multirotor's OCP (MODEL.md §5), horizon `N_m`, step `δ_m`, goal `g^m ∈ R³`:
 //!
 //! ```text
 //! J^m = Σ_{k=1..N} (x_k − x_g)ᵀQ_m(x_k − x_g) + (u_{k−1} − u_hover)ᵀR_m(u_{k−1} − u_hover)
@@ -70,7 +70,7 @@ pub struct MultirotorWeights {
 }
 
 impl Default for MultirotorWeights {
-    /// The validated weights of SPEC 7.3.
+    /// The validated weights of MODEL.md §5.4.
     fn default() -> Self {
         Self {
             q: [100.0, 100.0, 100.0, 1.0, 1.0, 1.0, 0.1, 0.1],
@@ -227,7 +227,7 @@ impl OcpModel for MultirotorOcp {
         r: &mut [T],
     ) {
         if k == 0 {
-            // x_0 is fixed; the SPEC's state sum starts at k = 1.
+            // x_0 is fixed; the cost's state sum starts at k = 1.
             r[..NX + 3].fill(T::zero());
         } else {
             self.tracking(x, p, &mut r[..NX + 3]);

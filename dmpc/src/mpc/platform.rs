@@ -1,4 +1,4 @@
-//! The platform's OCP (SPEC 7), horizon `N_s`, step `δ_s`, goal `g^s ∈ R²`:
+//! The platform's OCP (MODEL.md §5), horizon `N_s`, step `δ_s`, goal `g^s ∈ R²`:
 //!
 //! ```text
 //! J^s = Σ_{k=1..N} (q_k − g^s)ᵀQ_s(q_k − g^s) + u_{k−1}ᵀR_s u_{k−1}
@@ -17,7 +17,7 @@
 //!
 //! Parameters `θ = [g^m_x, g^m_y]`: the multirotor's last goal.
 //!
-//! The OCP ([`CarrierOcp`]) is generic over its [`Carrier`]: the SPEC's unicycle (state `[p_x, p_y, ψ]`,
+//! The OCP ([`CarrierOcp`]) is generic over its [`Carrier`]: the paper's unicycle (state `[p_x, p_y, ψ]`,
 //! input `[v, ω]`, the default) or the surface vessel of issue 21
 //! ([`UsvPlatformOcp`](super::UsvPlatformOcp): state `[x_n, y_n, ψ, u, v, r]`, input
 //! `[X, N]`). Either way `q_k` is the state's first two entries and the cost is the one
@@ -52,7 +52,7 @@ pub struct PlatformWeights {
 }
 
 impl Default for PlatformWeights {
-    /// The validated weights of SPEC 7.3.
+    /// The validated weights of MODEL.md §5.4.
     fn default() -> Self {
         Self {
             q: [10.0, 10.0],
@@ -62,7 +62,7 @@ impl Default for PlatformWeights {
     }
 }
 
-/// The platform's OCP on the unicycle (SPEC 7).
+/// The platform's OCP on the unicycle (MODEL.md §5).
 pub type PlatformOcp = CarrierOcp<Unicycle>;
 
 /// The platform's OCP on the carrier `C` ([`PlatformOcp`] on the unicycle,
@@ -90,7 +90,7 @@ pub struct CarrierOcp<C: Carrier> {
     /// Upper bounds of the goal.
     pub goal_ub: [f64; NP],
     /// At sea: the heading map and its weight, the cost `(λ_h/N) Σ_{k=1..N} f̂(ψ_k)`
-    /// (none: no heading term, SPEC 7).
+    /// (none: no heading term, MODEL.md §5).
     pub heading: Option<HeadingTerm>,
 }
 
@@ -117,7 +117,7 @@ impl<C: Carrier> CarrierOcp<C> {
 }
 
 impl Default for CarrierOcp<Unicycle> {
-    /// SPEC 7's defaults: `N_s = 20`, `δ_s = 0.1 s`, SPEC 7.3's weights, no map, the arena
+    /// MODEL.md §5's defaults: `N_s = 20`, `δ_s = 0.1 s`, MODEL.md §5.4's weights, no map, the arena
     /// as the goal box.
     fn default() -> Self {
         Self {

@@ -1,4 +1,4 @@
-//! The platform's OCP (SPEC 7) on the surface vessel ([`Usv`]) instead of the unicycle:
+//! The platform's OCP (MODEL.md §5) on the surface vessel ([`Usv`]) instead of the unicycle:
 //! horizon `N_s`, step `δ_s`, goal `g^s ∈ R²`, the same cost as
 //! [`PlatformOcp`](super::PlatformOcp):
 //!
@@ -38,7 +38,7 @@ pub struct UsvPlatformWeights {
 }
 
 impl Default for UsvPlatformWeights {
-    /// `Q_s`, `W_s` as the unicycle's (SPEC 7.3: diag(10, 10), diag(100, 100)); `R_s`
+    /// `Q_s`, `W_s` as the unicycle's (MODEL.md §5.4: diag(10, 10), diag(100, 100)); `R_s`
     /// carried over from the unicycle's diag(1, 0.01) on `[v, ω]` to forces through the
     /// Otter's linear damping (a steady surge speed `u` takes `X = −X_u u`, a slow steady
     /// turn `r` takes `N = −N_r r`), with the surge weight raised tenfold:
@@ -53,7 +53,7 @@ impl Default for UsvPlatformWeights {
     /// within 0.1 m of a goal at the origin after 11.0 s from (1, 1), and 8.5-19 s from
     /// the six Experiment 2 starts (±1, ±1), (±1, 0) at heading 0 (19 s from (−1, ±1));
     /// from (1, 1) a surge weight of 3.4e-3 takes 18 s, 8e-4 11 s, and a yaw weight of
-    /// 5.5e-5 or more stalls the turn (SPEC 7.3 saw the same with the unicycle's).
+    /// 5.5e-5 or more stalls the turn (MODEL.md §5.4 saw the same with the unicycle's).
     fn default() -> Self {
         Self {
             q: [10.0, 10.0],
@@ -100,7 +100,7 @@ pub enum UsvPlatformError {
 pub type UsvPlatformOcp = CarrierOcp<Usv>;
 
 impl Default for CarrierOcp<Usv> {
-    /// The Otter, `N_s = 20`, `δ_s = 0.1 s` (SPEC 7's defaults), no map, the arena as the
+    /// The Otter, `N_s = 20`, `δ_s = 0.1 s` (MODEL.md §5's defaults), no map, the arena as the
     /// goal box.
     fn default() -> Self {
         let model = Usv::default();
@@ -332,7 +332,7 @@ mod tests {
 
     #[test]
     fn closed_loop_parks_at_the_goal() {
-        // The required start (1, 1) first, then the other Experiment 2 starts (SPEC 9).
+        // The required start (1, 1) first, then the other Experiment 2 starts (MODEL.md §9).
         for start in [
             [1.0, 1.0],
             [1.0, -1.0],

@@ -1,7 +1,7 @@
 //! Short-horizon deck-motion prediction (issue 21, item 4).
 //!
 //! On a real sea the deck's motion is not periodic, so the tilt over the multirotor's
-//! horizon (SPEC 7: 0.4 s by default; up to about 2 s) is predicted from the deck's recent
+//! horizon (MODEL.md §5: 0.4 s by default; up to about 2 s) is predicted from the deck's recent
 //! history. Each channel (roll β, pitch α, heave z) is one [`ArPredictor`]: an
 //! autoregressive model of the mean-removed signal `y_t = x_t − μ`,
 //!
@@ -57,7 +57,7 @@
 //! linear interpolation between the newest sample and the new one. A longer gap restarts
 //! the windows from the new sample (the old model no longer describes "recent history").
 //!
-//! **Tilt.** The gate needs the squared tilt `φ_tilt²` (SPEC 5, rad²). For roll β and pitch
+//! **Tilt.** The gate needs the squared tilt `φ_tilt²` (MODEL.md §3, rad²). For roll β and pitch
 //! α the pad normal's tilt is exactly `φ_tilt = arccos(cos α cos β)`; the predictor uses the
 //! small-angle form `φ_tilt² ≈ α² + β²`, whose expectation under the forecast is
 //! `E[α² + β²] = μ_α² + σ_α² + μ_β² + σ_β²`. At α = β = 15° the exact value is 0.13550 rad²
@@ -87,7 +87,7 @@ pub const MAX_HORIZON_SECS: f64 = 60.0;
 ///
 /// Defaults: 10 Hz, a 30 s window (300 samples), order 20, a refit every 1 s, the first
 /// fit after 10 s, forecasts up to 5 s ahead, gaps up to 0.5 s filled, ±25 % time jitter.
-/// 10 Hz is the platform's tilt-measurement and MPC rate (SPEC 6-7): a 2 s tilt period is
+/// 10 Hz is the platform's tilt-measurement and MPC rate (MODEL.md §4-5): a 2 s tilt period is
 /// 20 samples. 30 s holds about 15 periods of the prescribed wave (and several of a real
 /// sea's 5-10 s ones) while a sea state changes over minutes. The order comes from the
 /// narrow-band sea of this module's tests (two sinusoids at 2 s and 2.9 s, 0.12 and
@@ -98,7 +98,7 @@ pub const MAX_HORIZON_SECS: f64 = 60.0;
 /// AR, and a long AR approximates its MA part). Past 20 the gain is small while the cost
 /// of over-fitting a shorter process grows with `p / N`: on an AR(2) process the default
 /// order's 1 s forecast-error variance is 9 % above the true model's, order 2's 4 %.
-/// `N / p = 15`. A refit every 1 s matches the GP's online re-conditioning (SPEC 6).
+/// `N / p = 15`. A refit every 1 s matches the GP's online re-conditioning (MODEL.md §4).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PredictorConfig {
@@ -1299,7 +1299,7 @@ mod tests {
     #[test]
     fn narrow_band_sea_one_second_forecast() {
         // Tilt-like: 0.12 rad at 2 s (the prescribed wave's period) and 0.07 rad at 2.9 s,
-        // phases diffusing by 0.02 rad per sample, measured with 0.5° noise (SPEC 6).
+        // phases diffusing by 0.02 rad per sample, measured with 0.5° noise (MODEL.md §4).
         let noise = 0.5_f64.to_radians();
         let (clean, measured) = narrow_band(20_000, [2.0, 2.9], [0.12, 0.07], 0.02, noise, 11);
         let sd = std_of(&clean);

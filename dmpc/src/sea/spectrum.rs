@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::SeaError;
 
-/// Gravity, m/s² (SPEC 4.1).
+/// Gravity, m/s² (MODEL.md §2.1).
 pub const G: f64 = 9.81;
 
 /// The most wave components a realisation may have (frequencies × directions).

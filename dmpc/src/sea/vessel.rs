@@ -21,7 +21,7 @@
 //! and the response is `Re(H_j · static_j)` in complex form: at low frequency the hull
 //! follows the surface (heave → elevation, tilt → slope); at resonance `|H_j| = 1/(2ζ_j)`.
 //! `α` is the pitch about +y (positive: bow down), `β` the roll about +x (positive: port,
-//! +y, up), as the pad's attitude (SPEC 4.3). The deck's height at the body point
+//! +y, up), as the pad's attitude (MODEL.md §2.3). The deck's height at the body point
 //! `(x_b, y_b)` is `z − x_b α + y_b β` (small angles).
 //!
 //! The defaults are Fossen's Otter USV (Maritime Robotics; L = 2.0 m, B = 1.08 m, 55 kg
@@ -90,7 +90,7 @@ pub struct DeckMotion {
 }
 
 impl DeckMotion {
-    /// The pad's attitude `[α, β]` (SPEC 4.3's order).
+    /// The pad's attitude `[α, β]` (MODEL.md §2.3's order).
     #[must_use]
     pub fn attitude(&self) -> [f64; 2] {
         [self.pitch_rad, self.roll_rad]

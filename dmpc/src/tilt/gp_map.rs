@@ -1,4 +1,4 @@
-//! The learned tilt map (SPEC 6): a GP over `a = [qx, qy, t_w]` whose posterior mean
+//! The learned tilt map (MODEL.md §4): a GP over `a = [qx, qy, t_w]` whose posterior mean
 //! `μ` stands for `f_w` and whose latent variance `σ²` is the map's uncertainty, with
 //! their gradients and Hessians in `q` from the `gp` crate.
 //!
@@ -13,7 +13,7 @@ use gp::{GaussianProcess, GpError, OnlineGp, Workspace};
 
 use super::{MapValue, TiltMap};
 
-/// The wave period assumed when the GP does not wrap its time input, s (SPEC 5).
+/// The wave period assumed when the GP does not wrap its time input, s (MODEL.md §3).
 pub const DEFAULT_PERIOD_SECS: f64 = 2.0;
 
 #[derive(Debug)]
@@ -63,7 +63,7 @@ impl GpMap {
         Self::from_model(Model::Online(OnlineGp::new(gp, window)?))
     }
 
-    /// Loads a model file (SPEC 6) and re-factorises it.
+    /// Loads a model file (MODEL.md §4) and re-factorises it.
     ///
     /// # Errors
     /// Any error of reading, parsing or validating the file, naming the field.

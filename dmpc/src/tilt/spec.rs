@@ -1,10 +1,10 @@
-//! The description of a tilt map (the `map` of an OCP instance file, SPEC 10): which map,
+//! The description of a tilt map (the `map` of an OCP instance file, MODEL.md §10): which map,
 //! with the numbers that rebuild it. Data only, beneath the maps and the instance format
 //! ([`crate::instance`] rebuilds a map from it).
 
 use serde::{Deserialize, Serialize};
 
-/// The tilt map of an instance (SPEC 5, 6).
+/// The tilt map of an instance (MODEL.md §3, §4).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum MapSpec {
@@ -19,7 +19,7 @@ pub enum MapSpec {
         /// T_w, s (2 for this wave).
         period_secs: f64,
     },
-    /// A GP over `[qx, qy, t_w]`: its model file (SPEC 6) and the jitter its Cholesky
+    /// A GP over `[qx, qy, t_w]`: its model file (MODEL.md §4) and the jitter its Cholesky
     /// factorisation needed (0 if none).
     Gp {
         /// The GP model file.
