@@ -16,6 +16,7 @@ use crate::config::GateStatistic;
 use crate::config::{CarrierKind, MultirotorConfig, PlatformConfig, SolveMode, TouchdownConfig};
 use crate::freshness::{FreshnessLimits, PeerGoal};
 use crate::instance::{self, OcpInstance};
+use crate::landing;
 use crate::models::carrier::NU as CARRIER_NU;
 use crate::models::multirotor::{NU as MR_NU, NX as MR_NX};
 use crate::models::unicycle::NX as UC_NX;
@@ -392,7 +393,7 @@ impl MultirotorAgent {
             strategy,
             deck_height_m,
             pad_side_m,
-            hold_above_deck_m: config.holding_height_m + 0.02,
+            hold_above_deck_m: config.holding_height_m + landing::HOLDING_MARGIN_M,
             deck_heave_m: 0.0,
             touchdown: TouchdownConfig::default(),
             pad_rate_rad_s: TiltingPad::default().max_rate_rad_s,
@@ -1124,19 +1125,19 @@ impl MultirotorAgent {
         (fresh, goal)
     }
 
-    /// The holding altitude above the deck centre while the multirotor approaches, m:
-    /// `max(h_d + 0.02, l_f + ½ s sin φ̄ + c_d)`. A pad of side `s` tilted by `φ̄` rises
-    /// `½ s sin φ̄` at its edge (in the pad frame the footprint reaches `½ s` from the
-    /// centre along the tilt axis), so the feet (`l_f` below the reference point) keep at
-    /// least `c_d` above every point of the deck the multirotor can be over; on a deck
-    /// that stays within `asin(2 (h_d + 0.02 − l_f − c_d) / s)` (11.5° by default) this is
-    /// MODEL.md §6's `h_d + 0.02` (docs/DECISIONS.md, "Holding clear of a steep deck").
+    /// The holding altitude above the deck centre while the multirotor approaches, m, for
+    /// this vehicle and pad: [`landing::holding_altitude_m`]
+    /// (docs/DECISIONS.md, "Holding clear of a steep deck").
     #[must_use]
     pub fn holding_altitude_m(&self, max_tilt_rad: f64) -> f64 {
         let cfg = &self.config;
-        let rise =
-            0.5 * self.pad_side_m * max_tilt_rad.clamp(0.0, std::f64::consts::FRAC_PI_2).sin();
-        (cfg.holding_height_m + 0.02).max(cfg.feet_offset_m + rise + cfg.deck_clearance_m)
+        landing::holding_altitude_m(
+            cfg.holding_height_m,
+            cfg.feet_offset_m,
+            cfg.deck_clearance_m,
+            self.pad_side_m,
+            max_tilt_rad,
+        )
     }
 
     /// The safe action: level the attitude, damp the horizontal velocity, and hold the
