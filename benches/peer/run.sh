@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The side-by-side comparison of issue 19 and MODEL.md §12, in one run: IPOPT (CasADi, exact
+# The side-by-side comparison of MODEL.md §12, in one run: IPOPT (CasADi, exact
 # Hessian, MUMPS, tol 1e-8) on every instance of benches/peer/instances (both agents,
 # N = 20 and 50) and benches/peer/standard (the hanging chain, the pendulum on a cart), then
 # our solver, converged and RTI, on the same files from the same initial guesses; prints

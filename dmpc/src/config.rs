@@ -207,7 +207,7 @@ pub struct MultirotorConfig {
     /// agents; a steady latency below it is tolerated, see [`crate::freshness`]).
     pub max_goal_delay_secs: f64,
     /// After this many aborted descents the multirotor gives up: it holds at the holding
-    /// height and the trial ends as `gave-up` (bounds the abort livelock of issue 16).
+    /// height and the trial ends as `gave-up` (this bounds an abort livelock).
     pub max_aborted_descents: u64,
     /// Weight of the soft speed limit `|v_i| ≤ max_speed`, per (m/s)².
     pub speed_penalty: f64,
@@ -215,7 +215,7 @@ pub struct MultirotorConfig {
     pub gate: GateConfig,
     /// Take the deck's height as motion capture measures it every period (the carrier's
     /// pose; at sea it heaves) instead of the fixed `platform.deck_height_m`: the vehicle
-    /// holds and descends relative to where the deck is (issue 21). Off: MODEL.md §5's fixed deck.
+    /// holds and descends relative to where the deck is. Off: MODEL.md §5's fixed deck.
     pub track_deck_heave: bool,
 }
 
@@ -236,16 +236,16 @@ pub struct GateConfig {
     pub sample_radius_m: f64,
     /// What of the horizon's predicted `f_w` the gate compares with `φ_open²` (and the tilt
     /// term's weight scales with): its mean (MODEL.md §7, the paper's), or its largest value,
-    /// a quiescent-period test (every stage of the commit-to-contact window quiet; issue 21).
+    /// a quiescent-period test (every stage of the commit-to-contact window quiet).
     pub statistic: GateStatistic,
     /// During the descent, keep the goal at or below the holding altitude: a closed gate
     /// then holds the vehicle where the approach did, instead of lifting it as high as the
     /// predicted motion pushes (from where the descent, at `goal_step_m` per solve, builds
-    /// up more speed than a heaving deck allows; issue 21). Off: MODEL.md §6.
+    /// up more speed than a heaving deck allows). Off: MODEL.md §6.
     pub cap_at_holding: bool,
     /// An absolute opening threshold, deg: the gate's `φ_open` is at least this, so a
     /// deck quieter than it by the prediction is landed on whatever its own rms (a glassy
-    /// sea, where the relative threshold would sit inside the sensors' noise; issue 21).
+    /// sea, where the relative threshold would sit inside the sensors' noise).
     /// Unset: MODEL.md §7's relative threshold alone.
     pub open_below_deg: Option<f64>,
 }
@@ -316,7 +316,7 @@ impl MultirotorConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct PlatformConfig {
     /// Which carrier the platform rides: the paper's unicycle (`model`, `weights`) or the
-    /// surface vessel of issue 21 (`usv`).
+    /// surface vessel at sea (`usv`).
     pub carrier: CarrierKind,
     /// The unicycle carrier's model and limits (MODEL.md §2.2).
     pub model: Unicycle,
@@ -487,7 +487,7 @@ pub enum LostPeerPolicy {
     Return,
 }
 
-/// The agents as separate processes (issue 7): liveness and faults. Wall-clock times:
+/// The agents as separate processes: liveness and faults. Wall-clock times:
 /// they judge the link, not the simulated world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -605,10 +605,10 @@ pub struct TrialConfig {
     pub gp: GpConfig,
     /// The agents as separate processes.
     pub distributed: DistributedConfig,
-    /// How the simulated testbed departs from the models (issue 17; every table left out,
+    /// How the simulated testbed departs from the models (every table left out,
     /// the ideal simulator of MODEL.md §8).
     pub realism: crate::realism::RealismConfig,
-    /// The deck moves with a vessel in a sea, or replays a recorded motion (issue 21);
+    /// The deck moves with a vessel in a sea, or replays a recorded motion;
     /// left out, the pad plays the prescribed wave of `[wave]` (MODEL.md §3).
     pub sea: Option<crate::sea::SeaConfig>,
 }

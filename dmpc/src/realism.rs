@@ -1,4 +1,4 @@
-//! The realism model (issue 17): how the testbed departs from the models the MPCs plan
+//! The realism model: how the testbed departs from the models the MPCs plan
 //! with, so a simulated experiment fails the way the testbed fails.
 //!
 //! Each effect is one optional table of `[realism]`; a table left out is an effect

@@ -2,6 +2,36 @@
 //! at its own rate with its command held in between (zero-order hold), pose feedback at
 //! 240 Hz with noise, the goal messages through seeded [`SimChannel`]s, touchdown on the
 //! tilted pad plane, and the per-trial metrics.
+//!
+//! **Stepping.** Every `Δt = 1 ms` the multirotor `ẋ_m = f_m(x_m, u_m)`, the carrier
+//! `q̇ = f_s(q, u_s)` and the pad (its servos tracking the wave's `[α, β](q, t)`) advance by
+//! one RK4 step; the multirotor's MPC runs every `δ_m = 0.02 s` and the platform's every
+//! `δ_s = 0.1 s`, each on the feedback it last received, and the goal each sends reaches the
+//! other through its channel (latency, jitter, drops, outages).
+//!
+//! **Touchdown.** The pad is the plane through its centre `c` with normal `n = R e_z`,
+//! `R = R_z(ψ) R_y(α) R_x(β)`: its height under the point `(x, y)` is
+//! `z_pad(x, y) = c_z − (n_x (x − c_x) + n_y (y − c_y)) / n_z`. Touchdown is the first step at
+//! which the feet, `l_f` below the vehicle's reference point, reach that height inside the
+//! footprint `|d_x|, |d_y| ≤ s/2` (`d` the contact's offset from the centre in the pad's
+//! frame); feet below the deck outside it are a *missed pad*. With the vertical speed
+//! relative to the pad `v_rel = ż_pad − v_z` (positive downward) and the pad's tilt
+//! `φ = acos(cos α cos β)` ([`classify_touchdown`]):
+//!
+//! ```text
+//! v_rel > v_td (0.5 m/s)         → too fast
+//! tan φ > μ_s (0.30)             → too steep
+//! otherwise                      → success
+//! ```
+//!
+//! No touchdown by `t_max` (30 s) is a time-out. Under the realism model's contact a
+//! success must also sit out the settle on the moving deck (`slipped`, `tipped over`,
+//! `thrown off` otherwise).
+//!
+//! **Metrics.** Besides the touchdown's tilt, time and place, the trial reports the
+//! platform's mean linear kinetic energy `(1/T) ∫ ½ m v² dt` and the pad's mean rotational
+//! kinetic energy `(1/T) ∫ ½ I (α̇² + β̇²) dt` over the trial's duration `T`, each agent's
+//! solve-time statistics and the messages sent and dropped.
 
 use std::collections::VecDeque;
 use std::rc::Rc;
@@ -154,20 +184,7 @@ pub struct SolveTimeSummary {
     pub mean_qp_iterations: f64,
 }
 
-/// The `q`-th quantile (0..1) of sorted data, linear interpolation.
-#[must_use]
-pub fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let pos = q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64;
-    let (i, frac) = (pos.floor() as usize, pos - pos.floor());
-    if i + 1 < sorted.len() {
-        sorted[i] * (1.0 - frac) + sorted[i + 1] * frac
-    } else {
-        sorted[i]
-    }
-}
+pub use crate::stats::quantile;
 
 impl SolveTimeSummary {
     /// The summary of an agent's solve statistics.
@@ -669,7 +686,7 @@ struct SeaMap {
     heading: Option<HeadingMap>,
 }
 
-/// The sea's map for the strategy (issue 21): the deck oracle (`uav-tilt`, `usv-tilt`,
+/// The sea's map for the strategy at sea: the deck oracle (`uav-tilt`, `usv-tilt`,
 /// `proposed`, and the unused map of `cooperative`), the paper's periodic GP learned from
 /// the deck's tilt over the `history_secs` before the trial (`gp-mean`, `gp-mean-var`), or
 /// the deck-motion predictor started from that history (`predictor`). All see the deck

@@ -1,4 +1,4 @@
-//! The output directory of `experiment` as a store of trial records (issue 16, item 5):
+//! The output directory of `experiment` as a store of trial records:
 //! one process at a time (`DIR/.lock`), one configuration per directory (`DIR/config.toml`
 //! and its fingerprint in `DIR/manifest.json`), and only records that name their own file
 //! and carry this run's fingerprint are counted.

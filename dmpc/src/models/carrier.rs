@@ -1,5 +1,5 @@
 //! What the platform's OCP needs of its carrier ([`Carrier`]): the paper's unicycle
-//! ([`Unicycle`]) or the surface vessel of issue 21 ([`Usv`]). Both have their position
+//! ([`Unicycle`]) or the surface vessel at sea ([`Usv`]). Both have their position
 //! `q = [x, y]` first in the state and two inputs (`[v, ω]`, or `[X, N]`).
 
 use solver::Scalar;

@@ -18,7 +18,7 @@
 //! Parameters `θ = [g^m_x, g^m_y]`: the multirotor's last goal.
 //!
 //! The OCP ([`CarrierOcp`]) is generic over its [`Carrier`]: the paper's unicycle (state `[p_x, p_y, ψ]`,
-//! input `[v, ω]`, the default) or the surface vessel of issue 21
+//! input `[v, ω]`, the default) or the surface vessel at sea
 //! ([`UsvPlatformOcp`](super::UsvPlatformOcp): state `[x_n, y_n, ψ, u, v, r]`, input
 //! `[X, N]`). Either way `q_k` is the state's first two entries and the cost is the one
 //! above.

@@ -186,7 +186,7 @@ mod tests {
         Solver::new(funcs, &bounds, settings).expect("solver")
     }
 
-    /// The default OCP, and one with the heading term of a sea (issue 21) on it.
+    /// The default OCP, and one with the heading term of a sea on it.
     fn with_and_without_heading() -> [UsvPlatformOcp; 2] {
         let mut sea = crate::sea::SeaConfig::default();
         sea.state.significant_height_m = 0.3;
