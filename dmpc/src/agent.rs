@@ -1140,6 +1140,15 @@ impl MultirotorAgent {
         )
     }
 
+    /// The holding altitude above the deck centre of the last period, m: the last value of
+    /// [`MultirotorAgent::holding_altitude_m`] at the gate's predicted largest tilt (before
+    /// the first step, `h_d +` [`landing::HOLDING_MARGIN_M`]). The safe action holds the deck
+    /// centre's height plus the deck's recent heave crest plus this.
+    #[must_use]
+    pub fn hold_above_deck_m(&self) -> f64 {
+        self.hold_above_deck_m
+    }
+
     /// The safe action: level the attitude, damp the horizontal velocity, and hold the
     /// holding altitude ([`MultirotorAgent::holding_altitude_m`], as last computed) above
     /// the deck by a PD law on the thrust,
