@@ -140,7 +140,7 @@ fn run_hw(args: &RunArgs) -> Result<()> {
     if args.distributed {
         return crate::distributed::run_hw_distributed(&config, args);
     }
-    crate::hwrun::run_local(&config, args)
+    crate::hwrun::run_local(&config, args).map(drop)
 }
 
 /// `run --deck-csv FILE`: the deck motion the trial met ([`dmpc::sim::deck_record_of_trial`]).

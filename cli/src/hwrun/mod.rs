@@ -289,10 +289,12 @@ pub fn cli_config(args: &RunArgs) -> Result<Option<HwTrialConfig>> {
 }
 
 /// Runs `run --hw` in this process (not `--distributed`): the agents beside the loop.
+/// Prints the result (as JSON with `--json`, else as [`table`]) and returns it: a trial
+/// that aborted is a result ([`HwTrialResult::end`]), not an error.
 ///
 /// # Errors
 /// A failed pre-flight check, a missing device or feature.
-pub fn run_local(config: &HwTrialConfig, args: &RunArgs) -> Result<()> {
+pub fn run_local(config: &HwTrialConfig, args: &RunArgs) -> Result<HwTrialResult> {
     let map = crate::trial_args::map_of(&config.trial)?;
     let mut agents = LocalAgents::new(config, &map)?;
     let result = fly(config, args.emulate_pad, args.real_time, &mut agents)?;
@@ -301,7 +303,7 @@ pub fn run_local(config: &HwTrialConfig, args: &RunArgs) -> Result<()> {
     } else {
         print!("{}", table(&result));
     }
-    Ok(())
+    Ok(result)
 }
 
 /// The whole configuration as TOML: the trial's tables, then `[hw]`.
