@@ -1,4 +1,4 @@
-//! Criterion benchmarks of the GP crate (targets from issue 3):
+//! Criterion benchmarks of the GP crate against its targets:
 //! fit at 50 and 500 points; mean with gradient and Hessian at 50 points (≤ 2 µs);
 //! mean and variance with derivatives; the online window update at N_d = 200 (≤ 100 µs).
 #![allow(clippy::unwrap_used)] // benchmark set-up

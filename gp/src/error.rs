@@ -95,7 +95,7 @@ impl From<crate::bounded::ReadError> for GpError {
 /// one thread, on a 2-core machine under a load of ~11): 29.6 ms per evaluation at n = 250,
 /// 152 ms at 500, 518 ms at 1000, 8.7 s at 2000 (66 evaluations, 574 s, 320 MB peak); the
 /// default fit (9 starts) is minutes at 1000 and over an hour at 2000 there, so beyond
-/// 2000 points subsample (docs/DECISIONS.md, issue 16).
+/// 2000 points subsample (docs/DECISIONS.md, "Pad safety and sizes").
 pub const MAX_EXACT_POINTS: usize = 2000;
 
 /// Bytes of the `n × n` covariance matrix of doubles, `8 n²` (saturating).

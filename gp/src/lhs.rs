@@ -89,10 +89,31 @@ mod tests {
     }
 
     #[test]
-    fn bad_boxes_are_errors() {
-        assert!(latin_hypercube(0, &[0.0], &[1.0], 0).is_err());
-        assert!(latin_hypercube(3, &[0.0], &[1.0, 2.0], 0).is_err());
-        assert!(latin_hypercube(3, &[1.0], &[0.0], 0).is_err());
-        assert!(latin_hypercube(3, &[f64::NAN], &[0.0], 0).is_err());
+    fn bad_boxes_are_errors_naming_the_field() {
+        let e = latin_hypercube(0, &[0.0], &[1.0], 0).unwrap_err();
+        assert!(
+            matches!(&e, GpError::Invalid { field, reason } if field == "n" && reason.contains("at least 1")),
+            "{e:?}"
+        );
+        let e = latin_hypercube(3, &[0.0], &[1.0, 2.0], 0).unwrap_err();
+        assert!(
+            matches!(&e, GpError::Dimension { field, expected: 1, got: 2 } if field == "upper"),
+            "{e:?}"
+        );
+        let e = latin_hypercube(3, &[0.0, 1.0], &[1.0, 0.0], 0).unwrap_err();
+        assert!(
+            matches!(&e, GpError::Invalid { field, reason } if field == "lower[1]" && reason == "lower bound 1 above upper bound 0"),
+            "{e:?}"
+        );
+        let e = latin_hypercube(3, &[0.0, 0.0], &[1.0, f64::INFINITY], 0).unwrap_err();
+        assert!(
+            matches!(&e, GpError::NonFinite { field, value } if field == "upper[1]" && value.is_infinite()),
+            "{e:?}"
+        );
+        let e = latin_hypercube(3, &[f64::NAN], &[0.0], 0).unwrap_err();
+        assert!(
+            matches!(&e, GpError::NonFinite { field, value } if field == "lower[0]" && value.is_nan()),
+            "{e:?}"
+        );
     }
 }

@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns
 
 use dmpc_gp::{
-    BatchDerivatives, Dataset, GaussianProcess, Kernel, PriorMean, latin_hypercube,
+    BatchDerivatives, Dataset, GaussianProcess, GpError, Kernel, PriorMean, latin_hypercube,
     log_marginal_likelihood_at,
 };
 
@@ -250,14 +250,40 @@ fn bad_queries_are_errors_not_panics() {
         .build()
         .unwrap();
     let mut ws = gp.workspace(&[0]).unwrap();
-    assert!(gp.mean(&[0.0, 0.0], &mut ws).is_err());
-    assert!(gp.mean(&[0.0, f64::NAN, 0.0], &mut ws).is_err());
-    assert!(gp.workspace(&[3]).is_err());
-    assert!(gp.workspace(&[1, 1]).is_err());
-    let mut out = vec![0.0; 1];
+    // A 2-long query of a 3-dimensional GP, and a NaN in the query.
+    let e = gp.mean(&[0.0, 0.0], &mut ws).unwrap_err();
     assert!(
-        gp.predict_batch(&[0.0; 4], &mut out, None, &mut ws)
-            .is_err()
+        matches!(&e, GpError::Dimension { field, expected: 3, got: 2 } if field == "query"),
+        "{e:?}"
+    );
+    let e = gp.mean(&[0.0, f64::NAN, 0.0], &mut ws).unwrap_err();
+    assert!(
+        matches!(&e, GpError::NonFinite { field, value } if field == "query[1]" && value.is_nan()),
+        "{e:?}"
+    );
+    // Derivative dimensions out of range (3 of 0..3) or repeated.
+    for (dims, field) in [(&[3][..], "dims[0]"), (&[1, 1][..], "dims[1]")] {
+        let e = gp.workspace(dims).unwrap_err();
+        assert!(
+            matches!(&e, GpError::Invalid { field: f, reason } if f == field && reason.contains("out of range or repeated")),
+            "{dims:?}: {e:?}"
+        );
+    }
+    // Four numbers are no whole number of 3-dimensional points; two points into one mean.
+    let mut out = vec![0.0; 1];
+    let e = gp
+        .predict_batch(&[0.0; 4], &mut out, None, &mut ws)
+        .unwrap_err();
+    assert!(
+        matches!(&e, GpError::Dimension { field, got: 4, .. } if field == "points"),
+        "{e:?}"
+    );
+    let e = gp
+        .predict_batch(&[0.0; 6], &mut out, None, &mut ws)
+        .unwrap_err();
+    assert!(
+        matches!(&e, GpError::Dimension { field, expected: 2, got: 1 } if field == "means"),
+        "{e:?}"
     );
 }
 

@@ -2,7 +2,7 @@
 #![deny(clippy::float_cmp)]
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns
 
-use dmpc_gp::{Dataset, GaussianProcess, InputPeriod, Kernel, OnlineGp, PriorMean};
+use dmpc_gp::{Dataset, GaussianProcess, GpError, InputPeriod, Kernel, OnlineGp, PriorMean};
 
 fn stream(i: usize) -> ([f64; 3], f64) {
     // A platform driving a loop and sampling every 0.1 s.
@@ -100,8 +100,27 @@ fn repeated_input_without_noise_falls_back_to_refactorisation() {
     online.push(&[0.5], 0.5).unwrap();
     assert_eq!(online.refactorisations(), 1);
     assert!(online.gp().jitter() > 0.0);
-    assert!(online.push(&[f64::NAN], 0.0).is_err());
-    assert!(online.push(&[0.1, 0.2], 0.0).is_err());
-    assert!(online.push(&[0.1], f64::INFINITY).is_err());
-    assert!(OnlineGp::new(online.into_gp(), 0).is_err());
+    // Bad samples are refused naming the input or the target, and leave the window alone.
+    let before = online.gp().len();
+    let e = online.push(&[f64::NAN], 0.0).unwrap_err();
+    assert!(
+        matches!(&e, GpError::NonFinite { field, value } if field == "x[0]" && value.is_nan()),
+        "{e:?}"
+    );
+    let e = online.push(&[0.1, 0.2], 0.0).unwrap_err();
+    assert!(
+        matches!(&e, GpError::Dimension { field, expected: 1, got: 2 } if field == "x"),
+        "{e:?}"
+    );
+    let e = online.push(&[0.1], f64::INFINITY).unwrap_err();
+    assert!(
+        matches!(&e, GpError::NonFinite { field, value } if field.starts_with('y') && *value == f64::INFINITY),
+        "{e:?}"
+    );
+    assert_eq!(online.gp().len(), before);
+    let e = OnlineGp::new(online.into_gp(), 0).unwrap_err();
+    assert!(
+        matches!(&e, GpError::Invalid { field, reason } if field == "window" && reason.contains("at least 1")),
+        "{e:?}"
+    );
 }
