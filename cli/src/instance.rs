@@ -10,6 +10,7 @@ use dmpc::config::SolveMode;
 use dmpc::instance::{AnyInstance, AnySolver, OcpInstance};
 use dmpc::run_trial;
 use dmpc::sim::TrialObserver;
+use dmpc::stats::median;
 use serde::{Deserialize, Serialize};
 
 use crate::trial_args::{ModeArg, TrialArgs, config_of, map_of};
@@ -450,7 +451,7 @@ pub fn solve_instance(
         complementarity: sol.complementarity,
         iterations: sol.iterations,
         qp_iterations: sol.qp_iterations,
-        time_median_secs: dmpc::sim::quantile(&sorted, 0.5),
+        time_median_secs: dmpc::stats::quantile(&sorted, 0.5),
         times_secs: times,
         goal: sol.p.clone(),
         states: sol.x.chunks_exact(nx).map(<[f64]>::to_vec).collect(),
@@ -623,12 +624,6 @@ struct Row {
     dj_rel: f64,
 }
 
-/// The median of `v` (sorted here).
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    dmpc::sim::quantile(v, 0.5)
-}
-
 /// Prints the per-problem summary: per `(problem, N)` the medians, the median and worst
 /// (smallest) per-instance ratios, and the largest objective difference.
 fn print_summary(groups: &std::collections::BTreeMap<(String, usize), Vec<Row>>) {
@@ -639,8 +634,8 @@ fn print_summary(groups: &std::collections::BTreeMap<(String, usize), Vec<Row>>)
     let mut all: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     for ((problem, n), rows) in groups {
         let pick = |f: fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
-        let mut conv_ratio = pick(|r| r.ipopt_secs / r.converged_secs);
-        let mut rti_ratio = pick(|r| r.ipopt_secs / r.rti_secs);
+        let conv_ratio = pick(|r| r.ipopt_secs / r.converged_secs);
+        let rti_ratio = pick(|r| r.ipopt_secs / r.rti_secs);
         all[0].extend(&conv_ratio);
         all[1].extend(&rti_ratio);
         let worst = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
@@ -648,19 +643,19 @@ fn print_summary(groups: &std::collections::BTreeMap<(String, usize), Vec<Row>>)
         println!(
             "| {problem} | {n} | {} | {:.3} ms | {:.3} ms | {:.2}× ({cw:.2}×) | {:.0} µs | {:.1}× ({rw:.1}×) | {:.1e} |",
             rows.len(),
-            median(&mut pick(|r| r.ipopt_secs)) * 1e3,
-            median(&mut pick(|r| r.converged_secs)) * 1e3,
-            median(&mut conv_ratio),
-            median(&mut pick(|r| r.rti_secs)) * 1e6,
-            median(&mut rti_ratio),
+            median(pick(|r| r.ipopt_secs)) * 1e3,
+            median(pick(|r| r.converged_secs)) * 1e3,
+            median(conv_ratio),
+            median(pick(|r| r.rti_secs)) * 1e6,
+            median(rti_ratio),
             pick(|r| r.dj_rel).into_iter().fold(0.0, f64::max),
         );
     }
-    for (label, r) in ["converged", "RTI"].iter().zip(all.iter_mut()) {
+    for (label, r) in ["converged", "RTI"].iter().zip(all) {
         if !r.is_empty() {
             println!(
                 "\nmedian ratio IPOPT / ours ({label}): {:.2}× over {} instances",
-                median(r),
+                median(r.iter().copied()),
                 r.len()
             );
         }

@@ -1,4 +1,4 @@
-//! The `sea` experiment's own part of REPORT.md (issue 21): per sea state and strategy,
+//! The `sea` experiment's own part of REPORT.md: per sea state and strategy,
 //! how the trials ended, the touchdown tilt, the touchdown speed relative to the heaving
 //! deck, and the wait from "landing allowed" to touchdown; then, from those numbers, which
 //! strategy works in which sea and why (or that none does).
@@ -6,14 +6,8 @@
 use std::fmt::Write as _;
 
 use dmpc::experiment::{Experiment, TrialRecord};
+use dmpc::stats::median;
 use dmpc::{Outcome, Strategy};
-
-/// The median of the finite values (NaN if none).
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    v.sort_by(f64::total_cmp);
-    dmpc::sim::quantile(&v, 0.5)
-}
 
 /// One cell: a strategy at one sea state.
 #[derive(Debug, Default, Clone, PartialEq)]
@@ -59,23 +53,12 @@ pub fn cell(records: &[&TrialRecord], strategy: Strategy, point: usize) -> SeaCe
         too_fast,
         timed_out,
         other: mine.len() - successes - too_fast - timed_out,
-        tilt_median_deg: median(
-            touched
-                .iter()
-                .map(|r| r.result.touchdown_tilt_deg)
-                .collect(),
-        ),
-        speed_median_m_s: median(
-            touched
-                .iter()
-                .map(|r| r.result.touchdown_speed_m_s)
-                .collect(),
-        ),
+        tilt_median_deg: median(touched.iter().map(|r| r.result.touchdown_tilt_deg)),
+        speed_median_m_s: median(touched.iter().map(|r| r.result.touchdown_speed_m_s)),
         wait_median_secs: median(
             touched
                 .iter()
-                .map(|r| r.result.touchdown_time_secs - r.result.landing_allowed_secs)
-                .collect(),
+                .map(|r| r.result.touchdown_time_secs - r.result.landing_allowed_secs),
         ),
     }
 }

@@ -11,8 +11,6 @@
 //! the success rate, the touchdown tilt's median and IQR, the reduction of the median tilt
 //! against `cooperative`, the mean kinetic energies and solve-time percentiles.
 
-use rand::rngs::ChaCha8Rng;
-use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 mod provenance;
@@ -23,7 +21,12 @@ pub use provenance::{
 
 use crate::config::TrialConfig;
 use crate::realism::{Preset, RealismConfig};
-use crate::sim::{TrialResult, quantile};
+use crate::sim::TrialResult;
+/// Re-exported for the summary tables' callers; defined in [`crate::stats`].
+pub use crate::stats::{Z_95, wilson_interval};
+use crate::stats::{
+    bootstrap_median_interval, bootstrap_reduction_interval, median, quantile, sorted_finite,
+};
 use crate::strategy::Strategy;
 use crate::tilt::WaveModel;
 
@@ -44,7 +47,7 @@ pub enum Experiment {
     /// Beyond the paper: the four strategies of Experiment 2 as the wave amplitude A runs
     /// from 0 (a still deck) to 12 °/m (harsher than Experiment 2).
     Waves,
-    /// Beyond the paper (issue 21): the deck of a small vessel (the Otter) in a JONSWAP
+    /// Beyond the paper: the deck of a small vessel (the Otter) in a JONSWAP
     /// sea of significant height 0.1, 0.2 and 0.3 m (`[sea]`'s other numbers): the
     /// paper's timing logic on the deck oracle, on the paper's periodic GP learned from
     /// the minute before, and on the deck-motion predictor, against cooperative.
@@ -313,7 +316,7 @@ pub struct TrialKey {
     pub start: usize,
     /// Trial number within the cell (also the seed offset).
     pub trial: usize,
-    /// The realism model's preset it ran under (records before issue 17 are `ideal`).
+    /// The realism model's preset it ran under (records without the field are `ideal`).
     #[serde(default)]
     pub realism: Preset,
 }
@@ -475,11 +478,11 @@ pub struct CellSummary {
     /// Largest 95th percentile of the platform's solve times, µs.
     pub platform_solve_p95_us: f64,
     /// 95 % percentile-bootstrap interval of the median tilt, deg
-    /// ([`bootstrap_median_interval`]).
+    /// ([`crate::stats::bootstrap_median_interval`]).
     #[serde(default = "nan_pair", with = "crate::serde_nan::array_nan")]
     pub tilt_median_ci_deg: [f64; 2],
     /// 95 % bootstrap interval of the tilt reduction against cooperative
-    /// ([`bootstrap_reduction_interval`]).
+    /// ([`crate::stats::bootstrap_reduction_interval`]).
     #[serde(default = "nan_pair", with = "crate::serde_nan::array_nan")]
     pub tilt_reduction_ci: [f64; 2],
 }
@@ -491,90 +494,6 @@ fn nan_pair() -> [f64; 2] {
 /// Resamples of the bootstrap intervals (the percentile's Monte Carlo error at 2.5 % is
 /// then about √(0.025 · 0.975 / 2000) = 0.35 % of the probability).
 pub const BOOTSTRAP_RESAMPLES: usize = 2000;
-
-/// The 2.5 % and 97.5 % quantiles of `stats` (sorted in place).
-fn percentile_interval(stats: &mut [f64]) -> [f64; 2] {
-    stats.sort_by(f64::total_cmp);
-    [quantile(stats, 0.025), quantile(stats, 0.975)]
-}
-
-/// A resample with replacement of `x` into `out`, sorted.
-fn resample(x: &[f64], rng: &mut ChaCha8Rng, out: &mut Vec<f64>) {
-    out.clear();
-    out.extend((0..x.len()).map(|_| x[rng.random_range(0..x.len())]));
-    out.sort_by(f64::total_cmp);
-}
-
-/// The 95 % percentile-bootstrap interval of the median of `x` (Efron 1979): the 2.5 %
-/// and 97.5 % quantiles of the medians of `resamples` resamples with replacement, seeded.
-/// With five values it is the whole range of the data (the median of a resample is the
-/// smallest value with probability 5.8 %), which is what five trials a cell can say.
-/// `[NaN, NaN]` for no values.
-#[must_use]
-pub fn bootstrap_median_interval(x: &[f64], resamples: usize, seed: u64) -> [f64; 2] {
-    if x.is_empty() || resamples == 0 {
-        return nan_pair();
-    }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut buf = Vec::with_capacity(x.len());
-    let mut stats: Vec<f64> = (0..resamples)
-        .map(|_| {
-            resample(x, &mut rng, &mut buf);
-            quantile(&buf, 0.5)
-        })
-        .collect();
-    percentile_interval(&mut stats)
-}
-
-/// The 95 % percentile-bootstrap interval of the tilt reduction
-/// `1 − median(x) / median(c)` of a strategy's tilts `x` against cooperative's `c`, the
-/// two resampled independently (they are different trials).
-#[must_use]
-pub fn bootstrap_reduction_interval(x: &[f64], c: &[f64], resamples: usize, seed: u64) -> [f64; 2] {
-    if x.is_empty() || c.is_empty() || resamples == 0 {
-        return nan_pair();
-    }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (mut bx, mut bc) = (Vec::with_capacity(x.len()), Vec::with_capacity(c.len()));
-    let mut stats: Vec<f64> = (0..resamples)
-        .filter_map(|_| {
-            resample(x, &mut rng, &mut bx);
-            resample(c, &mut rng, &mut bc);
-            let m = quantile(&bc, 0.5);
-            (m > 0.0).then(|| 1.0 - quantile(&bx, 0.5) / m)
-        })
-        .collect();
-    if stats.is_empty() {
-        return nan_pair();
-    }
-    percentile_interval(&mut stats)
-}
-
-/// The two-sided 95 % quantile of the standard normal, `z = Φ⁻¹(0.975)`.
-pub const Z_95: f64 = 1.959_963_984_540_054;
-
-/// The Wilson score interval of a success rate from `successes` of `trials` at the normal
-/// quantile `z` (Wilson 1927; [`Z_95`] for 95 %): with `p̂ = k/n`,
-///
-/// ```text
-/// centre = (p̂ + z²/2n) / (1 + z²/n),   half-width = z/(1 + z²/n) · √(p̂(1 − p̂)/n + z²/4n²)
-/// ```
-///
-/// clamped to [0, 1]. Unlike `p̂ ± z√(p̂(1−p̂)/n)` it stays inside [0, 1] and is not empty at
-/// 0/n or n/n, which five trials a cell often are. `(NaN, NaN)` without trials.
-#[must_use]
-pub fn wilson_interval(successes: usize, trials: usize, z: f64) -> (f64, f64) {
-    if trials == 0 {
-        return (f64::NAN, f64::NAN);
-    }
-    let (k, n) = (successes.min(trials) as f64, trials as f64);
-    let p = k / n;
-    let z2 = z * z;
-    let d = 1.0 + z2 / n;
-    let centre = (p + z2 / (2.0 * n)) / d;
-    let half = z / d * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
-    ((centre - half).max(0.0), (centre + half).min(1.0))
-}
 
 /// The bootstrap's seed of a cell (fixed, so a report is reproducible).
 fn cell_seed(strategy: Strategy, point: usize, start: Option<usize>) -> u64 {
@@ -588,12 +507,6 @@ fn cell_seed(strategy: Strategy, point: usize, start: Option<usize>) -> u64 {
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     if n == 0 { f64::NAN } else { s / n as f64 }
-}
-
-fn sorted(v: impl Iterator<Item = f64>) -> Vec<f64> {
-    let mut v: Vec<f64> = v.filter(|x| x.is_finite()).collect();
-    v.sort_by(f64::total_cmp);
-    v
 }
 
 fn dropped_fraction(t: &TrialResult) -> f64 {
@@ -614,9 +527,9 @@ fn cell(
 ) -> CellSummary {
     let n = records.len();
     let successes = records.iter().filter(|r| r.result.success).count();
-    let tilts = sorted(records.iter().map(|r| r.result.touchdown_tilt_deg));
-    let mr = sorted(records.iter().map(|r| r.result.multirotor_solves.median_us));
-    let pf = sorted(records.iter().map(|r| r.result.platform_solves.median_us));
+    let tilts = sorted_finite(records.iter().map(|r| r.result.touchdown_tilt_deg));
+    let mr = sorted_finite(records.iter().map(|r| r.result.multirotor_solves.median_us));
+    let pf = sorted_finite(records.iter().map(|r| r.result.platform_solves.median_us));
     let max = |v: Vec<f64>| v.last().copied().unwrap_or(f64::NAN);
     CellSummary {
         strategy,
@@ -633,10 +546,7 @@ fn cell(
         tilt_q1_deg: quantile(&tilts, 0.25),
         tilt_q3_deg: quantile(&tilts, 0.75),
         tilt_reduction_vs_cooperative: f64::NAN,
-        touchdown_time_median_secs: quantile(
-            &sorted(records.iter().map(|r| r.result.touchdown_time_secs)),
-            0.5,
-        ),
+        touchdown_time_median_secs: median(records.iter().map(|r| r.result.touchdown_time_secs)),
         messages_dropped_fraction: mean(
             records
                 .iter()
@@ -646,11 +556,11 @@ fn cell(
         mean_linear_energy_j: mean(records.iter().map(|r| r.result.mean_linear_energy_j)),
         mean_rotational_energy_j: mean(records.iter().map(|r| r.result.mean_rotational_energy_j)),
         multirotor_solve_median_us: quantile(&mr, 0.5),
-        multirotor_solve_p95_us: max(sorted(
+        multirotor_solve_p95_us: max(sorted_finite(
             records.iter().map(|r| r.result.multirotor_solves.p95_us),
         )),
         platform_solve_median_us: quantile(&pf, 0.5),
-        platform_solve_p95_us: max(sorted(
+        platform_solve_p95_us: max(sorted_finite(
             records.iter().map(|r| r.result.platform_solves.p95_us),
         )),
         tilt_median_ci_deg: bootstrap_median_interval(
@@ -696,7 +606,7 @@ pub fn summarise(experiment: Experiment, records: &[TrialRecord]) -> Vec<CellSum
         .map(|c| (c.point, c.start, c.tilt_median_deg))
         .collect();
     let tilts_of = |strategy: Strategy, point: usize, start: Option<usize>| {
-        sorted(
+        sorted_finite(
             mine.iter()
                 .filter(|r| {
                     r.key.strategy == strategy
@@ -794,90 +704,6 @@ pub fn csv_row(r: &TrialRecord) -> String {
 mod tests {
     use super::*;
     use crate::sim::{Outcome, SolveTimeSummary};
-
-    /// `P(median of a resample ≤ x_k)` for `n` (odd) distinct values: at least `(n+1)/2`
-    /// of the `n` draws are among the `k` smallest.
-    fn exact_median_cdf(n: u64, k: u64) -> f64 {
-        let p = k as f64 / n as f64;
-        let choose = |n: u64, j: u64| (1..=j).fold(1.0, |c, i| c * (n + 1 - i) as f64 / i as f64);
-        (n.div_ceil(2)..=n)
-            .map(|j| choose(n, j) * p.powi(j as i32) * (1.0 - p).powi((n - j) as i32))
-            .sum()
-    }
-
-    #[test]
-    fn the_bootstrap_median_interval_is_the_exact_bootstrap_distribution_s_quantiles() {
-        // Nine distinct tilts: the bootstrap median is x_k with a binomial law, so its
-        // 2.5 % and 97.5 % quantiles are known without resampling.
-        let x: Vec<f64> = (1..=9).map(|k| f64::from(k) * 1.5).collect();
-        let quantile_k = |q: f64| (1..=9).find(|&k| exact_median_cdf(9, k) >= q).unwrap();
-        let (lo, hi) = (quantile_k(0.025), quantile_k(0.975));
-        for k in 1..=9 {
-            // No CDF step within the Monte Carlo error of the two levels.
-            let c = exact_median_cdf(9, k);
-            assert!(
-                (c - 0.025).abs() > 0.005 && (c - 0.975).abs() > 0.005,
-                "{k}: {c}"
-            );
-        }
-        let ci = bootstrap_median_interval(&x, BOOTSTRAP_RESAMPLES, 11);
-        assert_eq!(
-            ci,
-            [x[lo as usize - 1], x[hi as usize - 1]],
-            "k = {lo}, {hi}"
-        );
-        assert_eq!((lo, hi), (2, 8));
-        // Five values: the whole range (P(median = x_1) = 5.8 % > 2.5 %).
-        assert!(exact_median_cdf(5, 1) > 0.025 && exact_median_cdf(5, 4) < 0.975);
-        let five = [2.0, 3.0, 5.0, 7.0, 11.0];
-        assert_eq!(
-            bootstrap_median_interval(&five, BOOTSTRAP_RESAMPLES, 3),
-            [2.0, 11.0]
-        );
-        assert!(bootstrap_median_interval(&[], 100, 3)[0].is_nan());
-    }
-
-    #[test]
-    fn the_bootstrap_reduction_interval_holds_the_point_estimate_and_narrows_with_trials() {
-        let c: Vec<f64> = (0..40).map(|i| 20.0 + f64::from(i % 7)).collect();
-        let x: Vec<f64> = (0..40).map(|i| 5.0 + 0.5 * f64::from(i % 5)).collect();
-        let mut sx = x.clone();
-        sx.sort_by(f64::total_cmp);
-        let mut sc = c.clone();
-        sc.sort_by(f64::total_cmp);
-        let point = 1.0 - quantile(&sx, 0.5) / quantile(&sc, 0.5);
-        let [lo, hi] = bootstrap_reduction_interval(&x, &c, BOOTSTRAP_RESAMPLES, 5);
-        assert!(lo <= point && point <= hi, "{lo} {point} {hi}");
-        let [lo5, hi5] = bootstrap_reduction_interval(&x[..5], &c[..5], BOOTSTRAP_RESAMPLES, 5);
-        assert!(hi5 - lo5 > hi - lo, "{lo5}-{hi5} vs {lo}-{hi}");
-        // No cooperative tilt above zero: no interval.
-        assert!(bootstrap_reduction_interval(&x, &[0.0], 100, 5)[0].is_nan());
-    }
-
-    #[test]
-    fn wilson_intervals_match_newcombe_1998() {
-        // Newcombe (1998), Statistics in Medicine 17:857, Table I, method 3 (score), to the
-        // four decimals printed there.
-        for (k, n, lo, hi) in [
-            (81, 263, 0.2553, 0.3662),
-            (15, 148, 0.0624, 0.1605),
-            (0, 20, 0.0, 0.1611),
-            (1, 29, 0.0061, 0.1718),
-        ] {
-            let (l, h) = wilson_interval(k, n, Z_95);
-            assert!(
-                (l - lo).abs() < 5e-5 && (h - hi).abs() < 5e-5,
-                "{k}/{n}: {l} {h}"
-            );
-        }
-        // The closed forms at the ends: 0/n reaches z²/(n + z²), n/n starts at n/(n + z²).
-        let z2 = Z_95 * Z_95;
-        let (l, h) = wilson_interval(0, 5, Z_95);
-        assert!(l == 0.0 && (h - z2 / (5.0 + z2)).abs() < 1e-15);
-        let (l, h) = wilson_interval(5, 5, Z_95);
-        assert!((l - 5.0 / (5.0 + z2)).abs() < 1e-15 && h == 1.0);
-        assert!(wilson_interval(0, 0, Z_95).0.is_nan());
-    }
 
     pub(crate) fn record(
         strategy: Strategy,

@@ -37,6 +37,7 @@ pub mod sea;
 pub mod seq;
 mod serde_nan;
 pub mod sim;
+pub mod stats;
 pub mod strategy;
 pub mod tilt;
 pub mod wire;

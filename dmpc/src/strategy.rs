@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::landing::BRANCH_SWITCH_M;
 use crate::sea::heading::HeadingMap;
+use crate::stats::median;
 use crate::tilt::TiltMap;
 
 /// A landing strategy (MODEL.md §7).
@@ -37,7 +38,7 @@ pub enum Strategy {
     GpMean,
     /// Both, with the GP's mean and a variance term on the platform.
     GpMeanVar,
-    /// Beyond the paper, at sea (issue 21): both, with the deck-motion predictor (the
+    /// Beyond the paper, at sea: both, with the deck-motion predictor (the
     /// deck's tilt forecast from its recent history, mean and variance).
     Predictor,
 }
@@ -171,7 +172,7 @@ fn box_edge(lo: [f64; 2], hi: [f64; 2], per_side: usize) -> Vec<([f64; 2], [f64;
     pts
 }
 
-/// λ_h* for the heading map at sea (issue 21): turning from the worst heading to the best
+/// λ_h* for the heading map at sea: turning from the worst heading to the best
 /// is worth the vessel holding `ε_hold = 0.1 m` (the "landing possible" hold margin) off
 /// its goal at every stage, so the heading term never buys a turn with more station-keeping
 /// error than the landing allows:
@@ -277,20 +278,6 @@ pub fn lambda_v_star(
         }
     }
     need
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 #[cfg(test)]

@@ -1,4 +1,4 @@
-//! Where a stored record came from, and whether it may be counted (issue 16, item 5).
+//! Where a stored record came from, and whether it may be counted.
 //!
 //! A record carries a [`Fingerprint`] of the configuration it ran: a 64-bit FNV-1a hash of
 //! the program version, the canonical base configuration (its TOML, every key, as
