@@ -145,16 +145,39 @@ mod tests {
         assert_eq!(data.len(), 50);
         for (a, &y) in data.inputs().chunks_exact(3).zip(data.targets()) {
             assert!(a[0].abs() <= 0.5 && a[1].abs() <= 0.5 && (0.0..2.0).contains(&a[2]));
-            // 0.5° noise on an angle of at most 8·4 = 32°.
+            // 0.5° noise on an angle of at most 8·4 = 32°; f_w ranges over [0, 0.27] rad².
             let truth = wave.tilt_rad(a[0], a[2]);
             assert!(
                 (y.sqrt() - truth).abs() < 3f64.to_radians(),
                 "{y} vs {truth}"
             );
         }
+        let prior_mean = data.targets().iter().sum::<f64>() / data.len() as f64;
         let fit = fit_tilt_gp(data, 2.0, 3, 1, &mut |_| {}).unwrap();
         let rmse = held_out_rmse(&fit.gp, &wave, &plan, 200, 99).unwrap();
-        // f_w ranges over [0, 0.27] rad² in the box, with standard deviation ≈ 0.085.
-        assert!(rmse < 0.06, "held-out rmse {rmse}");
+        // The reference: the same 200 held-out points, the standard deviation σ_f of
+        // f_w over them, and the rmse of the constant predictor f̂ = ȳ (the training
+        // targets' mean, the GP's prior mean), which is √(σ_f² + (ȳ − f̄)²) ≥ σ_f.
+        let design =
+            gp::latin_hypercube(200, &[-0.5, -0.5, 0.0], &[0.5, 0.5, wave.period_secs()], 99)
+                .unwrap();
+        let truth: Vec<f64> = design
+            .chunks_exact(3)
+            .map(|a| wave.eval([a[0], a[1]], a[2]).value)
+            .collect();
+        let n = truth.len() as f64;
+        let f_bar = truth.iter().sum::<f64>() / n;
+        let sigma_f = (truth.iter().map(|f| (f - f_bar).powi(2)).sum::<f64>() / n).sqrt();
+        let rmse_mean = (truth.iter().map(|f| (f - prior_mean).powi(2)).sum::<f64>() / n).sqrt();
+        eprintln!("held-out rmse {rmse:.4}, σ_f {sigma_f:.4}, mean predictor {rmse_mean:.4}");
+        assert!(rmse_mean >= sigma_f);
+        // Measured: rmse 0.0218 rad² = 0.24 σ_f (σ_f = 0.0919 rad²); the mean predictor
+        // 0.0922 rad². The bound, 0.3 σ_f ≈ 0.028 rad², is near the 0.025 rad² that
+        // gp/tests/harsh_map.rs asks of the same map; a constant predictor misses it by 3×.
+        assert!(
+            rmse < 0.3 * sigma_f,
+            "held-out rmse {rmse} vs σ_f {sigma_f}"
+        );
+        assert!(rmse_mean > 0.3 * sigma_f);
     }
 }
