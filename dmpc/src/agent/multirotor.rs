@@ -1205,7 +1205,9 @@ mod tests {
         assert_eq!(d.source, CommandSource::SafeAction);
         let g = MultirotorConfig::default().model.gravity;
         let thrust = g + 4.0 * (1.0 + a.hold_above_deck_m() - 1.05);
-        assert!(a.hold_above_deck_m() > 0.18, "{}", a.hold_above_deck_m());
+        // Cooperative: no map, so h_hold = h_d + 0.02 and T = g + 4 · 0.13.
+        assert!((a.hold_above_deck_m() - 0.18).abs() < 1e-15);
+        assert!((thrust - (g + 0.52)).abs() < 1e-12);
         assert_eq!(d.input[..2], [0.0, 0.0]);
         assert!(
             (d.input[2] - thrust).abs() < 1e-12,
