@@ -694,10 +694,65 @@ mod tests {
         }
     }
 
+    /// Every shipped configuration, `configs/*.toml`, by file name; a hardware
+    /// configuration's `[hw]` table (the CLI's, not a trial's) is left out.
+    fn shipped_configurations() -> Vec<(String, TrialConfig)> {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut out = Vec::new();
+        for entry in std::fs::read_dir(&dir).expect("configs/") {
+            let path = entry.expect("configs/ entry").path();
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            let text = std::fs::read_to_string(&path).expect("readable");
+            let mut table: toml::Table = toml::from_str(&text).expect("TOML");
+            table.remove("hw");
+            let config = TrialConfig::from_toml(&table.to_string())
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            out.push((name, config));
+        }
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
+    }
+
     #[test]
     fn the_defaults_and_the_shipped_presets_are_inside_every_range() {
-        TrialConfig::default().validate().expect("defaults");
-        check(&TrialConfig::default()).expect("defaults in range");
+        use crate::experiment::{Experiment, trial_keys_under};
+        use crate::realism::Preset;
+        let in_range = |what: &str, c: &TrialConfig| {
+            c.validate().unwrap_or_else(|e| panic!("{what}: {e}"));
+            check(c).unwrap_or_else(|e| panic!("{what}: {e}"));
+        };
+        in_range("defaults", &TrialConfig::default());
+        let files = shipped_configurations();
+        let names: Vec<&str> = files.iter().map(|(n, _)| n.as_str()).collect();
+        for expected in [
+            "default.toml",
+            "hw-dry-run.toml",
+            "lossy-link.toml",
+            "sea.toml",
+        ] {
+            assert!(names.contains(&expected), "{expected} not among {names:?}");
+        }
+        // Each file as shipped, under each realism preset, and as the base of every trial
+        // of every experiment and sweep (their waves, strategies, conditions such as the
+        // sea states of `experiment sea`, and starts).
+        let mut checked = 0;
+        for (name, base) in &files {
+            for preset in Preset::ALL {
+                let mut c = base.clone();
+                c.realism = preset.config();
+                in_range(&format!("{name} under {}", preset.name()), &c);
+                for experiment in Experiment::ALL.into_iter().chain(Experiment::SWEEPS) {
+                    for key in trial_keys_under(experiment, 1, preset) {
+                        in_range(&format!("{name}: {}", key.id()), &key.config(base));
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 1000, "{checked} configurations");
     }
 
     #[test]
