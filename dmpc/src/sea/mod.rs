@@ -1,4 +1,4 @@
-//! Sea states, vessel response and deck-motion prediction (issue 21): beyond the paper's
+//! Sea states, vessel response and deck-motion prediction: beyond the paper's
 //! prescribed sine, a deck that heaves, rolls and pitches irregularly in a directional
 //! sea, a record of a real vessel's motion to replay, and the predictor that tells the
 //! multirotor when the deck will be quiet.
@@ -9,10 +9,13 @@
 //! - [`deck`]: the deck the world plays (a sea on a vessel, or a record), in one type.
 //! - [`maps`]: the tilt maps of a deck at sea (the oracle, the forecast, the periodic
 //!   GP's data).
-//! - [`predictor`]: the deck-motion predictor (AR models by Burg's method, online).
+//! - [`ar`]: one channel's AR(p) model, fitted online by Burg's method, and its forecasts.
+//! - [`predictor`]: the deck-motion predictor (roll, pitch and heave channels on one
+//!   sampling grid; the deck's squared tilt and heave rate).
 //! - [`heading`]: the deck's quiescence against the vessel's heading (the platform's map).
 //! - [`hindcast`]: the predictor's forecasts against the deck they forecast.
 
+pub mod ar;
 pub mod deck;
 pub mod heading;
 pub mod hindcast;
