@@ -1,4 +1,4 @@
-//! Trials at sea (issue 21): the deck heaves, rolls and pitches with the Otter in a
+//! Trials at sea: the deck heaves, rolls and pitches with the Otter in a
 //! JONSWAP sea; the world plays it, the maps see it, the touchdown is on the moving deck.
 
 #![allow(
@@ -114,25 +114,96 @@ fn a_touchdown_s_speed_is_relative_to_the_heaving_deck() {
     panic!("the deck never reached a hovering vehicle within 16 cm");
 }
 
+/// What each strategy does at sea, on the vessel (the carrier of `experiment sea` and
+/// `configs/sea.toml`) in its roughest sea, H_s 0.3 m, on seeds 1-6. Measured: cooperative,
+/// proposed and predictor land every trial, the fastest touchdown 0.36 m/s relative to the
+/// deck (the limit is 0.5) and the most tilted 5.7° (cooperative; the friction limit is
+/// 16.7°); cooperative descends at once (touchdowns at 1.5-2.8 s, mean tilt 3.08°), the
+/// timing strategies wait for a quiet deck (touchdowns at 4.9-11.6 s) and meet it flatter
+/// (mean tilt 2.20° proposed, 1.83° predictor: 0.71 and 0.59 of cooperative's); gp-mean's
+/// periodic GP, learned from an aperiodic deck, sees no quiet moment and holds above the
+/// deck until the time limit in every trial.
 #[test]
-fn every_strategy_runs_at_sea_and_the_predictor_needs_one() {
+fn each_strategy_does_its_job_at_sea() {
+    let seeds = 1..=6;
+    let trials = |s: Strategy, seeds: std::ops::RangeInclusive<u64>| -> Vec<_> {
+        seeds
+            .map(|seed| {
+                let mut c = at_sea(s, 0.3, seed);
+                c.platform.carrier = dmpc::config::CarrierKind::Usv;
+                run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap()
+            })
+            .collect()
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let mut mean_tilt_deg = Vec::new();
+    let mut mean_touchdown_secs = Vec::new();
+    for s in [
+        Strategy::Cooperative,
+        Strategy::Proposed,
+        Strategy::Predictor,
+    ] {
+        let rs = trials(s, seeds.clone());
+        for r in &rs {
+            assert_eq!(
+                r.outcome,
+                Outcome::Success,
+                "{s}, seed {}: {}",
+                r.seed,
+                r.reason()
+            );
+            assert!(
+                r.touchdown_speed_m_s < 0.42 && r.touchdown_tilt_deg < 7.0,
+                "{s}, seed {}: {} m/s, {}°",
+                r.seed,
+                r.touchdown_speed_m_s,
+                r.touchdown_tilt_deg
+            );
+            if s != Strategy::Cooperative {
+                // A deck's tilt does not depend on where the vessel is: the platform's map
+                // term is flat, so its λ_w* is zero.
+                assert_eq!(r.platform_lambdas[0], 0.0, "{s}");
+            }
+        }
+        let tilts: Vec<f64> = rs.iter().map(|r| r.touchdown_tilt_deg).collect();
+        let times: Vec<f64> = rs.iter().map(|r| r.touchdown_time_secs).collect();
+        mean_tilt_deg.push(mean(&tilts));
+        mean_touchdown_secs.push(mean(&times));
+    }
+    let [cooperative, proposed, predictor] = mean_tilt_deg[..] else {
+        unreachable!()
+    };
+    // The timing strategies' margins: measured 0.71 and 0.59 of cooperative's tilt.
+    assert!(
+        proposed < 0.85 * cooperative && predictor < 0.75 * cooperative,
+        "mean touchdown tilt: cooperative {cooperative}°, proposed {proposed}°, predictor {predictor}°"
+    );
+    // They wait for the quiet deck: measured 2.1 s (cooperative), 8.0 s and 6.4 s.
+    assert!(
+        mean_touchdown_secs[1] > mean_touchdown_secs[0] + 2.0
+            && mean_touchdown_secs[2] > mean_touchdown_secs[0] + 2.0,
+        "mean touchdown times {mean_touchdown_secs:?}"
+    );
+    for r in trials(Strategy::GpMean, 1..=3) {
+        assert_eq!(
+            r.outcome,
+            Outcome::TimedOut,
+            "seed {}: {}",
+            r.seed,
+            r.reason()
+        );
+        assert!(r.touchdown_time_secs.is_nan());
+    }
+}
+
+#[test]
+fn on_a_glassy_sea_everyone_lands_and_the_predictor_needs_one() {
     for s in [
         Strategy::Cooperative,
         Strategy::Proposed,
         Strategy::GpMean,
         Strategy::Predictor,
     ] {
-        let c = at_sea(s, 0.2, 1);
-        let r = run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap();
-        assert!(r.sim_duration_secs > 0.0);
-        if s == Strategy::Predictor || s == Strategy::Proposed {
-            // A deck's tilt does not depend on where the vessel is: the platform's map
-            // term is flat, so its λ_w* is zero.
-            assert_eq!(r.platform_lambdas[0], 0.0, "{s}");
-        }
-    }
-    // On a glassy sea everyone lands.
-    for s in [Strategy::Cooperative, Strategy::Predictor] {
         let r = run_trial(&at_sea(s, 0.02, 2), &MapChoice::Oracle, &mut NoObserver).unwrap();
         assert_eq!(r.outcome, Outcome::Success, "{s}: {}", r.reason());
     }
@@ -219,8 +290,8 @@ fn the_deck_stays_inside_its_heave_envelope_and_the_platform_takes_goals_down_to
     );
     assert!(max < envelope, "{max} ≥ {envelope}");
     // In a trial the multirotor's goal follows the deck below its nominal height; the
-    // platform's inbox takes it (before the floor moved, 13 of one trial's goals were
-    // rejected as below the deck).
+    // platform's inbox takes it: its floor is the deck's height less the heave envelope,
+    // so no goal is rejected as below the deck.
     for seed in 1..4 {
         let mut c = at_sea(Strategy::Predictor, 0.3, seed);
         c.platform.carrier = dmpc::config::CarrierKind::Usv;

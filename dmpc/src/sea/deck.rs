@@ -1,4 +1,4 @@
-//! The deck the simulated world plays under `[sea]` (issue 21): a realised sea state on a
+//! The deck the simulated world plays under `[sea]`: a realised sea state on a
 //! vessel, or a recorded deck motion; either gives the pad's attitude, its heave and their
 //! rates at any time.
 

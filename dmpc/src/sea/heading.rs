@@ -1,4 +1,4 @@
-//! The platform's spatial job at sea (issue 21): where the deck moves least. In a
+//! The platform's spatial job at sea: where the deck moves least. In a
 //! homogeneous sea the deck's motion does not depend on where the vessel is, but on how it
 //! lies to the waves: beam seas roll it, head seas pitch it. The heading map is the deck's
 //! long-run quiescence index at the pad as a function of the vessel's heading `ψ`, at rest,

@@ -1,10 +1,10 @@
-//! Tilt maps of a deck at sea (issue 21, item 4), behind [`crate::tilt::TiltMap`], so the
+//! Tilt maps of a deck at sea, behind [`crate::tilt::TiltMap`], so the
 //! landing gate and the multirotor's tilt cost use them as they use the paper's maps:
 //!
 //! - [`DeckOracle`]: the deck's future known exactly (no real system has it: the upper
 //!   bound of what timing can do);
-//! - [`DeckForecastMap`]: the deck's tilt forecast from its recent history (issue 21's
-//!   predictor: mean and variance over the commit-to-contact window);
+//! - [`DeckForecastMap`]: the deck's tilt forecast from its recent history (the
+//!   predictor's mean and variance over the commit-to-contact window);
 //! - [`sample_deck`]: the data the paper's method learns its periodic GP from, the deck's
 //!   tilt measured over the minute before the trial (the GP itself is [`crate::tilt::GpMap`]).
 //!

@@ -1,4 +1,4 @@
-//! A recorded deck motion to replay (issue 21, item 6): a CSV file of a real vessel's
+//! A recorded deck motion to replay: a CSV file of a real vessel's
 //! motion with the header `time_s,roll_deg,pitch_deg,heave_m` (any order; extra columns
 //! are ignored), one row per sample, time strictly increasing. Played by linear
 //! interpolation between rows, its rates the slopes of the segments; before the first row

@@ -1,6 +1,6 @@
 //! Sea states: the JONSWAP wave spectrum (with Pierson-Moskowitz as its `γ = 1` case), a
 //! cos-power directional spreading, and their realisation as a seeded sum of long-crested
-//! components (issue 21, item 1).
+//! components.
 //!
 //! Formulas of DNV-RP-C205 *Environmental conditions and environmental loads* (2010/2021),
 //! §3.5.5 (spectra) and §3.5.8 (spreading), angular frequency `ω` in rad/s:
@@ -30,7 +30,7 @@ pub const G: f64 = 9.81;
 /// The most wave components a realisation may have (frequencies × directions).
 pub const MAX_COMPONENTS: usize = 4096;
 
-/// A sea state (issue 21): the spectrum's parameters and how it is realised.
+/// A sea state: the spectrum's parameters and how it is realised.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SeaState {

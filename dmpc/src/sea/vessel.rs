@@ -1,4 +1,4 @@
-//! The vessel's response to a sea (issue 21, item 2): heave, roll and pitch of a small
+//! The vessel's response to a sea: heave, roll and pitch of a small
 //! vessel from closed-form response amplitude operators (RAOs), and the deck's motion at
 //! the pad, with its lever arm from the centre of flotation.
 //!
