@@ -13,7 +13,7 @@
 #![cfg(feature = "dds")]
 #![allow(clippy::unwrap_used, clippy::float_cmp)]
 
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -44,41 +44,9 @@ const CYCLONE_LOOPBACK: &str = r#"<?xml version="1.0" encoding="UTF-8" ?>
 </CycloneDDS>
 "#;
 
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
 /// A Python that imports cyclonedds, or `None` (after failing under `CI`).
 fn python() -> Option<PathBuf> {
-    let candidate = std::env::var_os("DMPC_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| workspace_root().join(".venv/bin/python"));
-    let ok = Command::new(&candidate)
-        .args(["-c", "import cyclonedds.domain, cyclonedds.idl"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if ok {
-        return Some(candidate);
-    }
-    let why = format!(
-        "no Python with cyclonedds at {} ($DMPC_PYTHON, else <workspace>/.venv/bin/python)",
-        candidate.display()
-    );
-    if std::env::var_os("CI").is_some() {
-        panic!("{why}: scripts/setup.sh must install cyclonedds==11.0.1 into .venv");
-    }
-    // Straight to the process's stderr: the test harness captures eprintln! of a passing
-    // test, and a skip must be seen.
-    let _ = writeln!(
-        std::io::stderr(),
-        "SKIPPED: ros2_dds test: {why}; run scripts/setup.sh or set DMPC_PYTHON"
-    );
-    None
+    test_support::python_with(&["cyclonedds.domain", "cyclonedds.idl"])
 }
 
 /// A domain id in 1..=232 (0, ROS 2's default, is left to the machine's own ROS nodes)

@@ -5,14 +5,15 @@
 
 mod common;
 
-use common::{Lq, Rng};
+use common::Lq;
 use dmpc_solver::{
     AutoDiff, Bounds, OcpDims, OcpModel, ProblemError, Scalar, Settings, SettingsError, SolveError,
     Solver, Status, VarKind,
 };
+use test_support::XorShift64;
 
 fn lq() -> Lq {
-    Lq::random(&mut Rng(3), 5, 2, 1, 1)
+    Lq::random(&mut XorShift64(3), 5, 2, 1, 1)
 }
 
 fn bounds(lq: &Lq) -> Bounds {
@@ -329,7 +330,7 @@ fn infeasible_problem_reports_infeasible() {
     let lq = Lq {
         a: vec![1.0],
         b: vec![0.1],
-        ..Lq::random(&mut Rng(5), 10, 1, 1, 0)
+        ..Lq::random(&mut XorShift64(5), 10, 1, 1, 0)
     };
     let mut b = Bounds::unbounded(&lq.dims()).with_input_bounds(&[-0.5], &[0.5]);
     b.x_lb[10][0] = 0.9;

@@ -5,9 +5,11 @@
 
 mod common;
 
-use common::{Lq, Rng, clarabel_reference, clarabel_reference_with_status, max_abs_diff, riccati};
+use common::{Lq, clarabel_reference, clarabel_reference_with_status, max_abs_diff, riccati};
 use dmpc_solver::{AutoDiff, Bounds, Settings, Solver, Status};
 use proptest::prelude::*;
+use proptest::test_runner::{FailurePersistence, FileFailurePersistence};
+use test_support::XorShift64;
 
 fn solve_lq<const NZ: usize>(
     lq: &Lq,
@@ -29,7 +31,7 @@ fn solve_lq<const NZ: usize>(
 
 #[test]
 fn unconstrained_lq_equals_riccati() {
-    let mut rng = Rng(7);
+    let mut rng = XorShift64(7);
     let lq = Lq::random(&mut rng, 20, 4, 2, 0);
     let x0 = [1.0, -0.5, 0.3, 2.0];
     let bounds = Bounds::unbounded(&lq_dims(&lq));
@@ -69,7 +71,7 @@ fn tight_bounds(lq: &Lq, u_max: f64, x_max: f64, p_max: f64) -> Bounds {
 
 #[test]
 fn box_constrained_lq_matches_clarabel() {
-    let mut rng = Rng(11);
+    let mut rng = XorShift64(11);
     let lq = Lq::random(&mut rng, 15, 4, 2, 0);
     let x0 = [1.5, -1.0, 0.8, 1.2];
     let bounds = tight_bounds(&lq, 0.4, 1.6, 0.0);
@@ -96,7 +98,7 @@ fn box_constrained_lq_matches_clarabel() {
 
 #[test]
 fn global_variable_coupled_to_every_stage_matches_clarabel() {
-    let mut rng = Rng(23);
+    let mut rng = XorShift64(23);
     let mut lq = Lq::random(&mut rng, 20, 3, 2, 2);
     lq.xr = vec![0.2, -0.1, 0.0];
     lq.ur = vec![0.05, 0.0];
@@ -126,18 +128,43 @@ fn global_variable_coupled_to_every_stage_matches_clarabel() {
     );
 }
 
-// Fixed seed: the suite is reproducible. Over 1500 random cases two kinds of failure
-// were seen and fixed or explained: infeasible instances that the IPM reported as
-// numerical failure (now `Infeasible`, as Clarabel says), and one degenerate instance
-// where Clarabel's primal solution is 1.2e-7 from ours while our KKT residual is 2e-12
-// (the reference's own accuracy limit, not ours).
+/// The cases proptest stored when a property failed: `lq.proptest-regressions` beside this
+/// file (`WithSource`: the source's path with that extension), replayed before the new
+/// cases of every run.
+fn regressions() -> FileFailurePersistence {
+    FileFailurePersistence::WithSource("proptest-regressions")
+}
+
+/// The stored cases are found and read: as many seeds as the file has `cc` lines.
+#[test]
+fn stored_regressions_are_loaded() {
+    let stored = include_str!("lq.proptest-regressions")
+        .lines()
+        .filter(|l| l.starts_with("cc "))
+        .count();
+    assert!(stored >= 4, "{stored}");
+    assert_eq!(
+        regressions().load_persisted_failures2(Some(file!())).len(),
+        stored
+    );
+}
+
+// A fixed seed keeps the suite reproducible. Two kinds of instance these properties meet
+// are settled: state bounds the inputs cannot respect (both solvers must report them
+// infeasible), and degenerate active sets where Clarabel's primal solution is only about
+// 1e-7 accurate (the comparison's tolerance) while our KKT residual is near 1e-12.
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, failure_persistence: None, rng_seed: proptest::test_runner::RngSeed::Fixed(20261214), .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 64,
+        failure_persistence: Some(Box::new(regressions())),
+        rng_seed: proptest::test_runner::RngSeed::Fixed(20261214),
+        ..ProptestConfig::default()
+    })]
 
     /// Random unconstrained LQ problems equal their Riccati solution.
     #[test]
     fn random_unconstrained_lq_equals_riccati(seed in 1u64..u64::MAX, n in 1usize..30) {
-        let mut rng = Rng(seed);
+        let mut rng = XorShift64(seed);
         let lq = Lq::random(&mut rng, n, 3, 2, 0);
         let x0 = rng.vec(3, -2.0, 2.0);
         let (sol, _) = solve_lq::<5>(&lq, &Bounds::unbounded(&lq_dims(&lq)), &x0);
@@ -151,7 +178,7 @@ proptest! {
     /// Random box-constrained LQ problems with a global variable equal Clarabel's solution.
     #[test]
     fn random_constrained_lq_matches_clarabel(seed in 1u64..u64::MAX, n in 2usize..16, u_max in 0.2f64..2.0) {
-        let mut rng = Rng(seed);
+        let mut rng = XorShift64(seed);
         let lq = Lq::random(&mut rng, n, 3, 2, 1);
         let x0 = rng.vec(3, -1.5, 1.5);
         let bounds = tight_bounds(&lq, u_max, 3.0, 0.5);
@@ -173,7 +200,7 @@ proptest! {
 #[test]
 fn kkt_backends_agree() {
     use dmpc_solver::LinearSolver;
-    let mut rng = Rng(31);
+    let mut rng = XorShift64(31);
     let lq = Lq::random(&mut rng, 12, 3, 2, 2);
     let x0 = [0.8, -0.4, 0.2];
     let bounds = tight_bounds(&lq, 0.3, 4.0, 0.2);

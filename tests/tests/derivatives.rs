@@ -9,24 +9,11 @@ use solver::fd::check_stage;
 use solver::functions::{HessianRequest, StageEval};
 use solver::standard::{HangingChain, PendulumOnCart};
 use solver::{AutoDiff, EvalError, OcpDims, OcpFunctions, OcpModel, Stage};
-
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
-    }
-    fn vec(&mut self, n: usize, lo: f64, hi: f64) -> Vec<f64> {
-        (0..n).map(|_| self.next(lo, hi)).collect()
-    }
-}
+use test_support::Lcg64;
 
 fn check_all<F: OcpFunctions>(mut funcs: F, name: &str, param: &[f64], z_range: f64) {
     let dims = funcs.dims();
-    let mut rng = Lcg(99);
+    let mut rng = Lcg64(99);
     for stage in [
         Stage::Path(0),
         Stage::Path(dims.horizon / 2),

@@ -12,6 +12,7 @@ use dmpc::experiment::Condition;
 use dmpc::sim::{NoObserver, TrialObserver};
 use dmpc::{MapChoice, Outcome, Strategy, TrialConfig, TrialResult, run_trial};
 use rayon::prelude::*;
+use test_support::SplitMix64;
 
 /// The GP of `--gp online` and the offline GP strategies on the harsh wave.
 fn exp3_gp() -> MapChoice {
@@ -141,37 +142,15 @@ fn a_one_second_goal_link_gives_up_instead_of_touching_down_too_fast() {
     assert_eq!(r.aborts, 0, "{:?}", aborts.0);
 }
 
-/// A deterministic stream of random numbers (SplitMix64).
-struct SplitMix(u64);
-impl SplitMix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `[lo, hi)`.
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn chance(&mut self, p: f64) -> bool {
-        self.uniform(0.0, 1.0) < p
-    }
-    fn pick<T: Copy>(&mut self, of: &[T]) -> T {
-        of[(self.next() % of.len() as u64) as usize]
-    }
-}
-
 /// The wave amplitudes of the GP strategies' trials (one GP fitted per amplitude), deg/m.
 const GP_AMPLITUDES: [f64; 3] = [4.0, 8.0, 12.0];
 
 /// The `i`-th random configuration: strategy, wave, start, goal link (latency, jitter,
 /// drops, an outage), online or offline map, or the sea.
-fn random_trial(rng: &mut SplitMix, i: usize) -> (String, TrialConfig) {
+fn random_trial(rng: &mut SplitMix64, i: usize) -> (String, TrialConfig) {
     let strategy = rng.pick(&Strategy::ALL);
-    let seed = rng.next() % 1000;
-    let start = [rng.uniform(-1.2, 1.2), rng.uniform(-1.2, 1.2)];
+    let seed = rng.next_u64() % 1000;
+    let start = [rng.range(-1.2, 1.2), rng.range(-1.2, 1.2)];
     let mut c = base(strategy, seed, start);
     c.time_limit_secs = 20.0;
     let mut id = format!(
@@ -179,14 +158,14 @@ fn random_trial(rng: &mut SplitMix, i: usize) -> (String, TrialConfig) {
         start[0], start[1]
     );
     if strategy.uses_predictor() || rng.chance(0.15) {
-        let hs = rng.uniform(0.05, 0.4);
+        let hs = rng.range(0.05, 0.4);
         Condition::SignificantHeightM(hs).apply(&mut c);
         id.push_str(&format!(" sea H_s {hs:.2} m"));
     } else {
         c.wave.model.amplitude_deg = if strategy.uses_gp() {
             rng.pick(&GP_AMPLITUDES)
         } else {
-            rng.uniform(0.0, 12.0)
+            rng.range(0.0, 12.0)
         };
         id.push_str(&format!(" A {:.1}°/m", c.wave.model.amplitude_deg));
         if strategy.uses_gp() && rng.chance(0.5) {
@@ -195,16 +174,16 @@ fn random_trial(rng: &mut SplitMix, i: usize) -> (String, TrialConfig) {
         }
     }
     if rng.chance(0.4) {
-        c.channel.latency_secs = rng.uniform(0.0, 1.2);
-        c.channel.jitter_secs = rng.uniform(0.0, 0.05);
+        c.channel.latency_secs = rng.range(0.0, 1.2);
+        c.channel.jitter_secs = rng.range(0.0, 0.05);
         id.push_str(&format!(" latency {:.2} s", c.channel.latency_secs));
     }
     if rng.chance(0.3) {
-        c.channel.drop_probability = rng.uniform(0.0, 0.5);
+        c.channel.drop_probability = rng.range(0.0, 0.5);
         id.push_str(&format!(" drop {:.2}", c.channel.drop_probability));
     }
     if rng.chance(0.3) {
-        let (t0, d) = (rng.uniform(0.5, 6.0), rng.uniform(0.2, 3.0));
+        let (t0, d) = (rng.range(0.5, 6.0), rng.range(0.2, 3.0));
         c.channel.outages = vec![[t0, t0 + d]];
         id.push_str(&format!(" outage [{t0:.2}, {:.2}]", t0 + d));
     }
@@ -216,7 +195,7 @@ const RANDOM_TRIALS: usize = 200;
 
 #[test]
 fn no_random_configuration_touches_down_beyond_the_limits() {
-    let mut rng = SplitMix(0x5afe_7d0c);
+    let mut rng = SplitMix64(0x5afe_7d0c);
     let trials: Vec<(String, TrialConfig)> = (0..RANDOM_TRIALS)
         .map(|i| random_trial(&mut rng, i))
         .collect();

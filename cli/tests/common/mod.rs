@@ -158,31 +158,11 @@ impl Drop for System {
     }
 }
 
-/// The Python of the independent test peers (`$DMPC_PYTHON`, else the `.venv` that
-/// `scripts/setup.sh` makes at the repository's root) if it imports `modules`. Without
-/// one the caller skips, loudly; under CI (`CI` set) that is a failure, since
-/// scripts/setup.sh installs them there.
+/// The Python of the independent test peers, checked to import `modules`
+/// (`$DMPC_PYTHON`, else `<workspace>/.venv/bin/python`; skipped loudly without one, a
+/// failure under CI).
 pub fn python_with(modules: &[&str]) -> Option<PathBuf> {
-    let python = std::env::var_os("DMPC_PYTHON").map_or_else(
-        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python"),
-        PathBuf::from,
-    );
-    let ok = Command::new(&python)
-        .arg("-c")
-        .arg(format!("import {}", modules.join(", ")))
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(python);
-    }
-    let why = format!(
-        "no Python with {} at {} (run scripts/setup.sh, or set DMPC_PYTHON)",
-        modules.join(", "),
-        python.display()
-    );
-    assert!(std::env::var_os("CI").is_none(), "{why}");
-    eprintln!("SKIPPED (loudly): {why}");
-    None
+    test_support::python_with(modules)
 }
 
 /// A Python peer's process: its stdout read as JSON lines by a thread, kept in order.

@@ -473,17 +473,6 @@ mod tests {
         }
     }
 
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
-        }
-    }
-
     /// The book's matrices, written out entry by entry, independent of `xdot`.
     fn matrices(p: &Usv, nu: [f64; 3]) -> (Mat, Mat, Mat) {
         let [u, v, r] = nu;
@@ -575,14 +564,14 @@ mod tests {
     #[test]
     fn xdot_satisfies_the_equations_of_motion() {
         // M ν̇ + C(ν)ν + D(ν)ν = [X, 0, N] and η̇ = R(ψ)ν with separately written matrices.
-        let mut rng = Lcg(7);
+        let mut rng = test_support::Lcg64(7);
         for p in [Usv::otter(), full()] {
             for _ in 0..200 {
-                let x = [0.3, -0.4, rng.next(-4.0, 4.0)]
+                let x = [0.3, -0.4, rng.range(-4.0, 4.0)]
                     .into_iter()
-                    .chain([0; 3].map(|_| rng.next(-2.0, 2.0)))
+                    .chain([0; 3].map(|_| rng.range(-2.0, 2.0)))
                     .collect::<Vec<_>>();
-                let tau = [rng.next(-150.0, 150.0), rng.next(-40.0, 40.0)];
+                let tau = [rng.range(-150.0, 150.0), rng.range(-40.0, 40.0)];
                 let mut xd = [0.0; NX];
                 p.xdot(&x, &tau, &mut xd);
                 let nu = [x[3], x[4], x[5]];
@@ -670,14 +659,14 @@ mod tests {
     fn rk4_step_dual_derivatives_match_finite_differences() {
         use num_dual::DualSVec64;
         type D = DualSVec64<{ NX + NU }>;
-        let mut rng = Lcg(3);
+        let mut rng = test_support::Lcg64(3);
         for p in [Usv::otter(), full()] {
             for _ in 0..20 {
                 let z: Vec<f64> = (0..NX + NU)
                     .map(|i| match i {
-                        0..=2 => rng.next(-1.5, 1.5),
-                        3..=5 => rng.next(-1.0, 1.0),
-                        _ => rng.next(-40.0, 40.0),
+                        0..=2 => rng.range(-1.5, 1.5),
+                        3..=5 => rng.range(-1.0, 1.0),
+                        _ => rng.range(-40.0, 40.0),
                     })
                     .collect();
                 let dt = 0.1;

@@ -945,18 +945,7 @@ mod tests {
     use crate::functions::Stage;
     use crate::functions::StageEval;
     use crate::kkt::{BandedLdlt, KktLayout};
-
-    /// A deterministic pseudo-random sequence in [-1, 1).
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        }
-    }
+    use test_support::Lcg64;
 
     /// Random stage blocks: symmetric Hessians (diagonally dominant, or indefinite), dense
     /// Jacobians, and the interior-point diagonal.
@@ -966,7 +955,7 @@ mod tests {
         definite: bool,
         dual_diag: f64,
     ) -> (KktLayout, Vec<Vec<f64>>, Vec<StageEval>, Vec<f64>) {
-        let mut rng = Lcg(seed);
+        let mut rng = Lcg64(seed);
         let layout = KktLayout::new(dims);
         let nz = dims.nz();
         let n = dims.horizon;
@@ -979,16 +968,20 @@ mod tests {
         for e in &mut evals {
             // Contractive dynamics keep the matrix well conditioned over the horizon.
             for v in &mut e.jac_f {
-                *v = rng.next() * 0.6 / (dims.nx + dims.nu) as f64;
+                *v = rng.range(-1.0, 1.0) * 0.6 / (dims.nx + dims.nu) as f64;
             }
             let mut h = vec![0.0; nz * nz];
             for a in 0..nz {
                 for b in a..nz {
-                    let v = rng.next() * 0.3;
+                    let v = rng.range(-1.0, 1.0) * 0.3;
                     h[a * nz + b] = v;
                     h[b * nz + a] = v;
                 }
-                h[a * nz + a] += if definite { 3.0 } else { rng.next() * 2.0 };
+                h[a * nz + a] += if definite {
+                    3.0
+                } else {
+                    rng.range(-1.0, 1.0) * 2.0
+                };
             }
             hc.push(h);
         }
@@ -997,9 +990,9 @@ mod tests {
             .iter()
             .map(|&s| {
                 if s > 0 {
-                    0.5 + rng.next().abs()
+                    0.5 + rng.range(-1.0, 1.0).abs()
                 } else {
-                    dual_diag * (1.0 + rng.next().abs())
+                    dual_diag * (1.0 + rng.range(-1.0, 1.0).abs())
                 }
             })
             .collect();
@@ -1044,8 +1037,8 @@ mod tests {
                 let ib = banded.factor(&values, hints).unwrap();
                 let is = staged.factor_parts(&parts, &mut [], hints).unwrap();
                 assert_eq!(ib, is, "{dims:?} definite={definite}");
-                let mut rng = Lcg(99);
-                let rhs: Vec<f64> = (0..layout.n).map(|_| rng.next()).collect();
+                let mut rng = Lcg64(99);
+                let rhs: Vec<f64> = (0..layout.n).map(|_| rng.range(-1.0, 1.0)).collect();
                 let (mut xb, mut xs) = (rhs.clone(), rhs.clone());
                 banded.solve(&mut xb);
                 staged.solve(&mut xs);
@@ -1131,8 +1124,8 @@ mod tests {
             banded.factor(&values, true).unwrap(),
             staged.factor_parts(&parts, &mut [], true).unwrap()
         );
-        let mut rng = Lcg(3);
-        let rhs: Vec<f64> = (0..layout.n).map(|_| rng.next()).collect();
+        let mut rng = Lcg64(3);
+        let rhs: Vec<f64> = (0..layout.n).map(|_| rng.range(-1.0, 1.0)).collect();
         let residual = |f: &mut dyn KktFactor| {
             let mut x = rhs.clone();
             f.solve(&mut x);

@@ -4,24 +4,7 @@
 #![allow(dead_code, clippy::unwrap_used)]
 
 use dmpc_solver::{Bounds, OcpDims, OcpModel, Scalar};
-
-/// Deterministic xorshift generator (tests need no `rand`).
-pub struct Rng(pub u64);
-
-impl Rng {
-    pub fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
-    }
-    pub fn vec(&mut self, n: usize, lo: f64, hi: f64) -> Vec<f64> {
-        (0..n).map(|_| self.range(lo, hi)).collect()
-    }
-}
+use test_support::XorShift64;
 
 /// `x_{k+1} = A x + B u + P p + e`; cost `½‖Qh(x − S p − x_r)‖² + ½‖Rh(u − u_r)‖²` per
 /// stage, `½‖Fh(x_N − S p − x_r)‖²` terminal, `½‖Wh(p − p_r)‖²` global.
@@ -57,12 +40,12 @@ fn matvec<T: Scalar>(m: &[f64], rows: usize, cols: usize, v: &[T], out: &mut [T]
 
 impl Lq {
     /// A random controllable-looking system; `np = 0` disables the global variable.
-    pub fn random(rng: &mut Rng, n: usize, nx: usize, nu: usize, np: usize) -> Self {
+    pub fn random(rng: &mut XorShift64, n: usize, nx: usize, nu: usize, np: usize) -> Self {
         let mut a = rng.vec(nx * nx, -0.3, 0.3);
         for i in 0..nx {
             a[i * nx + i] += 1.0;
         }
-        let diag = |rng: &mut Rng, k: usize, lo: f64, hi: f64| {
+        let diag = |rng: &mut XorShift64, k: usize, lo: f64, hi: f64| {
             let mut m = rng.vec(k * k, -0.1, 0.1);
             for i in 0..k {
                 m[i * k + i] = rng.range(lo, hi);
