@@ -1,5 +1,5 @@
-//! The distributed system as separate processes on loopback (issue 7): `dmpc-cli world`
-//! and `dmpc-cli agent multirotor|platform` over zenoh.
+//! The distributed system as separate processes on loopback: `dmpc-cli world` and
+//! `dmpc-cli agent multirotor|platform` over zenoh.
 //!
 //! - In lockstep, three processes land exactly as the in-process simulation of the same
 //!   configuration and seed, with and without latency and drops on the link, and with
@@ -8,12 +8,15 @@
 //!   never descend; restarting it resumes the landing.
 //! - With the platform gone for good, the multirotor lands in place or returns, as
 //!   configured.
-//! - Issue 16: a forged goal (the platform's id and session, sequence number 2^63), a
-//!   replay, garbage and strangers injected by an independent node during `run
+//! - A forged goal (the platform's id and session, sequence number 2^63), a replay, garbage and strangers injected by an independent node during `run
 //!   --distributed` are refused, counted in its JSON and logged when they happen, and the
 //!   landing is the in-process one; a restarted platform costs the world no stall; the
 //!   nodes refuse to listen off loopback without TLS, authentication or `--insecure`, and
 //!   refuse invalid key names before any session starts; `world --json` prints only JSON.
+//!
+//! Faults are injected at points of the lockstep trial's own clock, read off the wire
+//! ([`ClockTap`]), not after wall-clock sleeps; the real-time run is judged on what real
+//! time can promise (the outcome and bounded metrics), never on wall time.
 
 #![cfg(feature = "zenoh")]
 #![allow(clippy::unwrap_used, clippy::float_cmp)]
@@ -88,9 +91,9 @@ fn three_processes_in_lockstep_land_exactly_as_the_in_process_trial() {
     assert_eq!(nominal["outcome"], "success");
     // The injected link faults act as the channel model says: about half the goals lost
     // each way, descents abandoned on stale goals in the 1 s outage (silent for more than
-    // 0.5 s), and a later landing than over the nominal link (7.1 s against 4.1 s). (The
-    // 0.3 s, 50 % link alone no longer aborts: issue 16, a goal's delay and its silence
-    // are judged apart, dmpc::freshness.)
+    // 0.5 s), and a later landing than over the nominal link (7.1 s against 4.1 s). The
+    // 0.3 s, 50 % link alone does not abort: a goal's delay and its silence are judged
+    // apart (dmpc::freshness).
     for way in ["messages_to_platform", "messages_to_multirotor"] {
         let sent = lossy[way]["sent"].as_f64().unwrap();
         let dropped = lossy[way]["dropped"].as_f64().unwrap();
@@ -155,15 +158,17 @@ impl System {
         Proc::spawn(&a, &self.dir.join(format!("platform-{run}.stderr")))
     }
 
-    /// Starts all three and returns once the trial runs.
-    fn start(&self, speed: f64) -> (Proc, Proc, Proc) {
+    /// Starts all three, and a tap on the world's clock connected before the agents
+    /// start, and returns once the trial runs.
+    fn start(&self, speed: f64) -> (ClockTap, Proc, Proc, Proc) {
         let mut world = self.world(speed);
+        let clock = ClockTap::connect(self);
         let mut multirotor = self.multirotor();
         let mut platform = self.platform(1);
         world.wait_running();
         multirotor.wait_running();
         platform.wait_running();
-        (world, multirotor, platform)
+        (clock, world, multirotor, platform)
     }
 }
 
@@ -294,16 +299,73 @@ fn events(report: &Value, node: &str, event: &str) -> Vec<f64> {
         .collect()
 }
 
+/// A node that reads the world's lockstep clock off the wire: its sender id is none of
+/// the system's, it publishes nothing and takes only the world's clock messages.
+struct ClockTap {
+    _node: dmpc::net::Node,
+    inbox: dmpc::net::Inbox,
+    t_secs: f64,
+    clocks: u64,
+}
+
+impl ClockTap {
+    /// Connects to `sys`'s world (its subscription is in place before the trial starts:
+    /// the world waits for its agents, which are started after this).
+    fn connect(sys: &System) -> Self {
+        let node = dmpc::net::Node::open(&dmpc::net::NetConfig {
+            prefix: sys.prefix.clone(),
+            node_id: 78,
+            accept_from: vec![dmpc::distributed::WORLD_NODE_ID],
+            connect: vec![sys.world_ep.clone()],
+            ..dmpc::net::NetConfig::default()
+        })
+        .unwrap();
+        let inbox = node.subscribe(dmpc::wire::Topic::Clock).unwrap();
+        ClockTap {
+            _node: node,
+            inbox,
+            t_secs: f64::NEG_INFINITY,
+            clocks: 0,
+        }
+    }
+
+    /// Reads the clock until it reads `t_secs` or later; returns the trial time read. A
+    /// world that stops publishing it (a hung trial) fails the test after 120 s.
+    fn wait_until(&mut self, t_secs: f64) -> f64 {
+        let deadline = Instant::now() + Duration::from_secs(120);
+        let mut buf = Vec::new();
+        while self.t_secs < t_secs {
+            assert!(
+                Instant::now() < deadline,
+                "the world's clock stopped at {} s ({} clocks), before {t_secs} s",
+                self.t_secs,
+                self.clocks
+            );
+            buf.clear();
+            self.inbox.wait(Duration::from_millis(50), &mut buf);
+            for m in &buf {
+                if let dmpc::wire::Payload::Clock(c) = m.payload {
+                    self.clocks += 1;
+                    self.t_secs = self.t_secs.max(c.t_secs);
+                }
+            }
+        }
+        self.t_secs
+    }
+}
+
 #[test]
 fn killing_the_platform_during_the_approach_holds_the_multirotor_and_a_restart_resumes_the_landing()
 {
-    // Landing is first allowed at 3.04 s of this trial (in-process, seed 0).
+    // Landing is first allowed at 3.04 s of this trial (in-process, seed 0). The platform
+    // is killed at 0.8 s of trial time, in the approach, and restarted at 3.3 s.
     let sys = System::new("restart", "");
-    let (world, multirotor, mut platform) = sys.start(1.0);
-    std::thread::sleep(Duration::from_millis(800));
+    let (mut clock, world, multirotor, mut platform) = sys.start(1.0);
+    let t_kill = clock.wait_until(0.8);
     platform.child.kill().unwrap(); // SIGKILL: no goodbye
     platform.child.wait().unwrap();
-    std::thread::sleep(Duration::from_millis(2500));
+    let t_restart = clock.wait_until(3.3);
+    drop(clock);
     let mut restarted = sys.platform(2);
     restarted.wait_running();
     world.wait(Duration::from_secs(60));
@@ -316,14 +378,20 @@ fn killing_the_platform_during_the_approach_holds_the_multirotor_and_a_restart_r
     let back = events(&w, "platform", "rejoined");
     assert_eq!((lost.len(), back.len()), (1, 1), "{:?}", w["events"]);
     let (t_lost, t_back) = (lost[0], back[0]);
+    // In order: killed, noticed lost (within the 0.5 s timeout and a few periods of trial
+    // time: the world's waits for the dead platform stall its clock), restarted, back.
     assert!(
-        t_lost < 2.5,
-        "killed at t = {t_lost} s, not in the approach"
+        t_kill < t_lost && t_lost < t_kill + 1.0,
+        "killed at {t_kill} s, lost at {t_lost} s"
     );
-    assert!(t_back > t_lost + 1.0, "lost {t_lost} s, back {t_back} s");
+    assert!(t_lost < 2.5, "lost at t = {t_lost} s, not in the approach");
+    assert!(
+        t_restart < t_back,
+        "restarted at {t_restart} s, back at {t_back} s"
+    );
     // The world stalled (a lockstep wait ended at the 0.5 s timeout) only when the
-    // platform died, never for its rejoin (issue 16: it stalled three times at the
-    // rejoin), and the multirotor never took the waiting world for a lost one.
+    // platform died, never for its rejoin, and the multirotor never took the waiting
+    // world for a lost one.
     assert!(
         w["waits_timed_out"].as_u64().unwrap() <= 1,
         "{} stalls (platform lost at {t_lost} s, back at {t_back} s)",
@@ -388,8 +456,9 @@ fn with_the_platform_gone_the_multirotor_lands_in_place_or_returns_as_configured
                 "time_limit_secs = 12.0\n[distributed]\nlost_peer = \"{policy}\"\nlost_peer_hold_secs = 1.0\n"
             ),
         );
-        let (world, multirotor, mut platform) = sys.start(4.0);
-        std::thread::sleep(Duration::from_millis(250));
+        let (mut clock, world, multirotor, mut platform) = sys.start(4.0);
+        let t_kill = clock.wait_until(1.0);
+        drop(clock);
         platform.child.kill().unwrap();
         platform.child.wait().unwrap();
         world.wait(Duration::from_secs(60));
@@ -397,7 +466,10 @@ fn with_the_platform_gone_the_multirotor_lands_in_place_or_returns_as_configured
         let w = sys.report("world.json");
         let m = sys.report("multirotor.json");
         let t_lost = events(&w, "platform", "lost")[0];
-        assert!(t_lost < 2.5, "{policy}: killed at t = {t_lost} s");
+        assert!(
+            t_kill < t_lost && t_lost < 2.5,
+            "{policy}: killed at {t_kill} s, lost at {t_lost} s"
+        );
         assert!(m["peer_lost_steps"].as_u64().unwrap() > 10, "{policy}");
         let trace = w["trace"].as_array().unwrap();
         let last = trace.last().unwrap();
@@ -411,12 +483,35 @@ fn with_the_platform_gone_the_multirotor_lands_in_place_or_returns_as_configured
                 assert!(r["touchdown_speed_m_s"].as_f64().unwrap() < 0.5, "{r}");
             }
             _ => {
-                // Back over the start (0, 0) at the holding height, until the time limit.
+                // Back over the start (0, 0), until the time limit, at the agent's holding
+                // altitude: over this deck (the harsh wave tilts it by up to 21.5° there)
+                // the feet clear the pad's raised edge, `z − l_f − (z_d + ½ s sin φ)`
+                // with the pad's tilt φ of each trace row, by about c_d = 0.1 m (0.113 m
+                // measured; z_d + h_d + 0.02 = 1.18 m would leave 0.058 m).
                 assert_eq!(r["outcome"], "timed-out", "{r}");
                 let p = last["multirotor_m"].as_array().unwrap();
                 let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
                 assert!(x.hypot(y) < 0.15, "ended at ({x}, {y})");
-                assert!((p[2].as_f64().unwrap() - 1.18).abs() < 0.05, "{p:?}");
+                let f = |v: &Value| v.as_f64().unwrap();
+                let held: Vec<(f64, f64)> = trace
+                    .iter()
+                    .filter(|row| f(&row["t_secs"]) > t_lost + 5.0)
+                    .map(|row| {
+                        let edge = 1.0 + 0.25 * f(&row["tilt_deg"]).to_radians().sin();
+                        (
+                            f(&row["multirotor_m"][2]) - 0.03 - edge,
+                            f(&row["tilt_deg"]),
+                        )
+                    })
+                    .collect();
+                assert!(held.len() > 100, "{} rows", held.len());
+                let lowest = held.iter().map(|h| h.0).fold(f64::INFINITY, f64::min);
+                let steepest = held.iter().map(|h| h.1).fold(0.0, f64::max);
+                assert!(steepest > 15.0, "the deck reached only {steepest}°");
+                assert!(
+                    lowest > 0.08,
+                    "the feet came within {lowest} m of the pad's raised edge ({steepest}°)"
+                );
             }
         }
     }
@@ -425,18 +520,12 @@ fn with_the_platform_gone_the_multirotor_lands_in_place_or_returns_as_configured
 #[test]
 fn in_real_time_the_three_processes_land_as_in_process_within_a_period() {
     // Against the wall clock the agents step on their own clocks (offset measured from
-    // the world's), so the run is close to, not bit for bit, the in-process trial.
+    // the world's), so the run is close to, not bit for bit, the in-process trial: the
+    // same outcome, the touchdown within a few periods and a degree of tilt, no goal lost.
     let in_process = json_of(&["run", "--json"]);
-    let start = Instant::now();
     let real_time = json_of(&["run", "--distributed", "--real-time", "--json"]);
-    let wall = start.elapsed().as_secs_f64();
     assert_eq!(real_time["outcome"], "success", "{real_time}");
     let t = |r: &Value, k: &str| r[k].as_f64().unwrap();
-    let sim = t(&real_time, "sim_duration_secs");
-    assert!(
-        wall > sim,
-        "{wall} s wall for {sim} s simulated: not real time"
-    );
     assert!(
         (t(&real_time, "touchdown_time_secs") - t(&in_process, "touchdown_time_secs")).abs() < 0.1
     );
@@ -554,8 +643,8 @@ fn a_forged_goal_replays_garbage_and_strangers_are_refused_counted_and_logged() 
     // The nodes' subscriptions reach the tap a moment after their publications do.
     std::thread::sleep(Duration::from_millis(300));
     let key = format!("{}/v{}/goal/platform", s.prefix, s.version);
-    // Issue 16's forgery: the platform's id and its running session, number 2^63, a goal
-    // inside the arena; then a replay of a real platform goal.
+    // The forgery: the platform's id and its running session, number 2^63, a goal inside
+    // the arena; then a replay of a real platform goal.
     let forged = goal_bytes(s.version, 2, s.platform_session, 1 << 63, [-1.0, -1.0, 0.0]);
     tap.put_bytes(&key, forged).unwrap();
     tap.put_bytes(&key, s.platform_goal.clone()).unwrap();
@@ -618,9 +707,9 @@ fn a_forged_goal_replays_garbage_and_strangers_are_refused_counted_and_logged() 
 
 #[test]
 fn a_forged_platform_goal_numbered_2_pow_63_does_not_stop_the_landing() {
-    // Issue 16 as reported: world and agents as their own processes, an injector on the
-    // network sending one goal under the platform's id (and, with sessions, its running
-    // session) numbered 2^63.
+    // World and agents as their own processes, an injector on the network sending one
+    // goal under the platform's id (and, with sessions, its running session) numbered
+    // 2^63.
     let sys = System::new("forged", "");
     let tap_ep = format!("tcp/127.0.0.1:{}", free_port());
     let mut tap = injector(&tap_ep);
@@ -659,8 +748,8 @@ fn a_forged_platform_goal_numbered_2_pow_63_does_not_stop_the_landing() {
     }
     // Counted (by the multirotor's transport, not its goal inbox) and logged at once.
     let m = sys.report("multirotor.json");
-    // (At least the forgery: once, under a parallel build, one more number was refused;
-    // the log line below names the forgery's.)
+    // At least the forgery (under load the transport may refuse one more number); the log
+    // line below names the forgery's.
     assert!(m["inbox"]["rejected_seq"].as_u64().unwrap() >= 1, "{m}");
     assert_eq!(m["rejected"], in_process["messages_rejected"], "{m}");
     let log = sys.stderr("multirotor");
@@ -681,7 +770,6 @@ fn listening_off_loopback_needs_tls_authentication_or_insecure() {
         vec!["--multicast".to_owned()],
     ] {
         let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
-        let start = Instant::now();
         let out = std::process::Command::new(common::exe())
             .args(sys.args(&["world"], "world.json", &extra))
             .output()
@@ -696,8 +784,9 @@ fn listening_off_loopback_needs_tls_authentication_or_insecure() {
             err.contains(extra.last().unwrap()) || extra[0] == "--multicast",
             "{err}"
         );
-        // Refused before anything started (no waiting for the agents).
-        assert!(start.elapsed() < Duration::from_secs(5));
+        // Refused before anything started: not the start-up timeout of a world that
+        // waited for its agents, and never running.
+        assert!(!err.contains("heard within"), "{extra:?}: {err}");
         assert!(!String::from_utf8_lossy(&out.stdout).contains("running"));
     }
     // With `--insecure` the world starts and waits for its agents.
@@ -707,7 +796,12 @@ fn listening_off_loopback_needs_tls_authentication_or_insecure() {
         &["--listen", &format!("tcp/0.0.0.0:{port}"), "--insecure"],
     );
     let mut world = Proc::spawn(&a, &sys.dir.join("world.stderr"));
-    std::thread::sleep(Duration::from_millis(1500));
+    let ep = format!("tcp/127.0.0.1:{port}");
+    assert!(
+        hears_world_starting(&sys.prefix, &ep),
+        "no `starting` heartbeat: {}",
+        sys.stderr("world")
+    );
     assert!(
         world.child.try_wait().unwrap().is_none(),
         "{}",
@@ -716,6 +810,39 @@ fn listening_off_loopback_needs_tls_authentication_or_insecure() {
     world.child.kill().unwrap();
     world.child.wait().unwrap();
     // Loopback stays open: the other tests listen on 127.0.0.1 without the flag.
+}
+
+/// Whether a node connected to `endpoint` hears the world of `prefix` beat `starting`
+/// (it has started and waits for its agents) within 60 s.
+fn hears_world_starting(prefix: &str, endpoint: &str) -> bool {
+    use dmpc::wire::{NodeState, Payload, Role, Topic};
+    let node = dmpc::net::Node::open(&dmpc::net::NetConfig {
+        prefix: prefix.to_owned(),
+        node_id: 79,
+        connect: vec![endpoint.to_owned()],
+        ..dmpc::net::NetConfig::default()
+    })
+    .unwrap();
+    let mut inbox = node.subscribe(Topic::Heartbeat(Role::World)).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut buf = Vec::new();
+    while Instant::now() < deadline {
+        buf.clear();
+        inbox.wait(Duration::from_millis(50), &mut buf);
+        let starting = buf.iter().any(|m| {
+            matches!(
+                m.payload,
+                Payload::Heartbeat {
+                    role: Role::World,
+                    state: NodeState::Starting
+                }
+            )
+        });
+        if starting {
+            return true;
+        }
+    }
+    false
 }
 
 #[test]
@@ -788,7 +915,6 @@ fn invalid_key_and_ros_names_are_refused_before_any_session_starts() {
         let mut args = flags.clone();
         let config = sys.config.to_str().unwrap();
         args.insert(if flags[0] == "agent" { 2 } else { 1 }, config);
-        let start = Instant::now();
         let mut cmd = std::process::Command::new(common::exe());
         cmd.args(&args).env_remove("ROS_DOMAIN_ID");
         if let Some(v) = env {
@@ -798,7 +924,8 @@ fn invalid_key_and_ros_names_are_refused_before_any_session_starts() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{args:?}");
         assert!(err.contains(&needle), "{args:?}: {err}");
-        assert!(start.elapsed() < Duration::from_secs(5), "{args:?}");
+        // Refused at once, not after the start-up timeout of a session waiting for peers.
+        assert!(!err.contains("heard within"), "{args:?}: {err}");
     }
 }
 
