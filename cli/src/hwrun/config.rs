@@ -8,7 +8,7 @@
 //! pad_port = "/dev/ttyACM0"      # the pad's serial port (`--emulate-pad` replaces it)
 //! crazyflie = "sim"              # or a radio URI, e.g. "radio://0/80/2M/E7E7E7E7E7"
 //! ground = "sim"                 # "sim" (simulated carrier) or "parked" (no robot link)
-//! abort_policy = "hold"          # "hold": back to the holding height, then land in place
+//! abort_policy = "hold"          # "hold": up to the holding altitude, then land in place
 //! control_period_secs = 0.02     # "land": land in place at once
 //! max_duration_secs = 60.0
 //!
@@ -28,14 +28,17 @@ use std::path::PathBuf;
 
 use dmpc::TrialConfig;
 use dmpc::config::ConfigError;
+use dmpc::landing::holding_altitude_m;
+use dmpc::models::servo_pad::{LIMIT_CDEG, cdeg_to_rad, command_cdeg};
 use serde::{Deserialize, Serialize};
 
 /// What the multirotor does on a fault (our choice: `hold`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum AbortPolicy {
-    /// Climb (or descend) to the holding height above the deck, hold it for
-    /// `abort_hold_secs`, then land in place.
+    /// Climb (or descend) to the abort's holding altitude
+    /// ([`HwTrialConfig::abort_holding_altitude_m`]), hold it for `abort_hold_secs`, then
+    /// land in place.
     Hold,
     /// Land in place at once.
     Land,
@@ -630,5 +633,148 @@ impl HwTrialConfig {
             });
         }
         Ok(())
+    }
+
+    /// The largest pad tilt the trial can command, rad: every SET_TILT of the trial is the
+    /// wave's pitch `θ(q_x, t) = A (q_x + b) sin(π (T0 + t + q_x))` at the carrier's measured
+    /// `q_x`, which the geofence keeps in `[x_0, x_1]` (a violation enters the abort path
+    /// before that period's command, and no SET_TILT follows a fault), with the roll 0; so
+    ///
+    /// ```text
+    /// φ̄ = q(min(60°, |A| · max(|x_0 + b|, |x_1 + b|)))
+    /// ```
+    ///
+    /// with `q` the host's command quantisation (the 0.5° grid, rounded to nearest,
+    /// [`command_cdeg`]), which is monotone, so no command exceeds `φ̄`. The pad's servos
+    /// move toward their target at a bounded rate and never past it, so the pad's tilt
+    /// never exceeds `φ̄` either, before the fault or after it.
+    #[must_use]
+    pub fn max_commanded_tilt_rad(&self) -> f64 {
+        let wave = &self.trial.wave.model;
+        let [x0, x1] = self.hw.geofence.x;
+        let reach_deg =
+            wave.amplitude_deg.abs() * (x0 + wave.offset_m).abs().max((x1 + wave.offset_m).abs());
+        let cdeg = command_cdeg(reach_deg.to_radians(), "wave").unwrap_or(LIMIT_CDEG);
+        cdeg_to_rad(cdeg.abs())
+    }
+
+    /// The altitude the abort path holds (`abort_policy = "hold"`), m:
+    /// `z_d + max(h_d + 0.02, l_f + ½ s sin φ̄ + c_d)`
+    /// ([`dmpc::landing::holding_altitude_m`]) with the deck height `z_d`, the holding
+    /// height `h_d`, the feet's offset `l_f`, the pad side `s`, the clearance `c_d` and
+    /// [`HwTrialConfig::max_commanded_tilt_rad`] as `φ̄`: the feet held there stay at least
+    /// `c_d` above the pad's raised edge whatever the pad's attitude at the fault.
+    #[must_use]
+    pub fn abort_holding_altitude_m(&self) -> f64 {
+        let tc = &self.trial;
+        let mc = &tc.multirotor;
+        tc.platform.deck_height_m
+            + holding_altitude_m(
+                mc.holding_height_m,
+                mc.feet_offset_m,
+                mc.deck_clearance_m,
+                tc.pad.side_m,
+                self.max_commanded_tilt_rad(),
+            )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dmpc::models::PadPlane;
+
+    fn config(extra: &str) -> HwTrialConfig {
+        HwTrialConfig::from_toml(extra).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// The highest point of the pad's footprint (its four corners; the surface is a
+    /// plane) above the deck centre, m, at `attitude` and heading `heading_rad`.
+    fn raised_edge_m(config: &HwTrialConfig, attitude: [f64; 2], heading_rad: f64) -> f64 {
+        let tc = &config.trial;
+        let z_d = tc.platform.deck_height_m;
+        let plane = PadPlane {
+            centre: [0.4, -0.2, z_d],
+            heading_rad,
+            attitude,
+        };
+        let h = 0.5 * tc.pad.side_m;
+        [[h, h], [h, -h], [-h, h], [-h, -h]]
+            .iter()
+            .map(|&[x, y]| plane.from_pad_frame([x, y, 0.0])[2] - z_d)
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    #[test]
+    fn the_largest_commanded_tilt_is_the_quantised_wave_crest_at_the_fence_edge() {
+        // Harsh wave A = 8 °/m, b = 3.5 m, fence x ∈ [−1.8, 1.8]: 8 · 5.3 = 42.4°, sent as
+        // 42.5° on the 0.5° grid.
+        let c = config("");
+        let bound = c.max_commanded_tilt_rad();
+        assert!((bound - 42.5_f64.to_radians()).abs() < 1e-15, "{bound}");
+        // Every command the loop can send (the wave at the carrier's x inside the fence,
+        // quantised as the driver does) stays within it, and the crest reaches it.
+        let wave = &c.trial.wave.model;
+        let bound_cdeg = command_cdeg(bound, "bound").unwrap();
+        let mut largest = 0;
+        for i in 0..=360 {
+            let x = -1.8 + 3.6 * f64::from(i) / 360.0;
+            for j in 0..400 {
+                let t = 2.0 * f64::from(j) / 400.0;
+                let cmd = command_cdeg(wave.pitch_deg(x, t).to_radians(), "pitch").unwrap();
+                largest = largest.max(cmd.abs());
+            }
+        }
+        assert!(largest <= bound_cdeg, "{largest} > {bound_cdeg}");
+        assert!(largest >= bound_cdeg - 50, "{largest} vs {bound_cdeg}");
+        // A wave beyond the pad's range is held to its ±60°.
+        let c = config("[wave.model]\namplitude_deg = -30.0\n");
+        assert!((c.max_commanded_tilt_rad() - 60.0_f64.to_radians()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_abort_hold_keeps_the_feet_c_d_above_the_raised_edge_at_the_largest_tilt() {
+        let c = config("");
+        let tc = &c.trial;
+        let mc = &tc.multirotor;
+        let z_d = tc.platform.deck_height_m;
+        let z_hold = c.abort_holding_altitude_m();
+        // l_f + ½ s sin 42.5° + c_d = 0.03 + 0.25 · 0.675 590 + 0.1 above the deck.
+        assert!(
+            (z_hold - (z_d + 0.298_897_551_903_915)).abs() < 1e-12,
+            "{z_hold}"
+        );
+        let phi = c.max_commanded_tilt_rad();
+        let feet = z_hold - z_d - mc.feet_offset_m;
+        for heading in [0.0, 0.7, -2.0] {
+            for attitude in [[phi, 0.0], [-phi, 0.0], [0.5 * phi, 0.0]] {
+                let clearance = feet - raised_edge_m(&c, attitude, heading);
+                assert!(
+                    clearance >= mc.deck_clearance_m - 1e-12,
+                    "{clearance} at {attitude:?}, heading {heading}"
+                );
+            }
+            // At the largest tilt the clearance is exactly c_d: the hold is no higher.
+            let clearance = feet - raised_edge_m(&c, [phi, 0.0], heading);
+            assert!(
+                (clearance - mc.deck_clearance_m).abs() < 1e-12,
+                "{clearance}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_gentle_wave_holds_at_the_holding_height_plus_the_margin() {
+        // Calm wave A = 2.3 °/m in a fence x ∈ [−1, 1]: 2.3 · 4.5 = 10.35° → 10.5°, below
+        // the 11.5° at which the pad's edge reaches h_d + 0.02 − l_f − c_d.
+        let c = config("[wave.model]\namplitude_deg = 2.3\n[hw.geofence]\nx = [-1.0, 1.0]\n");
+        assert!((c.max_commanded_tilt_rad() - 10.5_f64.to_radians()).abs() < 1e-15);
+        let z_d = c.trial.platform.deck_height_m;
+        assert!((c.abort_holding_altitude_m() - (z_d + 0.18)).abs() < 1e-12);
+        // In the default fence the crest is 2.3 · 5.3 = 12.19° → 12°: just above it.
+        let c = config("[wave.model]\namplitude_deg = 2.3\n");
+        let expected = z_d + 0.03 + 0.25 * 12.0_f64.to_radians().sin() + 0.1;
+        assert!((c.abort_holding_altitude_m() - expected).abs() < 1e-12);
+        assert!((expected - z_d - 0.181_977_922_704_44).abs() < 1e-12);
     }
 }

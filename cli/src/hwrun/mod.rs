@@ -4,7 +4,12 @@
 //! commands from the agent processes (`remote`, feature `zenoh`).
 //!
 //! * [`config`]: the `[hw]` table of the configuration.
-//! * [`trial`]: the loop ([`run_hw_trial`]), its pre-flight checks and abort path.
+//! * [`rig`]: the devices ([`Devices`], one `R: RigParts`) and the loop's [`Clock`].
+//! * [`report`]: what a run reports ([`HwTrialResult`], [`Fault`], [`HwRunError`]).
+//! * [`preflight`](mod@preflight): the checks before arming.
+//! * [`commander`]: where the trial's commands come from ([`Commander`], [`LocalAgents`]).
+//! * [`trial`]: the loop ([`run_hw_loop`], [`run_hw_trial`]) with its watchdogs and abort
+//!   path.
 //! * [`world`]: the simulated vehicles behind the hardware traits, for dry runs and tests.
 //! * `remote` (feature `zenoh`): the loop's commands from remote agents over zenoh,
 //!   `dmpc-cli world --hw CONFIG` (the hardware world node).
@@ -22,9 +27,14 @@
 //! The loop lives here, not in `dmpc-hw`, because it runs the agents (and so the solver),
 //! and `dmpc-hw` depends on `dmpc` for types only.
 
+pub mod commander;
 pub mod config;
+mod poses;
+pub mod preflight;
 #[cfg(feature = "zenoh")]
 pub mod remote;
+pub mod report;
+pub mod rig;
 #[cfg(feature = "zenoh")]
 pub mod ros2;
 pub mod ros2_summary;
@@ -41,11 +51,12 @@ use hw::ground::{GroundConfig, GroundRobot, MockGroundLink};
 use hw::pose::{Pacing, PoseSample, PoseSource, ReplayPoseSource, UdpPoseSource};
 use hw::{HwError, Pad, PadConfig, SerialTransport};
 
+pub use commander::{AgentsSummary, Commander, LocalAgents, Measured, PeriodCommands, TrialPeriod};
 pub use config::{AbortPolicy, HwConfig, HwTrialConfig};
-pub use trial::{
-    AgentsSummary, Clock, Commander, Fault, HwRunError, HwTrialResult, LocalAgents, Measured,
-    PeriodCommands, Rig, RunEnd, TrialPeriod, WallClock, preflight, run_hw_loop, run_hw_trial,
-};
+pub use preflight::preflight;
+pub use report::{Fault, HwRunError, HwTrialResult, RunEnd};
+pub use rig::{Clock, Devices, Rig, RigParts, WallClock};
+pub use trial::{run_hw_loop, run_hw_trial};
 pub use world::{SharedWorld, SimClock, SimCrazyflie, SimGround, SimPoses, World};
 
 use crate::trial_args::{RunArgs, TrialArgs};

@@ -52,8 +52,9 @@ use dmpc::sim::Schedule;
 use dmpc::wire::{NodeState, Pose, Vehicle};
 use serde::{Deserialize, Serialize};
 
+use super::commander::{AgentsSummary, Commander, PeriodCommands, TrialPeriod};
 use super::config::HwTrialConfig;
-use super::trial::{AgentsSummary, Commander, Fault, HwRunError, PeriodCommands, TrialPeriod};
+use super::report::{Fault, HwRunError};
 
 /// What the hardware world node saw of the remote agents.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

@@ -22,8 +22,8 @@ use hw::ground::GroundLink;
 use hw::pose::{PoseSample, PoseSource};
 
 use super::config::HwConfig;
+use super::rig::Clock;
 pub use super::ros2_summary::{Ros2Summary, TopicSummary};
-use super::trial::Clock;
 use super::world::{SharedWorld, SimClock, SimGround, SimPoses};
 
 /// The most latencies kept for the summary's median (the newest).

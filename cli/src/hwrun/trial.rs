@@ -1,629 +1,87 @@
-//! The hardware trial loop ([`run_hw_loop`]): the simulator's two agents (dmpc's
-//! [`MultirotorAgent`](dmpc::agent::MultirotorAgent) and
-//! [`PlatformAgent`](dmpc::agent::PlatformAgent), with their landing logic and goal
-//! messages) with their I/O through the hardware traits. Where the trial phase's commands
-//! come from is a [`Commander`]: both agents in this process, built by [`build_agents`],
-//! their goals through a [`SimChannel`] ([`LocalAgents`], `run --hw`, [`run_hw_trial`]), or
-//! the agent processes over zenoh (`super::remote::RemoteAgents`, `world --hw`, feature
-//! `zenoh`). Everything else below is the loop's, the same for both.
+//! The hardware trial loop ([`run_hw_loop`]): the simulator's two agents with their I/O
+//! through the hardware traits. Where the trial phase's commands come from is a
+//! [`Commander`] (`super::commander`): both agents in this process ([`LocalAgents`],
+//! `run --hw`, [`run_hw_trial`]) or the agent processes over zenoh
+//! (`super::remote::RemoteAgents`, `world --hw`, feature `zenoh`). Everything here is the
+//! loop's, the same for both; the devices are a [`Devices`] of one `R: RigParts`
+//! (`super::rig`), pre-flight is `super::preflight`, what the run reports `super::report`.
 //!
-//! Each control period (`hw.control_period_secs`, the multirotor's MPC period) at host
-//! time `t`:
-//! 1. drain the [`PoseSource`]; each body's velocity is the first-order-filtered finite
-//!    difference of its positions (`v ← v + α (Δp/Δt − v)`, `α = Δt / (τ + Δt)`), its
-//!    roll and pitch (multirotor) or heading (carrier) come from the quaternion;
+//! Each control period (`hw.control_period_secs` = `Δt`, the multirotor's MPC period) at
+//! host time `t`:
+//! 1. drain the [`PoseSource`](hw::pose::PoseSource); each body's velocity is the
+//!    first-order-filtered finite difference of its positions (`v ← v + α (Δp/Δt − v)`,
+//!    `α = Δt / (τ + Δt)`), its roll and pitch (multirotor) or heading (carrier) come from
+//!    the quaternion;
 //! 2. the watchdogs: Ctrl-C (the abort flag), pose age of either body, pad silence, the
-//!    commander's ([`Commander::watch`]: a remote agent lost),
-//!    geofence (multirotor in x, y, z; carrier in x, y), link errors, consecutive
-//!    solver failures, the trial's time limit (`time_limit_secs`, trial time) and the
-//!    run's (`hw.max_duration_secs`, take-off included);
+//!    commander's ([`Commander::watch`]: a remote agent lost), geofence (multirotor in x,
+//!    y, z; carrier in x, y), link errors, consecutive solver failures, the trial's time
+//!    limit (`time_limit_secs`, trial time) and the run's (`hw.max_duration_secs`, take-off
+//!    included);
 //! 3. the phase: take-off (the safe action's altitude law, [`safe_hold_input`], on a
-//!    reference that climbs at `takeoff_speed_m_s` and brakes at 1 m/s² into the start
-//!    altitude), the trial (agents; the pad plays the wave
-//!    `θ(q_x, t)` of MODEL.md §3 at the carrier's measured position), or the abort path;
-//! 4. send: `u = [φ_c, θ_c, T]` through [`Crazyflie::send`] (clamped, thrust mapped by
-//!    the [`hw::crazyflie::ThrustMap`], a yaw rate `−2 ψ` holds yaw at 0), the carrier's
-//!    `(v, ω)` through [`GroundRobot::command`] at the platform's rate (clamped, with its
-//!    watchdog), the pad's angles through [`Pad::set_tilt`] (clamped to ±60°, 0.5° grid);
-//! 5. sleep until `t + period` on the [`Clock`] (the simulated world integrates then).
+//!    reference that climbs at `v_max = takeoff_speed_m_s` and brakes at 1 m/s² into the
+//!    start altitude, `ż_ref = min(v_max, √(2 (z_start − z_ref)))`), the trial (the
+//!    commander's commands; the pad plays the wave
+//!    `θ(q_x, t) = A (q_x + b) sin(π (T0 + t + q_x))` of MODEL.md §3 at the carrier's
+//!    measured `q_x`, one period ahead), or the abort path;
+//! 4. send: `u = [φ_c, θ_c, T]` through [`Crazyflie::send`](hw::crazyflie::Crazyflie::send)
+//!    (clamped, thrust mapped by the [`hw::crazyflie::ThrustMap`], a yaw rate `−2 ψ` holds
+//!    yaw at 0), the carrier's `(v, ω)` through
+//!    [`GroundRobot::command`](hw::ground::GroundRobot::command) at the platform's rate
+//!    (clamped, with its watchdog), the pad's angles through
+//!    [`Pad::set_tilt`](hw::Pad::set_tilt) (clamped to ±60°, 0.5° grid);
+//! 5. sleep until `t + Δt` on the [`Clock`] (the simulated world integrates then).
 //!
 //! The pad attitude the loop believes is the firmware's own servo model
-//! ([`ServoPad`]) fed with the targets the pad acknowledged. Touchdown is the feet within
-//! `touchdown_height_m` of the pad's tilted surface inside its footprint: the thrust is
-//! cut (one zero-thrust setpoint, then disarm), the pad commanded level, the robot
-//! stopped, and the touchdown classified as in the simulator ([`classify_touchdown`]).
+//! ([`ServoPad`]) fed with the targets the pad acknowledged. The surface below the feet is
+//! the pad's plane (MODEL.md §2.3) at that attitude, centred at the carrier's `(q_x, q_y,
+//! z_d)`. Touchdown is the feet (`l_f` below the multirotor's reference point) within
+//! `touchdown_height_m` of that surface inside the pad's footprint (`|x|, |y| ≤ s/2` in the
+//! pad's frame): the thrust is cut (one zero-thrust setpoint, then disarm), the pad
+//! commanded level, the robot stopped, and the touchdown classified as in the simulator
+//! ([`classify_touchdown`]) by its speed relative to the surface and the pad's tilt.
 //!
 //! The abort path, on the first fault: no more SET_TILT; the pad is commanded level
 //! (NEUTRAL, retried at most three times, 0.5 s apart, if it fails: the firmware levels
-//! by itself 0.5 s after its last SET_TILT), the robot stopped, and the multirotor — under the `hold`
-//! policy — goes to the holding height `z_d + h_d + 0.02` above the fault's x-y position
-//! ([`safe_hold_input`]) and, once settled there (within 5 cm, |v_z| < 0.1 m/s), holds it
-//! for `abort_hold_secs`, then lands in place at `land_speed_m_s` on whatever is below it (the
-//! level pad or the floor); under `land` it lands in place at once. A second Ctrl-C, poses
-//! lost during the abort, a Crazyflie link that stays down, or an abort that outlasts
-//! `abort_timeout_secs` stops the motors at once (emergency stop).
+//! by itself 0.5 s after its last SET_TILT), the robot stopped, and the multirotor — under
+//! the `hold` policy — goes to the holding altitude above the fault's x-y position (clamped
+//! into the geofence),
+//!
+//! ```text
+//! z_hold = z_d + max(h_d + 0.02, l_f + ½ s sin φ̄ + c_d)
+//! ```
+//!
+//! with `φ̄` the largest tilt the trial can command
+//! ([`HwTrialConfig::max_commanded_tilt_rad`]), so the feet clear the pad's raised edge by
+//! `c_d` whatever its attitude at the fault ([`safe_hold_input`]); once settled there
+//! (within 5 cm, `|v_z| < 0.1` m/s), it holds for `abort_hold_secs`, then lands in place at
+//! `land_speed_m_s` on whatever is below it (the level pad or the floor); under `land` it
+//! lands in place at once. A second Ctrl-C, poses lost during the abort, a Crazyflie link
+//! that stays down, or an abort that outlasts `abort_timeout_secs` stops the motors at
+//! once (emergency stop).
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use dmpc::agent::{CommandSource, LandingPhase, safe_hold_input};
-use dmpc::channel::{Channel, ChannelStats, GoalMessage, SimChannel};
+use dmpc::agent::safe_hold_input;
 use dmpc::models::multirotor::NX as MR_NX;
 use dmpc::models::servo_pad::ServoPad;
 use dmpc::models::{PadPlane, TiltingPad};
-use dmpc::sim::{
-    Agents, MapChoice, Outcome, SimError, SolveTimeSummary, build_agents, classify_touchdown,
-    wave_offset_secs,
-};
-use hw::crazyflie::{Crazyflie, CrazyflieLink};
+use dmpc::sim::{MapChoice, classify_touchdown, wave_offset_secs};
+use hw::HwError;
 use hw::error::display_chain;
-use hw::ground::{GroundLink, GroundRobot};
-use hw::pose::{PoseSample, PoseSource};
-use hw::{HwError, Pad, Transport};
-use serde::{Deserialize, Serialize};
 
 use super::config::{AbortPolicy, HwTrialConfig};
+use super::poses::{BODY_NAMES, BodyEstimate, drain};
+use super::preflight::checks;
 
-/// The loop's clock: seconds since the run started.
-pub trait Clock {
-    /// Now, s.
-    fn now(&self) -> f64;
-    /// Returns at `t_secs` (at once if it has passed).
-    fn sleep_until(&mut self, t_secs: f64);
-}
-
-/// The host's monotonic clock.
-#[derive(Debug, Clone, Copy)]
-pub struct WallClock {
-    start: Instant,
-}
-
-impl Default for WallClock {
-    fn default() -> Self {
-        Self {
-            start: Instant::now(),
-        }
-    }
-}
-
-impl Clock for WallClock {
-    fn now(&self) -> f64 {
-        self.start.elapsed().as_secs_f64()
-    }
-
-    fn sleep_until(&mut self, t_secs: f64) {
-        let dt = t_secs - self.now();
-        if dt > 0.0 {
-            std::thread::sleep(Duration::from_secs_f64(dt));
-        }
-    }
-}
-
-/// The devices of a hardware trial.
-#[derive(Debug)]
-pub struct Rig<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock> {
-    /// The multirotor.
-    pub crazyflie: Crazyflie<C>,
-    /// The carrier.
-    pub ground: GroundRobot<G>,
-    /// Motion capture.
-    pub poses: P,
-    /// The tilting pad (open; pre-flight pings it).
-    pub pad: Pad<T>,
-    /// The port the pad was opened on (for messages).
-    pub pad_port: String,
-    /// The clock.
-    pub clock: K,
-}
-
-/// Why a hardware trial could not start (pre-flight and set-up).
-#[derive(Debug, thiserror::Error)]
-pub enum HwRunError {
-    /// The configuration is invalid.
-    #[error(transparent)]
-    Config(#[from] dmpc::config::ConfigError),
-    /// The pad's serial port could not be opened or the pad did not answer.
-    #[error("pre-flight: pad on {port}")]
-    PadLink {
-        /// The port.
-        port: String,
-        /// The driver's error.
-        #[source]
-        source: HwError,
-    },
-    /// The pad answered, but not as it must.
-    #[error("pre-flight: pad on {port}: {reason}")]
-    PadCheck {
-        /// The port.
-        port: String,
-        /// What is wrong.
-        reason: String,
-    },
-    /// No pose of a body within the wait.
-    #[error("pre-flight: no pose of the {body} (rigid body {id}) within {wait_secs} s")]
-    NoPose {
-        /// Which body.
-        body: &'static str,
-        /// Its id.
-        id: u8,
-        /// How long pre-flight waited, s.
-        wait_secs: f64,
-    },
-    /// A body outside the geofence.
-    #[error(
-        "pre-flight: the {body} is outside the geofence: {axis} = {value:.3} m, allowed {range:?} (hw.geofence.{axis})"
-    )]
-    OutsideGeofence {
-        /// Which body.
-        body: &'static str,
-        /// The axis.
-        axis: &'static str,
-        /// Its coordinate, m.
-        value: f64,
-        /// The allowed range, m.
-        range: [f64; 2],
-    },
-    /// The pose source failed.
-    #[error("pre-flight: pose source")]
-    PoseSource(#[source] HwError),
-    /// The Crazyflie link is down, or the vehicle not ready.
-    #[error("pre-flight: Crazyflie: {0}")]
-    Crazyflie(String),
-    /// The ground robot's link does not respond.
-    #[error("pre-flight: ground robot")]
-    Ground(#[source] HwError),
-    /// The agents could not be set up.
-    #[error(transparent)]
-    Setup(#[from] SimError),
-    /// The remote agents could not be reached (`world --hw`): the session failed, or an
-    /// agent was not heard at start.
-    #[error("remote agents")]
-    Agents(#[source] Box<dyn std::error::Error + Send + Sync + 'static>),
-}
-
-/// A fault that sent the run down the abort path.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
-#[serde(tag = "kind", rename_all = "kebab-case")]
-pub enum Fault {
-    /// Ctrl-C (the abort flag).
-    #[error("abort requested (Ctrl-C)")]
-    UserAbort,
-    /// A body's newest pose is too old.
-    #[error("poses of the {body} stale: newest {age_secs:.3} s old")]
-    StalePose {
-        /// Which body.
-        body: String,
-        /// Age of its newest pose (infinite if none came), s.
-        #[serde(with = "inf_as_null")]
-        age_secs: f64,
-    },
-    /// The pad did not acknowledge.
-    #[error("pad link: {reason}")]
-    PadLink {
-        /// What happened.
-        reason: String,
-    },
-    /// The Crazyflie link failed repeatedly.
-    #[error("Crazyflie link: {reason}")]
-    CrazyflieLink {
-        /// The last error.
-        reason: String,
-    },
-    /// The ground robot's link failed repeatedly.
-    #[error("ground robot link: {reason}")]
-    GroundLink {
-        /// The last error.
-        reason: String,
-    },
-    /// A body left the geofence.
-    #[error("the {body} left the geofence: {axis} = {value:.3} m, allowed {range:?}")]
-    Geofence {
-        /// Which body.
-        body: String,
-        /// The axis.
-        axis: String,
-        /// Its coordinate, m.
-        value: f64,
-        /// The allowed range, m.
-        range: [f64; 2],
-    },
-    /// An agent's solves failed in too many consecutive periods.
-    #[error("{agent} MPC failed {periods} periods in a row")]
-    SolverFailures {
-        /// Which agent.
-        agent: String,
-        /// Consecutive failed periods.
-        periods: u32,
-    },
-    /// The feet went below the deck outside the pad.
-    #[error("feet below the deck outside the pad")]
-    MissedPad,
-    /// No touchdown within the trial's `time_limit_secs` (trial time).
-    #[error("no touchdown within the trial's time limit of {secs} s")]
-    TimeLimit {
-        /// The limit, s.
-        secs: f64,
-    },
-    /// The run lasted `max_duration_secs`.
-    #[error("maximum duration of {secs} s reached")]
-    MaxDuration {
-        /// The limit, s.
-        secs: f64,
-    },
-    /// A remote agent (`world --hw`) fell silent for longer than
-    /// `distributed.peer_timeout_secs`, or left its loop.
-    #[error("the {agent} agent is lost: silent for {silent_secs:.3} s")]
-    AgentLost {
-        /// Which agent (`multirotor` or `platform`).
-        agent: String,
-        /// Time since its last message (wall clock; infinite if never heard), s.
-        #[serde(with = "inf_as_null")]
-        silent_secs: f64,
-    },
-    /// The multirotor's remote agent sent no fresh command for longer than
-    /// `hw.max_command_age_secs`.
-    #[error("no fresh command from the {agent} agent for {age_secs:.3} s")]
-    StaleCommand {
-        /// Which agent.
-        agent: String,
-        /// Host time since its last fresh command arrived, s.
-        age_secs: f64,
-    },
-    /// The link to the remote agents failed (a publication was refused).
-    #[error("agent link: {reason}")]
-    AgentLink {
-        /// The transport's error.
-        reason: String,
-    },
-}
-
-/// Infinite ages serialise as `null` in JSON.
-mod inf_as_null {
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-        if v.is_finite() {
-            s.serialize_f64(*v)
-        } else {
-            s.serialize_none()
-        }
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
-    }
-}
-
-/// How a hardware run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum RunEnd {
-    /// Touchdown on the pad during the trial (see `touchdown.outcome`).
-    Landed,
-    /// A fault; the abort path landed the multirotor in place.
-    AbortedLanded,
-    /// A fault; the abort path ended in an emergency stop.
-    AbortedStopped,
-}
-
-/// What pre-flight saw.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Preflight {
-    /// The pad's port.
-    pub pad_port: String,
-    /// The pad's protocol version.
-    pub pad_protocol: u8,
-    /// The pad's firmware version, `major.minor`.
-    pub pad_firmware: String,
-    /// The Crazyflie's battery, V (if the link reports it).
-    pub battery_volts: Option<f64>,
-    /// The multirotor's position, m.
-    pub multirotor_m: [f64; 3],
-    /// The carrier's position, m.
-    pub platform_m: [f64; 3],
-}
-
-/// A touchdown.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Touchdown {
-    /// The simulator's classification (MODEL.md §8).
-    pub outcome: Outcome,
-    /// Host time, s since the run started.
-    pub t_secs: f64,
-    /// Trial time (since the agents started), s.
-    pub trial_time_secs: f64,
-    /// Pad tilt (the host's servo model), deg.
-    pub tilt_deg: f64,
-    /// Feet, world, m.
-    pub world_m: [f64; 3],
-    /// Feet in the pad's frame, m.
-    pub pad_m: [f64; 2],
-    /// Vertical speed relative to the pad (positive downward), m/s.
-    pub speed_m_s: f64,
-}
-
-/// The abort.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct AbortReport {
-    /// The fault.
-    pub reason: Fault,
-    /// Host time of the fault, s.
-    pub t_secs: f64,
-    /// The policy applied.
-    pub policy: AbortPolicy,
-    /// Altitude the multirotor held (`hold`), m.
-    pub holding_altitude_m: Option<f64>,
-    /// Where it landed in place (feet), m.
-    pub landed_at_m: Option<[f64; 3]>,
-    /// Why the motors were stopped instead (an emergency stop), if they were.
-    pub emergency_stop: Option<String>,
-    /// Whether the pad acknowledged NEUTRAL.
-    pub pad_level: bool,
-}
-
-/// Counts of what was sent.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Sent {
-    /// Crazyflie setpoints.
-    pub setpoints: u64,
-    /// Ground commands.
-    pub ground_commands: u64,
-    /// Pad requests (SET_TILT and NEUTRAL).
-    pub pad_commands: u64,
-    /// Pad request attempts that timed out.
-    pub pad_timeouts: u64,
-    /// Pad reconnections.
-    pub pad_reconnects: u64,
-    /// Periods that started late by more than a whole period (the loop fell behind the
-    /// clock: a slow solve or link; it then restarts from now instead of catching up).
-    pub overruns: u64,
-}
-
-/// The result of a hardware run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct HwTrialResult {
-    /// Strategy.
-    pub strategy: String,
-    /// Seed.
-    pub seed: u64,
-    /// How it ended.
-    pub end: RunEnd,
-    /// Pre-flight.
-    pub preflight: Preflight,
-    /// Host time at which the agents started (after take-off), s.
-    pub trial_start_secs: f64,
-    /// The touchdown, if the trial landed.
-    pub touchdown: Option<Touchdown>,
-    /// The abort, if there was one.
-    pub abort: Option<AbortReport>,
-    /// Trial time at which landing was first allowed, s.
-    pub landing_allowed_secs: Option<f64>,
-    /// Descents abandoned by the landing logic (MODEL.md §6 step 5).
-    pub descents_aborted: u64,
-    /// Duration of the run, s.
-    pub duration_secs: f64,
-    /// Wave clock offset, s.
-    pub wave_offset_secs: f64,
-    /// What was sent.
-    pub sent: Sent,
-    /// Multirotor solves.
-    pub multirotor_solves: SolveTimeSummary,
-    /// Platform solves.
-    pub platform_solves: SolveTimeSummary,
-    /// Multirotor → platform messages.
-    pub messages_to_platform: ChannelStats,
-    /// Platform → multirotor messages.
-    pub messages_to_multirotor: ChannelStats,
-    /// What the ROS 2 devices did (`pose.source = "ros2"`, `ground = "ros2"`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ros2: Option<super::ros2_summary::Ros2Summary>,
-}
-
-/// One body's estimate from poses.
-#[derive(Debug, Clone, Copy, Default)]
-struct BodyEstimate {
-    last: Option<PoseSample>,
-    received_at: f64,
-    velocity: [f64; 3],
-    rpy: [f64; 3],
-}
-
-impl BodyEstimate {
-    fn update(&mut self, s: PoseSample, now: f64, tau: f64) {
-        if let Some(prev) = self.last {
-            let dt = s.t_secs - prev.t_secs;
-            if dt > 0.0 {
-                let a = dt / (tau + dt);
-                for i in 0..3 {
-                    let raw = (s.position_m[i] - prev.position_m[i]) / dt;
-                    self.velocity[i] += a * (raw - self.velocity[i]);
-                }
-            } else if dt < 0.0 {
-                return; // out of order
-            }
-        }
-        self.rpy = s.roll_pitch_yaw_rad();
-        self.last = Some(s);
-        self.received_at = now;
-    }
-
-    fn age(&self, now: f64) -> f64 {
-        if self.last.is_some() {
-            now - self.received_at
-        } else {
-            f64::INFINITY
-        }
-    }
-
-    fn position(&self) -> [f64; 3] {
-        self.last.map_or([f64::NAN; 3], |s| s.position_m)
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Phase {
-    Takeoff {
-        z_ref: f64,
-    },
-    Trial,
-    /// `settled`: since when the multirotor has been within 5 cm of the holding altitude
-    /// with |v_z| < 0.1 m/s.
-    AbortHold {
-        settled: Option<f64>,
-        xy: [f64; 2],
-    },
-    AbortLand {
-        z_ref: f64,
-        xy: [f64; 2],
-    },
-    Done,
-}
-
-fn drain<P: PoseSource>(
-    poses: &mut P,
-    bodies: [u8; 2],
-    est: &mut [BodyEstimate; 2],
-    now: f64,
-    tau: f64,
-) -> Result<(), HwError> {
-    // A bounded drain: a flood of datagrams must not stall the loop.
-    for _ in 0..10_000 {
-        match poses.next_pose(Duration::ZERO) {
-            Ok(Some(s)) => {
-                if let Some(i) = bodies.iter().position(|b| *b == s.body) {
-                    est[i].update(s, now, tau);
-                }
-            }
-            Ok(None) => return Ok(()),
-            // A malformed sample is skipped; the source stays usable.
-            Err(HwError::Pose(_)) => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(())
-}
-
-const BODY_NAMES: [&str; 2] = ["multirotor", "carrier"];
-
-/// The pre-flight checks, in order, each failing with an error naming what failed: the
-/// pad (PING: protocol and firmware version; NEUTRAL acknowledged level), poses of both
-/// bodies (within `preflight_pose_wait_secs`, inside the geofence), the Crazyflie (not
-/// emergency-stopped, battery above `min_battery_volts` when reported), the ground robot
-/// (a stop is accepted).
-///
-/// # Errors
-/// [`HwRunError`] naming the failed check.
-pub fn preflight<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
-    config: &HwTrialConfig,
-    rig: &mut Rig<C, G, P, T, K>,
-) -> Result<Preflight, HwRunError> {
-    checks(config, rig).map(|(p, _)| p)
-}
-
-fn checks<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
-    config: &HwTrialConfig,
-    rig: &mut Rig<C, G, P, T, K>,
-) -> Result<(Preflight, [BodyEstimate; 2]), HwRunError> {
-    let hw = &config.hw;
-    let port = rig.pad_port.clone();
-    let pong = rig.pad.ping().map_err(|source| HwRunError::PadLink {
-        port: port.clone(),
-        source,
-    })?;
-    let [major, minor] = pong.firmware.to_be_bytes();
-    if [major, minor] < hw.min_pad_firmware {
-        return Err(HwRunError::PadCheck {
-            port,
-            reason: format!(
-                "firmware {major}.{minor} is older than the required {}.{} (hw.min_pad_firmware)",
-                hw.min_pad_firmware[0], hw.min_pad_firmware[1]
-            ),
-        });
-    }
-    let level = rig.pad.neutral().map_err(|source| HwRunError::PadLink {
-        port: port.clone(),
-        source,
-    })?;
-    if (level.pitch_cdeg, level.roll_cdeg) != (0, 0) {
-        return Err(HwRunError::PadCheck {
-            port,
-            reason: format!(
-                "NEUTRAL acknowledged ({}, {}) cdeg instead of level",
-                level.pitch_cdeg, level.roll_cdeg
-            ),
-        });
-    }
-
-    // Poses of both bodies.
-    let bodies = [hw.pose.multirotor_body, hw.pose.platform_body];
-    let mut est = [BodyEstimate::default(); 2];
-    let t0 = rig.clock.now();
-    loop {
-        let now = rig.clock.now();
-        drain(
-            &mut rig.poses,
-            bodies,
-            &mut est,
-            now,
-            hw.pose.velocity_filter_secs,
-        )
-        .map_err(HwRunError::PoseSource)?;
-        if est.iter().all(|e| e.last.is_some()) {
-            break;
-        }
-        if now - t0 >= hw.preflight_pose_wait_secs {
-            let i = est.iter().position(|e| e.last.is_none()).unwrap_or(0);
-            return Err(HwRunError::NoPose {
-                body: BODY_NAMES[i],
-                id: bodies[i],
-                wait_secs: hw.preflight_pose_wait_secs,
-            });
-        }
-        rig.clock.sleep_until(now + 0.005);
-    }
-    for (i, e) in est.iter().enumerate() {
-        if let Some((axis, value, range)) = hw.geofence.violation(e.position(), i == 0) {
-            return Err(HwRunError::OutsideGeofence {
-                body: BODY_NAMES[i],
-                axis,
-                value,
-                range,
-            });
-        }
-    }
-
-    // The Crazyflie.
-    if rig.crazyflie.state() == hw::crazyflie::ArmState::EmergencyStopped {
-        return Err(HwRunError::Crazyflie(
-            "an emergency stop is latched; reset it first".into(),
-        ));
-    }
-    let battery = rig
-        .crazyflie
-        .battery_volts()
-        .map_err(|e| HwRunError::Crazyflie(format!("link down: {}", display_chain(&e))))?;
-    if let Some(v) = battery
-        && v < hw.min_battery_volts
-    {
-        return Err(HwRunError::Crazyflie(format!(
-            "battery {v:.2} V is below {:.2} V (hw.min_battery_volts)",
-            hw.min_battery_volts
-        )));
-    }
-
-    // The ground robot.
-    rig.ground.stop().map_err(HwRunError::Ground)?;
-
-    let report = Preflight {
-        pad_port: port,
-        pad_protocol: pong.protocol,
-        pad_firmware: format!("{major}.{minor}"),
-        battery_volts: battery,
-        multirotor_m: est[0].position(),
-        platform_m: est[1].position(),
-    };
-    Ok((report, est))
-}
+pub use super::commander::{
+    AgentsSummary, Commander, LocalAgents, Measured, PeriodCommands, TrialPeriod,
+};
+pub use super::preflight::preflight;
+pub use super::report::{
+    AbortReport, Fault, HwRunError, HwTrialResult, Preflight, RunEnd, Sent, Touchdown,
+};
+pub use super::rig::{Clock, Devices, Rig, RigParts, WallClock};
 
 /// The loop's state between periods.
 struct Run<'a> {
@@ -650,208 +108,23 @@ impl Run<'_> {
     }
 }
 
-/// One body as the loop measures it (from the pose estimates).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Measured {
-    /// Position, world, m.
-    pub position_m: [f64; 3],
-    /// World-from-body unit quaternion `[w, x, y, z]` of the newest pose.
-    pub orientation_wxyz: [f64; 4],
-    /// Filtered velocity, world, m/s.
-    pub velocity_mps: [f64; 3],
-}
-
-/// What the loop knows in one period of the trial phase.
-#[derive(Debug, Clone, Copy)]
-pub struct TrialPeriod<'a> {
-    /// Trial periods before this one (0 in the first).
-    pub k: u64,
-    /// Host time, s since the run started.
-    pub now: f64,
-    /// Trial time (since the agents started), s.
-    pub t: f64,
-    /// Wave time (`t` plus the trial's wave offset), s.
-    pub t_wave: f64,
-    /// The multirotor's measured state `[p, v, φ, θ]`.
-    pub x_m: &'a [f64; MR_NX],
-    /// The carrier's measured state `[p_x, p_y, ψ]`.
-    pub x_s: &'a [f64; 3],
-    /// Both bodies, multirotor then carrier.
-    pub bodies: [Measured; 2],
-}
-
-/// The vehicle commands of one trial period.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PeriodCommands {
-    /// The multirotor's `[φ_c, θ_c, T]` (sent every period).
-    pub u_m: [f64; 3],
-    /// The carrier's `(v, ω)`, in the periods it is sent.
-    pub u_s: Option<[f64; 2]>,
-    /// Whether the multirotor's landing logic is descending (known in-process only).
-    pub descent: bool,
-    /// A fault of the agents' side (repeated solver failures, a lost agent).
-    pub fault: Option<Fault>,
-}
-
-/// The agents' side of the summary.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct AgentsSummary {
-    /// Descents abandoned by the landing logic.
-    pub descents_aborted: u64,
-    /// Multirotor solves.
-    pub multirotor_solves: SolveTimeSummary,
-    /// Platform solves.
-    pub platform_solves: SolveTimeSummary,
-    /// Multirotor → platform messages.
-    pub messages_to_platform: ChannelStats,
-    /// Platform → multirotor messages.
-    pub messages_to_multirotor: ChannelStats,
-}
-
-/// Where the trial phase's vehicle commands come from: the two agents in this process
-/// ([`LocalAgents`], `run --hw`) or remote agents over zenoh (`remote::RemoteAgents`,
-/// `world --hw`, feature `zenoh`). The loop ([`run_hw_loop`]) is the same.
-pub trait Commander {
-    /// After pre-flight, before arming: returns once the agents are ready (at once if
-    /// they already are: it may be called before the rig is set up, too).
-    ///
-    /// # Errors
-    /// [`HwRunError::Agents`] if they cannot be reached.
-    fn ready(&mut self) -> Result<(), HwRunError> {
-        Ok(())
-    }
-
-    /// Every period in every phase, after the loop's own watchdogs, at host time `now`
-    /// (`t`: trial time once the trial has started): the agents' housekeeping, and a fault
-    /// if an agent is lost.
-    fn watch(&mut self, _now: f64, _t: Option<f64>) -> Option<Fault> {
-        None
-    }
-
-    /// The commands of one period of the trial phase.
-    fn trial_period(&mut self, p: &TrialPeriod<'_>) -> PeriodCommands;
-
-    /// Called once when the abort path starts (no more trial periods follow).
-    fn aborting(&mut self) {}
-
-    /// After the loop (`t`: host time): the agents' side of the result.
-    fn finish(&mut self, now: f64) -> AgentsSummary;
-}
-
-/// The simulator's two agents in this process (`run --hw`), their goals through a
-/// [`SimChannel`] each way: the platform steps every `round(1 / (rate · period))`
-/// periods, first in its period, then the multirotor.
-#[derive(Debug)]
-pub struct LocalAgents {
-    multirotor: dmpc::agent::MultirotorAgent,
-    platform: dmpc::agent::PlatformAgent,
-    to_platform: SimChannel,
-    to_multirotor: SimChannel,
-    inbox: Vec<GoalMessage>,
-    pf_every: u64,
-    max_solver_failures: u32,
-    mr_failures: u32,
-    pf_failures: u32,
-}
-
-impl LocalAgents {
-    /// Builds both agents of the trial.
-    ///
-    /// # Errors
-    /// [`HwRunError::Setup`] if they cannot be built.
-    pub fn new(config: &HwTrialConfig, map: &MapChoice) -> Result<Self, HwRunError> {
-        let tc = &config.trial;
-        if tc.sea.is_some() {
-            // The hardware's deck is the pad: `pad wave --sea` plays a sea's roll and pitch
-            // on it, but a trial's maps at sea follow the simulated deck only.
-            return Err(HwRunError::Setup(SimError::Config(
-                dmpc::config::ConfigError::Invalid {
-                    field: "sea".into(),
-                    reason: "a hardware trial does not run at sea yet (the pad cannot heave;                              use `dmpc-cli pad wave --sea` to play a sea on the pad)"
-                        .into(),
-                },
-            )));
-        }
-        if tc.platform.carrier != dmpc::config::CarrierKind::Unicycle {
-            // The testbed's carrier is the Husky.
-            return Err(HwRunError::Setup(SimError::Config(
-                dmpc::config::ConfigError::Invalid {
-                    field: "platform.carrier".into(),
-                    reason: "the testbed's carrier is the Husky: a hardware trial runs \
-                             `carrier = \"unicycle\"` only"
-                        .into(),
-                },
-            )));
-        }
-        let Agents {
-            multirotor,
-            platform,
-            gp_map: _,
-            live_deck: _,
-        } = build_agents(tc, map)?;
-        let period = config.hw.control_period_secs;
-        Ok(Self {
-            multirotor,
-            platform,
-            to_platform: SimChannel::new(tc.channel.clone(), tc.seed ^ 0x5157),
-            to_multirotor: SimChannel::new(tc.channel.clone(), tc.seed ^ 0xA11C),
-            inbox: Vec::new(),
-            pf_every: ((1.0 / tc.platform.mpc.rate_hz) / period).round().max(1.0) as u64,
-            max_solver_failures: config.hw.max_solver_failures,
-            mr_failures: 0,
-            pf_failures: 0,
-        })
-    }
-}
-
-impl Commander for LocalAgents {
-    fn trial_period(&mut self, p: &TrialPeriod<'_>) -> PeriodCommands {
-        let t = p.t;
-        let mut u_s = None;
-        if p.k.is_multiple_of(self.pf_every) {
-            self.to_platform.receive(t, &mut self.inbox);
-            for msg in self.inbox.drain(..) {
-                let _ = self.platform.receive(&msg);
-            }
-            let d = self.platform.step(t, p.x_s);
-            self.to_multirotor.send(t, d.message);
-            self.pf_failures = count_failure(self.pf_failures, d.source);
-            u_s = Some(d.input);
-        }
-        self.to_multirotor.receive(t, &mut self.inbox);
-        for msg in self.inbox.drain(..) {
-            let _ = self.multirotor.receive(&msg);
-        }
-        let d = self.multirotor.step(t, p.t_wave, p.x_m);
-        self.to_platform.send(t, d.message);
-        self.mr_failures = count_failure(self.mr_failures, d.source);
-        let fault = [
-            ("multirotor", self.mr_failures),
-            ("platform", self.pf_failures),
-        ]
-        .into_iter()
-        .find(|&(_, n)| n >= self.max_solver_failures)
-        .map(|(agent, n)| Fault::SolverFailures {
-            agent: agent.into(),
-            periods: n,
-        });
-        PeriodCommands {
-            u_m: d.input,
-            u_s,
-            descent: d.phase == LandingPhase::Descent,
-            fault,
-        }
-    }
-
-    fn finish(&mut self, _now: f64) -> AgentsSummary {
-        AgentsSummary {
-            descents_aborted: self.multirotor.aborts(),
-            multirotor_solves: SolveTimeSummary::from_stats(self.multirotor.stats()),
-            platform_solves: SolveTimeSummary::from_stats(self.platform.stats()),
-            messages_to_platform: self.to_platform.stats(),
-            messages_to_multirotor: self.to_multirotor.stats(),
-        }
-    }
+enum Phase {
+    Takeoff {
+        z_ref: f64,
+    },
+    Trial,
+    /// `settled`: since when the multirotor has been within 5 cm of the holding altitude
+    /// with |v_z| < 0.1 m/s.
+    AbortHold {
+        settled: Option<f64>,
+        xy: [f64; 2],
+    },
+    AbortLand {
+        z_ref: f64,
+        xy: [f64; 2],
+    },
+    Done,
 }
 
 /// Runs pre-flight, then the trial with its watchdogs and abort path, and leaves the
@@ -861,10 +134,10 @@ impl Commander for LocalAgents {
 /// # Errors
 /// [`HwRunError`] for a failed pre-flight check or set-up; once armed, every fault ends
 /// in the abort path and a result.
-pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+pub fn run_hw_trial<R: RigParts>(
     config: &HwTrialConfig,
     map: &MapChoice,
-    rig: &mut Rig<C, G, P, T, K>,
+    rig: &mut Devices<R>,
     abort_flag: &AtomicBool,
 ) -> Result<HwTrialResult, HwRunError> {
     config.validate()?;
@@ -883,16 +156,9 @@ pub fn run_hw_trial<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport
 /// # Errors
 /// [`HwRunError`] for a failed pre-flight check, set-up, or agents not ready; once armed,
 /// every fault ends in the abort path and a result.
-pub fn run_hw_loop<
-    C: CrazyflieLink,
-    G: GroundLink,
-    P: PoseSource,
-    T: Transport,
-    K: Clock,
-    A: Commander + ?Sized,
->(
+pub fn run_hw_loop<R: RigParts, A: Commander + ?Sized>(
     config: &HwTrialConfig,
-    rig: &mut Rig<C, G, P, T, K>,
+    rig: &mut Devices<R>,
     abort_flag: &AtomicBool,
     agents: &mut A,
 ) -> Result<HwTrialResult, HwRunError> {
@@ -951,16 +217,16 @@ struct Loop<'a> {
     prev_surface: Option<f64>,
     /// Host time of the previous period.
     last_time: f64,
-    /// The abort path's holding altitude, `z_d + h_d + 0.02`.
+    /// The abort path's holding altitude, m ([`HwTrialConfig::abort_holding_altitude_m`]).
     z_hold: f64,
     /// The trial's wave clock offset, s.
     wave_offset: f64,
 }
 
 impl<'a> Loop<'a> {
-    fn new<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+    fn new<R: RigParts>(
         config: &'a HwTrialConfig,
-        rig: &Rig<C, G, P, T, K>,
+        rig: &Devices<R>,
         est: [BodyEstimate; 2],
     ) -> Self {
         let tc = &config.trial;
@@ -992,7 +258,7 @@ impl<'a> Loop<'a> {
             k_trial: 0,
             prev_surface: None,
             last_time: t_begin,
-            z_hold: tc.platform.deck_height_m + tc.multirotor.holding_height_m + 0.02,
+            z_hold: config.abort_holding_altitude_m(),
             wave_offset: wave_offset_secs(tc),
         }
     }
@@ -1042,16 +308,9 @@ impl Step {
 }
 
 /// One control period: poses, watchdogs, the abort transition, the phase, send.
-fn period<
-    C: CrazyflieLink,
-    G: GroundLink,
-    P: PoseSource,
-    T: Transport,
-    K: Clock,
-    A: Commander + ?Sized,
->(
+fn period<R: RigParts, A: Commander + ?Sized>(
     lp: &mut Loop<'_>,
-    rig: &mut Rig<C, G, P, T, K>,
+    rig: &mut Devices<R>,
     abort_flag: &AtomicBool,
     agents: &mut A,
 ) -> Flow {
@@ -1100,16 +359,9 @@ fn period<
 
 /// The watchdogs: Ctrl-C, pose age, geofence, the run's duration, the abort's timeout,
 /// pad silence, the commander's. [`Flow::Stop`] after an emergency stop.
-fn watchdogs<
-    C: CrazyflieLink,
-    G: GroundLink,
-    P: PoseSource,
-    T: Transport,
-    K: Clock,
-    A: Commander + ?Sized,
->(
+fn watchdogs<R: RigParts, A: Commander + ?Sized>(
     lp: &mut Loop<'_>,
-    rig: &mut Rig<C, G, P, T, K>,
+    rig: &mut Devices<R>,
     abort_flag: &AtomicBool,
     agents: &mut A,
     now: f64,
@@ -1236,16 +488,9 @@ fn sense(lp: &mut Loop<'_>, dt_host: f64) -> Sensed {
 
 /// The transition into the abort path on a new fault: the pad to level, the robot
 /// stopped, the agents told, the multirotor to hold (or land) at the fault's x-y.
-fn enter_abort<
-    C: CrazyflieLink,
-    G: GroundLink,
-    P: PoseSource,
-    T: Transport,
-    K: Clock,
-    A: Commander + ?Sized,
->(
+fn enter_abort<R: RigParts, A: Commander + ?Sized>(
     lp: &mut Loop<'_>,
-    rig: &mut Rig<C, G, P, T, K>,
+    rig: &mut Devices<R>,
     agents: &mut A,
     s: &Sensed,
     now: f64,
@@ -1321,16 +566,9 @@ fn takeoff(lp: &mut Loop<'_>, s: &Sensed, z_ref: f64, now: f64) -> Step {
 
 /// A period of the trial (the approach and the descent, the agents' commands): the
 /// carrier's command, the pad's wave, the trial's time limit, then touchdown or a miss.
-fn trial_period<
-    C: CrazyflieLink,
-    G: GroundLink,
-    P: PoseSource,
-    T: Transport,
-    K: Clock,
-    A: Commander + ?Sized,
->(
+fn trial_period<R: RigParts, A: Commander + ?Sized>(
     lp: &mut Loop<'_>,
-    rig: &mut Rig<C, G, P, T, K>,
+    rig: &mut Devices<R>,
     agents: &mut A,
     s: &Sensed,
     now: f64,
@@ -1402,9 +640,9 @@ fn trial_period<
 /// Touchdown: the feet within `touchdown_height_m` of the pad's surface inside its
 /// footprint; the thrust cut, the pad levelled, the robot stopped, the touchdown
 /// classified. A miss (the feet at deck height outside the footprint) is a fault.
-fn touched_down<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+fn touched_down<R: RigParts>(
     lp: &mut Loop<'_>,
-    rig: &mut Rig<C, G, P, T, K>,
+    rig: &mut Devices<R>,
     s: &Sensed,
     t: f64,
     now: f64,
@@ -1458,9 +696,9 @@ fn abort_hold(lp: &mut Loop<'_>, s: &Sensed, settled: Option<f64>, xy: [f64; 2],
 
 /// The abort path's landing in place at `land_speed_m_s` on whatever is below: the
 /// (level) pad inside its footprint, else the floor; the thrust cut on arrival.
-fn abort_land<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+fn abort_land<R: RigParts>(
     lp: &mut Loop<'_>,
-    rig: &mut Rig<C, G, P, T, K>,
+    rig: &mut Devices<R>,
     s: &Sensed,
     z_ref: f64,
     xy: [f64; 2],
@@ -1494,9 +732,9 @@ fn abort_land<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: C
 /// Sends the period's commands: the setpoint, the pad's (SET_TILT, or NEUTRAL while a
 /// levelling is pending), the ground robot's watchdog tick. [`Flow::Stop`] after an
 /// emergency stop or once the phase is [`Phase::Done`].
-fn send<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
+fn send<R: RigParts>(
     lp: &mut Loop<'_>,
-    rig: &mut Rig<C, G, P, T, K>,
+    rig: &mut Devices<R>,
     step: &Step,
     yaw_m: f64,
     now: f64,
@@ -1559,16 +797,9 @@ fn send<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
 
 /// After the loop: everything left safe (the pad level, the robot stopped, the
 /// multirotor disarmed), the agents' summary, the result.
-fn finish<
-    C: CrazyflieLink,
-    G: GroundLink,
-    P: PoseSource,
-    T: Transport,
-    K: Clock,
-    A: Commander + ?Sized,
->(
+fn finish<R: RigParts, A: Commander + ?Sized>(
     lp: Loop<'_>,
-    rig: &mut Rig<C, G, P, T, K>,
+    rig: &mut Devices<R>,
     pre: Preflight,
     agents: &mut A,
 ) -> HwTrialResult {
@@ -1611,14 +842,6 @@ fn finish<
     }
 }
 
-fn count_failure(n: u32, source: CommandSource) -> u32 {
-    if source == CommandSource::Solver {
-        0
-    } else {
-        n.saturating_add(1)
-    }
-}
-
 fn ground_error(run: &mut Run<'_>, e: &HwError, now: f64) {
     run.ground_errors += 1;
     if run.ground_errors >= run.config.hw.max_link_errors {
@@ -1631,11 +854,7 @@ fn ground_error(run: &mut Run<'_>, e: &HwError, now: f64) {
     }
 }
 
-fn stop_ground<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
-    rig: &mut Rig<C, G, P, T, K>,
-    run: &mut Run<'_>,
-    now: f64,
-) {
+fn stop_ground<R: RigParts>(rig: &mut Devices<R>, run: &mut Run<'_>, now: f64) {
     match rig.ground.stop() {
         Ok(()) => run.sent.ground_commands += 1,
         Err(e) => ground_error(run, &e, now),
@@ -1647,11 +866,7 @@ fn stop_ground<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: 
 /// last SET_TILT anyway.
 const MAX_NEUTRAL_FAILURES: u32 = 3;
 
-fn level_pad<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
-    rig: &mut Rig<C, G, P, T, K>,
-    run: &mut Run<'_>,
-    now: f64,
-) {
+fn level_pad<R: RigParts>(rig: &mut Devices<R>, run: &mut Run<'_>, now: f64) {
     // After a failure, retry at most every 0.5 s, a few times.
     if run.neutral_failures >= MAX_NEUTRAL_FAILURES
         || (run.neutral_failures > 0 && now - run.last_neutral_try < 0.5)
@@ -1677,10 +892,7 @@ fn level_pad<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Cl
 
 /// Touchdown: one zero-thrust setpoint, then no more setpoints (the commander stops the
 /// motors).
-fn cut_thrust<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
-    rig: &mut Rig<C, G, P, T, K>,
-    run: &mut Run<'_>,
-) {
+fn cut_thrust<R: RigParts>(rig: &mut Devices<R>, run: &mut Run<'_>) {
     match rig.crazyflie.send(0.0, 0.0, 0.0, 0.0) {
         Ok(_) => run.sent.setpoints += 1,
         Err(e) => {
@@ -1691,12 +903,7 @@ fn cut_thrust<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: C
     rig.crazyflie.disarm();
 }
 
-fn emergency<C: CrazyflieLink, G: GroundLink, P: PoseSource, T: Transport, K: Clock>(
-    rig: &mut Rig<C, G, P, T, K>,
-    run: &mut Run<'_>,
-    why: &str,
-    now: f64,
-) {
+fn emergency<R: RigParts>(rig: &mut Devices<R>, run: &mut Run<'_>, why: &str, now: f64) {
     tracing::error!(t = now, why, "emergency stop");
     let delivered = rig.crazyflie.emergency_stop();
     let why = match delivered {

@@ -1,7 +1,15 @@
 //! The simulated vehicles behind the hardware traits: one small world that integrates
 //! dmpc's multirotor and unicycle models (MODEL.md §2.1, §2.2, RK4 at the trial's `sim_dt_secs`)
 //! from the commands actually sent through [`CrazyflieLink`] and [`GroundLink`], and
-//! produces motion-capture poses through [`PoseSource`] at the trial's sensing rate.
+//! produces motion-capture poses through [`PoseSource`] at the trial's sensing rate:
+//!
+//! ```text
+//! multirotor  x = [p, v, φ, θ], u = [φ_c, θ_c, T]:
+//!   ṗ = v,  v̇x = T cos φ sin θ − d_x v_x,  v̇y = −T sin φ − d_y v_y,
+//!   v̇z = T cos φ cos θ − g − d_z v_z,  φ̇ = (k_φ φ_c − φ) / τ_φ,  θ̇ = (k_θ θ_c − θ) / τ_θ
+//! unicycle    x = [p_x, p_y, ψ], u = [v, ω]:
+//!   ṗx = v cos ψ,  ṗy = v sin ψ,  ψ̇ = ω
+//! ```
 //!
 //! * [`SimCrazyflie`] inverts the commander's units: roll and pitch from degrees,
 //!   `T = ThrustMap::thrust_mps2(thrust)` (the inverse of the thrust mapping), thrust 0 or a
@@ -37,7 +45,7 @@ use hw::emulator::EmulatorHandle;
 use hw::ground::GroundLink;
 use hw::pose::{PoseSample, PoseSource, quaternion_from_rpy};
 
-use super::trial::Clock;
+use super::rig::Clock;
 
 /// The first contact of the multirotor with the pad or the floor.
 #[derive(Debug, Clone, Copy, PartialEq)]
