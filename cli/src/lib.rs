@@ -132,7 +132,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Run(args) => run::run(&args),
         Command::TrainGp(args) => train::run(&args),
         Command::Experiment(args) => experiment::run(&args),
-        Command::Demo(args) => demo(&args),
+        Command::Demo(args) => demo(&args).map(drop),
         Command::Pad(args) => pad::run(&args),
         Command::ExportOcp(args) => instance::export(&args),
         Command::Solve(args) => instance::solve(&args),
@@ -197,7 +197,17 @@ fn demo_outcome(failed: usize, steps: usize, x: &[f64]) -> Result<()> {
     Ok(())
 }
 
-fn demo(args: &DemoArgs) -> Result<()> {
+/// Where a demo ended: the multirotor's state and the MPC's last artificial goal `g^m`.
+#[derive(Debug)]
+#[cfg_attr(not(test), allow(dead_code, reason = "the tests read the flight"))]
+struct DemoFlight {
+    /// Final state `x = [p, v, φ, θ]`.
+    x: [f64; 8],
+    /// The last solution's goal `g^m`, m.
+    goal: Vec<f64>,
+}
+
+fn demo(args: &DemoArgs) -> Result<DemoFlight> {
     check_demo_args(args)?;
     let ocp = MultirotorOcp {
         horizon: args.horizon,
@@ -277,17 +287,37 @@ fn demo(args: &DemoArgs) -> Result<()> {
         times.len(),
         median_qp_iterations
     );
-    Ok(())
+    Ok(DemoFlight { x, goal })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// The demo's goal cost has its minimum, 0, at rest at `x = [g^m, 0]` with
+    /// `g^m = [g^s, z_c]` (no tilt term: `c_tilt = 0`), so the closed loop must end there:
+    /// from `(0, 0, 1.3)` m, 0.651 m away from `(0.5, −0.4, 1.18)` m, within 2 mm after 2 s
+    /// (100 steps of 20 ms), the artificial goal too.
     #[test]
     fn demo_reaches_the_goal_and_bad_arguments_are_errors() {
-        let cli = Cli::parse_from(["dmpc-cli", "demo", "--duration", "0.2"]);
-        run(cli).unwrap();
+        let cli = Cli::parse_from(["dmpc-cli", "demo", "--duration", "2"]);
+        let Command::Demo(args) = cli.command else {
+            unreachable!()
+        };
+        let flight = demo(&args).unwrap();
+        let target = [args.goal_x, args.goal_y, args.z_c];
+        let dist = |p: &[f64]| {
+            p.iter()
+                .zip(target)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        assert!((dist(&[0.0, 0.0, 1.3]) - 0.6515).abs() < 1e-4);
+        assert!(dist(&flight.x[..3]) < 2e-3, "{flight:?}");
+        assert!(dist(&flight.goal) < 2e-3, "{flight:?}");
+        let speed = flight.x[3..6].iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!(speed < 1e-2, "{flight:?}");
         let cli = Cli::parse_from(["dmpc-cli", "demo", "--horizon", "0"]);
         let e = run(cli).unwrap_err();
         assert_eq!(

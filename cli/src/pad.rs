@@ -10,7 +10,7 @@
 //! * `wave`: plays MODEL.md §3 wave `θ(q, t) = A (qx + b) sin(π (T0 + t + qx))` (degrees,
 //!   [`WaveModel`]; `--amplitude calm|harsh`, `--qx`) as the pad's pitch at a fixed
 //!   platform position, at `--rate-hz`, then levels the pad.
-//! * `wave --sea CONFIG.toml [--seed N]`: plays a deck's motion at sea instead (issue 21):
+//! * `wave --sea CONFIG.toml [--seed N]`: plays a deck's motion at sea instead:
 //!   the `[sea]` table of a trial configuration (a JONSWAP sea on a vessel, realised from
 //!   `--seed`, by default the one a simulated `run` of the configuration meets, from
 //!   the trial's start, with [`Deck::build`]; or its `record`), at the vessel at rest at
@@ -241,6 +241,8 @@ struct Outcome {
     sea: Option<SeaSummary>,
     /// The emulator's target after the command, centidegrees `[α, β]`.
     emulator_target_cdeg: Option<[i16; 2]>,
+    /// Every SET_TILT and NEUTRAL the emulator accepted, in order (empty without one).
+    emulator_applied: Vec<hw::emulator::Applied>,
 }
 
 fn execute(args: &PadArgs) -> Result<Outcome> {
@@ -302,10 +304,12 @@ fn execute(args: &PadArgs) -> Result<Outcome> {
             None => wave(&mut s, amplitude, qx, duration, rate_hz, &interrupt)?,
         },
     }
-    outcome.emulator_target_cdeg = s
-        .emulator
-        .as_ref()
-        .map(|e| e.with_emulator(|e| e.model().target_cdeg()));
+    if let Some(e) = &s.emulator {
+        let (target, applied) =
+            e.with_emulator(|e| (e.model().target_cdeg(), e.applied().to_vec()));
+        outcome.emulator_target_cdeg = Some(target);
+        outcome.emulator_applied = applied;
+    }
     let st = s.pad.stats();
     if st.attempts > st.requests {
         println!(
@@ -845,19 +849,24 @@ mod tests {
         }
     }
 
-    #[test]
-    fn every_subcommand_runs_against_the_emulator() {
-        run(&args(PadCommand::Ping { count: 2 })).unwrap();
-        run(&args(PadCommand::Set {
-            pitch_deg: 75.0,
-            roll_deg: -3.3,
-        }))
-        .unwrap();
-        run(&args(PadCommand::Neutral)).unwrap();
-        run(&args(PadCommand::Wave {
-            amplitude: Sea::Calm,
-            qx: 0.4,
-            duration: 0.2,
+    use hw::protocol::Request;
+
+    /// What the emulator accepted: each request with the target after it, cdeg.
+    fn accepted(o: &Outcome) -> Vec<(Request, [i16; 2])> {
+        o.emulator_applied
+            .iter()
+            .map(|a| (a.request, a.target_cdeg))
+            .collect()
+    }
+
+    /// A prescribed wave of `duration` s at 50 Hz: its SET_TILT pitches, in order, after
+    /// checking that each is roll 0 and applied unchanged (its target is the request), that
+    /// there are 1 to `⌊50 duration⌋ + 1` of them, and that NEUTRAL (target level) is last.
+    fn wave_pitches_cdeg(amplitude: Sea, qx: f64, duration: f64) -> Vec<i16> {
+        let o = execute(&args(PadCommand::Wave {
+            amplitude,
+            qx,
+            duration,
             rate_hz: 50.0,
             sea: None,
             record: None,
@@ -865,6 +874,90 @@ mod tests {
             from: None,
         }))
         .unwrap();
+        let accepted = accepted(&o);
+        let (last, sets) = accepted.split_last().unwrap();
+        assert_eq!(*last, (Request::Neutral, [0, 0]), "{accepted:?}");
+        let most = (50.0 * duration).floor() as usize + 1;
+        assert!(
+            (1..=most).contains(&sets.len()),
+            "{} SET_TILTs, at most {most}",
+            sets.len()
+        );
+        sets.iter()
+            .map(|&(request, target)| match request {
+                Request::SetTilt {
+                    pitch_cdeg,
+                    roll_cdeg: 0,
+                } if target == [pitch_cdeg, 0] => pitch_cdeg,
+                _ => panic!("not a pitch applied unchanged: {request:?} → {target:?}"),
+            })
+            .collect()
+    }
+
+    /// MODEL.md §3's wave `θ = A (qx + b) sin(π (T0 + t + qx))`, degrees, with `b = 3.5` m,
+    /// `T0 = 5` s, written out here as the reference.
+    fn theta_deg(a: f64, qx: f64, t: f64) -> f64 {
+        a * (qx + 3.5) * (std::f64::consts::PI * (5.0 + t + qx)).sin()
+    }
+
+    /// Every subcommand against the emulator, checked by what the emulator accepted: `ping`
+    /// moves nothing; `set 75° −3.3°` arrives as the driver's clamp to 60° and the nearest
+    /// 0.5° step, −3.5°; `neutral` levels; a wave's pitches follow `θ` on the 0.5° grid,
+    /// clamped to ±60°.
+    #[test]
+    fn every_subcommand_runs_against_the_emulator() {
+        let o = execute(&args(PadCommand::Ping { count: 2 })).unwrap();
+        assert_eq!(accepted(&o), []);
+        assert_eq!(o.emulator_target_cdeg, Some([0, 0]));
+
+        let o = execute(&args(PadCommand::Set {
+            pitch_deg: 75.0,
+            roll_deg: -3.3,
+        }))
+        .unwrap();
+        let sent = Request::SetTilt {
+            pitch_cdeg: 6000,
+            roll_cdeg: -350,
+        };
+        assert_eq!(accepted(&o), [(sent, [6000, -350])]);
+
+        let o = execute(&args(PadCommand::Neutral)).unwrap();
+        assert_eq!(accepted(&o), [(Request::Neutral, [0, 0])]);
+        assert_eq!(o.emulator_target_cdeg, Some([0, 0]));
+
+        // Calm (A = 2.3) at qx = 0.4 over 0.2 s: θ = 8.97° sin(π (5.4 + t)) runs from
+        // −8.53° down to −8.97° at t = 0.1 s and back, so the pad gets −8.5° or −9°,
+        // first falling, then rising.
+        let pitches = wave_pitches_cdeg(Sea::Calm, 0.4, 0.2);
+        let grid: Vec<i16> = (0..=200)
+            .map(|i| (theta_deg(2.3, 0.4, f64::from(i) * 1e-3) * 2.0).round() as i16 * 50)
+            .collect();
+        assert_eq!(
+            (grid.iter().min(), grid.iter().max()),
+            (Some(&-900), Some(&-850))
+        );
+        assert!(pitches.iter().all(|p| grid.contains(p)), "{pitches:?}");
+        let lowest = pitches.iter().position(|&p| p == -900).unwrap_or(0);
+        assert!(
+            pitches[..=lowest].windows(2).all(|w| w[1] <= w[0])
+                && pitches[lowest..].windows(2).all(|w| w[1] >= w[0]),
+            "{pitches:?}"
+        );
+
+        // Harsh (A = 8) at qx = 4.5: θ = −64° cos(π t) is beyond −60° until
+        // t = arccos(60/64)/π = 0.113 s, then rises to −51.78° at 0.2 s: the pad gets −60°
+        // first (the clamp), then a rising pitch, never below −60°, never above −52° (the
+        // grid's nearest to −51.78°).
+        let pitches = wave_pitches_cdeg(Sea::Harsh, 4.5, 0.2);
+        assert!((theta_deg(8.0, 4.5, 0.0) + 64.0).abs() < 1e-9);
+        assert_eq!(pitches[0], -6000, "{pitches:?}");
+        assert!(
+            pitches
+                .iter()
+                .all(|p| (-6000..=-5200).contains(p) && p % 50 == 0),
+            "{pitches:?}"
+        );
+        assert!(pitches.windows(2).all(|w| w[1] >= w[0]), "{pitches:?}");
     }
 
     #[test]

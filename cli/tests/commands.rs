@@ -23,6 +23,18 @@ fn temp(name: &str) -> std::path::PathBuf {
     dir.join(name)
 }
 
+/// The value of a row of `run`'s two-column table.
+fn row<'a>(table: &'a str, name: &str) -> &'a str {
+    table
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix(name)
+                .filter(|rest| rest.starts_with("  "))
+                .map(str::trim)
+        })
+        .unwrap_or_else(|| panic!("no row `{name}` in:\n{table}"))
+}
+
 #[test]
 fn run_prints_the_outcome_and_json_with_every_metric() {
     let (ok, out, err) = cli(&[
@@ -35,26 +47,90 @@ fn run_prints_the_outcome_and_json_with_every_metric() {
         "1",
     ]);
     assert!(ok, "{err}");
-    assert!(out.contains("outcome") && out.contains("Success"), "{out}");
-    let (ok, out, err) = cli(&["run", "--platform-start", "-1", "0", "--json"]);
+    assert_eq!(row(&out, "outcome"), "Success (landed on the pad)", "{out}");
+    assert_eq!(row(&out, "strategy"), "cooperative", "{out}");
+
+    // One trial as a table and as JSON: the same numbers, and those consistent with the
+    // problem (the default configuration but the platform's start).
+    let args = ["run", "--platform-start", "-1", "0"];
+    let (ok, table, err) = cli(&args);
+    assert!(ok, "{err}");
+    let (ok, out, err) = cli(&[&args[..], &["--json"]].concat());
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let f = |key: &str| {
+        v[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("`{key}` is not a number in {v}"))
+    };
+    assert_eq!(v["platform_start"][0].as_f64(), Some(-1.0));
+    assert_eq!(v["strategy"], "proposed");
+    assert_eq!(v["outcome"], "success", "{v}");
+    assert_eq!(v["success"], true);
+    assert_eq!(row(&table, "outcome"), "Success (landed on the pad)");
+    let tilt_deg = f("touchdown_tilt_deg");
+    let t_td = f("touchdown_time_secs");
+    assert_eq!(row(&table, "touchdown tilt"), format!("{tilt_deg:.2}°"));
+    assert_eq!(row(&table, "touchdown time"), format!("{t_td:.3} s"));
+    assert_eq!(
+        row(&table, "touchdown speed rel. pad"),
+        format!("{:.3} m/s", f("touchdown_speed_m_s"))
+    );
+    assert_eq!(v["aborts"], 0);
+    assert_eq!(row(&table, "descents aborted"), "0");
+    // Within the touchdown limits (MODEL.md §8) and on the pad's footprint.
+    let c = dmpc::TrialConfig::default();
+    let speed = f("touchdown_speed_m_s");
+    assert!(speed > 0.0 && speed <= c.touchdown.max_speed_m_s, "{speed}");
+    assert!(
+        tilt_deg.to_radians().tan() <= c.touchdown.friction,
+        "{tilt_deg}"
+    );
+    for i in 0..2 {
+        let x = v["touchdown_pad_m"][i].as_f64().unwrap();
+        assert!(x.abs() <= 0.5 * c.pad.side_m, "{v}");
+    }
+    // In order: landing allowed, then touchdown, which ends the trial.
+    let allowed = f("landing_allowed_secs");
+    assert!(0.0 < allowed && allowed < t_td, "{allowed} {t_td}");
+    assert_eq!(f("sim_duration_secs"), t_td);
+    // Counts: one multirotor solve (and message to the platform) every dt_m from t = 0,
+    // one platform solve (and message back) every dt_p from its start offset, before the
+    // touchdown.
+    let (dt_m, dt_p) = (c.multirotor.mpc.dt_secs, c.platform.mpc.dt_secs);
+    let n_m = (t_td / dt_m).ceil() as u64;
+    let n_p = ((t_td - c.platform.mpc.start_offset_secs) / dt_p).floor() as u64 + 1;
+    assert_eq!(v["multirotor_solves"]["count"].as_u64(), Some(n_m), "{v}");
+    assert_eq!(v["platform_solves"]["count"].as_u64(), Some(n_p), "{v}");
+    assert_eq!(v["messages_to_platform"]["sent"].as_u64(), Some(n_m), "{v}");
+    assert_eq!(
+        v["messages_to_multirotor"]["sent"].as_u64(),
+        Some(n_p),
+        "{v}"
+    );
+    for (key, name, n) in [
+        ("messages_to_platform", "messages to platform", n_m),
+        ("messages_to_multirotor", "messages to multirotor", n_p),
+    ] {
+        let dropped = v[key]["dropped"].as_u64().unwrap();
+        assert_eq!(dropped, 0, "{v}");
+        assert_eq!(row(&table, name), format!("{n} sent, 0 dropped"));
+    }
+    assert!(
+        row(&table, "multirotor solves").starts_with(&format!("{n_m} (")),
+        "{table}"
+    );
+    assert!(
+        row(&table, "platform solves").starts_with(&format!("{n_p} (")),
+        "{table}"
+    );
     for key in [
-        "outcome",
-        "touchdown_tilt_deg",
-        "touchdown_time_secs",
         "touchdown_world_m",
-        "touchdown_pad_m",
         "mean_linear_energy_j",
         "mean_rotational_energy_j",
-        "multirotor_solves",
-        "platform_solves",
-        "messages_to_platform",
     ] {
         assert!(v.get(key).is_some(), "missing {key}");
     }
-    assert_eq!(v["platform_start"][0].as_f64(), Some(-1.0));
-    assert_eq!(v["strategy"], "proposed");
 }
 
 #[test]
@@ -407,8 +483,9 @@ fn strs(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
 
-/// Issue 16, item 6: sizes that used to exhaust memory, hang or write a t = 0 instance
-/// silently are errors before anything is allocated or run.
+/// Sizes that would exhaust memory, hang or write a t = 0 instance silently are errors
+/// before anything is allocated or run: the command fails with its error alone (nothing on
+/// stdout) and writes no output.
 #[test]
 fn sizes_that_would_hang_or_exhaust_memory_are_errors_up_front() {
     let out = temp("sizes");
@@ -416,18 +493,15 @@ fn sizes_that_would_hang_or_exhaust_memory_are_errors_up_front() {
     let model = temp("sizes-model.json");
     let m = model.to_str().unwrap();
     let fails = |args: &[&str], needles: &[&str]| {
-        let t0 = std::time::Instant::now();
         let (ok, stdout, err) = cli(args);
         assert!(!ok, "{args:?} succeeded: {stdout}");
         for n in needles {
             assert!(err.contains(n), "{args:?}: `{n}` not in: {err}");
         }
         assert!(!err.contains("panicked"), "{args:?}: {err}");
-        assert!(
-            t0.elapsed().as_secs_f64() < 20.0,
-            "{args:?} took {:?}",
-            t0.elapsed()
-        );
+        assert!(err.starts_with("error: "), "{args:?}: {err}");
+        assert!(stdout.is_empty(), "{args:?} ran: {stdout}");
+        assert!(!out.exists(), "{args:?} wrote {}", out.display());
     };
     // train-gp: 10⁶ synthetic points need an 8 TB covariance matrix.
     fails(
@@ -455,6 +529,7 @@ fn sizes_that_would_hang_or_exhaust_memory_are_errors_up_front() {
         &["train-gp", "--out", m, "--csv", c, "--subsample", "2500"],
         &["--subsample", "2500 points"],
     );
+    assert!(!model.exists(), "a refused fit wrote {m}");
     let (ok, stdout, err) = cli(&[
         "train-gp",
         "--out",
@@ -517,8 +592,8 @@ fn sizes_that_would_hang_or_exhaust_memory_are_errors_up_front() {
     );
 }
 
-/// Issue 16, item 6: a solve that ends in `NumericalFailure` exits non-zero and does not
-/// report a KKT residual of 0.
+/// A solve that ends in `NumericalFailure` exits non-zero and does not report a KKT
+/// residual of 0.
 #[test]
 fn a_failed_solve_exits_non_zero_with_the_residual_it_had() {
     let file = temp("failing-instance.json");
@@ -550,7 +625,7 @@ fn a_failed_solve_exits_non_zero_with_the_residual_it_had() {
     }
 }
 
-/// Issue 19: a standard problem (format version 2) through the same `solve` and `peer`:
+/// A standard problem (format version 2) through the same `solve` and `peer`:
 /// the pendulum's stabilisation to IPOPT's objective, the peer's summary by problem and N.
 #[test]
 fn solve_and_peer_take_standard_problems() {

@@ -1,5 +1,5 @@
 //! Error messages name each cause once: a message does not repeat the source error that
-//! its chain prints after it (issue 16, item 7: "(os error 2): …(os error 2)").
+//! its chain prints after it (never "(os error 2): …(os error 2)").
 
 #![allow(clippy::unwrap_used)]
 

@@ -1,4 +1,4 @@
-//! `dmpc-cli experiment`'s output directory as a store (issue 16, item 5): a resume under
+//! `dmpc-cli experiment`'s output directory as a store: a resume under
 //! another configuration, a second process on the same directory, a record under another
 //! trial's name; and the tables of a quick look (`--starts 1`).
 

@@ -1,4 +1,4 @@
-//! ROS 2 interoperability (issue 18) against an independent implementation of rmw_zenoh's
+//! ROS 2 interoperability against an independent implementation of rmw_zenoh's
 //! wire: `tests/ros2/rmw_zenoh_peer.py` (eclipse-zenoh, zenoh-ext's serializer, rosbags'
 //! CDR and type hashes), never our code on both ends.
 //!
