@@ -33,6 +33,7 @@ pub mod mpc;
 pub mod net;
 pub mod realism;
 pub mod ros2;
+pub mod rotation;
 pub mod sea;
 pub mod seq;
 mod serde_nan;

@@ -1,4 +1,4 @@
-//! The messages between processes (issue 7): one definition per message, a compact
+//! The messages between processes: one definition per message, a compact
 //! versioned binary encoding, and their key expressions.
 //!
 //! When each agent runs in its own process (or machine), everything they exchange is one
@@ -23,7 +23,7 @@
 //! | 16..24 | sequence number, u64, +1 per message of this kind and sender in one session | |
 //! | 24..32 | stamp, f64, the sender's clock | s |
 //!
-//! Version 2 added the session (issue 16): a receiver tells a restarted sender (a new
+//! Version 2 added the session: a receiver tells a restarted sender (a new
 //! session, whose numbers start again) from a late or forged number in the running one
 //! ([`crate::seq`]), instead of guessing from the numbers alone. Version 1 messages are
 //! refused ([`WireError::Version`]); their keys (`…/v1/…`) are not even subscribed.
@@ -47,6 +47,7 @@
 //! are the receiver's to check ([`crate::channel::GoalInbox`]).
 
 use crate::channel::{AgentKind, GoalMessage};
+use crate::rotation::quaternion_norm;
 
 /// Version of the encoding written by [`Message::encode`].
 pub const WIRE_VERSION: u8 = 2;
@@ -134,37 +135,9 @@ impl Pose {
     }
 }
 
-fn quaternion_norm(q: &[f64; 4]) -> f64 {
-    q.iter().map(|v| v * v).sum::<f64>().sqrt()
-}
-
-/// The world-from-body unit quaternion `[w, x, y, z]` of the Z-Y-X Euler angles roll φ,
-/// pitch θ, yaw ψ (rad), `R = Rz(ψ) Ry(θ) Rx(φ)`: the inverse of [`roll_pitch_yaw_of`].
-#[must_use]
-pub fn quaternion_from_rpy(roll_rad: f64, pitch_rad: f64, yaw_rad: f64) -> [f64; 4] {
-    let (sr, cr) = (0.5 * roll_rad).sin_cos();
-    let (sp, cp) = (0.5 * pitch_rad).sin_cos();
-    let (sy, cy) = (0.5 * yaw_rad).sin_cos();
-    [
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ]
-}
-
-/// Roll φ (about x), pitch θ (about y) and yaw ψ (about z), rad, of a unit quaternion
-/// `[w, x, y, z]`: the Z-Y-X Euler angles of `R = Rz(ψ) Ry(θ) Rx(φ)`, the convention of
-/// the multirotor model (MODEL.md §2.1: with ψ = 0 the thrust axis is
-/// `(cos φ sin θ, −sin φ, cos φ cos θ)`). Pitch is clamped to ±90° at the singularity.
-#[must_use]
-pub fn roll_pitch_yaw_of(q: [f64; 4]) -> [f64; 3] {
-    let [w, x, y, z] = q;
-    let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
-    let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
-    let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
-    [roll, pitch, yaw]
-}
+/// The Euler angles and quaternion of a pose's orientation, in the crate's one rotation
+/// convention ([`crate::rotation`]: Hamilton, `[w, x, y, z]`, `R = R_z(ψ) R_y(θ) R_x(φ)`).
+pub use crate::rotation::{quaternion_from_rpy, roll_pitch_yaw_of};
 
 /// A command to one vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -22,9 +22,9 @@ use rerun::{
     TransformAxes3D, ViewCoordinates,
 };
 
-use super::{
-    Hull, Recorder, Scene, body_rotation, goal_distance_m, quaternion_xyzw, result_markdown,
-};
+use dmpc::rotation::{Mat3, matrix_from_rpy, quaternion_of_matrix, rot_z, to_xyzw};
+
+use super::{Hull, Recorder, Scene, goal_distance_m, result_markdown};
 
 /// The flown path is logged every this many samples (10 Hz at the 50 Hz samples). It is the
 /// whole path each time, so a 30 s recording holds about 300 × 750 points (2.7 MB) of path
@@ -103,8 +103,9 @@ fn f32s<const N: usize>(v: [f64; N]) -> [f32; N] {
     v.map(|x| x as f32)
 }
 
-fn quaternion(r: &[[f64; 3]; 3]) -> Quaternion {
-    Quaternion::from_xyzw(f32s(quaternion_xyzw(r)))
+/// rerun's quaternion (scalar last, `[x, y, z, w]`) of a rotation matrix.
+fn quaternion(r: &Mat3) -> Quaternion {
+    Quaternion::from_xyzw(f32s(to_xyzw(quaternion_of_matrix(r))))
 }
 
 /// The default layout: the 3D world on the left, the time series, the event log and the
@@ -410,7 +411,10 @@ impl RerunRecorder {
         }
         self.log(
             "world/multirotor",
-            &Transform3D::from_translation_rotation(p, quaternion(&body_rotation(m[6], m[7]))),
+            &Transform3D::from_translation_rotation(
+                p,
+                quaternion(&matrix_from_rpy(m[6], m[7], 0.0)),
+            ),
         )?;
         let [x, y, psi] = s.platform;
         let zd = self.scene.deck_height_m;
@@ -431,10 +435,7 @@ impl RerunRecorder {
         } else {
             self.log(
                 "world/carrier",
-                &Transform3D::from_translation_rotation(
-                    f32s([x, y, 0.0]),
-                    quaternion(&body_rotation_yaw(psi)),
-                ),
+                &Transform3D::from_translation_rotation(f32s([x, y, 0.0]), quaternion(&rot_z(psi))),
             )?;
         }
         self.log("world/pad", &pad_pose)?;
@@ -580,12 +581,6 @@ impl RerunRecorder {
             &TextDocument::from_markdown(result_markdown(result)),
         )
     }
-}
-
-/// `R_z(ψ)`, row-major.
-fn body_rotation_yaw(psi: f64) -> [[f64; 3]; 3] {
-    let (s, c) = psi.sin_cos();
-    [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
 }
 
 impl TrialObserver for RerunRecorder {

@@ -2,6 +2,13 @@
 //! in the carrier's frame. A command is clamped to the range and quantised to the
 //! resolution; the pad then moves toward it no faster than the rate limit. The tilt angle
 //! is `φ_tilt = arccos(cos α cos β)` (paper eq. tilt).
+//!
+//! The pad's plane ([`PadPlane`]) is rotated by `R = R_z(ψ) R_y(α) R_x(β)` (carrier heading
+//! ψ, then pitch α, then roll β; the crate's one convention, [`crate::rotation`]), so its
+//! unit normal is `n = R e_z = (cψ sα cβ + sψ sβ, sψ sα cβ − cψ sβ, cα cβ)` and a point
+//! `l` of the pad's frame is `c + R l` in the world.
+
+use crate::rotation::{Mat3, mat_t_vec, matrix_from_rpy};
 
 /// Limits and size of the pad.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -97,18 +104,12 @@ pub struct PadPlane {
 }
 
 impl PadPlane {
-    /// Rotation `R = R_z(ψ) R_y(α) R_x(β)` (columns are the pad's axes in the world).
+    /// Rotation `R = R_z(ψ) R_y(α) R_x(β)` (columns are the pad's axes in the world): the
+    /// crate's Euler convention ([`crate::rotation::matrix_from_rpy`]) with roll β,
+    /// pitch α and yaw ψ.
     #[must_use]
-    pub fn rotation(&self) -> [[f64; 3]; 3] {
-        let (sp, cp) = self.heading_rad.sin_cos();
-        let (sa, ca) = self.attitude[0].sin_cos();
-        let (sb, cb) = self.attitude[1].sin_cos();
-        // R_z R_y R_x, row-major.
-        [
-            [cp * ca, cp * sa * sb - sp * cb, cp * sa * cb + sp * sb],
-            [sp * ca, sp * sa * sb + cp * cb, sp * sa * cb - cp * sb],
-            [-sa, ca * sb, ca * cb],
-        ]
+    pub fn rotation(&self) -> Mat3 {
+        matrix_from_rpy(self.attitude[1], self.attitude[0], self.heading_rad)
     }
 
     /// Height of the surface below/above the world point `(x, y)`, m.
@@ -137,13 +138,8 @@ impl PadPlane {
     /// Coordinates of the world point `p` in the pad's frame (`Rᵀ(p − c)`), m.
     #[must_use]
     pub fn to_pad_frame(&self, p: [f64; 3]) -> [f64; 3] {
-        let r = self.rotation();
-        let d = [
-            p[0] - self.centre[0],
-            p[1] - self.centre[1],
-            p[2] - self.centre[2],
-        ];
-        [0, 1, 2].map(|j| r[0][j] * d[0] + r[1][j] * d[1] + r[2][j] * d[2])
+        let d = [0, 1, 2].map(|i| p[i] - self.centre[i]);
+        mat_t_vec(&self.rotation(), d)
     }
 }
 
@@ -186,6 +182,40 @@ mod tests {
             a = pad.step(a, cmd, 1e-3);
         }
         assert!((a[0] - 45f64.to_radians()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_plane_turns_by_heading_then_pitch_then_roll() {
+        use crate::rotation::{
+            mat_mul, matrix_of_quaternion, quaternion_of_matrix, rot_x, rot_y, rot_z,
+        };
+        for (psi, a, b) in [
+            (0.3, -0.4, 0.2),
+            (3.0, 0.1, -0.05),
+            (-2.5, 1.0, 0.9),
+            (0.0, 0.0, 3.1),
+        ] {
+            let plane = PadPlane {
+                centre: [0.0, 0.0, 1.0],
+                heading_rad: psi,
+                attitude: [a, b],
+            };
+            let r = plane.rotation();
+            let want = mat_mul(&rot_z(psi), &mat_mul(&rot_y(a), &rot_x(b)));
+            let back = matrix_of_quaternion(quaternion_of_matrix(&r));
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((r[i][j] - want[i][j]).abs() < 1e-15, "{psi} {a} {b}");
+                    assert!((back[i][j] - r[i][j]).abs() < 1e-14, "{psi} {a} {b}");
+                }
+            }
+            // The normal in the module docs.
+            let (sp, cp) = f64::sin_cos(psi);
+            let (sa, ca) = f64::sin_cos(a);
+            let (sb, cb) = f64::sin_cos(b);
+            let n = [cp * sa * cb + sp * sb, sp * sa * cb - cp * sb, ca * cb];
+            assert!((0..3).all(|i| (plane.normal()[i] - n[i]).abs() < 1e-15));
+        }
     }
 
     #[test]

@@ -23,6 +23,7 @@
 //! frame: `linear.x = v`, `angular.z = ω`, the rest zero. The test fixtures come from an
 //! independent serialiser (rosbags; `dmpc/fixtures/make_ros2_cdr.py`).
 
+use crate::rotation::{from_xyzw, quaternion_norm, to_xyzw};
 use crate::wire::{Command, Pose, Vehicle, WireError};
 
 /// Little-endian CDR encapsulation header.
@@ -116,7 +117,7 @@ impl PoseStamped {
         check_finite("PoseStamped.pose.position", &self.position_m)?;
         let q = self.orientation_xyzw;
         check_finite("PoseStamped.pose.orientation", &q)?;
-        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let norm = quaternion_norm(&q);
         if (norm - 1.0).abs() > 0.01 {
             return Err(WireError::Invalid {
                 field: "PoseStamped.pose.orientation (norm)",
@@ -133,13 +134,12 @@ impl PoseStamped {
     #[must_use]
     pub fn from_pose(pose: &Pose, t_secs: f64, frame_id: &str) -> Self {
         let (sec, nanosec) = stamp(t_secs);
-        let [w, x, y, z] = pose.orientation_wxyz;
         PoseStamped {
             sec,
             nanosec,
             frame_id: frame_id.to_owned(),
             position_m: pose.position_m,
-            orientation_xyzw: [x, y, z, w],
+            orientation_xyzw: to_xyzw(pose.orientation_wxyz),
         }
     }
 
@@ -147,13 +147,12 @@ impl PoseStamped {
     /// no velocity: `velocity_mps` is zero, for the receiver to estimate.
     #[must_use]
     pub fn to_pose(&self, vehicle: Vehicle) -> (f64, Pose) {
-        let [x, y, z, w] = self.orientation_xyzw;
         (
             f64::from(self.sec) + 1e-9 * f64::from(self.nanosec),
             Pose {
                 vehicle,
                 position_m: self.position_m,
-                orientation_wxyz: [w, x, y, z],
+                orientation_wxyz: from_xyzw(self.orientation_xyzw),
                 velocity_mps: [0.0; 3],
             },
         )
