@@ -484,10 +484,11 @@ fn with_the_platform_gone_the_multirotor_lands_in_place_or_returns_as_configured
             }
             _ => {
                 // Back over the start (0, 0), until the time limit, at the agent's holding
-                // altitude: over this deck (the harsh wave tilts it by up to 21.5° there)
-                // the feet clear the pad's raised edge, `z − l_f − (z_d + ½ s sin φ)`
-                // with the pad's tilt φ of each trace row, by about c_d = 0.1 m (0.113 m
-                // measured; z_d + h_d + 0.02 = 1.18 m would leave 0.058 m).
+                // altitude: over this deck (the harsh wave tilts it by 21.5° to 27° in the
+                // rows judged) the feet clear the pad's raised edge, `z − l_f − (z_d + ½ s
+                // sin φ)` with the pad's tilt φ of each trace row, by about c_d = 0.1 m
+                // (0.094 m to 0.113 m measured; z_d + h_d + 0.02 = 1.18 m leaves 0.037 m
+                // to 0.058 m).
                 assert_eq!(r["outcome"], "timed-out", "{r}");
                 let p = last["multirotor_m"].as_array().unwrap();
                 let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
