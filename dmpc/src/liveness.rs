@@ -1,11 +1,11 @@
-//! Which other nodes are alive, judged on this node's own clock (issue 7).
+//! Which other nodes are alive, judged on this node's own clock.
 //!
 //! Machines' clocks are not assumed equal: a message's stamp is never compared with the
 //! local clock. A peer is *heard* when any of its messages arrives, at the local arrival
 //! time, and *lost* when nothing has arrived for longer than the timeout. Heartbeats
 //! ([`Payload::Heartbeat`]) carry the peer's role and state. A peer has *rejoined* when
 //! it is heard again after being lost, or when its messages carry another session
-//! (the random number drawn once per run of a node, in every message's header: issue 16)
+//! (the random number drawn once per run of a node, in every message's header)
 //! than before: it restarted. Late, duplicated and replayed messages never reach this
 //! far: the transport's inbox refuses numbers its stream has passed ([`crate::seq`]).
 

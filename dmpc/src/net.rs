@@ -1,4 +1,4 @@
-//! The inter-process transport (issue 7): [`crate::wire`] messages over zenoh, behind the
+//! The inter-process transport: [`crate::wire`] messages over zenoh, behind the
 //! same [`Channel`] interface the simulator's in-process link implements.
 //!
 //! A [`Node`] is one zenoh session in peer mode with the endpoints it listens on and

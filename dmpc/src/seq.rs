@@ -1,4 +1,4 @@
-//! Which sequence numbers a receiver takes from one stream (issue 16).
+//! Which sequence numbers a receiver takes from one stream.
 //!
 //! Every message carries its sender's *session* (a random number drawn once per run of
 //! the sending node) and a sequence number, +1 per message of its topic in that session
@@ -201,7 +201,7 @@ mod tests {
         let mut w = SeqWindow::new();
         assert_eq!(w.offer(S, 300), Ok(SeqAccepted::FirstContact));
         assert_eq!(w.offer(S, 301), Ok(SeqAccepted::Next));
-        // The forgery of issue 16: the sender's own session, number 2^63.
+        // A forgery: the sender's own session, number 2^63.
         assert_eq!(
             w.offer(S, 1 << 63),
             Err(SeqRejection::BeyondWindow {
