@@ -302,10 +302,10 @@ fn a_schedule_off_the_loops_periods_is_refused_naming_the_field() {
 fn in_real_time_the_hardware_node_and_agents_land_close_to_the_in_process_dry_run() {
     let _one = serial();
     // Against the wall clock the agents step on their own clocks and the node uses the
-    // newest commands: close to, not bit for bit, the in-process run (measured in 20 runs:
-    // touchdown 3.68 s against 3.70 s, tilt 0.5° as in-process, 0.372-0.379 m/s against
-    // 0.371 m/s; before each period waited for its own pose, 0.30-0.55 m/s).
+    // newest commands: close to, not bit for bit, the in-process run (touchdown 3.68 s
+    // against 3.70 s, tilt 0.5° as in-process, 0.31-0.38 m/s against 0.37 m/s).
     let local = in_process_dry_run();
+    // The dry run's touchdown limits (it keeps the defaults).
     let limits = dmpc::config::TouchdownConfig::default();
     // The longest command age the node allows (0.4 s, default 0.1 s): this test is about
     // where the landing ends, and on a loaded 2-core machine a command can arrive a few
