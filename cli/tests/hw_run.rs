@@ -188,12 +188,9 @@ fn assert_left_safe(s: &Setup, result: &HwTrialResult) {
 fn whole_landing_through_the_hardware_traits_stays_within_limits() {
     let config = config("");
     let mut s = setup("landing", &config, None);
-    let t0 = std::time::Instant::now();
     let flag = s.flag.clone();
     let r = run_hw_trial(&config, &MapChoice::Oracle, &mut s.rig, &flag).unwrap();
-    let wall = t0.elapsed();
     eprintln!("{}", dmpc_cli::hwrun::table(&r));
-    eprintln!("wall time {wall:?} for {:.2} s of trial", r.duration_secs);
     assert_eq!(r.end, RunEnd::Landed, "{r:?}");
     let td = r.touchdown.as_ref().unwrap();
     assert!(td.outcome.is_success(), "{td:?}");
@@ -236,7 +233,58 @@ fn whole_landing_through_the_hardware_traits_stays_within_limits() {
     assert!(max_cmd > 200, "the pad never tilted beyond 2°");
     assert_within_limits(&config, &s);
     assert_left_safe(&s, &r);
-    assert!(wall.as_secs_f64() < 15.0, "{wall:?}");
+    assert_lockstep(&config, &s, &r);
+}
+
+/// The loop ran on the world's clock in lockstep: every period advanced the world by
+/// exactly one control period (no late period on a simulated clock), one trace entry and
+/// one multirotor solve per trial period up to the touchdown's;
+/// and the world received every setpoint, ground and pad command the host counted.
+fn assert_lockstep(config: &HwTrialConfig, s: &Setup, r: &HwTrialResult) {
+    let dt = config.hw.control_period_secs;
+    assert_eq!(r.sent.overruns, 0, "{:?}", r.sent);
+    let trace = s.trace.borrow();
+    let steps: Vec<f64> = trace.windows(2).map(|w| w[1].0 - w[0].0).collect();
+    assert!(
+        steps.iter().all(|step| (step - dt).abs() < 1e-9),
+        "not one period of {dt} s per step: {steps:?}"
+    );
+    let td = r.touchdown.as_ref().unwrap();
+    let periods = (td.trial_time_secs / dt).round() as usize;
+    assert!(
+        (td.trial_time_secs - periods as f64 * dt).abs() < 1e-9,
+        "{td:?}"
+    );
+    assert_eq!(r.multirotor_solves.count, periods, "{r:?}");
+    // Pre-flight's one wait for the first poses, then one sleep per trial period before
+    // the touchdown's, which ends the loop.
+    assert_eq!(trace.len(), periods + 1, "{r:?}");
+    drop(trace);
+    let w = s.world.borrow();
+    assert_eq!(
+        w.log.setpoints.len() as u64,
+        r.sent.setpoints,
+        "{:?}",
+        r.sent
+    );
+    // Pre-flight stops the carrier and levels the pad once each, before the loop counts
+    // its commands.
+    assert_eq!(w.log.ground.first().map(|c| c.1), Some([0.0, 0.0]));
+    assert_eq!(
+        w.log.ground.len() as u64,
+        r.sent.ground_commands + 1,
+        "{:?}",
+        r.sent
+    );
+    drop(w);
+    let applied = s.emu.with_emulator(|e| e.applied().to_vec());
+    assert_eq!(applied.first().map(|a| a.request), Some(Request::Neutral));
+    assert_eq!(
+        applied.len() as u64,
+        r.sent.pad_commands + 1,
+        "{:?}",
+        r.sent
+    );
 }
 
 #[test]
@@ -446,7 +494,7 @@ fn config_errors_name_the_field() {
         ),
         ("[hw.geofence]\nz = [0.0, 1.0]\n", "multirotor.start_m"),
         ("[multirotor]\nhorizn = 3\n", "horizn"),
-        // ROS 2 (issue 18): names as ROS checks them, each naming its key.
+        // ROS 2: names as ROS checks them, each naming its key.
         (
             "[hw]\nground = \"sim\"\n[hw.pose]\nsource = \"ros2\"\n",
             "hw.ground`: crazyflie = \"sim\" with pose.source = \"ros2\" is the ROS 2 dry run",
@@ -517,6 +565,10 @@ fn config_errors_name_the_field() {
     }
 }
 
+/// `run --hw configs/hw-dry-run.toml --emulate-pad --json` as the command line parses and
+/// runs it: the trial lands on the pad, descending (speed relative to the pad `v > 0`) no
+/// faster than `touchdown.max_speed_m_s`, at a tilt with `tan φ_tilt ≤ μ_s`, inside the
+/// pad's footprint `|x|, |y| ≤ s/2`, without an abort.
 #[test]
 fn the_cli_dry_run_lands() {
     let cli = <dmpc_cli::Cli as clap::Parser>::parse_from([
@@ -527,7 +579,47 @@ fn the_cli_dry_run_lands() {
         "--emulate-pad",
         "--json",
     ]);
-    dmpc_cli::run(cli).unwrap();
+    let dmpc_cli::Command::Run(args) = cli.command else {
+        panic!("not `run`: {cli:?}");
+    };
+    let config = dmpc_cli::hwrun::cli_config(&args).unwrap().unwrap();
+    let r = dmpc_cli::hwrun::run_local(&config, &args).unwrap();
+    assert_eq!(r.end, RunEnd::Landed, "{r:?}");
+    assert!(r.abort.is_none(), "{:?}", r.abort);
+    let td = r.touchdown.as_ref().unwrap();
+    let limits = &config.trial.touchdown;
+    assert!(
+        td.speed_m_s > 0.0 && td.speed_m_s <= limits.max_speed_m_s,
+        "touchdown speed {} m/s, limit {} m/s",
+        td.speed_m_s,
+        limits.max_speed_m_s
+    );
+    assert!(
+        td.tilt_deg.to_radians().tan() <= limits.friction,
+        "touchdown tilt {}°, friction {}",
+        td.tilt_deg,
+        limits.friction
+    );
+    let half_side = 0.5 * config.trial.pad.side_m;
+    assert!(
+        td.pad_m.iter().all(|c| c.abs() <= half_side),
+        "touchdown at {:?} m, pad half side {half_side} m",
+        td.pad_m
+    );
+    assert_eq!(td.outcome, dmpc::sim::Outcome::Success, "{td:?}");
+    // In order: the trial's start (no take-off: the configuration starts in the air),
+    // landing allowed, the touchdown, and the run ends in the touchdown's period.
+    assert_eq!(r.trial_start_secs, 0.0, "{r:?}");
+    let allowed = r.landing_allowed_secs.unwrap();
+    assert!(0.0 < allowed && allowed < td.trial_time_secs, "{r:?}");
+    assert!(
+        (r.duration_secs - r.trial_start_secs - td.trial_time_secs).abs() < 1e-9,
+        "{r:?}"
+    );
+    // One multirotor solve per control period of the trial, before the touchdown's.
+    let periods = (td.trial_time_secs / config.hw.control_period_secs).round() as usize;
+    assert_eq!(r.multirotor_solves.count, periods, "{r:?}");
+    assert_eq!(r.sent.overruns, 0, "{:?}", r.sent);
 }
 
 #[test]
@@ -589,10 +681,8 @@ fn a_pad_unplugged_mid_approach_aborts_and_the_firmware_levels_it() {
         .actions
         .push((1.0, Box::new(move || emu.unplug().unwrap())));
     let flag = s.flag.clone();
-    let t0 = std::time::Instant::now();
     let r = run_hw_trial(&config, &MapChoice::Oracle, &mut s.rig, &flag).unwrap();
     eprintln!("{}", dmpc_cli::hwrun::table(&r));
-    eprintln!("wall time {:?}", t0.elapsed());
     assert_eq!(r.end, RunEnd::AbortedLanded, "{r:?}");
     let a = r.abort.as_ref().unwrap();
     assert!(matches!(a.reason, Fault::PadLink { .. }), "{a:?}");
