@@ -136,6 +136,21 @@ pub struct EvalError {
     pub what: &'static str,
 }
 
+/// A state handed to a discretiser ([`crate::discretize::rk4_step_slice`]) that does not
+/// have the model's length.
+#[derive(Debug, Clone, Copy, Error, PartialEq, Eq)]
+#[error(
+    "a step of a {expected}-state model got a state of length {state} and x_next of length {next}"
+)]
+pub struct StateLengthError {
+    /// Length of the state `x`.
+    pub state: usize,
+    /// Length of the output `x_next`.
+    pub next: usize,
+    /// The model's state dimension `N` (both must equal it).
+    pub expected: usize,
+}
+
 /// Everything that can stop a solve before it starts, or make it impossible.
 #[derive(Debug, Clone, Error, PartialEq)]
 pub enum SolveError {

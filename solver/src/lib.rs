@@ -39,7 +39,7 @@ pub mod standard;
 pub mod status;
 
 pub use autodiff::AutoDiff;
-pub use error::{EvalError, ProblemError, SettingsError, SolveError, VarKind};
+pub use error::{EvalError, ProblemError, SettingsError, SolveError, StateLengthError, VarKind};
 pub use functions::{HessianRequest, OcpFunctions, Stage, StageEval};
 pub use observer::{IterationStats, NoObserver, Observer};
 pub use problem::{Bounds, OcpDims, OcpModel, Scalar};

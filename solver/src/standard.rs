@@ -13,28 +13,35 @@
 //! exact; the dynamics are `rk4_steps` explicit RK4 steps of `h = δ / rk4_steps` per
 //! shooting interval `δ`, the input held.
 
-use crate::discretize::rk4_step_n;
+use crate::discretize::rk4_step;
 use crate::problem::{Bounds, OcpDims, OcpModel, Scalar};
 
-/// `rk4_steps` RK4 steps of `h = dt_secs / rk4_steps` of `ẋ = f(x)` from `x` into `x_next`
-/// (`x.len() ≤ CAP`; zero steps copy `x`).
-fn rk4_substeps<T: Scalar, const CAP: usize>(
+/// `max(rk4_steps, 1)` RK4 steps of `h = dt_secs / max(rk4_steps, 1)` of `ẋ = f(x)` from
+/// `x` into `x_next`, for a model of `N` states. Slices of another length (which the solver
+/// never passes: it sizes them by [`OcpDims::nx`]) have no next state: `x_next` is all NaN,
+/// which the solver reports as a failed evaluation.
+fn rk4_substeps<T: Scalar, const N: usize>(
     x: &[T],
     dt_secs: f64,
     rk4_steps: usize,
     mut f: impl FnMut(&[T], &mut [T]),
     x_next: &mut [T],
 ) {
-    let n = x.len().min(CAP);
+    let (Ok(x), Ok(out)) = (
+        <&[T; N]>::try_from(x),
+        <&mut [T; N]>::try_from(&mut *x_next),
+    ) else {
+        x_next.fill(T::from(f64::NAN));
+        return;
+    };
     let h = dt_secs / rk4_steps.max(1) as f64;
-    let mut cur = [T::zero(); CAP];
-    cur[..n].copy_from_slice(&x[..n]);
+    let mut cur = *x;
     for _ in 0..rk4_steps.max(1) {
-        let mut next = [T::zero(); CAP];
-        rk4_step_n::<T, CAP>(&cur[..n], h, &mut f, &mut next[..n]);
+        let mut next = [T::zero(); N];
+        rk4_step(&cur, h, &mut f, &mut next);
         cur = next;
     }
-    x_next[..n].copy_from_slice(&cur[..n]);
+    *out = cur;
 }
 
 /// `r_i = √(2 w_i) (v_i − ref_i)`, the least-squares form of `‖v − ref‖²_w`.

@@ -4,7 +4,7 @@
 #![warn(missing_docs)]
 
 use dmpc::models::Unicycle;
-use solver::discretize::rk4_step;
+use solver::discretize::rk4_step_or_nan;
 use solver::{Bounds, OcpDims, OcpModel, Scalar};
 
 /// Cart-pole swing-up. State `[s, θ, ṡ, θ̇]` with `θ = 0` hanging down and `θ = π`
@@ -90,7 +90,7 @@ impl OcpModel for CartPole {
         _th: &[f64],
         xn: &mut [T],
     ) {
-        rk4_step(x, self.dt_secs, |x, xd| self.xdot(x, u, xd), xn);
+        rk4_step_or_nan::<T, 4>(x, self.dt_secs, |x, xd| self.xdot(x, u, xd), xn);
     }
 
     fn stage_residual<T: Scalar>(

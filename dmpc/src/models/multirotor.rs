@@ -13,7 +13,7 @@
 //! ```
 
 use solver::Scalar;
-use solver::discretize::rk4_step;
+use solver::discretize::rk4_step_or_nan;
 
 use super::GRAVITY;
 
@@ -89,7 +89,7 @@ impl Multirotor {
 
     /// One RK4 step of length `dt_secs` with the input held.
     pub fn step<T: Scalar>(&self, x: &[T], u: &[T], dt_secs: f64, x_next: &mut [T]) {
-        rk4_step(x, dt_secs, |x, xd| self.xdot(x, u, xd), x_next);
+        rk4_step_or_nan::<T, NX>(x, dt_secs, |x, xd| self.xdot(x, u, xd), x_next);
     }
 
     /// [`Self::step`] in `f64` with its exact Jacobian by hand: writes `x_next` (the same

@@ -2,7 +2,7 @@
 //! `ṗx = v cosψ`, `ṗy = v sinψ`, `ψ̇ = ω`.
 
 use solver::Scalar;
-use solver::discretize::rk4_step;
+use solver::discretize::rk4_step_or_nan;
 
 /// State dimension.
 pub const NX: usize = 3;
@@ -44,7 +44,7 @@ impl Unicycle {
 
     /// One RK4 step with the input held.
     pub fn step<T: Scalar>(&self, x: &[T], u: &[T], dt_secs: f64, x_next: &mut [T]) {
-        rk4_step(x, dt_secs, |x, xd| self.xdot(x, u, xd), x_next);
+        rk4_step_or_nan::<T, NX>(x, dt_secs, |x, xd| self.xdot(x, u, xd), x_next);
     }
 
     /// One RK4 step ([`Self::step`]) in closed form, with its Jacobian.
@@ -166,7 +166,7 @@ impl Unicycle {
 }
 
 /// Sines and cosines of the heading at RK4's distinct stage points `ψ`, `ψ + hω/2`,
-/// `ψ + hω` (computed as [`rk4_step`] computes them).
+/// `ψ + hω` (computed as [`solver::discretize::rk4_step`] computes them).
 struct StagePoints {
     c: [f64; 3],
     s: [f64; 3],

@@ -48,7 +48,7 @@
 //! which entries are kept and which are left out.
 
 use solver::Scalar;
-use solver::discretize::rk4_step;
+use solver::discretize::rk4_step_or_nan;
 
 /// State dimension.
 pub const NX: usize = 6;
@@ -408,7 +408,7 @@ impl Usv {
 
     /// One RK4 step with the input held.
     pub fn step<T: Scalar>(&self, x: &[T], tau: &[T], dt_secs: f64, x_next: &mut [T]) {
-        rk4_step(x, dt_secs, |x, xd| self.xdot(x, tau, xd), x_next);
+        rk4_step_or_nan::<T, NX>(x, dt_secs, |x, xd| self.xdot(x, tau, xd), x_next);
     }
 
     /// Kinetic energy `½ νᵀ M ν` (rigid body and added mass), J.
@@ -458,6 +458,7 @@ fn abs_times<T: Scalar>(a: T) -> T {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use solver::discretize::rk4_step;
 
     type Mat = [[f64; 3]; 3];
 
