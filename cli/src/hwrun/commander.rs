@@ -233,3 +233,60 @@ fn count_failure(n: u32, source: CommandSource) -> u32 {
         n.saturating_add(1)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failures_count_up_until_a_solve_resets_them() {
+        assert_eq!(count_failure(3, CommandSource::Solver), 0);
+        assert_eq!(count_failure(3, CommandSource::PreviousPlan), 4);
+        assert_eq!(count_failure(0, CommandSource::SafeAction), 1);
+        assert_eq!(count_failure(u32::MAX, CommandSource::SafeAction), u32::MAX);
+    }
+
+    /// The trial periods `k < n` in which the platform stepped (the carrier got a command).
+    fn platform_periods(agents: &mut LocalAgents, config: &HwTrialConfig, n: u64) -> Vec<u64> {
+        let tc = &config.trial;
+        let mut x_m = [0.0; MR_NX];
+        x_m[..3].copy_from_slice(&tc.multirotor.start_m);
+        let x_s = tc.platform.start;
+        let body = |p: [f64; 3]| Measured {
+            position_m: p,
+            orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
+            velocity_mps: [0.0; 3],
+        };
+        let period = config.hw.control_period_secs;
+        (0..n)
+            .filter(|&k| {
+                let t = period * (k + 1) as f64;
+                let p = TrialPeriod {
+                    k,
+                    now: t,
+                    t,
+                    t_wave: t,
+                    x_m: &x_m,
+                    x_s: &x_s,
+                    bodies: [body(tc.multirotor.start_m), body([x_s[0], x_s[1], 1.0])],
+                };
+                agents.trial_period(&p).u_s.is_some()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_platform_steps_every_round_one_over_its_rate_times_the_period() {
+        // 10 Hz and 20 ms: n_p = round(1 / (10 · 0.02)) = 5, first in period 0.
+        let config = HwTrialConfig::from_toml("").unwrap();
+        let mut agents = LocalAgents::new(&config, &MapChoice::Oracle).unwrap();
+        assert_eq!(platform_periods(&mut agents, &config, 11), [0, 5, 10]);
+        // 8 Hz: 1 / (8 · 0.02) = 6.25 → every 6 periods.
+        let config = HwTrialConfig::from_toml("[platform.mpc]\nrate_hz = 8.0\n").unwrap();
+        let mut agents = LocalAgents::new(&config, &MapChoice::Oracle).unwrap();
+        assert_eq!(platform_periods(&mut agents, &config, 13), [0, 6, 12]);
+        let summary = agents.finish(0.0);
+        assert_eq!(summary.platform_solves.count, 3);
+        assert_eq!(summary.multirotor_solves.count, 13);
+    }
+}

@@ -312,3 +312,36 @@ pub struct HwTrialResult {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ros2: Option<super::ros2_summary::Ros2Summary>,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_infinite_age_is_null_in_json_and_infinite_again_when_read() {
+        let f = Fault::StalePose {
+            body: "carrier".into(),
+            age_secs: f64::INFINITY,
+        };
+        let json = serde_json::to_string(&f).unwrap();
+        assert_eq!(
+            json,
+            r#"{"kind":"stale-pose","body":"carrier","age_secs":null}"#
+        );
+        let back: Fault = serde_json::from_str(&json).unwrap();
+        assert!(
+            matches!(back, Fault::StalePose { age_secs, .. } if age_secs.is_infinite()),
+            "{back:?}"
+        );
+        let lost = Fault::AgentLost {
+            agent: "platform".into(),
+            silent_secs: 0.25,
+        };
+        let json = serde_json::to_string(&lost).unwrap();
+        assert_eq!(
+            json,
+            r#"{"kind":"agent-lost","agent":"platform","silent_secs":0.25}"#
+        );
+        assert_eq!(serde_json::from_str::<Fault>(&json).unwrap(), lost);
+    }
+}
