@@ -1,4 +1,4 @@
-//! How old the other agent's goal is, and whether to act on it (issue 16, item 2).
+//! How old the other agent's goal is, and whether to act on it (MODEL.md §6, step 6).
 //!
 //! A goal message is stamped by its sender (`stamp_secs`). Its age at use,
 //! `a = t_now − t_stamp`, is the sum of two parts that mean different things:
@@ -10,8 +10,8 @@
 //!
 //! A single limit on `a` (0.5 s) mixes them: at a steady 0.42 s latency the age
 //! of the platform's goal runs through 0.42-0.54 s with every 0.1 s message, so the goal
-//! turned stale for 20 ms of every 100 and every descent was aborted (a livelock of
-//! 150-180 aborts). A goal is **fresh** here when `s ≤ s_max` (the silence limit,
+//! would turn stale for 20 ms of every 100 and abort every descent (docs/DECISIONS.md has
+//! the measurement). A goal is **fresh** here when `s ≤ s_max` (the silence limit,
 //! `multirotor.stale_after_secs`) and `d ≤ d_max` (`multirotor.max_goal_delay_secs`), so a
 //! constant latency up to `d_max` is tolerated and an outage is still caught after `s_max`.
 //! [`PeerGoal`] keeps the newest goal and when it was first seen.
@@ -148,8 +148,8 @@ impl PeerGoal {
     /// The newest goal's `[x, y]`, held as it is until the next (`None` before any).
     ///
     /// Not extrapolated: moving each other's goals on by their velocities from the last
-    /// two messages on both agents destabilised the delayed consensus (at 0.42 s latency
-    /// landing was never allowed and 6 of 10 trials crashed into the deck; docs/DECISIONS.md).
+    /// two messages on both agents destabilises the delayed consensus (measured at 0.42 s
+    /// latency in docs/DECISIONS.md).
     #[must_use]
     pub fn goal_xy(&self) -> Option<[f64; 2]> {
         self.newest.map(|n| [n.goal[0], n.goal[1]])

@@ -581,7 +581,11 @@ impl MultirotorAgent {
     }
 
     /// One period at trial time `now_secs` with the wave clock `t_wave_secs` and the
-    /// measured state.
+    /// measured state `[x, y, z, v_x, v_y, v_z, φ, θ]`: the gate's prediction at the
+    /// platform's goal, the holding altitude, abort or latch, the OCP's parameters
+    /// (`z_c`, `c_tilt = λ_u N ū` in the descent), the goal's trust region and the solve or
+    /// its fallback, in the order of the module's doc. A non-finite measurement fails the
+    /// solve (the fallback acts).
     pub fn step(
         &mut self,
         now_secs: f64,
@@ -729,7 +733,7 @@ impl MultirotorAgent {
     }
 
     /// The goal's box for this solve: the arena, and the goal altitude's trust region
-    /// (MODEL.md §6 step 3) `|g_z − g_z,prev| ≤ Δz_g` above the deck's floor; during a descent
+    /// (MODEL.md §6 step 4) `|g_z − g_z,prev| ≤ Δz_g` above the deck's floor; during a descent
     /// with `gate.cap_at_holding`, no higher than the holding altitude above the deck `z_d`.
     fn goal_box(&self, descending: bool, z_d: f64) -> ([f64; 3], [f64; 3]) {
         let cfg = &self.config;
