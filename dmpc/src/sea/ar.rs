@@ -883,14 +883,14 @@ pub(super) mod tests {
         out
     }
 
-    /// `Σ_{j<h} ψ_j²` of the test AR(2) process from the closed form of its MA(∞) weights,
+    /// `Σ_{j<h} ψ_j²` of the AR(2) process with complex poles `r e^{±iθ}`
+    /// (`φ = [2 r cos θ, −r²]`) from the closed form of its MA(∞) weights,
     /// `ψ_j = r^j sin((j + 1) θ) / sin θ` (the impulse response of a second-order difference
-    /// equation with complex poles `r e^{±iθ}`; Box, Jenkins and Reinsel, sec. 3.2.4).
-    fn ar2_psi_sq_sum(h: usize) -> f64 {
+    /// equation; Box, Jenkins and Reinsel, sec. 3.2.4).
+    fn ar2_psi_sq_sum(r: f64, theta: f64, h: usize) -> f64 {
         (0..h)
             .map(|j| {
-                let psi =
-                    AR2_R.powi(j as i32) * ((j + 1) as f64 * AR2_THETA).sin() / AR2_THETA.sin();
+                let psi = r.powi(j as i32) * ((j + 1) as f64 * theta).sin() / theta.sin();
                 psi * psi
             })
             .sum()
@@ -1006,6 +1006,16 @@ pub(super) mod tests {
                 assert!((phi[i] - a[i]).abs() < 4.0 * se, "φ_{} = {}", i + 1, phi[i]);
             }
             assert!((s2 / (sigma * sigma) - 1.0).abs() < 0.10);
+            // The forecast variance of the fitted model against the closed form of its ψ_j
+            // (its poles r e^{±iθ} from φ_1 = 2 r cos θ, φ_2 = −r²).
+            let r = (-phi[1]).sqrt();
+            let theta = (phi[0] / (2.0 * r)).acos();
+            let fpe = pred.prediction_variance().unwrap();
+            for h in [1, 2, 5, 10, 50] {
+                let v = pred.forecast(h).unwrap().variance / fpe;
+                let closed = ar2_psi_sq_sum(r, theta, h);
+                assert!((v / closed - 1.0).abs() < 1e-12, "h = {h}: {v} vs {closed}");
+            }
         }
     }
 
@@ -1041,7 +1051,7 @@ pub(super) mod tests {
             }
             for (j, &h) in hs.iter().enumerate() {
                 let empirical = sq[j] / count as f64;
-                let theory = sigma * sigma * ar2_psi_sq_sum(h);
+                let theory = sigma * sigma * ar2_psi_sq_sum(AR2_R, AR2_THETA, h);
                 let ratio = empirical / theory;
                 let coverage = covered[j] as f64 / count as f64;
                 println!(
