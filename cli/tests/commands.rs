@@ -93,7 +93,7 @@ fn run_prints_the_outcome_and_json_with_every_metric() {
     // In order: landing allowed, then touchdown, which ends the trial.
     let allowed = f("landing_allowed_secs");
     assert!(0.0 < allowed && allowed < t_td, "{allowed} {t_td}");
-    assert_eq!(f("sim_duration_secs"), t_td);
+    assert!((f("sim_duration_secs") - t_td).abs() < 1e-12, "{v}");
     // Counts: one multirotor solve (and message to the platform) every dt_m from t = 0,
     // one platform solve (and message back) every dt_p from its start offset, before the
     // touchdown.

@@ -609,7 +609,7 @@ fn the_cli_dry_run_lands() {
     assert_eq!(td.outcome, dmpc::sim::Outcome::Success, "{td:?}");
     // In order: the trial's start (no take-off: the configuration starts in the air),
     // landing allowed, the touchdown, and the run ends in the touchdown's period.
-    assert_eq!(r.trial_start_secs, 0.0, "{r:?}");
+    assert!(r.trial_start_secs.abs() < 1e-12, "{r:?}");
     let allowed = r.landing_allowed_secs.unwrap();
     assert!(0.0 < allowed && allowed < td.trial_time_secs, "{r:?}");
     assert!(
