@@ -998,6 +998,220 @@ mod tests {
         }
     }
 
+    mod round_trip {
+        //! Round-trip properties. The encoding is canonical (every field a fixed-width
+        //! copy of the value) except in two places: a pose's orientation is divided by its
+        //! norm on decoding, and a carrier command's last 16 bytes are padding that
+        //! decoding ignores and encoding writes as zeros.
+        use super::*;
+        use proptest::prelude::*;
+
+        /// Any finite f64: every bit pattern alike, and the edge values a random pattern
+        /// almost never is (±0, the smallest subnormal and normal, ±MAX).
+        pub(super) fn finite() -> impl Strategy<Value = f64> {
+            prop_oneof![
+                4 => any::<u64>()
+                    .prop_map(f64::from_bits)
+                    .prop_filter("finite", |v| v.is_finite()),
+                1 => proptest::sample::select(vec![
+                    0.0,
+                    -0.0,
+                    f64::from_bits(1),
+                    f64::MIN_POSITIVE,
+                    f64::MAX,
+                    -f64::MAX,
+                ]),
+            ]
+        }
+
+        fn finite_n<const N: usize>() -> impl Strategy<Value = [f64; N]> {
+            proptest::collection::vec(finite(), N).prop_map(|v| {
+                let mut a = [0.0; N];
+                a.copy_from_slice(&v);
+                a
+            })
+        }
+
+        /// A quaternion whose norm is within the accepted 1 % of one.
+        pub(super) fn near_unit_quaternion() -> impl Strategy<Value = [f64; 4]> {
+            (proptest::array::uniform4(-1.0f64..1.0), 0.9905f64..1.0095)
+                .prop_filter("not near zero", |(q, _)| quaternion_norm(q) > 0.1)
+                .prop_map(|(q, s)| {
+                    let n = quaternion_norm(&q);
+                    q.map(|v| v * s / n)
+                })
+        }
+
+        fn payload() -> impl Strategy<Value = Payload> {
+            let agent = prop_oneof![Just(AgentKind::Multirotor), Just(AgentKind::Platform)];
+            let vehicle = prop_oneof![Just(Vehicle::Multirotor), Just(Vehicle::Carrier)];
+            let role = prop_oneof![
+                Just(Role::Multirotor),
+                Just(Role::Platform),
+                Just(Role::World)
+            ];
+            let state = prop_oneof![
+                Just(NodeState::Starting),
+                Just(NodeState::Running),
+                Just(NodeState::Holding),
+                Just(NodeState::Aborted),
+                Just(NodeState::Finished)
+            ];
+            prop_oneof![
+                (agent, finite_n::<3>(), any::<bool>()).prop_map(|(agent, goal_m, l)| {
+                    Payload::Goal {
+                        agent,
+                        goal_m,
+                        landing_possible: l,
+                    }
+                }),
+                (
+                    vehicle,
+                    finite_n::<3>(),
+                    near_unit_quaternion(),
+                    finite_n::<3>()
+                )
+                    .prop_map(
+                        |(vehicle, position_m, orientation_wxyz, velocity_mps)| {
+                            Payload::Pose(Pose {
+                                vehicle,
+                                position_m,
+                                orientation_wxyz,
+                                velocity_mps,
+                            })
+                        }
+                    ),
+                finite_n::<4>().prop_map(|v| Payload::Command(Command::Multirotor {
+                    roll_rad: v[0],
+                    pitch_rad: v[1],
+                    yaw_rate_rad_s: v[2],
+                    thrust_mps2: v[3],
+                })),
+                finite_n::<2>().prop_map(|v| Payload::Command(Command::Carrier {
+                    v_mps: v[0],
+                    omega_rad_s: v[1],
+                })),
+                (finite_n::<2>(), any::<bool>()).prop_map(|(a, link_ok)| {
+                    Payload::PadState(PadState {
+                        alpha_rad: a[0],
+                        beta_rad: a[1],
+                        link_ok,
+                    })
+                }),
+                (role, state).prop_map(|(role, state)| Payload::Heartbeat { role, state }),
+                (
+                    any::<u64>(),
+                    finite(),
+                    finite().prop_filter("dt > 0", |d| *d > 0.0)
+                )
+                    .prop_map(|(step, t_secs, dt_secs)| Payload::Clock(Clock {
+                        step,
+                        t_secs,
+                        dt_secs,
+                    })),
+                (finite_n::<3>(), finite().prop_map(f64::abs)).prop_map(|(v, tilt_sq_rad2)| {
+                    Payload::TiltSample(TiltSample {
+                        position_m: [v[0], v[1]],
+                        t_wave_secs: v[2],
+                        tilt_sq_rad2,
+                    })
+                }),
+            ]
+        }
+
+        pub(super) fn message() -> impl Strategy<Value = Message> {
+            (
+                any::<u32>(),
+                any::<u64>(),
+                any::<u64>(),
+                finite(),
+                payload(),
+            )
+                .prop_map(|(sender_id, session, seq, stamp_secs, payload)| Message {
+                    sender_id,
+                    session,
+                    seq,
+                    stamp_secs,
+                    payload,
+                })
+        }
+
+        /// The message as a receiver sees it: the pose's orientation normalised.
+        fn as_received(m: Message) -> Message {
+            match m.payload {
+                Payload::Pose(p) => Message {
+                    payload: Payload::Pose(p.as_received()),
+                    ..m
+                },
+                _ => m,
+            }
+        }
+
+        /// The byte range decoding does not copy verbatim: a pose's orientation, a carrier
+        /// command's padding; empty otherwise.
+        fn non_canonical_bytes(m: &Message) -> std::ops::Range<usize> {
+            match m.payload {
+                Payload::Pose(_) => 57..89,
+                Payload::Command(Command::Carrier { .. }) => 49..65,
+                _ => 0..0,
+            }
+        }
+
+        /// `a` and `b` are the same message bit for bit (`==` would take −0.0 for 0.0;
+        /// `Debug` prints each f64 so that it parses back to the same bits), a pose's
+        /// orientation within 4 ulp.
+        fn same(a: &Message, b: &Message) -> bool {
+            let (mut a, b) = (*a, *b);
+            if let (Payload::Pose(p), Payload::Pose(q)) = (&mut a.payload, b.payload) {
+                let close = (0..4).all(|i| {
+                    (p.orientation_wxyz[i] - q.orientation_wxyz[i]).abs() <= 4.0 * f64::EPSILON
+                });
+                if !close {
+                    return false;
+                }
+                p.orientation_wxyz = q.orientation_wxyz;
+            }
+            format!("{a:?}") == format!("{b:?}")
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(2048))]
+
+            #[test]
+            fn every_valid_message_decodes_to_itself(m in message()) {
+                let bytes = m.to_bytes();
+                prop_assert_eq!(bytes.len(), m.len());
+                let back = Message::decode(&bytes).unwrap();
+                prop_assert_eq!(format!("{back:?}"), format!("{:?}", as_received(m)));
+                // Normalised orientations: re-normalising moves them by rounding only.
+                let again = Message::decode(&as_received(m).to_bytes()).unwrap();
+                prop_assert!(same(&again, &as_received(m)), "{:?} vs {:?}", again, m);
+            }
+
+            #[test]
+            fn bytes_that_decode_re_encode_to_themselves_outside_the_non_canonical_fields(
+                m in message(),
+                edits in proptest::collection::vec((4usize..113, any::<u8>()), 0..4),
+            ) {
+                let mut bytes = m.to_bytes();
+                for (i, v) in edits {
+                    let i = i % bytes.len();
+                    bytes[i] = v;
+                }
+                if let Ok(d) = Message::decode(&bytes) {
+                    let e = d.to_bytes();
+                    prop_assert_eq!(e.len(), bytes.len());
+                    let skip = non_canonical_bytes(&d);
+                    for (i, (a, b)) in e.iter().zip(&bytes).enumerate() {
+                        prop_assert!(a == b || skip.contains(&i), "byte {} of {:?}", i, d);
+                    }
+                    let again = Message::decode(&e).unwrap();
+                    prop_assert!(same(&again, &d), "{:?} vs {:?}", again, d);
+                }
+            }
+        }
+    }
+
     proptest::proptest! {
         #[test]
         fn random_bytes_never_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..140)) {
