@@ -167,7 +167,7 @@ pub fn run_hw_loop<R: RigParts, A: Commander + ?Sized>(
     let (pre, est) = checks(config, rig)?;
     agents.ready()?;
 
-    let mut lp = Loop::new(config, rig, est);
+    let mut lp = Loop::new(config, rig.clock.now(), est);
     rig.crazyflie
         .arm()
         .map_err(|e| HwRunError::Crazyflie(format!("arming: {}", display_chain(&e))))?;
@@ -224,11 +224,8 @@ struct Loop<'a> {
 }
 
 impl<'a> Loop<'a> {
-    fn new<R: RigParts>(
-        config: &'a HwTrialConfig,
-        rig: &Devices<R>,
-        est: [BodyEstimate; 2],
-    ) -> Self {
+    /// The state at arming, host time `t_begin`, from pre-flight's pose estimates.
+    fn new(config: &'a HwTrialConfig, t_begin: f64, est: [BodyEstimate; 2]) -> Self {
         let tc = &config.trial;
         let servo = ServoPad::new();
         let run = Run {
@@ -239,12 +236,11 @@ impl<'a> Loop<'a> {
             pad_level_pending: false,
             neutral_failures: 0,
             last_neutral_try: f64::NEG_INFINITY,
-            last_pad_ack: rig.clock.now(),
+            last_pad_ack: t_begin,
             cf_errors: 0,
             ground_errors: 0,
             sent: Sent::default(),
         };
-        let t_begin = rig.clock.now();
         Self {
             run,
             est,
@@ -932,4 +928,117 @@ fn emergency<R: RigParts>(rig: &mut Devices<R>, run: &mut Run<'_>, why: &str, no
 /// Host seconds as a `Duration` (negative or non-finite as zero).
 fn secs(t: f64) -> Duration {
     Duration::try_from_secs_f64(t).unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config() -> HwTrialConfig {
+        HwTrialConfig::from_toml("").unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// The multirotor at height `z_m` climbing at `vz_m_s`, level, over nothing.
+    fn sensed(z_m: f64, vz_m_s: f64) -> Sensed {
+        let mut x_m = [0.0; MR_NX];
+        x_m[2] = z_m;
+        x_m[5] = vz_m_s;
+        Sensed {
+            x_m,
+            yaw_m: 0.0,
+            x_s: [1.0, 1.0, 0.0],
+            feet: [0.0, 0.0, z_m - 0.03],
+            surface: 1.0,
+            local: [-1.0, -1.0, 0.0],
+            inside: false,
+            surface_rate: 0.0,
+        }
+    }
+
+    #[test]
+    fn take_off_climbs_at_the_set_speed_then_brakes_at_one_m_s2_into_the_start() {
+        let c = config();
+        let (dt, v_max) = (c.hw.control_period_secs, c.hw.takeoff_speed_m_s);
+        let start_z = c.trial.multirotor.start_m[2];
+        let model = &c.trial.multirotor.model;
+        let mut lp = Loop::new(&c, 0.0, [BodyEstimate::default(); 2]);
+        // Far below: the reference climbs at v_max = 0.5 m/s, no acceleration.
+        let s = sensed(0.2, 0.0);
+        let step = takeoff(&mut lp, &s, f64::NAN, 0.1);
+        assert_eq!(
+            step.next,
+            Phase::Takeoff {
+                z_ref: 0.2 + v_max * dt
+            }
+        );
+        let u = safe_hold_input(model, &s.x_m, None, [0.2 + v_max * dt, v_max, 0.0]);
+        assert_eq!(step.u_m, Some(u));
+        // 2 cm below the start: ż_ref = √(2 · 1 · 0.02) = 0.2 m/s, braking at −1 m/s².
+        let z_ref = start_z - 0.02;
+        let step = takeoff(&mut lp, &s, z_ref, 0.2);
+        let v = 0.2_f64;
+        assert!((v - (2.0 * (start_z - z_ref)).sqrt()).abs() < 1e-9);
+        let Phase::Takeoff { z_ref: next } = step.next else {
+            panic!("{:?}", step.next);
+        };
+        assert!((next - (z_ref + v * dt)).abs() < 1e-9, "{next}");
+        let u = safe_hold_input(model, &s.x_m, None, [next, v, -1.0]);
+        let got = step.u_m.unwrap_or_default();
+        assert!(
+            got.iter().zip(u).all(|(a, b)| (a - b).abs() < 1e-9),
+            "{got:?} vs {u:?}"
+        );
+        // Within 5 cm of the start and |v_z| < 0.1 m/s: the trial starts now.
+        let step = takeoff(&mut lp, &sensed(start_z - 0.049, 0.09), start_z, 0.3);
+        assert_eq!(step.next, Phase::Trial);
+        assert!((lp.trial_start - 0.3).abs() < 1e-12);
+        let step = takeoff(&mut lp, &sensed(start_z - 0.051, 0.0), start_z, 0.4);
+        assert!(
+            matches!(step.next, Phase::Takeoff { .. }),
+            "{:?}",
+            step.next
+        );
+    }
+
+    #[test]
+    fn the_abort_holds_the_holding_altitude_for_abort_hold_secs_once_settled() {
+        let c = config();
+        let hold = c.hw.abort_hold_secs;
+        let mut lp = Loop::new(&c, 0.0, [BodyEstimate::default(); 2]);
+        assert!((lp.z_hold - c.abort_holding_altitude_m()).abs() < 1e-15);
+        let xy = [0.3, -0.4];
+        let model = &c.trial.multirotor.model;
+        // Out of the band (6 cm low): not settled, the altitude law toward z_hold.
+        let s = sensed(lp.z_hold - 0.06, 0.0);
+        let step = abort_hold(&mut lp, &s, Some(1.0), xy, 2.0);
+        assert_eq!(step.next, Phase::AbortHold { settled: None, xy });
+        let u = safe_hold_input(model, &s.x_m, Some(xy), [lp.z_hold, 0.0, 0.0]);
+        assert_eq!(step.u_m, Some(u));
+        // In the band: settled from now; after abort_hold_secs, land in place from here.
+        let s = sensed(lp.z_hold + 0.04, -0.05);
+        let step = abort_hold(&mut lp, &s, None, xy, 3.0);
+        assert_eq!(
+            step.next,
+            Phase::AbortHold {
+                settled: Some(3.0),
+                xy
+            }
+        );
+        let step = abort_hold(&mut lp, &s, Some(3.0), xy, 3.0 + 0.999 * hold);
+        assert_eq!(
+            step.next,
+            Phase::AbortHold {
+                settled: Some(3.0),
+                xy
+            }
+        );
+        let step = abort_hold(&mut lp, &s, Some(3.0), xy, 3.0 + hold);
+        assert_eq!(
+            step.next,
+            Phase::AbortLand {
+                z_ref: s.x_m[2],
+                xy
+            }
+        );
+    }
 }
