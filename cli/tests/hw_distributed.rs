@@ -380,6 +380,15 @@ fn out_of_range_commands_are_dropped_and_counted() {
     }
 }
 
+/// Sets its flag when dropped.
+struct StopOnDrop<'a>(&'a std::sync::atomic::AtomicBool);
+
+impl Drop for StopOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
 /// Waits until `inbox` holds a heartbeat of the world (at most 60 s).
 fn hears_the_world(inbox: &mut dmpc::net::Inbox) -> bool {
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -437,6 +446,9 @@ fn out_of_range_system() -> (Value, [Value; 2]) {
     // The two impostors the world connects to flood from before the nodes start.
     let stop = std::sync::atomic::AtomicBool::new(false);
     std::thread::scope(|scope| {
+        // The flood ends however this body ends (a failed assertion too): the scope joins
+        // the flooding thread.
+        let flood = StopOnDrop(&stop);
         scope.spawn(|| {
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
                 for u in [[1.0, 0.0, 9.81], [0.0, 0.0, 40.0]] {
@@ -479,7 +491,7 @@ fn out_of_range_system() -> (Value, [Value; 2]) {
             direct_tap.publish(1e6, Payload::Command(carrier)).unwrap();
             std::thread::sleep(Duration::from_millis(2));
         }
-        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        drop(flood);
         world.wait(Duration::from_secs(1));
         multirotor.wait(Duration::from_secs(10));
         platform.wait(Duration::from_secs(10));
