@@ -16,7 +16,9 @@
 //! small-angle form `φ_tilt² ≈ α² + β²`, whose expectation under the forecast is
 //! `E[α² + β²] = μ_α² + σ_α² + μ_β² + σ_β²`. At α = β = 15° the exact value is 0.13550 rad²
 //! (21.09°) and the approximation 0.13708 rad² (21.21°): 1.17 % high, i.e. conservative
-//! for a gate (the error grows as the fourth power of the angles and is 0.3 % at 7.5°+7.5°).
+//! for a gate. Expanding `cos φ_tilt = cos α cos β` to fourth order gives
+//! `φ_tilt² = α² + β² − α² β² / 3 + O(angle⁶)`: the excess is `α² β² / 3` (0.29 % at
+//! 7.5° + 7.5°), and zero when either angle is.
 
 pub use super::ar::{
     ArPredictor, Forecast, ForecastError, ForecastModel, MAX_HORIZON_SECS, MAX_ORDER,
