@@ -119,6 +119,7 @@ impl DeckMotion {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // exact values by construction (clamps, zeros)
 mod tests {
     use super::*;
 

@@ -528,6 +528,7 @@ impl PlatformAgent {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // exact values by construction (clamps, zeros)
 mod tests {
     use super::*;
 

@@ -54,6 +54,7 @@ pub fn safe_hold_input(
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // exact values by construction (clamps, zeros)
 mod tests {
     use super::*;
     use crate::models::Multirotor;
