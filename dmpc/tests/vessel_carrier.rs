@@ -1,4 +1,4 @@
-//! The surface vessel as the platform's carrier (issue 21, `platform.carrier = "usv"`):
+//! The surface vessel as the platform's carrier (`platform.carrier = "usv"`, MODEL.md §2.2):
 //! the world integrates Fossen's model, the agent's MPC commands its surge force and yaw
 //! moment, and what cannot run on it yet says so by name.
 

@@ -350,8 +350,8 @@ fn bad_instance_files_get_errors_naming_the_field() {
 
 #[test]
 fn instance_files_take_the_configurations_limits() {
-    // Issue 16: `platform.n_w = 1e8` was accepted from a file although a configuration
-    // refuses it; both readers now share `dmpc::config::check_count`.
+    // An instance file and a configuration are read with the same limits on their counts
+    // (`dmpc::config::check_count`): the same values are refused with the same reason.
     let cap = captured(SolveMode::Rti, 0.2);
     let platform = cap
         .instances
@@ -379,7 +379,7 @@ fn instance_files_take_the_configurations_limits() {
             "n_w = {n_w}"
         );
     }
-    // The horizon: 2..=500 in both (a file used to accept 1).
+    // The horizon: 2..=500 in both.
     for horizon in [1u64, 501] {
         let mut v = good.clone();
         v["horizon"] = horizon.into();
@@ -394,7 +394,7 @@ fn instance_files_take_the_configurations_limits() {
     }
 }
 
-/// Issue 19: the hybrid Hessian (Gauss-Newton until it contracts by less than 0.25 a step,
+/// The hybrid Hessian (Gauss-Newton until it contracts by less than 0.25 a step,
 /// then exact) reaches the same optimum as Gauss-Newton on the approach, where Gauss-Newton
 /// converges slowly, in far fewer SQP iterations; on a descent instance, where
 /// Gauss-Newton is quick, it stays Gauss-Newton and takes the same iterations.

@@ -1,13 +1,16 @@
-//! Issue 16, item 2: a slow goal link. At a steady 0.42 s latency the platform's goal used
-//! to turn stale for 20 ms of every 100 (its age running through 0.42-0.54 s against a
-//! single 0.5 s limit), so every descent was aborted (150-180 aborts, a time-out), and at
-//! 0.5 s landing was never allowed. Acceptance: `proposed` lands in at least 95 % of the
-//! trials up to 0.5 s (default start, harsh waves, 10 seeds each) and never livelocks up
-//! to 1 s (the aborted descents stay within `multirotor.max_aborted_descents`).
+//! A slow goal link (`dmpc::freshness`). A goal is fresh while its delay on arrival,
+//! `d = t_seen − t_stamp`, is at most `d_max` (`multirotor.max_goal_delay_secs`, 1.5 s) and
+//! the silence since, `s = t_now − t_seen`, at most `s_max` (`multirotor.stale_after_secs`),
+//! so a steady latency below `d_max` keeps the goal fresh. Claims: `proposed` lands in at
+//! least 95 % of the trials up to 0.5 s of latency (default start, harsh waves, 10 seeds
+//! each) and never livelocks up to 1 s (the aborted descents stay within
+//! `multirotor.max_aborted_descents`); a latency beyond `d_max` never allows landing and
+//! the time-out names the stale goal.
 
 #![allow(clippy::unwrap_used)]
 
 use dmpc::sim::NoObserver;
+use dmpc::stats;
 use dmpc::{MapChoice, Outcome, TrialConfig, TrialResult, run_trial};
 
 fn trial(latency_secs: f64, seed: u64) -> TrialResult {
@@ -19,15 +22,6 @@ fn trial(latency_secs: f64, seed: u64) -> TrialResult {
     run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap()
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n == 0 {
-        return f64::NAN;
-    }
-    0.5 * (v[(n - 1) / 2] + v[n / 2])
-}
-
 #[test]
 fn proposed_lands_up_to_half_a_second_of_latency_and_never_livelocks_up_to_one() {
     let bound = TrialConfig::default().multirotor.max_aborted_descents;
@@ -37,12 +31,11 @@ fn proposed_lands_up_to_half_a_second_of_latency_and_never_livelocks_up_to_one()
         let results: Vec<TrialResult> = (0..10).map(|seed| trial(latency, seed)).collect();
         let landed = results.iter().filter(|r| r.success).count();
         let max_aborts = results.iter().map(|r| r.aborts).max().unwrap();
-        let tilt = median(
+        let tilt = stats::median(
             results
                 .iter()
                 .filter(|r| r.success)
-                .map(|r| r.touchdown_tilt_deg)
-                .collect(),
+                .map(|r| r.touchdown_tilt_deg),
         );
         let outcomes: Vec<Outcome> = results.iter().map(|r| r.outcome).collect();
         table.push_str(&format!(

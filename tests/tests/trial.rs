@@ -1,12 +1,16 @@
-//! Whole trials in the simulator (issue 4's acceptance): reproducibility, the harsh-wave
-//! comparison of `proposed` against `cooperative`, calm waves, and no panic on malformed
-//! configurations or model files.
+//! Whole trials in the simulator: reproducibility, the harsh-wave comparison of `proposed`
+//! against `cooperative`, calm waves and a still deck, the firmware's servo frames, a lossy
+//! link, the online GP's landing gate and approach clearance, the README's strategy table,
+//! and no panic on malformed configurations or model files.
 
 #![allow(clippy::unwrap_used, clippy::float_cmp)]
 
+use dmpc::config::ConfigError;
 use dmpc::sim::{NoObserver, Trace};
+use dmpc::stats;
 use dmpc::{MapChoice, Outcome, Strategy, TrialConfig, TrialResult, run_trial};
 use proptest::prelude::*;
+use proptest::test_runner::{RngAlgorithm, TestCaseError, TestRng, TestRunner};
 
 fn trial(strategy: Strategy, seed: u64, amplitude_deg: f64) -> TrialResult {
     let mut c = TrialConfig {
@@ -16,16 +20,6 @@ fn trial(strategy: Strategy, seed: u64, amplitude_deg: f64) -> TrialResult {
     };
     c.wave.model.amplitude_deg = amplitude_deg;
     run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap()
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 /// The result without wall-clock measurements.
@@ -76,7 +70,7 @@ fn in_harsh_waves_proposed_lands_every_seed_far_flatter_than_cooperative() {
         assert!(r.landing_allowed_secs < r.touchdown_time_secs);
         assert_eq!(r.multirotor_solves.failures + r.platform_solves.failures, 0);
     }
-    let tilt = |rs: &[TrialResult]| median(rs.iter().map(|r| r.touchdown_tilt_deg).collect());
+    let tilt = |rs: &[TrialResult]| stats::median(rs.iter().map(|r| r.touchdown_tilt_deg));
     let (p, c) = (tilt(&proposed), tilt(&cooperative));
     assert!(
         p <= 0.4 * c,
@@ -103,9 +97,8 @@ fn in_calm_waves_every_strategy_lands() {
 #[test]
 fn on_a_still_deck_every_strategy_lands_at_once() {
     // A = 0: the gate has no window to wait for (it never closes), so the tilt-timing
-    // strategies must latch as soon as the vehicles meet, not hover until the time limit.
-    // Without the floor on φ_open and the "gate never closes" rule, uav-tilt and proposed
-    // timed out here (found by `experiment waves`).
+    // strategies must latch as soon as the vehicles meet, not hover until the time limit
+    // (the floor on φ_open and the "gate never closes" rule).
     let reference = trial(Strategy::Cooperative, 0, 0.0);
     assert_eq!(reference.outcome, Outcome::Success);
     for strategy in [Strategy::UavTilt, Strategy::UsvTilt, Strategy::Proposed] {
@@ -164,19 +157,47 @@ fn a_gp_strategy_without_a_gp_is_an_error_not_a_panic() {
     assert!(e.to_string().contains("gp-mean"), "{e}");
 }
 
+/// Seeds of the lossy-link test, and how many of them must land (measured: all 30 of
+/// seeds 0-29 land, at 1.0-1.5°, with at most one aborted descent).
+const LOSSY_SEEDS: std::ops::Range<u64> = 0..10;
+
 #[test]
 fn a_lossy_link_is_survived_and_counted() {
-    let mut c = TrialConfig::default();
-    c.channel.drop_probability = 0.5;
-    c.channel.outages = vec![[0.5, 1.5]];
-    let r = run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap();
-    let sent = r.messages_to_platform.sent + r.messages_to_multirotor.sent;
-    let dropped = r.messages_to_platform.dropped + r.messages_to_multirotor.dropped;
-    assert!(
-        dropped as f64 > 0.5 * sent as f64 * 0.8,
-        "{dropped} of {sent}"
-    );
-    assert!(r.outcome != Outcome::MissedPad, "{r:?}");
+    // Half the goal messages dropped, and none through the outage from 0.5 to 1.5 s.
+    let limit_deg = TrialConfig::default()
+        .touchdown
+        .friction
+        .atan()
+        .to_degrees();
+    for seed in LOSSY_SEEDS {
+        let mut c = TrialConfig {
+            seed,
+            ..TrialConfig::default()
+        };
+        c.channel.drop_probability = 0.5;
+        c.channel.outages = vec![[0.5, 1.5]];
+        let r = run_trial(&c, &MapChoice::Oracle, &mut NoObserver).unwrap();
+        let sent = r.messages_to_platform.sent + r.messages_to_multirotor.sent;
+        let dropped = r.messages_to_platform.dropped + r.messages_to_multirotor.dropped;
+        // Counted: at least the drops of p = 0.5 less a margin (measured 0.55-0.67 of
+        // the sent, the outage's second adding to the half), never more than were sent.
+        assert!(
+            dropped as f64 > 0.5 * sent as f64 * 0.8 && dropped <= sent,
+            "seed {seed}: {dropped} of {sent}"
+        );
+        // Survived: it lands, after landing was allowed, flatter than the friction limit.
+        assert_eq!(r.outcome, Outcome::Success, "seed {seed}: {r:?}");
+        assert!(
+            r.landing_allowed_secs < r.touchdown_time_secs,
+            "seed {seed}: {r:?}"
+        );
+        assert!(
+            r.touchdown_tilt_deg < limit_deg,
+            "seed {seed}: {:.1}°",
+            r.touchdown_tilt_deg
+        );
+        assert!(r.aborts <= 1, "seed {seed}: {} aborts", r.aborts);
+    }
 }
 
 /// The Experiment 3 GP exactly as `dmpc-cli run --strategy gp-*` trains it without a
@@ -196,11 +217,9 @@ const MIN_ONLINE_LANDED: usize = 45;
 
 #[test]
 fn with_the_online_gp_no_touchdown_is_steeper_than_the_friction_limit() {
-    // Issue 16, item 1: on ca09842 the online map let the multirotor land on a guess
-    // (gp-mean from (0.5, 0.5), seed 0: 29.5° at 1.48 s, landing allowed at 0.86 s with 5
-    // samples in the map; 12 of these 60 trials touched down at 17.9-31.0°). The gate now
-    // uses the map's upper confidence bound and waits for samples near the landing point
-    // and phase. Experiment 3's three starts × seeds 0-9, both GP strategies.
+    // The online map must not let the multirotor land on a guess: the gate uses the map's
+    // upper confidence bound `μ + κ σ` and waits for `min_samples` measurements near the
+    // landing point and phase. Experiment 3's three starts × seeds 0-9, both GP strategies.
     let map = exp3_gp();
     let limit_deg = TrialConfig::default()
         .touchdown
@@ -244,8 +263,8 @@ fn with_the_online_gp_no_touchdown_is_steeper_than_the_friction_limit() {
         steep.is_empty(),
         "touchdowns above {limit_deg:.1}° after landing was allowed: {steep:?}"
     );
-    // Before the multirotor held clear of a steep deck, gp-mean from (0.5, -0.5), seed 8,
-    // was hit by the deck at 28.5° at 3.29 s while it held, landing never allowed.
+    // While it holds, the multirotor keeps clear of a steep deck
+    // (`the_approach_keeps_clear_of_a_steep_deck`): no contact before landing is allowed.
     assert!(
         approach_contacts.is_empty(),
         "contacts during the approach: {approach_contacts:?}"
@@ -256,7 +275,7 @@ fn with_the_online_gp_no_touchdown_is_steeper_than_the_friction_limit() {
         "{} of 60 landed (other contacts: {other:?})",
         landed.len()
     );
-    let m = median(landed);
+    let m = stats::median(landed);
     assert!(m < 5.0, "median touchdown tilt {m:.2}°");
 }
 
@@ -264,30 +283,111 @@ fn default_toml() -> String {
     TrialConfig::default().to_toml().unwrap()
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
-
-    /// Random edits of a valid configuration: parsing never panics, and whatever parses
-    /// also validates, and runs a short trial without panicking.
-    #[test]
-    fn malformed_configurations_never_panic(
-        edits in proptest::collection::vec((0usize..4000, any::<u8>()), 1..6),
-        run in 0u8..8,
-    ) {
-        let mut bytes = default_toml().into_bytes();
-        for (pos, b) in edits {
-            let i = pos % bytes.len();
-            bytes[i] = b;
+/// What a configuration text must do, edited or not: fail with an error naming its cause
+/// (a TOML parse error with its line, or the field out of range), or parse into a
+/// configuration that validates, writes back to itself, and runs a short trial (0.3 s, or
+/// to the later MPC start offset) to its end. Returns whether it parsed.
+fn parses_and_runs_or_names_the_cause(text: &str) -> Result<bool, TestCaseError> {
+    match TrialConfig::from_toml(text) {
+        Err(ConfigError::Parse(m)) => {
+            prop_assert!(m.contains("line"), "{m}");
+            Ok(false)
         }
-        let text = String::from_utf8_lossy(&bytes);
-        if let Ok(mut c) = TrialConfig::from_toml(&text)
-            && run == 0
-        {
-            c.time_limit_secs = c.time_limit_secs.min(0.3);
-            let _ = run_trial(&c, &MapChoice::Oracle, &mut NoObserver);
+        Err(ConfigError::Invalid { field, reason }) => {
+            // The field's last name is a key of the text (`multirotor.mpc.horizon`,
+            // `platform.weights.q[0]`), and the reason is said.
+            let leaf = field.rsplit('.').next().unwrap();
+            let leaf = leaf.split('[').next().unwrap();
+            prop_assert!(
+                text.contains(&format!("\n{leaf} = ")) && !reason.is_empty(),
+                "`{field}`: {reason}"
+            );
+            Ok(false)
+        }
+        Ok(mut c) => {
+            prop_assert!(c.validate().is_ok());
+            let back = TrialConfig::from_toml(&c.to_toml().unwrap()).unwrap();
+            prop_assert_eq!(&back, &c);
+            // Short, but no shorter than an MPC's start offset (which it must cover).
+            let offset = c.multirotor.mpc.start_offset_secs;
+            let offset = offset.max(c.platform.mpc.start_offset_secs);
+            c.time_limit_secs = c.time_limit_secs.min(0.3f64.max(offset));
+            prop_assert!(c.validate().is_ok(), "{:?}", c.validate());
+            let r = run_trial(&c, &MapChoice::Oracle, &mut NoObserver);
+            let r = r.map_err(|e| TestCaseError::fail(format!("{e}")))?;
+            prop_assert!(
+                r.sim_duration_secs <= c.time_limit_secs + 1e-9,
+                "{} s",
+                r.sim_duration_secs
+            );
+            Ok(true)
         }
     }
+}
 
+/// A proptest runner of `cases` cases from a fixed seed, so the counts below are
+/// reproducible.
+fn seeded_runner(cases: u32) -> TestRunner {
+    let config = ProptestConfig {
+        cases,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    };
+    TestRunner::new_with_rng(config, TestRng::deterministic_rng(RngAlgorithm::ChaCha))
+}
+
+/// Random byte edits anywhere in a valid configuration: keys, numbers, punctuation. Almost
+/// none parse (keys are checked, a stray byte breaks the syntax); every one that does runs.
+#[test]
+fn malformed_configurations_never_panic() {
+    let text = default_toml();
+    let edits = proptest::collection::vec((0usize..4000, any::<u8>()), 1..6);
+    let mut runner = seeded_runner(64);
+    runner
+        .run(&edits, |edits| {
+            let mut bytes = text.clone().into_bytes();
+            for (pos, b) in edits {
+                let i = pos % bytes.len();
+                bytes[i] = b;
+            }
+            parses_and_runs_or_names_the_cause(&String::from_utf8_lossy(&bytes)).map(|_| ())
+        })
+        .unwrap();
+}
+
+/// Random digit edits of a valid configuration's numbers: values out of range or
+/// inconsistent are refused naming the field, the rest run. Measured: 38 of the 64 cases
+/// parse and run a trial.
+#[test]
+fn configurations_with_edited_numbers_run_or_name_the_field() {
+    let text = default_toml();
+    let digits: Vec<usize> = text
+        .bytes()
+        .enumerate()
+        .filter(|(_, b)| b.is_ascii_digit())
+        .map(|(i, _)| i)
+        .collect();
+    let edits = proptest::collection::vec((0..digits.len(), b'0'..=b'9'), 1..3);
+    let mut runner = seeded_runner(64);
+    let ran = std::cell::Cell::new(0);
+    runner
+        .run(&edits, |edits| {
+            let mut bytes = text.clone().into_bytes();
+            for (k, d) in edits {
+                bytes[digits[k]] = d;
+            }
+            let text = String::from_utf8(bytes).unwrap();
+            if parses_and_runs_or_names_the_cause(&text)? {
+                ran.set(ran.get() + 1);
+            }
+            Ok(())
+        })
+        .unwrap();
+    eprintln!("{} of 64 edited configurations ran", ran.get());
+    assert!(ran.get() >= 30, "{} of 64 ran", ran.get());
+}
+
+proptest! {
     /// Random edits of a valid GP model file: loading returns a GP or an error.
     #[test]
     fn malformed_model_files_never_panic(
@@ -376,12 +476,12 @@ impl dmpc::sim::TrialObserver for ApproachClearance {
     }
 }
 
-/// Issue 16, item 1 as stated ("no touchdown above the friction limit"): while the
-/// multirotor held `h_d + 0.02` above the deck's centre during the approach, a deck tilting
-/// 28° rose into its feet off the centre (the online GP, gp-mean from (0.5, −0.5), seed 8:
-/// contact at 3.29 s at 28.5°, landing never allowed). It now holds
+/// No touchdown above the friction limit, during the approach too: a deck of side `s`
+/// tilted by φ rises `½ s sin φ` above its centre at its edge, so holding `h_d + 0.02`
+/// above the centre would let a deck tilting 28° rise into the feet. The multirotor holds
 /// `max(h_d + 0.02, l_f + ½ s sin φ̄ + c_d)` above the centre, φ̄ the map's largest tilt
-/// over the horizon: the feet keep clear of the deck while it is steep.
+/// over the horizon, so the feet keep clear of the deck while it is steep. The case: the
+/// online GP, gp-mean from (0.5, −0.5), seed 8, where the deck reaches 32°.
 #[test]
 fn the_approach_keeps_clear_of_a_steep_deck() {
     let map = exp3_gp();
@@ -406,9 +506,9 @@ fn the_approach_keeps_clear_of_a_steep_deck() {
         "approach: feet at least {least_m:.3} m above the deck (then {tilt_deg:.1}°), deck up to {:.1}°",
         clearance.steepest_deg
     );
-    // The deck was steep while the multirotor held (the case of the defect)...
+    // The deck was steep while the multirotor held...
     assert!(clearance.steepest_deg > 25.0, "{}", clearance.steepest_deg);
-    // ...and the feet stayed clear of it (they touched it before): the clearance `c_d`
+    // ...and the feet stayed clear of it: the clearance `c_d`
     // (0.1 m) less what the altitude tracking sags while chasing q* (measured: 0.052 m
     // left at 27.5°, the deck up to 32.0°).
     assert!(
@@ -449,7 +549,7 @@ fn the_readme_strategy_table_is_what_the_trials_give() {
                 })
                 .collect();
             let lands = rs.iter().filter(|r| r.success).count();
-            let tilt = median(rs.iter().map(|r| r.touchdown_tilt_deg).collect());
+            let tilt = stats::median(rs.iter().map(|r| r.touchdown_tilt_deg));
             cells.push(format!("{lands}/5"));
             cells.push(format!("{tilt:.1}°"));
         }
