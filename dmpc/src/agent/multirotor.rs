@@ -20,7 +20,7 @@
 //!    `z_d0 + ĥ + h_hold` in the approach; the tilt term's weight `c_tilt = λ_u N ū` in the
 //!    descent, 0 in the approach.
 //! 5. **The goal's box**: the arena in x-y, and the goal altitude's trust region
-//!    `max(g_z,prev − Δz_g, z_d,floor + h) ≤ g_z ≤ min(g_z,prev + Δz_g, z_top)`
+//!    `max(g_z,prev − Δz_g, z_d0 + h) ≤ g_z ≤ max(min(g_z,prev + Δz_g, z_top), lower)`
 //!    (`Δz_g = multirotor.goal_step_m`, 0.02 m; `z_top` the arena's top, or with
 //!    `gate.cap_at_holding` in the descent `z_d + h_hold`).
 //! 6. **The solve**, from `x_0` clamped just inside the state box; a failure falls back to
@@ -1078,8 +1078,8 @@ mod tests {
         // even phases average sin² to exactly ½: φ_open = 0.77 · 28°/√2 = 15.245°. Over the
         // horizon t_w + 0.02 k, k = 1..20, the rms is 28° √((1/20) Σ_k sin²(π t_k)): from
         // t_w = 0.8 (around the zero crossing at t = 1) 9.783° (open: no latch); from
-        // t_w = 0.3 (around the crest at t = 0.5) 26.235° (closed: latch). Both only round
-        // off (1e-9°).
+        // t_w = 0.3 (around the crest at t = 0.5) 26.235° (closed: latch). The agent's
+        // values may differ from these sums only by rounding (1e-9°).
         let horizon_rms_deg = |t_w: f64| {
             let mean = (1..=20)
                 .map(|k| (PI * (t_w + 0.02 * f64::from(k))).sin().powi(2))
