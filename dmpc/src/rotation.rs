@@ -256,6 +256,7 @@ pub fn from_xyzw(q_xyzw: [f64; 4]) -> [f64; 4] {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // exact values by construction (signs, moved components)
 mod tests {
     use super::*;
     use std::f64::consts::{FRAC_1_SQRT_2, FRAC_PI_2, PI};

@@ -618,6 +618,221 @@ mod tests {
         assert_eq!(Twist::from_cdr(&tw.to_cdr()).unwrap().to_command(), cmd);
     }
 
+    mod round_trip {
+        //! Round-trip properties of the messages dmpc writes (Odometry is only read; its
+        //! fixtures come from rosbags). CDR as read here is not canonical: either byte
+        //! order is accepted, alignment padding is not checked, up to 3 trailing bytes are
+        //! accepted, and a PoseStamped's orientation is normalised. The properties say that
+        //! re-encoding a decoded message gives exactly the input with those four freedoms
+        //! undone (little endian, zero padding, no trailing bytes, normalised orientation).
+        use super::*;
+        use proptest::prelude::*;
+
+        /// Any finite f64, every bit pattern alike, and ±0.
+        fn finite() -> impl Strategy<Value = f64> {
+            prop_oneof![
+                4 => any::<u64>()
+                    .prop_map(f64::from_bits)
+                    .prop_filter("finite", |v| v.is_finite()),
+                1 => proptest::sample::select(vec![0.0, -0.0, f64::from_bits(1), -f64::MAX]),
+            ]
+        }
+
+        fn finite3() -> impl Strategy<Value = [f64; 3]> {
+            proptest::array::uniform3(finite())
+        }
+
+        fn near_unit_quaternion() -> impl Strategy<Value = [f64; 4]> {
+            (proptest::array::uniform4(-1.0f64..1.0), 0.9905f64..1.0095)
+                .prop_filter("not near zero", |(q, _)| quaternion_norm(q) > 0.1)
+                .prop_map(|(q, s)| {
+                    let n = quaternion_norm(&q);
+                    q.map(|v| v * s / n)
+                })
+        }
+
+        /// Any frame id of printable characters (multi-byte UTF-8 included).
+        fn frame_id() -> impl Strategy<Value = String> {
+            "\\PC{0,24}"
+        }
+
+        fn pose() -> impl Strategy<Value = PoseStamped> {
+            (
+                any::<i32>(),
+                0u32..1_000_000_000,
+                frame_id(),
+                finite3(),
+                near_unit_quaternion(),
+            )
+                .prop_map(|(sec, nanosec, frame_id, position_m, orientation_xyzw)| {
+                    PoseStamped {
+                        sec,
+                        nanosec,
+                        frame_id,
+                        position_m,
+                        orientation_xyzw,
+                    }
+                })
+        }
+
+        fn twist() -> impl Strategy<Value = Twist> {
+            (finite3(), finite3()).prop_map(|(linear, angular)| Twist { linear, angular })
+        }
+
+        fn twist_stamped() -> impl Strategy<Value = TwistStamped> {
+            (any::<i32>(), 0u32..1_000_000_000, frame_id(), twist()).prop_map(
+                |(sec, nanosec, frame_id, twist)| TwistStamped {
+                    sec,
+                    nanosec,
+                    frame_id,
+                    twist,
+                },
+            )
+        }
+
+        /// The primitives of a serialisation: `(offset, size, swapped with the byte
+        /// order)`; a string's bytes are one unswapped run. Alignment as the writer's.
+        fn layout(frame_id: Option<&str>, n_f64: usize) -> Vec<(usize, usize, bool)> {
+            let mut out = vec![];
+            let mut at = 0usize;
+            let mut put = |size: usize, swap: bool, at: &mut usize| {
+                let align = if swap { size } else { 1 };
+                *at = at.div_ceil(align) * align;
+                out.push((4 + *at, size, swap));
+                *at += size;
+            };
+            if let Some(f) = frame_id {
+                put(4, true, &mut at);
+                put(4, true, &mut at);
+                put(4, true, &mut at);
+                put(f.len() + 1, false, &mut at);
+            }
+            for _ in 0..n_f64 {
+                put(8, true, &mut at);
+            }
+            out
+        }
+
+        /// The serialisation `le` (little endian, from the writer) varied as a reader must
+        /// accept: big endian if `big`, padding bytes set to `pad`, `trailing` bytes added.
+        fn vary(
+            le: &[u8],
+            layout: &[(usize, usize, bool)],
+            big: bool,
+            pad: u8,
+            trailing: &[u8],
+        ) -> Vec<u8> {
+            let mut b = vec![pad; le.len()];
+            b[..4].copy_from_slice(if big { &CDR_BE } else { &CDR_LE });
+            for &(at, size, swap) in layout {
+                let field = &le[at..at + size];
+                if big && swap {
+                    b[at..at + size]
+                        .iter_mut()
+                        .zip(field.iter().rev())
+                        .for_each(|(d, s)| *d = *s);
+                } else {
+                    b[at..at + size].copy_from_slice(field);
+                }
+            }
+            b.extend_from_slice(trailing);
+            b
+        }
+
+        /// Every padding byte of `le` is zero and the layout covers the rest.
+        fn padding_is_zero(le: &[u8], layout: &[(usize, usize, bool)]) -> bool {
+            let mut covered = vec![false; le.len()];
+            covered[..4].iter_mut().for_each(|c| *c = true);
+            for &(at, size, _) in layout {
+                covered[at..at + size].iter_mut().for_each(|c| *c = true);
+            }
+            covered.iter().zip(le).all(|(&c, &v)| c || v == 0)
+        }
+
+        /// Bit-for-bit equality (`Debug` prints each f64 so that it parses back to the
+        /// same bits; `==` would take −0.0 for 0.0).
+        fn same<T: std::fmt::Debug>(a: &T, b: &T) -> bool {
+            format!("{a:?}") == format!("{b:?}")
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(1024))]
+
+            #[test]
+            fn a_pose_stamped_decodes_to_itself_in_any_accepted_form(
+                m in pose(), big in any::<bool>(), pad in any::<u8>(),
+                trailing in proptest::collection::vec(any::<u8>(), 0..=3),
+            ) {
+                let le = m.to_cdr();
+                let layout = layout(Some(&m.frame_id), 7);
+                prop_assert!(padding_is_zero(&le, &layout));
+                let want = m.clone().validate().unwrap();
+                let back = PoseStamped::from_cdr(&vary(&le, &layout, big, pad, &trailing)).unwrap();
+                prop_assert!(same(&back, &want), "{:?} vs {:?}", back, want);
+                // The canonical re-encoding is the writer's bytes but for the normalised
+                // orientation (the last 32), and decodes to the same message to 4 ulp.
+                let e = back.to_cdr();
+                prop_assert_eq!(&e[..e.len() - 32], &le[..le.len() - 32]);
+                let again = PoseStamped::from_cdr(&e).unwrap();
+                let close = (0..4).all(|i| (again.orientation_xyzw[i] - back.orientation_xyzw[i]).abs() <= 4.0 * f64::EPSILON);
+                prop_assert!(close && same(&again.position_m, &back.position_m) && again.frame_id == back.frame_id);
+            }
+
+            #[test]
+            fn twists_and_clocks_decode_to_themselves_and_re_encode_canonically(
+                t in twist(), ts in twist_stamped(), sec in any::<i32>(), nanosec in 0u32..1_000_000_000,
+                big in any::<bool>(), pad in any::<u8>(),
+                trailing in proptest::collection::vec(any::<u8>(), 0..=3),
+            ) {
+                let le = t.to_cdr();
+                let lay = layout(None, 6);
+                prop_assert!(padding_is_zero(&le, &lay));
+                let back = Twist::from_cdr(&vary(&le, &lay, big, pad, &trailing)).unwrap();
+                prop_assert!(same(&back, &t));
+                prop_assert_eq!(back.to_cdr(), le);
+
+                let le = ts.to_cdr();
+                let lay = layout(Some(&ts.frame_id), 6);
+                prop_assert!(padding_is_zero(&le, &lay));
+                let back = TwistStamped::from_cdr(&vary(&le, &lay, big, pad, &trailing)).unwrap();
+                prop_assert!(same(&back, &ts));
+                prop_assert_eq!(back.to_cdr(), le);
+
+                let c = Clock { sec, nanosec };
+                let le = c.to_cdr();
+                let lay = vec![(4, 4, true), (8, 4, true)];
+                let back = Clock::from_cdr(&vary(&le, &lay, big, pad, &trailing)).unwrap();
+                prop_assert_eq!(back, c);
+                prop_assert_eq!(back.to_cdr(), le);
+            }
+
+            #[test]
+            fn edited_bytes_that_decode_re_encode_to_themselves(
+                m in pose(), edits in proptest::collection::vec((0usize..200, any::<u8>()), 1..4),
+            ) {
+                // Edit only the stamp, the frame id's bytes (not its length or NUL) and
+                // the numbers, so the layout stays; any edit that still decodes must come
+                // back verbatim (the orientation to its normalisation).
+                let mut b = m.to_cdr();
+                let lay = layout(Some(&m.frame_id), 7);
+                let editable: Vec<usize> = lay
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, _)| *k != 2)
+                    .flat_map(|(k, &(at, size, _))| at..at + size - usize::from(k == 3))
+                    .collect();
+                for (i, v) in edits {
+                    b[editable[i % editable.len()]] = v;
+                }
+                if let Ok(d) = PoseStamped::from_cdr(&b) {
+                    let e = d.to_cdr();
+                    prop_assert_eq!(e.len(), b.len());
+                    prop_assert_eq!(&e[..e.len() - 32], &b[..b.len() - 32]);
+                }
+            }
+        }
+    }
+
     proptest::proptest! {
         #[test]
         fn random_bytes_never_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..120)) {
