@@ -121,7 +121,10 @@ pub fn euler_step<T: Scalar, const N: usize>(
     }
 }
 
+// The comparisons are exact on purpose: an untouched buffer, and the same arithmetic on an
+// array and on a slice.
 #[cfg(test)]
+#[allow(clippy::float_cmp)]
 mod tests {
     use super::*;
 

@@ -228,3 +228,42 @@ fn kkt_backends_agree() {
         assert!(max_abs_diff(&s.p, &solutions[0].p) < 1e-9);
     }
 }
+
+/// What a QP solve reports: the residuals of the point it stopped at, which the relative
+/// tolerance bounds (a tight one gives residuals orders of magnitude below a loose one's).
+#[test]
+fn a_qp_solve_reports_the_residuals_it_stopped_at() {
+    use dmpc_solver::ipm::QpStatus;
+    let mut rng = XorShift64(11);
+    let lq = Lq::random(&mut rng, 8, 3, 2, 1);
+    let bounds = tight_bounds(&lq, 0.3, 4.0, 0.2);
+    let stats_at = |qp_tol: f64| {
+        let ad = AutoDiff::<_, 6>::new(lq.clone()).unwrap();
+        let settings = Settings {
+            qp_tol,
+            ..Settings::default()
+        };
+        let mut solver = Solver::new(ad, &bounds, settings).unwrap();
+        assert!(solver.prepare_qp(&[0.5, -0.3, 0.2], &[]).unwrap());
+        solver.solve_prepared_qp()
+    };
+    let (tight, loose) = (stats_at(1e-12), stats_at(1e-3));
+    for s in [&tight, &loose] {
+        assert_eq!(s.status, QpStatus::Solved, "{s:?}");
+        assert!(s.iterations > 0 && s.mu > 0.0, "{s:?}");
+    }
+    assert!(
+        tight.dual_residual > 0.0 && tight.dual_residual <= 1e-10,
+        "{tight:?}"
+    );
+    assert!(
+        tight.primal_residual <= 1e-10 && tight.mu <= 1e-12,
+        "{tight:?}"
+    );
+    assert!(tight.iterations > loose.iterations, "{tight:?} {loose:?}");
+    assert!(
+        loose.dual_residual.max(loose.primal_residual)
+            > 1e3 * tight.dual_residual.max(tight.primal_residual),
+        "{tight:?} {loose:?}"
+    );
+}

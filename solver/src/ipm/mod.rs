@@ -69,16 +69,21 @@ pub enum QpStatus {
     NumericalFailure,
 }
 
-/// Statistics of one QP solve.
+/// What one QP solve reports.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct QpInfo {
+pub struct QpStats {
     /// Outcome.
     pub status: QpStatus,
-    /// Interior-point iterations.
+    /// Interior-point iterations, over every start tried.
     pub iterations: usize,
-    /// Final average complementarity `sᵀz/m`.
+    /// Dual residual `‖H d + q + Eᵀy + Cᵀz‖∞` (primal positions, with the inertia shift in
+    /// `H`) of the last iterate checked.
+    pub dual_residual: f64,
+    /// Primal residual `max(‖E d + c‖∞, ‖C d + s − b‖∞)` of the last iterate checked.
+    pub primal_residual: f64,
+    /// Average complementarity `μ = sᵀz/m` of the last iterate checked.
     pub mu: f64,
-    /// Primal shift of the inertia correction.
+    /// Primal shift of the inertia correction (0 if none).
     pub inertia_shift: f64,
     /// Dynamically regularised pivots, summed over the factorisations.
     pub dynamic_reg_count: usize,
@@ -86,6 +91,45 @@ pub struct QpInfo {
     pub time_factor: std::time::Duration,
     /// Time in solves and refinement.
     pub time_solve: std::time::Duration,
+}
+
+/// Absolute caps on the QP's termination residuals: the QP is solved when
+///
+/// ```text
+/// ‖r_d‖∞ ≤ max(min(tol (1 + ‖q‖∞), dual), 1e-14 (1 + ‖q‖∞)),
+/// ‖r_p‖∞ ≤ max(min(tol (1 + ‖(c, b)‖∞), primal), 1e-14 (1 + ‖(c, b)‖∞)),
+/// μ ≤ tol  and  s_i z_i ≤ complementarity for every i,
+/// ```
+///
+/// with `tol` the relative [`QpData::rel_tol`], `r_d` the dual and `r_p` the primal residual
+/// of [`QpStats`]. `∞` leaves only the relative tolerance ([`Tolerances::NONE`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerances {
+    /// Cap on the dual residual `‖H d + q + Eᵀy + Cᵀz‖∞`.
+    pub dual: f64,
+    /// Cap on the primal residual `max(‖E d + c‖∞, ‖C d + s − b‖∞)`.
+    pub primal: f64,
+    /// Cap on every complementarity product `s_i z_i`.
+    pub complementarity: f64,
+}
+
+impl Tolerances {
+    /// No absolute caps: the relative tolerance alone decides.
+    pub const NONE: Self = Self {
+        dual: f64::INFINITY,
+        primal: f64::INFINITY,
+        complementarity: f64::INFINITY,
+    };
+}
+
+/// A warm start of the QP's multipliers (the primal step starts at zero and the slacks at
+/// `b`, both pushed into the interior).
+#[derive(Debug, Clone, Copy)]
+pub struct QpWarmStart<'a> {
+    /// Multipliers `y` of `E d + c = 0` in KKT order (read on the dual positions).
+    pub y: &'a [f64],
+    /// Multipliers `z ≥ 0` of `C d + s = b`, one per inequality row.
+    pub z: &'a [f64],
 }
 
 /// The data of one QP, borrowed from the SQP.
@@ -99,23 +143,21 @@ pub struct QpData<'a> {
     pub evals: &'a [StageEval],
     /// Inequality rows.
     pub ineq: &'a Inequalities,
-    /// `[q; c]` in KKT order: cost gradient on primal positions, dynamics defects on duals.
-    pub r0: &'a [f64],
-    /// Right-hand side `b` of `C d + s = b` (the slack of each inequality at `d = 0`).
-    pub b: &'a [f64],
+    /// `[q; c]` in KKT order: the cost gradient `q` on the primal positions, the dynamics
+    /// defects `c` (of `E d + c = 0`) on the dual positions.
+    pub gradient_defects: &'a [f64],
+    /// Right-hand side `b` of `C d + s = b`: the slack of each inequality at `d = 0`.
+    pub ineq_rhs: &'a [f64],
     /// Deadline of the whole solve.
     pub deadline: Option<Instant>,
-    /// Absolute caps on the QP's dual residual, primal residual and complementarity (the
-    /// SQP sets them from its own tolerance, so that the QP is solved at least as
-    /// accurately as the NLP needs; `∞` leaves only the relative `qp_tol`).
-    pub abs_tol: [f64; 3],
+    /// Absolute caps on the termination residuals (the SQP sets them from its own
+    /// tolerance, so that the QP is solved at least as accurately as the NLP needs).
+    pub abs_tol: Tolerances,
     /// Relative tolerance of residuals and complementarity (`Settings::qp_tol`, or
     /// `Settings::rti_qp_tol` in a real-time iteration).
-    pub tol: f64,
-    /// A warm start `(y, z)`: dynamics multipliers in KKT order (read on the dual
-    /// positions) and inequality multipliers; the step starts at zero and the slacks at
-    /// `b`, both pushed into the interior. `None`: the least-squares start.
-    pub warm: Option<(&'a [f64], &'a [f64])>,
+    pub rel_tol: f64,
+    /// A warm start of the multipliers; `None`: the interior or least-squares start.
+    pub warm: Option<QpWarmStart<'a>>,
     /// Without a warm start: begin at the interior start of `Settings::qp_start_mu` (the
     /// primal iterate is informative: a given or shifted guess) or, when `false`, at the
     /// least-squares start (the primal iterate is the constant cold start, whose step the
@@ -225,18 +267,23 @@ impl Ipm {
         factor: &mut impl KktFactor,
         settings: &Settings,
         check_inertia: bool,
-    ) -> QpInfo {
-        let mut info = QpInfo::default();
+    ) -> QpStats {
+        let mut info = QpStats::default();
         self.last_shift = self.inertia_shift;
         self.inertia_shift = 0.0;
 
         self.load_hessians(qp);
 
-        if let Some((y, z)) = qp.warm {
+        if let Some(QpWarmStart { y, z }) = qp.warm {
             for ((v, &yi), &pm) in self.v.iter_mut().zip(y).zip(&self.primal) {
                 *v = (1.0 - pm) * yi;
             }
-            for ((s, zi), (&b, &zw)) in self.s.iter_mut().zip(&mut self.z).zip(qp.b.iter().zip(z)) {
+            for ((s, zi), (&b, &zw)) in self
+                .s
+                .iter_mut()
+                .zip(&mut self.z)
+                .zip(qp.ineq_rhs.iter().zip(z))
+            {
                 *s = b.max(WARM_FLOOR);
                 *zi = zw.max(WARM_FLOOR);
             }
@@ -249,7 +296,7 @@ impl Ipm {
             // The interior start: step zero, slacks the distances to the bounds (at least
             // INTERIOR_FLOOR), multipliers μ0 / s.
             self.v.fill(0.0);
-            for ((s, z), &b) in self.s.iter_mut().zip(&mut self.z).zip(qp.b) {
+            for ((s, z), &b) in self.s.iter_mut().zip(&mut self.z).zip(qp.ineq_rhs) {
                 *s = b.max(INTERIOR_FLOOR);
                 *z = mu0 / *s;
             }
@@ -278,8 +325,8 @@ impl Ipm {
         factor: &mut impl KktFactor,
         settings: &Settings,
         check_inertia: bool,
-        info: &mut QpInfo,
-    ) -> Option<QpInfo> {
+        info: &mut QpStats,
+    ) -> Option<QpStats> {
         let before = info.iterations;
         let mut tried = self.iterate(qp, factor, settings, check_inertia, *info);
         tried.iterations += before;
@@ -301,7 +348,7 @@ impl Ipm {
         factor: &mut impl KktFactor,
         settings: &Settings,
         check_inertia: bool,
-        info: &mut QpInfo,
+        info: &mut QpStats,
     ) -> Result<(), QpStatus> {
         let m = qp.ineq.len();
         let n = qp.layout.n;
@@ -310,9 +357,9 @@ impl Ipm {
         let t = Instant::now();
         // rhs = [−q + Cᵀb; −c]
         for i in 0..n {
-            self.rhs[i] = -qp.r0[i];
+            self.rhs[i] = -qp.gradient_defects[i];
         }
-        mul_ct(qp, qp.b, &mut self.rhs);
+        mul_ct(qp, qp.ineq_rhs, &mut self.rhs);
         // With inequalities the least-squares point only seeds the interior point (it is
         // shifted into the interior next), so it takes no refinement; an equality-only QP
         // is solved by it and its Newton step, which take two steps.
@@ -327,7 +374,7 @@ impl Ipm {
         if m > 0 {
             mul_c(qp, &self.v, &mut self.tmp_m);
             for i in 0..m {
-                self.s[i] = qp.b[i] - self.tmp_m[i];
+                self.s[i] = qp.ineq_rhs[i] - self.tmp_m[i];
                 self.z[i] = -self.s[i];
             }
             shift_positive(&mut self.s);
@@ -343,16 +390,19 @@ impl Ipm {
         factor: &mut impl KktFactor,
         settings: &Settings,
         check_inertia: bool,
-        mut info: QpInfo,
-    ) -> QpInfo {
+        mut info: QpStats,
+    ) -> QpStats {
         let m = qp.ineq.len();
-        let q_norm = norm_inf_masked(qp.r0, &qp.layout.signs, 1);
-        let c_norm = norm_inf_masked(qp.r0, &qp.layout.signs, -1).max(norm_inf(qp.b));
+        let q_norm = norm_inf_masked(qp.gradient_defects, &qp.layout.signs, 1);
+        let c_norm =
+            norm_inf_masked(qp.gradient_defects, &qp.layout.signs, -1).max(norm_inf(qp.ineq_rhs));
         let mut last_res_p = f64::INFINITY;
         for iter in 0..settings.qp_max_iter {
             info.iterations = iter + 1;
             let res = self.residuals(qp);
             info.mu = res.mu;
+            info.dual_residual = res.res_d;
+            info.primal_residual = res.res_p;
             last_res_p = res.res_p;
             if let Some(status) = self.termination(qp, &res, q_norm, c_norm) {
                 info.status = status;
@@ -402,7 +452,13 @@ impl Ipm {
         );
         // The inertia correction is part of the QP's Hessian.
         let shift = self.inertia_shift;
-        for (((r, &r0), &v), &pm) in self.r.iter_mut().zip(qp.r0).zip(&self.v).zip(&self.primal) {
+        for (((r, &r0), &v), &pm) in self
+            .r
+            .iter_mut()
+            .zip(qp.gradient_defects)
+            .zip(&self.v)
+            .zip(&self.primal)
+        {
             *r += r0 + shift * pm * v;
         }
         mul_ct(qp, &self.z, &mut self.r);
@@ -413,7 +469,13 @@ impl Ipm {
         }
         mul_c(qp, &self.v, &mut self.r_i);
         let (mut sz, mut res_in) = (0.0, 0.0_f64);
-        for (((ri, &s), &z), &b) in self.r_i.iter_mut().zip(&self.s).zip(&self.z).zip(qp.b) {
+        for (((ri, &s), &z), &b) in self
+            .r_i
+            .iter_mut()
+            .zip(&self.s)
+            .zip(&self.z)
+            .zip(qp.ineq_rhs)
+        {
             *ri += s - b;
             sz += s * z;
             res_in = res_in.max(ri.abs());
@@ -439,9 +501,13 @@ impl Ipm {
         c_norm: f64,
     ) -> Option<QpStatus> {
         let m = qp.ineq.len();
-        let tol = qp.tol;
+        let tol = qp.rel_tol;
         let Residuals { res_d, res_p, mu } = *res;
-        let [tol_d, tol_p, tol_mu] = qp.abs_tol;
+        let Tolerances {
+            dual: tol_d,
+            primal: tol_p,
+            complementarity: tol_mu,
+        } = qp.abs_tol;
         if res_d
             <= (tol * (1.0 + q_norm))
                 .min(tol_d)
@@ -569,7 +635,7 @@ impl Ipm {
         factor: &mut impl KktFactor,
         settings: &Settings,
         check_inertia: bool,
-        info: &mut QpInfo,
+        info: &mut QpStats,
     ) -> Result<(), QpStatus> {
         let t = Instant::now();
         let n_dual = qp.layout.signs.iter().filter(|&&s| s < 0).count();
@@ -821,10 +887,10 @@ impl Ipm {
         self.tmp.fill(0.0);
         mul_et(qp, &self.v, &mut self.tmp);
         mul_ct(qp, &self.z, &mut self.tmp);
-        let mut t = -dot(qp.b, &self.z);
+        let mut t = -dot(qp.ineq_rhs, &self.z);
         for i in 0..layout.n {
             if layout.signs[i] < 0 {
-                t += qp.r0[i] * self.v[i];
+                t += qp.gradient_defects[i] * self.v[i];
             }
         }
         let dual_res = norm_inf_masked(&self.tmp, &layout.signs, 1);

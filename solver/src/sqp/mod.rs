@@ -7,7 +7,10 @@ use std::time::Instant;
 
 use crate::error::{ProblemError, SolveError, VarKind};
 use crate::functions::{HessianRequest, OcpFunctions, Stage, StageEval};
-use crate::ipm::{Inequalities, Ipm, QpData, QpInfo, QpStatus, norm_inf, norm_inf_masked};
+use crate::ipm::{
+    Inequalities, Ipm, QpData, QpStats, QpStatus, QpWarmStart, Tolerances, norm_inf,
+    norm_inf_masked,
+};
 use crate::kkt::{
     BandedLdlt, FaerLdlt, KktBackend, KktFactor, KktLayout, KktPattern, StagewiseLdlt,
 };
@@ -26,11 +29,11 @@ macro_rules! qp_data {
             pattern: &$s.pattern,
             evals: &$s.evals,
             ineq: &$s.ineq,
-            r0: &$s.r0,
-            b: &$s.b,
+            gradient_defects: &$s.r0,
+            ineq_rhs: &$s.b,
             deadline: $deadline,
             abs_tol: $abs_tol,
-            tol: $tol,
+            rel_tol: $tol,
             warm: None,
             interior_start: !$s.primal_is_flat(),
         }
@@ -464,8 +467,8 @@ impl<F: OcpFunctions> Solver<F> {
     }
 
     /// Profiling hook: solves the QP formed by [`Self::prepare_qp`] (no step is taken).
-    pub fn solve_prepared_qp(&mut self) -> QpInfo {
-        let qp = qp_data!(self, None, [f64::INFINITY; 3], self.settings.qp_tol);
+    pub fn solve_prepared_qp(&mut self) -> QpStats {
+        let qp = qp_data!(self, None, Tolerances::NONE, self.settings.qp_tol);
         let check_inertia =
             self.hessian_now == HessianMode::Exact || self.settings.gauss_newton_inertia_check;
         self.ipm
@@ -478,7 +481,7 @@ impl<F: OcpFunctions> Solver<F> {
     /// # Errors
     /// The backend's factorisation error.
     pub fn factorize_kkt(&mut self) -> Result<crate::kkt::FactorInfo, crate::kkt::FactorError> {
-        let qp = qp_data!(self, None, [f64::INFINITY; 3], self.settings.qp_tol);
+        let qp = qp_data!(self, None, Tolerances::NONE, self.settings.qp_tol);
         self.ipm.refactor(&qp, &mut self.factor, &self.settings)
     }
 
@@ -579,26 +582,29 @@ impl<F: OcpFunctions> Solver<F> {
             // A real-time iteration's QP: relative tolerance only; a converged solve's QP
             // at least as accurate as the NLP tolerance needs.
             let (abs_tol, qp_tol) = if rti {
-                ([f64::INFINITY; 3], self.settings.rti_qp_tol)
+                (Tolerances::NONE, self.settings.rti_qp_tol)
             } else {
                 (
-                    [
-                        0.1 * self.settings.tol * res.stationarity_scale,
-                        0.1 * self.settings.tol,
-                        0.1 * self.settings.tol,
-                    ],
+                    Tolerances {
+                        dual: 0.1 * self.settings.tol * res.stationarity_scale,
+                        primal: 0.1 * self.settings.tol,
+                        complementarity: 0.1 * self.settings.tol,
+                    },
                     self.settings.qp_tol,
                 )
             };
             let mut qp = qp_data!(self, deadline, abs_tol, qp_tol);
             if self.settings.qp_warm_start && self.have_multipliers {
-                qp.warm = Some((&self.lam_kkt, &self.z));
+                qp.warm = Some(QpWarmStart {
+                    y: &self.lam_kkt,
+                    z: &self.z,
+                });
             }
             let check_inertia =
                 self.hessian_now == HessianMode::Exact || self.settings.gauss_newton_inertia_check;
-            let info: QpInfo = self
-                .ipm
-                .solve(&qp, &mut self.factor, &self.settings, check_inertia);
+            let info: QpStats =
+                self.ipm
+                    .solve(&qp, &mut self.factor, &self.settings, check_inertia);
             qp_iterations += info.iterations;
             iterations += 1;
             match info.status {
@@ -774,7 +780,7 @@ impl<F: OcpFunctions> Solver<F> {
         for i in 0..layout.n {
             self.grad_l[i] = if layout.signs[i] > 0 { self.r0[i] } else { 0.0 };
         }
-        let qp = qp_data!(self, None, [f64::INFINITY; 3], self.settings.qp_tol);
+        let qp = qp_data!(self, None, Tolerances::NONE, self.settings.qp_tol);
         crate::ipm::mul_et(&qp, &self.lam_kkt, &mut self.grad_l);
         crate::ipm::mul_ct(&qp, &self.z, &mut self.grad_l);
         let stationarity = norm_inf_masked(&self.grad_l, &layout.signs, 1);
