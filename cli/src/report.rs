@@ -53,7 +53,7 @@ impl BoxStats {
             return None;
         }
         v.sort_by(f64::total_cmp);
-        let q = |p| dmpc::sim::quantile(&v, p);
+        let q = |p| dmpc::stats::quantile(&v, p);
         let (q1, median, q3) = (q(0.25), q(0.5), q(0.75));
         let iqr = q3 - q1;
         let (lo_fence, hi_fence) = (q1 - 1.5 * iqr, q3 + 1.5 * iqr);

@@ -67,7 +67,7 @@ fn outcome_cells(c: &CellSummary) -> String {
 /// The success rate's 95 % Wilson interval, `[lo, hi] %` (MODEL.md §9's counts are small: 5/5
 /// is 57-100 %).
 fn success_interval(c: &CellSummary) -> String {
-    let (lo, hi) = dmpc::experiment::wilson_interval(c.successes, c.trials, dmpc::experiment::Z_95);
+    let (lo, hi) = dmpc::stats::wilson_interval(c.successes, c.trials, dmpc::stats::Z_95);
     if lo.is_finite() {
         format!("[{:.0}, {:.0} %]", 100.0 * lo, 100.0 * hi)
     } else {

@@ -22,8 +22,6 @@ pub use provenance::{
 use crate::config::TrialConfig;
 use crate::realism::{Preset, RealismConfig};
 use crate::sim::TrialResult;
-/// Re-exported for the summary tables' callers; defined in [`crate::stats`].
-pub use crate::stats::{Z_95, wilson_interval};
 use crate::stats::{
     bootstrap_median_interval, bootstrap_reduction_interval, median, quantile, sorted_finite,
 };

@@ -54,6 +54,7 @@ use crate::sea::deck::RaoCache;
 use crate::sea::heading::{HEADING_MAP_ORDER, HeadingMap};
 use crate::sea::maps::{DeckForecastMap, DeckOracle, LiveDeckMap};
 use crate::sea::{Deck, DeckMotion, SeaConfig, VesselPose};
+use crate::stats::quantile;
 use crate::tilt::{GpMap, TiltMap, WaveModel};
 use crate::wire::{Pose, Vehicle, quaternion_from_rpy, roll_pitch_yaw_of};
 
@@ -183,8 +184,6 @@ pub struct SolveTimeSummary {
     #[serde(with = "crate::serde_nan::f64_nan")]
     pub mean_qp_iterations: f64,
 }
-
-pub use crate::stats::quantile;
 
 impl SolveTimeSummary {
     /// The summary of an agent's solve statistics.
