@@ -1,6 +1,6 @@
 //! `dmpc-cli world`, `dmpc-cli agent multirotor|platform` and `dmpc-cli run
 //! --distributed`: the simulated world and each agent as its own process, over zenoh
-//! ([`dmpc::distributed`], feature `zenoh` of dmpc-cli).
+//! (`dmpc::distributed`, feature `zenoh` of dmpc-cli).
 
 use std::path::{Path, PathBuf};
 

@@ -222,7 +222,7 @@ pub struct Preflight {
 pub struct Touchdown {
     /// The simulator's classification (MODEL.md §8).
     pub outcome: Outcome,
-    /// Host time, s since the run started.
+    /// Host time on the rig's clock, s (the clock of [`HwTrialResult::trial_start_secs`]).
     pub t_secs: f64,
     /// Trial time (since the agents started), s.
     pub trial_time_secs: f64,

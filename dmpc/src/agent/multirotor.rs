@@ -79,7 +79,7 @@ pub enum AbortReason {
     MapUncertain,
     /// The last plan reaches the deck within its horizon faster than the touchdown's speed
     /// margin, or when the map's bound on the tilt there is beyond its friction margin
-    /// ([`super::touchdown`]).
+    /// (`agent::touchdown`).
     UnsafeTouchdown,
 }
 
@@ -516,13 +516,13 @@ impl MultirotorAgent {
 
     /// The deck's measured tilt `φ_m = arccos(cos α cos β)`, rad (at sea, with the heave):
     /// the touchdown guard also bounds the tilt at contact by `φ_m + max(0, φ̇_m) τ`
-    /// ([`MultirotorAgent::touchdown_guard`]). A non-finite value is ignored.
+    /// (the touchdown guard). A non-finite value is ignored.
     pub fn set_deck_tilt(&mut self, tilt_rad: f64) {
         self.deck.set_tilt(tilt_rad);
     }
 
     /// The touchdown's limits (`[touchdown]`, MODEL.md §8) and the pad's largest tilt rate and
-    /// range the touchdown guard uses ([`MultirotorAgent::touchdown_guard`]); the defaults'
+    /// range the touchdown guard uses (`touchdown_guard`); the defaults'
     /// until set.
     pub fn set_touchdown_limits(&mut self, touchdown: &TouchdownConfig, pad: &TiltingPad) {
         self.touchdown = touchdown.clone();

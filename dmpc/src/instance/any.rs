@@ -115,7 +115,7 @@ pub enum AnySolver {
 
 impl AnySolver {
     /// The default settings of `inst` ([`InstanceSolver::default_settings`],
-    /// [`StandardSolver::default_settings`]).
+    /// `StandardSolver::default_settings`).
     #[must_use]
     pub fn default_settings(inst: &AnyInstance) -> Settings {
         match inst {

@@ -177,7 +177,7 @@ impl StandardInstance {
         }
     }
 
-    /// Checks every field: format, version, sizes (the chain's `M` in [`CHAIN_MASSES`]),
+    /// Checks every field: format, version, sizes (the chain's `M` in `CHAIN_MASSES`),
     /// finite values, positive physical constants, weights ≥ 0, the guess's shape.
     ///
     /// # Errors

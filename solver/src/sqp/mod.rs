@@ -579,20 +579,7 @@ impl<F: OcpFunctions> Solver<F> {
                 break;
             }
             // QP subproblem.
-            // A real-time iteration's QP: relative tolerance only; a converged solve's QP
-            // at least as accurate as the NLP tolerance needs.
-            let (abs_tol, qp_tol) = if rti {
-                (Tolerances::NONE, self.settings.rti_qp_tol)
-            } else {
-                (
-                    Tolerances {
-                        dual: 0.1 * self.settings.tol * res.stationarity_scale,
-                        primal: 0.1 * self.settings.tol,
-                        complementarity: 0.1 * self.settings.tol,
-                    },
-                    self.settings.qp_tol,
-                )
-            };
+            let (abs_tol, qp_tol) = self.qp_tolerances(rti, &res);
             let mut qp = qp_data!(self, deadline, abs_tol, qp_tol);
             if self.settings.qp_warm_start && self.have_multipliers {
                 qp.warm = Some(QpWarmStart {
@@ -658,6 +645,25 @@ impl<F: OcpFunctions> Solver<F> {
         }
         self.write_solution(status, objective, res, iterations, qp_iterations, start);
         Ok(&self.solution)
+    }
+
+    /// The QP's absolute caps and relative tolerance: a real-time iteration's QP has the
+    /// relative tolerance only; a converged solve's QP is at least as accurate as the NLP
+    /// tolerance `ε` needs (`0.1 ε` on each residual, the dual one scaled like the NLP's
+    /// stationarity).
+    fn qp_tolerances(&self, rti: bool, res: &Residuals) -> (Tolerances, f64) {
+        if rti {
+            (Tolerances::NONE, self.settings.rti_qp_tol)
+        } else {
+            (
+                Tolerances {
+                    dual: 0.1 * self.settings.tol * res.stationarity_scale,
+                    primal: 0.1 * self.settings.tol,
+                    complementarity: 0.1 * self.settings.tol,
+                },
+                self.settings.qp_tol,
+            )
+        }
     }
 
     /// `true` when every state of the iterate equals `x_0` (the cold start, or a guess that
