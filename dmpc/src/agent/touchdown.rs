@@ -47,7 +47,7 @@ pub const GUARD_FRICTION_FRACTION: f64 = 0.9;
 
 /// How far ahead the touchdown guard looks for the plan's contact, s: the plan made while
 /// the goal still descends lands later than it says, and a contact this near can still be
-/// braked (from 0.5 m/s at 7 m/s² of spare thrust in 36 mm).
+/// braked (from 0.5 m/s at the 7 m/s² of spare thrust, `T_max − g`, in `v²/2a` = 18 mm).
 pub const GUARD_LOOKAHEAD_SECS: f64 = 0.3;
 
 /// Why the touchdown guard aborts a descent ([`touchdown_guard`]).
