@@ -180,6 +180,13 @@ impl WaveModel {
         self.amplitude_deg * (qx + self.offset_m) * (PI * (self.phase_secs + t_wave + qx)).sin()
     }
 
+    /// The pitch's envelope at `q_x`, degrees: `|A (q_x + b)|`, the largest `|θ(q, t)|` over
+    /// a period.
+    #[must_use]
+    pub fn envelope_deg(&self, qx: f64) -> f64 {
+        (self.amplitude_deg * (qx + self.offset_m)).abs()
+    }
+
     /// The tilt angle `φ_tilt = |θ|` in radians.
     #[must_use]
     pub fn tilt_rad(&self, qx: f64, t_wave: f64) -> f64 {

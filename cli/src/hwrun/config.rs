@@ -652,8 +652,7 @@ impl HwTrialConfig {
     pub fn max_commanded_tilt_rad(&self) -> f64 {
         let wave = &self.trial.wave.model;
         let [x0, x1] = self.hw.geofence.x;
-        let reach_deg =
-            wave.amplitude_deg.abs() * (x0 + wave.offset_m).abs().max((x1 + wave.offset_m).abs());
+        let reach_deg = wave.envelope_deg(x0).max(wave.envelope_deg(x1));
         let cdeg = command_cdeg(reach_deg.to_radians(), "wave").unwrap_or(LIMIT_CDEG);
         cdeg_to_rad(cdeg.abs())
     }
